@@ -1,0 +1,33 @@
+"""The ``wmr-opt`` command: one sub-command per job.
+
+Each sub-command parses its arguments, calls the library and prints. Errors derived
+from :class:`wmr_opt.errors.WmrOptError` become one readable line on stderr and a
+non-zero exit status (2 for invalid input), never a traceback.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+
+import click
+
+from wmr_opt import __version__
+
+logger = logging.getLogger(__name__)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="wmr-opt")
+@click.option("-v", "--verbose", count=True, help="More log output (-v info, -vv debug).")
+def cli(verbose: int) -> None:
+    """Plan, control, verify, localise and deploy a two-wheeled mobile robot."""
+    level = logging.WARNING - 10 * min(verbose, 2)
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+
+
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of the ``wmr-opt`` console script."""
+    cli.main(args=argv if argv is not None else sys.argv[1:], prog_name="wmr-opt")

@@ -1,0 +1,53 @@
+"""Helpers shared by the sub-commands: turning library errors into one line and an exit code."""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+
+import click
+
+from wmr_opt.errors import ConfigError, GeometryError, NoPathError, WmrOptError
+
+#: Exit status for invalid input (bad config, bad geometry, bad data).
+EXIT_INVALID = 2
+#: Exit status for a well-formed request that has no solution (e.g. no path).
+EXIT_NO_SOLUTION = 3
+
+
+def exit_code_for(error: WmrOptError) -> int:
+    """The exit status the CLI uses for ``error``."""
+    if isinstance(error, NoPathError):
+        return EXIT_NO_SOLUTION
+    if isinstance(error, (ConfigError, GeometryError)):
+        return EXIT_INVALID
+    return EXIT_INVALID
+
+
+@contextmanager
+def cli_errors(as_json: bool = False,
+               extra: Callable[[WmrOptError], dict] | None = None) -> Iterator[None]:
+    """Turn a :class:`WmrOptError` raised inside the block into one line and an exit code.
+
+    Parameters
+    ----------
+    as_json : bool
+        Print ``{"error": {"type": ..., "message": ...}}`` on stdout instead of a line on
+        stderr.
+    extra : callable, optional
+        Extra fields for the JSON error object.
+    """
+    try:
+        yield
+    except WmrOptError as err:
+        code = exit_code_for(err)
+        if as_json:
+            payload = {"type": type(err).__name__, "message": str(err)}
+            if extra is not None:
+                payload.update(extra(err))
+            click.echo(json.dumps({"error": payload}))
+        else:
+            click.echo(f"wmr-opt: error: {err}", err=True)
+        sys.exit(code)
