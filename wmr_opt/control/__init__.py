@@ -1,0 +1,5 @@
+"""The corrected two-surface sliding-mode controller (EQUATIONS.md §2)."""
+
+from wmr_opt.control.smc import SMCConfig, control_law, guidance_signals
+
+__all__ = ["SMCConfig", "control_law", "guidance_signals"]

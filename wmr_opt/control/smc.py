@@ -1,0 +1,268 @@
+"""The corrected two-surface sliding-mode law of EQUATIONS.md §2, built from CasADi.
+
+The commanded velocity field ``p = r_ref' - gamma e`` and its derivatives, ``fp = d|p|/dt``,
+the heading ``Psi = atan2(p2, p1)`` and its first two derivatives are CasADi expressions
+obtained by symbolic differentiation along the model (:func:`time_derivative`), built
+once per variant and cached. Nothing is differentiated by hand or by finite differences.
+
+Corrections to the paper (EQUATIONS.md §2): the sign of ``u2n`` is ``+``; ``Psi`` is the
+four-quadrant ``atan2``; ``M = wrap(Psi - phi)`` in (-pi, pi]; ``s1`` uses the signed
+speed ``v``; ``|p|`` is guarded away from 0; the acceleration inside ``Psi''`` is an
+explicit choice (``nominal``, ``equivalent`` or ``true``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from functools import cache
+
+import casadi as ca
+import numpy as np
+
+from wmr_opt.control.limits import saturate_expr
+from wmr_opt.errors import ConfigError
+from wmr_opt.model.dynamics import reduced_rhs_expr
+from wmr_opt.model.params import RobotParams, UncertaintyBox, b1_of
+
+#: Reference inputs of the law, in order: x_r and y_r with 1st-3rd time derivatives.
+REFERENCE_NAMES = ("xr_m", "xr_d1", "xr_d2", "xr_d3", "yr_m", "yr_d1", "yr_d2", "yr_d3")
+
+#: Per-sample controller parameters, in the order the compiled law takes them.
+CONTROLLER_PARAM_NAMES = (
+    "gamma1", "gamma2", "rho", "eta1", "eta2", "boundary_layer1", "boundary_layer2",
+    "wheel_torque_limit_Nm", "d1_max_Nm", "d2_max_Nm", "beta_hat1", "beta_hat2",
+    "beta_max1", "beta_max2", "u2n_sign", "p_min_mps",
+)
+
+#: Outputs of the compiled law, in order.
+LAW_OUTPUT_NAMES = ("u1_Nm", "u2_Nm", "tau1_Nm", "tau2_Nm", "s1_mps", "s2_radps",
+                    "p_norm_mps", "saturated", "M_rad")
+
+ACCEL_ESTIMATES = ("nominal", "equivalent", "true")
+HEADING_SWITCH = ("corrected", "paper")
+
+
+def _pair(name: str, value: object, positive: bool = True, allow_zero: bool = False
+          ) -> tuple[float, float]:
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        value = (value, value)
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise ConfigError(f"controller.{name}: expected a number or a pair of numbers, "
+                          f"got {value!r}")
+    out = []
+    for x in value:
+        if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+            raise ConfigError(f"controller.{name}: expected finite numbers, got {value!r}")
+        if positive and (x < 0 or (x == 0 and not allow_zero)):
+            bound = ">= 0" if allow_zero else "> 0"
+            raise ConfigError(f"controller.{name}: expected values {bound}, got {value!r}")
+        out.append(float(x))
+    return out[0], out[1]
+
+
+@dataclass(frozen=True)
+class SMCConfig:
+    """Gains and options of the sliding-mode controller.
+
+    Parameters
+    ----------
+    gamma : tuple of float
+        gamma1, gamma2 [1/s]: position-error gains of ``p`` (time constant 1/gamma).
+    rho : float
+        Heading-surface gain [1/s].
+    eta : tuple of float
+        eta1, eta2 (dimensionless, > 1 for the reaching condition): switching gains.
+    boundary_layer : tuple of float
+        Phi1 [m/s] and Phi2 [rad/s]; 0 switches with ``sign()``, > 0 with ``sat(s/Phi)``.
+    wheel_torque_limit_Nm : float
+        Symmetric limit on each wheel torque [N m]; 0 for none.
+    d_max_Nm : tuple of float
+        Disturbance bounds d1max, d2max the law assumes [N m].
+    accel_estimate : str
+        Forward acceleration used inside ``Psi''``: ``"nominal"`` (``u1 / beta_hat1``,
+        default), ``"equivalent"`` (``fp``, the sliding value) or ``"true"`` (an ideal
+        accelerometer: the plant's ``b1 (u1 + d1)``).
+    heading_switch : str
+        ``"corrected"`` (``u2n = +eta2 (...) sgn(s2)``, EQUATIONS.md §2) or ``"paper"``
+        (the printed, destabilising minus sign; for comparison only).
+    p_min_mps : float
+        Guard on ``|p|`` [m/s]: below it, ``p`` is rescaled to this length for ``Psi``,
+        ``Psi'``, ``Psi''`` and ``fp``.
+    control_period_s : float
+        Sampling period of the zero-order-hold controller [s].
+    """
+
+    gamma: tuple[float, float] = (5.0, 5.0)
+    rho: float = 7.5
+    eta: tuple[float, float] = (7.5, 7.5)
+    boundary_layer: tuple[float, float] = (0.0, 0.0)
+    wheel_torque_limit_Nm: float = 0.0
+    d_max_Nm: tuple[float, float] = (0.5, 0.5)
+    accel_estimate: str = "nominal"
+    heading_switch: str = "corrected"
+    p_min_mps: float = 1e-3
+    control_period_s: float = 0.001
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "gamma", _pair("gamma", self.gamma))
+        object.__setattr__(self, "eta", _pair("eta", self.eta))
+        object.__setattr__(self, "boundary_layer",
+                           _pair("boundary_layer", self.boundary_layer, allow_zero=True))
+        object.__setattr__(self, "d_max_Nm", _pair("d_max_Nm", self.d_max_Nm, allow_zero=True))
+        for name, allow_zero in (("rho", False), ("wheel_torque_limit_Nm", True),
+                                 ("p_min_mps", False), ("control_period_s", False)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not math.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
+                bound = ">= 0" if allow_zero else "> 0"
+                raise ConfigError(f"controller.{name}: expected a finite number {bound}, "
+                                  f"got {value!r}")
+            object.__setattr__(self, name, float(value))
+        if self.accel_estimate not in ACCEL_ESTIMATES:
+            raise ConfigError(f"controller.accel_estimate: expected one of {ACCEL_ESTIMATES}, "
+                              f"got {self.accel_estimate!r}")
+        if self.heading_switch not in HEADING_SWITCH:
+            raise ConfigError(f"controller.heading_switch: expected one of {HEADING_SWITCH}, "
+                              f"got {self.heading_switch!r}")
+
+    def parameter_vector(self, nominal: RobotParams, box: UncertaintyBox) -> np.ndarray:
+        """The per-sample parameter vector in :data:`CONTROLLER_PARAM_NAMES` order.
+
+        ``beta_hat`` comes from the nominal model, ``beta_max`` from the corners of the box.
+        """
+        beta_hat, beta_max = box.controller_bounds(nominal)
+        return np.array([
+            *self.gamma, self.rho, *self.eta, *self.boundary_layer,
+            self.wheel_torque_limit_Nm, *self.d_max_Nm, *beta_hat, *beta_max,
+            1.0 if self.heading_switch == "corrected" else -1.0, self.p_min_mps,
+        ])
+
+    def to_dict(self) -> dict:
+        """The configuration as plain TOML/JSON-ready values."""
+        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
+                for f in fields(self) if not f.name.startswith("_")}
+
+
+def time_derivative(expr: ca.SX, q: ca.SX, qdot: ca.SX, ref: ca.SX, ref_dot: ca.SX) -> ca.SX:
+    """Total time derivative of ``expr(q, ref)`` along ``q' = qdot``, ``ref' = ref_dot``.
+
+    Symbolic (CasADi ``jtimes``): ``d expr/dt = J_q qdot + J_ref ref_dot``.
+    """
+    return ca.jtimes(expr, q, qdot) + ca.jtimes(expr, ref, ref_dot)
+
+
+def _switch(s: ca.SX, width: ca.SX) -> ca.SX:
+    """``sign(s)`` for ``width <= 0``, else the boundary layer ``sat(s / width)``."""
+    layer = ca.fmin(ca.fmax(s / ca.fmax(width, 1e-300), -1.0), 1.0)
+    return ca.if_else(width > 0, layer, ca.sign(s))
+
+
+def _wrap(angle: ca.SX) -> ca.SX:
+    """Wrap to (-pi, pi] without trigonometry: ``a - 2 pi ceil((a - pi) / (2 pi))``."""
+    return angle - 2.0 * math.pi * ca.ceil((angle - math.pi) / (2.0 * math.pi))
+
+
+def _symbols() -> dict[str, ca.SX]:
+    return {"q": ca.SX.sym("q", 5), "ref": ca.SX.sym("ref", 8),
+            "cpar": ca.SX.sym("cpar", len(CONTROLLER_PARAM_NAMES)),
+            "plant": ca.SX.sym("plant", 5), "d": ca.SX.sym("d", 2)}
+
+
+def _guidance(q: ca.SX, ref: ca.SX, gamma: tuple[ca.SX, ca.SX], vd: ca.SX, p_min: ca.SX
+              ) -> dict[str, ca.SX]:
+    """p, p', p'', |p|, fp, Psi, Psi', Psi'' as CasADi expressions (EQUATIONS.md §2).
+
+    ``vd`` is the forward acceleration used where ``p''`` needs the robot's acceleration.
+    """
+    x, y, phi, v, w = (q[i] for i in range(5))
+    xr, xr1, xr2, xr3, yr, yr1, yr2, yr3 = (ref[i] for i in range(8))
+    wd = ca.SX.sym("wd")  # never appears: p'' does not depend on the yaw acceleration
+    # Kinematic rows of the model (EQUATIONS.md §1a); the accelerations are the estimates.
+    kinematics = reduced_rhs_expr(q, ca.DM.zeros(2), ca.DM.zeros(2), ca.DM.ones(5))[0:3]
+    qdot = ca.vertcat(kinematics, vd, wd)
+    ref_dot = ca.vertcat(xr1, xr2, xr3, 0.0, yr1, yr2, yr3, 0.0)
+    p = ca.vertcat(xr1 - gamma[0] * (x - xr), yr1 - gamma[1] * (y - yr))
+    pd = time_derivative(p, q, qdot, ref, ref_dot)
+    pdd = time_derivative(pd, q, qdot, ref, ref_dot)
+    if ca.depends_on(pdd, wd):
+        raise AssertionError("p'' must not depend on the yaw acceleration")
+    p_norm = ca.norm_2(p)
+    # Guard |p| > 0: rescale p to p_min (direction kept; the heading if p = 0 exactly).
+    heading_dir = ca.vertcat(ca.cos(phi), ca.sin(phi))
+    scale = p_min / ca.fmax(p_norm, 1e-300)
+    p_guarded = ca.if_else(p_norm >= p_min, p,
+                           ca.if_else(p_norm > 0, p * scale, p_min * heading_dir))
+    # Psi and fp as functions of (P, P', P''), differentiated symbolically.
+    P, Pd, Pdd = ca.SX.sym("P", 2), ca.SX.sym("Pd", 2), ca.SX.sym("Pdd", 2)
+    psi_P = ca.atan2(P[1], P[0])
+    psid_P = ca.jtimes(psi_P, P, Pd)
+    psidd_P = ca.jtimes(psid_P, ca.vertcat(P, Pd), ca.vertcat(Pd, Pdd))
+    fp_P = ca.jtimes(ca.norm_2(P), P, Pd)
+    heading = ca.Function("heading", [P, Pd, Pdd], [psi_P, psid_P, psidd_P, fp_P])
+    psi, psid, psidd, fp = heading(p_guarded, pd, pdd)
+    return {"p": p, "pd": pd, "pdd": pdd, "p_norm": p_norm, "fp": fp, "psi": psi,
+            "psid": psid, "psidd": psidd}
+
+
+@cache
+def guidance_signals() -> ca.Function:
+    """CasADi function of the guidance signals, for inspection and tests.
+
+    Inputs ``q[5]``, ``ref[8]``, ``gamma[2]``, ``vd`` (the forward acceleration [m/s^2]),
+    ``p_min``; outputs ``p[2]``, ``pd[2]``, ``pdd[2]``, ``p_norm``, ``fp``, ``psi``,
+    ``psid``, ``psidd``.
+    """
+    q, ref = ca.SX.sym("q", 5), ca.SX.sym("ref", 8)
+    gamma, vd, p_min = ca.SX.sym("gamma", 2), ca.SX.sym("vd"), ca.SX.sym("p_min")
+    g = _guidance(q, ref, (gamma[0], gamma[1]), vd, p_min)
+    names = ["p", "pd", "pdd", "p_norm", "fp", "psi", "psid", "psidd"]
+    return ca.Function("guidance_signals", [q, ref, gamma, vd, p_min], [g[n] for n in names],
+                       ["q", "ref", "gamma", "vd", "p_min"], names)
+
+
+@cache
+def control_law(accel_estimate: str = "nominal") -> ca.Function:
+    """The complete law as one CasADi function, built once per acceleration estimate.
+
+    Inputs: ``q[5]`` (state), ``ref[8]`` (:data:`REFERENCE_NAMES`), ``cpar``
+    (:data:`CONTROLLER_PARAM_NAMES`), ``plant[5]`` and ``d[2]`` (the true plant and the
+    present disturbance, used only by ``accel_estimate="true"``).
+    Outputs: :data:`LAW_OUTPUT_NAMES` — the applied ``u1, u2`` [N m] after the wheel-torque
+    limit, the wheel torques, the surfaces, ``|p|``, a saturation flag and ``M``.
+    """
+    if accel_estimate not in ACCEL_ESTIMATES:
+        raise ConfigError(f"controller.accel_estimate: expected one of {ACCEL_ESTIMATES}, "
+                          f"got {accel_estimate!r}")
+    sym = _symbols()
+    q, ref, c, plant, d = sym["q"], sym["ref"], sym["cpar"], sym["plant"], sym["d"]
+    (g1, g2, rho, eta1, eta2, phi1, phi2, tau_max, d1max, d2max, bh1, bh2, bm1, bm2,
+     u2n_sign, p_min) = (c[i] for i in range(len(CONTROLLER_PARAM_NAMES)))
+    v, w, phi = q[3], q[4], q[2]
+    # Speed surface (needs only p'): build with a placeholder acceleration first.
+    vd = ca.SX.sym("vd")
+    g = _guidance(q, ref, (g1, g2), vd, p_min)
+    fp = g["fp"]
+    if ca.depends_on(fp, vd):
+        raise AssertionError("fp must not depend on the acceleration")
+    s1 = v - g["p_norm"]
+    u1 = bh1 * fp - eta1 * (d1max + bm1 * ca.fabs(fp)) * _switch(s1, phi1)
+    if accel_estimate == "nominal":
+        vd_value = u1 / bh1
+    elif accel_estimate == "equivalent":
+        vd_value = fp
+    else:
+        vd_value = b1_of(*(plant[i] for i in range(5))) * (u1 + d[0])
+    psi, psid = g["psi"], g["psid"]
+    psidd = ca.substitute(g["psidd"], vd, vd_value)
+    M = _wrap(psi - phi)
+    s2 = (psid - w) + rho * M
+    h = psidd + rho * (psid - w)
+    u2 = bh2 * h + u2n_sign * eta2 * (d2max + bm2 * ca.fabs(h)) * _switch(s2, phi2)
+    tau1_cmd, tau2_cmd = 0.5 * (u1 + u2), 0.5 * (u1 - u2)
+    tau1, tau2 = saturate_expr(tau1_cmd, tau_max), saturate_expr(tau2_cmd, tau_max)
+    saturated = ca.if_else(tau_max > 0,
+                           ca.fmax(ca.fabs(tau1_cmd), ca.fabs(tau2_cmd)) > tau_max, 0)
+    outputs = [tau1 + tau2, tau1 - tau2, tau1, tau2, s1, s2, g["p_norm"], saturated, M]
+    return ca.Function(f"smc_{accel_estimate}", [q, ref, c, plant, d], outputs,
+                       ["q", "ref", "cpar", "plant", "d"], list(LAW_OUTPUT_NAMES))

@@ -1,0 +1,349 @@
+"""Vectorised fixed-step closed-loop simulation of N robots at once.
+
+The controller is sampled with a zero-order hold every ``control_period_s``; the plant is
+integrated with classical RK4 at ``step_s``, which must divide the control period. Every
+sample has its own plant parameters, constant and sinusoidal disturbance, controller
+parameters and initial state (batch dimension first). ``N = 1`` and ``N = 10 000`` run
+through the same code; memory does not grow with the duration unless ``record=True``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from wmr_opt.control.smc import CONTROLLER_PARAM_NAMES
+from wmr_opt.errors import SimulationError
+from wmr_opt.model.params import PlantBatch
+from wmr_opt.sim import kernel as kern
+from wmr_opt.sim.metrics import finalize
+from wmr_opt.trajectory import ReferenceSample, Trajectory
+
+logger = logging.getLogger(__name__)
+
+BACKENDS = ("auto", "c", "numpy")
+
+
+@dataclass(frozen=True)
+class Trace:
+    """Time histories of a run, recorded at every control instant.
+
+    Attributes
+    ----------
+    t_s : numpy.ndarray
+        Control instants, shape ``(K,)`` [s].
+    channels : dict of str to numpy.ndarray
+        :data:`wmr_opt.sim.kernel.TRACE_NAMES` -> arrays of shape ``(K, N)`` (units in the
+        names; ``tau*`` are the applied wheel torques held over the following period).
+    reference : ReferenceSample
+        The reference at ``t_s``.
+    """
+
+    t_s: np.ndarray
+    channels: dict[str, np.ndarray]
+    reference: ReferenceSample
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """Outcome of :func:`simulate_batch`.
+
+    Attributes
+    ----------
+    metrics : dict of str to numpy.ndarray
+        :data:`wmr_opt.sim.metrics.METRIC_NAMES` -> arrays of shape ``(N,)``.
+    final_state : numpy.ndarray
+        Shape ``(N, 5)``: state at the end (or at divergence) [m, m, rad, m/s, rad/s].
+    elapsed_s : float
+        Wall-clock time spent simulating [s] (excludes building and compiling the kernel).
+    backend : str
+        ``"c"`` or ``"numpy"``.
+    trace : Trace or None
+        Time histories, when recorded.
+    """
+
+    metrics: dict[str, np.ndarray]
+    final_state: np.ndarray
+    elapsed_s: float
+    backend: str
+    trace: Trace | None = None
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples N."""
+        return int(self.final_state.shape[0])
+
+
+def _broadcast(name: str, value: np.ndarray | None, n: int, width: int,
+               default: float = 0.0) -> np.ndarray:
+    if value is None:
+        return np.full((n, width), default)
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 1:
+        arr = np.broadcast_to(arr, (n, arr.shape[0]))
+    if arr.shape != (n, width):
+        raise SimulationError(f"{name}: expected shape ({n}, {width}) or ({width},), "
+                              f"got {np.shape(value)}")
+    if not np.all(np.isfinite(arr)):
+        raise SimulationError(f"{name}: expected finite values")
+    return np.array(arr, order="C", copy=True)  # never alias the caller's arrays
+
+
+def substeps(control_period_s: float, step_s: float) -> int:
+    """Number of RK4 steps per control period; raises if ``step_s`` does not divide it."""
+    if not (step_s > 0 and control_period_s > 0):
+        raise SimulationError("step_s and control_period_s must be > 0")
+    ratio = control_period_s / step_s
+    n_sub = round(ratio)
+    if n_sub < 1 or abs(ratio - n_sub) > 1e-9 * max(1.0, ratio):
+        raise SimulationError(f"step_s = {step_s} s does not divide control_period_s = "
+                              f"{control_period_s} s")
+    return int(n_sub)
+
+
+def reference_table(trajectory: Trajectory, t_s: np.ndarray) -> tuple[np.ndarray,
+                                                                       ReferenceSample]:
+    """The reference at ``t_s`` as the kernel's table, shape ``(K, 8)``, and as a sample."""
+    ref = trajectory.evaluate(t_s)
+    table = np.concatenate([ref.x.T, ref.y.T], axis=1)
+    return np.ascontiguousarray(table), ref
+
+
+def simulate_batch(
+    trajectory: Trajectory,
+    plants: PlantBatch,
+    controller_params: np.ndarray,
+    initial_state: np.ndarray,
+    *,
+    accel_estimate: str = "nominal",
+    duration_s: float = 20.0,
+    step_s: float = 1e-3,
+    control_period_s: float = 1e-3,
+    rms_after_s: float = 5.0,
+    disturbance_amplitude_Nm: np.ndarray | None = None,
+    disturbance_frequency_hz: float = 0.0,
+    error_bound_m: float = 5.0,
+    record: bool = False,
+    backend: str = "auto",
+    threads: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> BatchResult:
+    """Simulate N closed loops in one vectorised run.
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        The reference (shared by all samples).
+    plants : PlantBatch
+        True plant parameters ``(N, 5)`` and constant disturbances ``(N, 2)`` [N m].
+    controller_params : numpy.ndarray
+        Shape ``(N, 16)`` or ``(16,)``: see
+        :data:`wmr_opt.control.smc.CONTROLLER_PARAM_NAMES` and
+        :meth:`wmr_opt.control.smc.SMCConfig.parameter_vector`.
+    initial_state : numpy.ndarray
+        Shape ``(N, 5)`` or ``(5,)``: ``[x_m, y_m, phi_rad, v_mps, w_radps]``.
+    accel_estimate : str
+        Acceleration estimate inside ``Psi''`` (see :class:`~wmr_opt.control.SMCConfig`).
+    duration_s : float
+        Simulated time [s].
+    step_s : float
+        RK4 step of the plant [s]; must divide ``control_period_s``.
+    control_period_s : float
+        Zero-order-hold period of the controller [s].
+    rms_after_s : float
+        Start of the window for the RMS and maximum error [s].
+    disturbance_amplitude_Nm : numpy.ndarray, optional
+        Shape ``(N, 2)`` or ``(2,)``: amplitude of ``a sin(2 pi f t)`` added to the constant
+        disturbance [N m].
+    disturbance_frequency_hz : float
+        Frequency f of the sinusoidal disturbance [Hz].
+    error_bound_m : float
+        A sample whose position error exceeds this [m] is marked diverged and stopped.
+    record : bool
+        Keep time histories (memory grows as ``K x N x 11`` doubles).
+    backend : {"auto", "c", "numpy"}
+        ``"auto"`` uses the compiled C kernel where a C compiler exists.
+    threads : int, optional
+        Threads for the C backend (default: CPU count, at most one per 64 samples).
+    progress : callable, optional
+        Called as ``progress(done_periods, total_periods)`` (NumPy backend only; the C
+        backend reports once at the end).
+
+    Returns
+    -------
+    BatchResult
+        Per-sample metrics, final states, timing and (optionally) the trace.
+    """
+    if backend not in BACKENDS:
+        raise SimulationError(f"backend: expected one of {BACKENDS}, got {backend!r}")
+    n = len(plants)
+    if n < 1:
+        raise SimulationError("plants: expected at least one sample")
+    n_sub = substeps(control_period_s, step_s)
+    if not (duration_s > 0 and math.isfinite(duration_s)):
+        raise SimulationError(f"duration_s: expected a positive finite time, got {duration_s}")
+    n_periods = int(round(duration_s / control_period_s))
+    cpar = _broadcast("controller_params", controller_params, n, len(CONTROLLER_PARAM_NAMES))
+    q0 = _broadcast("initial_state", initial_state, n, 5)
+    damp = _broadcast("disturbance_amplitude_Nm", disturbance_amplitude_Nm, n, 2)
+    params = _broadcast("plants.params", plants.params, n, 5)
+    dconst = _broadcast("plants.disturbance_Nm", plants.disturbance_Nm, n, 2)
+
+    t_ctrl = np.arange(n_periods) * control_period_s
+    table, ref = reference_table(trajectory, t_ctrl)
+    t_stage = (t_ctrl[:, None, None] + step_s * (np.arange(n_sub)[None, :, None]
+               + np.array([0.0, 0.5, 1.0])[None, None, :]))
+    wave = np.ascontiguousarray(
+        np.sin(2 * math.pi * disturbance_frequency_hz * t_stage).reshape(-1, 3))
+    opts = np.array([control_period_s, rms_after_s, error_bound_m, 0.0])
+
+    kernel = None
+    if backend in ("auto", "c"):
+        kernel = kern.compiled_kernel(accel_estimate)
+        if kernel is None and backend == "c":
+            raise SimulationError("backend 'c' asked for, but no C compiler could build the "
+                                  "kernel (see the log); use backend='numpy'")
+    if kernel is not None:
+        run = _run_c
+        used = "c"
+    else:
+        run = _run_numpy
+        used = "numpy"
+    start = time.perf_counter()
+    acc, q_end, trace_arr = run(kernel, accel_estimate, n_periods, n_sub, step_s, table, wave,
+                                params, dconst, damp, cpar, q0, opts, record, threads, progress)
+    elapsed = time.perf_counter() - start
+    if progress is not None and used == "c":
+        progress(n_periods, n_periods)
+    metrics = finalize(acc, control_period_s)
+    trace = None
+    if record:
+        channels = {name: trace_arr[:, j, :] for j, name in enumerate(kern.TRACE_NAMES)}
+        trace = Trace(t_ctrl, channels, ref)
+    logger.info("simulated %d samples x %d steps in %.3f s (%s)", n, n_periods * n_sub,
+                elapsed, used)
+    return BatchResult(metrics, q_end, elapsed, used, trace)
+
+
+def _run_c(kernel: kern.CompiledKernel, accel_estimate: str, n_periods: int, n_sub: int,
+           step_s: float, table: np.ndarray, wave: np.ndarray, params: np.ndarray,
+           dconst: np.ndarray, damp: np.ndarray, cpar: np.ndarray, q0: np.ndarray,
+           opts: np.ndarray, record: bool, threads: int | None,
+           progress: Callable | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    import os
+
+    n = q0.shape[0]
+    if threads is None:
+        threads = os.cpu_count() or 1
+    threads = max(1, min(threads, n // 64 if n >= 128 else 1))
+    bounds = np.linspace(0, n, threads + 1).astype(int)
+    acc_all = np.empty((len(kern.ACC_NAMES), n))
+    q_all = np.empty((n, 5))
+    trace_all = np.empty((n_periods, len(kern.TRACE_NAMES), n)) if record else None
+
+    def chunk(lo: int, hi: int) -> None:
+        m = hi - lo
+        soa = {
+            "pl": np.ascontiguousarray(params[lo:hi].T), "dc": np.ascontiguousarray(
+                dconst[lo:hi].T), "da": np.ascontiguousarray(damp[lo:hi].T),
+            "cp": np.ascontiguousarray(cpar[lo:hi].T),
+            "q": np.array(q0[lo:hi].T, order="C", copy=True),  # written by the kernel
+        }
+        u = np.zeros((2, m))
+        acc = kern.initial_accumulators(m)
+        tr = np.empty((n_periods, len(kern.TRACE_NAMES), m)) if record else None
+        ptr = kern.as_pointer
+        kernel(m, n_periods, n_sub, step_s, ptr(table), ptr(wave), ptr(soa["pl"]),
+               ptr(soa["dc"]), ptr(soa["da"]), ptr(soa["cp"]), ptr(soa["q"]), ptr(u), ptr(acc),
+               ptr(opts), ptr(tr) if tr is not None else None)
+        acc_all[:, lo:hi] = acc
+        q_all[lo:hi] = soa["q"].T
+        if trace_all is not None:
+            trace_all[:, :, lo:hi] = tr
+
+    if threads == 1:
+        chunk(0, n)
+    else:
+        with ThreadPoolExecutor(max_workers=threads) as pool:  # ctypes releases the GIL
+            list(pool.map(chunk, bounds[:-1], bounds[1:]))
+    return acc_all, q_all, trace_all
+
+
+def _run_numpy(kernel: None, accel_estimate: str, n_periods: int, n_sub: int, step_s: float,
+               table: np.ndarray, wave: np.ndarray, params: np.ndarray, dconst: np.ndarray,
+               damp: np.ndarray, cpar: np.ndarray, q0: np.ndarray, opts: np.ndarray,
+               record: bool, threads: int | None, progress: Callable | None
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    law, step = kern.numpy_functions(accel_estimate)
+    n = q0.shape[0]
+    dt, rms_after, bound, t0 = opts
+    q = [q0[:, j].copy() for j in range(5)]
+    pl = [params[:, j] for j in range(5)]
+    cp = [cpar[:, j] for j in range(cpar.shape[1])]
+    A = {name: kern.initial_accumulators(n)[j] for j, name in enumerate(kern.ACC_NAMES)}
+    tr = np.empty((n_periods, len(kern.TRACE_NAMES), n)) if record else None
+    report_every = max(1, n_periods // 100)
+    for k in range(n_periods):
+        t = t0 + k * dt
+        r = table[k]
+        wv = wave[k * n_sub]
+        dnow = [dconst[:, 0] + damp[:, 0] * wv[0], dconst[:, 1] + damp[:, 1] * wv[0]]
+        with np.errstate(all="ignore"):
+            out = law(q, r, cp, pl, dnow)
+        u1, u2, tau1, tau2, s1, s2, pn, sat = (np.broadcast_to(np.asarray(x, float), (n,))
+                                               for x in out)
+        err = np.hypot(q[0] - r[0], q[1] - r[4])
+        total = q[0] + q[1] + q[2] + q[3] + q[4] + u1 + u2 + err
+        ok = np.isfinite(total) & (err < bound)
+        alive = A["alive"] > 0.5
+        live = alive & ok
+        A["diverged_at_s"] = np.where(alive & ~ok, t, A["diverged_at_s"])
+        A["alive"] = live.astype(float)
+        lv = live.astype(float)
+        u1, u2, tau1, tau2 = lv * u1, lv * u2, lv * tau1, lv * tau2
+        if tr is not None:
+            for j, val in enumerate((q[0], q[1], q[2], q[3], q[4], tau1, tau2, s1, s2, pn,
+                                     err)):
+                tr[k, j] = val
+        after = lv if t >= rms_after - 1e-12 else np.zeros(n)
+        A["last_above_1mm_s"] = np.where(lv * err > 1e-3, t, A["last_above_1mm_s"])
+        A["last_above_1cm_s"] = np.where(lv * err > 1e-2, t, A["last_above_1cm_s"])
+        A["sum_sq_err_after"] = A["sum_sq_err_after"] + after * err * err
+        A["count_after"] = A["count_after"] + after
+        A["max_err_after_m"] = np.fmax(A["max_err_after_m"], after * err)
+        A["peak_torque_Nm"] = np.fmax(A["peak_torque_Nm"], np.fmax(np.abs(tau1), np.abs(tau2)))
+        A["sum_sq_torque"] = A["sum_sq_torque"] + lv * 0.5 * (tau1 * tau1 + tau2 * tau2)
+        A["count_all"] = A["count_all"] + lv
+        A["saturated_count"] = A["saturated_count"] + lv * sat
+        sg1, sg2 = lv * np.sign(s1), lv * np.sign(s2)
+        A["s1_switches"] = A["s1_switches"] + (sg1 * A["prev_sign_s1"] < 0)
+        A["s2_switches"] = A["s2_switches"] + (sg2 * A["prev_sign_s2"] < 0)
+        A["prev_sign_s1"] = np.where(sg1 != 0, sg1, A["prev_sign_s1"])
+        A["prev_sign_s2"] = np.where(sg2 != 0, sg2, A["prev_sign_s2"])
+        hp = A["has_prev"] * lv
+        A["torque_variation_Nm"] = A["torque_variation_Nm"] + hp * (
+            np.abs(tau1 - A["prev_tau1"]) + np.abs(tau2 - A["prev_tau2"]))
+        A["prev_tau1"] = np.where(live, tau1, A["prev_tau1"])
+        A["prev_tau2"] = np.where(live, tau2, A["prev_tau2"])
+        A["has_prev"] = np.where(live, 1.0, A["has_prev"])
+        A["min_p_mps"] = np.where(live, np.fmin(A["min_p_mps"], pn), A["min_p_mps"])
+        A["last_err_m"] = np.where(live, err, A["last_err_m"])
+        u = [u1, u2]
+        for j in range(n_sub):
+            w3 = wave[k * n_sub + j]
+            d0 = [dconst[:, 0] + damp[:, 0] * w3[0], dconst[:, 1] + damp[:, 1] * w3[0]]
+            dm = [dconst[:, 0] + damp[:, 0] * w3[1], dconst[:, 1] + damp[:, 1] * w3[1]]
+            d1 = [dconst[:, 0] + damp[:, 0] * w3[2], dconst[:, 1] + damp[:, 1] * w3[2]]
+            with np.errstate(all="ignore"):
+                qn = step(q, u, d0, dm, d1, pl, step_s)
+            q = [np.where(live, qn[i], q[i]) for i in range(5)]
+        if progress is not None and (k % report_every == 0 or k == n_periods - 1):
+            progress(k + 1, n_periods)
+    acc = np.stack([A[name] for name in kern.ACC_NAMES])
+    return acc, np.stack(q, axis=1), tr

@@ -1,0 +1,154 @@
+"""Straight-line code from a CasADi SX function, for C (SIMD over a batch) and NumPy.
+
+CasADi's own code generator emits a scalar function per call; to vectorise across a
+batch we need the loop over samples *innermost*, around straight-line code. This module
+walks the function's instruction list (``Function.instruction_id`` and friends) and emits
+that straight-line code, with each input and output nonzero mapped to an expression the
+caller chooses (e.g. ``state[2*n + i]`` in C, or an array in NumPy). The same instruction
+list feeds both back ends, so the C kernel and the NumPy path compute the same formulas.
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+
+_C_BINARY = {ca.OP_ADD: "+", ca.OP_SUB: "-", ca.OP_MUL: "*", ca.OP_DIV: "/"}
+_C_COMPARE = {ca.OP_LT: "<", ca.OP_LE: "<=", ca.OP_EQ: "==", ca.OP_NE: "!="}
+_C_UNARY = {ca.OP_EXP: "exp", ca.OP_LOG: "log", ca.OP_SQRT: "sqrt", ca.OP_SIN: "sin",
+            ca.OP_COS: "cos", ca.OP_TAN: "tan", ca.OP_ASIN: "asin", ca.OP_ACOS: "acos",
+            ca.OP_ATAN: "atan", ca.OP_FLOOR: "floor", ca.OP_CEIL: "ceil", ca.OP_FABS: "fabs",
+            ca.OP_SINH: "sinh", ca.OP_COSH: "cosh", ca.OP_TANH: "tanh", ca.OP_ERF: "erf"}
+_C_FUNC2 = {ca.OP_ATAN2: "atan2", ca.OP_FMIN: "fmin", ca.OP_FMAX: "fmax", ca.OP_POW: "pow",
+            ca.OP_CONSTPOW: "pow", ca.OP_COPYSIGN: "copysign", ca.OP_FMOD: "fmod",
+            ca.OP_HYPOT: "hypot"}
+_NP_UNARY = {ca.OP_EXP: "np.exp", ca.OP_LOG: "np.log", ca.OP_SQRT: "np.sqrt",
+             ca.OP_SIN: "np.sin", ca.OP_COS: "np.cos", ca.OP_TAN: "np.tan",
+             ca.OP_ASIN: "np.arcsin", ca.OP_ACOS: "np.arccos", ca.OP_ATAN: "np.arctan",
+             ca.OP_FLOOR: "np.floor", ca.OP_CEIL: "np.ceil", ca.OP_FABS: "np.abs",
+             ca.OP_SINH: "np.sinh", ca.OP_COSH: "np.cosh", ca.OP_TANH: "np.tanh",
+             ca.OP_SIGN: "np.sign"}
+_NP_FUNC2 = {ca.OP_ATAN2: "np.arctan2", ca.OP_FMIN: "np.fmin", ca.OP_FMAX: "np.fmax",
+             ca.OP_POW: "np.power", ca.OP_CONSTPOW: "np.power",
+             ca.OP_COPYSIGN: "np.copysign", ca.OP_FMOD: "np.fmod", ca.OP_HYPOT: "np.hypot"}
+
+
+class UnsupportedOperationError(RuntimeError):
+    """The function uses a CasADi operation this generator does not translate."""
+
+
+def _c_const(value: float) -> str:
+    if math.isnan(value):
+        return "NAN"
+    if math.isinf(value):
+        return "INFINITY" if value > 0 else "(-INFINITY)"
+    return repr(float(value))
+
+
+def _np_const(value: float) -> str:
+    if math.isnan(value):
+        return "np.nan"
+    if math.isinf(value):
+        return "np.inf" if value > 0 else "(-np.inf)"
+    return repr(float(value))
+
+
+def emit(fn: ca.Function, inputs: list[list[str]], outputs: list[list[str]], lang: str,
+         prefix: str = "w") -> list[str]:
+    """Straight-line statements evaluating ``fn``.
+
+    Parameters
+    ----------
+    fn : casadi.Function
+        An SX function (``fn.is_a("SXFunction")``) with dense inputs and outputs.
+    inputs : list of list of str
+        For each input, one source expression per nonzero.
+    outputs : list of list of str
+        For each output, one assignable target per nonzero (``None``-like empty string
+        to skip a nonzero).
+    lang : {"c", "numpy"}
+        Target language.
+    prefix : str
+        Prefix of the work variables (``w0``, ``w1``, ...).
+
+    Returns
+    -------
+    list of str
+        Statements; for C, the first declares the work variables.
+    """
+    if not fn.is_a("SXFunction"):
+        raise UnsupportedOperationError(f"{fn.name()}: expected an SX function")
+    for k in range(fn.n_in()):
+        if fn.nnz_in(k) != len(inputs[k]):
+            raise ValueError(f"{fn.name()}: input {k} has {fn.nnz_in(k)} nonzeros, "
+                             f"got {len(inputs[k])} expressions")
+    c = lang == "c"
+    lines: list[str] = []
+    if c:
+        n_work = fn.sz_w()
+        lines.append("double " + ", ".join(f"{prefix}{j}" for j in range(n_work)) + ";")
+    w = prefix
+    for k in range(fn.n_instructions()):
+        op = fn.instruction_id(k)
+        args = fn.instruction_input(k)
+        res = fn.instruction_output(k)
+        a = [f"{w}{j}" for j in args]
+        if op == ca.OP_INPUT:
+            expr = inputs[args[0]][args[1]]
+            lines.append(f"{w}{res[0]} = {expr};" if c else f"{w}{res[0]} = {expr}")
+            continue
+        if op == ca.OP_OUTPUT:
+            target = outputs[res[0]][res[1]]
+            if target:
+                lines.append(f"{target} = {a[0]};" if c else f"{target} = {a[0]}")
+            continue
+        if op == ca.OP_CONST:
+            value = fn.instruction_constant(k)
+            expr = _c_const(value) if c else _np_const(value)
+        elif op == ca.OP_ASSIGN:
+            expr = a[0]
+        elif op in _C_BINARY:
+            expr = f"{a[0]} {_C_BINARY[op]} {a[1]}"
+        elif op == ca.OP_NEG:
+            expr = f"-{a[0]}"
+        elif op == ca.OP_SQ:
+            expr = f"{a[0]} * {a[0]}"
+        elif op == ca.OP_TWICE:
+            expr = f"2.0 * {a[0]}"
+        elif op == ca.OP_INV:
+            expr = f"1.0 / {a[0]}"
+        elif op in _C_COMPARE:
+            sym = _C_COMPARE[op]
+            expr = f"(double)({a[0]} {sym} {a[1]})" if c else \
+                f"np.asarray({a[0]} {sym} {a[1]}, dtype=float)"
+        elif op == ca.OP_NOT:
+            expr = f"(double)(!({a[0]}))" if c else f"np.asarray({a[0]} == 0, dtype=float)"
+        elif op == ca.OP_AND:
+            expr = f"(double)(({a[0]} != 0) && ({a[1]} != 0))" if c else \
+                f"np.asarray(({a[0]} != 0) & ({a[1]} != 0), dtype=float)"
+        elif op == ca.OP_OR:
+            expr = f"(double)(({a[0]} != 0) || ({a[1]} != 0))" if c else \
+                f"np.asarray(({a[0]} != 0) | ({a[1]} != 0), dtype=float)"
+        elif op == ca.OP_IF_ELSE_ZERO:
+            expr = f"(({a[0]} != 0) ? {a[1]} : 0.0)" if c else \
+                f"np.where({a[0]} != 0, {a[1]}, 0.0)"
+        elif op == ca.OP_SIGN:
+            expr = f"(double)(({a[0]} > 0) - ({a[0]} < 0))" if c else f"np.sign({a[0]})"
+        elif c and op == ca.OP_COS:
+            # cos(a) = sin(a + pi/2): GCC fuses sin(a) and cos(a) into sincos(), which has
+            # no vector variant and stops the whole loop from vectorising.
+            expr = f"sin({a[0]} + 1.5707963267948966)"
+        elif c and op in _C_UNARY:
+            expr = f"{_C_UNARY[op]}({a[0]})"
+        elif not c and op in _NP_UNARY:
+            expr = f"{_NP_UNARY[op]}({a[0]})"
+        elif c and op in _C_FUNC2:
+            expr = f"{_C_FUNC2[op]}({a[0]}, {a[1]})"
+        elif not c and op in _NP_FUNC2:
+            expr = f"{_NP_FUNC2[op]}({a[0]}, {a[1]})"
+        else:
+            raise UnsupportedOperationError(f"{fn.name()}: CasADi operation {op} "
+                                            "is not supported by the code generator")
+        lines.append(f"{w}{res[0]} = {expr};" if c else f"{w}{res[0]} = {expr}")
+    return lines
