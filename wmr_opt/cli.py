@@ -13,6 +13,7 @@ import sys
 import click
 
 from wmr_opt import __version__
+from wmr_opt.commands.simulate import simulate_command
 
 logger = logging.getLogger(__name__)
 
@@ -24,6 +25,9 @@ def cli(verbose: int) -> None:
     """Plan, control, verify, localise and deploy a two-wheeled mobile robot."""
     level = logging.WARNING - 10 * min(verbose, 2)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+
+
+cli.add_command(simulate_command)
 
 
 

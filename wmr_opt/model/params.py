@@ -125,7 +125,7 @@ class PlantBatch:
         return cls(robot.as_vector()[None, :], np.asarray(disturbance_Nm, float)[None, :])
 
     def concat(self, other: PlantBatch) -> PlantBatch:
-        """This batch followed by ``other``."""
+        """Concatenate: the samples of ``self`` followed by those of ``other``."""
         return PlantBatch(np.vstack([self.params, other.params]),
                           np.vstack([self.disturbance_Nm, other.disturbance_Nm]))
 

@@ -211,6 +211,7 @@ class CompiledKernel:
     function: ctypes._CFuncPtr
 
     def __call__(self, *args: object) -> None:
+        """Run ``wmr_simulate`` with ctypes arguments (the GIL is released meanwhile)."""
         self.function(*args)
 
 

@@ -1,0 +1,104 @@
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from wmr_opt.control.smc import SMCConfig, control_law, guidance_signals
+from wmr_opt.errors import ConfigError
+from wmr_opt.model.dynamics import reduced_rhs
+from wmr_opt.model.params import PlantBatch, RobotParams, UncertaintyBox
+from wmr_opt.sim.batch import simulate_batch
+from wmr_opt.trajectory import CircleTrajectory, FigureEightTrajectory
+
+PAPER_Q0 = np.array([0.28, 0.395, math.radians(5.0), 0.0, 0.0])
+CIRCLE = CircleTrajectory((0.3, 0.9), 0.5, 0.1, -math.pi / 2, 20.0)
+
+
+def test_guidance_signals_match_central_differences():
+    """p', p'', fp, Psi', Psi'' from CasADi against finite differences along a motion."""
+    params = RobotParams().as_vector()
+    ref = FigureEightTrajectory((0.0, 0.0), 0.4, 30.0, 30.0)
+
+    def u_of(t):
+        return np.array([1.0 + 0.5 * np.sin(t), 0.3 * np.cos(2 * t)])
+
+    d = np.array([0.1, -0.1])
+    sol = solve_ivp(lambda t, q: reduced_rhs(q[None], u_of(t)[None], d[None], params[None])[0],
+                    (0, 6), [0.05, -0.03, 0.4, 0.05, 0.0], rtol=1e-12, atol=1e-13,
+                    dense_output=True)
+    g = guidance_signals()
+    gamma = [5.0, 4.0]
+    b1 = RobotParams().b1
+
+    def signals(t):
+        q = sol.sol(t)
+        r = ref.evaluate(np.array(t))
+        refv = np.concatenate([r.x.ravel(), r.y.ravel()])
+        vd = b1 * (u_of(t)[0] + d[0])  # the true forward acceleration
+        out = g(q, refv, gamma, vd, 1e-6)
+        return [np.array(o).ravel() for o in out]
+
+    h = 1e-4
+    for t in np.linspace(1.0, 5.0, 9):
+        p, pd, pdd, pn, fp, psi, psid, psidd = signals(t)
+        sp, sm = signals(t + h), signals(t - h)
+        assert np.allclose(pd, (sp[0] - sm[0]) / (2 * h), atol=1e-7)
+        assert np.allclose(pdd, (sp[1] - sm[1]) / (2 * h), atol=1e-6)
+        assert fp == pytest.approx(((sp[3] - sm[3]) / (2 * h))[0], abs=1e-7)
+        dpsi = math.remainder(float(sp[5][0] - sm[5][0]), 2 * math.pi) / (2 * h)
+        assert psid[0] == pytest.approx(dpsi, abs=1e-6)
+        assert psidd[0] == pytest.approx(((sp[6] - sm[6]) / (2 * h))[0], abs=1e-5)
+
+
+def _law_outputs(q, ref, cfg=None):
+    cfg = cfg or SMCConfig()
+    cp = cfg.parameter_vector(RobotParams(), UncertaintyBox())
+    out = control_law(cfg.accel_estimate)(q, ref, cp, RobotParams().as_vector(), [0.0, 0.0])
+    return [float(o) for o in out]
+
+
+def test_heading_is_four_quadrant_and_wrapped():
+    # Reference moving in -x: Psi = pi; robot heading -179 deg: M must be small, not ~2 pi.
+    ref = [0.0, -0.1, 0, 0, 0.0, 0.0, 0, 0]
+    q = [0.0, 0.0, math.radians(-179.0), 0.1, 0.0]
+    M = _law_outputs(q, ref)[8]
+    assert M == pytest.approx(math.radians(-1.0), abs=1e-9)
+    q = [0.0, 0.0, math.radians(179.0), 0.1, 0.0]
+    assert _law_outputs(q, ref)[8] == pytest.approx(math.radians(1.0), abs=1e-9)
+    # M stays in (-pi, pi] for any heading
+    for phi in np.linspace(-20, 20, 81):
+        M = _law_outputs([0, 0, phi, 0.1, 0], [0, 0.05, 0, 0, 0, 0.07, 0, 0])[8]
+        assert -math.pi < M <= math.pi
+
+
+def test_guard_keeps_law_finite_at_p_zero():
+    # robot ahead of the reference such that p = r' - gamma e = 0 exactly
+    ref = [0.0, 0.1, 0, 0, 0.0, 0.0, 0, 0]
+    q = [0.02, 0.0, 0.0, 0.0, 0.0]  # e1 = 0.02, gamma 5 -> p1 = 0.1 - 0.1 = 0
+    out = _law_outputs(q, ref)
+    assert all(math.isfinite(v) for v in out)
+    assert out[6] == pytest.approx(0.0, abs=1e-15)  # |p| reported as is
+
+
+def test_paper_sign_diverges_corrected_converges():
+    cfg_ok = SMCConfig()
+    cfg_paper = SMCConfig(heading_switch="paper")
+    rp, box = RobotParams(), UncertaintyBox()
+    cps = np.stack([cfg_ok.parameter_vector(rp, box), cfg_paper.parameter_vector(rp, box)])
+    plants = PlantBatch.single(rp, (0.3, 0.3)).concat(PlantBatch.single(rp, (0.3, 0.3)))
+    res = simulate_batch(CIRCLE, plants, cps, PAPER_Q0)
+    m = res.metrics
+    assert not m["diverged"][0] and m["t_settle_1mm_s"][0] < 3.0
+    assert m["rms_error_m"][0] < 1e-4
+    assert m["diverged"][1] and m["diverged_at_s"][1] < 5.0
+
+
+def test_config_validation():
+    with pytest.raises(ConfigError, match="controller.gamma"):
+        SMCConfig(gamma=(5.0, -1.0))
+    with pytest.raises(ConfigError, match="controller.accel_estimate"):
+        SMCConfig(accel_estimate="guess")
+    with pytest.raises(ConfigError, match="controller.rho"):
+        SMCConfig(rho=float("inf"))
+    assert SMCConfig(gamma=3.0).gamma == (3.0, 3.0)

@@ -1,0 +1,91 @@
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from wmr_opt.cli import cli
+from wmr_opt.sim.metrics import METRIC_NAMES
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "studies" / "paper.toml"
+
+
+def _run(args):
+    return CliRunner().invoke(cli, args, catch_exceptions=False)
+
+
+def test_paper_json_has_every_metric():
+    res = _run(["simulate", str(PAPER), "--json"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.output)
+    assert out["samples"] == 1 and out["elapsed_s"] > 0
+    assert set(METRIC_NAMES) <= set(out["metrics"])
+    assert out["metrics"]["diverged"] == [False]
+    assert out["metrics"]["t_settle_1mm_s"][0] < 3.0
+
+
+def test_batch_samples_first_is_nominal(tmp_path):
+    text = PAPER.read_text() + "\n[samples]\ncount = 50\nseed = 4\n"
+    f = tmp_path / "batch.toml"
+    f.write_text(text)
+    out = json.loads(_run(["simulate", str(f), "--json"]).output)
+    single = json.loads(_run(["simulate", str(PAPER), "--json"]).output)
+    assert out["samples"] == 50 and len(out["metrics"]["rms_error_m"]) == 50
+    assert out["metrics"]["rms_error_m"][0] == pytest.approx(single["metrics"]["rms_error_m"][0])
+    assert len(set(out["metrics"]["rms_error_m"])) > 40  # the samples differ
+
+
+def test_plot_writes_figures_and_resolved_scenario(tmp_path):
+    res = _run(["simulate", str(PAPER), "--plot", str(tmp_path / "rep")])
+    assert res.exit_code == 0, res.output
+    files = {p.name for p in (tmp_path / "rep").iterdir()}
+    for n in range(11, 20):
+        assert any(f.startswith(f"fig{n}_") and f.endswith(".png") for f in files), n
+    assert {"metrics.json", "scenario.resolved.toml"} <= files
+    # the resolved scenario is itself a valid scenario that reproduces the run
+    again = json.loads(_run(["simulate", str(tmp_path / "rep" / "scenario.resolved.toml"),
+                             "--json"]).output)
+    first = json.loads((tmp_path / "rep" / "metrics.json").read_text())
+    assert again["metrics"]["rms_error_m"] == first["metrics"]["rms_error_m"]
+
+
+BAD = [
+    ("[robot]\nmass_kg = -1.0\n", "robot.mass_kg"),
+    ("[robot]\nwheel_radius_m = 0.0\n", "robot.wheel_radius_m"),
+    ("[robot]\nmass = 20.0\n", "robot.mass"),
+    ("[controller]\ngamma = \"fast\"\n", "controller.gamma"),
+    ("[controller]\nrho = nan\n", "controller.rho"),
+    ("[simulation]\nstep_s = 0.0007\n", "simulation.step_s"),
+    ("[simulation]\nduration_s = inf\n", "simulation.duration_s"),
+    ("[reference]\nkind = \"spiral\"\n", "reference.kind"),
+    ("[reference]\nkind = \"circle\"\npoints_m = [[0, 0]]\n", "reference.points_m"),
+    ("[samples]\ncount = 0\n", "samples.count"),
+    ("[unknown_table]\nx = 1\n", "unknown_table"),
+    ("[robot\n", "not valid TOML"),
+]
+
+
+@pytest.mark.parametrize("text, key", BAD, ids=[k for _, k in BAD])
+def test_bad_scenarios_exit_2_with_one_line(tmp_path, text, key):
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    res = CliRunner().invoke(cli, ["simulate", str(f)])
+    assert res.exit_code == 2, res.output
+    lines = [ln for ln in res.output.splitlines() if ln.strip()]
+    assert len(lines) == 1 and key in lines[0], res.output
+    assert "Traceback" not in res.output
+
+
+def test_console_script_reports_bad_input_without_traceback(tmp_path):
+    f = tmp_path / "bad.toml"
+    f.write_text("[robot]\nmass_kg = -1.0\n")
+    done = subprocess.run([sys.executable, "-m", "wmr_opt", "simulate", str(f)],
+                          capture_output=True, text=True)
+    assert done.returncode == 2
+    assert "robot.mass_kg" in done.stderr and "Traceback" not in done.stderr
+    missing = subprocess.run([sys.executable, "-m", "wmr_opt", "simulate",
+                              str(tmp_path / "nope.toml")], capture_output=True, text=True)
+    assert missing.returncode == 2 and "no such file" in missing.stderr

@@ -1,0 +1,106 @@
+"""``wmr-opt simulate SCENARIO.toml [--json] [--plot DIR]``."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import click
+import numpy as np
+from rich.console import Console
+from rich.markup import escape
+from rich.table import Table as RichTable
+
+from wmr_opt.commands.common import cli_errors
+from wmr_opt.config import dump_toml, write_text_atomic
+from wmr_opt.sim.metrics import METRIC_DESCRIPTIONS, METRIC_NAMES
+
+
+def _jsonable(values: np.ndarray) -> list:
+    """Per-sample values for JSON: booleans stay booleans, non-finite numbers become null."""
+    if values.dtype == bool:
+        return [bool(v) for v in values]
+    return [float(v) if math.isfinite(v) else None for v in values]
+
+
+def metrics_payload(result, scenario) -> dict:  # noqa: ANN001 - BatchResult, Scenario
+    """The JSON object printed by ``--json`` and written as ``metrics.json``."""
+    return {
+        "samples": result.n_samples,
+        "elapsed_s": result.elapsed_s,
+        "backend": result.backend,
+        "metrics": {name: _jsonable(result.metrics[name]) for name in METRIC_NAMES},
+        "units_note": "null marks a value that does not exist (e.g. never settled)",
+        "scenario": scenario.resolved,
+    }
+
+
+def _summary(result, console: Console) -> None:  # noqa: ANN001
+    n = result.n_samples
+    table = RichTable(title=f"{n} sample{'s' if n > 1 else ''}, {result.elapsed_s:.3f} s "
+                            f"of simulation ({result.backend})")
+    table.add_column("metric")
+    if n == 1:
+        table.add_column("value", justify="right")
+    else:
+        for col in ("min", "median", "p95", "max"):
+            table.add_column(col, justify="right")
+    table.add_column("meaning")
+    for name in METRIC_NAMES:
+        v = result.metrics[name]
+        if v.dtype == bool:
+            cells = [f"{int(v.sum())} of {n}"] + ([""] * 3 if n > 1 else [])
+        elif n == 1:
+            cells = [f"{v[0]:.6g}"]
+        else:
+            cells = [f"{x:.4g}" for x in (np.min(v), np.median(v), np.quantile(v, 0.95),
+                                          np.max(v))]
+        table.add_row(name, *cells, escape(METRIC_DESCRIPTIONS[name]))
+    console.print(table)
+
+
+@click.command("simulate")
+@click.argument("scenario_file", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object of results.")
+@click.option("--plot", "plot_dir", type=click.Path(file_okay=False, path_type=Path),
+              help="Write the figures (paper Figs. 11-19), metrics.json and the resolved "
+                   "scenario into this folder.")
+@click.option("--svg", is_flag=True, help="Figures as SVG instead of PNG.")
+@click.option("--backend", type=click.Choice(["auto", "c", "numpy"]), default="auto",
+              show_default=True, help="Compiled C kernel or the pure NumPy path.")
+def simulate_command(scenario_file: Path, as_json: bool, plot_dir: Path | None, svg: bool,
+                     backend: str) -> None:
+    """Simulate SCENARIO_FILE (TOML) and report per-sample metrics."""
+    from wmr_opt.sim.scenario import load_scenario
+
+    with cli_errors(as_json):
+        scenario = load_scenario(scenario_file)
+        record = plot_dir is not None or None
+        if plot_dir is not None and scenario.sample_count > 1:
+            record = None  # the figures show the first sample: record only when N is 1
+        err_console = Console(stderr=True)
+        with err_console.status(f"simulating {scenario.sample_count} sample(s) ...",
+                                spinner="dots"):
+            result = scenario.run(record=record, backend=backend)
+        payload = metrics_payload(result, scenario)
+        if plot_dir is not None:
+            plot_dir.mkdir(parents=True, exist_ok=True)
+            write_text_atomic(plot_dir / "metrics.json", json.dumps(payload, indent=1))
+            write_text_atomic(plot_dir / "scenario.resolved.toml",
+                              dump_toml(scenario.resolved,
+                                        header=f"Resolved from {scenario_file}"))
+            if result.trace is None:
+                single = scenario.__class__(**{**scenario.__dict__, "sample_count": 1})
+                result_plot = single.run(record=True, backend=backend)
+            else:
+                result_plot = result
+            from wmr_opt.report.sim_figures import plot_run
+
+            plot_run(result_plot.trace, scenario.robot, plot_dir, fmt="svg" if svg else "png")
+        if as_json:
+            click.echo(json.dumps(payload))
+        else:
+            _summary(result, Console())
+            if plot_dir is not None:
+                click.echo(f"figures, metrics.json and scenario.resolved.toml in {plot_dir}")

@@ -1,0 +1,224 @@
+"""Strict reading of TOML tables: every key checked, every error naming the key.
+
+A :class:`Table` wraps one TOML table with its dotted path (``controller``,
+``reference``...). Each accessor takes the key, the default and the constraint, and
+raises :class:`~wmr_opt.errors.ConfigError` with ``"<path>.<key>: expected ..., got ..."``
+when the value does not fit. :meth:`Table.finish` rejects keys nobody asked for, so a
+typo never passes silently.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from wmr_opt.errors import ConfigError
+
+_MISSING = object()
+
+
+def load_toml(path: str | Path) -> dict[str, Any]:
+    """Read a TOML file; a missing file or a syntax error is a :class:`ConfigError`."""
+    p = Path(path)
+    try:
+        with p.open("rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"{p}: no such file") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{p}: is a folder, expected a TOML file") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{p}: not valid TOML ({err})") from None
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+class Table:
+    """One TOML table being read.
+
+    Parameters
+    ----------
+    data : dict
+        The table's content (``{}`` when the table is absent).
+    path : str
+        Its dotted name, used in error messages.
+    """
+
+    def __init__(self, data: object, path: str) -> None:
+        if data is None:
+            data = {}
+        if not isinstance(data, dict):
+            raise ConfigError(f"{path}: expected a table, got {type(data).__name__}")
+        self.data = data
+        self.path = path
+        self._used: set[str] = set()
+
+    def _name(self, key: str) -> str:
+        return f"{self.path}.{key}" if self.path else key
+
+    def has(self, key: str) -> bool:
+        """Whether ``key`` is present."""
+        return key in self.data
+
+    def raw(self, key: str, default: object = _MISSING) -> object:
+        """The value as read, marking the key as known."""
+        self._used.add(key)
+        if key in self.data:
+            return self.data[key]
+        if default is _MISSING:
+            raise ConfigError(f"{self._name(key)}: required key is missing")
+        return default
+
+    def table(self, key: str) -> Table:
+        """A sub-table (empty when absent)."""
+        return Table(self.raw(key, {}), self._name(key))
+
+    def number(self, key: str, default: float | object = _MISSING, *, unit: str = "",
+               minimum: float | None = None, exclusive: bool = False,
+               maximum: float | None = None) -> float:
+        """A finite number, optionally bounded below (``> minimum`` if ``exclusive``)."""
+        value = self.raw(key, default)
+        what = "a finite number" + (f" [{unit}]" if unit else "")
+        if minimum is not None:
+            what += f" {'>' if exclusive else '>='} {minimum:g}"
+        if maximum is not None:
+            what += f" <= {maximum:g}"
+        if not _is_number(value) or not math.isfinite(float(value)):  # type: ignore[arg-type]
+            raise ConfigError(f"{self._name(key)}: expected {what}, got {value!r}")
+        x = float(value)  # type: ignore[arg-type]
+        if minimum is not None and (x < minimum or (exclusive and x == minimum)):
+            raise ConfigError(f"{self._name(key)}: expected {what}, got {value!r}")
+        if maximum is not None and x > maximum:
+            raise ConfigError(f"{self._name(key)}: expected {what}, got {value!r}")
+        return x
+
+    def integer(self, key: str, default: int | object = _MISSING, *,
+                minimum: int | None = None) -> int:
+        """An integer, optionally bounded below."""
+        value = self.raw(key, default)
+        if isinstance(value, bool) or not isinstance(value, int) or \
+                (minimum is not None and value < minimum):
+            bound = f" >= {minimum}" if minimum is not None else ""
+            raise ConfigError(f"{self._name(key)}: expected an integer{bound}, got {value!r}")
+        return int(value)
+
+    def boolean(self, key: str, default: bool | object = _MISSING) -> bool:
+        """A boolean."""
+        value = self.raw(key, default)
+        if not isinstance(value, bool):
+            raise ConfigError(f"{self._name(key)}: expected true or false, got {value!r}")
+        return value
+
+    def string(self, key: str, default: str | object = _MISSING,
+               choices: Sequence[str] | None = None) -> str:
+        """A string, optionally one of ``choices``."""
+        value = self.raw(key, default)
+        if not isinstance(value, str) or (choices is not None and value not in choices):
+            expected = f"one of {', '.join(repr(c) for c in choices)}" if choices else "a string"
+            raise ConfigError(f"{self._name(key)}: expected {expected}, got {value!r}")
+        return value
+
+    def vector(self, key: str, length: int, default: object = _MISSING, *, unit: str = "",
+               minimum: float | None = None, exclusive: bool = False,
+               scalar_ok: bool = False) -> tuple[float, ...]:
+        """A list of ``length`` finite numbers (a single number if ``scalar_ok``)."""
+        value = self.raw(key, default)
+        if scalar_ok and _is_number(value):
+            value = [value] * length
+        bound = ""
+        if minimum is not None:
+            bound = f", each {'>' if exclusive else '>='} {minimum:g}"
+        what = f"a list of {length} finite numbers" + (f" [{unit}]" if unit else "") + bound
+        if scalar_ok:
+            what = "a number or " + what
+        if not isinstance(value, (list, tuple)) or len(value) != length or not all(
+                _is_number(v) and math.isfinite(float(v)) for v in value):
+            raise ConfigError(f"{self._name(key)}: expected {what}, got {value!r}")
+        out = tuple(float(v) for v in value)
+        if minimum is not None and any(v < minimum or (exclusive and v == minimum)
+                                       for v in out):
+            raise ConfigError(f"{self._name(key)}: expected {what}, got {value!r}")
+        return out
+
+    def points(self, key: str, default: object = _MISSING, *, unit: str = "m",
+               min_count: int = 1) -> list[tuple[float, float]]:
+        """A list of ``[x, y]`` pairs of finite numbers."""
+        value = self.raw(key, default)
+        what = f"a list of at least {min_count} [x, y] pairs of finite numbers [{unit}]"
+        if not isinstance(value, (list, tuple)) or len(value) < min_count:
+            raise ConfigError(f"{self._name(key)}: expected {what}, got {value!r}")
+        out = []
+        for j, pt in enumerate(value):
+            if not isinstance(pt, (list, tuple)) or len(pt) != 2 or not all(
+                    _is_number(v) and math.isfinite(float(v)) for v in pt):
+                raise ConfigError(f"{self._name(key)}[{j}]: expected [x, y] finite numbers "
+                                  f"[{unit}], got {pt!r}")
+            out.append((float(pt[0]), float(pt[1])))
+        return out
+
+    def finish(self) -> None:
+        """Raise if the table holds keys that were never read (typos, unknown options)."""
+        unknown = sorted(set(self.data) - self._used)
+        if unknown:
+            known = ", ".join(sorted(self._used)) or "none"
+            raise ConfigError(f"{self._name(unknown[0])}: unknown key (known keys here: "
+                              f"{known})")
+
+
+def _toml_value(value: object) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "nan"
+        if math.isinf(value):
+            return "inf" if value > 0 else "-inf"
+        return repr(value)
+    if isinstance(value, str):
+        escaped = value.replace("\\", "\\\\").replace('"', '\\"')
+        return f'"{escaped}"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {type(value).__name__} to TOML")
+
+
+def dump_toml(data: dict[str, Any], header: str = "") -> str:
+    """Write a document of scalars, lists and one level of tables as TOML text."""
+    lines = [f"# {line}" for line in header.splitlines()]
+    tables = {k: v for k, v in data.items() if isinstance(v, dict)}
+    for key, value in data.items():
+        if not isinstance(value, dict) and value is not None:
+            lines.append(f"{key} = {_toml_value(value)}")
+    for name, table in tables.items():
+        lines.append("")
+        lines.append(f"[{name}]")
+        for key, value in table.items():
+            if isinstance(value, dict):
+                raise TypeError(f"{name}.{key}: nested tables are not supported")
+            if value is not None:
+                lines.append(f"{key} = {_toml_value(value)}")
+    return "\n".join(lines) + "\n"
+
+
+def write_text_atomic(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file and a rename (never truncated)."""
+    import os
+    import tempfile
+
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, p)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
