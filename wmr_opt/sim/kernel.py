@@ -183,7 +183,7 @@ void wmr_simulate(int64_t n, int64_t n_periods, int64_t n_sub, double h,
 """
 
 
-CFLAGS = ("-O3", "-march=native", "-ffast-math", "-fopenmp-simd",
+CFLAGS = ("-O3", "-march=native", "-mprefer-vector-width=512", "-ffast-math", "-fopenmp-simd",
           "-fPIC", "-shared", "-std=c99")
 
 
@@ -193,6 +193,18 @@ def cache_dir() -> Path:
     path = Path(root) if root else Path.home() / ".cache" / "wmr_opt"
     path.mkdir(parents=True, exist_ok=True)
     return path
+
+
+def _cpu_signature() -> str:
+    """The CPU's model name and feature flags (what ``-march=native`` compiles for)."""
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        import platform
+
+        return platform.machine() + platform.processor()
+    keep = [ln for ln in text.splitlines() if ln.startswith(("model name", "flags"))][:2]
+    return "\n".join(keep)
 
 
 def find_compiler() -> str | None:
@@ -223,7 +235,9 @@ def compiled_kernel(accel_estimate: str) -> CompiledKernel | None:
         logger.warning("no C compiler found; the simulator uses its NumPy path")
         return None
     source = _c_source(accel_estimate)
-    key = hashlib.sha256((source + " ".join(CFLAGS) + compiler).encode()).hexdigest()[:16]
+    # -march=native code is only valid on this kind of CPU: the CPU is part of the key.
+    key = hashlib.sha256((source + " ".join(CFLAGS) + compiler + _cpu_signature()).encode()
+                         ).hexdigest()[:16]
     target = cache_dir() / f"wmr_kernel_{accel_estimate}_{key}.so"
     if not target.exists():
         with tempfile.TemporaryDirectory(dir=cache_dir()) as tmp:
