@@ -133,3 +133,19 @@ def test_inputs_are_not_modified_and_shapes_checked():
     assert np.array_equal(q0, Q0)
     with pytest.raises(SimulationError, match="initial_state"):
         simulate_batch(CIRCLE, PlantBatch.single(RP), _cp(), np.zeros(4))
+
+
+@pytest.mark.parametrize("backend", ["auto", "numpy"])
+def test_a_sample_does_not_depend_on_its_position_in_the_batch(backend):
+    """Bitwise: the same sample alone, 3rd of 7, 13th of 21 (2 threads) gives one result."""
+    plants = BOX.sample(21, np.random.default_rng(11), RP)
+    cp = _cp()
+    kw = dict(duration_s=6.0, backend=backend, threads=2)
+    full = simulate_batch(CIRCLE, plants, cp, Q0, **kw)
+    part = simulate_batch(CIRCLE, PlantBatch(plants.params[10:17], plants.disturbance_Nm[10:17]),
+                          cp, Q0, **kw)
+    alone = simulate_batch(CIRCLE, PlantBatch(plants.params[12:13],
+                                              plants.disturbance_Nm[12:13]), cp, Q0, **kw)
+    for name in ("rms_error_m", "t_settle_1mm_s", "torque_variation_Nm_per_s"):
+        assert full.metrics[name][12] == part.metrics[name][2] == alone.metrics[name][0], name
+    assert np.array_equal(full.final_state[12], alone.final_state[0])

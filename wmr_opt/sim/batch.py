@@ -242,30 +242,34 @@ def _run_c(kernel: kern.CompiledKernel, accel_estimate: str, n_periods: int, n_s
     if threads is None:
         threads = os.cpu_count() or 1
     threads = max(1, min(threads, n // 64 if n >= 128 else 1))
-    bounds = np.linspace(0, n, threads + 1).astype(int)
+    # chunk edges on whole vectors, so a sample's lane does not depend on the thread count
+    bounds = (np.linspace(0, n / kern.LANES, threads + 1).round() * kern.LANES).astype(int)
+    bounds[-1] = n
+    bounds = np.unique(np.minimum(bounds, n))
     acc_all = np.empty((len(kern.ACC_NAMES), n))
     q_all = np.empty((n, 5))
     trace_all = np.empty((n_periods, len(kern.TRACE_NAMES), n)) if record else None
 
     def chunk(lo: int, hi: int) -> None:
         m = hi - lo
-        soa = {
-            "pl": np.ascontiguousarray(params[lo:hi].T), "dc": np.ascontiguousarray(
-                dconst[lo:hi].T), "da": np.ascontiguousarray(damp[lo:hi].T),
-            "cp": np.ascontiguousarray(cpar[lo:hi].T),
-            "q": np.array(q0[lo:hi].T, order="C", copy=True),  # written by the kernel
-        }
-        u = np.zeros((2, m))
-        acc = kern.initial_accumulators(m)
-        tr = np.empty((n_periods, len(kern.TRACE_NAMES), m)) if record else None
+        # Pad to whole SIMD vectors and align: every sample then runs through the same
+        # vector code, so its result does not depend on its position in the batch.
+        mp = -(-m // kern.LANES) * kern.LANES
+        idx = np.minimum(np.arange(lo, lo + mp), hi - 1)
+        soa = {name: kern.aligned_copy(arr[idx].T) for name, arr in
+               (("pl", params), ("dc", dconst), ("da", damp), ("cp", cpar), ("q", q0))}
+        u = kern.aligned_copy(np.zeros((2, mp)))
+        acc = kern.aligned_copy(kern.initial_accumulators(mp))
+        tr = kern.aligned_copy(np.empty((n_periods, len(kern.TRACE_NAMES), mp))) \
+            if record else None
         ptr = kern.as_pointer
-        kernel(m, n_periods, n_sub, step_s, ptr(table), ptr(wave), ptr(soa["pl"]),
+        kernel(mp, n_periods, n_sub, step_s, ptr(table), ptr(wave), ptr(soa["pl"]),
                ptr(soa["dc"]), ptr(soa["da"]), ptr(soa["cp"]), ptr(soa["q"]), ptr(u), ptr(acc),
                ptr(opts), ptr(tr) if tr is not None else None)
-        acc_all[:, lo:hi] = acc
-        q_all[lo:hi] = soa["q"].T
+        acc_all[:, lo:hi] = acc[:, :m]
+        q_all[lo:hi] = soa["q"][:, :m].T
         if trace_all is not None:
-            trace_all[:, :, lo:hi] = tr
+            trace_all[:, :, lo:hi] = tr[:, :, :m]
 
     if threads == 1:
         chunk(0, n)

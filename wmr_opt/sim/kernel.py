@@ -53,6 +53,9 @@ TRACE_NAMES = ("x_m", "y_m", "phi_rad", "v_mps", "w_radps", "tau1_Nm", "tau2_Nm"
 OPT_NAMES = ("control_period_s", "rms_after_s", "error_bound_m", "t0_s")
 
 N_CPAR = len(CONTROLLER_PARAM_NAMES)
+#: Samples per SIMD vector the batch is padded to (8 doubles = one AVX-512 register).
+LANES = 8
+_ALIGN_BYTES = 64
 
 
 @cache
@@ -304,3 +307,13 @@ def as_pointer(array: np.ndarray | None) -> ctypes._Pointer | None:
     if array.dtype != np.float64 or not array.flags.c_contiguous:
         raise ValueError("kernel arrays must be C-contiguous float64")
     return array.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+
+
+def aligned_copy(array: np.ndarray) -> np.ndarray:
+    """A C-contiguous float64 copy of ``array`` whose data start on a 64-byte boundary."""
+    src = np.asarray(array, dtype=np.float64)
+    raw = np.empty(src.size + _ALIGN_BYTES // 8, dtype=np.float64)
+    offset = (-raw.ctypes.data % _ALIGN_BYTES) // 8
+    out = raw[offset:offset + src.size].reshape(src.shape)
+    out[...] = src
+    return out
