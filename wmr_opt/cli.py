@@ -14,6 +14,7 @@ import click
 
 from wmr_opt import __version__
 from wmr_opt.commands.simulate import simulate_command
+from wmr_opt.commands.study import study_group
 
 logger = logging.getLogger(__name__)
 
@@ -28,6 +29,7 @@ def cli(verbose: int) -> None:
 
 
 cli.add_command(simulate_command)
+cli.add_command(study_group)
 
 
 

@@ -190,20 +190,24 @@ def _toml_value(value: object) -> str:
 
 
 def dump_toml(data: dict[str, Any], header: str = "") -> str:
-    """Write a document of scalars, lists and one level of tables as TOML text."""
+    """Write a document of scalars, lists and (nested) tables as TOML text.
+
+    ``None`` values are left out (TOML has no null).
+    """
     lines = [f"# {line}" for line in header.splitlines()]
-    tables = {k: v for k, v in data.items() if isinstance(v, dict)}
-    for key, value in data.items():
-        if not isinstance(value, dict) and value is not None:
-            lines.append(f"{key} = {_toml_value(value)}")
-    for name, table in tables.items():
-        lines.append("")
-        lines.append(f"[{name}]")
+
+    def emit(table: dict[str, Any], prefix: str) -> None:
+        for key, value in table.items():
+            if not isinstance(value, dict) and value is not None:
+                lines.append(f"{key} = {_toml_value(value)}")
         for key, value in table.items():
             if isinstance(value, dict):
-                raise TypeError(f"{name}.{key}: nested tables are not supported")
-            if value is not None:
-                lines.append(f"{key} = {_toml_value(value)}")
+                name = f"{prefix}.{key}" if prefix else key
+                lines.append("")
+                lines.append(f"[{name}]")
+                emit(value, name)
+
+    emit(data, "")
     return "\n".join(lines) + "\n"
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -67,15 +68,21 @@ def _summary(result, console: Console) -> None:  # noqa: ANN001
               help="Write the figures (paper Figs. 11-19), metrics.json and the resolved "
                    "scenario into this folder.")
 @click.option("--svg", is_flag=True, help="Figures as SVG instead of PNG.")
+@click.option("--controller", "controller_file", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, help="A tuned controller config (tuned.toml from 'wmr-opt study "
+                                 "run'): its gains, nominal model and uncertainty box replace "
+                                 "the scenario's.")
 @click.option("--backend", type=click.Choice(["auto", "c", "numpy"]), default="auto",
               show_default=True, help="Compiled C kernel or the pure NumPy path.")
 def simulate_command(scenario_file: Path, as_json: bool, plot_dir: Path | None, svg: bool,
-                     backend: str) -> None:
+                     controller_file: Path | None, backend: str) -> None:
     """Simulate SCENARIO_FILE (TOML) and report per-sample metrics."""
-    from wmr_opt.sim.scenario import load_scenario
+    from wmr_opt.sim.scenario import load_scenario, with_tuned_controller
 
     with cli_errors(as_json):
         scenario = load_scenario(scenario_file)
+        if controller_file is not None:
+            scenario = with_tuned_controller(scenario, controller_file)
         record = plot_dir is not None or None
         if plot_dir is not None and scenario.sample_count > 1:
             record = None  # the figures show the first sample: record only when N is 1
@@ -91,7 +98,7 @@ def simulate_command(scenario_file: Path, as_json: bool, plot_dir: Path | None, 
                               dump_toml(scenario.resolved,
                                         header=f"Resolved from {scenario_file}"))
             if result.trace is None:
-                single = scenario.__class__(**{**scenario.__dict__, "sample_count": 1})
+                single = dataclasses.replace(scenario, sample_count=1)
                 result_plot = single.run(record=True, backend=backend)
             else:
                 result_plot = result

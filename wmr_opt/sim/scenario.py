@@ -282,3 +282,30 @@ def scenario_from_dict(data: dict[str, Any], base_dir: Path | None = None) -> Sc
         disturbance_frequency_hz=d_freq, duration_s=duration, step_s=step,
         rms_after_s=rms_after, error_bound_m=bound, sample_count=count, seed=seed,
         resolved=resolved)
+
+
+def with_tuned_controller(scenario: Scenario, path: str | Path) -> Scenario:
+    """The scenario with the controller, nominal model and box of a tuned config.
+
+    The config's hash is checked (:func:`wmr_opt.study.tune.load_tuned`).
+    """
+    import dataclasses
+
+    from wmr_opt.study.tune import load_tuned
+
+    controller, doc = load_tuned(path)
+    nominal = _robot(Table(doc.get("nominal"), "nominal"))
+    unc = Table(doc.get("uncertainty"), "uncertainty")
+    box = UncertaintyBox(mass=unc.number("mass"), yaw_inertia=unc.number("yaw_inertia"),
+                         wheel_radius=unc.number("wheel_radius"),
+                         half_track=unc.number("half_track"),
+                         d_max_Nm=unc.vector("d_max_Nm", 2))
+    unc.finish()
+    resolved = dict(scenario.resolved)
+    resolved["controller"] = {k: v for k, v in controller.to_dict().items() if k != "d_max_Nm"}
+    resolved["nominal"] = {n: getattr(nominal, n) for n in PARAMETER_NAMES}
+    resolved["uncertainty"] = {"mass": box.mass, "yaw_inertia": box.yaw_inertia,
+                               "wheel_radius": box.wheel_radius, "half_track": box.half_track,
+                               "d_max_Nm": list(box.d_max_Nm)}
+    return dataclasses.replace(scenario, controller=controller, nominal=nominal,
+                               uncertainty=box, resolved=resolved)

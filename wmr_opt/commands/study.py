@@ -1,0 +1,115 @@
+"""``wmr-opt study run|status|export|report``."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+from rich.console import Console
+
+from wmr_opt.commands.common import cli_errors
+
+
+@click.group("study")
+def study_group() -> None:
+    """Parameter studies: sweeps, Monte Carlo, worst-case search, region, tuning."""
+
+
+@study_group.command("run")
+@click.argument("spec_file", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False,
+                                                                  path_type=Path),
+              help="Output folder (store.sqlite, summary.json, report/, tuned.toml).")
+@click.option("--fresh", is_flag=True, help="Discard an existing store in OUT and start anew.")
+@click.option("--workers", type=click.IntRange(min=0), default=None,
+              help="Local worker processes (default: one per core; 0 = in this process).")
+@click.option("--scheduler", default=None, envvar="DASK_SCHEDULER_ADDRESS",
+              help="Run on an existing Dask scheduler, tcp://HOST:PORT "
+                   "(or $DASK_SCHEDULER_ADDRESS).")
+@click.option("--dask-local", type=click.IntRange(min=1), default=None,
+              help="Start a local Dask cluster with N workers on 127.0.0.1 (no dashboard).")
+@click.option("--no-report", is_flag=True, help="Skip the HTML report.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def run_command(spec_file: Path, out_dir: Path, fresh: bool, workers: int | None,
+                scheduler: str | None, dask_local: int | None, no_report: bool,
+                quiet: bool) -> None:
+    """Run or resume SPEC_FILE into OUT; only points not yet done are computed."""
+    from wmr_opt.study.finish import finish
+    from wmr_opt.study.runner import run_study
+    from wmr_opt.study.spec import load_spec
+
+    with cli_errors():
+        spec = load_spec(spec_file)
+        outcome = run_study(spec, out_dir, fresh=fresh, workers=workers, scheduler=scheduler,
+                            dask_local=dask_local, show_progress=not quiet)
+        st = outcome.status
+        click.echo(f"{spec.name}: {st['done']} of {st['total']} points done, "
+                   f"{st['failed']} failed, {st['pending']} pending "
+                   f"({outcome.computed} computed this run in {outcome.wall_seconds:.1f} s"
+                   f"{', ' + outcome.backend if outcome.backend else ''})")
+        if outcome.interrupted:
+            click.echo("interrupted: finished points are committed; run again to resume",
+                       err=True)
+            sys.exit(130)
+        if outcome.failed:
+            click.echo(f"{outcome.failed} point(s) failed (see 'wmr-opt study export'); "
+                       "they are retried on the next run", err=True)
+            sys.exit(1)
+        if outcome.complete:
+            analysis = finish(out_dir, write_html=not no_report)
+            if "report" in analysis:
+                click.echo(f"report: {analysis['report']}")
+            if "tuned_hash" in analysis:
+                click.echo(f"tuned controller config: {out_dir / 'tuned.toml'} "
+                           f"(hash {analysis['tuned_hash'][:12]})")
+
+
+@study_group.command("status")
+@click.argument("out_dir", type=click.Path(file_okay=False, path_type=Path))
+@click.option("--json", "as_json", is_flag=True, help="Print a JSON object.")
+def status_command(out_dir: Path, as_json: bool) -> None:
+    """Point counts of the study in OUT_DIR."""
+    from wmr_opt.study.runner import require_store
+
+    with cli_errors(as_json):
+        with require_store(out_dir) as store:
+            st = store.status()
+            name = store.spec().get("study", {}).get("name", "?")
+        if as_json:
+            click.echo(json.dumps(st))
+        else:
+            Console().print(f"{name}: total {st['total']}, done {st['done']}, failed "
+                            f"{st['failed']}, pending {st['pending']}")
+
+
+@study_group.command("export")
+@click.argument("out_dir", type=click.Path(file_okay=False, path_type=Path))
+@click.option("--format", "fmt", type=click.Choice(["csv", "json", "parquet"]),
+              default="csv", show_default=True)
+@click.option("--output", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Write to this file (default: standard output; required for parquet).")
+def export_command(out_dir: Path, fmt: str, output: Path | None) -> None:
+    """One row per (point, sample) with its metrics."""
+    from wmr_opt.study.export import export
+    from wmr_opt.study.runner import require_store
+
+    with cli_errors():
+        with require_store(out_dir) as store:
+            text = export(store, fmt, output)
+        if text is not None:
+            click.echo(text, nl=False)
+
+
+@study_group.command("report")
+@click.argument("out_dir", type=click.Path(file_okay=False, path_type=Path))
+def report_command(out_dir: Path) -> None:
+    """(Re)write summary.json, the HTML report and (tune) tuned.toml from the store."""
+    from wmr_opt.study.finish import finish
+    from wmr_opt.study.runner import require_store
+
+    with cli_errors():
+        require_store(out_dir).close()
+        analysis = finish(out_dir)
+        click.echo(f"report: {analysis['report']}")

@@ -1,0 +1,242 @@
+"""Evaluating study points: the code that runs in the workers.
+
+A *task* is a plain dict (picklable, JSON-able): the resolved scenario, the study's
+criteria and kind parameters, and a list of points of one stage. :func:`run_task`
+evaluates them, vectorising all points of a task into as few batch simulations as
+possible, and returns one outcome per point. Nothing here touches the store: the driver
+alone writes results.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import traceback
+from typing import Any
+
+import numpy as np
+
+from wmr_opt.control.smc import SMCConfig
+from wmr_opt.model.params import PlantBatch
+from wmr_opt.sim.batch import BatchResult, simulate_batch
+from wmr_opt.sim.metrics import METRIC_NAMES
+from wmr_opt.sim.scenario import Scenario, scenario_from_dict
+from wmr_opt.study.spec import LOWER_BOUND_METRICS
+
+#: Metric used as "chattering" in Pareto fronts and tuning limits.
+CHATTER_METRIC = "torque_variation_Nm_per_s"
+
+
+def seed_of(point_id: str) -> int:
+    """The random seed of a point: derived from its id, so it never depends on scheduling."""
+    return int(point_id[:15], 16)
+
+
+def controller_config(scenario: Scenario, gains: dict[str, Any] | None) -> SMCConfig:
+    """The scenario's controller with ``gains`` (gamma, rho, eta, boundary_layer, ...) set."""
+    base = scenario.controller.to_dict()
+    for key, value in (gains or {}).items():
+        base[key] = tuple(value) if isinstance(value, list) else value
+    return SMCConfig(**base)
+
+
+def controller_vector(scenario: Scenario, gains: dict[str, Any] | None) -> np.ndarray:
+    """The per-sample controller parameter vector for ``gains``."""
+    return controller_config(scenario, gains).parameter_vector(scenario.nominal,
+                                                               scenario.uncertainty)
+
+
+def simulate(scenario: Scenario, plants: PlantBatch, cpar: np.ndarray,
+             initial_state: np.ndarray | None = None,
+             amplitude_Nm: np.ndarray | None = None,
+             frequency_hz: float | None = None) -> BatchResult:
+    """One batch run with the scenario's timing (single-threaded: workers are processes)."""
+    return simulate_batch(
+        scenario.reference, plants, cpar,
+        scenario.initial_state if initial_state is None else initial_state,
+        accel_estimate=scenario.controller.accel_estimate, duration_s=scenario.duration_s,
+        step_s=scenario.step_s, control_period_s=scenario.controller.control_period_s,
+        rms_after_s=scenario.rms_after_s,
+        disturbance_amplitude_Nm=(np.array(scenario.disturbance_amplitude_Nm)
+                                  if amplitude_Nm is None else amplitude_Nm),
+        disturbance_frequency_hz=(scenario.disturbance_frequency_hz
+                                  if frequency_hz is None else frequency_hz),
+        error_bound_m=scenario.error_bound_m, threads=1)
+
+
+def sample_failures(metrics: dict[str, np.ndarray], criteria: dict[str, float]) -> np.ndarray:
+    """Per sample: True where it diverged or violates any criterion."""
+    fail = np.asarray(metrics["diverged"], dtype=bool).copy()
+    for name, bound in criteria.items():
+        values = np.asarray(metrics[name], dtype=float)
+        with np.errstate(invalid="ignore"):
+            if name in LOWER_BOUND_METRICS:
+                bad = ~(values >= bound)
+            else:
+                bad = ~(values <= bound)
+        fail |= bad
+    return fail
+
+
+def worst(name: str, values: np.ndarray) -> float:
+    """The worst value of a metric over samples (the minimum for lower-bound metrics)."""
+    v = np.asarray(values, dtype=float)
+    if v.size == 0:
+        return math.nan
+    return float(np.nanmin(v) if name in LOWER_BOUND_METRICS else np.nanmax(v)) \
+        if not np.all(np.isnan(v)) else math.nan
+
+
+def summarize(metrics: dict[str, np.ndarray], criteria: dict[str, float]) -> dict[str, Any]:
+    """Worst case and mean of each metric over the samples, and pass/fail."""
+    fails = sample_failures(metrics, criteria)
+    summary: dict[str, Any] = {"worst": {}, "mean": {}}
+    for name in METRIC_NAMES:
+        v = np.asarray(metrics[name], dtype=float)
+        summary["worst"][name] = worst(name, v)
+        with np.errstate(invalid="ignore"):
+            summary["mean"][name] = float(np.mean(v)) if v.size else math.nan
+    summary["failed_samples"] = int(fails.sum())
+    summary["samples"] = int(fails.size)
+    summary["passed"] = bool(fails.size > 0 and not fails.any())
+    return summary
+
+
+def metrics_lists(result: BatchResult, lo: int = 0, hi: int | None = None) -> dict[str, list]:
+    """Per-sample metrics of samples ``lo:hi`` as JSON-ready lists."""
+    out = {}
+    for name in METRIC_NAMES:
+        v = result.metrics[name][lo:hi]
+        out[name] = [bool(x) for x in v] if v.dtype == bool else [float(x) for x in v]
+    return out
+
+
+def _as_arrays(metrics: dict[str, list]) -> dict[str, np.ndarray]:
+    return {k: np.asarray(v) for k, v in metrics.items()}
+
+
+def evaluate_on_vertices(scenario: Scenario, gains_list: list[dict[str, Any]],
+                         criteria: dict[str, float]) -> list[dict[str, Any]]:
+    """Each gain point against every vertex of the box, all in one batch."""
+    vertices = scenario.uncertainty.vertices(scenario.nominal)
+    nv = len(vertices)
+    params = np.vstack([vertices.params] * len(gains_list))
+    dist = np.vstack([vertices.disturbance_Nm] * len(gains_list))
+    cpar = np.vstack([np.tile(controller_vector(scenario, g), (nv, 1)) for g in gains_list])
+    res = simulate(scenario, PlantBatch(params, dist), cpar)
+    out = []
+    for j in range(len(gains_list)):
+        m = metrics_lists(res, j * nv, (j + 1) * nv)
+        out.append({"metrics": m, "summary": summarize(_as_arrays(m), criteria),
+                    "vertices": {"params": vertices.params.tolist(),
+                                 "disturbance_Nm": vertices.disturbance_Nm.tolist()}})
+    return out
+
+
+def draw_samples(scenario: Scenario, n: int, seed: int, amplitude_max: list[float]
+                 ) -> tuple[PlantBatch, np.ndarray]:
+    """``n`` plants uniform in the box; sinusoid amplitudes uniform in [0, a_max].
+
+    The constant part is drawn within ``d_max - a_max`` so that ``|d(t)| <= d_max``.
+    """
+    rng = np.random.default_rng(seed)
+    plants = scenario.uncertainty.sample(n, rng, scenario.nominal)
+    dmax = np.asarray(scenario.uncertainty.d_max_Nm)
+    amax = np.minimum(np.asarray(amplitude_max, dtype=float), dmax)
+    amp = rng.uniform(0.0, 1.0, size=(n, 2)) * amax
+    room = dmax - amax
+    const = rng.uniform(-1.0, 1.0, size=(n, 2)) * room
+    return PlantBatch(plants.params, const), amp
+
+
+def evaluate_montecarlo(scenario: Scenario, points: list[dict[str, Any]],
+                        criteria: dict[str, float], kind_params: dict[str, Any]
+                        ) -> list[dict[str, Any]]:
+    """Monte Carlo chunks: each point draws its own samples from its seed."""
+    plants_all, amps, sizes, gains_all = [], [], [], []
+    for pt in points:
+        pl, amp = draw_samples(scenario, pt["params"]["size"], seed_of(pt["id"]),
+                               kind_params["sinusoid_amplitude_Nm"])
+        plants_all.append(pl)
+        amps.append(amp)
+        sizes.append(len(pl))
+        gains_all.append(np.tile(controller_vector(scenario, pt["params"].get("gains")),
+                                 (len(pl), 1)))
+    batch = PlantBatch(np.vstack([p.params for p in plants_all]),
+                       np.vstack([p.disturbance_Nm for p in plants_all]))
+    res = simulate(scenario, batch, np.vstack(gains_all), amplitude_Nm=np.vstack(amps),
+                   frequency_hz=kind_params["sinusoid_frequency_hz"])
+    out, lo = [], 0
+    for pl, amp, size in zip(plants_all, amps, sizes, strict=True):
+        m = metrics_lists(res, lo, lo + size)
+        lo += size
+        out.append({"metrics": m, "summary": summarize(_as_arrays(m), criteria),
+                    "samples": {"params": pl.params.tolist(),
+                                "disturbance_Nm": pl.disturbance_Nm.tolist(),
+                                "amplitude_Nm": amp.tolist()}})
+    return out
+
+
+def evaluate_region(scenario: Scenario, points: list[dict[str, Any]],
+                    criteria: dict[str, float]) -> list[dict[str, Any]]:
+    """Initial offsets (all directions of a point in one batch) under a torque limit."""
+    ref0 = scenario.reference.evaluate(np.array(0.0))
+    x0, y0 = float(ref0.x[0]), float(ref0.y[0])
+    states, cpars, sizes = [], [], []
+    for pt in points:
+        p = pt["params"]
+        k = p["directions"]
+        ang = 2 * math.pi * np.arange(k) / k
+        q = np.tile(scenario.initial_state, (k, 1))
+        q[:, 0] = x0 + p["offset_m"] * np.cos(ang)
+        q[:, 1] = y0 + p["offset_m"] * np.sin(ang)
+        states.append(q)
+        cpars.append(np.tile(controller_vector(
+            scenario, {"wheel_torque_limit_Nm": p["torque_limit_Nm"]}), (k, 1)))
+        sizes.append(k)
+    n = sum(sizes)
+    plants = PlantBatch(np.tile(scenario.robot.as_vector(), (n, 1)),
+                        np.tile(np.array(scenario.disturbance_Nm), (n, 1)))
+    res = simulate(scenario, plants, np.vstack(cpars), initial_state=np.vstack(states))
+    out, lo = [], 0
+    for size in sizes:
+        m = metrics_lists(res, lo, lo + size)
+        lo += size
+        out.append({"metrics": m, "summary": summarize(_as_arrays(m), criteria)})
+    return out
+
+
+def run_task(task: dict[str, Any]) -> list[dict[str, Any]]:
+    """Evaluate a task's points; one outcome dict per point (``ok``, ``result`` or ``error``).
+
+    An exception fails every point of the task (recorded, retried on the next run); a
+    diverged simulation is a result, not an error.
+    """
+    start = time.perf_counter()
+    points = task["points"]
+    try:
+        scenario = scenario_from_dict(task["scenario"])
+        stage, criteria, kp = task["stage"], task["criteria"], task["kind_params"]
+        if stage in ("grid", "vertices", "verify_vertices"):
+            results = evaluate_on_vertices(scenario, [p["params"].get("gains", p["params"])
+                                                      for p in points], criteria)
+        elif stage in ("mc", "verify_mc"):
+            results = evaluate_montecarlo(scenario, points, criteria, kp)
+        elif stage == "region":
+            results = evaluate_region(scenario, points, criteria)
+        elif stage == "search":
+            from wmr_opt.study.worstcase import search_point
+
+            results = [search_point(scenario, p, criteria, kp) for p in points]
+        elif stage == "refine":
+            from wmr_opt.study.tune import refine_point
+
+            results = [refine_point(scenario, p, criteria, kp) for p in points]
+        else:
+            raise ValueError(f"unknown stage {stage!r}")
+    except Exception as err:  # noqa: BLE001 - recorded in the store and retried
+        text = f"{type(err).__name__}: {err}\n{traceback.format_exc(limit=8)}"
+        return [{"id": p["id"], "ok": False, "error": text} for p in points]
+    elapsed = (time.perf_counter() - start) / max(1, len(points))
+    return [{"id": p["id"], "ok": True, "result": r, "elapsed_s": elapsed}
+            for p, r in zip(points, results, strict=True)]

@@ -1,0 +1,356 @@
+"""Running a study: plan stages, evaluate missing points in parallel, commit each result.
+
+Execution back ends: a local process pool (default, one process per core, each task a
+vectorised batch of several points), an existing Dask cluster (``scheduler``), a local
+Dask cluster bound to 127.0.0.1 (``dask_local``), or in-process (``workers=0``). The
+driver alone writes the store, one transaction per finished point. Ctrl-C stops cleanly
+after committing what finished; a killed driver takes its local workers with it.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import logging
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+
+from wmr_opt.errors import StudyError
+from wmr_opt.study import plan
+from wmr_opt.study.evaluate import run_task
+from wmr_opt.study.spec import StudySpec
+from wmr_opt.study.store import StudyStore
+from wmr_opt.study.version import code_version
+
+logger = logging.getLogger(__name__)
+
+
+def _die_with_parent() -> None:
+    """Worker initializer: exit when the driver dies, and leave Ctrl-C to the driver."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = os.getppid()
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL("libc.so.6", use_errno=True)
+            libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        except OSError:
+            pass
+
+    def watchdog() -> None:  # fallback where prctl is unavailable
+        while True:
+            time.sleep(1.0)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watchdog, daemon=True).start()
+
+
+class _Backend:
+    """Submit tasks and collect finished ones; subclasses wrap one executor."""
+
+    name = "inline"
+    workers = 1
+
+    def submit(self, task: dict[str, Any]) -> Any:
+        """Start evaluating a task; returns a future."""
+        raise NotImplementedError
+
+    def wait_any(self, pending: set) -> tuple[set, set]:
+        """Block until at least one future is done: (done, still pending)."""
+        raise NotImplementedError
+
+    def result(self, fut: Any) -> list[dict[str, Any]]:
+        """The outcomes of a finished task."""
+        return fut.result()
+
+    def abort(self, pending: set) -> None:
+        """Stop everything at once (Ctrl-C)."""
+
+    def close(self) -> None:
+        """Release the executor."""
+
+
+class _InlineFuture:
+    def __init__(self, task: dict[str, Any]) -> None:
+        self.task = task
+
+
+class InlineBackend(_Backend):
+    """Evaluate in the driver process, one task at a time (debugging, tiny studies)."""
+
+    def submit(self, task: dict[str, Any]) -> _InlineFuture:
+        """Start evaluating a task; returns a future."""
+        return _InlineFuture(task)
+
+    def wait_any(self, pending: set) -> tuple[set, set]:
+        """Block until at least one future is done: (done, still pending)."""
+        fut = next(iter(pending))
+        return {fut}, pending - {fut}
+
+    def result(self, fut: _InlineFuture) -> list[dict[str, Any]]:
+        """The outcomes of a finished task."""
+        return run_task(fut.task)
+
+
+class LocalPoolBackend(_Backend):
+    """A pool of spawned worker processes on this machine."""
+
+    name = "local"
+
+    def __init__(self, workers: int) -> None:
+        self.workers = workers
+        self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
+                                        initializer=_die_with_parent)
+
+    def submit(self, task: dict[str, Any]) -> Future:
+        """Start evaluating a task; returns a future."""
+        return self.pool.submit(run_task, task)
+
+    def wait_any(self, pending: set) -> tuple[set, set]:
+        """Block until at least one future is done: (done, still pending)."""
+        done, rest = wait(pending, return_when=FIRST_COMPLETED)
+        return set(done), set(rest)
+
+    def abort(self, pending: set) -> None:
+        """Stop everything at once (Ctrl-C)."""
+        for fut in pending:
+            fut.cancel()
+        for proc in list(getattr(self.pool, "_processes", {}).values()):
+            try:
+                proc.kill()
+            except (OSError, AttributeError):
+                pass
+        self.pool.shutdown(wait=False, cancel_futures=True)
+
+    def close(self) -> None:
+        """Release the executor."""
+        self.pool.shutdown(wait=True, cancel_futures=True)
+
+
+class DaskBackend(_Backend):
+    """A Dask cluster: an existing scheduler, or a local one bound to 127.0.0.1."""
+
+    name = "dask"
+
+    def __init__(self, scheduler: str | None = None, local_workers: int | None = None) -> None:
+        from distributed import Client, LocalCluster
+
+        self.cluster = None
+        if scheduler:
+            self.client = Client(scheduler, timeout="20s")
+        else:
+            self.cluster = LocalCluster(n_workers=local_workers or 1, threads_per_worker=1,
+                                        processes=True, host="127.0.0.1",
+                                        dashboard_address=None, silence_logs=logging.ERROR)
+            self.client = Client(self.cluster)
+        info = self.client.scheduler_info()
+        self.workers = max(1, len(info.get("workers", {})))
+        self.address = self.client.scheduler.address
+
+    def submit(self, task: dict[str, Any]) -> Any:
+        """Start evaluating a task; returns a future."""
+        return self.client.submit(run_task, task, pure=False)
+
+    def wait_any(self, pending: set) -> tuple[set, set]:
+        """Block until at least one future is done: (done, still pending)."""
+        from distributed import wait as dwait
+
+        res = dwait(list(pending), return_when="FIRST_COMPLETED")
+        return set(res.done), set(res.not_done)
+
+    def abort(self, pending: set) -> None:
+        """Stop everything at once (Ctrl-C)."""
+        self.client.cancel(list(pending))
+        self.close()
+
+    def close(self) -> None:
+        """Release the executor."""
+        try:
+            self.client.close()
+        finally:
+            if self.cluster is not None:
+                self.cluster.close()
+
+
+def make_backend(workers: int | None = None, scheduler: str | None = None,
+                 dask_local: int | None = None) -> _Backend:
+    """Choose the back end for a run.
+
+    ``scheduler`` (or ``DASK_SCHEDULER_ADDRESS``) for an existing Dask cluster, a local
+    Dask cluster, in-process (``workers=0``), or a local pool (default: one per core).
+    """
+    scheduler = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS") or None
+    if scheduler or dask_local:
+        return DaskBackend(scheduler, dask_local)
+    n = (os.cpu_count() or 1) if workers is None else workers
+    if n == 0:
+        return InlineBackend()
+    return LocalPoolBackend(n)
+
+
+@dataclass
+class RunOutcome:
+    """What :func:`run_study` did."""
+
+    out_dir: Path
+    status: dict[str, int]
+    computed: int = 0
+    failed: int = 0
+    interrupted: bool = False
+    complete: bool = False
+    sim_seconds: float = 0.0
+    wall_seconds: float = 0.0
+    backend: str = ""
+    stages: list[str] = field(default_factory=list)
+
+
+def _tasks(spec: StudySpec, stage: str, store: StudyStore, todo: list[str],
+           per_task: int) -> Iterator[dict[str, Any]]:
+    records = {r.id: r for r in store.points(stage=stage)}
+    kp = plan.kind_params_for_stage(spec, stage)
+    for k in range(0, len(todo), per_task):
+        ids = todo[k:k + per_task]
+        yield {"stage": stage, "scenario": spec.scenario, "criteria": spec.criteria,
+               "kind_params": kp,
+               "points": [{"id": i, "params": records[i].params} for i in ids]}
+
+
+def run_study(spec: StudySpec, out_dir: str | Path, *, fresh: bool = False,
+              workers: int | None = None, scheduler: str | None = None,
+              dask_local: int | None = None, show_progress: bool = True,
+              console: Console | None = None,
+              on_commit: Callable[[int], None] | None = None) -> RunOutcome:
+    """Run (or resume) a study into ``out_dir``.
+
+    Parameters
+    ----------
+    spec : StudySpec
+        The resolved spec.
+    out_dir : path
+        Output folder; the store is ``out_dir/store.sqlite``.
+    fresh : bool
+        Discard an existing store (also one written by another spec).
+    workers : int, optional
+        Local worker processes (default: CPU count; 0 runs in-process).
+    scheduler : str, optional
+        Address of a Dask scheduler (``tcp://HOST:PORT``).
+    dask_local : int, optional
+        Start a local Dask cluster with this many workers on 127.0.0.1.
+    show_progress : bool
+        Show a progress bar on stderr.
+    console : rich.console.Console, optional
+        Where the progress bar is drawn (default: stderr).
+    on_commit : callable, optional
+        Called with the number of points committed so far (tests use it to interrupt).
+
+    Returns
+    -------
+    RunOutcome
+    """
+    t_start = time.perf_counter()
+    version = code_version()
+    store = StudyStore(out_dir, spec.hash, spec.resolved, version, fresh=fresh)
+    outcome = RunOutcome(Path(out_dir), store.status())
+    console = console or Console(stderr=True)
+    from wmr_opt.sim.kernel import compiled_kernel
+
+    compiled_kernel(spec.scenario["controller"]["accel_estimate"])  # compile once, here
+    backend: _Backend | None = None
+    progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(),
+                        MofNCompleteColumn(), TextColumn("{task.fields[rate]}"),
+                        TimeElapsedColumn(), TimeRemainingColumn(), console=console,
+                        disable=not show_progress, transient=False)
+    try:
+        with progress:
+            for stage in plan.STAGES[spec.kind]:
+                params = plan.plan_stage(spec, stage, store)
+                ids = [plan.point_id(spec.hash, version, stage, p) for p in params]
+                store.register(stage, zip(ids, params, strict=True))
+                todo = store.todo(ids)
+                outcome.stages.append(stage)
+                bar = progress.add_task(f"{spec.name}: {stage}", total=len(ids),
+                                        completed=len(ids) - len(todo), rate="")
+                if not todo:
+                    continue
+                if backend is None:
+                    backend = make_backend(workers, scheduler, dask_local)
+                    outcome.backend = backend.name
+                per_task = plan.points_per_task(spec, stage, len(todo), backend.workers)
+                tasks = _tasks(spec, stage, store, todo, per_task)
+                pending: set = set()
+                stage_start = time.perf_counter()
+                done_here = 0
+                failed_here = 0
+                try:
+                    for _ in range(2 * backend.workers):
+                        task = next(tasks, None)
+                        if task is None:
+                            break
+                        pending.add(backend.submit(task))
+                    while pending:
+                        finished, pending = backend.wait_any(pending)
+                        for fut in finished:
+                            for item in backend.result(fut):
+                                if item["ok"]:
+                                    store.commit_result(item["id"], item["result"],
+                                                        item["elapsed_s"])
+                                    outcome.sim_seconds += item["elapsed_s"]
+                                    done_here += 1
+                                else:
+                                    store.commit_failure(item["id"], item["error"])
+                                    failed_here += 1
+                                    logger.error("point %s failed: %s", item["id"],
+                                                 item["error"].splitlines()[0])
+                                outcome.computed += 1
+                                if on_commit is not None:
+                                    on_commit(outcome.computed)
+                            task = next(tasks, None)
+                            if task is not None:
+                                pending.add(backend.submit(task))
+                        rate = done_here / max(1e-9, time.perf_counter() - stage_start)
+                        progress.update(bar, completed=len(ids) - len(todo) + done_here,
+                                        rate=f"{rate:.1f} pts/s")
+                except KeyboardInterrupt:
+                    outcome.interrupted = True
+                    backend.abort(pending)
+                    backend = None
+                    break
+                outcome.failed += failed_here
+                if failed_here:
+                    break  # later stages need this one complete; failed points retry
+    finally:
+        if backend is not None:
+            backend.close()
+        outcome.status = store.status()
+        outcome.complete = (not outcome.interrupted and outcome.failed == 0
+                            and len(outcome.stages) == len(plan.STAGES[spec.kind])
+                            and outcome.status["done"] == outcome.status["total"])
+        store.close()
+        outcome.wall_seconds = time.perf_counter() - t_start
+    return outcome
+
+
+def require_store(out_dir: str | Path) -> StudyStore:
+    """Open an existing store for reading (status, export, report)."""
+    path = Path(out_dir)
+    if not (path / "store.sqlite").exists():
+        raise StudyError(f"{path}: no study store here (expected {path / 'store.sqlite'})")
+    return StudyStore(path)

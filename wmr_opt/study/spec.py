@@ -1,0 +1,221 @@
+"""Study specifications: ``studies/NAME.toml`` read strictly, resolved and hashed.
+
+A spec names its scenario (``[study] scenario = "paper.toml"``, a path relative to the
+spec, optionally overridden by ``[scenario.<table>]`` tables, or given inline), its kind
+(``sweep``, ``montecarlo``, ``worstcase``, ``region``, ``tune``), the kind's parameters in
+the table of the same name, and pass/fail ``[criteria]``. Unknown keys and bad values are
+:class:`~wmr_opt.errors.ConfigError` naming the key. The resolved spec (every default
+filled in) is what is hashed, stored with the results and shown in the report.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from wmr_opt.config import Table, load_toml
+from wmr_opt.errors import ConfigError
+from wmr_opt.sim.metrics import METRIC_NAMES
+from wmr_opt.sim.scenario import Scenario, scenario_from_dict
+
+KINDS = ("sweep", "montecarlo", "worstcase", "region", "tune")
+#: Metrics for which larger is better: their criteria are lower bounds.
+LOWER_BOUND_METRICS = ("min_p_norm_mps",)
+#: Metrics that can carry a criterion (all numeric metrics).
+CRITERIA_METRICS = tuple(m for m in METRIC_NAMES if m not in ("diverged", "diverged_at_s"))
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = copy.deepcopy(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def spec_hash(resolved: dict[str, Any]) -> str:
+    """SHA-256 of the canonical JSON of a resolved spec."""
+    text = json.dumps(resolved, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    """A resolved study specification.
+
+    Attributes
+    ----------
+    name : str
+        Study name (defaults to the file's stem).
+    kind : str
+        One of :data:`KINDS`.
+    scenario : dict
+        The resolved scenario (as :attr:`wmr_opt.sim.scenario.Scenario.resolved`).
+    criteria : dict
+        Metric name -> bound (upper bound, or lower bound for
+        :data:`LOWER_BOUND_METRICS`).
+    params : dict
+        The kind's parameters, defaults filled in.
+    points_per_task : int
+        Points evaluated together in one vectorised task (0 = automatic).
+    resolved : dict
+        Everything above, as stored and hashed.
+    """
+
+    name: str
+    kind: str
+    scenario: dict[str, Any]
+    criteria: dict[str, float]
+    params: dict[str, Any]
+    points_per_task: int
+    resolved: dict[str, Any]
+
+    @property
+    def hash(self) -> str:
+        """Hash of :attr:`resolved`."""
+        return spec_hash(self.resolved)
+
+    def build_scenario(self) -> Scenario:
+        """The scenario object (validated again; cheap)."""
+        return scenario_from_dict(self.scenario)
+
+
+def _criteria(table: Table) -> dict[str, float]:
+    out = {}
+    for key in list(table.data):
+        if key not in CRITERIA_METRICS:
+            raise ConfigError(f"criteria.{key}: unknown metric (expected one of "
+                              f"{', '.join(CRITERIA_METRICS)})")
+        out[key] = table.number(key, minimum=0.0)
+    table.finish()
+    return out
+
+
+def _grid(table: Table, key: str, default: list, *, pairs: bool = False, unit: str = "",
+          allow_zero: bool = False) -> list:
+    """A list of candidate values; each a number, or a pair when ``pairs``."""
+    raw = table.raw(key, default)
+    if not isinstance(raw, list) or not raw:
+        raise ConfigError(f"{table.path}.{key}: expected a non-empty list of candidate values"
+                          f"{' [' + unit + ']' if unit else ''}, got {raw!r}")
+    out = []
+    for j, item in enumerate(raw):
+        sub = Table({"v": item}, f"{table.path}.{key}[{j}]")
+        if pairs:
+            val = list(sub.vector("v", 2, unit=unit, minimum=0.0, exclusive=not allow_zero,
+                                  scalar_ok=True))
+        else:
+            val = sub.number("v", unit=unit, minimum=0.0, exclusive=not allow_zero)
+        out.append(val)
+    return out
+
+
+def _kind_params(kind: str, table: Table, tune_table: Table | None = None) -> dict[str, Any]:
+    """The kind's parameters.
+
+    ``tune`` takes its grid from ``[sweep]`` and its options from ``[tune]``.
+    """
+    p: dict[str, Any] = {}
+    if kind in ("sweep", "tune"):
+        if table.has("gamma1") or table.has("gamma2"):
+            g1 = _grid(table, "gamma1", [5.0], unit="1/s")
+            g2 = _grid(table, "gamma2", [5.0], unit="1/s")
+            p["gamma"] = [[a, b] for a in g1 for b in g2]
+        else:
+            p["gamma"] = [[g, g] for g in _grid(table, "gamma", [5.0], unit="1/s")]
+        p["rho"] = _grid(table, "rho", [7.5], unit="1/s")
+        if table.has("eta1") or table.has("eta2"):
+            e1 = _grid(table, "eta1", [7.5])
+            e2 = _grid(table, "eta2", [7.5])
+            p["eta"] = [[a, b] for a in e1 for b in e2]
+        else:
+            p["eta"] = [[e, e] for e in _grid(table, "eta", [7.5])]
+        p["boundary_layer"] = _grid(table, "boundary_layer", [[0.0, 0.0]], pairs=True,
+                                    unit="m/s, rad/s", allow_zero=True)
+        p["wheel_torque_limit_Nm"] = _grid(table, "wheel_torque_limit_Nm", [0.0], unit="N m",
+                                           allow_zero=True)
+    if kind == "tune":
+        table.finish()
+        table = tune_table
+        p["objective"] = table.string("objective", "rms_error_m", CRITERIA_METRICS)
+        p["quantile"] = table.number("quantile", 1.0, minimum=0.0, maximum=1.0)
+        p["max_peak_torque_Nm"] = table.number("max_peak_torque_Nm", 0.0, unit="N m",
+                                               minimum=0.0)
+        p["max_torque_variation_Nm_per_s"] = table.number(
+            "max_torque_variation_Nm_per_s", 0.0, unit="N m/s", minimum=0.0)
+        p["refine_evaluations"] = table.integer("refine_evaluations", 60, minimum=0)
+        p["verify_samples"] = table.integer("verify_samples", 256, minimum=0)
+        p["tune_boundary_layer"] = table.boolean("tune_boundary_layer", True)
+    if kind in ("montecarlo", "worstcase"):
+        p["samples"] = table.integer("samples", 1000 if kind == "montecarlo" else 256,
+                                     minimum=1)
+        p["batch"] = table.integer("batch", 256, minimum=1)
+        p["sinusoid_amplitude_Nm"] = list(table.vector("sinusoid_amplitude_Nm", 2, (0.0, 0.0),
+                                                       unit="N m", minimum=0.0))
+        p["sinusoid_frequency_hz"] = table.number("sinusoid_frequency_hz", 0.0, unit="Hz",
+                                                  minimum=0.0)
+    if kind == "worstcase":
+        p["metric"] = table.string("metric", "max_error_m", CRITERIA_METRICS)
+        p["maxiter"] = table.integer("maxiter", 15, minimum=1)
+        p["popsize"] = table.integer("popsize", 8, minimum=2)
+    if kind == "region":
+        p["offsets_m"] = _grid(table, "offsets_m", [0.05, 0.1, 0.2, 0.35, 0.5], unit="m",
+                               allow_zero=True)
+        p["directions"] = table.integer("directions", 8, minimum=1)
+        p["torque_limits_Nm"] = _grid(table, "torque_limits_Nm", [0.0, 20.0], unit="N m",
+                                      allow_zero=True)
+    table.finish()
+    return p
+
+
+def load_spec(path: str | Path) -> StudySpec:
+    """Read, validate and resolve a study spec file."""
+    path = Path(path)
+    return spec_from_dict(load_toml(path), base_dir=path.parent, default_name=path.stem)
+
+
+def spec_from_dict(data: dict[str, Any], base_dir: Path | None = None,
+                   default_name: str = "study") -> StudySpec:
+    """Build a :class:`StudySpec` from a parsed TOML document."""
+    base_dir = base_dir or Path.cwd()
+    root = Table(data, "")
+    st = root.table("study")
+    name = st.string("name", default_name)
+    kind = st.string("kind", choices=KINDS)
+    scenario_file = st.raw("scenario", None)
+    description = st.string("description", "")
+    points_per_task = st.integer("points_per_task", 0, minimum=0)
+    st.finish()
+    overrides = root.raw("scenario", {}) if "scenario" in data else {}
+    if not isinstance(overrides, dict):
+        raise ConfigError("scenario: expected a table of scenario tables")
+    scen_base: dict[str, Any] = {}
+    scen_dir = base_dir
+    if scenario_file is not None:
+        if not isinstance(scenario_file, str):
+            raise ConfigError(f"study.scenario: expected a path to a scenario TOML file, got "
+                              f"{scenario_file!r}")
+        scen_path = (base_dir / scenario_file).resolve()
+        scen_base = load_toml(scen_path)
+        scen_dir = scen_path.parent
+    try:
+        scenario = scenario_from_dict(_merge(scen_base, overrides), base_dir=scen_dir)
+    except ConfigError as err:
+        raise ConfigError(f"scenario: {err}") from None
+    criteria = _criteria(root.table("criteria"))
+    if kind == "tune":
+        params = _kind_params(kind, root.table("sweep"), root.table("tune"))
+    else:
+        params = _kind_params(kind, root.table(kind))
+    root.finish()
+    resolved = {"study": {"name": name, "kind": kind, "description": description,
+                          "points_per_task": points_per_task},
+                "scenario": scenario.resolved, "criteria": criteria, kind: params}
+    return StudySpec(name, kind, scenario.resolved, criteria, params, points_per_task,
+                     resolved)
