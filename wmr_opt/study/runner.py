@@ -43,16 +43,25 @@ from wmr_opt.study.version import code_version
 logger = logging.getLogger(__name__)
 
 
-def _die_with_parent() -> None:
-    """Worker initializer: exit when the driver dies, and leave Ctrl-C to the driver."""
+def _die_with_parent(driver_pid: int) -> None:
+    """Worker initializer: exit when the driver dies, and leave Ctrl-C to the driver.
+
+    The driver may have died while this worker was still starting, so its pid is checked
+    at once; then the kernel is asked to kill us with it (Linux), and a watchdog thread
+    covers other systems.
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    parent = os.getppid()
+    parent = driver_pid
+    if os.getppid() != parent:
+        os._exit(1)
     if sys.platform.startswith("linux"):
         try:
             libc = ctypes.CDLL("libc.so.6", use_errno=True)
             libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
         except OSError:
             pass
+        if os.getppid() != parent:  # died between the check and prctl
+            os._exit(1)
 
     def watchdog() -> None:  # fallback where prctl is unavailable
         while True:
@@ -118,7 +127,8 @@ class LocalPoolBackend(_Backend):
     def __init__(self, workers: int) -> None:
         self.workers = workers
         self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
-                                        initializer=_die_with_parent)
+                                        initializer=_die_with_parent,
+                                        initargs=(os.getpid(),))
 
     def submit(self, task: dict[str, Any]) -> Future:
         """Start evaluating a task; returns a future."""

@@ -1,0 +1,200 @@
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from wmr_opt.cli import cli
+from wmr_opt.study.export import rows
+from wmr_opt.study.runner import run_study
+from wmr_opt.study.spec import load_spec, spec_from_dict
+from wmr_opt.study.store import StudyStore
+from wmr_opt.study.tune import load_tuned
+
+STUDIES = Path(__file__).resolve().parents[2] / "studies"
+
+
+def _results(out):
+    with StudyStore(out) as st:
+        return {r.id: r.result for r in st.points()}
+
+
+def _mc_spec(samples=64, batch=8):
+    return spec_from_dict({
+        "study": {"kind": "montecarlo", "scenario": str(STUDIES / "paper.toml"),
+                  "points_per_task": 1},
+        "scenario": {"simulation": {"duration_s": 1.5, "rms_after_s": 1.0}},
+        "montecarlo": {"samples": samples, "batch": batch,
+                       "sinusoid_amplitude_Nm": [0.1, 0.1], "sinusoid_frequency_hz": 1.0},
+        "criteria": {"max_error_m": 0.001}})
+
+
+def test_interrupted_run_resumes_without_redoing_and_matches(tmp_path):
+    spec = _mc_spec()
+    ref = run_study(spec, tmp_path / "ref", workers=0, show_progress=False)
+    assert ref.complete and ref.status["done"] == 9  # 1 vertices point + 8 chunks
+
+    def stop_after_3(count):
+        if count == 3:
+            raise KeyboardInterrupt
+
+    part = run_study(spec, tmp_path / "cut", workers=0, show_progress=False,
+                     on_commit=stop_after_3)
+    assert part.interrupted and part.status["done"] == 3
+    rest = run_study(spec, tmp_path / "cut", workers=0, show_progress=False)
+    assert rest.complete and rest.computed == 6  # nothing finished is recomputed
+    assert _results(tmp_path / "cut") == _results(tmp_path / "ref")
+    again = run_study(spec, tmp_path / "cut", workers=0, show_progress=False)
+    assert again.computed == 0
+
+
+def test_failed_points_are_recorded_and_retried(tmp_path):
+    spec = load_spec(STUDIES / "gain_sweep_smoke.toml")
+    # A scenario that the workers cannot build: the reference map is missing at run time.
+    bad = spec_from_dict({"study": {"kind": "sweep", "scenario": str(STUDIES / "paper.toml")},
+                          "sweep": {"gamma": [5.0]}})
+    broken = bad.__class__(**{**bad.__dict__, "scenario": {**bad.scenario,
+                                                           "robot": {"mass_kg": -1.0}}})
+    out = run_study(broken, tmp_path, workers=0, show_progress=False)
+    assert out.failed == 1 and not out.complete
+    with StudyStore(tmp_path) as st:
+        rec = st.points()[0]
+        assert rec.status == "failed" and "robot.mass_kg" in rec.error
+    fixed = broken.__class__(**{**broken.__dict__, "scenario": bad.scenario})
+    # same spec hash: the store accepts it, and the failed point is retried (new id, too)
+    assert fixed.hash == broken.hash
+    again = run_study(fixed, tmp_path, workers=0, show_progress=False)
+    assert again.failed == 0 and again.computed == 1
+    assert spec.kind == "sweep"
+
+
+def test_cli_run_status_export_and_tuned_config(tmp_path):
+    out = tmp_path / "tune"
+    res = CliRunner().invoke(cli, ["study", "run", str(STUDIES / "tune_smoke.toml"), "--out",
+                                   str(out), "--workers", "0", "--quiet"])
+    assert res.exit_code == 0, res.output
+    assert (out / "report" / "index.html").exists() and (out / "summary.json").exists()
+    st = json.loads(CliRunner().invoke(cli, ["study", "status", str(out), "--json"]).output)
+    assert st == {"total": 5, "done": 5, "failed": 0, "pending": 0}
+    csv_text = CliRunner().invoke(cli, ["study", "export", str(out), "--format", "csv"]).output
+    assert csv_text.splitlines()[0].startswith("point_id,stage,seq,status,params,sample")
+    with StudyStore(out) as store:
+        assert len(csv_text.strip().splitlines()) == 1 + len(rows(store))
+    ctl, doc = load_tuned(out / "tuned.toml")
+    assert doc["verification"]["vertices"]["samples"] == 64
+    summary = json.loads((out / "summary.json").read_text())
+    assert ctl.gamma[0] == pytest.approx(summary["refine"]["best"]["gamma"][0])
+    # the tuned config drives the simulator, and a tampered one is refused
+    sim = CliRunner().invoke(cli, ["simulate", str(STUDIES / "paper.toml"), "--controller",
+                                   str(out / "tuned.toml"), "--json"])
+    assert sim.exit_code == 0
+    assert json.loads(sim.output)["scenario"]["controller"]["gamma"] == list(ctl.gamma)
+    text = (out / "tuned.toml").read_text().replace("rho = ", "rho = 1")
+    (out / "bad.toml").write_text(text)
+    bad = CliRunner().invoke(cli, ["simulate", str(STUDIES / "paper.toml"), "--controller",
+                                   str(out / "bad.toml")])
+    assert bad.exit_code == 2 and "hash" in bad.output
+
+
+def test_cli_refuses_a_store_of_another_spec(tmp_path):
+    a = CliRunner().invoke(cli, ["study", "run", str(STUDIES / "gain_sweep_smoke.toml"),
+                                 "--out", str(tmp_path), "--workers", "0", "--quiet",
+                                 "--no-report"])
+    assert a.exit_code == 0, a.output
+    b = CliRunner().invoke(cli, ["study", "run", str(STUDIES / "region_smoke.toml"), "--out",
+                                 str(tmp_path), "--workers", "0", "--quiet"])
+    assert b.exit_code == 2 and "another spec" in b.output and "--fresh" in b.output
+    c = CliRunner().invoke(cli, ["study", "run", str(STUDIES / "region_smoke.toml"), "--out",
+                                 str(tmp_path), "--workers", "0", "--quiet", "--fresh"])
+    assert c.exit_code == 0, c.output
+
+
+def _children(pid):
+    out = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as fh:
+                    fields = fh.read().rsplit(")", 1)[1].split()
+                if int(fields[1]) == pid:
+                    out.append(int(d))
+            except OSError:
+                pass
+    return out
+
+
+def _alive(pid):
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def _done(out):
+    if not (out / "store.sqlite").exists():
+        return 0
+    try:
+        with StudyStore(out) as st:
+            return st.status()["done"]
+    except Exception:  # noqa: BLE001 - the store may be mid-creation
+        return 0
+
+
+@pytest.mark.integration
+def test_sigkill_and_sigint_of_the_driver_lose_nothing_and_resume_identically(tmp_path):
+    spec_file = tmp_path / "mc.toml"
+    spec_file.write_text(
+        f'[study]\nkind = "montecarlo"\nscenario = "{STUDIES / "paper.toml"}"\n'
+        'points_per_task = 1\n[scenario.simulation]\nduration_s = 4.0\nrms_after_s = 2.0\n'
+        '[montecarlo]\nsamples = 16000\nbatch = 100\n')
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "wmr_opt", "study", "run", str(spec_file), "--out", str(out),
+           "--workers", "2", "--quiet", "--no-report"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    workers, deadline = [], time.time() + 60
+    while time.time() < deadline:
+        time.sleep(0.2)
+        workers = [c for c in _children(proc.pid) if _alive(c)
+                   and "spawn_main" in open(f"/proc/{c}/cmdline").read()]
+        if len(workers) >= 2 and _done(out) >= 3:
+            break
+    assert len(workers) >= 2 and _done(out) >= 3
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    t0 = time.time()
+    while any(_alive(w) for w in workers) and time.time() - t0 < 10:
+        time.sleep(0.2)
+    left = {w: open(f"/proc/{w}/cmdline").read()[:120] for w in workers if _alive(w)}
+    assert not left, f"orphaned worker processes: {left}"
+    with StudyStore(out) as st:
+        killed = {r.id: r.result for r in st.points() if r.status == "done"}
+        assert st.status()["total"] == 161
+    assert len(killed) >= 3
+
+    # Ctrl-C: a clean stop after committing what finished, exit status 130.
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while _done(out) < len(killed) + 5 and time.time() < deadline:
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err
+    with StudyStore(out) as st:
+        interrupted = {r.id: r.result for r in st.points() if r.status == "done"}
+    assert all(interrupted[k] == v for k, v in killed.items())  # nothing lost
+    assert len(interrupted) > len(killed)
+
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert f"{161 - len(interrupted)} computed" in done.stdout  # only the missing points
+    ref = tmp_path / "ref"
+    subprocess.run([*cmd[:7], str(ref), "--workers", "0", "--quiet", "--no-report"],
+                   check=True, capture_output=True, timeout=300)
+    assert _results(out) == _results(ref)  # identical to an uninterrupted run
