@@ -1,0 +1,193 @@
+"""Pixel <-> floor through a calibrated camera, with the predicted position uncertainty.
+
+The floor is the calibration target's plane ``zw = 0``; a marker at height ``h`` above it
+lies in the plane ``zw = h`` (zw points towards the camera for a camera above the floor,
+as in the calibration data). All functions are vectorised over points (batch first).
+"""
+
+from __future__ import annotations
+
+import logging
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from wmr_opt.errors import CalibrationError, ConfigError
+from wmr_opt.vision.homography import HomographyCalibration
+from wmr_opt.vision.model import PARAMETER_NAMES, Calibration, Diagnostics
+from wmr_opt.vision.sensor import CameraConstants
+
+logger = logging.getLogger(__name__)
+
+AnyCalibration = Calibration | HomographyCalibration
+
+
+def _check_height(calibration: AnyCalibration, height_mm: float) -> None:
+    if isinstance(calibration, HomographyCalibration) and height_mm != 0.0:
+        raise CalibrationError(
+            f"marker height {height_mm:g} mm needs f and Tz, but this calibration is the "
+            "floor homography (the target was nearly parallel to the image); recalibrate "
+            "with a tilted target or give camera f_mm")
+
+
+def pixel_to_floor(calibration: AnyCalibration, pixels_px: np.ndarray,
+                   height_mm: float = 0.0) -> np.ndarray:
+    """Floor coordinates of image points.
+
+    Parameters
+    ----------
+    calibration : Calibration or HomographyCalibration
+        The calibrated camera.
+    pixels_px : ndarray, shape (N, 2)
+        Observed (distorted) pixels ``(Xf, Yf)`` [px].
+    height_mm : float
+        Height of the observed point above the floor [mm].
+
+    Returns
+    -------
+    ndarray, shape (N, 2)
+        ``(xw, yw)`` [mm] where the viewing ray meets the plane ``zw = height_mm``.
+    """
+    pixels_px = np.asarray(pixels_px, dtype=float).reshape(-1, 2)
+    _check_height(calibration, height_mm)
+    if isinstance(calibration, HomographyCalibration):
+        return calibration.pixel_to_floor(pixels_px)
+    sensor_u = calibration.pixel_to_undistorted_sensor(pixels_px)
+    R = calibration.R
+    centre = calibration.camera_centre_mm
+    # ray direction in world coordinates: R^T (Xu, Yu, f)
+    dx = R[0, 0] * sensor_u[:, 0] + R[1, 0] * sensor_u[:, 1] + R[2, 0] * calibration.f_mm
+    dy = R[0, 1] * sensor_u[:, 0] + R[1, 1] * sensor_u[:, 1] + R[2, 1] * calibration.f_mm
+    dz = R[0, 2] * sensor_u[:, 0] + R[1, 2] * sensor_u[:, 1] + R[2, 2] * calibration.f_mm
+    s = (height_mm - centre[2]) / dz
+    out = np.empty_like(sensor_u)
+    out[:, 0] = centre[0] + s * dx
+    out[:, 1] = centre[1] + s * dy
+    return out
+
+
+def floor_to_pixel(calibration: AnyCalibration, floor_mm: np.ndarray,
+                   height_mm: float = 0.0) -> np.ndarray:
+    """Image pixels [px] of floor points ``(xw, yw)`` [mm] at ``height_mm`` (N, 2)."""
+    floor_mm = np.asarray(floor_mm, dtype=float).reshape(-1, 2)
+    _check_height(calibration, height_mm)
+    if isinstance(calibration, HomographyCalibration):
+        return calibration.floor_to_pixel(floor_mm)
+    world = np.column_stack([floor_mm, np.full(floor_mm.shape[0], float(height_mm))])
+    return calibration.world_to_pixel(world)
+
+
+def _with_parameters(calibration: AnyCalibration, x: np.ndarray) -> AnyCalibration:
+    if isinstance(calibration, HomographyCalibration):
+        return HomographyCalibration.from_parameter_vector(
+            calibration.camera, x, calibration.Cx_px, calibration.Cy_px, calibration.sx)
+    return Calibration.from_parameter_vector(calibration.camera, x, calibration.sx)
+
+
+def _diagnostics(calibration: AnyCalibration) -> Diagnostics:
+    if calibration.diagnostics is None:
+        raise CalibrationError("this calibration carries no covariance (diagnostics); "
+                               "recalibrate to get position uncertainties")
+    return calibration.diagnostics
+
+
+def position_covariance_mm2(calibration: AnyCalibration, pixels_px: np.ndarray,
+                            height_mm: float = 0.0, pixel_std_px: float = 0.0) -> np.ndarray:
+    """Predicted covariance of :func:`pixel_to_floor` [mm^2].
+
+    Propagates the calibration's parameter covariance (first order, central differences
+    over the free parameters) and, if ``pixel_std_px > 0``, an isotropic detection noise of
+    that standard deviation in each pixel coordinate.
+
+    Returns
+    -------
+    ndarray, shape (N, 2, 2)
+    """
+    pixels_px = np.asarray(pixels_px, dtype=float).reshape(-1, 2)
+    diagnostics = _diagnostics(calibration)
+    x = calibration.parameter_vector
+    names = (PARAMETER_NAMES if isinstance(calibration, Calibration)
+             else diagnostics.parameter_names)
+    index = [names.index(name) for name in diagnostics.parameter_names]
+    cov = diagnostics.covariance
+    n = pixels_px.shape[0]
+    J = np.empty((n, 2, len(index)))
+    for k, i in enumerate(index):
+        h = max(np.sqrt(max(cov[k, k], 0.0)) * 1e-2, 1e-12 * max(abs(x[i]), 1.0))
+        xp, xm = x.copy(), x.copy()
+        xp[i] += h
+        xm[i] -= h
+        J[:, :, k] = (pixel_to_floor(_with_parameters(calibration, xp), pixels_px, height_mm)
+                      - pixel_to_floor(_with_parameters(calibration, xm), pixels_px,
+                                       height_mm)) / (2 * h)
+    out = np.einsum("nik,kl,njl->nij", J, cov, J)
+    if pixel_std_px > 0:
+        h = 1e-3
+        Jp = np.empty((n, 2, 2))
+        for axis in range(2):
+            dp = np.zeros(2)
+            dp[axis] = h
+            Jp[:, :, axis] = (pixel_to_floor(calibration, pixels_px + dp, height_mm)
+                              - pixel_to_floor(calibration, pixels_px - dp, height_mm)) / (2 * h)
+        out += pixel_std_px ** 2 * np.einsum("nik,njk->nij", Jp, Jp)
+    return out
+
+
+def position_std_mm(calibration: AnyCalibration, pixels_px: np.ndarray,
+                    height_mm: float = 0.0, pixel_std_px: float = 0.0) -> np.ndarray:
+    """Predicted position standard deviation ``sqrt(trace(cov))`` [mm], shape (N,)."""
+    cov = position_covariance_mm2(calibration, pixels_px, height_mm, pixel_std_px)
+    return np.sqrt(np.maximum(cov[:, 0, 0] + cov[:, 1, 1], 0.0))
+
+
+def std_map(calibration: AnyCalibration, x_mm: np.ndarray, y_mm: np.ndarray,
+            height_mm: float = 0.0, pixel_std_px: float = 0.0) -> np.ndarray:
+    """Predicted position std [mm] over a floor grid ``x_mm`` x ``y_mm``.
+
+    Returns
+    -------
+    ndarray, shape (len(y_mm), len(x_mm))
+    """
+    gx, gy = np.meshgrid(np.asarray(x_mm, float), np.asarray(y_mm, float))
+    floor = np.column_stack([gx.ravel(), gy.ravel()])
+    pixels = floor_to_pixel(calibration, floor, height_mm)
+    return position_std_mm(calibration, pixels, height_mm, pixel_std_px).reshape(gx.shape)
+
+
+def load_calibration(path: str | Path) -> AnyCalibration:
+    """Read a calibration file written by ``wmr-opt calibrate --out`` (either model)."""
+    path = Path(path)
+    try:
+        with path.open("rb") as handle:
+            data = tomllib.load(handle)
+    except FileNotFoundError as err:
+        raise ConfigError(f"calibration file {path} does not exist") from err
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"calibration file {path}: {err}") from err
+    if "homography" not in data:
+        return Calibration.load(path)
+    unknown = sorted(set(data) - {"camera", "homography", "diagnostics"})
+    if unknown:
+        raise ConfigError(f"{path}: unknown table(s) {unknown}")
+    camera = CameraConstants.from_mapping(data.get("camera", {}), source=f"{path}:camera")
+    h = data["homography"]
+    keys = {"H", "kappa1_per_mm2", "Cx_px", "Cy_px", "sx"}
+    if set(h) != keys:
+        raise ConfigError(f"{path}:homography: expected keys {sorted(keys)}, got {sorted(h)}")
+    H = np.asarray(h["H"], dtype=float)
+    if H.shape != (3, 3):
+        raise ConfigError(f"{path}:homography.H must be 3x3")
+    diagnostics = None
+    if "diagnostics" in data:
+        d = data["diagnostics"]
+        names = tuple(d.get("parameter_names", ()))
+        cov = np.asarray(d.get("covariance", []), dtype=float).reshape(len(names), len(names))
+        diagnostics = Diagnostics(names, cov, float("nan"),
+                                  float(d.get("condition_number", float("nan"))),
+                                  float(d.get("tilt_deg", float("nan"))), True,
+                                  tuple(d.get("warnings", ())), np.ones(0, bool),
+                                  str(d.get("method", "homography")))
+    return HomographyCalibration(camera, H / H[2, 2], float(h["kappa1_per_mm2"]),
+                                 float(h["Cx_px"]), float(h["Cy_px"]), float(h["sx"]),
+                                 diagnostics)

@@ -1,0 +1,309 @@
+"""The calibrated camera: parameters, projection world -> pixel, error statistics, TOML I/O."""
+
+from __future__ import annotations
+
+import logging
+import math
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from wmr_opt.errors import CalibrationError, ConfigError
+from wmr_opt.vision.sensor import (
+    CameraConstants,
+    distort,
+    pixel_to_sensor,
+    rotation_from_rpy,
+    rpy_from_rotation,
+    sensor_to_pixel,
+    undistort,
+)
+
+logger = logging.getLogger(__name__)
+
+#: Order of the parameters in a covariance matrix (a calibration keeps the free subset).
+PARAMETER_NAMES = ("Rx_rad", "Ry_rad", "Rz_rad", "Tx_mm", "Ty_mm", "Tz_mm", "f_mm",
+                   "kappa1_per_mm2", "kappa2_per_mm4", "Cx_px", "Cy_px")
+
+
+@dataclass(frozen=True)
+class ErrorStats:
+    """Willson's error statistics of the per-point Euclidean image error [px].
+
+    ``std_px`` uses the ``n - 1`` divisor as Willson's ``cal_eval.c``; ``rms_px`` is
+    ``sqrt(sse / n)``.
+    """
+
+    mean_px: float
+    std_px: float
+    max_px: float
+    sse_px2: float
+    rms_px: float
+
+    @classmethod
+    def from_errors(cls, errors_px: np.ndarray) -> ErrorStats:
+        """Statistics of per-point errors ``errors_px`` (shape (N,)) [px]."""
+        e = np.asarray(errors_px, dtype=float)
+        n = e.size
+        mean = float(e.mean())
+        std = float(math.sqrt(np.sum((e - mean) ** 2) / (n - 1))) if n > 1 else 0.0
+        sse = float(np.sum(e * e))
+        return cls(mean, std, float(e.max()), sse, math.sqrt(sse / n))
+
+    def as_dict(self) -> dict:
+        """JSON-ready dict."""
+        return {"mean_px": self.mean_px, "std_px": self.std_px, "max_px": self.max_px,
+                "sse_px2": self.sse_px2, "rms_px": self.rms_px}
+
+
+@dataclass(frozen=True)
+class Diagnostics:
+    """How well the calibration determined its parameters.
+
+    Parameters
+    ----------
+    parameter_names : tuple of str
+        Names (from :data:`PARAMETER_NAMES`) of the free parameters of ``covariance``.
+    covariance : ndarray, shape (p, p)
+        Parameter covariance, ``s^2 (J^T J)^-1`` with ``s^2 = SSE / (2n - p)``.
+    corr_f_Tz : float
+        Correlation of f and Tz (NaN if either was held fixed).
+    condition_number : float
+        Condition number of ``J^T J`` with columns scaled to unit norm.
+    tilt_deg : float
+        Angle between the optical axis and the target plane's normal [deg].
+    degenerate : bool
+        True if f and Tz are not separately observable (tilt < 15 deg or |corr| > 0.999).
+    warnings : tuple of str
+        Human-readable warnings (degeneracy, origin shift, rejected points, ...).
+    inliers : ndarray of bool, shape (N,)
+        Points used in the final fit (all unless robust rejection was asked).
+    method : str
+        ``"basic"``, ``"full"``, ``"fixed-f"`` or ``"homography"``.
+    """
+
+    parameter_names: tuple[str, ...]
+    covariance: np.ndarray
+    corr_f_Tz: float
+    condition_number: float
+    tilt_deg: float
+    degenerate: bool
+    warnings: tuple[str, ...]
+    inliers: np.ndarray
+    method: str
+
+    def std(self, name: str) -> float:
+        """One-sigma of parameter ``name`` (0 if it was held fixed)."""
+        if name not in self.parameter_names:
+            return 0.0
+        i = self.parameter_names.index(name)
+        return float(math.sqrt(max(self.covariance[i, i], 0.0)))
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """A calibrated Tsai camera: intrinsics, pose and (optionally) diagnostics.
+
+    Parameters
+    ----------
+    camera : CameraConstants
+    R : ndarray, shape (3, 3)
+        Rotation world -> camera.
+    T_mm : ndarray, shape (3,)
+        Translation [mm]; camera = R world + T.
+    f_mm : float
+        Effective focal length [mm].
+    kappa1_per_mm2, kappa2_per_mm4 : float
+        Radial distortion coefficients.
+    Cx_px, Cy_px : float
+        Image centre [px].
+    sx : float
+        Horizontal scale factor.
+    diagnostics : Diagnostics or None
+    """
+
+    camera: CameraConstants
+    R: np.ndarray
+    T_mm: np.ndarray
+    f_mm: float
+    kappa1_per_mm2: float
+    kappa2_per_mm4: float
+    Cx_px: float
+    Cy_px: float
+    sx: float = 1.0
+    diagnostics: Diagnostics | None = field(default=None, compare=False)
+
+    # ------------------------------------------------------------------ geometry
+    @property
+    def rpy_rad(self) -> tuple[float, float, float]:
+        """``(Rx, Ry, Rz)`` [rad] of ``R``."""
+        return rpy_from_rotation(self.R)
+
+    @property
+    def parameter_vector(self) -> np.ndarray:
+        """Values in the order of :data:`PARAMETER_NAMES`."""
+        rx, ry, rz = self.rpy_rad
+        return np.array([rx, ry, rz, *self.T_mm, self.f_mm, self.kappa1_per_mm2,
+                         self.kappa2_per_mm4, self.Cx_px, self.Cy_px], dtype=float)
+
+    @classmethod
+    def from_parameter_vector(cls, camera: CameraConstants, x: np.ndarray, sx: float = 1.0,
+                              diagnostics: Diagnostics | None = None) -> Calibration:
+        """Inverse of :attr:`parameter_vector`."""
+        x = np.asarray(x, dtype=float)
+        return cls(camera, rotation_from_rpy(*x[0:3]), x[3:6].copy(), float(x[6]),
+                   float(x[7]), float(x[8]), float(x[9]), float(x[10]), sx, diagnostics)
+
+    def with_diagnostics(self, diagnostics: Diagnostics) -> Calibration:
+        """Copy with ``diagnostics`` attached."""
+        return replace(self, diagnostics=diagnostics)
+
+    @property
+    def camera_centre_mm(self) -> np.ndarray:
+        """Optical centre in world coordinates, ``-R^T T`` [mm]."""
+        return -self.R.T @ self.T_mm
+
+    def world_to_camera(self, world_mm: np.ndarray) -> np.ndarray:
+        """``R p + T`` for points ``world_mm`` of shape (N, 3) [mm]."""
+        return np.asarray(world_mm, dtype=float) @ self.R.T + self.T_mm
+
+    def world_to_undistorted_sensor(self, world_mm: np.ndarray) -> np.ndarray:
+        """Perspective projection ``f (x, y) / z`` [mm], shape (N, 2)."""
+        cam = self.world_to_camera(world_mm)
+        return self.f_mm * cam[:, :2] / cam[:, 2:3]
+
+    def world_to_pixel(self, world_mm: np.ndarray) -> np.ndarray:
+        """Distorted frame-buffer pixel of world points (N, 3) [mm] -> (N, 2) [px]."""
+        sensor_u = self.world_to_undistorted_sensor(world_mm)
+        sensor_d = distort(sensor_u, self.kappa1_per_mm2, self.kappa2_per_mm4)
+        return sensor_to_pixel(sensor_d, self.camera, self.Cx_px, self.Cy_px, self.sx)
+
+    def pixel_to_undistorted_sensor(self, pixels_px: np.ndarray) -> np.ndarray:
+        """Measured pixels (N, 2) to undistorted sensor coordinates [mm]."""
+        sensor_d = pixel_to_sensor(pixels_px, self.camera, self.Cx_px, self.Cy_px, self.sx)
+        return undistort(sensor_d, self.kappa1_per_mm2, self.kappa2_per_mm4)
+
+    # ------------------------------------------------------------------ errors
+    def distorted_errors_px(self, world_mm: np.ndarray, pixels_px: np.ndarray) -> np.ndarray:
+        """Per-point Euclidean distance predicted vs measured distorted pixel [px]."""
+        return np.hypot(*(self.world_to_pixel(world_mm) - pixels_px).T)
+
+    def undistorted_errors_px(self, world_mm: np.ndarray, pixels_px: np.ndarray) -> np.ndarray:
+        """Per-point error in undistorted image coordinates [px] (Willson's definition)."""
+        predicted = sensor_to_pixel(self.world_to_undistorted_sensor(world_mm), self.camera,
+                                    self.Cx_px, self.Cy_px, self.sx)
+        measured = sensor_to_pixel(self.pixel_to_undistorted_sensor(pixels_px), self.camera,
+                                   self.Cx_px, self.Cy_px, self.sx)
+        return np.hypot(*(predicted - measured).T)
+
+    def error_stats(self, world_mm: np.ndarray, pixels_px: np.ndarray
+                    ) -> tuple[ErrorStats, ErrorStats]:
+        """``(distorted, undistorted)`` image-plane error statistics [px]."""
+        return (ErrorStats.from_errors(self.distorted_errors_px(world_mm, pixels_px)),
+                ErrorStats.from_errors(self.undistorted_errors_px(world_mm, pixels_px)))
+
+    # ------------------------------------------------------------------ I/O
+    def to_toml(self) -> str:
+        """The calibration as TOML text (camera constants, parameters, covariance)."""
+        lines = ["# wmr_opt camera calibration (Tsai model); camera = R world + T", "",
+                 "[camera]"]
+        for key, value in self.camera.as_dict().items():
+            lines.append(f"{key} = {_toml_value(value)}")
+        lines += ["", "[calibration]",
+                  f"f_mm = {_toml_value(self.f_mm)}",
+                  f"kappa1_per_mm2 = {_toml_value(self.kappa1_per_mm2)}",
+                  f"kappa2_per_mm4 = {_toml_value(self.kappa2_per_mm4)}",
+                  f"Cx_px = {_toml_value(self.Cx_px)}",
+                  f"Cy_px = {_toml_value(self.Cy_px)}",
+                  f"sx = {_toml_value(self.sx)}",
+                  f"T_mm = {_toml_value(list(self.T_mm))}",
+                  "R = [" + ", ".join(_toml_value(list(row)) for row in self.R) + "]"]
+        if self.diagnostics is not None:
+            d = self.diagnostics
+            lines += ["", "[diagnostics]",
+                      f"method = \"{d.method}\"",
+                      f"parameter_names = {_toml_value(list(d.parameter_names))}",
+                      "covariance = [" + ", ".join(_toml_value(list(row))
+                                                   for row in d.covariance) + "]",
+                      f"corr_f_Tz = {_toml_value(d.corr_f_Tz)}",
+                      f"condition_number = {_toml_value(d.condition_number)}",
+                      f"tilt_deg = {_toml_value(d.tilt_deg)}",
+                      f"degenerate = {'true' if d.degenerate else 'false'}",
+                      f"warnings = {_toml_value(list(d.warnings))}"]
+        return "\n".join(lines) + "\n"
+
+    def save(self, path: str | Path) -> None:
+        """Write :meth:`to_toml` atomically (temporary file, then rename)."""
+        path = Path(path)
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(self.to_toml())
+        tmp.replace(path)
+
+    @classmethod
+    def load(cls, path: str | Path) -> Calibration:
+        """Read a file written by :meth:`save`."""
+        path = Path(path)
+        try:
+            with path.open("rb") as handle:
+                data = tomllib.load(handle)
+        except FileNotFoundError as err:
+            raise ConfigError(f"calibration file {path} does not exist") from err
+        except tomllib.TOMLDecodeError as err:
+            raise ConfigError(f"calibration file {path}: {err}") from err
+        unknown = sorted(set(data) - {"camera", "calibration", "diagnostics"})
+        if unknown:
+            raise ConfigError(f"{path}: unknown table(s) {unknown}")
+        if "camera" not in data or "calibration" not in data:
+            raise ConfigError(f"{path}: expected tables [camera] and [calibration]")
+        camera = CameraConstants.from_mapping(data["camera"], source=f"{path}:camera")
+        cal = data["calibration"]
+        keys = {"f_mm", "kappa1_per_mm2", "kappa2_per_mm4", "Cx_px", "Cy_px", "sx", "T_mm",
+                "R"}
+        unknown = sorted(set(cal) - keys)
+        missing = sorted(keys - set(cal))
+        if unknown or missing:
+            raise ConfigError(f"{path}:calibration: unknown keys {unknown}, missing {missing}")
+        R = np.asarray(cal["R"], dtype=float)
+        T = np.asarray(cal["T_mm"], dtype=float)
+        if R.shape != (3, 3) or T.shape != (3,):
+            raise ConfigError(f"{path}:calibration: R must be 3x3 and T_mm have 3 entries")
+        diagnostics = None
+        if "diagnostics" in data:
+            d = data["diagnostics"]
+            names = tuple(d.get("parameter_names", ()))
+            cov = np.asarray(d.get("covariance", []), dtype=float).reshape(len(names),
+                                                                          len(names))
+            diagnostics = Diagnostics(names, cov, float(d.get("corr_f_Tz", math.nan)),
+                                      float(d.get("condition_number", math.nan)),
+                                      float(d.get("tilt_deg", math.nan)),
+                                      bool(d.get("degenerate", False)),
+                                      tuple(d.get("warnings", ())), np.ones(0, bool),
+                                      str(d.get("method", "unknown")))
+        out = cls(camera, R, T, float(cal["f_mm"]), float(cal["kappa1_per_mm2"]),
+                  float(cal["kappa2_per_mm4"]), float(cal["Cx_px"]), float(cal["Cy_px"]),
+                  float(cal["sx"]), diagnostics)
+        if not np.all(np.isfinite(out.parameter_vector)):
+            raise CalibrationError(f"{path}: calibration contains non-finite values")
+        return out
+
+
+def _toml_value(value: object) -> str:
+    """TOML literal of a float, int, str or (nested) list."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        if math.isnan(v):
+            return "nan"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {type(value).__name__} to TOML")
