@@ -18,7 +18,7 @@ import numpy as np
 
 from wmr_opt.errors import CalibrationError
 from wmr_opt.vision import nlp
-from wmr_opt.vision.model import Diagnostics, ErrorStats, _toml_value
+from wmr_opt.vision.model import Diagnostics, ErrorStats, _toml_value, robust_weights
 from wmr_opt.vision.sensor import (
     CameraConstants,
     distort,
@@ -190,8 +190,6 @@ def calibrate_homography(world_mm: np.ndarray, pixels_px: np.ndarray, camera: Ca
     -------
     HomographyCalibration
     """
-    from wmr_opt.vision.tsai import _robust_weights
-
     floor = np.asarray(world_mm, dtype=float)[:, :2]
     pixels = np.asarray(pixels_px, dtype=float)
     n = floor.shape[0]
@@ -209,14 +207,13 @@ def calibrate_homography(world_mm: np.ndarray, pixels_px: np.ndarray, camera: Ca
     for _ in range(12):
         p = np.concatenate([floor.T.ravel(), pixels.T.ravel(), weights, x0, scale, consts])
         sol = solver(x0=np.zeros(9), p=p)
-        if not solver.stats().get("success", False):
-            logger.warning("homography NLP: %s", solver.stats().get("return_status"))
+        nlp.check_status(solver, "homography")
         x = x0 + scale * np.asarray(sol["x"]).ravel()
         if robust == "none":
             break
         model = HomographyCalibration.from_parameter_vector(camera, x, camera.Cx_px,
                                                             camera.Cy_px, sx)
-        new_weights = _robust_weights(model.distorted_errors_px(world_mm, pixels), robust)
+        new_weights = robust_weights(model.distorted_errors_px(world_mm, pixels), robust)
         if np.allclose(new_weights, weights, atol=1e-6, rtol=0):
             break
         weights = new_weights

@@ -1,8 +1,9 @@
 """Pixel <-> floor through a calibrated camera, with the predicted position uncertainty.
 
 The floor is the calibration target's plane ``zw = 0``; a marker at height ``h`` above it
-lies in the plane ``zw = h`` (zw points towards the camera for a camera above the floor,
-as in the calibration data). All functions are vectorised over points (batch first).
+(towards the camera) lies in the plane ``zw = +h`` if the camera is on the side ``zw > 0``
+(a right-handed floor frame seen from above) and ``zw = -h`` otherwise (as in Willson's
+data). All functions are vectorised over points (batch first).
 """
 
 from __future__ import annotations
@@ -31,6 +32,11 @@ def _check_height(calibration: AnyCalibration, height_mm: float) -> None:
             "with a tilted target or give camera f_mm")
 
 
+def plane_z_mm(calibration: Calibration, height_mm: float) -> float:
+    """World ``zw`` [mm] of the plane ``height_mm`` above the floor, on the camera's side."""
+    return float(height_mm) * (1.0 if calibration.camera_centre_mm[2] >= 0 else -1.0)
+
+
 def pixel_to_floor(calibration: AnyCalibration, pixels_px: np.ndarray,
                    height_mm: float = 0.0) -> np.ndarray:
     """Floor coordinates of image points.
@@ -42,12 +48,13 @@ def pixel_to_floor(calibration: AnyCalibration, pixels_px: np.ndarray,
     pixels_px : ndarray, shape (N, 2)
         Observed (distorted) pixels ``(Xf, Yf)`` [px].
     height_mm : float
-        Height of the observed point above the floor [mm].
+        Height of the observed point above the floor, towards the camera [mm].
 
     Returns
     -------
     ndarray, shape (N, 2)
-        ``(xw, yw)`` [mm] where the viewing ray meets the plane ``zw = height_mm``.
+        ``(xw, yw)`` [mm] where the viewing ray meets the plane ``height_mm`` above the
+        floor (see :func:`plane_z_mm`).
     """
     pixels_px = np.asarray(pixels_px, dtype=float).reshape(-1, 2)
     _check_height(calibration, height_mm)
@@ -60,7 +67,7 @@ def pixel_to_floor(calibration: AnyCalibration, pixels_px: np.ndarray,
     dx = R[0, 0] * sensor_u[:, 0] + R[1, 0] * sensor_u[:, 1] + R[2, 0] * calibration.f_mm
     dy = R[0, 1] * sensor_u[:, 0] + R[1, 1] * sensor_u[:, 1] + R[2, 1] * calibration.f_mm
     dz = R[0, 2] * sensor_u[:, 0] + R[1, 2] * sensor_u[:, 1] + R[2, 2] * calibration.f_mm
-    s = (height_mm - centre[2]) / dz
+    s = (plane_z_mm(calibration, height_mm) - centre[2]) / dz
     out = np.empty_like(sensor_u)
     out[:, 0] = centre[0] + s * dx
     out[:, 1] = centre[1] + s * dy
@@ -74,7 +81,8 @@ def floor_to_pixel(calibration: AnyCalibration, floor_mm: np.ndarray,
     _check_height(calibration, height_mm)
     if isinstance(calibration, HomographyCalibration):
         return calibration.floor_to_pixel(floor_mm)
-    world = np.column_stack([floor_mm, np.full(floor_mm.shape[0], float(height_mm))])
+    world = np.column_stack([floor_mm, np.full(floor_mm.shape[0],
+                                               plane_z_mm(calibration, height_mm))])
     return calibration.world_to_pixel(world)
 
 

@@ -27,6 +27,29 @@ logger = logging.getLogger(__name__)
 PARAMETER_NAMES = ("Rx_rad", "Ry_rad", "Rz_rad", "Tx_mm", "Ty_mm", "Tz_mm", "f_mm",
                    "kappa1_per_mm2", "kappa2_per_mm4", "Cx_px", "Cy_px")
 
+#: Huber threshold in units of the per-axis noise scale.
+HUBER_DELTA = 1.345
+#: Rejection threshold in units of the per-axis noise scale.
+REJECT_SIGMA = 3.0
+#: Median of the Euclidean norm of a 2-D standard normal vector (Rayleigh median).
+RAYLEIGH_MEDIAN = math.sqrt(2.0 * math.log(2.0))
+
+
+def robust_weights(errors_px: np.ndarray, robust: str) -> np.ndarray:
+    """Point weights from per-point Euclidean image errors [px].
+
+    The per-axis noise scale is estimated robustly as ``median(e) / 1.1774`` (the median of
+    a Rayleigh variable). ``"huber"``: ``w = min(1, 1.345 sigma / e)`` (iteratively
+    re-weighted least squares of the Huber loss); ``"3sigma"``: ``w = 1`` for
+    ``e <= 3 sigma``, else 0.
+    """
+    sigma = max(float(np.median(errors_px)) / RAYLEIGH_MEDIAN, 1e-12)
+    if robust == "huber":
+        return np.minimum(1.0, HUBER_DELTA * sigma / np.maximum(errors_px, 1e-300))
+    if robust == "3sigma":
+        return (errors_px <= REJECT_SIGMA * sigma).astype(float)
+    raise CalibrationError(f"robust: expected 'none', 'huber' or '3sigma', got {robust!r}")
+
 
 @dataclass(frozen=True)
 class ErrorStats:

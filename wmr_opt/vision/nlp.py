@@ -33,10 +33,24 @@ _IPOPT_OPTIONS = {
     "ipopt.print_level": 0,
     "ipopt.sb": "yes",
     "print_time": False,
-    "ipopt.tol": 1e-12,
-    "ipopt.acceptable_tol": 1e-9,
-    "ipopt.max_iter": 300,
+    "ipopt.tol": 1e-10,
+    "ipopt.acceptable_tol": 1e-8,
+    "ipopt.acceptable_iter": 5,
+    "ipopt.max_iter": 100,
 }
+
+#: IPOPT return statuses that mean "converged" for these small least-squares problems
+#: (the last one: no further progress possible at machine precision near the optimum).
+CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level",
+             "Search_Direction_Becomes_Too_Small")
+
+
+def check_status(solver: ca.Function, what: str) -> str:
+    """Log a warning unless the last solve of ``solver`` converged; return the status."""
+    status = str(solver.stats().get("return_status", "unknown"))
+    if status not in CONVERGED:
+        logger.warning("%s NLP: %s", what, status)
+    return status
 
 
 def _rpy_matrix(rx: ca.SX, ry: ca.SX, rz: ca.SX) -> list[ca.SX]:

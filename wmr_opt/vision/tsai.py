@@ -25,7 +25,8 @@ import numpy as np
 
 from wmr_opt.errors import CalibrationError
 from wmr_opt.vision import nlp
-from wmr_opt.vision.model import PARAMETER_NAMES, Calibration, Diagnostics
+from wmr_opt.vision.homography import HomographyCalibration, calibrate_homography
+from wmr_opt.vision.model import PARAMETER_NAMES, Calibration, Diagnostics, robust_weights
 from wmr_opt.vision.sensor import (
     CameraConstants,
     orthonormalise,
@@ -44,12 +45,6 @@ DEGENERATE_CORR = 0.999
 #: |Ty| below this fraction of the target's extent means the world origin lies too close
 #: to the camera's y = 0 plane for Stage 1 (eq. 25 divides by Ty).
 TY_RELATIVE_MIN = 0.05
-#: Huber threshold in units of the per-axis noise scale.
-HUBER_DELTA = 1.345
-#: Rejection threshold in units of the per-axis noise scale.
-REJECT_SIGMA = 3.0
-#: Median of the Euclidean norm of a 2-D standard normal vector (Rayleigh median).
-RAYLEIGH_MEDIAN = math.sqrt(2.0 * math.log(2.0))
 
 
 @dataclass(frozen=True)
@@ -249,9 +244,7 @@ def refine_f_tz_kappa(world_mm: np.ndarray, sensor_d_mm: np.ndarray, s1: Stage1R
         lbx[0] = ubx[0] = 0.0
     solver = nlp.basic_solver(n)
     sol = solver(x0=np.zeros(3), p=p, lbx=lbx, ubx=ubx)
-    stats = solver.stats()
-    if not stats.get("success", False):
-        logger.warning("Stage-2 NLP: %s", stats.get("return_status"))
+    nlp.check_status(solver, "Stage-2")
     x = x0 + scale * np.asarray(sol["x"]).ravel()
     return float(x[0]), float(x[1]), float(x[2])
 
@@ -295,9 +288,7 @@ def refine_full(world_mm: np.ndarray, pixels_px: np.ndarray, camera: CameraConst
     ubx = np.where(free, np.inf, 0.0)
     solver = nlp.full_solver(n)
     sol = solver(x0=np.zeros(nlp.N_FULL), p=p, lbx=lbx, ubx=ubx)
-    stats = solver.stats()
-    if not stats.get("success", False):
-        logger.warning("full-refinement NLP: %s", stats.get("return_status"))
+    nlp.check_status(solver, "full-refinement")
     return x0 + scale * np.asarray(sol["x"]).ravel()
 
 
@@ -422,6 +413,10 @@ def calibrate(world_mm: np.ndarray, pixels_px: np.ndarray, camera: CameraConstan
                 f"world origin near the optical axis (Ty = {s1.Ty_mm:.3g} mm); Stage 1 was "
                 f"solved with the origin moved to ({new_shift[0]:g}, {new_shift[1]:g}) mm")
             shift, s1 = new_shift, s1_try
+        tilt_stage1 = math.degrees(math.acos(min(abs(s1.R[2, 2]), 1.0)))
+        if (iteration == 0 and fallback and fixed_f_mm is None
+                and tilt_stage1 < DEGENERATE_TILT_DEG):
+            return _homography_fallback(world, pixels, camera, robust, tilt_stage1)
         local = world - shift
         f0, tz0 = stage2_linear(local, sensor, s1, weights)
         if f0 < 0:
@@ -443,7 +438,7 @@ def calibrate(world_mm: np.ndarray, pixels_px: np.ndarray, camera: CameraConstan
             method = "fixed-f" if fixed_f_mm is not None else "full"
         if robust == "none":
             break
-        new_weights = _robust_weights(calib.distorted_errors_px(world, pixels), robust)
+        new_weights = robust_weights(calib.distorted_errors_px(world, pixels), robust)
         if np.allclose(new_weights, weights, atol=1e-6, rtol=0):
             break
         weights = new_weights
@@ -462,21 +457,24 @@ def calibrate(world_mm: np.ndarray, pixels_px: np.ndarray, camera: CameraConstan
     diverged = not (math.isfinite(calib.f_mm) and calib.f_mm > 0 and calib.T_mm[2] > 0)
     if fallback and fixed_f_mm is None and (diagnostics.tilt_deg < DEGENERATE_TILT_DEG
                                             or diverged):
-        from wmr_opt.vision.homography import calibrate_homography
-
-        logger.info("tilt %.1f deg: falling back to the homography model",
-                    diagnostics.tilt_deg)
-        return calibrate_homography(world, pixels, camera, robust=robust,
-                                    reason=(f"target tilt {diagnostics.tilt_deg:.1f} deg "
-                                            f"< {DEGENERATE_TILT_DEG:g} deg: f and Tz are not "
-                                            "separately observable; fitted the floor-to-"
-                                            "image homography plus kappa1 instead"),
-                                    tilt_deg=diagnostics.tilt_deg)
+        return _homography_fallback(world, pixels, camera, robust, diagnostics.tilt_deg)
     rx, ry, rz = rpy_from_rotation(calib.R)
     logger.info("calibrated (%s): f %.4f mm, Tz %.3f mm, kappa1 %.4g, R angles %.3f %.3f "
                 "%.3f deg", method, calib.f_mm, calib.T_mm[2], calib.kappa1_per_mm2,
                 math.degrees(rx), math.degrees(ry), math.degrees(rz))
     return calib
+
+
+def _homography_fallback(world: np.ndarray, pixels: np.ndarray, camera: CameraConstants,
+                         robust: Robust, tilt_deg: float) -> HomographyCalibration:
+    """The floor homography plus kappa1, with the reason as the first warning."""
+    logger.info("tilt %.1f deg: falling back to the homography model", tilt_deg)
+    reason = (f"degenerate geometry: target tilt {tilt_deg:.1f} deg < "
+              f"{DEGENERATE_TILT_DEG:g} deg, f and Tz are not separately observable; fitted "
+              "the floor-to-image homography plus kappa1 instead (floor-level localisation "
+              "only; give camera f_mm for marker heights)")
+    return calibrate_homography(world, pixels, camera, robust=robust, reason=reason,
+                                tilt_deg=tilt_deg)
 
 
 def _free_mask(full: bool, free_centre: bool, kappa2: bool, fixed_f: bool) -> np.ndarray:
@@ -487,15 +485,3 @@ def _free_mask(full: bool, free_centre: bool, kappa2: bool, fixed_f: bool) -> np
     if fixed_f:
         free[6] = False
     return free
-
-
-def _robust_weights(errors_px: np.ndarray, robust: Robust) -> np.ndarray:
-    """Point weights from per-point Euclidean errors (Huber or 3-sigma rejection)."""
-    sigma = float(np.median(errors_px)) / RAYLEIGH_MEDIAN
-    sigma = max(sigma, 1e-12)
-    if robust == "huber":
-        delta = HUBER_DELTA * sigma
-        return np.minimum(1.0, delta / np.maximum(errors_px, 1e-300))
-    if robust == "3sigma":
-        return (errors_px <= REJECT_SIGMA * sigma).astype(float)
-    raise CalibrationError(f"robust: expected 'none', 'huber' or '3sigma', got {robust!r}")

@@ -1,0 +1,123 @@
+"""Floor localisation on synthetic overhead scenes (the paper's camera) vs OpenCV."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from wmr_opt.errors import CalibrationError
+from wmr_opt.vision.homography import HomographyCalibration
+from wmr_opt.vision.localize import floor_to_pixel, pixel_to_floor, position_std_mm
+from wmr_opt.vision.model import Calibration
+from wmr_opt.vision.synthetic import PAPER_CAMERA, overhead_camera, visible_grid
+from wmr_opt.vision.tsai import calibrate
+
+NOISE_PX = 0.15
+TRIALS = 60
+
+
+def opencv_floor(world, pixels, test_pixels):
+    """OpenCV calibrateCamera on the single view, centre fixed, kappa1 only -> floor."""
+    K0 = np.array([[500.0, 0, PAPER_CAMERA.Cx_px], [0, 500.0, PAPER_CAMERA.Cy_px], [0, 0, 1]])
+    flags = (cv2.CALIB_FIX_PRINCIPAL_POINT | cv2.CALIB_FIX_ASPECT_RATIO
+             | cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K2 | cv2.CALIB_FIX_K3)
+    _, K, dist, rvecs, tvecs = cv2.calibrateCamera(
+        [world.astype(np.float32)], [pixels.astype(np.float32)], (320, 240), K0, None,
+        flags=flags)
+    und = cv2.undistortPoints(test_pixels.reshape(-1, 1, 2), K, dist).reshape(-1, 2)
+    R, _ = cv2.Rodrigues(rvecs[0])
+    centre = -R.T @ tvecs[0].ravel()
+    ray = np.column_stack([und, np.ones(len(und))]) @ R
+    s = -centre[2] / ray[:, 2]
+    return centre[:2] + s[:, None] * ray[:, :2]
+
+
+def rms_floor_error(estimate, truth):
+    return float(np.sqrt(np.mean(np.sum((estimate - truth[:, :2]) ** 2, axis=1))))
+
+
+@pytest.mark.parametrize("tilt_deg", [2.0, 10.0, 30.0])
+def test_floor_localisation_vs_opencv(tilt_deg):
+    truth = overhead_camera(tilt_deg)
+    world = visible_grid(truth, 20.0)
+    test = visible_grid(truth, 7.0)
+    test_px = truth.world_to_pixel(test)
+    rng = np.random.default_rng(int(tilt_deg * 10))
+    ours, rival, ours_obs, rival_obs = [], [], [], []
+    for _ in range(TRIALS):
+        pixels = truth.world_to_pixel(world) + rng.normal(0, NOISE_PX, (len(world), 2))
+        observed = test_px + rng.normal(0, NOISE_PX, test_px.shape)
+        cal = calibrate(world, pixels, PAPER_CAMERA, full=True, free_centre=False)
+        if tilt_deg < 15:
+            assert isinstance(cal, HomographyCalibration)
+            assert "degenerate" in cal.diagnostics.warnings[0]
+        else:
+            assert isinstance(cal, Calibration)
+        ours.append(rms_floor_error(pixel_to_floor(cal, test_px), test))
+        ours_obs.append(rms_floor_error(pixel_to_floor(cal, observed), test))
+        rival.append(rms_floor_error(opencv_floor(world, pixels, test_px), test))
+        rival_obs.append(rms_floor_error(opencv_floor(world, pixels, observed), test))
+    ours, rival = np.array(ours), np.array(rival)
+    ours_obs, rival_obs = np.array(ours_obs), np.array(rival_obs)
+    # calibration-induced error (noise-free test pixels): no worse than OpenCV
+    assert np.median(ours) <= np.median(rival)
+    assert np.percentile(ours, 95) <= 1.05 * np.percentile(rival, 95)
+    # localising observed (noisy) pixels: no worse than OpenCV, no catastrophic tails
+    assert np.median(ours_obs) <= np.median(rival_obs)
+    assert np.percentile(ours_obs, 95) <= 1.5 * np.median(ours_obs)
+    assert ours.max() < 0.1  # mm; no trial goes astray
+
+
+def test_round_trip_floor_pixel_floor():
+    truth = overhead_camera(30.0)
+    floor = visible_grid(truth, 10.0)[:, :2]
+    for height in (0.0, 35.0):
+        px = floor_to_pixel(truth, floor, height)
+        np.testing.assert_allclose(pixel_to_floor(truth, px, height), floor, atol=1e-8)
+
+
+def test_marker_height_moves_the_ray():
+    truth = overhead_camera(30.0)
+    floor = np.array([[100.0, 80.0], [150.0, 60.0]])
+    # a point 40 mm above the floor, seen in the image, is not where a floor point would be
+    px = floor_to_pixel(truth, floor, 40.0)
+    assert np.linalg.norm(pixel_to_floor(truth, px, 0.0) - floor, axis=1).min() > 5.0
+    # the world point itself is at zw = +40 (camera above a z-up floor)
+    world = np.column_stack([floor, [40.0, 40.0]])
+    np.testing.assert_allclose(truth.world_to_pixel(world), px, atol=1e-9)
+
+
+def test_homography_refuses_marker_height_and_fixed_f_allows_it():
+    truth = overhead_camera(2.0)
+    world = visible_grid(truth, 20.0)
+    rng = np.random.default_rng(3)
+    pixels = truth.world_to_pixel(world) + rng.normal(0, NOISE_PX, (len(world), 2))
+    cal = calibrate(world, pixels, PAPER_CAMERA, full=True, free_centre=False)
+    assert isinstance(cal, HomographyCalibration)
+    with pytest.raises(CalibrationError, match="height"):
+        pixel_to_floor(cal, pixels[:3], 30.0)
+    fixed = calibrate(world, pixels, PAPER_CAMERA, full=True, free_centre=False,
+                      fixed_f_mm=7.96)
+    assert isinstance(fixed, Calibration) and fixed.f_mm == 7.96
+    assert fixed.T_mm[2] == pytest.approx(truth.T_mm[2], rel=0.01)
+    marker = np.array([[110.0, 95.0]])
+    px = truth.world_to_pixel(np.array([[110.0, 95.0, 30.0]]))
+    assert np.linalg.norm(pixel_to_floor(fixed, px, 30.0) - marker) < 0.5
+
+
+def test_predicted_std_matches_monte_carlo():
+    """The std predicted from the covariance agrees with the scatter over repeated fits."""
+    truth = overhead_camera(30.0)
+    world = visible_grid(truth, 20.0)
+    probe = np.array([[60.0, 40.0], [120.0, 90.0], [200.0, 150.0]])
+    probe_px = floor_to_pixel(truth, probe)
+    rng = np.random.default_rng(7)
+    estimates, predicted = [], []
+    for _ in range(40):
+        pixels = truth.world_to_pixel(world) + rng.normal(0, NOISE_PX, (len(world), 2))
+        cal = calibrate(world, pixels, PAPER_CAMERA, full=True, free_centre=False)
+        estimates.append(pixel_to_floor(cal, probe_px))
+        predicted.append(position_std_mm(cal, probe_px))
+    scatter = np.sqrt(np.sum(np.var(np.array(estimates), axis=0), axis=1))
+    np.testing.assert_allclose(np.mean(predicted, axis=0), scatter, rtol=0.35)
