@@ -129,8 +129,6 @@ def detect_robot_pose(image: np.ndarray, calibration: AnyCalibration, marker_id:
     grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
     params = cv2.aruco.DetectorParameters()
     params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
-    params.cornerRefinementWinSize = 5
-    params.cornerRefinementMinAccuracy = 0.01
     detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(ARUCO_DICTIONARY),
                                        params)
     corners, ids, _ = detector.detectMarkers(grey)
