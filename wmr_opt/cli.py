@@ -13,6 +13,8 @@ import sys
 import click
 
 from wmr_opt import __version__
+from wmr_opt.commands.calibrate import calibrate_command
+from wmr_opt.commands.localize import localize_command
 
 logger = logging.getLogger(__name__)
 
@@ -26,6 +28,8 @@ def cli(verbose: int) -> None:
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
 
 
+cli.add_command(calibrate_command)
+cli.add_command(localize_command)
 
 
 def main(argv: list[str] | None = None) -> None:

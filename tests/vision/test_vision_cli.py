@@ -1,0 +1,149 @@
+"""``wmr-opt calibrate`` and ``wmr-opt localize`` end to end."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import cv2
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from wmr_opt.cli import cli
+from wmr_opt.vision.detect import render_marker_frame
+from wmr_opt.vision.synthetic import overhead_camera
+
+CAMERA_TOML = """Ncx = 576
+Nfx = 576
+dx_mm = 0.023
+dy_mm = 0.023
+Cx_px = 258.0
+Cy_px = 204.0
+sx = 1.0
+width_px = 576
+height_px = 384
+"""
+
+KEYS = {"f_mm", "kappa1_per_mm2", "T_mm", "R", "Rx_deg", "Ry_deg", "Rz_deg", "Cx_px",
+        "Cy_px", "error", "warnings"}
+
+
+@pytest.fixture()
+def camera_file(tmp_path):
+    path = tmp_path / "camera.toml"
+    path.write_text(CAMERA_TOML)
+    return path
+
+
+def test_calibrate_points_json_and_localize(shared_data, camera_file, tmp_path):
+    points = shared_data / "calibration" / "tsai" / "cc_cd.dat"
+    cal_file = tmp_path / "cal.toml"
+    report = tmp_path / "report"
+    result = CliRunner().invoke(cli, ["calibrate", "--points", str(points), "--camera",
+                                      str(camera_file), "--full", "--json", "--out",
+                                      str(cal_file), "--report", str(report)])
+    assert result.exit_code == 0, result.output
+    out = json.loads(result.output)
+    assert KEYS <= set(out)
+    assert len(out["T_mm"]) == 3 and np.shape(out["R"]) == (3, 3)
+    for kind in ("distorted", "undistorted"):
+        assert set(out["error"][kind]) == {"mean_px", "std_px", "max_px", "rms_px"}
+    assert out["error"]["distorted"]["rms_px"] <= 0.1102
+    assert any("degenerate" in w for w in out["warnings"])
+    assert (report / "residuals.png").stat().st_size > 10_000
+    assert (report / "position_std.png").stat().st_size > 10_000
+    assert "paper (Table 1)" in (report / "table1.md").read_text()
+
+    # localise the calibration points' own pixels: back on the grid within ~0.1 mm
+    data = np.loadtxt(points)
+    pixels_file = tmp_path / "pixels.txt"
+    np.savetxt(pixels_file, data[:10, 3:])
+    result = CliRunner().invoke(cli, ["localize", "--calibration", str(cal_file), "--pixels",
+                                      str(pixels_file), "--json"])
+    assert result.exit_code == 0, result.output
+    rows = json.loads(result.output)["points"]
+    floor = np.array([[r["x_mm"], r["y_mm"]] for r in rows])
+    assert np.abs(floor - data[:10, :2]).max() < 0.3
+    assert all(0 < r["std_mm"] < 1.0 for r in rows)
+
+
+def test_calibrate_basic_text_output(shared_data, camera_file):
+    points = shared_data / "calibration" / "tsai" / "cc_cd.dat"
+    result = CliRunner().invoke(cli, ["calibrate", "--points", str(points), "--camera",
+                                      str(camera_file)])
+    assert result.exit_code == 0, result.output
+    assert "Tx = 152.194102  Ty = -70.609515" in result.output
+    assert "Rx = 20.059182  Ry = 5.194842  Rz = 88.005639" in result.output
+
+
+def test_calibrate_images(shared_data):
+    folder = shared_data / "calibration" / "opencv_left"
+    result = CliRunner().invoke(cli, ["calibrate", "--images", str(folder), "--pattern", "9x6",
+                                      "--square-mm", "25", "--kappa2", "--json"])
+    assert result.exit_code == 0, result.output
+    out = json.loads(result.output)
+    assert out["overall"]["n_views"] == 13
+    assert out["overall"]["median_rms_px"] <= 0.175
+    # single-view focal lengths scatter around OpenCV's 13-view 536 px
+    assert 500 < out["overall"]["median_f_px"] < 570
+
+
+def test_localize_image(tmp_path):
+    truth = overhead_camera(30.0)
+    world = np.column_stack([np.mgrid[0:250:20, 0:200:20].reshape(2, -1).T,
+                             np.zeros(130)])
+    px = truth.world_to_pixel(world)
+    inside = (px[:, 0] > 5) & (px[:, 0] < 315) & (px[:, 1] > 5) & (px[:, 1] < 235)
+    rng = np.random.default_rng(5)
+    data = np.column_stack([world[inside], px[inside] + rng.normal(0, 0.1, (inside.sum(), 2))])
+    points = tmp_path / "points.txt"
+    np.savetxt(points, data)
+    camera = tmp_path / "cam.toml"
+    camera.write_text("Ncx = 320\nNfx = 320\ndx_mm = 0.015\ndy_mm = 0.015\nCx_px = 160\n"
+                      "Cy_px = 120\nsx = 1\nwidth_px = 320\nheight_px = 240\n")
+    cal_file = tmp_path / "cal.toml"
+    result = CliRunner().invoke(cli, ["calibrate", "--points", str(points), "--camera",
+                                      str(camera), "--full", "--fixed-centre", "--out",
+                                      str(cal_file)])
+    assert result.exit_code == 0, result.output
+    frame = tmp_path / "frame.png"
+    cv2.imwrite(str(frame), render_marker_frame(truth, 120.0, 90.0, 0.6, height_mm=20.0))
+    result = CliRunner().invoke(cli, ["localize", "--calibration", str(cal_file), "--image",
+                                      str(frame), "--height-mm", "20", "--json"])
+    assert result.exit_code == 0, result.output
+    pose = json.loads(result.output)
+    assert math.hypot(pose["x_mm"] - 120.0, pose["y_mm"] - 90.0) < 0.5
+    assert abs(pose["heading_deg"] - math.degrees(0.6)) < 0.5
+    assert pose["std_mm"] > 0
+
+
+@pytest.mark.parametrize("args, message", [
+    (["calibrate"], "exactly one"),
+    (["calibrate", "--points", "nowhere.dat", "--camera", "nowhere.toml"], "does not exist"),
+    (["localize", "--calibration", "nowhere.toml", "--pixels", "p.txt"], "does not exist"),
+])
+def test_errors_are_one_line_exit_2(args, message):
+    result = CliRunner().invoke(cli, args)
+    assert result.exit_code == 2
+    assert message in result.output
+    assert "Traceback" not in result.output
+
+
+def test_too_few_points_json_error(tmp_path, camera_file):
+    points = tmp_path / "few.txt"
+    points.write_text("0 0 0 1 1\n10 0 0 2 1\n0 10 0 1 2\n10 10 0 2 2\n")
+    result = CliRunner().invoke(cli, ["calibrate", "--points", str(points), "--camera",
+                                      str(camera_file), "--json"])
+    assert result.exit_code == 2
+    err = json.loads(result.output)["error"]
+    assert err["type"] == "CalibrationError" and "at least 5" in err["message"]
+
+
+def test_unknown_camera_key(tmp_path, shared_data):
+    camera = tmp_path / "cam.toml"
+    camera.write_text(CAMERA_TOML + "focal = 3\n")
+    points = shared_data / "calibration" / "tsai" / "cc_cd.dat"
+    result = CliRunner().invoke(cli, ["calibrate", "--points", str(points), "--camera",
+                                      str(camera)])
+    assert result.exit_code == 2 and "unknown key" in result.output
