@@ -8,7 +8,10 @@ Two nonlinear programs (IPOPT) and one Jacobian function:
 * :func:`full_solver` - the maximum-likelihood refinement: distorted-pixel residuals over
   Rx, Ry, Rz, T, f, kappa1, kappa2, Cx, Cy (variables are held fixed through equal bounds);
 * :func:`residual_jacobian` - the distorted-pixel residual vector (2N) and its Jacobian
-  with respect to all 11 parameters, for the covariance.
+  with respect to all 11 parameters, for the covariance;
+* :func:`residual_jacobian_at` - the same, given the distortion ratio ``s = rd / ru`` at the
+  current point (one Newton step from it makes value and derivative exact there) - cheap
+  enough for the Levenberg-Marquardt iterations of the full refinement.
 
 Every problem takes its data as CasADi parameters, so a solver built for N points is
 reused for every data set of N points. Variables are scaled: ``x = x0 + scale * z``.
@@ -63,12 +66,14 @@ def _rpy_matrix(rx: ca.SX, ry: ca.SX, rz: ca.SX) -> list[ca.SX]:
             -sb, cb * sa, c_a * cb]
 
 
-def _distorted_pixel_residuals(x: ca.SX, world: ca.SX, pixels: ca.SX, consts: ca.SX
-                               ) -> tuple[ca.SX, ca.SX]:
+def _distorted_pixel_residuals(x: ca.SX, world: ca.SX, pixels: ca.SX, consts: ca.SX,
+                               s0: ca.SX | None = None) -> tuple[ca.SX, ca.SX]:
     """Predicted minus measured distorted pixels (X and Y residuals, each (n, 1)).
 
     ``x`` holds the 11 physical parameters; ``world`` is (n, 3) [mm], ``pixels`` (n, 2)
-    [px], ``consts`` = (dpx, dy, sx).
+    [px], ``consts`` = (dpx, dy, sx). The distortion ratio ``s = rd / ru`` solves
+    ``s (1 + k1 ru^2 s^2 + k2 ru^4 s^4) = 1``: by unrolled Newton steps from 1, or, given
+    ``s0`` at its root, by one Newton step from ``s0`` (exact value and first derivative).
     """
     r = _rpy_matrix(x[0], x[1], x[2])
     tx, ty, tz, f, k1, k2, cx, cy = (x[i] for i in range(3, 11))
@@ -81,8 +86,8 @@ def _distorted_pixel_residuals(x: ca.SX, world: ca.SX, pixels: ca.SX, consts: ca
     ru2 = xu * xu + yu * yu
     a = k1 * ru2
     b = k2 * ru2 * ru2
-    s = ca.SX.ones(xu.shape)
-    for _ in range(DISTORTION_NEWTON_STEPS - 3):
+    s = ca.SX.ones(xu.shape) if s0 is None else s0
+    for _ in range(DISTORTION_NEWTON_STEPS - 3 if s0 is None else 1):
         s2 = s * s
         s = s - (s * (1 + a * s2 + b * s2 * s2) - 1) / (1 + 3 * a * s2 + 5 * b * s2 * s2)
     dpx, dy, sx = consts[0], consts[1], consts[2]
@@ -155,6 +160,25 @@ def residual_jacobian(n_points: int) -> ca.Function:
     r = ca.vertcat(ex, ey)
     return ca.Function(f"tsai_jac_{n}", [x, world, pixels, consts],
                        [r, ca.jacobian(r, x)])
+
+
+@functools.cache
+def residual_jacobian_at(n_points: int) -> ca.Function:
+    """``(x[11], world, pixels, consts[3], s0[n]) -> J[2n x 11]`` [px per unit].
+
+    ``s0`` is the distortion ratio at ``x`` (computed numerically to machine precision);
+    the residual itself is evaluated by the NumPy path of the model.
+    """
+    n = n_points
+    x = ca.SX.sym("x", N_FULL)
+    world = ca.SX.sym("world", n, 3)
+    pixels = ca.SX.sym("pixels", n, 2)
+    consts = ca.SX.sym("consts", 3)
+    s0 = ca.SX.sym("s0", n)
+    ex, ey = _distorted_pixel_residuals(x, world, pixels, consts, s0)
+    r = ca.vertcat(ex, ey)
+    return ca.Function(f"tsai_jac_at_{n}", [x, world, pixels, consts, s0],
+                       [ca.densify(ca.jacobian(r, x))])
 
 
 @functools.cache

@@ -189,6 +189,12 @@ def distort(sensor_u_mm: np.ndarray, kappa1_per_mm2: float,
     Points beyond the radius where the distortion folds over come back NaN.
     """
     sensor_u_mm = np.asarray(sensor_u_mm, dtype=float)
+    return sensor_u_mm * distortion_ratio(sensor_u_mm, kappa1_per_mm2, kappa2_per_mm4)
+
+
+def distortion_ratio(sensor_u_mm: np.ndarray, kappa1_per_mm2: float,
+                     kappa2_per_mm4: float = 0.0) -> np.ndarray:
+    """The ratio ``s = rd / ru`` of :func:`distort`, shape (..., 1) (NaN beyond the fold)."""
     ru2 = np.sum(sensor_u_mm * sensor_u_mm, axis=-1, keepdims=True)
     a = kappa1_per_mm2 * ru2
     b = kappa2_per_mm4 * ru2 * ru2
@@ -198,11 +204,12 @@ def distort(sensor_u_mm: np.ndarray, kappa1_per_mm2: float,
         h = s * (1.0 + a * s2 + b * s2 * s2) - 1.0
         dh = 1.0 + 3.0 * a * s2 + 5.0 * b * s2 * s2
         s = s - h / dh
+        if not np.any(np.abs(h) > 1e-15):  # NaN-safe: NaN never compares greater
+            break
     s2 = s * s
     bad = (np.abs(s * (1.0 + a * s2 + b * s2 * s2) - 1.0) > 1e-9) | (
         1.0 + 3.0 * a * s2 + 5.0 * b * s2 * s2 <= 0)
-    s = np.where(bad, np.nan, s)
-    return sensor_u_mm * s
+    return np.where(bad, np.nan, s)
 
 
 def rotation_from_rpy(Rx_rad: float, Ry_rad: float, Rz_rad: float) -> np.ndarray:
