@@ -167,3 +167,32 @@ def test_origin_on_the_optical_axis_is_shifted(full, cc_data):
     back = calibrate(world, pixels, STAR_I, full=True, fallback=False)
     np.testing.assert_allclose(cal.world_to_pixel(moved), back.world_to_pixel(world),
                                atol=1e-3)
+
+
+def test_mirrored_target_takes_the_other_rotation_solution(cc_data, caplog):
+    """y -> -y puts the camera on the other side of the target: f < 0 at first, flipped."""
+    world, pixels = cc_data
+    mirrored = world * np.array([1.0, -1.0, 1.0])
+    with caplog.at_level("DEBUG", logger="wmr_opt.vision.tsai"):
+        cal = calibrate(mirrored, pixels, STAR_I, full=True, fallback=False)
+    assert any("other rotation solution" in r.message for r in caplog.records)
+    assert cal.f_mm > 0 and cal.camera_centre_mm[2] > 0
+    assert cal.error_stats(mirrored, pixels)[0].rms_px <= 0.1102
+    np.testing.assert_allclose(np.linalg.det(cal.R), 1.0, atol=1e-12)
+
+
+def test_degenerate_tilt_without_fallback_warns():
+    from wmr_opt.vision.synthetic import PAPER_CAMERA, overhead_camera, visible_grid
+
+    truth = overhead_camera(2.0)
+    world = visible_grid(truth, 20.0)
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        pixels = truth.world_to_pixel(world) + rng.normal(0, 0.15, (len(world), 2))
+        cal = calibrate(world, pixels, PAPER_CAMERA, full=True, free_centre=False,
+                        fallback=False)
+        d = cal.diagnostics
+        assert d.degenerate and d.tilt_deg < 15.0
+        assert any("not separately observable" in w for w in d.warnings)
+        # f is unreliable: a large predicted 1-sigma, or far from the true 7.96 mm
+        assert d.std("f_mm") > 0.1 * cal.f_mm or abs(cal.f_mm - 7.96) > 0.5 * 7.96

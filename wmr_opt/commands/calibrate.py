@@ -218,10 +218,12 @@ def _write_report(cal: Calibration | HomographyCalibration, world: np.ndarray,
     from wmr_opt.vision.figures import residual_figure, std_map_figure, table1_markdown
 
     report_dir.mkdir(parents=True, exist_ok=True)
+    cal.save(report_dir / "calibration.toml")
     residuals = residual_figure(cal, world, pixels, report_dir / "residuals.png")
     std = std_map_figure(cal, world, report_dir / "position_std.png")
     table = report_dir / "table1.md"
     tmp = table.with_name(table.name + ".tmp")
     tmp.write_text(table1_markdown(cal, world, pixels))
     tmp.replace(table)
-    return {"residuals": str(residuals), "position_std": str(std), "table1": str(table)}
+    return {"residuals": str(residuals), "position_std": str(std), "table1": str(table),
+            "calibration": str(report_dir / "calibration.toml")}

@@ -504,6 +504,7 @@ def calibrate(world_mm: np.ndarray, pixels_px: np.ndarray, camera: CameraConstan
         local = world - shift
         f0, tz0 = stage2_linear(local, sensor, s1, weights)
         if f0 < 0:
+            logger.debug("Stage 2: f = %.6g < 0, trying the other rotation solution", f0)
             s1 = flip_handedness(s1)
             f0, tz0 = stage2_linear(local, sensor, s1, weights)
             if f0 < 0:
