@@ -106,9 +106,10 @@ def test_homography_refuses_marker_height_and_fixed_f_allows_it():
     assert np.linalg.norm(pixel_to_floor(fixed, px, 30.0) - marker) < 0.5
 
 
-def test_predicted_std_matches_monte_carlo():
+@pytest.mark.parametrize("tilt_deg", [2.0, 30.0])
+def test_predicted_std_matches_monte_carlo(tilt_deg):
     """The std predicted from the covariance agrees with the scatter over repeated fits."""
-    truth = overhead_camera(30.0)
+    truth = overhead_camera(tilt_deg)
     world = visible_grid(truth, 20.0)
     probe = np.array([[60.0, 40.0], [120.0, 90.0], [200.0, 150.0]])
     probe_px = floor_to_pixel(truth, probe)
