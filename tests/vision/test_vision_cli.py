@@ -147,3 +147,36 @@ def test_unknown_camera_key(tmp_path, shared_data):
     result = CliRunner().invoke(cli, ["calibrate", "--points", str(points), "--camera",
                                       str(camera)])
     assert result.exit_code == 2 and "unknown key" in result.output
+
+
+def test_homography_calibration_file_round_trip(tmp_path):
+    truth = overhead_camera(2.0)
+    from wmr_opt.vision.synthetic import visible_grid
+
+    world = visible_grid(truth, 20.0)
+    rng = np.random.default_rng(8)
+    pixels = truth.world_to_pixel(world) + rng.normal(0, 0.1, (len(world), 2))
+    points = tmp_path / "points.txt"
+    np.savetxt(points, np.column_stack([world, pixels]))
+    camera = tmp_path / "cam.toml"
+    camera.write_text("Ncx = 320\nNfx = 320\ndx_mm = 0.015\ndy_mm = 0.015\nCx_px = 160\n"
+                      "Cy_px = 120\nsx = 1\nwidth_px = 320\nheight_px = 240\n")
+    cal_file = tmp_path / "cal.toml"
+    result = CliRunner().invoke(cli, ["calibrate", "--points", str(points), "--camera",
+                                      str(camera), "--full", "--json", "--out", str(cal_file)])
+    assert result.exit_code == 0, result.output
+    out = json.loads(result.output)
+    assert out["method"] == "homography" and out["f_mm"] is None
+    assert "degenerate" in out["warnings"][0]
+    probe = np.array([[100.0, 80.0], [150.0, 120.0]])
+    pixels_file = tmp_path / "px.txt"
+    np.savetxt(pixels_file, truth.world_to_pixel(np.column_stack([probe, np.zeros(2)])))
+    result = CliRunner().invoke(cli, ["localize", "--calibration", str(cal_file), "--pixels",
+                                      str(pixels_file), "--json"])
+    assert result.exit_code == 0, result.output
+    rows = json.loads(result.output)["points"]
+    floor = np.array([[r["x_mm"], r["y_mm"]] for r in rows])
+    assert np.abs(floor - probe).max() < 0.2
+    result = CliRunner().invoke(cli, ["localize", "--calibration", str(cal_file), "--pixels",
+                                      str(pixels_file), "--height-mm", "30"])
+    assert result.exit_code == 2 and "height" in result.output

@@ -196,3 +196,12 @@ def test_degenerate_tilt_without_fallback_warns():
         assert any("not separately observable" in w for w in d.warnings)
         # f is unreliable: a large predicted 1-sigma, or far from the true 7.96 mm
         assert d.std("f_mm") > 0.1 * cal.f_mm or abs(cal.f_mm - 7.96) > 0.5 * 7.96
+
+
+def test_target_plane_off_zero_is_shifted(cc_data, full):
+    """A target in the plane zw = 12 mm (not 0): same image residuals, Tz moves by R z."""
+    world, pixels = cc_data
+    raised = world + np.array([0.0, 0.0, 12.0])
+    cal = calibrate(raised, pixels, STAR_I, full=True, fallback=False)
+    np.testing.assert_allclose(cal.world_to_pixel(raised), full.world_to_pixel(world),
+                               atol=1e-6)
