@@ -205,3 +205,15 @@ def test_target_plane_off_zero_is_shifted(cc_data, full):
     cal = calibrate(raised, pixels, STAR_I, full=True, fallback=False)
     np.testing.assert_allclose(cal.world_to_pixel(raised), full.world_to_pixel(world),
                                atol=1e-6)
+
+
+def test_calibration_file_round_trip(full, tmp_path):
+    from wmr_opt.vision.model import Calibration
+
+    path = tmp_path / "cal.toml"
+    full.save(path)
+    back = Calibration.load(path)
+    np.testing.assert_array_equal(back.parameter_vector, full.parameter_vector)
+    np.testing.assert_array_equal(back.diagnostics.covariance, full.diagnostics.covariance)
+    assert back.diagnostics.parameter_names == full.diagnostics.parameter_names
+    assert back.camera == full.camera

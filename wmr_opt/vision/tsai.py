@@ -380,7 +380,9 @@ def diagnose(world_mm: np.ndarray, pixels_px: np.ndarray, calibration: Calibrati
 
     The covariance is ``s^2 (J^T W J)^-1`` of the distorted-pixel residuals over the free
     parameters, with ``s^2 = sum(w e^2) / (2 n - p)`` (the n - p correction; n counts the
-    points kept, 2 residuals each).
+    points kept, 2 residuals each). For the basic calibration (pose from Stage 1, not from
+    the likelihood) it is the first-order approximation at that estimate; the free set is
+    then R, T, f, kappa1.
     """
     n = world_mm.shape[0]
     x = calibration.parameter_vector
@@ -532,17 +534,19 @@ def calibrate(world_mm: np.ndarray, pixels_px: np.ndarray, camera: CameraConstan
     if robust == "3sigma" and np.any(weights == 0):
         warnings.append(f"rejected {int(np.sum(weights == 0))} point(s) beyond 3 sigma: "
                         f"{np.flatnonzero(weights == 0)[:20].tolist()}")
-    if not (math.isfinite(calib.f_mm) and calib.f_mm > 0 and calib.T_mm[2] > 0):
-        if not fallback:
-            raise CalibrationError(f"calibration diverged (f = {calib.f_mm:g} mm, "
-                                   f"Tz = {calib.T_mm[2]:g} mm)")
     free = _free_mask(full=full, free_centre=free_centre and full, kappa2=kappa2 and full,
                       fixed_f=fixed_f_mm is not None)
+    diverged = not (np.all(np.isfinite(calib.parameter_vector)) and calib.f_mm > 0
+                    and np.all(calib.world_to_camera(world)[:, 2] > 0))
+    if diverged:
+        if fallback and fixed_f_mm is None:
+            return _homography_fallback(world, pixels, camera, robust,
+                                        math.degrees(math.acos(min(abs(calib.R[2, 2]), 1.0))))
+        raise CalibrationError(f"calibration diverged (f = {calib.f_mm:g} mm, Tz = "
+                               f"{calib.T_mm[2]:g} mm, or target points behind the camera)")
     diagnostics = diagnose(world, pixels, calib, free, weights, method, warnings)
     calib = calib.with_diagnostics(diagnostics)
-    diverged = not (math.isfinite(calib.f_mm) and calib.f_mm > 0 and calib.T_mm[2] > 0)
-    if fallback and fixed_f_mm is None and (diagnostics.tilt_deg < DEGENERATE_TILT_DEG
-                                            or diverged):
+    if fallback and fixed_f_mm is None and diagnostics.tilt_deg < DEGENERATE_TILT_DEG:
         return _homography_fallback(world, pixels, camera, robust, diagnostics.tilt_deg)
     rx, ry, rz = rpy_from_rotation(calib.R)
     logger.info("calibrated (%s): f %.4f mm, Tz %.3f mm, kappa1 %.4g, R angles %.3f %.3f "
