@@ -217,3 +217,10 @@ def test_calibration_file_round_trip(full, tmp_path):
     np.testing.assert_array_equal(back.diagnostics.covariance, full.diagnostics.covariance)
     assert back.diagnostics.parameter_names == full.diagnostics.parameter_names
     assert back.camera == full.camera
+
+
+def test_non_coplanar_reference_data_is_refused(shared_data):
+    data = np.loadtxt(shared_data / "calibration" / "tsai" / "ncc_cd.dat")
+    assert data.shape == (300, 5)
+    with pytest.raises(CalibrationError, match="not coplanar"):
+        calibrate(data[:, :3], data[:, 3:], STAR_I)
