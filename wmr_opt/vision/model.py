@@ -55,8 +55,16 @@ def robust_weights(errors_px: np.ndarray, robust: str) -> np.ndarray:
 class ErrorStats:
     """Willson's error statistics of the per-point Euclidean image error [px].
 
-    ``std_px`` uses the ``n - 1`` divisor as Willson's ``cal_eval.c``; ``rms_px`` is
-    ``sqrt(sse / n)``.
+    Parameters
+    ----------
+    mean_px, max_px : float
+        Mean and largest per-point error [px].
+    std_px : float
+        Standard deviation with the ``n - 1`` divisor, as Willson's ``cal_eval.c`` [px].
+    sse_px2 : float
+        Sum of squared errors [px^2].
+    rms_px : float
+        ``sqrt(sse / n)`` [px].
     """
 
     mean_px: float
