@@ -13,6 +13,8 @@ import sys
 import click
 
 from wmr_opt import __version__
+from wmr_opt.commands.calibrate import calibrate_command
+from wmr_opt.commands.localize import localize_command
 from wmr_opt.commands.simulate import simulate_command
 from wmr_opt.commands.study import study_group
 
@@ -30,8 +32,8 @@ def cli(verbose: int) -> None:
 
 cli.add_command(simulate_command)
 cli.add_command(study_group)
-
-
+cli.add_command(calibrate_command)
+cli.add_command(localize_command)
 
 
 def main(argv: list[str] | None = None) -> None:
