@@ -74,6 +74,7 @@ def _sweep_section(a: dict[str, Any], folder: Path) -> str:
     ax.set_xlabel("worst-case peak wheel torque [N m]")
     ax.set_ylabel("worst-case max position error after rms_after_s [mm]")
     ax.set_yscale("log")
+    ax.set_xscale("log")
     ax.set_title("Gain points: accuracy vs torque (colour: log10 torque variation [N m/s])")
     fig.colorbar(sc, ax=ax, label="log10 worst torque variation [N m/s]")
     ax.legend(loc="best")
