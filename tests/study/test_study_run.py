@@ -85,6 +85,13 @@ def test_cli_run_status_export_and_tuned_config(tmp_path):
     assert csv_text.splitlines()[0].startswith("point_id,stage,seq,status,params,sample")
     with StudyStore(out) as store:
         assert len(csv_text.strip().splitlines()) == 1 + len(rows(store))
+    pq = pytest.importorskip("pyarrow.parquet", reason="parquet export needs pyarrow")
+    res = CliRunner().invoke(cli, ["study", "export", str(out), "--format", "parquet",
+                                   "--output", str(tmp_path / "t.parquet")])
+    assert res.exit_code == 0, res.output
+    table = pq.read_table(tmp_path / "t.parquet")
+    assert table.num_rows == len(csv_text.strip().splitlines()) - 1
+    assert "rms_error_m" in table.column_names
     ctl, doc = load_tuned(out / "tuned.toml")
     assert doc["verification"]["vertices"]["samples"] == 64
     summary = json.loads((out / "summary.json").read_text())
