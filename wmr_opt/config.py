@@ -170,22 +170,26 @@ class Table:
                               f"{known})")
 
 
-def _toml_value(value: object) -> str:
-    if isinstance(value, bool):
+def toml_value(value: object) -> str:
+    """TOML literal of a bool, int, float (NumPy scalars too), str or (nested) list."""
+    import numpy as np
+
+    if isinstance(value, (bool, np.bool_)):
         return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        if math.isnan(value):
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        if math.isnan(v):
             return "nan"
-        if math.isinf(value):
-            return "inf" if value > 0 else "-inf"
-        return repr(value)
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
     if isinstance(value, str):
         escaped = value.replace("\\", "\\\\").replace('"', '\\"')
         return f'"{escaped}"'
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
     raise TypeError(f"cannot write {type(value).__name__} to TOML")
 
 
@@ -199,7 +203,7 @@ def dump_toml(data: dict[str, Any], header: str = "") -> str:
     def emit(table: dict[str, Any], prefix: str) -> None:
         for key, value in table.items():
             if not isinstance(value, dict) and value is not None:
-                lines.append(f"{key} = {_toml_value(value)}")
+                lines.append(f"{key} = {toml_value(value)}")
         for key, value in table.items():
             if isinstance(value, dict):
                 name = f"{prefix}.{key}" if prefix else key

@@ -16,9 +16,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from wmr_opt.config import toml_value
 from wmr_opt.errors import CalibrationError
 from wmr_opt.vision import nlp
-from wmr_opt.vision.model import Diagnostics, ErrorStats, _toml_value, robust_weights
+from wmr_opt.vision.model import Diagnostics, ErrorStats, robust_weights
 from wmr_opt.vision.sensor import (
     CameraConstants,
     distort,
@@ -115,22 +116,22 @@ class HomographyCalibration:
         """The calibration as TOML text."""
         lines = ["# wmr_opt floor calibration (homography + kappa1 fallback)", "", "[camera]"]
         for key, value in self.camera.as_dict().items():
-            lines.append(f"{key} = {_toml_value(value)}")
+            lines.append(f"{key} = {toml_value(value)}")
         lines += ["", "[homography]",
-                  "H = [" + ", ".join(_toml_value(list(row)) for row in self.H) + "]",
-                  f"kappa1_per_mm2 = {_toml_value(self.kappa1_per_mm2)}",
-                  f"Cx_px = {_toml_value(self.Cx_px)}",
-                  f"Cy_px = {_toml_value(self.Cy_px)}",
-                  f"sx = {_toml_value(self.sx)}"]
+                  "H = [" + ", ".join(toml_value(list(row)) for row in self.H) + "]",
+                  f"kappa1_per_mm2 = {toml_value(self.kappa1_per_mm2)}",
+                  f"Cx_px = {toml_value(self.Cx_px)}",
+                  f"Cy_px = {toml_value(self.Cy_px)}",
+                  f"sx = {toml_value(self.sx)}"]
         if self.diagnostics is not None:
             d = self.diagnostics
             lines += ["", "[diagnostics]", f"method = \"{d.method}\"",
-                      f"parameter_names = {_toml_value(list(d.parameter_names))}",
-                      "covariance = [" + ", ".join(_toml_value(list(row))
+                      f"parameter_names = {toml_value(list(d.parameter_names))}",
+                      "covariance = [" + ", ".join(toml_value(list(row))
                                                    for row in d.covariance) + "]",
-                      f"condition_number = {_toml_value(d.condition_number)}",
-                      f"tilt_deg = {_toml_value(d.tilt_deg)}",
-                      f"warnings = {_toml_value(list(d.warnings))}"]
+                      f"condition_number = {toml_value(d.condition_number)}",
+                      f"tilt_deg = {toml_value(d.tilt_deg)}",
+                      f"warnings = {toml_value(list(d.warnings))}"]
         return "\n".join(lines) + "\n"
 
     def save(self, path: str) -> None:

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from wmr_opt.config import toml_value
 from wmr_opt.errors import CalibrationError, ConfigError
 from wmr_opt.vision.sensor import (
     CameraConstants,
@@ -241,28 +242,28 @@ class Calibration:
         lines = ["# wmr_opt camera calibration (Tsai model); camera = R world + T", "",
                  "[camera]"]
         for key, value in self.camera.as_dict().items():
-            lines.append(f"{key} = {_toml_value(value)}")
+            lines.append(f"{key} = {toml_value(value)}")
         lines += ["", "[calibration]",
-                  f"f_mm = {_toml_value(self.f_mm)}",
-                  f"kappa1_per_mm2 = {_toml_value(self.kappa1_per_mm2)}",
-                  f"kappa2_per_mm4 = {_toml_value(self.kappa2_per_mm4)}",
-                  f"Cx_px = {_toml_value(self.Cx_px)}",
-                  f"Cy_px = {_toml_value(self.Cy_px)}",
-                  f"sx = {_toml_value(self.sx)}",
-                  f"T_mm = {_toml_value(list(self.T_mm))}",
-                  "R = [" + ", ".join(_toml_value(list(row)) for row in self.R) + "]"]
+                  f"f_mm = {toml_value(self.f_mm)}",
+                  f"kappa1_per_mm2 = {toml_value(self.kappa1_per_mm2)}",
+                  f"kappa2_per_mm4 = {toml_value(self.kappa2_per_mm4)}",
+                  f"Cx_px = {toml_value(self.Cx_px)}",
+                  f"Cy_px = {toml_value(self.Cy_px)}",
+                  f"sx = {toml_value(self.sx)}",
+                  f"T_mm = {toml_value(list(self.T_mm))}",
+                  "R = [" + ", ".join(toml_value(list(row)) for row in self.R) + "]"]
         if self.diagnostics is not None:
             d = self.diagnostics
             lines += ["", "[diagnostics]",
                       f"method = \"{d.method}\"",
-                      f"parameter_names = {_toml_value(list(d.parameter_names))}",
-                      "covariance = [" + ", ".join(_toml_value(list(row))
+                      f"parameter_names = {toml_value(list(d.parameter_names))}",
+                      "covariance = [" + ", ".join(toml_value(list(row))
                                                    for row in d.covariance) + "]",
-                      f"corr_f_Tz = {_toml_value(d.corr_f_Tz)}",
-                      f"condition_number = {_toml_value(d.condition_number)}",
-                      f"tilt_deg = {_toml_value(d.tilt_deg)}",
+                      f"corr_f_Tz = {toml_value(d.corr_f_Tz)}",
+                      f"condition_number = {toml_value(d.condition_number)}",
+                      f"tilt_deg = {toml_value(d.tilt_deg)}",
                       f"degenerate = {'true' if d.degenerate else 'false'}",
-                      f"warnings = {_toml_value(list(d.warnings))}"]
+                      f"warnings = {toml_value(list(d.warnings))}"]
         return "\n".join(lines) + "\n"
 
     def save(self, path: str | Path) -> None:
@@ -318,23 +319,3 @@ class Calibration:
         if not np.all(np.isfinite(out.parameter_vector)):
             raise CalibrationError(f"{path}: calibration contains non-finite values")
         return out
-
-
-def _toml_value(value: object) -> str:
-    """TOML literal of a float, int, str or (nested) list."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (int, np.integer)):
-        return str(int(value))
-    if isinstance(value, (float, np.floating)):
-        v = float(value)
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    raise TypeError(f"cannot write {type(value).__name__} to TOML")
