@@ -205,3 +205,21 @@ def test_sigkill_and_sigint_of_the_driver_lose_nothing_and_resume_identically(tm
     subprocess.run([*cmd[:7], str(ref), "--workers", "0", "--quiet", "--no-report"],
                    check=True, capture_output=True, timeout=300)
     assert _results(out) == _results(ref)  # identical to an uninterrupted run
+
+
+def test_worst_case_search_never_does_worse_than_its_starts(tmp_path):
+    spec = load_spec(STUDIES / "worst_case_smoke.toml")
+    out = run_study(spec, tmp_path, workers=0, show_progress=False)
+    assert out.complete
+    with StudyStore(tmp_path) as st:
+        found = st.points(stage="search")[0].result
+        vert = st.points(stage="vertices")[0].result
+    metric = found["metric"]
+    assert len(found["start_values"]) == 2
+    # the first start is the worst vertex: its value is the vertices' worst case
+    assert found["start_values"][0] == pytest.approx(max(vert["metrics"][metric]))
+    assert found["value"] >= max(found["start_values"]) - 1e-9
+    assert all(b >= a for a, b in zip(found["history"], found["history"][1:], strict=False))
+    assert found["history"][-1] == pytest.approx(found["value"])
+    lo, hi = 20.6 * 0.8, 20.6 * 1.2
+    assert lo - 1e-9 <= found["x"]["mass_kg"] <= hi + 1e-9

@@ -50,6 +50,7 @@ def search_point(scenario: Scenario, point: dict[str, Any], criteria: dict[str, 
     iw = scenario.nominal.wheel_inertia_kgm2
     history: list[float] = []
     evaluations = [0]
+    record = [False]
 
     def objective(x: np.ndarray) -> np.ndarray:
         xs = np.atleast_2d(x.T)  # (S, 6)
@@ -62,8 +63,11 @@ def search_point(scenario: Scenario, point: dict[str, Any], criteria: dict[str, 
             v = np.where(res.metrics["diverged"], -np.inf, v)
         v = np.where(np.isnan(v), -sign * np.inf, v)  # undefined: never the worst
         f = sign * v
-        history.append(float(-sign * np.min(f)) if np.isfinite(np.min(f)) else
-                       float(-sign * np.min(f)))
+        if record[0]:  # the worst value found so far, after each generation
+            gen = float(sign * np.min(f))
+            if history:
+                gen = max(history[-1], gen) if sign < 0 else min(history[-1], gen)
+            history.append(gen)
         return f
 
     seed = seed_of(point["id"])
@@ -75,6 +79,10 @@ def search_point(scenario: Scenario, point: dict[str, Any], criteria: dict[str, 
     starts = [np.clip(np.asarray(s, dtype=float), lo, hi) for s in p["starts"]]
     for j, s in enumerate(starts[:pop]):
         init[j] = s
+    # The starts' own values, for the report (not part of the search history).
+    start_values = ([float(sign * f) for f in objective(np.array(starts).T)]
+                    if starts else [])
+    record[0] = True
     res = differential_evolution(objective, bounds, maxiter=p["maxiter"], init=init,
                                  seed=np.random.default_rng(seed), vectorized=True,
                                  updating="deferred", polish=False, tol=0.0, atol=0.0)
@@ -82,8 +90,6 @@ def search_point(scenario: Scenario, point: dict[str, Any], criteria: dict[str, 
     final = simulate(scenario, PlantBatch(np.array([[*best_x[:4], iw]]),
                                           np.array([best_x[4:6]])), cp[None, :])
     value = float(final.metrics[metric][0])
-    start_values = ([float(-sign * v) for v in objective(np.array(starts).T)]
-                    if starts else [])
     return {"metric": metric, "value": value, "x": dict(zip(X_NAMES, best_x, strict=True)),
             "metrics": metrics_lists(final), "evaluations": evaluations[0],
             "generations": int(res.nit), "history": history,
