@@ -116,8 +116,13 @@ def _as_arrays(metrics: dict[str, list]) -> dict[str, np.ndarray]:
 
 
 def evaluate_on_vertices(scenario: Scenario, gains_list: list[dict[str, Any]],
-                         criteria: dict[str, float]) -> list[dict[str, Any]]:
-    """Each gain point against every vertex of the box, all in one batch."""
+                         criteria: dict[str, float], with_vertices: bool = False
+                         ) -> list[dict[str, Any]]:
+    """Each gain point against every vertex of the box, all in one batch.
+
+    ``with_vertices`` adds the vertices' parameters to each result (needed where a later
+    stage starts from the worst vertex; left out of sweeps to keep results small).
+    """
     vertices = scenario.uncertainty.vertices(scenario.nominal)
     nv = len(vertices)
     params = np.vstack([vertices.params] * len(gains_list))
@@ -127,9 +132,11 @@ def evaluate_on_vertices(scenario: Scenario, gains_list: list[dict[str, Any]],
     out = []
     for j in range(len(gains_list)):
         m = metrics_lists(res, j * nv, (j + 1) * nv)
-        out.append({"metrics": m, "summary": summarize(_as_arrays(m), criteria),
-                    "vertices": {"params": vertices.params.tolist(),
-                                 "disturbance_Nm": vertices.disturbance_Nm.tolist()}})
+        res_j: dict[str, Any] = {"metrics": m, "summary": summarize(_as_arrays(m), criteria)}
+        if with_vertices:
+            res_j["vertices"] = {"params": vertices.params.tolist(),
+                                 "disturbance_Nm": vertices.disturbance_Nm.tolist()}
+        out.append(res_j)
     return out
 
 
@@ -219,7 +226,8 @@ def run_task(task: dict[str, Any]) -> list[dict[str, Any]]:
         stage, criteria, kp = task["stage"], task["criteria"], task["kind_params"]
         if stage in ("grid", "vertices", "verify_vertices"):
             results = evaluate_on_vertices(scenario, [p["params"].get("gains", p["params"])
-                                                      for p in points], criteria)
+                                                      for p in points], criteria,
+                                           with_vertices=stage == "vertices")
         elif stage in ("mc", "verify_mc"):
             results = evaluate_montecarlo(scenario, points, criteria, kp)
         elif stage == "region":

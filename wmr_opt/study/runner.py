@@ -78,6 +78,11 @@ class _Backend:
     name = "inline"
     workers = 1
 
+    @property
+    def in_flight(self) -> int:
+        """Tasks kept submitted at once, so no worker waits while the driver commits."""
+        return 3 * self.workers
+
     def submit(self, task: dict[str, Any]) -> Any:
         """Start evaluating a task; returns a future."""
         raise NotImplementedError
@@ -310,7 +315,7 @@ def run_study(spec: StudySpec, out_dir: str | Path, *, fresh: bool = False,
                 done_here = 0
                 failed_here = 0
                 try:
-                    for _ in range(2 * backend.workers):
+                    for _ in range(backend.in_flight):
                         task = next(tasks, None)
                         if task is None:
                             break
