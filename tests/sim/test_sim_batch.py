@@ -149,3 +149,24 @@ def test_a_sample_does_not_depend_on_its_position_in_the_batch(backend):
     for name in ("rms_error_m", "t_settle_1mm_s", "torque_variation_Nm_per_s"):
         assert full.metrics[name][12] == part.metrics[name][2] == alone.metrics[name][0], name
     assert np.array_equal(full.final_state[12], alone.final_state[0])
+
+
+def test_falls_back_to_numpy_without_a_c_compiler(tmp_path):
+    """With no compiler on PATH the simulator still runs, on its NumPy path."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    scenario = tmp_path / "s.toml"
+    scenario.write_text("[simulation]\nduration_s = 0.3\nrms_after_s = 0.1\n")
+    env = {k: v for k, v in os.environ.items() if k != "CC"}
+    env["PATH"] = str(Path(sys.executable).parent)  # python only: no cc, no gcc
+    env["WMR_OPT_CACHE"] = str(tmp_path / "cache")
+    done = subprocess.run([sys.executable, "-m", "wmr_opt", "simulate", str(scenario), "--json"],
+                          capture_output=True, text=True, env=env, timeout=120)
+    assert done.returncode == 0, done.stderr
+    out = json.loads(done.stdout)
+    assert out["backend"] == "numpy" and out["samples"] == 1
+    assert not any((tmp_path / "cache").glob("*.so"))
