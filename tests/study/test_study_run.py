@@ -223,3 +223,37 @@ def test_worst_case_search_never_does_worse_than_its_starts(tmp_path):
     assert found["history"][-1] == pytest.approx(found["value"])
     lo, hi = 20.6 * 0.8, 20.6 * 1.2
     assert lo - 1e-9 <= found["x"]["mass_kg"] <= hi + 1e-9
+
+
+@pytest.mark.integration
+def test_a_killed_worker_fails_its_points_cleanly_and_they_are_retried(tmp_path):
+    spec_file = tmp_path / "mc.toml"
+    spec_file.write_text(
+        f'[study]\nkind = "montecarlo"\nscenario = "{STUDIES / "paper.toml"}"\n'
+        'points_per_task = 1\n[scenario.simulation]\nduration_s = 4.0\nrms_after_s = 2.0\n'
+        '[montecarlo]\nsamples = 6000\nbatch = 100\n')
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "wmr_opt", "study", "run", str(spec_file), "--out", str(out),
+           "--workers", "2", "--quiet", "--no-report"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    workers = []
+    while time.time() < deadline:
+        time.sleep(0.2)
+        workers = [c for c in _children(proc.pid) if _alive(c)
+                   and "spawn_main" in open(f"/proc/{c}/cmdline").read()]
+        if workers and _done(out) >= 2:
+            break
+    assert workers
+    os.kill(workers[0], signal.SIGKILL)  # e.g. the OOM killer
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 1, stderr
+    assert "Traceback" not in stderr and "retried on the next run" in stderr
+    with StudyStore(out) as st:
+        status = st.status()
+        failed = st.points(status="failed")
+    assert status["failed"] >= 1 and "worker failed" in failed[0].error
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    with StudyStore(out) as st:
+        assert st.status() == {"total": 61, "done": 61, "failed": 0, "pending": 0}

@@ -237,6 +237,78 @@ class RunOutcome:
     stages: list[str] = field(default_factory=list)
 
 
+class _StageRun:
+    """Keep a back end busy with one stage's tasks and commit every outcome as it comes.
+
+    A task whose worker died (or could not be submitted: a broken pool) has its points
+    recorded as failed, to be retried on the next run.
+    """
+
+    def __init__(self, backend: _Backend, store: StudyStore, outcome: RunOutcome,
+                 on_commit: Callable[[int], None] | None,
+                 tasks: Iterator[dict[str, Any]]) -> None:
+        self.backend, self.store, self.outcome = backend, store, outcome
+        self.on_commit, self.tasks = on_commit, tasks
+        self.pending: set = set()
+        self.submitted: dict[Any, dict[str, Any]] = {}
+        self.done = 0
+        self.failed = 0
+        self.broken = False
+        self.start = time.perf_counter()
+
+    def rate(self) -> float:
+        """Points finished per second in this stage."""
+        return self.done / max(1e-9, time.perf_counter() - self.start)
+
+    def _submit_next(self) -> None:
+        task = None if self.broken else next(self.tasks, None)
+        if task is None:
+            return
+        try:
+            fut = self.backend.submit(task)
+        except Exception as err:  # noqa: BLE001 - e.g. a broken pool
+            self.broken = True
+            self._record([{"id": p["id"], "ok": False, "error": f"not run: {err!r}"}
+                          for p in task["points"]])
+            return
+        self.pending.add(fut)
+        self.submitted[fut] = task
+
+    def _record(self, items: list[dict[str, Any]]) -> None:
+        for item in items:
+            if item["ok"]:
+                self.store.commit_result(item["id"], item["result"], item["elapsed_s"])
+                self.outcome.sim_seconds += item["elapsed_s"]
+                self.done += 1
+            else:
+                self.store.commit_failure(item["id"], item["error"])
+                self.failed += 1
+                logger.error("point %s failed: %s", item["id"], item["error"].splitlines()[0])
+            self.outcome.computed += 1
+            if self.on_commit is not None:
+                self.on_commit(self.outcome.computed)
+
+    def execute(self, progress: Progress, bar: Any, already_done: int) -> None:
+        """Run every task of the stage, advancing ``bar`` from ``already_done``."""
+        for _ in range(self.backend.in_flight):
+            self._submit_next()
+        while self.pending:
+            finished, self.pending = self.backend.wait_any(self.pending)
+            for fut in finished:
+                task = self.submitted.pop(fut, {"points": []})
+                try:
+                    items = self.backend.result(fut)
+                except Exception as err:  # noqa: BLE001 - a worker died mid-task
+                    self.broken = self.broken or "Broken" in type(err).__name__
+                    msg = f"worker failed: {type(err).__name__}: {err}"
+                    items = [{"id": p["id"], "ok": False, "error": msg}
+                             for p in task["points"]]
+                self._record(items)
+                self._submit_next()
+            progress.update(bar, completed=already_done + self.done,
+                            rate=f"{self.rate():.1f} pts/s")
+
+
 def _tasks(spec: StudySpec, stage: str, store: StudyStore, todo: list[str],
            per_task: int) -> Iterator[dict[str, Any]]:
     records = {r.id: r for r in store.points(stage=stage)}
@@ -309,45 +381,16 @@ def run_study(spec: StudySpec, out_dir: str | Path, *, fresh: bool = False,
                     backend = make_backend(workers, scheduler, dask_local)
                     outcome.backend = backend.name
                 per_task = plan.points_per_task(spec, stage, len(todo), backend.workers)
-                tasks = _tasks(spec, stage, store, todo, per_task)
-                pending: set = set()
-                stage_start = time.perf_counter()
-                done_here = 0
-                failed_here = 0
+                run = _StageRun(backend, store, outcome, on_commit,
+                                _tasks(spec, stage, store, todo, per_task))
                 try:
-                    for _ in range(backend.in_flight):
-                        task = next(tasks, None)
-                        if task is None:
-                            break
-                        pending.add(backend.submit(task))
-                    while pending:
-                        finished, pending = backend.wait_any(pending)
-                        for fut in finished:
-                            for item in backend.result(fut):
-                                if item["ok"]:
-                                    store.commit_result(item["id"], item["result"],
-                                                        item["elapsed_s"])
-                                    outcome.sim_seconds += item["elapsed_s"]
-                                    done_here += 1
-                                else:
-                                    store.commit_failure(item["id"], item["error"])
-                                    failed_here += 1
-                                    logger.error("point %s failed: %s", item["id"],
-                                                 item["error"].splitlines()[0])
-                                outcome.computed += 1
-                                if on_commit is not None:
-                                    on_commit(outcome.computed)
-                            task = next(tasks, None)
-                            if task is not None:
-                                pending.add(backend.submit(task))
-                        rate = done_here / max(1e-9, time.perf_counter() - stage_start)
-                        progress.update(bar, completed=len(ids) - len(todo) + done_here,
-                                        rate=f"{rate:.1f} pts/s")
+                    run.execute(progress, bar, len(ids) - len(todo))
                 except KeyboardInterrupt:
                     outcome.interrupted = True
-                    backend.abort(pending)
+                    backend.abort(run.pending)
                     backend = None
                     break
+                failed_here = run.failed
                 outcome.failed += failed_here
                 if failed_here:
                     break  # later stages need this one complete; failed points retry
