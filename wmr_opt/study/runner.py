@@ -17,7 +17,6 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
@@ -124,40 +123,144 @@ class InlineBackend(_Backend):
         return run_task(fut.task)
 
 
+def _worker_main(conn: Any, driver_pid: int) -> None:
+    """Loop of a local worker process: evaluate the tasks sent on ``conn`` until ``None``."""
+    _die_with_parent(driver_pid)
+    while True:
+        try:
+            job = conn.recv()
+        except EOFError:
+            return
+        if job is None:
+            return
+        key, task = job
+        conn.send((key, run_task(task)))
+
+
+@dataclass
+class _Worker:
+    proc: Any
+    conn: Any
+    task_key: int | None = None
+
+
 class LocalPoolBackend(_Backend):
-    """A pool of spawned worker processes on this machine."""
+    """Spawned worker processes on this machine, each with its own pipe.
+
+    Workers start with SIGINT ignored (a Ctrl-C in the terminal reaches the driver alone,
+    which stops cleanly) and die with the driver. Each has a private pipe, so a worker
+    killed at any moment (e.g. by the OOM killer) can hold no lock the others need: only
+    its own task fails, a replacement starts, and the run goes on.
+    """
 
     name = "local"
 
     def __init__(self, workers: int) -> None:
         self.workers = workers
-        self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
-                                        initializer=_die_with_parent,
-                                        initargs=(os.getpid(),))
+        self.ctx = get_context("spawn")
+        self.pool: list[_Worker] = []
+        self.backlog: list[tuple[int, dict[str, Any]]] = []
+        self.finished: dict[int, list[dict[str, Any]] | Exception] = {}
+        self._next_key = 0
+        for _ in range(workers):
+            self._spawn()
 
-    def submit(self, task: dict[str, Any]) -> Future:
-        """Start evaluating a task; returns a future."""
-        return self.pool.submit(run_task, task)
+    def _spawn(self) -> None:
+        parent, child = self.ctx.Pipe()
+        try:
+            previous = signal.signal(signal.SIGINT, signal.SIG_IGN)  # inherited by the child
+        except ValueError:  # not the main thread
+            previous = None
+        try:
+            proc = self.ctx.Process(target=_worker_main, args=(child, os.getpid()),
+                                    daemon=True)
+            proc.start()
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGINT, previous)
+        child.close()
+        self.pool.append(_Worker(proc, parent))
+
+    def submit(self, task: dict[str, Any]) -> int:
+        """Queue a task; returns its key."""
+        key = self._next_key
+        self._next_key += 1
+        self.backlog.append((key, task))
+        self._dispatch()
+        return key
+
+    def _dispatch(self) -> None:
+        for w in self.pool:
+            if not self.backlog:
+                return
+            if w.task_key is None and w.proc.exitcode is None:
+                key, task = self.backlog.pop(0)
+                try:
+                    w.conn.send((key, task))
+                    w.task_key = key
+                except OSError as err:
+                    self.finished[key] = RuntimeError(f"could not reach worker: {err}")
+
+    def _retire(self, w: _Worker, why: str) -> None:
+        if w.task_key is not None:
+            self.finished[w.task_key] = RuntimeError(why)
+        self.pool.remove(w)
+        w.conn.close()
+        self._spawn()
 
     def wait_any(self, pending: set) -> tuple[set, set]:
-        """Block until at least one future is done: (done, still pending)."""
-        done, rest = wait(pending, return_when=FIRST_COMPLETED)
-        return set(done), set(rest)
+        """Block until at least one submitted task is done: (done, still pending)."""
+        from multiprocessing.connection import wait as conn_wait
+
+        while not (pending & self.finished.keys()):
+            self._dispatch()
+            busy = {w.conn: w for w in self.pool if w.task_key is not None}
+            sentinels = {w.proc.sentinel: w for w in self.pool}
+            for ready in conn_wait(list(busy) + list(sentinels), timeout=1.0):
+                if ready in busy:
+                    w = busy[ready]
+                    try:
+                        key, items = w.conn.recv()
+                    except (EOFError, OSError):
+                        continue  # the sentinel reports the death
+                    self.finished[key] = items
+                    w.task_key = None
+            for w in list(self.pool):
+                if w.proc.exitcode is not None:
+                    self._retire(w, f"worker process {w.proc.pid} died "
+                                    f"(exit code {w.proc.exitcode})")
+        done = pending & self.finished.keys()
+        return done, pending - done
+
+    def result(self, key: int) -> list[dict[str, Any]]:
+        """The outcomes of a finished task (raises if its worker died)."""
+        out = self.finished.pop(key)
+        if isinstance(out, Exception):
+            raise out
+        return out
 
     def abort(self, pending: set) -> None:
         """Stop everything at once (Ctrl-C)."""
-        for fut in pending:
-            fut.cancel()
-        for proc in list(getattr(self.pool, "_processes", {}).values()):
-            try:
-                proc.kill()
-            except (OSError, AttributeError):
-                pass
-        self.pool.shutdown(wait=False, cancel_futures=True)
+        for w in self.pool:
+            w.proc.kill()
+        for w in self.pool:
+            w.proc.join(timeout=5)
+            w.conn.close()
+        self.pool = []
 
     def close(self) -> None:
-        """Release the executor."""
-        self.pool.shutdown(wait=True, cancel_futures=True)
+        """Stop the workers (they finish no further task)."""
+        for w in self.pool:
+            try:
+                w.conn.send(None)
+            except OSError:
+                pass
+        for w in self.pool:
+            w.proc.join(timeout=10)
+            if w.proc.exitcode is None:
+                w.proc.kill()
+            w.conn.close()
+        self.pool = []
 
 
 class DaskBackend(_Backend):
