@@ -1,0 +1,404 @@
+"""Planning maps: validation, exact growth of obstacles by the robot, the free space.
+
+The robot turns in place about its axle midpoint, so its footprint is the disk of its
+circumradius; obstacles are grown by that disk (plus an explicit clearance) so the
+robot becomes a point. The disk is replaced by a regular polygon *circumscribed* about
+it, so the grown obstacles contain the exact Minkowski sum (never the reverse). The
+grown obstacles are united (touching and overlapping ones merge), the walls of the
+bounding box grow too, and the free space is the shrunk box minus the union: a list of
+polygon components (more than one when pockets of free space are enclosed).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import shapely
+from shapely.geometry import Point, Polygon, box
+from shapely.geometry.polygon import orient as orient_polygon
+
+from wmr_opt.errors import ConfigError, GeometryError
+
+logger = logging.getLogger(__name__)
+
+#: Sides of the regular polygon circumscribing the robot's disk.
+DEFAULT_DISK_SIDES = 16
+
+_MAP_KEYS = {"bounds", "obstacles", "start", "goal", "robot_radius_m", "clearance_m",
+             "speed_mps", "start_heading_deg", "max_curvature_per_m", "max_accel_mps2",
+             "name", "description"}
+
+
+@dataclass(frozen=True)
+class PlanningMap:
+    """A map file's content, validated, in SI units.
+
+    Attributes
+    ----------
+    bounds : tuple of float
+        ``(xmin, ymin, xmax, ymax)`` of the workspace [m].
+    obstacles : tuple of numpy.ndarray
+        Obstacle polygons, each ``(n, 2)`` [m], as given (either orientation).
+    start, goal : tuple of float
+        Start and goal of the axle midpoint [m].
+    robot_radius_m : float
+        Circumradius of the robot's footprint about the axle midpoint [m] (0: a point).
+    clearance_m : float
+        Extra clearance added to the growth [m].
+    speed_mps : float
+        Cruise speed of the timed reference [m/s].
+    start_heading_rad : float or None
+        Heading of the robot at the start [rad], if given.
+    max_curvature_per_m : float
+        Bound on the smoothed path's curvature [1/m].
+    max_accel_mps2 : float
+        Peak acceleration of the start and stop ramps [m/s^2].
+    """
+
+    bounds: tuple[float, float, float, float]
+    obstacles: tuple[np.ndarray, ...]
+    start: tuple[float, float]
+    goal: tuple[float, float]
+    robot_radius_m: float = 0.0
+    clearance_m: float = 0.0
+    speed_mps: float = 0.1
+    start_heading_rad: float | None = None
+    max_curvature_per_m: float = 10.0
+    max_accel_mps2: float = 0.05
+    name: str = ""
+
+    @property
+    def growth_m(self) -> float:
+        """Distance the obstacles and walls grow by [m]."""
+        return self.robot_radius_m + self.clearance_m
+
+
+def _number(value: Any, key: str, *, minimum: float | None = None,
+            positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{key}: expected a number, got {value!r}")
+    out = float(value)
+    if not math.isfinite(out):
+        raise ConfigError(f"{key}: expected a finite number, got {value!r}")
+    if positive and out <= 0.0:
+        raise ConfigError(f"{key}: expected a positive number, got {value!r}")
+    if minimum is not None and out < minimum:
+        raise ConfigError(f"{key}: expected a number >= {minimum}, got {value!r}")
+    return out
+
+
+def _point(value: Any, key: str) -> tuple[float, float]:
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise ConfigError(f"{key}: expected a point [x, y] in metres, got {value!r}")
+    return (_number(value[0], f"{key}[0]"), _number(value[1], f"{key}[1]"))
+
+
+def map_from_dict(data: dict[str, Any], source: str = "map") -> PlanningMap:
+    """Validate a map given as a dictionary (the content of a JSON or TOML map file).
+
+    Parameters
+    ----------
+    data : dict
+        Keys ``bounds``, ``obstacles``, ``start``, ``goal`` and optionally
+        ``robot_radius_m``, ``clearance_m``, ``speed_mps``, ``start_heading_deg``,
+        ``max_curvature_per_m``, ``max_accel_mps2``, ``name``, ``description``.
+    source : str
+        Name used in error messages.
+
+    Returns
+    -------
+    PlanningMap
+
+    Raises
+    ------
+    ConfigError
+        On a missing or unknown key or a value of the wrong type.
+    GeometryError
+        On an invalid polygon or bounds.
+    """
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: expected a table of keys, got {type(data).__name__}")
+    unknown = sorted(set(data) - _MAP_KEYS)
+    if unknown:
+        raise ConfigError(f"{source}: unknown key(s) {', '.join(unknown)}; expected some of "
+                          f"{', '.join(sorted(_MAP_KEYS))}")
+    for key in ("bounds", "obstacles", "start", "goal"):
+        if key not in data:
+            raise ConfigError(f"{source}: missing key {key!r}")
+    raw_bounds = data["bounds"]
+    if not isinstance(raw_bounds, (list, tuple)) or len(raw_bounds) != 4:
+        raise ConfigError(f"bounds: expected [xmin, ymin, xmax, ymax] in metres, "
+                          f"got {raw_bounds!r}")
+    bounds = tuple(_number(v, f"bounds[{i}]") for i, v in enumerate(raw_bounds))
+    if not (bounds[0] < bounds[2] and bounds[1] < bounds[3]):
+        raise GeometryError(f"bounds: expected xmin < xmax and ymin < ymax, got {bounds}")
+    raw_obstacles = data["obstacles"]
+    if not isinstance(raw_obstacles, (list, tuple)):
+        raise ConfigError("obstacles: expected a list of polygons (lists of [x, y])")
+    obstacles = []
+    for i, poly in enumerate(raw_obstacles):
+        if not isinstance(poly, (list, tuple)):
+            raise ConfigError(f"obstacles[{i}]: expected a list of [x, y] points")
+        pts = np.array([_point(p, f"obstacles[{i}][{j}]") for j, p in enumerate(poly)],
+                       dtype=float).reshape(-1, 2)
+        obstacles.append(pts)
+    heading = data.get("start_heading_deg")
+    return PlanningMap(
+        bounds=bounds,  # type: ignore[arg-type]
+        obstacles=tuple(obstacles),
+        start=_point(data["start"], "start"),
+        goal=_point(data["goal"], "goal"),
+        robot_radius_m=_number(data.get("robot_radius_m", 0.0), "robot_radius_m", minimum=0.0),
+        clearance_m=_number(data.get("clearance_m", 0.0), "clearance_m", minimum=0.0),
+        speed_mps=_number(data.get("speed_mps", 0.1), "speed_mps", positive=True),
+        start_heading_rad=(None if heading is None
+                           else math.radians(_number(heading, "start_heading_deg"))),
+        max_curvature_per_m=_number(data.get("max_curvature_per_m", 10.0),
+                                    "max_curvature_per_m", positive=True),
+        max_accel_mps2=_number(data.get("max_accel_mps2", 0.05), "max_accel_mps2",
+                               positive=True),
+        name=str(data.get("name", "")),
+    )
+
+
+def load_map(path: str | Path) -> PlanningMap:
+    """Read and validate a map file (``.toml`` or ``.json``).
+
+    Raises
+    ------
+    ConfigError
+        If the file is missing, unparsable or has bad keys.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read map file ({err.strerror})") from err
+    try:
+        if path.suffix.lower() == ".json":
+            data = json.loads(text)
+        else:
+            data = tomllib.loads(text)
+    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as err:
+        raise ConfigError(f"{path}: not valid {path.suffix.lstrip('.').upper() or 'TOML'}: "
+                          f"{err}") from err
+    return map_from_dict(data, source=str(path))
+
+
+def validate_polygon(points: np.ndarray, index: int,
+                     bounds: tuple[float, float, float, float] | None = None) -> Polygon:
+    """Check one obstacle polygon and return it as a counter-clockwise shapely polygon.
+
+    Repeated (consecutive) and collinear vertices are tolerated; either orientation is
+    accepted.
+
+    Parameters
+    ----------
+    points : numpy.ndarray
+        ``(n, 2)`` vertices [m]; the closing vertex may be repeated or not.
+    index : int
+        Index of the polygon in the map (for messages).
+    bounds : tuple of float, optional
+        ``(xmin, ymin, xmax, ymax)`` [m] the polygon must lie inside.
+
+    Raises
+    ------
+    GeometryError
+        Non-finite coordinates, fewer than 3 distinct vertices, zero area, a
+        self-intersecting boundary, or a polygon outside the bounds.
+    """
+    pts = np.asarray(points, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] != 2:
+        raise GeometryError(f"obstacle {index}: expected a list of [x, y] vertices")
+    if not np.all(np.isfinite(pts)):
+        raise GeometryError(f"obstacle {index}: non-finite coordinate")
+    keep = np.ones(len(pts), dtype=bool)
+    if len(pts) > 1:
+        keep[1:] = np.any(pts[1:] != pts[:-1], axis=1)
+    pts = pts[keep]
+    if len(pts) > 1 and np.all(pts[0] == pts[-1]):
+        pts = pts[:-1]
+    if len(np.unique(pts, axis=0)) < 3:
+        raise GeometryError(f"obstacle {index}: expected at least 3 distinct vertices, "
+                            f"got {len(np.unique(pts, axis=0))}")
+    ring = shapely.LinearRing(pts)
+    if not ring.is_simple:
+        raise GeometryError(f"obstacle {index}: boundary is not simple "
+                            f"({shapely.is_valid_reason(Polygon(pts))})")
+    poly = Polygon(pts)
+    if poly.area <= 0.0:
+        raise GeometryError(f"obstacle {index}: zero area (all vertices collinear)")
+    if not poly.is_valid:
+        raise GeometryError(f"obstacle {index}: invalid polygon "
+                            f"({shapely.is_valid_reason(poly)})")
+    if bounds is not None and not box(*bounds).covers(poly):
+        raise GeometryError(f"obstacle {index}: not inside the bounds {tuple(bounds)}")
+    return orient_polygon(poly, 1.0)
+
+
+def disk_polygon(radius_m: float, sides: int = DEFAULT_DISK_SIDES) -> np.ndarray:
+    """Vertices of a regular polygon circumscribed about a disk.
+
+    Parameters
+    ----------
+    radius_m : float
+        Disk radius [m].
+    sides : int
+        Number of sides (>= 3). The edge normals point at angles ``2 pi k / sides``, so
+        axis-aligned edges stay axis-aligned.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(sides, 2)`` counter-clockwise vertices [m]; each edge is tangent to the disk.
+    """
+    if sides < 3:
+        raise ConfigError(f"disk sides: expected >= 3, got {sides}")
+    ang = np.pi / sides + 2.0 * np.pi * np.arange(sides) / sides
+    rv = radius_m / math.cos(math.pi / sides)
+    return np.column_stack([rv * np.cos(ang), rv * np.sin(ang)])
+
+
+def grow_polygon(poly: Polygon, radius_m: float, sides: int = DEFAULT_DISK_SIDES) -> Polygon:
+    """Minkowski sum of a simple polygon and the circumscribed disk polygon.
+
+    Exact for the polygonal footprint: a convex polygon gives the convex hull of the
+    vertex sums; a concave one is the union of the polygon and of each edge swept by
+    the footprint (the convex hull of the footprint at both ends of the edge).
+    """
+    if radius_m == 0.0:
+        return poly
+    disk = disk_polygon(radius_m, sides)
+    verts = np.asarray(poly.exterior.coords)[:-1]
+    if poly.convex_hull.area == poly.area:
+        return shapely.convex_hull(shapely.multipoints((verts[:, None, :]
+                                                        + disk[None]).reshape(-1, 2)))
+    nxt = np.roll(verts, -1, axis=0)
+    swept = np.concatenate([verts[:, None, :] + disk[None], nxt[:, None, :] + disk[None]],
+                           axis=1)  # (n_edges, 2 * sides, 2)
+    hulls = shapely.convex_hull(shapely.multipoints(swept))
+    return shapely.union_all(np.concatenate([[poly], hulls]))
+
+
+@dataclass(frozen=True)
+class FreeSpace:
+    """The free space of a grown map, for a point robot.
+
+    Attributes
+    ----------
+    bounds : tuple of float
+        The workspace bounds [m] as given.
+    growth_m : float
+        The growth applied to obstacles and walls [m].
+    raw : tuple of shapely.Polygon
+        Validated obstacles, counter-clockwise.
+    grown : tuple of shapely.Polygon
+        Each obstacle grown by the footprint (before union).
+    blocked : shapely.Geometry
+        Union of the grown obstacles.
+    components : tuple of shapely.Polygon
+        Connected components of the free space (closed sets), oriented with the free
+        region on the left of every ring (exteriors counter-clockwise, holes clockwise).
+    """
+
+    bounds: tuple[float, float, float, float]
+    growth_m: float
+    raw: tuple[Polygon, ...]
+    grown: tuple[Polygon, ...]
+    blocked: Any
+    components: tuple[Polygon, ...]
+    _prepared: Any = field(default=None, repr=False, compare=False)
+
+    @property
+    def region(self) -> Any:
+        """The free space as one shapely geometry (Polygon or MultiPolygon)."""
+        return shapely.union_all(list(self.components)) if self.components else Polygon()
+
+    def component_of(self, point: tuple[float, float]) -> int:
+        """Index of the free component covering ``point``, or -1."""
+        p = Point(point)
+        for k, comp in enumerate(self.components):
+            if comp.covers(p):
+                return k
+        return -1
+
+    def check_point(self, point: tuple[float, float], name: str) -> int:
+        """Check that ``point`` is in the (closed) free space; return its component.
+
+        Raises
+        ------
+        GeometryError
+            Naming the point and the obstacle(s) whose grown shape contains it, or the
+            wall band it lies in.
+        """
+        x, y = point
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise GeometryError(f"{name} {point}: non-finite coordinate")
+        comp = self.component_of(point)
+        if comp >= 0:
+            return comp
+        p = Point(point)
+        hits = [i for i, g in enumerate(self.grown) if g.covers(p)]
+        raw_hits = [i for i, g in enumerate(self.raw) if g.covers(p)]
+        if raw_hits:
+            raise GeometryError(f"{name} {tuple(point)} lies inside obstacle "
+                                f"{', '.join(map(str, raw_hits))}")
+        if hits:
+            raise GeometryError(
+                f"{name} {tuple(point)} lies inside grown obstacle "
+                f"{', '.join(map(str, hits))} (within robot radius + clearance "
+                f"{self.growth_m:g} m of it)")
+        raise GeometryError(f"{name} {tuple(point)} lies outside the free bounds "
+                            f"(bounds {self.bounds} shrunk by {self.growth_m:g} m)")
+
+
+def build_free_space(bounds: tuple[float, float, float, float],
+                     obstacles: list[np.ndarray] | tuple[np.ndarray, ...],
+                     growth_m: float = 0.0, disk_sides: int = DEFAULT_DISK_SIDES) -> FreeSpace:
+    """Validate obstacles, grow them and the walls, and compute the free space.
+
+    Parameters
+    ----------
+    bounds : tuple of float
+        ``(xmin, ymin, xmax, ymax)`` [m].
+    obstacles : sequence of numpy.ndarray
+        Polygons ``(n, 2)`` [m].
+    growth_m : float
+        Robot circumradius plus clearance [m], >= 0.
+    disk_sides : int
+        Sides of the polygon circumscribing the footprint disk.
+
+    Raises
+    ------
+    GeometryError
+        On an invalid polygon, or when the grown walls leave no free space.
+    """
+    if not (math.isfinite(growth_m) and growth_m >= 0.0):
+        raise GeometryError(f"growth: expected a finite distance >= 0 m, got {growth_m}")
+    raw = tuple(validate_polygon(p, i, bounds) for i, p in enumerate(obstacles))
+    grown = tuple(grow_polygon(p, growth_m, disk_sides) for p in raw)
+    xmin, ymin, xmax, ymax = bounds
+    if xmax - xmin <= 2 * growth_m or ymax - ymin <= 2 * growth_m:
+        raise GeometryError(f"bounds {tuple(bounds)}: narrower than twice the growth "
+                            f"{growth_m:g} m; no free space")
+    inner = box(xmin + growth_m, ymin + growth_m, xmax - growth_m, ymax - growth_m)
+    blocked = shapely.union_all(list(grown)) if grown else Polygon()
+    free = inner.difference(blocked) if grown else inner
+    parts = [g for g in shapely.get_parts(free) if isinstance(g, Polygon) and g.area > 0.0]
+    components = tuple(orient_polygon(shapely.normalize(p), 1.0) for p in parts)
+    logger.debug("free space: %d component(s), %d obstacle(s)", len(components), len(raw))
+    return FreeSpace(bounds=tuple(bounds), growth_m=growth_m, raw=raw,  # type: ignore[arg-type]
+                     grown=grown, blocked=blocked, components=components)
+
+
+def free_space_of(planning_map: PlanningMap, disk_sides: int = DEFAULT_DISK_SIDES) -> FreeSpace:
+    """:func:`build_free_space` for a :class:`PlanningMap`."""
+    return build_free_space(planning_map.bounds, planning_map.obstacles,
+                            planning_map.growth_m, disk_sides)
