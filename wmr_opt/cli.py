@@ -13,6 +13,7 @@ import sys
 import click
 
 from wmr_opt import __version__
+from wmr_opt.commands.plan import plan_command
 
 logger = logging.getLogger(__name__)
 
@@ -26,6 +27,7 @@ def cli(verbose: int) -> None:
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
 
 
+cli.add_command(plan_command)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -388,16 +388,27 @@ class ArcLengthPath:
         Increasing arc-length stations [m], starting at 0.
     points_m : numpy.ndarray
         Shape ``(len(s_m), 2)``: positions [m] at those stations.
+    end_derivatives : tuple of numpy.ndarray, optional
+        ``(dP/ds, d2P/ds2)`` at the start and ``(dP/ds, d2P/ds2)`` at the end (each
+        shape ``(2,)``), imposed as end conditions of the quintic fit; the default
+        is scipy's not-a-knot condition.
     """
 
-    def __init__(self, s_m: np.ndarray, points_m: np.ndarray) -> None:
+    def __init__(self, s_m: np.ndarray, points_m: np.ndarray,
+                 end_derivatives: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+                 | None = None) -> None:
         s = np.asarray(s_m, dtype=float)
         pts = np.asarray(points_m, dtype=float)
         if s.ndim != 1 or pts.shape != (s.size, 2) or s.size < 2:
             raise ConfigError("ArcLengthPath: expected stations s (n,) and points (n, 2), n >= 2")
         self.length_m = float(s[-1])
         k = 5 if s.size >= 6 else min(3, s.size - 1)
-        self._spline = make_interp_spline(s, pts, k=k)
+        bc = None
+        if end_derivatives is not None and k == 5:
+            # (dP/ds, d2P/ds2) at the start, then at the end: exact tangents/curvatures.
+            d1a, d2a, d1b, d2b = (np.asarray(v, dtype=float) for v in end_derivatives)
+            bc = ([(1, d1a), (2, d2a)], [(1, d1b), (2, d2b)])
+        self._spline = make_interp_spline(s, pts, k=k, bc_type=bc)
         self._derivs = [self._spline.derivative(i) if i else self._spline for i in range(5)]
 
     def evaluate(self, s_m: np.ndarray) -> np.ndarray:
@@ -480,6 +491,20 @@ class PathTrajectory(Trajectory):
               + P[1] * s4)
         out = np.stack([d0, d1, d2, d3, d4])  # (5, *S, 2)
         return out[..., 0], out[..., 1]
+
+    def _heading(self, t_s: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Heading from the derivatives; at rest, the path's tangent direction.
+
+        A start from rest with a smooth ramp has zero velocity, acceleration and jerk
+        at ``t = 0``; the limit of the heading there is the path tangent.
+        """
+        phi = heading_from_derivatives(x, y)
+        rest = np.hypot(x[1], y[1]) <= _REST_SPEED_MPS
+        if np.any(rest):
+            tangent = self.path.evaluate(self.profile.evaluate(t_s)[0])[1]
+            phi = phi.copy()
+            phi[0] = np.where(rest, np.arctan2(tangent[..., 1], tangent[..., 0]), phi[0])
+        return phi
 
 
 class WaypointTrajectory(PathTrajectory):

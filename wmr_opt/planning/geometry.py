@@ -359,6 +359,41 @@ class FreeSpace:
                             f"(bounds {self.bounds} shrunk by {self.growth_m:g} m)")
 
 
+def with_margin(free: FreeSpace, margin_m: float, keep_points: tuple = (),
+                disk_sides: int = DEFAULT_DISK_SIDES) -> FreeSpace:
+    """The free space with obstacles and walls grown by ``margin_m`` more.
+
+    Near each of ``keep_points`` (start, goal) the original free space is kept within
+    ``2 margin_m``, so points that are free but closer than the margin to an obstacle
+    stay usable.
+
+    Parameters
+    ----------
+    free : FreeSpace
+        The original free space.
+    margin_m : float
+        Extra growth [m], > 0.
+    keep_points : tuple of (float, float)
+        Points around which the original free space is kept.
+    disk_sides : int
+        Sides of the polygon circumscribing the growth disk.
+    """
+    growth = free.growth_m + margin_m
+    grown = tuple(grow_polygon(p, growth, disk_sides) for p in free.raw)
+    xmin, ymin, xmax, ymax = free.bounds
+    if xmax - xmin <= 2 * growth or ymax - ymin <= 2 * growth:
+        return FreeSpace(free.bounds, growth, free.raw, grown, Polygon(), ())
+    inner = box(xmin + growth, ymin + growth, xmax - growth, ymax - growth)
+    blocked = shapely.union_all(list(grown)) if grown else Polygon()
+    region = inner.difference(blocked) if grown else inner
+    if keep_points:
+        disks = shapely.union_all([Point(p).buffer(2 * margin_m) for p in keep_points])
+        region = shapely.union_all([region, free.region.intersection(disks)])
+    parts = [g for g in shapely.get_parts(region) if isinstance(g, Polygon) and g.area > 0.0]
+    components = tuple(orient_polygon(shapely.normalize(p), 1.0) for p in parts)
+    return FreeSpace(free.bounds, growth, free.raw, grown, blocked, components)
+
+
 def build_free_space(bounds: tuple[float, float, float, float],
                      obstacles: list[np.ndarray] | tuple[np.ndarray, ...],
                      growth_m: float = 0.0, disk_sides: int = DEFAULT_DISK_SIDES) -> FreeSpace:

@@ -1,0 +1,137 @@
+"""The whole planner on one map: grow, build the graph, search, smooth, time.
+
+:func:`plan_map` returns every intermediate result (for the CLI and figures);
+:func:`trajectory_from_map` is the simulator's entry point.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from wmr_opt.errors import GeometryError, NoPathError
+from wmr_opt.planning.geometry import (
+    DEFAULT_DISK_SIDES,
+    FreeSpace,
+    PlanningMap,
+    free_space_of,
+    load_map,
+    with_margin,
+)
+from wmr_opt.planning.search import PlannedPath, Planner
+from wmr_opt.planning.smoothing import SmoothedPath, smooth
+from wmr_opt.planning.timing import timed_trajectory
+from wmr_opt.trajectory import PathTrajectory
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """Everything the planner computed for one map.
+
+    Attributes
+    ----------
+    map : PlanningMap
+        The validated map.
+    free : FreeSpace
+        Grown obstacles and free space.
+    planner : Planner
+        The planner (with its visibility graph).
+    shortest : PlannedPath
+        The shortest polyline.
+    smoothed : SmoothedPath
+        The verified smooth path.
+    trajectory : PathTrajectory
+        The timed reference.
+    """
+
+    map: PlanningMap
+    free: FreeSpace
+    planner: Planner
+    shortest: PlannedPath
+    smoothed: SmoothedPath
+    trajectory: PathTrajectory
+
+
+def margin_replanner(free: FreeSpace, start: tuple[float, float], goal: tuple[float, float],
+                     disk_sides: int = DEFAULT_DISK_SIDES
+                     ) -> Callable[[float, tuple[float, float]], np.ndarray | None]:
+    """A ``replan(margin_m, start)`` callable for :func:`~wmr_opt.planning.smoothing.smooth`.
+
+    One visibility graph is built per margin and reused.
+    """
+    planners: dict[float, Planner | None] = {}
+
+    def replan(margin_m: float, from_point: tuple[float, float]) -> np.ndarray | None:
+        if margin_m not in planners:
+            grown = with_margin(free, margin_m, (start, goal), disk_sides)
+            planners[margin_m] = Planner(grown) if grown.components else None
+        planner = planners[margin_m]
+        if planner is None:
+            return None
+        try:
+            return planner.query(from_point, goal).points
+        except (NoPathError, GeometryError):
+            return None
+
+    return replan
+
+
+def plan_path(planning_map: PlanningMap, disk_sides: int = DEFAULT_DISK_SIDES) -> PlanResult:
+    """Plan, smooth and time the path of a map.
+
+    Raises
+    ------
+    GeometryError
+        On invalid polygons or a start/goal inside an obstacle.
+    NoPathError
+        If the goal cannot be reached.
+    """
+    free = free_space_of(planning_map, disk_sides)
+    if not free.components:
+        raise NoPathError("map: the grown obstacles and walls leave no free space")
+    planner = Planner(free)
+    shortest = planner.query(planning_map.start, planning_map.goal)
+    if shortest.length_m == 0.0:
+        raise NoPathError("start and goal coincide: nothing to plan")
+    t0 = time.perf_counter()
+    smoothed = smooth(shortest.points, free,
+                      margin_replanner(free, planning_map.start, planning_map.goal, disk_sides),
+                      planning_map.start_heading_rad, planning_map.max_curvature_per_m)
+    logger.info("smoothing (%s) took %.3f s", smoothed.method, time.perf_counter() - t0)
+    trajectory = timed_trajectory(smoothed.path, planning_map.speed_mps,
+                                  planning_map.max_accel_mps2)
+    return PlanResult(planning_map, free, planner, shortest, smoothed, trajectory)
+
+
+def trajectory_from_map(path: str | Path, speed_mps: float | None = None,
+                        max_accel_mps2: float | None = None) -> PathTrajectory:
+    """Load a map file, plan the shortest path, smooth it and time it.
+
+    Parameters
+    ----------
+    path : str or Path
+        Map file (TOML or JSON; see ``wmr-opt plan --help``).
+    speed_mps : float, optional
+        Cruise speed [m/s]; the map's ``speed_mps`` by default.
+    max_accel_mps2 : float, optional
+        Peak ramp acceleration [m/s^2]; the map's ``max_accel_mps2`` by default.
+
+    Returns
+    -------
+    PathTrajectory
+        The timed reference (x_r, y_r, phi_r and derivatives to third order).
+    """
+    result = plan_path(load_map(path))
+    if speed_mps is None and max_accel_mps2 is None:
+        return result.trajectory
+    return timed_trajectory(result.smoothed.path,
+                            result.map.speed_mps if speed_mps is None else speed_mps,
+                            result.map.max_accel_mps2 if max_accel_mps2 is None
+                            else max_accel_mps2)

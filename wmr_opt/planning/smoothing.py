@@ -1,0 +1,402 @@
+"""Smoothing of the shortest polyline into a curvature-bounded path that stays in free space.
+
+The paper's smoother is a cubic spline through the polyline's corners. Every corner
+of a shortest path touches an obstacle, so such a spline usually cuts into one; it is
+kept as the default and *verified*, and when it leaves the free space (or bends more
+than the curvature bound) the path is *repaired*:
+
+1. the polyline is re-planned with obstacles and walls grown by a small extra margin
+   ``delta`` (so every point of it is at least ``delta`` from the grown obstacles);
+2. each corner of that polyline is rounded with a circular fillet whose deviation from
+   the corner is at most ``delta`` -- so the fillet stays in the free space -- and whose
+   radius is the largest that fits between neighbouring fillets;
+3. an optional start heading is honoured with a lead-in arc;
+4. the result is sampled at uniform arc length and fitted with the C4 quintic
+   :class:`~wmr_opt.trajectory.ArcLengthPath`, which is verified again.
+
+Verification samples the final path densely (``check_spacing_m``) and checks that the
+sampled polyline is covered by the free space (GEOS) and the curvature bound; the
+chord between samples departs from the curve by at most ``kappa h^2 / 8`` (5e-6 m at
+2 mm and 10 1/m).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString
+
+from wmr_opt.errors import GeometryError
+from wmr_opt.planning.geometry import FreeSpace
+from wmr_opt.trajectory import ArcLengthPath
+
+logger = logging.getLogger(__name__)
+
+#: Fraction of the margin a fillet may use (the rest absorbs the spline fit's error).
+_DEVIATION_USE = 0.9
+#: Fillet and lead-in radii are designed this much above 1 / max curvature, for the
+#: curvature overshoot of the quintic fit where an arc meets a line.
+_RADIUS_FACTOR = 1.25
+
+
+@dataclass(frozen=True)
+class PathCheck:
+    """Verification of a smoothed path against the free space.
+
+    Attributes
+    ----------
+    collision_free : bool
+        The densely sampled path lies in the closed free space.
+    min_clearance_m : float
+        Smallest distance of a sample to the grown obstacles or walls [m].
+    max_curvature_per_m : float
+        Largest |curvature| over the samples [1/m].
+    length_m : float
+        Arc length [m].
+    """
+
+    collision_free: bool
+    min_clearance_m: float
+    max_curvature_per_m: float
+    length_m: float
+
+
+@dataclass(frozen=True)
+class SmoothedPath:
+    """A smoothed path and how it was obtained.
+
+    Attributes
+    ----------
+    path : ArcLengthPath
+        The smooth path, parameterised by arc length.
+    method : str
+        ``"cubic"`` (the paper's spline passed verification) or ``"fillet"`` (repaired).
+    check : PathCheck
+        Its verification.
+    margin_m : float
+        Extra margin of the re-planned polyline (0 for ``"cubic"``) [m].
+    polyline : numpy.ndarray
+        The polyline that was smoothed, ``(k, 2)`` [m].
+    """
+
+    path: ArcLengthPath
+    method: str
+    check: PathCheck
+    margin_m: float
+    polyline: np.ndarray
+
+    @property
+    def acceptable(self) -> bool:
+        """Collision-free (the curvature bound is checked separately)."""
+        return self.check.collision_free
+
+
+def clean_polyline(points: np.ndarray) -> np.ndarray:
+    """Drop consecutive duplicate points and exactly collinear interior points."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    keep = np.ones(len(pts), dtype=bool)
+    keep[1:] = np.any(pts[1:] != pts[:-1], axis=1)
+    pts = pts[keep]
+    if len(pts) < 3:
+        return pts
+    out = [pts[0]]
+    for k in range(1, len(pts) - 1):
+        u, w = pts[k] - out[-1], pts[k + 1] - pts[k]
+        if u[0] * w[1] - u[1] * w[0] == 0.0 and u @ w > 0:
+            continue
+        out.append(pts[k])
+    out.append(pts[-1])
+    return np.array(out)
+
+
+def check_path(path: ArcLengthPath, free: FreeSpace, check_spacing_m: float = 0.002
+               ) -> PathCheck:
+    """Verify a smooth path: containment in the free space, clearance and curvature."""
+    n = max(16, int(math.ceil(path.length_m / check_spacing_m)) + 1)
+    s = np.linspace(0.0, path.length_m, n)
+    d = path.evaluate(s)
+    pts, d1, d2 = d[0], d[1], d[2]
+    speed = np.hypot(d1[:, 0], d1[:, 1])
+    curv = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / np.maximum(speed, 1e-12) ** 3
+    region = free.region
+    shapely.prepare(region)
+    line = LineString(pts) if path.length_m > 0 else shapely.points(pts[0])
+    inside = bool(region.covers(line))
+    boundary = region.boundary
+    shapely.prepare(boundary)
+    clearance = float(np.min(shapely.distance(boundary, shapely.points(pts))))
+    if not inside:
+        clearance = -clearance if clearance > 0 else 0.0
+    return PathCheck(inside, clearance, float(np.max(curv)), float(path.length_m))
+
+
+def cubic_spline(points: np.ndarray, start_heading_rad: float | None = None,
+                 spacing_m: float = 0.005) -> ArcLengthPath:
+    """The paper's cubic spline through the polyline's corners (arc-length parameterised)."""
+    return ArcLengthPath.through_waypoints(points, spacing_m, start_heading_rad)
+
+
+def _left(v: np.ndarray) -> np.ndarray:
+    return np.array([-v[1], v[0]])
+
+
+@dataclass(frozen=True)
+class _Piece:
+    """A line (radius 0) or arc of the fillet path."""
+
+    start: np.ndarray
+    direction: np.ndarray  # unit tangent at start
+    length: float
+    signed_curvature: float
+
+    def at(self, s: np.ndarray) -> np.ndarray:
+        if self.signed_curvature == 0.0:
+            return self.start + s[:, None] * self.direction
+        k = self.signed_curvature
+        ang = k * s
+        left = _left(self.direction)
+        return (self.start + (np.sin(ang) / k)[:, None] * self.direction
+                + ((1.0 - np.cos(ang)) / k)[:, None] * left)
+
+
+def _lead_in(start: np.ndarray, heading: float, target: np.ndarray,
+             radius: float) -> tuple[list[_Piece], np.ndarray] | None:
+    """Arc from ``start`` tangent to ``heading`` until the tangent points at ``target``."""
+    h = np.array([math.cos(heading), math.sin(heading)])
+    to = target - start
+    cross = h[0] * to[1] - h[1] * to[0]
+    if cross == 0.0 and h @ to > 0:
+        return [], start
+    sigma = 1.0 if cross >= 0 else -1.0
+    centre = start + sigma * radius * _left(h)
+    D = target - centre
+    dist = float(np.hypot(*D))
+    if dist <= radius:
+        return None
+    lam = math.sqrt(dist * dist - radius * radius)
+    theta = math.atan2(D[1], D[0]) - math.atan2(-sigma * radius, lam)
+    t = np.array([math.cos(theta), math.sin(theta)])
+    tangent_point = centre - sigma * radius * _left(t)
+    a0 = math.atan2(*(start - centre)[::-1])
+    a1 = math.atan2(*(tangent_point - centre)[::-1])
+    sweep = (sigma * (a1 - a0)) % (2 * math.pi)
+    return [_Piece(start, h, radius * sweep, sigma / radius)], tangent_point
+
+
+def _aim_lead_in(poly: np.ndarray, heading: float, radius: float,
+                 replan_from: Callable[[tuple[float, float]], np.ndarray | None],
+                 iterations: int = 4) -> np.ndarray:
+    """Re-plan from the end of the lead-in arc until the arc aims at the first corner.
+
+    The lead-in arc leaves the start along ``heading`` and ends where its tangent
+    points at the polyline's first corner; the rest of the path is re-planned from
+    that point, which may change the first corner, so the two are iterated.
+    """
+    for _ in range(iterations):
+        lead = _lead_in(poly[0], heading, poly[1], radius)
+        if lead is None or not lead[0]:
+            return poly
+        rest = replan_from((float(lead[1][0]), float(lead[1][1])))
+        if rest is None or len(rest) < 2:
+            return poly
+        new = np.vstack([poly[0], rest[1:]])
+        if len(new) == len(poly) and np.array_equal(new[1], poly[1]):
+            return new
+        poly = new
+    return poly
+
+
+def fillet_path(points: np.ndarray, max_deviation_m: float,
+                start_heading_rad: float | None = None, lead_in_radius_m: float = 0.1,
+                spacing_m: float = 0.005) -> ArcLengthPath:
+    """Round every corner of a polyline with a circular fillet deviating <= a bound.
+
+    Parameters
+    ----------
+    points : numpy.ndarray
+        ``(k, 2)`` polyline [m].
+    max_deviation_m : float
+        Largest distance between a fillet and its corner [m].
+    start_heading_rad : float, optional
+        Tangent direction at the start [rad], honoured with a lead-in arc.
+    lead_in_radius_m : float
+        Radius of that lead-in arc [m].
+    spacing_m : float
+        Arc-length spacing of the samples fitted by the quintic spline [m].
+
+    Returns
+    -------
+    ArcLengthPath
+    """
+    pts = clean_polyline(points)
+    if len(pts) < 2:
+        raise GeometryError("smoothing: the path has fewer than 2 distinct points")
+    pieces: list[_Piece] = []
+    if start_heading_rad is not None:
+        lead = _lead_in(pts[0], start_heading_rad, pts[1], lead_in_radius_m)
+        if lead is None:
+            raise GeometryError("smoothing: lead-in arc does not fit before the first corner")
+        pieces, new_start = lead
+        pts = clean_polyline(np.vstack([new_start, pts[1:]]))
+    seg = np.diff(pts, axis=0)
+    seg_len = np.hypot(seg[:, 0], seg[:, 1])
+    unit = seg / seg_len[:, None]
+    k = len(pts)
+    radius = np.zeros(k)
+    tan_half = np.zeros(k)
+    turn = np.zeros(k)
+    for i in range(1, k - 1):
+        u, w = unit[i - 1], unit[i]
+        ang = math.atan2(u[0] * w[1] - u[1] * w[0], float(u @ w))
+        turn[i] = ang
+        th = abs(ang)
+        tan_half[i] = math.tan(th / 2)
+        sec_m1 = 1.0 / math.cos(th / 2) - 1.0
+        # 10 % of the margin is left free for the quintic fit's small departures.
+        r_dev = _DEVIATION_USE * max_deviation_m / sec_m1 if sec_m1 > 0 else math.inf
+        share_in = seg_len[i - 1] * (1.0 if i == 1 else 0.5)
+        share_out = seg_len[i] * (1.0 if i == k - 2 else 0.5)
+        r_fit = min(share_in, share_out) / tan_half[i] if tan_half[i] > 0 else math.inf
+        radius[i] = min(r_dev, r_fit)
+        if not math.isfinite(radius[i]):
+            radius[i] = 0.0
+    cursor = pts[0]
+    for i in range(1, k):
+        t_in = radius[i] * tan_half[i] if i < k - 1 else 0.0
+        end_line = pts[i] - t_in * unit[i - 1]
+        length = float(np.hypot(*(end_line - cursor)))
+        if length > 0:
+            pieces.append(_Piece(cursor, unit[i - 1], length, 0.0))
+        cursor = end_line
+        if i < k - 1 and radius[i] > 0 and turn[i] != 0:
+            sigma = math.copysign(1.0, turn[i])
+            pieces.append(_Piece(cursor, unit[i - 1], radius[i] * abs(turn[i]),
+                                 sigma / radius[i]))
+            cursor = pts[i] + t_in * unit[i]
+    lengths = np.array([p.length for p in pieces])
+    total = float(lengths.sum())
+    n = max(8, int(math.ceil(total / spacing_m)) + 1)
+    s = np.linspace(0.0, total, n)
+    edges = np.concatenate([[0.0], np.cumsum(lengths)])
+    which = np.clip(np.searchsorted(edges, s, side="right") - 1, 0, len(pieces) - 1)
+    out = np.empty((n, 2))
+    for j, piece in enumerate(pieces):
+        sel = which == j
+        if np.any(sel):
+            out[sel] = piece.at(np.clip(s[sel] - edges[j], 0.0, piece.length))
+    out[-1] = pts[-1]  # end exactly at the goal
+    first, last = pieces[0], pieces[-1]
+    ends = (first.direction, first.signed_curvature * _left(first.direction),
+            _end_direction(last), last.signed_curvature * _left(_end_direction(last)))
+    return ArcLengthPath(s, out, end_derivatives=ends)
+
+
+def _end_direction(piece: _Piece) -> np.ndarray:
+    ang = piece.signed_curvature * piece.length
+    c, s = math.cos(ang), math.sin(ang)
+    d = piece.direction
+    return np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]])
+
+
+def smooth(polyline: np.ndarray, free: FreeSpace,
+           replan: Callable[[float, tuple[float, float]], np.ndarray | None] | None = None,
+           start_heading_rad: float | None = None, max_curvature_per_m: float = 10.0,
+           margins_m: tuple[float, ...] | None = None,
+           max_length_ratio: float = 1.01) -> SmoothedPath:
+    """Smooth a shortest polyline, verify it, and repair it until it is collision-free.
+
+    Parameters
+    ----------
+    polyline : numpy.ndarray
+        ``(k, 2)`` shortest path [m].
+    free : FreeSpace
+        The free space it must stay in.
+    replan : callable, optional
+        ``replan(margin_m, start)`` returns the shortest polyline from ``start`` to the
+        goal with obstacles grown by ``margin_m`` more, or ``None`` if there is none;
+        without it only the cubic spline is tried.
+    start_heading_rad : float, optional
+        Heading at the start [rad].
+    max_curvature_per_m : float
+        Curvature bound [1/m].
+    margins_m : tuple of float, optional
+        Margins to try, in order; by default derived from the sharpest corner so that
+        fillets of radius ``1 / max_curvature_per_m`` fit, then larger and smaller ones.
+    max_length_ratio : float
+        Target on the smoothed length relative to the given polyline.
+
+    Returns
+    -------
+    SmoothedPath
+        The first candidate that is collision-free, within the curvature bound and
+        within ``max_length_ratio``; otherwise the best collision-free candidate
+        (within both bounds before within one, then the shortest).
+
+    Raises
+    ------
+    GeometryError
+        If no candidate is collision-free.
+    """
+    pts = clean_polyline(polyline)
+    if len(pts) < 2:
+        raise GeometryError("smoothing: the path has fewer than 2 distinct points")
+    start = (float(pts[0][0]), float(pts[0][1]))
+    min_radius = _RADIUS_FACTOR / max_curvature_per_m
+    max_length = max_length_ratio * float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
+    candidates: list[SmoothedPath] = []
+
+    def score(c: SmoothedPath) -> tuple[bool, bool, float]:
+        k_ok = c.check.max_curvature_per_m <= max_curvature_per_m
+        l_ok = c.check.length_m <= max_length
+        return (not (k_ok and l_ok), not k_ok, c.check.length_m)
+
+    def consider(path: ArcLengthPath, method: str, margin: float,
+                 poly: np.ndarray) -> SmoothedPath | None:
+        cand = SmoothedPath(path, method, check_path(path, free), margin, poly)
+        logger.debug("smoothing %s margin %.4g: free=%s kappa=%.3g length=%.4f", method,
+                     margin, cand.check.collision_free, cand.check.max_curvature_per_m,
+                     cand.check.length_m)
+        if cand.check.collision_free:
+            candidates.append(cand)
+            if not score(cand)[0]:
+                return cand
+        return None
+
+    done = consider(cubic_spline(pts, start_heading_rad), "cubic", 0.0, pts)
+    if done:
+        return done
+    if margins_m is None:
+        seg = np.diff(pts, axis=0)
+        ang = np.abs(np.diff(np.unwrap(np.arctan2(seg[:, 1], seg[:, 0])))) if len(seg) > 1 \
+            else np.zeros(1)
+        th = float(min(np.max(ang, initial=0.0), math.radians(120)))
+        base = max(min_radius * (1.0 / math.cos(th / 2) - 1.0) / _DEVIATION_USE, 1e-4)
+        margins_m = (base, 2 * base, 4 * base, base / 4, base / 16)
+    for margin in margins_m:
+        first = replan(margin, start) if replan is not None else None
+        if first is None:
+            continue
+        for lead in (min_radius, min_radius / 2, min_radius / 8):
+            poly = first
+            if start_heading_rad is not None and replan is not None:
+                poly = _aim_lead_in(first, start_heading_rad, lead,
+                                    lambda p, m=margin: replan(m, p))
+            try:
+                path = fillet_path(poly, margin, start_heading_rad, lead)
+            except GeometryError:
+                continue
+            done = consider(path, "fillet", margin, clean_polyline(poly))
+            if done:
+                return done
+            if start_heading_rad is None:
+                break
+    if candidates:
+        return min(candidates, key=score)
+    raise GeometryError("smoothing: no collision-free smooth path found (the passage may be "
+                        "exactly as wide as the robot); try a smaller robot_radius_m or "
+                        "clearance_m")
