@@ -25,6 +25,7 @@ from shapely.geometry import Point, Polygon, box
 from shapely.geometry.polygon import orient as orient_polygon
 
 from wmr_opt.errors import ConfigError, GeometryError
+from wmr_opt.planning.predicates import orient
 
 logger = logging.getLogger(__name__)
 
@@ -192,6 +193,14 @@ def load_map(path: str | Path) -> PlanningMap:
     return map_from_dict(data, source=str(path))
 
 
+def _all_collinear(pts: np.ndarray) -> bool:
+    """Exactly: every vertex lies on the line through the first two distinct ones."""
+    a = pts[0]
+    others = pts[np.any(pts != a, axis=1)]
+    b = others[0]
+    return bool(np.all(orient(a[0], a[1], b[0], b[1], pts[:, 0], pts[:, 1]) == 0))
+
+
 def validate_polygon(points: np.ndarray, index: int,
                      bounds: tuple[float, float, float, float] | None = None) -> Polygon:
     """Check one obstacle polygon and return it as a counter-clockwise shapely polygon.
@@ -228,13 +237,15 @@ def validate_polygon(points: np.ndarray, index: int,
     if len(np.unique(pts, axis=0)) < 3:
         raise GeometryError(f"obstacle {index}: expected at least 3 distinct vertices, "
                             f"got {len(np.unique(pts, axis=0))}")
+    if _all_collinear(pts):
+        raise GeometryError(f"obstacle {index}: zero area (all vertices collinear)")
     ring = shapely.LinearRing(pts)
     if not ring.is_simple:
         raise GeometryError(f"obstacle {index}: boundary is not simple "
                             f"({shapely.is_valid_reason(Polygon(pts))})")
     poly = Polygon(pts)
     if poly.area <= 0.0:
-        raise GeometryError(f"obstacle {index}: zero area (all vertices collinear)")
+        raise GeometryError(f"obstacle {index}: zero area")
     if not poly.is_valid:
         raise GeometryError(f"obstacle {index}: invalid polygon "
                             f"({shapely.is_valid_reason(poly)})")

@@ -58,7 +58,8 @@ def random_obstacles(n_obstacles: int, seed: int, cell_m: float = 1.0,
         size = fill * cell_m * rng.uniform(0.7, 1.0)
         make = _star if rng.random() < concave_fraction else _convex
         obstacles.append(make(rng, center, size))
-    return (0.0, 0.0, side * cell_m, side * cell_m), obstacles
+    pad = max(0.0, 0.6 * fill - 0.4) * cell_m  # large obstacles overhang their cells
+    return (-pad, -pad, side * cell_m + pad, side * cell_m + pad), obstacles
 
 
 def random_free_points(free_region: object, bounds: tuple[float, float, float, float],

@@ -15,6 +15,8 @@ import numpy as np
 
 #: Shewchuk's ``ccwerrboundA`` = (3 + 16 eps) eps, eps = 2**-53.
 _CCW_ERRBOUND_A = (3.0 + 16.0 * 2.0**-53) * 2.0**-53
+#: Below this bound, products may have underflowed: decide exactly.
+_TINY = 1e-280
 
 
 def _exact_orient(ax: float, ay: float, bx: float, by: float, cx: float, cy: float) -> int:
@@ -38,13 +40,20 @@ def orient(ax: np.ndarray, ay: np.ndarray, bx: np.ndarray, by: np.ndarray,
         +1 where ``c`` lies left of the directed line ``a -> b`` (counter-clockwise),
         -1 where it lies right, 0 where the three points are exactly collinear.
     """
+    if np.ndim(ax) == 0 and all(np.ndim(v) == 0 for v in (ay, bx, by, cx, cy)):
+        return orient(*(np.atleast_1d(np.asarray(v, dtype=float))
+                        for v in (ax, ay, bx, by, cx, cy)))[0]
     detleft = (ax - cx) * (by - cy)
     detright = (ay - cy) * (bx - cx)
     det = detleft - detright
     bound = _CCW_ERRBOUND_A * (np.abs(detleft) + np.abs(detright))
     sign = np.sign(det).astype(np.int8)
-    # bound == 0 means both products are exactly 0, so det == 0 is certain.
-    unsure = (np.abs(det) <= bound) & (bound > 0.0)
+    # A product is certainly 0 when one factor is (float differences are exactly 0 only
+    # for equal operands); tiny bounds, where underflow voids the error analysis, go
+    # to the exact path as well.
+    zero_left = ((ax - cx) == 0) | ((by - cy) == 0)
+    zero_right = ((ay - cy) == 0) | ((bx - cx) == 0)
+    unsure = (((np.abs(det) <= bound) | (bound < _TINY)) & ~(zero_left & zero_right))
     if np.any(unsure):
         ax, ay, bx, by, cx, cy = np.broadcast_arrays(*(np.asarray(v, dtype=float)
                                                        for v in (ax, ay, bx, by, cx, cy)))

@@ -1,0 +1,49 @@
+"""Helpers for the planning tests: brute-force shortest paths and collision checks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import shapely
+from scipy.sparse.csgraph import dijkstra
+from shapely.geometry import LineString
+
+
+def _brute_force_length(free, start, goal) -> float:
+    """Shortest path length by all-pairs visibility over every boundary vertex (GEOS)."""
+    region = free.region
+    shapely.prepare(region)
+    verts = [np.asarray(r.coords)[:-1] for p in free.components
+             for r in [p.exterior, *p.interiors]]
+    pts = np.vstack([np.asarray(start, float), np.asarray(goal, float), *verts])
+    n = len(pts)
+    weights = np.zeros((n, n))
+    lines = []
+    idx = []
+    for i in range(n):
+        for j in range(i + 1, n):
+            if np.any(pts[i] != pts[j]):
+                lines.append(LineString([pts[i], pts[j]]))
+                idx.append((i, j))
+    ok = shapely.covers(region, lines)
+    for (i, j), good in zip(idx, ok, strict=True):
+        if good:
+            weights[i, j] = weights[j, i] = float(np.hypot(*(pts[i] - pts[j])))
+    return float(dijkstra(weights, indices=0)[1])
+
+
+def _polyline_in_free(free, points) -> bool:
+    region = free.region
+    shapely.prepare(region)
+    return all(region.covers(LineString([a, b])) for a, b in zip(points[:-1], points[1:],
+                                                                 strict=True))
+
+
+@pytest.fixture(scope="session")
+def brute_force_length():
+    return _brute_force_length
+
+
+@pytest.fixture(scope="session")
+def polyline_in_free():
+    return _polyline_in_free
