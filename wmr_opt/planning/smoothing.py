@@ -164,15 +164,21 @@ class _Piece:
                 + ((1.0 - np.cos(ang)) / k)[:, None] * left)
 
 
-def _lead_in(start: np.ndarray, heading: float, target: np.ndarray,
-             radius: float) -> tuple[list[_Piece], np.ndarray] | None:
-    """Arc from ``start`` tangent to ``heading`` until the tangent points at ``target``."""
+def _lead_in(start: np.ndarray, heading: float, target: np.ndarray, radius: float,
+             reverse_turn: bool = False) -> tuple[list[_Piece], np.ndarray] | None:
+    """Arc from ``start`` tangent to ``heading`` until the tangent points at ``target``.
+
+    The arc turns towards the target, or away from it (the long way round) with
+    ``reverse_turn``.
+    """
     h = np.array([math.cos(heading), math.sin(heading)])
     to = target - start
     cross = h[0] * to[1] - h[1] * to[0]
     if cross == 0.0 and h @ to > 0:
         return [], start
     sigma = 1.0 if cross >= 0 else -1.0
+    if reverse_turn:
+        sigma = -sigma
     centre = start + sigma * radius * _left(h)
     D = target - centre
     dist = float(np.hypot(*D))
@@ -190,7 +196,7 @@ def _lead_in(start: np.ndarray, heading: float, target: np.ndarray,
 
 def _aim_lead_in(poly: np.ndarray, heading: float, radius: float,
                  replan_from: Callable[[tuple[float, float]], np.ndarray | None],
-                 iterations: int = 4) -> np.ndarray:
+                 reverse_turn: bool = False, iterations: int = 4) -> np.ndarray:
     """Re-plan from the end of the lead-in arc until the arc aims at the first corner.
 
     The lead-in arc leaves the start along ``heading`` and ends where its tangent
@@ -198,7 +204,7 @@ def _aim_lead_in(poly: np.ndarray, heading: float, radius: float,
     that point, which may change the first corner, so the two are iterated.
     """
     for _ in range(iterations):
-        lead = _lead_in(poly[0], heading, poly[1], radius)
+        lead = _lead_in(poly[0], heading, poly[1], radius, reverse_turn)
         if lead is None or not lead[0]:
             return poly
         rest = replan_from((float(lead[1][0]), float(lead[1][1])))
@@ -213,7 +219,7 @@ def _aim_lead_in(poly: np.ndarray, heading: float, radius: float,
 
 def fillet_path(points: np.ndarray, max_deviation_m: float,
                 start_heading_rad: float | None = None, lead_in_radius_m: float = 0.1,
-                spacing_m: float = 0.005) -> ArcLengthPath:
+                spacing_m: float = 0.005, reverse_turn: bool = False) -> ArcLengthPath:
     """Round every corner of a polyline with a circular fillet deviating <= a bound.
 
     Parameters
@@ -228,6 +234,8 @@ def fillet_path(points: np.ndarray, max_deviation_m: float,
         Radius of that lead-in arc [m].
     spacing_m : float
         Arc-length spacing of the samples fitted by the quintic spline [m].
+    reverse_turn : bool
+        Turn the lead-in away from the first corner (the long way round).
 
     Returns
     -------
@@ -238,7 +246,7 @@ def fillet_path(points: np.ndarray, max_deviation_m: float,
         raise GeometryError("smoothing: the path has fewer than 2 distinct points")
     pieces: list[_Piece] = []
     if start_heading_rad is not None:
-        lead = _lead_in(pts[0], start_heading_rad, pts[1], lead_in_radius_m)
+        lead = _lead_in(pts[0], start_heading_rad, pts[1], lead_in_radius_m, reverse_turn)
         if lead is None:
             raise GeometryError("smoothing: lead-in arc does not fit before the first corner")
         pieces, new_start = lead
@@ -381,20 +389,23 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
         first = replan(margin, start) if replan is not None else None
         if first is None:
             continue
-        for lead in (min_radius, min_radius / 2, min_radius / 8):
+        options = [(min_radius, False)]
+        if start_heading_rad is not None:
+            options = [(r, rev) for r in (min_radius, min_radius / 2, min_radius / 8)
+                       for rev in (False, True)]
+        for lead, reverse in options:
             poly = first
             if start_heading_rad is not None and replan is not None:
                 poly = _aim_lead_in(first, start_heading_rad, lead,
-                                    lambda p, m=margin: replan(m, p))
+                                    lambda p, m=margin: replan(m, p), reverse)
             try:
-                path = fillet_path(poly, margin, start_heading_rad, lead)
+                path = fillet_path(poly, margin, start_heading_rad, lead,
+                                   reverse_turn=reverse)
             except GeometryError:
                 continue
             done = consider(path, "fillet", margin, clean_polyline(poly))
             if done:
                 return done
-            if start_heading_rad is None:
-                break
     if candidates:
         return min(candidates, key=score)
     raise GeometryError("smoothing: no collision-free smooth path found (the passage may be "

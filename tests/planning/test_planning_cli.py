@@ -1,0 +1,68 @@
+import json
+
+from click.testing import CliRunner
+
+from wmr_opt.cli import cli
+
+MAP = """
+bounds = [0, 0, 3, 2]
+start = [0.3, 0.3]
+goal = [2.7, 1.7]
+robot_radius_m = 0.12
+obstacles = [[[0.8, 0.3], [1.2, 0.3], [1.2, 1.3], [0.8, 1.3]],
+             [[1.8, 0.7], [2.2, 0.7], [2.2, 1.9], [1.8, 1.9]]]
+"""
+
+
+def write(tmp_path, text, name="map.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return str(path)
+
+
+def test_plan_json_output(tmp_path):
+    res = CliRunner().invoke(cli, ["plan", write(tmp_path, MAP), "--json",
+                                   "--sample-period-s", "0.5"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.output)
+    assert doc["path"][0] == [0.3, 0.3] and doc["path"][-1] == [2.7, 1.7]
+    assert doc["smoothed_length_m"] >= doc["length_m"] - 1e-9
+    assert doc["min_clearance_m"] >= 0.0
+    assert doc["graph"]["vertices"] > 0 and doc["graph"]["edges"] > 0
+    t = doc["samples"]["t_s"]
+    assert t[0] == 0.0 and abs(t[-1] - doc["duration_s"]) < 1e-12
+    assert len(doc["samples"]["x_m"]) == len(t) == len(doc["samples"]["heading_rad"])
+    assert abs(doc["samples"]["x_m"][-1] - 2.7) < 1e-12
+
+
+def test_plan_plot_and_text(tmp_path):
+    out = tmp_path / "fig.png"
+    res = CliRunner().invoke(cli, ["plan", write(tmp_path, MAP), "--plot", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "shortest path" in res.output
+    assert out.stat().st_size > 10_000
+
+
+def test_plan_errors_exit_codes(tmp_path):
+    inside = MAP.replace("goal = [2.7, 1.7]", "goal = [1.0, 1.0]")
+    res = CliRunner().invoke(cli, ["plan", write(tmp_path, inside), "--json"])
+    assert res.exit_code == 2
+    err = json.loads(res.output)["error"]
+    assert err["type"] == "GeometryError" and "goal" in err["message"]
+    assert "obstacle 0" in err["message"]
+    blocked = MAP.replace("robot_radius_m = 0.12", "robot_radius_m = 0.32")
+    res = CliRunner().invoke(cli, ["plan", write(tmp_path, blocked)])
+    assert res.exit_code in (2, 3)
+    typo = MAP + "\nrobot_radius = 0.1\n"
+    res = CliRunner().invoke(cli, ["plan", write(tmp_path, typo)])
+    assert res.exit_code == 2 and "robot_radius" in res.output
+    pocket = """
+bounds = [0, 0, 5, 5]
+start = [0.5, 0.5]
+goal = [2.5, 2.5]
+obstacles = [[[1, 1], [4, 1], [4, 1.2], [1, 1.2]], [[1, 3.8], [4, 3.8], [4, 4], [1, 4]],
+             [[1, 1], [1.2, 1], [1.2, 4], [1, 4]], [[3.8, 1], [4, 1], [4, 4], [3.8, 4]]]
+"""
+    res = CliRunner().invoke(cli, ["plan", write(tmp_path, pocket), "--json"])
+    assert res.exit_code == 3
+    assert json.loads(res.output)["error"]["type"] == "NoPathError"
