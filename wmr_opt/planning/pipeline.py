@@ -59,28 +59,63 @@ class PlanResult:
     trajectory: PathTrajectory
 
 
+class MarginPlanners:
+    """Planners on the free space grown by extra margins, built once per margin.
+
+    Parameters
+    ----------
+    free : FreeSpace
+        The original free space.
+    disk_sides : int
+        Sides of the polygon circumscribing the growth disk.
+    """
+
+    def __init__(self, free: FreeSpace, disk_sides: int = DEFAULT_DISK_SIDES) -> None:
+        self.free = free
+        self.disk_sides = disk_sides
+        self._planners: dict[float, Planner | None] = {}
+
+    def _planner(self, margin_m: float) -> Planner | None:
+        if margin_m not in self._planners:
+            grown = with_margin(self.free, margin_m, (), self.disk_sides)
+            self._planners[margin_m] = Planner(grown) if grown.components else None
+        return self._planners[margin_m]
+
+    def replan(self, margin_m: float, start: tuple[float, float],
+               goal: tuple[float, float]) -> np.ndarray | None:
+        """Shortest polyline with the extra margin, or ``None`` if there is none.
+
+        A start or goal closer than the margin to an obstacle is handled by keeping the
+        original free space around it (a graph built for this query only).
+        """
+        planner = self._planner(margin_m)
+        try:
+            if planner is None:
+                raise GeometryError("no free space at this margin")
+            return planner.query(start, goal).points
+        except NoPathError:
+            return None
+        except GeometryError:
+            grown = with_margin(self.free, margin_m, (start, goal), self.disk_sides)
+            if not grown.components:
+                return None
+            try:
+                return Planner(grown).query(start, goal).points
+            except (NoPathError, GeometryError):
+                return None
+
+    def replanner(self, goal: tuple[float, float]
+                  ) -> Callable[[float, tuple[float, float]], np.ndarray | None]:
+        """A ``replan(margin_m, start)`` callable for :func:`~wmr_opt.planning.smoothing.smooth`."""
+        return lambda margin_m, start: self.replan(margin_m, start, goal)
+
+
 def margin_replanner(free: FreeSpace, start: tuple[float, float], goal: tuple[float, float],
                      disk_sides: int = DEFAULT_DISK_SIDES
                      ) -> Callable[[float, tuple[float, float]], np.ndarray | None]:
-    """A ``replan(margin_m, start)`` callable for :func:`~wmr_opt.planning.smoothing.smooth`.
-
-    One visibility graph is built per margin and reused.
-    """
-    planners: dict[float, Planner | None] = {}
-
-    def replan(margin_m: float, from_point: tuple[float, float]) -> np.ndarray | None:
-        if margin_m not in planners:
-            grown = with_margin(free, margin_m, (start, goal), disk_sides)
-            planners[margin_m] = Planner(grown) if grown.components else None
-        planner = planners[margin_m]
-        if planner is None:
-            return None
-        try:
-            return planner.query(from_point, goal).points
-        except (NoPathError, GeometryError):
-            return None
-
-    return replan
+    """A ``replan(margin_m, start)`` callable for one query (see :class:`MarginPlanners`)."""
+    del start  # the start is passed to each call (it moves with a lead-in arc)
+    return MarginPlanners(free, disk_sides).replanner(goal)
 
 
 def plan_path(planning_map: PlanningMap, disk_sides: int = DEFAULT_DISK_SIDES) -> PlanResult:

@@ -165,7 +165,12 @@ class SegmentTester:
         n = len(verts.edge_start)
         self._tree = shapely.STRtree(shapely.linestrings(
             np.stack([verts.edge_start, verts.edge_end], axis=1))) if n else None
+        # The raster covers the obstacles (walls far away would only dilute it).
         xmin, ymin, xmax, ymax = free.bounds
+        if not free.blocked.is_empty:
+            bx0, by0, bx1, by1 = free.blocked.bounds
+            xmin, ymin = max(xmin, bx0), max(ymin, by0)
+            xmax, ymax = max(min(xmax, bx1), xmin + 1e-9), max(min(ymax, by1), ymin + 1e-9)
         span = max(xmax - xmin, ymax - ymin)
         cells = raster_cells or int(np.clip(8.0 * math.sqrt(max(n, 1)), 64, 2048))
         self._h = span / cells
@@ -234,9 +239,12 @@ class SegmentTester:
         seg = np.repeat(np.arange(len(P)), m)
         start = np.cumsum(m) - m
         t = (np.arange(len(seg)) - start[seg] + 0.5) / m[seg]
-        ix = (ps[seg, 0] + t * ds[seg, 0]).astype(np.int64)  # >= 0: floor
-        iy = (ps[seg, 1] + t * ds[seg, 1]).astype(np.int64)
-        hit = self._blocked_flat[ix * self._stride + iy]
+        ix = np.floor(ps[seg, 0] + t * ds[seg, 0]).astype(np.int64)
+        iy = np.floor(ps[seg, 1] + t * ds[seg, 1]).astype(np.int64)
+        nx1 = len(self._blocked_flat) // self._stride
+        inside = (ix >= 0) & (iy >= 0) & (ix < nx1) & (iy < self._stride)
+        hit = np.zeros(len(seg), dtype=bool)
+        hit[inside] = self._blocked_flat[ix[inside] * self._stride + iy[inside]]
         out = np.zeros(len(P), dtype=bool)
         out[seg[hit]] = True
         return out
@@ -262,7 +270,8 @@ class SegmentTester:
         if len(P) == 0 or self._tree is None:
             return ok
         live = np.arange(len(P))
-        for spacing in (8.0, 2.0, 1.0):  # coarse first: most blocked segments go early
+        # coarse first: most blocked segments go early (small batches: fewer passes)
+        for spacing in ((8.0, 2.0, 1.0) if len(P) > 4096 else (2.0, 1.0)):
             if len(live):
                 live = live[~self._raster_rejects(P[live], Q[live], spacing)]
         ok[:] = False
@@ -377,6 +386,8 @@ class VisibilityGraph:
         t0 = time.perf_counter()
         self.free = free
         self.boundary = boundary_vertices(free)
+        self._boundary_geom = free.region.boundary
+        shapely.prepare(self._boundary_geom)
         self.tester = SegmentTester(free, self.boundary, raster_cells)
         b = self.boundary
         sel = np.nonzero(b.reflex)[0]
@@ -411,7 +422,8 @@ class VisibilityGraph:
         tol = 1e-9 * span * span  # only loosens this float pre-filter
         ea, eb = A - X, B - X
         out_i, out_j = [], []
-        rows = max(1, _CHUNK_PAIRS // n)
+        # row blocks small enough that only the upper triangle j > i is mostly computed
+        rows = max(1, min(_CHUNK_PAIRS // n, max(32, n // 16)))
         for lo in range(0, n - 1, rows):
             hi = min(n - 1, lo + rows)
             i = np.arange(lo, hi)[:, None]
@@ -455,6 +467,8 @@ class VisibilityGraph:
         """
         comp = self.free.check_point(point, name)
         p = np.asarray(point, dtype=float)
+        if not self._boundary_geom.intersects(shapely.points(p)):  # GEOS: exact predicate
+            return PointWedges(p, np.zeros((0, 2)), np.zeros((0, 2)), comp)
         b = self.boundary
         at_vertex = np.nonzero(np.all(b.pos == p, axis=1))[0]
         if len(at_vertex):

@@ -1,0 +1,216 @@
+"""Benchmark the planner against pyvisgraph 0.2.1 and extremitypathfinder 2.7.2.
+
+Seeded random maps of 50 / 200 / 500 obstacles (half convex, half star-shaped), grown by
+a robot of radius 0.05 m (8-sided circumscribed footprint, ~16 grown vertices per
+obstacle). All three planners get the same grown polygons; the walls are moved far away
+so they play no part. Rivals run in a child process under a time cap. Every rival path
+is checked against ours (same length to 1e-6 relative) and against the free space.
+Then the smoothing is measured on random queries: collision rate of the paper's plain
+cubic spline vs the verified smoother, length ratio and curvature.
+
+Run:  python benchmarks/bench_planner.py [--sizes 50 200 500] [--queries 20]
+      [--smooth-queries 100] [--cap-s 60]   (needs the ``bench`` extra for the rivals)
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import statistics
+import time
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString
+
+from wmr_opt.planning.geometry import build_free_space
+from wmr_opt.planning.maps import random_free_points, random_obstacles
+from wmr_opt.planning.pipeline import MarginPlanners
+from wmr_opt.planning.search import Planner
+from wmr_opt.planning.smoothing import check_path, cubic_spline, smooth
+
+ROBOT_RADIUS_M = 0.05
+DISK_SIDES = 8
+FAR_M = 50.0  # walls this far outside the obstacle field
+
+
+def make_map(n: int, seed: int):
+    bounds, obstacles = random_obstacles(n, seed)
+    far = (bounds[0] - FAR_M, bounds[1] - FAR_M, bounds[2] + FAR_M, bounds[3] + FAR_M)
+    return bounds, far, obstacles
+
+
+def rival_pyvisgraph(holes, queries, out):
+    import pyvisgraph as vg
+
+    polys = [[vg.Point(float(x), float(y)) for x, y in h] for h in holes]
+    t0 = time.perf_counter()
+    graph = vg.VisGraph()
+    graph.build(polys, workers=1, status=False)
+    out.put(("build", time.perf_counter() - t0))
+    for s, g in queries:
+        t0 = time.perf_counter()
+        try:
+            path = graph.shortest_path(vg.Point(*s), vg.Point(*g))
+            pts = [(p.x, p.y) for p in path]
+        except Exception as err:  # noqa: BLE001 - report any rival failure
+            pts = repr(err)
+        out.put(("query", time.perf_counter() - t0, pts))
+    out.put(("done",))
+
+
+def rival_extremity(boundary, holes, queries, out):
+    from extremitypathfinder import PolygonEnvironment
+
+    t0 = time.perf_counter()
+    env = PolygonEnvironment()
+    env.store(boundary, holes, validate=False)
+    out.put(("build", time.perf_counter() - t0))
+    for s, g in queries:
+        t0 = time.perf_counter()
+        try:
+            path, _length = env.find_shortest_path(s, g, verify=False)
+            pts = [tuple(map(float, p)) for p in path]
+        except Exception as err:  # noqa: BLE001 - report any rival failure
+            pts = repr(err)
+        out.put(("query", time.perf_counter() - t0, pts))
+    out.put(("done",))
+
+
+def run_rival(target, args, cap_s):
+    ctx = mp.get_context("fork")
+    out = ctx.Queue()
+    proc = ctx.Process(target=target, args=(*args, out), daemon=True)
+    proc.start()
+    deadline = time.perf_counter() + cap_s
+    build, queries, finished = None, [], False
+    while time.perf_counter() < deadline:
+        try:
+            msg = out.get(timeout=max(0.01, deadline - time.perf_counter()))
+        except Exception:  # noqa: BLE001 - queue.Empty at the cap
+            break
+        if msg[0] == "build":
+            build = msg[1]
+        elif msg[0] == "query":
+            queries.append((msg[1], msg[2]))
+        else:
+            finished = True
+            break
+    if proc.is_alive():
+        proc.terminate()
+    proc.join(5)
+    return build, queries, finished
+
+
+def length(points) -> float:
+    p = np.asarray(points, dtype=float)
+    return float(np.sum(np.hypot(*np.diff(p, axis=0).T))) if len(p) > 1 else 0.0
+
+
+def compare(name, ours, rival, region, cap_s):
+    build, answers, finished = rival
+    if build is None:
+        print(f"  {name:22s} build did not finish within {cap_s:.0f} s")
+        return None
+    same = bad_len = failed = invalid = 0
+    times = []
+    for (ql, _qpts), (t, pts) in zip(ours, answers, strict=False):
+        times.append(t)
+        if isinstance(pts, str) or len(pts) < 2:
+            failed += 1
+            continue
+        if not all(region.covers(LineString([a, b])) for a, b in zip(pts[:-1], pts[1:],
+                                                                     strict=True)):
+            invalid += 1
+        if abs(length(pts) - ql) <= 1e-6 * max(ql, 1e-12):
+            same += 1
+        else:
+            bad_len += 1
+    note = "" if finished else f" (cap {cap_s:.0f} s hit after {len(answers)} queries)"
+    med = statistics.median(times) if times else float("nan")
+    print(f"  {name:22s} build {build:9.3f} s  query median {med * 1e3:9.2f} ms  "
+          f"same length {same}/{len(answers)}, different {bad_len}, through obstacles "
+          f"{invalid}, failed {failed}{note}")
+    return build, med
+
+
+def smoothing_stats(free, planner, pts, n_queries):
+    cubic_bad = 0
+    rows = []
+    margins = MarginPlanners(free, DISK_SIDES)  # graphs per margin shared by all queries
+    for k in range(n_queries):
+        s, g = tuple(pts[2 * k]), tuple(pts[2 * k + 1])
+        shortest = planner.query(s, g)
+        if shortest.length_m == 0:
+            continue
+        if not check_path(cubic_spline(shortest.points), free).collision_free:
+            cubic_bad += 1
+        out = smooth(shortest.points, free, margins.replanner(g))
+        rows.append((out.check.collision_free, out.check.length_m / shortest.length_m,
+                     out.check.max_curvature_per_m, out.method))
+    free_ok = sum(r[0] for r in rows)
+    ratios = np.array([r[1] for r in rows])
+    curv = np.array([r[2] for r in rows])
+    print(f"  smoothing on {len(rows)} queries: plain cubic spline leaves free space on "
+          f"{cubic_bad}/{len(rows)} ({100 * cubic_bad / max(1, len(rows)):.0f} %); verified "
+          f"smoother leaves it on {len(rows) - free_ok}/{len(rows)}")
+    print(f"    length ratio smoothed/polyline: median {np.median(ratios):.5f}, max "
+          f"{ratios.max():.5f}, > 1.01 on {(ratios > 1.01).sum()}; |curvature| max median "
+          f"{np.median(curv):.2f} 1/m, worst {curv.max():.2f} 1/m, > 10 on "
+          f"{(curv > 10).sum()}; repaired {sum(r[3] == 'fillet' for r in rows)}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[50, 200, 500])
+    ap.add_argument("--queries", type=int, default=20)
+    ap.add_argument("--smooth-queries", type=int, default=100)
+    ap.add_argument("--cap-s", type=float, default=60.0)
+    ap.add_argument("--seed", type=int, default=2024)
+    ap.add_argument("--no-rivals", action="store_true")
+    args = ap.parse_args()
+    targets = {50: (0.090, 0.002), 200: (0.85, 0.007), 500: (7.5, 0.020)}
+    for n in args.sizes:
+        bounds, far, obstacles = make_map(n, args.seed + n)
+        t0 = time.perf_counter()
+        free = build_free_space(far, obstacles, ROBOT_RADIUS_M, DISK_SIDES)
+        t_grow = time.perf_counter() - t0
+        planner = Planner(free)
+        t_build = time.perf_counter() - t0
+        g = planner.graph
+        rng = np.random.default_rng(args.seed + n)
+        region = free.region
+        shapely.prepare(region)
+        pts = random_free_points(region, bounds, 2 * max(args.queries, args.smooth_queries), rng)
+        queries = [(tuple(pts[2 * k]), tuple(pts[2 * k + 1])) for k in range(args.queries)]
+        ours, qtimes = [], []
+        for s, goal in queries:
+            res = planner.query(s, goal)
+            ours.append((res.length_m, res.points))
+            qtimes.append(res.query_s)
+        tb, tq = targets.get(n, (float("nan"), float("nan")))
+        print(f"{n} obstacles: {len(g.boundary.edge_start)} grown vertices, {g.n_nodes} "
+              f"reflex, {g.n_edges} edges")
+        print(f"  {'wmr_opt':22s} build {t_build:9.3f} s (growth {t_grow:.3f} s, graph "
+              f"{g.build_s:.3f} s; target {tb} s)  query median "
+              f"{statistics.median(qtimes) * 1e3:7.2f} ms, max {max(qtimes) * 1e3:.2f} ms "
+              f"(target {tq * 1e3:.0f} ms)")
+        if not args.no_rivals:
+            comp = free.components[0]
+            holes = [np.asarray(r.coords)[:-1] for r in comp.interiors]
+            boundary = np.asarray(comp.exterior.coords)[:-1]
+            for name, target, rargs in (
+                    ("pyvisgraph 0.2.1", rival_pyvisgraph, (holes, queries)),
+                    ("extremitypathfinder", rival_extremity, (boundary, holes, queries))):
+                res = compare(name, ours, run_rival(target, rargs, args.cap_s), region,
+                              args.cap_s)
+                if res is not None:
+                    print(f"  {'':22s} ratio rival/ours: build {res[0] / t_build:8.1f}x, "
+                          f"query {res[1] / statistics.median(qtimes):8.1f}x")
+        if args.smooth_queries:
+            smoothing_stats(free, planner, pts,
+                            args.smooth_queries)
+
+
+if __name__ == "__main__":
+    main()
