@@ -217,9 +217,66 @@ def _aim_lead_in(poly: np.ndarray, heading: float, radius: float,
     return poly
 
 
+def _turns(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    seg = np.diff(pts, axis=0)
+    seg_len = np.hypot(seg[:, 0], seg[:, 1])
+    unit = seg / seg_len[:, None]
+    turn = np.zeros(len(pts))
+    cross = unit[:-1, 0] * unit[1:, 1] - unit[:-1, 1] * unit[1:, 0]
+    turn[1:-1] = np.arctan2(cross, np.einsum("ij,ij->i", unit[:-1], unit[1:]))
+    return seg_len, unit, turn
+
+
+def _merge_chains(pts: np.ndarray, min_radius_m: float,
+                  max_turn_rad: float = math.radians(150)) -> tuple[np.ndarray, np.ndarray]:
+    """Merge runs of close same-direction corners into one virtual corner.
+
+    A grown obstacle's corner is a chain of small turns a few centimetres apart; a
+    fillet of the minimum radius does not fit between them, but one fillet around
+    the whole chain does. The virtual corner is where the chain's incoming and
+    outgoing lines meet; its *slack* is its distance to the original polyline, which a
+    fillet may use in addition to the margin (the result is verified anyway).
+
+    Returns
+    -------
+    points, slack
+        The merged polyline and each vertex's slack [m] (0 for original vertices).
+    """
+    original = LineString(pts)
+    pts = pts.copy()
+    merged = np.zeros(len(pts), dtype=bool)
+    changed = True
+    while changed and len(pts) > 3:
+        changed = False
+        seg_len, unit, turn = _turns(pts)
+        for i in range(1, len(pts) - 2):
+            j = i + 1  # merge corners i and j if no minimum fillet fits between them
+            if turn[i] == 0 or np.sign(turn[i]) != np.sign(turn[j]):
+                continue
+            need = min_radius_m * (math.tan(abs(turn[i]) / 2) + math.tan(abs(turn[j]) / 2))
+            if need <= seg_len[i] or abs(turn[i] + turn[j]) > max_turn_rad:
+                continue
+            u, w = unit[i - 1], unit[j]
+            den = u[0] * w[1] - u[1] * w[0]
+            if den == 0.0:
+                continue
+            d = pts[j + 1] - pts[i - 1]
+            t = (d[0] * w[1] - d[1] * w[0]) / den
+            apex = pts[i - 1] + t * u
+            pts = np.vstack([pts[:i], apex[None], pts[j + 1:]])
+            merged = np.concatenate([merged[:i], [True], merged[j + 1:]])
+            changed = True
+            break
+    slack = np.zeros(len(pts))
+    for i in np.nonzero(merged)[0]:
+        slack[i] = original.distance(shapely.points(pts[i]))
+    return pts, slack
+
+
 def fillet_path(points: np.ndarray, max_deviation_m: float,
                 start_heading_rad: float | None = None, lead_in_radius_m: float = 0.1,
-                spacing_m: float = 0.005, reverse_turn: bool = False) -> ArcLengthPath:
+                spacing_m: float = 0.005, reverse_turn: bool = False,
+                min_radius_m: float = 0.0) -> ArcLengthPath:
     """Round every corner of a polyline with a circular fillet deviating <= a bound.
 
     Parameters
@@ -236,6 +293,8 @@ def fillet_path(points: np.ndarray, max_deviation_m: float,
         Arc-length spacing of the samples fitted by the quintic spline [m].
     reverse_turn : bool
         Turn the lead-in away from the first corner (the long way round).
+    min_radius_m : float
+        Wanted fillet radius [m]: runs of corners too close for it are merged first.
 
     Returns
     -------
@@ -251,6 +310,7 @@ def fillet_path(points: np.ndarray, max_deviation_m: float,
             raise GeometryError("smoothing: lead-in arc does not fit before the first corner")
         pieces, new_start = lead
         pts = clean_polyline(np.vstack([new_start, pts[1:]]))
+    pts, slack = _merge_chains(pts, min_radius_m)
     seg = np.diff(pts, axis=0)
     seg_len = np.hypot(seg[:, 0], seg[:, 1])
     unit = seg / seg_len[:, None]
@@ -266,7 +326,8 @@ def fillet_path(points: np.ndarray, max_deviation_m: float,
         tan_half[i] = math.tan(th / 2)
         sec_m1 = 1.0 / math.cos(th / 2) - 1.0
         # 10 % of the margin is left free for the quintic fit's small departures.
-        r_dev = _DEVIATION_USE * max_deviation_m / sec_m1 if sec_m1 > 0 else math.inf
+        allowed = _DEVIATION_USE * max_deviation_m + slack[i]
+        r_dev = allowed / sec_m1 if sec_m1 > 0 else math.inf
         share_in = seg_len[i - 1] * (1.0 if i == 1 else 0.5)
         share_out = seg_len[i] * (1.0 if i == k - 2 else 0.5)
         r_fit = min(share_in, share_out) / tan_half[i] if tan_half[i] > 0 else math.inf
@@ -402,7 +463,7 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
                                     lambda p, m=margin: replan(m, p), reverse)
             try:
                 path = fillet_path(poly, margin, start_heading_rad, lead,
-                                   reverse_turn=reverse)
+                                   reverse_turn=reverse, min_radius_m=min_radius)
             except GeometryError:
                 continue
             done = consider(path, "fillet", margin, clean_polyline(poly))
