@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wmr_opt.errors import GeometryError, NoPathError
+from wmr_opt.errors import ConfigError, GeometryError, NoPathError
 from wmr_opt.planning.geometry import (
     DEFAULT_DISK_SIDES,
     FreeSpace,
@@ -134,7 +134,8 @@ def plan_path(planning_map: PlanningMap, disk_sides: int = DEFAULT_DISK_SIDES) -
     planner = Planner(free)
     shortest = planner.query(planning_map.start, planning_map.goal)
     if shortest.length_m == 0.0:
-        raise NoPathError("start and goal coincide: nothing to plan")
+        raise ConfigError(f"start {planning_map.start} and goal {planning_map.goal} coincide: "
+                          "nothing to plan")
     t0 = time.perf_counter()
     smoothed = smooth(shortest.points, free,
                       margin_replanner(free, planning_map.start, planning_map.goal, disk_sides),

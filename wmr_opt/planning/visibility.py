@@ -25,7 +25,6 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
-from wmr_opt.errors import GeometryError
 from wmr_opt.planning.geometry import FreeSpace
 from wmr_opt.planning.predicates import in_closed_wedge, orient, orient_points
 
@@ -177,8 +176,12 @@ class SegmentTester:
         self._origin = np.array([xmin, ymin])
         nx = int(math.ceil((xmax - xmin) / self._h))
         ny = int(math.ceil((ymax - ymin) / self._h))
-        self._stride = ny + 1
-        self._blocked_flat = self._blocked_cells(free, verts, nx, ny).ravel()
+        self._nx, self._ny = nx, ny
+        core = self._blocked_cells(free, verts, nx, ny)[:nx, :ny]
+        blocked = np.zeros((nx + 3, ny + 3), dtype=bool)  # False border all round
+        blocked[1:nx + 1, 1:ny + 1] = core
+        self._stride = ny + 3
+        self._blocked_flat = blocked.ravel()
 
     def _blocked_cells(self, free: FreeSpace, verts: BoundaryVertices, nx: int,
                        ny: int) -> np.ndarray:
@@ -233,18 +236,26 @@ class SegmentTester:
 
     def _raster_rejects(self, P: np.ndarray, Q: np.ndarray, spacing_cells: float) -> np.ndarray:
         """Segments with a sample point in a blocked cell (surely not in free space)."""
-        ps = (P - self._origin) / self._h  # in cell units
+        ps = (P - self._origin) / self._h + 1.0  # cell units, shifted past the border
         ds = (Q - P) / self._h
         m = np.maximum(1, np.ceil(np.hypot(ds[:, 0], ds[:, 1]) / spacing_cells)).astype(np.int64)
-        seg = np.repeat(np.arange(len(P)), m)
+        seg = np.repeat(np.arange(len(P), dtype=np.int32), m)
         start = np.cumsum(m) - m
-        t = (np.arange(len(seg)) - start[seg] + 0.5) / m[seg]
-        ix = np.floor(ps[seg, 0] + t * ds[seg, 0]).astype(np.int64)
-        iy = np.floor(ps[seg, 1] + t * ds[seg, 1]).astype(np.int64)
-        nx1 = len(self._blocked_flat) // self._stride
-        inside = (ix >= 0) & (iy >= 0) & (ix < nx1) & (iy < self._stride)
-        hit = np.zeros(len(seg), dtype=bool)
-        hit[inside] = self._blocked_flat[ix[inside] * self._stride + iy[inside]]
+        t = np.arange(len(seg), dtype=np.float64)
+        t -= start[seg]
+        t += 0.5
+        t /= m[seg]
+        fx = ds[seg, 0] * t
+        fx += ps[seg, 0]
+        fy = ds[seg, 1] * t
+        fy += ps[seg, 1]
+        # outside the raster -> the False border (truncation == floor for >= 0)
+        np.clip(fx, 0.0, self._nx + 1.5, out=fx)
+        np.clip(fy, 0.0, self._ny + 1.5, out=fy)
+        idx = fx.astype(np.int64)
+        idx *= self._stride
+        idx += fy.astype(np.int64)
+        hit = self._blocked_flat[idx]
         out = np.zeros(len(P), dtype=bool)
         out[seg[hit]] = True
         return out
@@ -515,8 +526,3 @@ class VisibilityGraph:
         if not (a.admits(b.point[None])[0] and b.admits(a.point[None])[0]):
             return False
         return bool(self.tester.clear(a.point[None], b.point[None])[0])
-
-    def check_built(self) -> None:
-        """Raise if the graph has no free space at all."""
-        if not self.free.components:
-            raise GeometryError("map: the grown obstacles and walls leave no free space")
