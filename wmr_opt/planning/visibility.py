@@ -289,11 +289,37 @@ class SegmentTester:
         ok[live] = True
         if len(live) == 0:
             return ok
-        lines = shapely.linestrings(np.stack([P[live], Q[live]], axis=1))
-        pairs = self._tree.query(lines)
-        blocked = self._exact_blocked(P[live], Q[live], pairs[0], pairs[1])
+        si, ei = self._edge_candidates(P[live], Q[live])
+        blocked = self._exact_blocked(P[live], Q[live], si, ei)
         ok[live[blocked]] = False
         return ok
+
+    def _edge_candidates(self, P: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(segment, edge) pairs whose bounding boxes meet.
+
+        Long segments are cut into pieces of about 32 raster cells for the tree query,
+        so their boxes stay small; the pairs are then merged per whole segment (the
+        exact tests always use whole segments).
+        """
+        if len(P) < 512:  # small batches: the per-piece bookkeeping costs more than it saves
+            pairs = self._tree.query(shapely.linestrings(np.stack([P, Q], axis=1)))
+            return pairs[0], pairs[1]
+        d = Q - P
+        m = np.maximum(1, np.ceil(np.hypot(d[:, 0], d[:, 1]) / (32.0 * self._h))).astype(np.int64)
+        seg = np.repeat(np.arange(len(P), dtype=np.int64), m)
+        k = (np.arange(len(seg)) - np.repeat(np.cumsum(m) - m, m)).astype(float)
+        f0, f1 = (k / m[seg])[:, None], ((k + 1) / m[seg])[:, None]
+        a = P[seg] + f0 * d[seg]
+        b = np.where(f1 == 1.0, Q[seg], P[seg] + f1 * d[seg])
+        a[f0[:, 0] == 0.0] = P[seg[f0[:, 0] == 0.0]]
+        # pieces overlap a little so rounding at the cuts cannot open a gap
+        pad = 1e-9 * self._h
+        lo = np.minimum(a, b) - pad
+        hi = np.maximum(a, b) + pad
+        pairs = self._tree.query(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]))
+        n_edges = len(self.verts.edge_start)
+        key = np.unique(seg[pairs[0]] * n_edges + pairs[1])
+        return key // n_edges, key % n_edges
 
     def _exact_blocked(self, P: np.ndarray, Q: np.ndarray, si: np.ndarray,
                        ei: np.ndarray) -> np.ndarray:
