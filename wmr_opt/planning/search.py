@@ -14,7 +14,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import coo_matrix
+from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import dijkstra as csgraph_dijkstra
 
 from wmr_opt.errors import NoPathError
@@ -124,9 +124,10 @@ class Planner:
         self.free = free
         self.graph = VisibilityGraph(free, raster_cells)
         g = self.graph
-        self._rows = np.concatenate([g.edge_i, g.edge_j])
-        self._cols = np.concatenate([g.edge_j, g.edge_i])
-        self._weights = np.concatenate([g.edge_length_m, g.edge_length_m])
+        # Each undirected edge stored once; queries append the start and goal rows.
+        base = coo_matrix((g.edge_length_m, (g.edge_i, g.edge_j)),
+                          shape=(g.n_nodes, g.n_nodes)).tocsr()
+        self._data, self._indices, self._indptr = base.data, base.indices, base.indptr
 
     def adjacency(self) -> list[list[tuple[int, float]]]:
         """The graph's adjacency lists (for :func:`dijkstra`)."""
@@ -165,12 +166,14 @@ class Planner:
         si, sd = g.visible_nodes(ws)
         gi, gd = g.visible_nodes(wg)
         S, G = n, n + 1
-        rows = np.concatenate([self._rows, np.full(len(si), S), si, np.full(len(gi), G), gi])
-        cols = np.concatenate([self._cols, si, np.full(len(si), S), gi, np.full(len(gi), G)])
-        w = np.concatenate([self._weights, sd, sd, gd, gd])
+        nnz = len(self._data)
+        order_s, order_g = np.argsort(si), np.argsort(gi)
+        mat = csr_matrix((np.concatenate([self._data, sd[order_s], gd[order_g]]),
+                          np.concatenate([self._indices, si[order_s], gi[order_g]]),
+                          np.concatenate([self._indptr, [nnz + len(si), nnz + len(si) + len(gi)]])),
+                         shape=(n + 2, n + 2))
         # csgraph treats explicit zeros as missing edges; coincident nodes are excluded.
-        mat = coo_matrix((w, (rows, cols)), shape=(n + 2, n + 2)).tocsr()
-        dist, pred = csgraph_dijkstra(mat, directed=True, indices=S, return_predecessors=True)
+        dist, pred = csgraph_dijkstra(mat, directed=False, indices=S, return_predecessors=True)
         if not math.isfinite(dist[G]):
             raise NoPathError(f"goal {tuple(goal)} is not reachable from start {tuple(start)}")
         order = [G]

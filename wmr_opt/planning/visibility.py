@@ -281,8 +281,9 @@ class SegmentTester:
         if len(P) == 0 or self._tree is None:
             return ok
         live = np.arange(len(P))
-        # coarse first: most blocked segments go early (small batches: fewer passes)
-        for spacing in ((8.0, 2.0, 1.0) if len(P) > 4096 else (2.0, 1.0)):
+        # coarse first: most blocked segments go early (little work: fewer passes)
+        cells = float(np.sum(np.hypot(*(Q - P).T))) / self._h
+        for spacing in ((8.0, 2.0, 1.0) if cells > 50_000 else (2.0, 1.0)):
             if len(live):
                 live = live[~self._raster_rejects(P[live], Q[live], spacing)]
         ok[:] = False
