@@ -159,12 +159,22 @@ class Planner:
                               "(an enclosed pocket or a blocked passage)")
         if np.all(s_pt == g_pt):
             return PlannedPath(np.array([s_pt, g_pt]), 0.0, 0, time.perf_counter() - t0)
-        if g.sees(ws, wg):
+        # One batch of segment tests: start -> nodes, goal -> nodes, start -> goal.
+        si, gi = g.tangent_candidates(ws), g.tangent_candidates(wg)
+        direct = bool(ws.admits(g_pt[None])[0] and wg.admits(s_pt[None])[0])
+        P = np.vstack([np.broadcast_to(s_pt, (len(si), 2)), np.broadcast_to(g_pt, (len(gi), 2)),
+                       s_pt[None]])
+        Q = np.vstack([g.nodes[si], g.nodes[gi], g_pt[None]])
+        if not direct:
+            P, Q = P[:-1], Q[:-1]
+        ok = g.tester.clear(P, Q)
+        if direct and ok[-1]:
             length = float(np.hypot(*(g_pt - s_pt)))
             return PlannedPath(np.array([s_pt, g_pt]), length, 0, time.perf_counter() - t0)
+        si, gi = si[ok[:len(si)]], gi[ok[len(si):len(si) + len(gi)]]
+        sd = np.hypot(*(g.nodes[si] - s_pt).T)
+        gd = np.hypot(*(g.nodes[gi] - g_pt).T)
         n = g.n_nodes
-        si, sd = g.visible_nodes(ws)
-        gi, gd = g.visible_nodes(wg)
         S, G = n, n + 1
         nnz = len(self._data)
         order_s, order_g = np.argsort(si), np.argsort(gi)

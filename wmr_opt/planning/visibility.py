@@ -520,6 +520,17 @@ class VisibilityGraph:
             return PointWedges(p, b.pos[idx], b.nxt[idx], comp)
         return PointWedges(p, np.zeros((0, 2)), np.zeros((0, 2)), comp)
 
+    def tangent_candidates(self, wedges: PointWedges) -> np.ndarray:
+        """Nodes a query point may see along a tangent line (before the segment tests)."""
+        X = self.nodes
+        cand = np.nonzero((self.node_component == wedges.component)
+                          & np.any(X != wedges.point, axis=1))[0]
+        if len(cand) == 0:
+            return cand
+        pt = np.broadcast_to(wedges.point, (len(cand), 2))
+        cand = cand[_tangent_ok(X[cand], self.node_prev[cand], self.node_next[cand], pt)]
+        return cand[wedges.admits(X[cand])]
+
     def visible_nodes(self, wedges: PointWedges) -> tuple[np.ndarray, np.ndarray]:
         """Graph nodes visible from a query point along a tangent line.
 
@@ -528,20 +539,12 @@ class VisibilityGraph:
         tuple of numpy.ndarray
             Node indices and distances [m].
         """
-        X = self.nodes
-        cand = np.nonzero((self.node_component == wedges.component)
-                          & np.any(X != wedges.point, axis=1))[0]
+        cand = self.tangent_candidates(wedges)
         if len(cand) == 0:
             return cand, np.zeros(0)
-        pt = np.broadcast_to(wedges.point, (len(cand), 2))
-        keep = _tangent_ok(X[cand], self.node_prev[cand], self.node_next[cand], pt)
-        cand = cand[keep]
-        cand = cand[wedges.admits(X[cand])]
-        if len(cand) == 0:
-            return cand, np.zeros(0)
-        ok = self.tester.clear(np.broadcast_to(wedges.point, (len(cand), 2)), X[cand])
+        ok = self.tester.clear(np.broadcast_to(wedges.point, (len(cand), 2)), self.nodes[cand])
         cand = cand[ok]
-        d = X[cand] - wedges.point
+        d = self.nodes[cand] - wedges.point
         return cand, np.hypot(d[:, 0], d[:, 1])
 
     def sees(self, a: PointWedges, b: PointWedges) -> bool:
