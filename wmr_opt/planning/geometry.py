@@ -15,7 +15,7 @@ import json
 import logging
 import math
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -325,7 +325,6 @@ class FreeSpace:
     grown: tuple[Polygon, ...]
     blocked: Any
     components: tuple[Polygon, ...]
-    _prepared: Any = field(default=None, repr=False, compare=False)
 
     @property
     def region(self) -> Any:

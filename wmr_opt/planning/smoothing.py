@@ -53,7 +53,8 @@ class PathCheck:
     collision_free : bool
         The densely sampled path lies in the closed free space.
     min_clearance_m : float
-        Smallest distance of a sample to the grown obstacles or walls [m].
+        Smallest distance of a sample to the grown obstacles or walls [m]; negative
+        (minus the deepest sample's distance) when the path leaves the free space.
     max_curvature_per_m : float
         Largest |curvature| over the samples [1/m].
     length_m : float
@@ -129,9 +130,13 @@ def check_path(path: ArcLengthPath, free: FreeSpace, check_spacing_m: float = 0.
     inside = bool(region.covers(line))
     boundary = region.boundary
     shapely.prepare(boundary)
-    clearance = float(np.min(shapely.distance(boundary, shapely.points(pts))))
+    points = shapely.points(pts)
+    # signed: negative for samples outside the free space (depth of the violation)
+    signed = shapely.distance(boundary, points) * np.where(shapely.covers(region, points),
+                                                           1.0, -1.0)
+    clearance = float(np.min(signed))
     if not inside:
-        clearance = -clearance if clearance > 0 else 0.0
+        clearance = min(clearance, 0.0)
     return PathCheck(inside, clearance, float(np.max(curv)), float(path.length_m))
 
 

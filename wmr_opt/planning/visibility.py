@@ -198,11 +198,19 @@ class SegmentTester:
         fuzz = 1e-6
 
         def mark(u: np.ndarray, v: np.ndarray) -> None:
-            for du in (-fuzz, fuzz):
-                for dv in (-fuzz, fuzz):
-                    iu = np.clip(np.floor(u + du).astype(np.int64), 0, nx - 1)
-                    iv = np.clip(np.floor(v + dv).astype(np.int64), 0, ny - 1)
-                    near[iu, iv] = True
+            iu0, iv0 = np.floor(u), np.floor(v)
+            near[np.clip(iu0, 0, nx - 1).astype(np.int64),
+                 np.clip(iv0, 0, ny - 1).astype(np.int64)] = True
+            # the few positions within fuzz of a grid line: mark both neighbours
+            close = ((u - iu0 < fuzz) | (iu0 + 1 - u < fuzz)
+                     | (v - iv0 < fuzz) | (iv0 + 1 - v < fuzz))
+            if np.any(close):
+                uc, vc = u[close], v[close]
+                for du in (-fuzz, fuzz):
+                    for dv in (-fuzz, fuzz):
+                        iu = np.clip(np.floor(uc + du).astype(np.int64), 0, nx - 1)
+                        iv = np.clip(np.floor(vc + dv).astype(np.int64), 0, ny - 1)
+                        near[iu, iv] = True
 
         if len(a):
             pa = (a - self._origin) / self._h
