@@ -30,11 +30,15 @@ def test_random_maps_optimal_and_collision_free(seed, n, growth, fill, brute_for
     rng = np.random.default_rng(seed)
     pts = random_free_points(free.region, bounds, 4, rng)
     for start, goal in ((pts[0], pts[1]), (pts[2], pts[3])):
+        best = brute_force_length(free, start, goal)
+        if not math.isfinite(best):  # overlapping obstacles enclosed a pocket
+            with pytest.raises(NoPathError):
+                planner.query(tuple(start), tuple(goal))
+            continue
         res = planner.query(tuple(start), tuple(goal))
         assert polyline_in_free(free, res.points)
         assert res.length_m == pytest.approx(polyline_length(res.points), rel=1e-12)
         assert np.all(res.points[0] == start) and np.all(res.points[-1] == goal)
-        best = brute_force_length(free, start, goal)
         assert res.length_m == pytest.approx(best, rel=1e-9, abs=1e-12)
 
 
