@@ -452,7 +452,7 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
         base = max(min_radius * (1.0 / math.cos(th / 2) - 1.0) / _DEVIATION_USE, 1e-4)
         # rounded up to 1e-4 m times a power of two, so graphs per margin can be reused
         base = 1e-4 * 2.0 ** math.ceil(math.log2(base / 1e-4))
-        margins_m = (base, 2 * base, 4 * base, base / 4, base / 16)
+        margins_m = (base, 2 * base, 4 * base, base / 4, base / 16, 8 * base, 16 * base)
     for margin in margins_m:
         first = replan(margin, start) if replan is not None else None
         if first is None:
