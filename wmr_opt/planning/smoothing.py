@@ -466,14 +466,15 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
             if start_heading_rad is not None and replan is not None:
                 poly = _aim_lead_in(first, start_heading_rad, lead,
                                     lambda p, m=margin: replan(m, p), reverse)
-            try:
-                path = fillet_path(poly, margin, start_heading_rad, lead,
-                                   reverse_turn=reverse, min_radius_m=min_radius)
-            except GeometryError:
-                continue
-            done = consider(path, "fillet", margin, clean_polyline(poly))
-            if done:
-                return done
+            for merge_radius in (min_radius, 0.0):  # with and without merged chains
+                try:
+                    path = fillet_path(poly, margin, start_heading_rad, lead,
+                                       reverse_turn=reverse, min_radius_m=merge_radius)
+                except GeometryError:
+                    continue
+                done = consider(path, "fillet", margin, clean_polyline(poly))
+                if done:
+                    return done
     if candidates:
         return min(candidates, key=score)
     raise GeometryError("smoothing: no collision-free smooth path found (the passage may be "
