@@ -160,6 +160,44 @@ def smoothing_stats(free, planner, pts, n_queries):
           f"{(curv > 10).sum()}; repaired {sum(r[3] == 'fillet' for r in rows)}")
 
 
+def degenerate_cases(cap_s: float) -> None:
+    """Small hand-made maps where the rivals are known to struggle; print what each returns."""
+    from wmr_opt.errors import WmrOptError
+
+    sq = np.array([[1.0, 1.0], [2.0, 1.0], [2.0, 2.0], [1.0, 2.0]])
+    cases = [
+        ("goal on an obstacle corner", [sq], (0.5, 0.5), (2.0, 2.0)),
+        ("start on an obstacle edge", [sq], (1.5, 1.0), (1.5, 2.5)),
+        ("obstacles sharing an edge", [sq, sq + [1.0, 0.0]], (1.5, 0.5), (1.5, 2.5)),
+        ("start inside an obstacle", [sq], (1.5, 1.5), (2.8, 2.8)),
+    ]
+    bounds = (0.0, 0.0, 3.5, 3.0)
+    print("degenerate cases (point robot, no growth): path length or error")
+    for name, obstacles, start, goal in cases:
+        try:
+            free = build_free_space(bounds, obstacles, 0.0)
+            ours = f"{Planner(free).query(start, goal).length_m:.6f} m"
+        except WmrOptError as err:
+            ours = f"{type(err).__name__}: {err}"
+        holes = [np.asarray(o)[::-1] for o in obstacles]  # clockwise holes
+        boundary = np.array([[0, 0], [3.5, 0], [3.5, 3.0], [0, 3.0]], float)
+        res = []
+        for rname, target, rargs in (
+                ("pyvisgraph", rival_pyvisgraph, (holes, [(start, goal)])),
+                ("extremitypathfinder", rival_extremity, (boundary, holes, [(start, goal)]))):
+            build, answers, _done = run_rival(target, rargs, cap_s)
+            if build is None or not answers:
+                res.append(f"{rname}: crashed or no answer")
+            elif isinstance(answers[0][1], str):
+                res.append(f"{rname}: error {answers[0][1][:60]}")
+            else:
+                pts = answers[0][1]
+                ok = "" if len(pts) > 1 else " (empty path)"
+                res.append(f"{rname}: {length(pts):.6f} m{ok}")
+        print(f"  {name:28s} wmr_opt: {ours[:70]}")
+        print(f"  {'':28s} " + "; ".join(res))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[50, 200, 500])
@@ -169,6 +207,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=2024)
     ap.add_argument("--no-rivals", action="store_true")
     args = ap.parse_args()
+    if not args.no_rivals:
+        degenerate_cases(min(args.cap_s, 30.0))
     targets = {50: (0.090, 0.002), 200: (0.85, 0.007), 500: (7.5, 0.020)}
     for n in args.sizes:
         bounds, far, obstacles = make_map(n, args.seed + n)
