@@ -242,30 +242,47 @@ class SegmentTester:
         blocked[:nx, :ny] = far & ~inside
         return blocked
 
+    def _raster_rejects_flat(self, ps: np.ndarray, ds: np.ndarray, m: np.ndarray) -> np.ndarray:
+        """:meth:`_raster_rejects` with all samples in one flat array (small batches)."""
+        seg = np.repeat(np.arange(len(ps)), m)
+        t = (np.arange(len(seg)) - np.repeat(np.cumsum(m) - m, m) + 0.5) / m[seg]
+        fx = np.clip(ps[seg, 0] + t * ds[seg, 0], 0.0, self._nx + 1.5)
+        fy = np.clip(ps[seg, 1] + t * ds[seg, 1], 0.0, self._ny + 1.5)
+        hit = self._blocked_flat[fx.astype(np.int64) * self._stride + fy.astype(np.int64)]
+        out = np.zeros(len(ps), dtype=bool)
+        out[seg[hit]] = True
+        return out
+
     def _raster_rejects(self, P: np.ndarray, Q: np.ndarray, spacing_cells: float) -> np.ndarray:
-        """Segments with a sample point in a blocked cell (surely not in free space)."""
+        """Segments with a sample point in a blocked cell (surely not in free space).
+
+        Segments are grouped by their number of samples (rounded up to a 25 % grid) so
+        each group is one broadcast ``(segments, samples)`` array.
+        """
         ps = (P - self._origin) / self._h + 1.0  # cell units, shifted past the border
         ds = (Q - P) / self._h
-        m = np.maximum(1, np.ceil(np.hypot(ds[:, 0], ds[:, 1]) / spacing_cells)).astype(np.int64)
-        seg = np.repeat(np.arange(len(P), dtype=np.int32), m)
-        start = np.cumsum(m) - m
-        t = np.arange(len(seg), dtype=np.float64)
-        t -= start[seg]
-        t += 0.5
-        t /= m[seg]
-        fx = ds[seg, 0] * t
-        fx += ps[seg, 0]
-        fy = ds[seg, 1] * t
-        fy += ps[seg, 1]
-        # outside the raster -> the False border (truncation == floor for >= 0)
-        np.clip(fx, 0.0, self._nx + 1.5, out=fx)
-        np.clip(fy, 0.0, self._ny + 1.5, out=fy)
-        idx = fx.astype(np.int64)
-        idx *= self._stride
-        idx += fy.astype(np.int64)
-        hit = self._blocked_flat[idx]
+        m = np.maximum(1.0, np.ceil(np.hypot(ds[:, 0], ds[:, 1]) / spacing_cells))
+        if len(P) < 2048:  # small batches: one flat gather beats per-group overhead
+            return self._raster_rejects_flat(ps, ds, m.astype(np.int64))
+        bucket = np.ceil(np.log(m) / np.log(1.25)).astype(np.int64)
         out = np.zeros(len(P), dtype=bool)
-        out[seg[hit]] = True
+        order = np.argsort(bucket, kind="stable")
+        bounds = np.searchsorted(bucket[order], np.unique(bucket), side="left")
+        bounds = np.append(bounds, len(order))
+        xmax, ymax = self._nx + 1.5, self._ny + 1.5
+        for lo, hi in zip(bounds[:-1], bounds[1:], strict=True):
+            sel = order[lo:hi]
+            count = int(np.ceil(1.25 ** bucket[sel[0]]))
+            t = (np.arange(count) + 0.5) / count
+            fx = ps[sel, 0, None] + ds[sel, 0, None] * t
+            fy = ps[sel, 1, None] + ds[sel, 1, None] * t
+            # outside the raster -> the False border (truncation == floor for >= 0)
+            np.clip(fx, 0.0, xmax, out=fx)
+            np.clip(fy, 0.0, ymax, out=fy)
+            idx = fx.astype(np.int64)
+            idx *= self._stride
+            idx += fy.astype(np.int64)
+            out[sel] = self._blocked_flat[idx].any(axis=1)
         return out
 
     def clear(self, P: np.ndarray, Q: np.ndarray) -> np.ndarray:
