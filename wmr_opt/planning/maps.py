@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import shapely
 from shapely.geometry import MultiPoint, Polygon
 
 
@@ -77,8 +78,6 @@ def random_free_points(free_region: object, bounds: tuple[float, float, float, f
     rng : numpy.random.Generator
         Random source.
     """
-    import shapely
-
     out: list[np.ndarray] = []
     while sum(len(o) for o in out) < count:
         pts = rng.uniform(bounds[:2], bounds[2:], size=(4 * count, 2))
