@@ -15,6 +15,7 @@ import click
 from wmr_opt import __version__
 from wmr_opt.commands.calibrate import calibrate_command
 from wmr_opt.commands.localize import localize_command
+from wmr_opt.commands.plan import plan_command
 from wmr_opt.commands.simulate import simulate_command
 from wmr_opt.commands.study import study_group
 
@@ -31,6 +32,7 @@ def cli(verbose: int) -> None:
 
 
 cli.add_command(simulate_command)
+cli.add_command(plan_command)
 cli.add_command(study_group)
 cli.add_command(calibrate_command)
 cli.add_command(localize_command)

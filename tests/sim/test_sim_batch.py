@@ -170,3 +170,19 @@ def test_falls_back_to_numpy_without_a_c_compiler(tmp_path):
     out = json.loads(done.stdout)
     assert out["backend"] == "numpy" and out["samples"] == 1
     assert not any((tmp_path / "cache").glob("*.so"))
+
+
+@NEEDS_CC
+def test_loading_the_kernel_keeps_subnormal_numbers():
+    """The fast-math kernel must not switch the process to flush-to-zero (crtfastmath)."""
+    import subprocess
+    import sys
+
+    code = ("import numpy as np\n"
+            "from wmr_opt.sim.kernel import compiled_kernel\n"
+            "assert compiled_kernel('nominal') is not None\n"
+            "tiny = np.float64(2.0 ** -1070)\n"
+            "print(float(tiny * np.float64(1.5)) > 0.0, float(np.nextafter(0.0, 1.0)) > 0.0)\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True)
+    assert done.stdout.split() == ["True", "True"]

@@ -187,7 +187,10 @@ void wmr_simulate(int64_t n, int64_t n_periods, int64_t n_sub, double h,
 
 
 CFLAGS = ("-O3", "-march=native", "-mprefer-vector-width=512", "-ffast-math", "-fopenmp-simd",
-          "-fPIC", "-shared", "-std=c99")
+          "-fPIC", "-std=c99")
+#: Linked separately and *without* -ffast-math: linking with it adds crtfastmath.o, which
+#: switches the whole process to flush-to-zero / denormals-are-zero when the library loads.
+LDFLAGS = ("-shared",)
 
 
 def cache_dir() -> Path:
@@ -239,21 +242,24 @@ def compiled_kernel(accel_estimate: str) -> CompiledKernel | None:
         return None
     source = _c_source(accel_estimate)
     # -march=native code is only valid on this kind of CPU: the CPU is part of the key.
-    key = hashlib.sha256((source + " ".join(CFLAGS) + compiler + _cpu_signature()).encode()
+    key = hashlib.sha256((source + " ".join(CFLAGS + LDFLAGS) + compiler + _cpu_signature()
+                          ).encode()
                          ).hexdigest()[:16]
     target = cache_dir() / f"wmr_kernel_{accel_estimate}_{key}.so"
     if not target.exists():
         with tempfile.TemporaryDirectory(dir=cache_dir()) as tmp:
             src = Path(tmp) / "kernel.c"
             src.write_text(source)
+            tmp_o = Path(tmp) / "kernel.o"
             tmp_so = Path(tmp) / "kernel.so"
-            cmd = [compiler, *CFLAGS, str(src), "-o", str(tmp_so), "-lm"]
-            logger.info("compiling the simulation kernel: %s", " ".join(cmd))
-            done = subprocess.run(cmd, capture_output=True, text=True)
-            if done.returncode != 0:
-                logger.warning("kernel compilation failed (%s); using the NumPy path",
-                               done.stderr.strip()[:500])
-                return None
+            for cmd in ([compiler, *CFLAGS, "-c", str(src), "-o", str(tmp_o)],
+                        [compiler, *LDFLAGS, str(tmp_o), "-o", str(tmp_so), "-lm"]):
+                logger.info("building the simulation kernel: %s", " ".join(cmd))
+                done = subprocess.run(cmd, capture_output=True, text=True)
+                if done.returncode != 0:
+                    logger.warning("kernel build failed (%s); using the NumPy path",
+                                   done.stderr.strip()[:500])
+                    return None
             os.replace(tmp_so, target)  # atomic: a crash never leaves a truncated .so
     lib = ctypes.CDLL(str(target))
     fn = lib.wmr_simulate

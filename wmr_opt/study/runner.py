@@ -151,6 +151,11 @@ class LocalPoolBackend(_Backend):
     which stops cleanly) and die with the driver. Each has a private pipe, so a worker
     killed at any moment (e.g. by the OOM killer) can hold no lock the others need: only
     its own task fails, a replacement starts, and the run goes on.
+
+    Parameters
+    ----------
+    workers : int
+        Number of worker processes.
     """
 
     name = "local"
@@ -264,7 +269,16 @@ class LocalPoolBackend(_Backend):
 
 
 class DaskBackend(_Backend):
-    """A Dask cluster: an existing scheduler, or a local one bound to 127.0.0.1."""
+    """A Dask cluster: an existing scheduler, or a local one bound to 127.0.0.1.
+
+    Parameters
+    ----------
+    scheduler : str, optional
+        Address of a running scheduler, ``tcp://HOST:PORT``.
+    local_workers : int, optional
+        Without ``scheduler``: start a ``LocalCluster`` of this many single-threaded worker
+        processes on 127.0.0.1, dashboard off.
+    """
 
     name = "dask"
 
