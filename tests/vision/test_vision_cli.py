@@ -77,6 +77,18 @@ def test_calibrate_basic_text_output(shared_data, camera_file):
     assert "Rx = 20.059182  Ry = 5.194842  Rz = 88.005639" in result.output
 
 
+def test_calibrate_willson_stage2_json(shared_data, camera_file):
+    points = shared_data / "calibration" / "tsai" / "cc_cd.dat"
+    result = CliRunner().invoke(cli, ["calibrate", "--points", str(points), "--camera",
+                                      str(camera_file), "--stage2-solver", "willson",
+                                      "--json"])
+    assert result.exit_code == 0, result.output
+    out = json.loads(result.output)
+    # Willson's ccal on cc_cd.dat: f 220.222296 mm, distorted max 0.370579 px
+    assert out["f_mm"] == pytest.approx(220.222296, rel=1e-4)
+    assert out["error"]["distorted"]["max_px"] == pytest.approx(0.370579, abs=1e-4)
+
+
 def test_calibrate_images(shared_data):
     folder = shared_data / "calibration" / "opencv_left"
     result = CliRunner().invoke(cli, ["calibrate", "--images", str(folder), "--pattern", "9x6",

@@ -83,6 +83,44 @@ def test_basic_error_statistics_to_1e4(basic, cc_data):
     assert und.sse_px2 <= BASIC_UND["sse_px2"]
 
 
+@pytest.fixture(scope="module")
+def basic_willson(cc_data):
+    return calibrate(*cc_data, STAR_I, fallback=False, stage2_solver="willson")
+
+
+def test_willson_stage2_reproduces_all_error_statistics_to_1e4(basic_willson, cc_data):
+    """MINPACK lmdif with ccal's residuals and tolerances stops where ccal stops."""
+    dist, und = basic_willson.error_stats(*cc_data)
+    for key, value in BASIC_DIST.items():
+        assert getattr(dist, key) == pytest.approx(value, abs=1e-4), key
+    for key, value in BASIC_UND.items():
+        assert getattr(und, key) == pytest.approx(value, abs=1e-4), key
+    # the stopping point itself, not only the statistics (measured: 4e-6 relative)
+    assert basic_willson.f_mm == pytest.approx(BASIC_F, rel=1e-4)
+    assert basic_willson.T_mm[2] == pytest.approx(BASIC_TZ, rel=1e-4)
+    assert basic_willson.kappa1_per_mm2 == pytest.approx(BASIC_KAPPA1, rel=1e-4)
+    np.testing.assert_allclose(basic_willson.R, BASIC_R, atol=1e-6, rtol=0)
+
+
+def test_default_stage2_goes_further_down_the_valley(basic, basic_willson, cc_data):
+    """The CasADi NLP ends lower on Willson's objective than his lmdif stopping point."""
+    _, und_casadi = basic.error_stats(*cc_data)
+    _, und_willson = basic_willson.error_stats(*cc_data)
+    assert und_casadi.sse_px2 < und_willson.sse_px2
+    assert basic.f_mm > basic_willson.f_mm  # further along the f-Tz valley
+    assert basic.T_mm[2] / basic.f_mm == pytest.approx(
+        basic_willson.T_mm[2] / basic_willson.f_mm, rel=2e-4)
+
+
+def test_willson_stage2_with_fixed_f(cc_data):
+    cal = calibrate(*cc_data, STAR_I, fixed_f_mm=270.0, stage2_solver="willson")
+    ref = calibrate(*cc_data, STAR_I, fixed_f_mm=270.0)
+    assert cal.f_mm == 270.0
+    assert cal.T_mm[2] == pytest.approx(ref.T_mm[2], rel=1e-5)
+    with pytest.raises(CalibrationError, match="stage2_solver"):
+        calibrate(*cc_data, STAR_I, stage2_solver="steepest")
+
+
 def test_full_refinement_rms(full, cc_data):
     dist, _ = full.error_stats(*cc_data)
     assert dist.rms_px <= 0.1102

@@ -104,6 +104,9 @@ def _print_summary(s: dict) -> None:
               "centre.")
 @click.option("--robust", type=click.Choice(["none", "huber", "3sigma"]), default="none",
               show_default=True, help="Huber re-weighting or 3-sigma point rejection.")
+@click.option("--stage2-solver", type=click.Choice(["casadi", "willson"]), default="casadi",
+              show_default=True, help="Nonlinear Stage 2 (f, Tz, kappa1): the CasADi NLP, or "
+              "MINPACK lmdif with Willson's residuals and tolerances (reproduces his ccal).")
 @click.option("--out", "out_file", type=click.Path(path_type=Path),
               help="Write the calibration (TOML) for 'wmr-opt localize'.")
 @click.option("--report", "report_dir", type=click.Path(path_type=Path),
@@ -112,8 +115,8 @@ def _print_summary(s: dict) -> None:
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
 def calibrate_command(points_file: Path | None, camera_file: Path | None,
                       images_dir: Path | None, pattern: str, square_mm: float, full: bool,
-                      kappa2: bool, fixed_centre: bool, robust: str, out_file: Path | None,
-                      report_dir: Path | None, as_json: bool) -> None:
+                      kappa2: bool, fixed_centre: bool, robust: str, stage2_solver: str,
+                      out_file: Path | None, report_dir: Path | None, as_json: bool) -> None:
     """Calibrate the overhead camera by Tsai's coplanar method."""
     with cli_errors(as_json=as_json):
         if (points_file is None) == (images_dir is None):
@@ -124,7 +127,8 @@ def calibrate_command(points_file: Path | None, camera_file: Path | None,
             camera = CameraConstants.from_toml(camera_file)
             world, pixels = read_points(points_file)
             cal = tsai_calibrate(world, pixels, camera, full=full, kappa2=kappa2,
-                                 free_centre=not fixed_centre, robust=robust)  # type: ignore[arg-type]
+                                 free_centre=not fixed_centre, robust=robust,  # type: ignore[arg-type]
+                                 stage2_solver=stage2_solver)  # type: ignore[arg-type]
             result = summary(cal, world, pixels)
             if out_file is not None:
                 cal.save(out_file)

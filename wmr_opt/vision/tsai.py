@@ -2,7 +2,9 @@
 
 Stage 1 (linear): the radial alignment constraint gives R, Tx, Ty (paper eq. 25).
 Stage 2: a linear estimate of f and Tz with kappa1 = 0 (eq. 26), then the nonlinear
-refinement of f, Tz, kappa1 as a CasADi/IPOPT NLP (the paper used steepest descent).
+refinement of f, Tz, kappa1 as a CasADi/IPOPT NLP (the paper used steepest descent), or,
+with ``stage2_solver="willson"``, by MINPACK ``lmdif`` with Willson's residuals and
+tolerances (it stops slightly earlier in the flat f-Tz valley, where his ``ccal`` stops).
 Optionally the full maximum-likelihood refinement of distorted-pixel residuals over R, T,
 f, kappa1 (and kappa2, Cx, Cy). Diagnostics report the covariance, corr(f, Tz), the
 condition number and the target tilt; when f and Tz are not separately observable (tilt
@@ -23,6 +25,7 @@ from typing import Literal
 
 import casadi as ca
 import numpy as np
+from scipy.optimize import leastsq
 
 from wmr_opt.errors import CalibrationError
 from wmr_opt.vision import nlp
@@ -41,11 +44,19 @@ logger = logging.getLogger(__name__)
 
 Robust = Literal["none", "huber", "3sigma"]
 Solver = Literal["lm", "ipopt"]
+Stage2Solver = Literal["casadi", "willson"]
 
 #: Below this tilt of the target plane [deg], f and Tz are treated as not separable.
 DEGENERATE_TILT_DEG = 15.0
 #: Above this |corr(f, Tz)| the calibration warns that f and Tz trade off.
 DEGENERATE_CORR = 0.999
+#: MINPACK ``lmdif`` settings of Willson's ``cal_main.h`` (v3.0b3) for the ``"willson"``
+#: Stage 2: relative sum-of-squares tolerance ``ftol``, relative parameter tolerance
+#: ``xtol``, orthogonality tolerance ``gtol`` (0: off), at most ``1000 n`` evaluations, the
+#: forward-difference step from ``epsfcn`` (below machine epsilon, so ``sqrt(eps)``
+#: relative), internal variable scaling (``mode = 1``) and the initial step bound ``factor``.
+WILLSON_LMDIF = {"ftol": 1e-5, "xtol": 1e-7, "gtol": 0.0, "epsfcn": 1e-16, "factor": 100.0}
+
 #: |Ty| below this fraction of the target's extent means the world origin lies too close
 #: to the camera's y = 0 plane for Stage 1 (eq. 25 divides by Ty).
 TY_RELATIVE_MIN = 0.05
@@ -205,8 +216,23 @@ def flip_handedness(s1: Stage1Result) -> Stage1Result:
 def refine_f_tz_kappa(world_mm: np.ndarray, sensor_d_mm: np.ndarray, s1: Stage1Result,
                       f0_mm: float, tz0_mm: float, dpx_mm: float,
                       weights: np.ndarray | None = None,
-                      fixed_f_mm: float | None = None) -> tuple[float, float, float]:
-    """Stage 2, step 5: f, Tz, kappa1 by the CasADi NLP (Willson's objective).
+                      fixed_f_mm: float | None = None,
+                      solver: Stage2Solver = "casadi") -> tuple[float, float, float]:
+    """Stage 2, step 5: f, Tz, kappa1 minimising Willson's objective.
+
+    The objective is the (weighted) sum over points of the squared undistorted sensor-plane
+    error ``|f (xc, yc) / (w + Tz) - (Xd, Yd)(1 + kappa1 r^2)|^2``. On a target nearly
+    parallel to the image it is almost flat along ``Tz / f = const``, so where an optimiser
+    stops in that valley decides f and Tz (not Tz / f, R, Tx, Ty or the residuals' mean):
+
+    * ``"casadi"`` (default): the CasADi/IPOPT NLP :func:`~wmr_opt.vision.nlp.basic_solver`
+      with exact derivatives and a tight tolerance, i.e. the bottom of the valley;
+    * ``"willson"``: MINPACK ``lmdif`` (Levenberg-Marquardt with a forward-difference
+      Jacobian, through :func:`scipy.optimize.leastsq`) on one residual per point - the
+      Euclidean error ``hypot(ex, ey)`` -, with the tolerances :data:`WILLSON_LMDIF` of
+      Willson's ``ccal``. It stops where his program stops (``ftol`` = 1e-5 relative on the
+      sum of squares), slightly up the valley, and so reproduces his printed f, Tz, kappa1
+      and error statistics.
 
     Parameters
     ----------
@@ -222,11 +248,21 @@ def refine_f_tz_kappa(world_mm: np.ndarray, sensor_d_mm: np.ndarray, s1: Stage1R
         Point weights.
     fixed_f_mm : float, optional
         Hold f at this value [mm].
+    solver : {"casadi", "willson"}
+        Which optimiser (see above).
 
     Returns
     -------
     (f_mm, Tz_mm, kappa1_per_mm2)
+
+    Raises
+    ------
+    CalibrationError
+        Unknown ``solver``.
     """
+    if solver not in ("casadi", "willson"):
+        raise CalibrationError(f"stage2_solver: expected 'casadi' or 'willson', got "
+                               f"{solver!r}")
     n = world_mm.shape[0]
     R = s1.R
     xw, yw, zw = world_mm.T
@@ -240,6 +276,8 @@ def refine_f_tz_kappa(world_mm: np.ndarray, sensor_d_mm: np.ndarray, s1: Stage1R
     if fixed_f_mm is not None:
         tz0_mm = tz0_mm * fixed_f_mm / f0_mm if f0_mm > 0 else tz0_mm
     x0 = np.array([f_init, tz0_mm, 0.0])
+    if solver == "willson":
+        return _stage2_lmdif(xc, yc, w, xd, yd, wts, x0, fixed_f_mm is not None)
     scale = np.array([abs(f_init), abs(tz0_mm), 1.0 / max(r2max, 1e-12)])
     p = np.concatenate([xc, yc, w, xd, yd, wts, x0, scale, [dpx_mm]])
     lbx = np.full(3, -np.inf)
@@ -250,6 +288,47 @@ def refine_f_tz_kappa(world_mm: np.ndarray, sensor_d_mm: np.ndarray, s1: Stage1R
     sol = solver(x0=np.zeros(3), p=p, lbx=lbx, ubx=ubx)
     nlp.check_status(solver, "Stage-2")
     x = x0 + scale * np.asarray(sol["x"]).ravel()
+    return float(x[0]), float(x[1]), float(x[2])
+
+
+def _stage2_lmdif(xc: np.ndarray, yc: np.ndarray, w: np.ndarray, xd: np.ndarray,
+                  yd: np.ndarray, weights: np.ndarray, x0: np.ndarray, fix_f: bool
+                  ) -> tuple[float, float, float]:
+    """Willson's ``cc_compute_exact_f_and_Tz``: MINPACK ``lmdif`` on per-point errors.
+
+    Parameters
+    ----------
+    xc, yc, w : ndarray, shape (N,)
+        Camera coordinates from Stage 1 without Tz [mm].
+    xd, yd : ndarray, shape (N,)
+        Distorted sensor coordinates [mm].
+    weights : ndarray, shape (N,)
+        Point weights (each residual is multiplied by the square root).
+    x0 : ndarray, shape (3,)
+        Start (f [mm], Tz [mm], kappa1 [1/mm^2]); Willson: the linear f, Tz and kappa1 = 0.
+    fix_f : bool
+        Hold f at ``x0[0]`` and estimate Tz, kappa1 only.
+
+    Returns
+    -------
+    (f_mm, Tz_mm, kappa1_per_mm2)
+    """
+    r2 = xd * xd + yd * yd
+    sw = np.sqrt(weights)
+
+    def errors(p: np.ndarray) -> np.ndarray:
+        f, tz, k1 = (x0[0], p[0], p[1]) if fix_f else (p[0], p[1], p[2])
+        factor = 1.0 + k1 * r2
+        return sw * np.hypot(f * xc / (w + tz) - xd * factor, f * yc / (w + tz) - yd * factor)
+
+    start = x0[1:] if fix_f else x0
+    x, _, _, message, info = leastsq(errors, start, full_output=True,
+                                     maxfev=1000 * start.size, **WILLSON_LMDIF)
+    if info not in (1, 2, 3, 4):
+        logger.warning("Stage-2 lmdif: %s (info %d)", message.strip(), info)
+    logger.debug("Stage-2 lmdif: info %d, %s", info, message.strip())
+    if fix_f:
+        return float(x0[0]), float(x[0]), float(x[1])
     return float(x[0]), float(x[1]), float(x[2])
 
 
@@ -431,7 +510,8 @@ def _shift_for_ty(world: np.ndarray, sensor: np.ndarray) -> np.ndarray:
 def calibrate(world_mm: np.ndarray, pixels_px: np.ndarray, camera: CameraConstants, *,
               full: bool = False, free_centre: bool = True, kappa2: bool = False,
               robust: Robust = "none", fixed_f_mm: float | None = None,
-              fallback: bool = True, solver: Solver = "lm"
+              fallback: bool = True, solver: Solver = "lm",
+              stage2_solver: Stage2Solver = "casadi"
               ) -> Calibration | HomographyCalibration:
     """Calibrate a camera from coplanar points by Tsai's method.
 
@@ -461,6 +541,10 @@ def calibrate(world_mm: np.ndarray, pixels_px: np.ndarray, camera: CameraConstan
         instead of an unobservable f.
     solver : {"lm", "ipopt"}
         Optimiser of the full refinement (see :func:`refine_full`).
+    stage2_solver : {"casadi", "willson"}
+        Optimiser of the nonlinear Stage 2 (f, Tz, kappa1; see :func:`refine_f_tz_kappa`):
+        the better-converged CasADi NLP (default) or a faithful copy of Willson's MINPACK
+        ``lmdif`` stopping rule, which reproduces his basic-calibration numbers.
 
     Returns
     -------
@@ -513,7 +597,7 @@ def calibrate(world_mm: np.ndarray, pixels_px: np.ndarray, camera: CameraConstan
                 raise CalibrationError("possible handedness problem with the data: f < 0 "
                                        "for both rotation solutions")
         f, tz, k1 = refine_f_tz_kappa(local, sensor, s1, f0, tz0, camera.dpx_mm, weights,
-                                      fixed_f_mm)
+                                      fixed_f_mm, stage2_solver)
         T = np.array([s1.Tx_mm, s1.Ty_mm, tz]) - s1.R @ shift
         calib = Calibration(camera, s1.R, T, f, k1, 0.0, camera.Cx_px, camera.Cy_px, sx)
         method = "fixed-f" if fixed_f_mm is not None else "basic"
