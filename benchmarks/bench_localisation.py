@@ -4,8 +4,12 @@ For the paper's camera at tilts 2, 10 and 30 deg: calibrate from a noisy floor g
 (0.15 px), then localise a denser test grid, both from noise-free pixels (the error the
 calibration itself causes) and from pixels observed with the same noise (what the robot's
 localisation sees). Prints median, p95, max and p95 / median of the per-trial RMS floor
-error [mm], for ours and for OpenCV's calibrateCamera (single view, centre fixed, k1 only).
-Then the ArUco pose error on rendered frames.
+error [mm], for ours and for OpenCV's calibrateCamera (single view, centre fixed, k1 only),
+with a bootstrap 90 % interval of p95 / median, and the p95 / median that the first-order
+error modes of our calibration covariance predict (what a maximum-likelihood fit scatters
+like: a ratio inside the interval is statistics, not trials gone astray). OpenCV's model
+(forward polynomial distortion) does not contain the true Tsai camera: its bias raises the
+median and so lowers its ratio. Then the ArUco pose error on rendered frames.
 
     python benchmarks/bench_localisation.py [--trials 200] [--frames 20]
 """
@@ -19,7 +23,7 @@ import cv2
 import numpy as np
 
 from wmr_opt.vision.detect import detect_robot_pose, render_marker_frame
-from wmr_opt.vision.localize import pixel_to_floor
+from wmr_opt.vision.localize import pixel_to_floor, rms_error_quantiles_mm
 from wmr_opt.vision.synthetic import PAPER_CAMERA, overhead_camera, visible_grid
 from wmr_opt.vision.tsai import calibrate
 
@@ -48,8 +52,12 @@ def rms(estimate, truth):
 def line(name, e):
     e = np.asarray(e)
     med, p95 = np.median(e), np.percentile(e, 95)
+    rng = np.random.default_rng(0)
+    boot = [np.percentile(s, 95) / np.median(s)
+            for s in (rng.choice(e, e.size) for _ in range(1000))]
+    lo, hi = np.percentile(boot, [5, 95])
     return (f"    {name:28s} median {med:.4f}  p95 {p95:.4f}  max {e.max():.4f} mm  "
-            f"p95/median {p95 / med:.2f}")
+            f"p95/median {p95 / med:.3f} [{lo:.3f}, {hi:.3f}]")
 
 
 def main() -> None:
@@ -77,6 +85,9 @@ def main() -> None:
         print(f"tilt {tilt:4.1f} deg, {len(world)} calibration points, {len(test)} test "
               f"points, {args.trials} trials, model {model}")
         print(line("ours, noise-free test px", res["ours"]))
+        median, p95 = rms_error_quantiles_mm(cal, test_px)
+        print(f"    {'predicted (covariance modes)':28s} median {median:.4f}  p95 {p95:.4f}"
+              f"             p95/median {p95 / median:.3f}")
         print(line("OpenCV, noise-free test px", res["opencv"]))
         print(line("ours, observed test px", res["ours_obs"]))
         print(line("OpenCV, observed test px", res["opencv_obs"]))

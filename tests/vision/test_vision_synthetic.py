@@ -8,10 +8,16 @@ import pytest
 
 from wmr_opt.errors import CalibrationError
 from wmr_opt.vision.homography import HomographyCalibration
-from wmr_opt.vision.localize import floor_to_pixel, pixel_to_floor, position_std_mm
+from wmr_opt.vision.localize import (
+    floor_to_pixel,
+    pixel_to_floor,
+    position_std_mm,
+    rms_error_modes_mm2,
+    rms_error_quantiles_mm,
+)
 from wmr_opt.vision.model import Calibration
 from wmr_opt.vision.synthetic import PAPER_CAMERA, overhead_camera, visible_grid
-from wmr_opt.vision.tsai import calibrate
+from wmr_opt.vision.tsai import _free_mask, calibrate, refine_full
 
 NOISE_PX = 0.15
 TRIALS = 60
@@ -67,6 +73,49 @@ def test_floor_localisation_vs_opencv(tilt_deg):
     assert np.median(ours_obs) <= np.median(rival_obs)
     assert np.percentile(ours_obs, 95) <= 1.5 * np.median(ours_obs)
     assert ours.max() < 0.1  # mm; no trial goes astray
+
+
+def test_calibration_only_tail_is_the_predicted_statistics_at_30_deg():
+    """The spread of the calibration-induced floor error (noise-free test pixels) at 30 deg.
+
+    Every trial must end at the global minimum (the same cost as a fit started at the true
+    parameters), and the p95 / median of the per-trial RMS floor error must lie inside the
+    sampling band that the first-order error modes of the calibration covariance predict
+    for this number of trials. Trials that went astray (a wrong minimum, a kappa1 that ran
+    off) would put the ratio far above that band.
+    """
+    trials = 200
+    truth = overhead_camera(30.0)
+    world = visible_grid(truth, 20.0)
+    test = visible_grid(truth, 7.0)
+    test_px = truth.world_to_pixel(test)
+    free = _free_mask(full=True, free_centre=False, kappa2=False, fixed_f=False)
+    rng = np.random.default_rng(2024)
+    errors = []
+    cal = None
+    for _ in range(trials):
+        pixels = truth.world_to_pixel(world) + rng.normal(0, NOISE_PX, (len(world), 2))
+        cal = calibrate(world, pixels, PAPER_CAMERA, full=True, free_centre=False)
+        assert isinstance(cal, Calibration)
+        errors.append(rms_floor_error(pixel_to_floor(cal, test_px), test))
+        from_truth = Calibration.from_parameter_vector(
+            PAPER_CAMERA, refine_full(world, pixels, PAPER_CAMERA, truth.parameter_vector,
+                                      free), 1.0)
+        sse = cal.error_stats(world, pixels)[0].sse_px2
+        assert sse <= from_truth.error_stats(world, pixels)[0].sse_px2 + 1e-9
+    errors = np.array(errors)
+    ratio = np.percentile(errors, 95) / np.median(errors)
+    # the predicted distribution, from the last fit's covariance
+    modes = rms_error_modes_mm2(cal, test_px)
+    median, p95 = rms_error_quantiles_mm(cal, test_px)
+    assert 1.3 < p95 / median < 1.7  # 8 unequal modes (measured 1.507)
+    assert median == pytest.approx(np.median(errors), rel=0.2)
+    draws = np.sqrt((np.random.default_rng(1).standard_normal((2000, trials, modes.size)) ** 2)
+                    @ modes)
+    band = np.percentile(np.percentile(draws, 95, axis=1) / np.median(draws, axis=1),
+                         [0.1, 99.9])
+    assert band[0] <= ratio <= band[1], (ratio, band)
+    assert errors.max() < 2.0 * p95
 
 
 def test_round_trip_floor_pixel_floor():

@@ -100,19 +100,16 @@ def _diagnostics(calibration: AnyCalibration) -> Diagnostics:
     return calibration.diagnostics
 
 
-def position_covariance_mm2(calibration: AnyCalibration, pixels_px: np.ndarray,
-                            height_mm: float = 0.0, pixel_std_px: float = 0.0) -> np.ndarray:
-    """Predicted covariance of :func:`pixel_to_floor` [mm^2].
+def _parameter_jacobian(calibration: AnyCalibration, pixels_px: np.ndarray,
+                        height_mm: float) -> tuple[np.ndarray, np.ndarray]:
+    """Jacobian of :func:`pixel_to_floor` over the free parameters, and their covariance.
 
-    Propagates the calibration's parameter covariance (first order, central differences
-    over the free parameters) and, if ``pixel_std_px > 0``, an isotropic detection noise of
-    that standard deviation in each pixel coordinate.
+    Central differences, step 1 % of each parameter's standard deviation.
 
     Returns
     -------
-    ndarray, shape (N, 2, 2)
+    (J, cov) : ndarray, shapes (N, 2, p) [mm per unit] and (p, p)
     """
-    pixels_px = np.asarray(pixels_px, dtype=float).reshape(-1, 2)
     diagnostics = _diagnostics(calibration)
     x = calibration.parameter_vector
     names = (PARAMETER_NAMES if isinstance(calibration, Calibration)
@@ -129,6 +126,24 @@ def position_covariance_mm2(calibration: AnyCalibration, pixels_px: np.ndarray,
         J[:, :, k] = (pixel_to_floor(_with_parameters(calibration, xp), pixels_px, height_mm)
                       - pixel_to_floor(_with_parameters(calibration, xm), pixels_px,
                                        height_mm)) / (2 * h)
+    return J, cov
+
+
+def position_covariance_mm2(calibration: AnyCalibration, pixels_px: np.ndarray,
+                            height_mm: float = 0.0, pixel_std_px: float = 0.0) -> np.ndarray:
+    """Predicted covariance of :func:`pixel_to_floor` [mm^2].
+
+    Propagates the calibration's parameter covariance (first order, central differences
+    over the free parameters) and, if ``pixel_std_px > 0``, an isotropic detection noise of
+    that standard deviation in each pixel coordinate.
+
+    Returns
+    -------
+    ndarray, shape (N, 2, 2)
+    """
+    pixels_px = np.asarray(pixels_px, dtype=float).reshape(-1, 2)
+    n = pixels_px.shape[0]
+    J, cov = _parameter_jacobian(calibration, pixels_px, height_mm)
     out = np.einsum("nik,kl,njl->nij", J, cov, J)
     if pixel_std_px > 0:
         h = 1e-3
@@ -140,6 +155,78 @@ def position_covariance_mm2(calibration: AnyCalibration, pixels_px: np.ndarray,
                               - pixel_to_floor(calibration, pixels_px - dp, height_mm)) / (2 * h)
         out += pixel_std_px ** 2 * np.einsum("nik,njk->nij", Jp, Jp)
     return out
+
+
+def rms_error_modes_mm2(calibration: AnyCalibration, pixels_px: np.ndarray,
+                        height_mm: float = 0.0) -> np.ndarray:
+    """Variances of the independent modes of the calibration-induced RMS floor error.
+
+    To first order, a calibration error ``dp ~ N(0, cov)`` moves the floor points of
+    ``pixels_px`` by ``J dp``; the mean squared displacement over the points is the
+    quadratic form ``dp^T M dp``, ``M = mean_n J_n^T J_n``, which is a weighted sum of
+    independent chi-square(1) variables with the weights returned here (the eigenvalues of
+    ``C^1/2 M C^1/2``, ``C`` the calibration covariance). Their sum is the expected mean
+    squared error; how unequal they are decides the shape of its distribution (one
+    dominant mode: a long tail; ``k`` equal modes: a chi distribution with ``k`` degrees of
+    freedom).
+
+    Parameters
+    ----------
+    calibration : Calibration or HomographyCalibration
+        With diagnostics (covariance).
+    pixels_px : ndarray, shape (N, 2)
+        Pixels whose floor points make up the RMS [px].
+    height_mm : float
+        Marker height above the floor [mm].
+
+    Returns
+    -------
+    ndarray, shape (p,)
+        Mode variances [mm^2], largest first.
+    """
+    pixels_px = np.asarray(pixels_px, dtype=float).reshape(-1, 2)
+    J, cov = _parameter_jacobian(calibration, pixels_px, height_mm)
+    M = np.einsum("nik,nil->kl", J, J) / pixels_px.shape[0]
+    w, V = np.linalg.eigh(cov)
+    root = V @ np.diag(np.sqrt(np.maximum(w, 0.0))) @ V.T
+    return np.sort(np.maximum(np.linalg.eigvalsh(root @ M @ root), 0.0))[::-1]
+
+
+def rms_error_quantiles_mm(calibration: AnyCalibration, pixels_px: np.ndarray,
+                           percentiles: tuple[float, ...] = (50.0, 95.0),
+                           height_mm: float = 0.0, samples: int = 200_000,
+                           seed: int = 0) -> np.ndarray:
+    """Predicted percentiles of the calibration-induced RMS floor error [mm].
+
+    The distribution of the RMS over ``pixels_px`` of the floor displacement that the
+    calibration's own uncertainty causes (noise-free pixels; first order, Gaussian
+    parameter errors with the calibration covariance), by Monte Carlo over the modes of
+    :func:`rms_error_modes_mm2`. For a maximum-likelihood calibration this is what repeated
+    calibrations scatter like; a p95 / median above it would mean trials that went astray.
+
+    Parameters
+    ----------
+    calibration : Calibration or HomographyCalibration
+        With diagnostics (covariance).
+    pixels_px : ndarray, shape (N, 2)
+        Pixels whose floor points make up the RMS [px].
+    percentiles : tuple of float
+        Which percentiles (0-100).
+    height_mm : float
+        Marker height above the floor [mm].
+    samples : int
+        Monte Carlo draws.
+    seed : int
+        Seed of the draws.
+
+    Returns
+    -------
+    ndarray, shape (len(percentiles),)
+        [mm]
+    """
+    modes = rms_error_modes_mm2(calibration, pixels_px, height_mm)
+    z = np.random.default_rng(seed).standard_normal((samples, modes.size))
+    return np.percentile(np.sqrt((z * z) @ modes), percentiles)
 
 
 def position_std_mm(calibration: AnyCalibration, pixels_px: np.ndarray,
