@@ -9,7 +9,8 @@ with a bootstrap 90 % interval of p95 / median, and the p95 / median that the fi
 error modes of our calibration covariance predict (what a maximum-likelihood fit scatters
 like: a ratio inside the interval is statistics, not trials gone astray). OpenCV's model
 (forward polynomial distortion) does not contain the true Tsai camera: its bias raises the
-median and so lowers its ratio. Then the ArUco pose error on rendered frames.
+median and so lowers its ratio. Then the ArUco and the two-blob pose errors on rendered
+frames.
 
     python benchmarks/bench_localisation.py [--trials 200] [--frames 20]
 """
@@ -22,7 +23,12 @@ import math
 import cv2
 import numpy as np
 
-from wmr_opt.vision.detect import detect_robot_pose, render_marker_frame
+from wmr_opt.vision.detect import (
+    detect_blob_pose,
+    detect_robot_pose,
+    render_blob_frame,
+    render_marker_frame,
+)
 from wmr_opt.vision.localize import pixel_to_floor, rms_error_quantiles_mm
 from wmr_opt.vision.synthetic import PAPER_CAMERA, overhead_camera, visible_grid
 from wmr_opt.vision.tsai import calibrate
@@ -107,6 +113,19 @@ def main() -> None:
                                          % (2 * math.pi) - math.pi)))
         print(f"    ArUco pose, {args.frames} frames, marker 60 mm at {height:g} mm: position "
               f"median {np.median(pos):.3f} max {np.max(pos):.3f} mm; heading median "
+              f"{np.median(head):.3f} max {np.max(head):.3f} deg")
+        pos, head = [], []
+        for k in range(args.frames):
+            x, y = rng.uniform(85, 155), rng.uniform(65, 115)
+            heading = rng.uniform(-math.pi, math.pi)
+            frame = render_blob_frame(truth, x, y, heading, height_mm=height,
+                                      blur_sigma_px=0.8, noise_std=3.0, seed=k)
+            pose = detect_blob_pose(frame, cal, height_mm=height)
+            pos.append(math.hypot(pose.x_mm - x, pose.y_mm - y))
+            head.append(abs(math.degrees((pose.heading_rad - heading + math.pi)
+                                         % (2 * math.pi) - math.pi)))
+        print(f"    blob pose, {args.frames} frames, discs 10 mm 50 mm apart at {height:g} mm: "
+              f"position median {np.median(pos):.3f} max {np.max(pos):.3f} mm; heading median "
               f"{np.median(head):.3f} max {np.max(head):.3f} deg")
 
 

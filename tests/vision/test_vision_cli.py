@@ -11,7 +11,7 @@ import pytest
 from click.testing import CliRunner
 
 from wmr_opt.cli import cli
-from wmr_opt.vision.detect import render_marker_frame
+from wmr_opt.vision.detect import render_blob_frame, render_marker_frame
 from wmr_opt.vision.synthetic import overhead_camera
 
 CAMERA_TOML = """Ncx = 576
@@ -127,6 +127,18 @@ def test_localize_image(tmp_path):
     pose = json.loads(result.output)
     assert math.hypot(pose["x_mm"] - 120.0, pose["y_mm"] - 90.0) < 0.5
     assert abs(pose["heading_deg"] - math.degrees(0.6)) < 0.5
+    assert pose["std_mm"] > 0
+
+    # the same robot found by its two colour blobs (a PNG keeps the colours exact)
+    blobs = tmp_path / "blobs.png"
+    cv2.imwrite(str(blobs), render_blob_frame(truth, 120.0, 90.0, 0.6, height_mm=20.0))
+    result = CliRunner().invoke(cli, ["localize", "--calibration", str(cal_file), "--image",
+                                      str(blobs), "--blobs", "--height-mm", "20", "--json"])
+    assert result.exit_code == 0, result.output
+    pose = json.loads(result.output)
+    assert pose["detector"] == "blobs"
+    assert math.hypot(pose["x_mm"] - 120.0, pose["y_mm"] - 90.0) < 0.15
+    assert abs(pose["heading_deg"] - math.degrees(0.6)) < 0.25
     assert pose["std_mm"] > 0
 
 

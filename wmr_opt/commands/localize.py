@@ -12,7 +12,7 @@ import numpy as np
 
 from wmr_opt.commands.common import cli_errors
 from wmr_opt.errors import ConfigError
-from wmr_opt.vision.detect import detect_robot_pose, read_grey
+from wmr_opt.vision.detect import detect_blob_pose, detect_robot_pose, read_colour, read_grey
 from wmr_opt.vision.localize import load_calibration, pixel_to_floor, position_std_mm
 
 logger = logging.getLogger(__name__)
@@ -45,12 +45,14 @@ def read_pixels(path: Path) -> np.ndarray:
               help="Height of the points (marker) above the floor [mm].")
 @click.option("--marker-id", type=int, default=0, show_default=True,
               help="ArUco id (DICT_4X4_50) of the robot's marker.")
+@click.option("--blobs", is_flag=True, help="With --image: find the robot by its two colour "
+              "blobs (red front, blue rear) instead of the ArUco marker.")
 @click.option("--pixel-std-px", type=float, default=0.0, show_default=True,
               help="Detection noise added to the predicted std [px].")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
 def localize_command(calibration_file: Path, pixels_file: Path | None,
                      image_file: Path | None, height_mm: float, marker_id: int,
-                     pixel_std_px: float, as_json: bool) -> None:
+                     blobs: bool, pixel_std_px: float, as_json: bool) -> None:
     """Floor coordinates [mm] of image points, or the robot's pose, with predicted std."""
     with cli_errors(as_json=as_json):
         if (pixels_file is None) == (image_file is None):
@@ -72,6 +74,23 @@ def localize_command(calibration_file: Path, pixels_file: Path | None,
                     std_text = "" if r["std_mm"] is None else f"  +- {r['std_mm']:.4f} mm"
                     click.echo(f"({r['x_px']:.3f}, {r['y_px']:.3f}) px -> ({r['x_mm']:.4f}, "
                                f"{r['y_mm']:.4f}) mm{std_text}")
+            return
+        if blobs:
+            blob = detect_blob_pose(read_colour(image_file), cal, height_mm=height_mm)
+            mid_px = 0.5 * (blob.front_px + blob.rear_px)[None, :]
+            std = (float(position_std_mm(cal, mid_px, height_mm, pixel_std_px)[0])
+                   if with_std else None)
+            result = {"height_mm": height_mm, "detector": "blobs", "x_mm": blob.x_mm,
+                      "y_mm": blob.y_mm, "heading_deg": math.degrees(blob.heading_rad),
+                      "std_mm": std, "front_mm": blob.front_mm.tolist(),
+                      "rear_mm": blob.rear_mm.tolist(), "front_px": blob.front_px.tolist(),
+                      "rear_px": blob.rear_px.tolist()}
+            if as_json:
+                click.echo(json.dumps(result, indent=2))
+            else:
+                std_text = "" if std is None else f"  +- {std:.4f} mm"
+                click.echo(f"robot at ({blob.x_mm:.3f}, {blob.y_mm:.3f}) mm{std_text}, "
+                           f"heading {math.degrees(blob.heading_rad):.3f} deg (blobs)")
             return
         pose = detect_robot_pose(read_grey(image_file), cal, marker_id, height_mm)
         centre_px = pose.corners_px.mean(axis=0, keepdims=True)

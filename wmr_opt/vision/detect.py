@@ -4,7 +4,11 @@
 * :func:`detect_robot_pose` - the robot's floor position and heading from one ArUco
   marker on top of it, through the calibrated camera (:mod:`wmr_opt.vision.localize`);
 * :func:`render_marker_frame` - a synthetic camera frame of a marker at a known pose,
-  drawn through a calibrated model, with blur and noise (for tests and benchmarks).
+  drawn through a calibrated model, with blur and noise (for tests and benchmarks);
+* :func:`detect_blob_pose` - the robot's pose from two coloured discs on its top plate
+  (red at the front, blue at the rear by default): HSV threshold, contours, and the
+  floor-plane centroid of each disc;
+* :func:`render_blob_frame` - a synthetic colour frame of those discs at a known pose.
 """
 
 from __future__ import annotations
@@ -29,6 +33,14 @@ ARUCO_DICTIONARY = cv2.aruco.DICT_4X4_50
 def read_grey(path: str | Path) -> np.ndarray:
     """Read an image file as 8-bit greyscale; a missing or unreadable file is an error."""
     image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    if image is None:
+        raise CalibrationError(f"cannot read image {path}")
+    return image
+
+
+def read_colour(path: str | Path) -> np.ndarray:
+    """Read an image file as 8-bit BGR; a missing or unreadable file is an error."""
+    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if image is None:
         raise CalibrationError(f"cannot read image {path}")
     return image
@@ -214,6 +226,236 @@ def render_marker_frame(calibration: AnyCalibration, x_mm: float, y_mm: float,
     value[inside] = 255.0 * bitmap[row[inside], col[inside]]
     value[~np.isfinite(a)] = 128.0
     img = value.reshape(height, width, supersample * supersample).mean(axis=2)
+    if blur_sigma_px > 0:
+        img = cv2.GaussianBlur(img, (0, 0), blur_sigma_px)
+    rng = np.random.default_rng(seed)
+    img = img + rng.normal(0.0, noise_std, img.shape)
+    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+@dataclass(frozen=True)
+class HsvRange:
+    """A colour class in OpenCV's HSV space (H in 0-179, S and V in 0-255).
+
+    Parameters
+    ----------
+    hue : tuple of (int, int)
+        Inclusive hue intervals; red needs two, ``((0, 10), (170, 179))``.
+    min_saturation, min_value : int
+        Lower bounds of S and V for a pixel to belong to the class.
+    """
+
+    hue: tuple[tuple[int, int], ...]
+    min_saturation: int = 100
+    min_value: int = 60
+
+    def mask(self, hsv: np.ndarray) -> np.ndarray:
+        """Binary mask (uint8, 0 or 255) of the pixels of ``hsv`` in this class."""
+        out = np.zeros(hsv.shape[:2], np.uint8)
+        for lo, hi in self.hue:
+            out |= cv2.inRange(hsv, np.array([lo, self.min_saturation, self.min_value]),
+                               np.array([hi, 255, 255]))
+        return out
+
+
+#: Default colour classes: a red front disc and a blue rear disc.
+RED = HsvRange(((0, 10), (170, 179)))
+BLUE = HsvRange(((100, 130),))
+
+
+@dataclass(frozen=True)
+class BlobPose:
+    """Robot pose from two coloured blobs.
+
+    Parameters
+    ----------
+    x_mm, y_mm : float
+        Midpoint of the two blob centres on the floor (the plane ``height_mm``) [mm].
+    heading_rad : float
+        Direction rear -> front blob in the floor frame [rad], in (-pi, pi].
+    front_mm, rear_mm : ndarray, shape (2,)
+        Blob centres on the floor [mm].
+    front_px, rear_px : ndarray, shape (2,)
+        Blob centroids in the image (chroma-weighted) [px].
+    """
+
+    x_mm: float
+    y_mm: float
+    heading_rad: float
+    front_mm: np.ndarray
+    rear_mm: np.ndarray
+    front_px: np.ndarray
+    rear_px: np.ndarray
+
+
+def _blob_region(mask: np.ndarray, name: str, min_area_px: float) -> np.ndarray:
+    """Filled mask (uint8) of the largest outer contour of ``mask``."""
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    areas = [cv2.contourArea(c) for c in contours]
+    if not areas or max(areas) < min_area_px:
+        raise CalibrationError(f"{name} blob not found in the frame (largest "
+                               f"{max(areas, default=0.0):.0f} px^2 < {min_area_px:g} px^2)")
+    region = np.zeros_like(mask)
+    cv2.drawContours(region, [contours[int(np.argmax(areas))]], -1, 255, cv2.FILLED)
+    return region
+
+
+def _floor_centroid(calibration: AnyCalibration, weight: np.ndarray, height_mm: float
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Floor-area-weighted centroid of a blob given per-pixel weights.
+
+    Each pixel with weight ``w > 0`` contributes its floor point with weight ``w A``, ``A``
+    the floor area the pixel covers (|det| of the pixel -> floor Jacobian, central
+    differences), so the result is the centroid of the blob on the floor, free of the
+    perspective and distortion bias of an image centroid.
+
+    Returns
+    -------
+    (floor_mm (2,), image_px (2,))
+    """
+    v, u = np.nonzero(weight > 0)
+    w = weight[v, u]
+    px = np.column_stack([u, v]).astype(float)
+    floor = pixel_to_floor(calibration, px, height_mm)
+    du = (pixel_to_floor(calibration, px + (0.5, 0.0), height_mm)
+          - pixel_to_floor(calibration, px - (0.5, 0.0), height_mm))
+    dv = (pixel_to_floor(calibration, px + (0.0, 0.5), height_mm)
+          - pixel_to_floor(calibration, px - (0.0, 0.5), height_mm))
+    area = np.abs(du[:, 0] * dv[:, 1] - du[:, 1] * dv[:, 0])
+    wa = w * area
+    return (wa @ floor) / wa.sum(), (w @ px) / w.sum()
+
+
+def detect_blob_pose(image_bgr: np.ndarray, calibration: AnyCalibration, *,
+                     height_mm: float = 0.0, front: HsvRange = RED, rear: HsvRange = BLUE,
+                     min_area_px: float = 12.0, rim_px: int = 3) -> BlobPose:
+    """Robot position and heading from a front and a rear coloured blob.
+
+    Each blob is found by an HSV threshold (:class:`HsvRange`), a morphological opening
+    against speckle noise and the largest outer contour. Its centre is then measured with
+    sub-pixel accuracy: over the contour's region grown by ``rim_px`` (to take in the
+    blurred rim), each pixel is weighted by its chroma ``max(B, G, R) - min(B, G, R)``
+    above the local background - linear in the blob's coverage of the pixel when the
+    surroundings are achromatic (grey floor, dark or white plate) - and by the floor area it
+    covers, and the weighted mean of the pixels' floor points (plane ``zw = height_mm``) is
+    the blob centre. The pose is the midpoint of the two centres and the direction rear ->
+    front.
+
+    Parameters
+    ----------
+    image_bgr : ndarray, shape (H, W, 3), uint8
+        Colour frame (OpenCV's BGR order).
+    calibration : Calibration or HomographyCalibration
+        The calibrated camera.
+    height_mm : float
+        Height of the blobs above the floor [mm].
+    front, rear : HsvRange
+        Colour classes of the front and rear blob.
+    min_area_px : float
+        Smallest accepted blob area in the image [px^2].
+    rim_px : int
+        Growth of the thresholded region for the centroid [px] (about 3 blur sigmas).
+
+    Returns
+    -------
+    BlobPose
+
+    Raises
+    ------
+    CalibrationError
+        Not a colour image, or a blob is missing (or smaller than ``min_area_px``).
+    """
+    if image_bgr.ndim != 3 or image_bgr.shape[2] != 3:
+        raise CalibrationError(f"blob detection needs a colour (BGR) frame, got shape "
+                               f"{image_bgr.shape}")
+    image = image_bgr.astype(np.uint8, copy=False)
+    hsv = cv2.cvtColor(image, cv2.COLOR_BGR2HSV)
+    chroma = (image.max(axis=2).astype(float) - image.min(axis=2).astype(float))
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
+    grow = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * rim_px + 1, 2 * rim_px + 1))
+    regions = {}
+    for name, colour in (("front", front), ("rear", rear)):
+        mask = cv2.morphologyEx(colour.mask(hsv), cv2.MORPH_OPEN, kernel)
+        regions[name] = _blob_region(mask, f"{name} ({name_of(colour)})", min_area_px)
+    centres: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    for name, other in (("front", "rear"), ("rear", "front")):
+        inner = cv2.dilate(regions[name], grow) > 0
+        ring = (cv2.dilate(regions[name], grow, iterations=3) > 0) & ~inner
+        keep = inner & ~(cv2.dilate(regions[other], grow) > 0)
+        background = float(np.median(chroma[ring])) if ring.any() else 0.0
+        weight = np.where(keep, np.maximum(chroma - background, 0.0), 0.0)
+        centres[name] = _floor_centroid(calibration, weight, height_mm)
+    (f_mm, f_px), (r_mm, r_px) = centres["front"], centres["rear"]
+    mid = 0.5 * (f_mm + r_mm)
+    d = f_mm - r_mm
+    logger.debug("blobs: front %s px, rear %s px", f_px.round(3), r_px.round(3))
+    return BlobPose(float(mid[0]), float(mid[1]), math.atan2(d[1], d[0]), f_mm, r_mm,
+                    f_px, r_px)
+
+
+def name_of(colour: HsvRange) -> str:
+    """A short label of a colour class for messages (``hue 0-10, 170-179``)."""
+    return "hue " + ", ".join(f"{lo}-{hi}" for lo, hi in colour.hue)
+
+
+def render_blob_frame(calibration: AnyCalibration, x_mm: float, y_mm: float,
+                      heading_rad: float, *, separation_mm: float = 50.0,
+                      radius_mm: float = 10.0, plate_radius_mm: float = 45.0,
+                      height_mm: float = 0.0, front_bgr: tuple[int, int, int] = (30, 30, 220),
+                      rear_bgr: tuple[int, int, int] = (200, 60, 20),
+                      size_px: tuple[int, int] = (320, 240), blur_sigma_px: float = 0.7,
+                      noise_std: float = 2.0, supersample: int = 4, seed: int = 0
+                      ) -> np.ndarray:
+    """Synthetic BGR frame of the robot's two colour discs seen by ``calibration``.
+
+    A dark grey top plate (radius ``plate_radius_mm``) in the plane ``zw = height_mm``
+    carries two discs of radius ``radius_mm``, ``separation_mm`` apart along the heading,
+    their midpoint at ``(x_mm, y_mm)``: ``front_bgr`` ahead, ``rear_bgr`` behind; the floor
+    is mid grey. Pixels are supersampled through the camera model (distortion included),
+    then blurred and given independent Gaussian noise per channel.
+
+    Parameters
+    ----------
+    calibration : Calibration or HomographyCalibration
+        Camera that "takes" the frame.
+    x_mm, y_mm, heading_rad : float
+        Pose of the blob pair (midpoint, direction rear -> front).
+    separation_mm, radius_mm, plate_radius_mm : float
+        Distance between the disc centres, disc radius, plate radius [mm].
+    height_mm : float
+        Height of the plate above the floor [mm].
+    front_bgr, rear_bgr : tuple of int
+        Disc colours (B, G, R).
+    size_px : (int, int)
+        Image width and height [px].
+    blur_sigma_px : float
+        Gaussian blur [px].
+    noise_std : float
+        Additive Gaussian noise per channel [grey levels].
+    supersample : int
+        Samples per pixel side.
+    seed : int
+        Seed of the noise.
+
+    Returns
+    -------
+    ndarray, shape (height, width, 3), uint8
+    """
+    width, height = size_px
+    offsets = (np.arange(supersample) + 0.5) / supersample - 0.5
+    u, v = np.meshgrid(np.arange(width, dtype=float), np.arange(height, dtype=float))
+    su = (u[..., None, None] + offsets[None, None, None, :]).repeat(supersample, axis=2)
+    sv = (v[..., None, None] + offsets[None, None, :, None]).repeat(supersample, axis=3)
+    floor = pixel_to_floor(calibration, np.column_stack([su.ravel(), sv.ravel()]), height_mm)
+    c, s = math.cos(heading_rad), math.sin(heading_rad)
+    half = 0.5 * separation_mm
+    value = np.full((floor.shape[0], 3), 128.0)
+    value[np.hypot(floor[:, 0] - x_mm, floor[:, 1] - y_mm) < plate_radius_mm] = 45.0
+    for sign, bgr in ((1.0, front_bgr), (-1.0, rear_bgr)):
+        cx, cy = x_mm + sign * half * c, y_mm + sign * half * s
+        value[np.hypot(floor[:, 0] - cx, floor[:, 1] - cy) < radius_mm] = bgr
+    value[~np.isfinite(floor).all(axis=1)] = 128.0
+    img = value.reshape(height, width, supersample * supersample, 3).mean(axis=2)
     if blur_sigma_px > 0:
         img = cv2.GaussianBlur(img, (0, 0), blur_sigma_px)
     rng = np.random.default_rng(seed)
