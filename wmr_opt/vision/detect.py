@@ -376,7 +376,7 @@ def detect_blob_pose(image_bgr: np.ndarray, calibration: AnyCalibration, *,
     regions = {}
     for name, colour in (("front", front), ("rear", rear)):
         mask = cv2.morphologyEx(colour.mask(hsv), cv2.MORPH_OPEN, kernel)
-        regions[name] = _blob_region(mask, f"{name} ({name_of(colour)})", min_area_px)
+        regions[name] = _blob_region(mask, f"{name} ({_colour_label(colour)})", min_area_px)
     centres: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for name, other in (("front", "rear"), ("rear", "front")):
         inner = cv2.dilate(regions[name], grow) > 0
@@ -393,7 +393,7 @@ def detect_blob_pose(image_bgr: np.ndarray, calibration: AnyCalibration, *,
                     f_px, r_px)
 
 
-def name_of(colour: HsvRange) -> str:
+def _colour_label(colour: HsvRange) -> str:
     """A short label of a colour class for messages (``hue 0-10, 170-179``)."""
     return "hue " + ", ".join(f"{lo}-{hi}" for lo, hi in colour.hue)
 
