@@ -89,3 +89,16 @@ def test_console_script_reports_bad_input_without_traceback(tmp_path):
     missing = subprocess.run([sys.executable, "-m", "wmr_opt", "simulate",
                               str(tmp_path / "nope.toml")], capture_output=True, text=True)
     assert missing.returncode == 2 and "no such file" in missing.stderr
+
+
+def test_tracking_a_planned_path(tmp_path):
+    res = _run(["simulate", str(ROOT / "studies" / "plan_tracking.toml"), "--json"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.output)
+    assert out["metrics"]["diverged"] == [False]
+    assert out["metrics"]["max_error_m"][0] < 1e-3
+    assert out["scenario"]["reference"]["kind"] == "plan"
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[reference]\nkind = "plan"\nmap = "nowhere.toml"\n')
+    res = CliRunner().invoke(cli, ["simulate", str(bad)])
+    assert res.exit_code == 2 and "reference.map" in res.output

@@ -160,15 +160,21 @@ def _reference(table: Table, duration_s: float, base_dir: Path) -> tuple[Traject
         spec["max_accel_mps2"] = accel
         traj = WaypointTrajectory(np.array(spec["points_m"]), spec["speed_mps"], accel)
     else:  # plan
+        from wmr_opt.planning import trajectory_from_map
+
         map_name = table.string("map")
         map_path = (base_dir / map_name).resolve()
         spec["map"] = str(map_path)
-        try:
-            from wmr_opt.planning import trajectory_from_map
-        except ImportError as err:
-            raise ConfigError("reference.kind: 'plan' needs wmr_opt.planning, which is not "
-                              f"available ({err})") from None
-        traj = trajectory_from_map(map_path)
+        speed = table.raw("speed_mps", None)
+        if speed is not None:
+            speed = table.number("speed_mps", unit="m/s", minimum=0, exclusive=True)
+        accel = table.raw("max_accel_mps2", None)
+        if accel is not None:
+            accel = table.number("max_accel_mps2", unit="m/s^2", minimum=0, exclusive=True)
+        spec["speed_mps"], spec["max_accel_mps2"] = speed, accel
+        if not map_path.is_file():
+            raise ConfigError(f"reference.map: no such map file {map_path}")
+        traj = trajectory_from_map(map_path, speed_mps=speed, max_accel_mps2=accel)
     table.finish()
     return traj, spec
 
