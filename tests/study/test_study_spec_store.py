@@ -14,8 +14,11 @@ from wmr_opt.study.sweep import pareto_front
 STUDIES = Path(__file__).resolve().parents[2] / "studies"
 
 
+SCENARIO_FILES = {"paper", "plan_tracking"}  # scenarios for `wmr-opt simulate`, not specs
+
+
 @pytest.mark.parametrize("name", sorted(p.stem for p in STUDIES.glob("*.toml")
-                                        if p.stem != "paper"))
+                                        if p.stem not in SCENARIO_FILES))
 def test_shipped_specs_load(name):
     spec = load_spec(STUDIES / f"{name}.toml")
     assert spec.kind in name.replace("gain_sweep", "sweep").replace("monte_carlo", "montecarlo")\
