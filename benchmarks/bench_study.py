@@ -76,20 +76,34 @@ def main() -> None:
     t_sim, n = direct_simulation_time(spec, args.workers)
     print(f"direct batch simulation (no store, no scheduler): {t_sim:.1f} s, "
           f"{n / t_sim:.0f} simulations/s")
-    backends = [("local pool", {"workers": args.workers})]
-    if not args.skip_dask:
-        backends.append(("local Dask cluster", {"dask_local": args.workers}))
-    for name, kw in backends:
-        with tempfile.TemporaryDirectory() as tmp:
-            t0 = time.perf_counter()
-            out = run_study(spec, tmp, show_progress=False, **kw)
-            wall = time.perf_counter() - t0
-            assert out.complete, out
+    def report(name: str, wall: float, extra: str = "") -> None:
         overhead = (wall - t_sim) / t_sim
         print(f"{name}: {wall:.1f} s for the whole study ({sims / wall:.0f} simulations/s; "
-              f"target < 120 s); overhead of store + scheduler + worker start-up vs the "
-              f"direct simulation: {100 * overhead:.1f} % (target < 5 %)")
+              f"target < 120 s); overhead of the store and the scheduler vs the direct "
+              f"simulation: {100 * overhead:.1f} % (target < 5 %){extra}")
 
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        out = run_study(spec, tmp, show_progress=False, workers=args.workers)
+        assert out.complete, out
+        report("local pool", time.perf_counter() - t0, " (includes starting the workers)")
+    if args.skip_dask:
+        return
+    from distributed import LocalCluster
+
+    t0 = time.perf_counter()
+    with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
+                      host="127.0.0.1", dashboard_address=None) as cluster:
+        t_start = time.perf_counter() - t0
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            out = run_study(spec, tmp, show_progress=False,
+                            scheduler=cluster.scheduler_address)
+            assert out.complete, out
+            wall = time.perf_counter() - t0
+    report("local Dask cluster (running)", wall)
+    report("local Dask cluster (started for the study)", wall + t_start,
+           f" (of which {t_start:.1f} s starting the cluster)")
 
 if __name__ == "__main__":
     main()
