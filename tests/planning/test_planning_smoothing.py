@@ -120,3 +120,53 @@ def test_shipped_paper_map_plans():
     result = plan_path(__import__("wmr_opt.planning", fromlist=["load_map"]).load_map(path))
     assert result.smoothed.check.collision_free
     assert result.smoothed.check.max_curvature_per_m <= 10.0
+
+
+def _bench_map_queries(n_obstacles, seed, count):
+    # the benchmark's map and queries (benchmarks/bench_planner.py): robot radius 0.05 m,
+    # 8-sided footprint, walls far away
+    bounds, obstacles = random_obstacles(n_obstacles, seed)
+    far = (bounds[0] - 50, bounds[1] - 50, bounds[2] + 50, bounds[3] + 50)
+    free = build_free_space(far, obstacles, 0.05, 8)
+    pts = random_free_points(free.region, bounds, 2 * count, np.random.default_rng(seed))
+    return free, pts
+
+
+def test_small_robot_corners_are_rounded_from_outside_within_one_percent():
+    # Queries of the 50-obstacle benchmark map whose repair used to re-plan the whole
+    # path with a margin and came out 1.7-3.1 % longer than the shortest polyline.
+    from wmr_opt.planning.pipeline import MarginPlanners
+
+    free, pts = _bench_map_queries(50, 2074, 100)
+    planner = Planner(free)
+    margins = MarginPlanners(free, 8)
+    for k in (10, 51, 70):
+        s, g = tuple(pts[2 * k]), tuple(pts[2 * k + 1])
+        shortest = planner.query(s, g)
+        assert not check_path(cubic_spline(shortest.points), free).collision_free
+        out = smooth(shortest.points, free, margins.replanner(g))
+        fine = check_path(out.path, free, check_spacing_m=0.0005)
+        assert fine.collision_free and fine.max_curvature_per_m <= 10.0
+        assert 1.0 - 1e-9 <= fine.length_m / shortest.length_m <= 1.01
+        assert out.method == "circles" and out.margin_m == 0.0
+
+
+def test_tangent_circles_contain_the_corner_and_honour_a_heading():
+    from wmr_opt.planning.smoothing import tangent_circle_path
+
+    square = np.array([[1.0, 1.0], [2.0, 1.0], [2.0, 2.0], [1.0, 2.0]])
+    free = build_free_space((-1, -1, 4, 4), [square], 0.05, 8)
+    shortest = Planner(free).query((0.2, 0.7), (3.0, 1.6))
+    assert len(shortest.points) > 2  # it wraps the grown corner near (2, 1)
+    for heading in (None, 1.0, -2.5):
+        path = tangent_circle_path(shortest.points, 0.125, start_heading_rad=heading)
+        check = check_path(path, free, check_spacing_m=0.0005)
+        assert check.collision_free  # round the outside of the corner, not through it
+        assert check.max_curvature_per_m <= 10.0
+        d = path.evaluate(np.array([0.0, path.length_m]))
+        assert np.allclose(d[0, 0], shortest.points[0], atol=1e-12)
+        assert np.array_equal(d[0, 1], shortest.points[-1])
+        if heading is None:
+            assert 1.0 <= check.length_m / shortest.length_m <= 1.002
+        else:
+            assert np.allclose(d[1, 0], [math.cos(heading), math.sin(heading)], atol=1e-6)

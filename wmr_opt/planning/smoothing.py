@@ -3,7 +3,18 @@
 The paper's smoother is a cubic spline through the polyline's corners. Every corner
 of a shortest path touches an obstacle, so such a spline usually cuts into one; it is
 kept as the default and *verified*, and when it leaves the free space (or bends more
-than the curvature bound) the path is *repaired*:
+than the curvature bound) the path is *repaired*, locally first:
+
+* each run of corners is rounded by a circle of radius slightly above
+  ``1 / max_curvature`` whose disk *contains* the corners (the path goes round the
+  outside of the obstacle corner instead of cutting it), the path being the chain of
+  lines tangent to consecutive circles; the centres are placed by SLSQP to minimise
+  the length (:func:`tangent_circle_path`). Only the corners that need room move the
+  path, so it stays within a fraction of a percent of the polyline's length. The
+  radius is raised in small steps until the fitted path passes the verification.
+
+If that fails (another obstacle in the way of a shifted line, an S-bend too tight for
+two circles), the older global repair runs:
 
 1. the polyline is re-planned with obstacles and walls grown by a small extra margin
    ``delta`` (so every point of it is at least ``delta`` from the grown obstacles);
@@ -42,6 +53,10 @@ _DEVIATION_USE = 0.9
 #: Fillet and lead-in radii are designed this much above 1 / max curvature, for the
 #: curvature overshoot of the quintic fit where an arc meets a line.
 _RADIUS_FACTOR = 1.25
+#: Radii (times 1 / max curvature) tried by the tangent-circle repair, smallest first;
+#: the quintic fit overshoots the curvature where an arc meets a line, so the first is
+#: usually rejected by the verification and a slightly larger one passes.
+_CIRCLE_RADIUS_FACTORS = (1.01, 1.03, 1.06, 1.12, 1.25)
 
 
 @dataclass(frozen=True)
@@ -76,7 +91,9 @@ class SmoothedPath:
     path : ArcLengthPath
         The smooth path, parameterised by arc length.
     method : str
-        ``"cubic"`` (the paper's spline passed verification) or ``"fillet"`` (repaired).
+        ``"cubic"`` (the paper's spline passed verification), ``"circles"`` (repaired
+        locally by :func:`tangent_circle_path`) or ``"fillet"`` (repaired by re-planning
+        with a margin).
     check : PathCheck
         Its verification.
     margin_m : float
@@ -377,6 +394,218 @@ def _end_direction(piece: _Piece) -> np.ndarray:
     return np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]])
 
 
+def _angle(v: np.ndarray) -> float:
+    return math.atan2(float(v[1]), float(v[0]))
+
+
+def _corner_groups(pts: np.ndarray, radius_m: float) -> list[tuple[int, int, float]]:
+    """Runs of interior vertices rounded by one circle: ``(first, last, sign)``.
+
+    Consecutive same-direction corners are grouped while they are closer than
+    ``radius_m`` or a circle of that radius cannot round them separately (the tangent
+    lengths overlap on the segment between); the chain of vertices a grown obstacle
+    corner has becomes one group.
+    Collinear (zero-turn) vertices are skipped.
+    """
+    seg_len, _unit, turn = _turns(pts)
+    groups: list[list] = []
+    for i in range(1, len(pts) - 1):
+        if turn[i] == 0.0:
+            continue
+        sign = math.copysign(1.0, turn[i])
+        if groups and groups[-1][2] == sign and groups[-1][1] == i - 1:
+            last = groups[-1]
+            need = radius_m * (math.tan(min(abs(last[3]), 3.0) / 2)
+                               + math.tan(min(abs(turn[i]), 3.0) / 2))
+            if max(need, radius_m) > seg_len[i - 1]:
+                last[1], last[3] = i, last[3] + turn[i]
+                continue
+        groups.append([i, i, sign, turn[i]])
+    return [(g[0], g[1], g[2]) for g in groups]
+
+
+def _tangent_chain(start: np.ndarray, goal: np.ndarray, centres: np.ndarray,
+                   signs: np.ndarray, turns: np.ndarray, radius_m: float,
+                   lead_in: tuple[float, float] | None = None
+                   ) -> tuple[float, list[_Piece]] | None:
+    """Lines tangent to consecutive circles and arcs on them, from ``start`` to ``goal``.
+
+    Circle ``j`` (centre ``centres[j]``, radius ``radius_m``) is travelled
+    counter-clockwise for ``signs[j] = +1`` and clockwise for ``-1``; its arc must turn
+    by about ``turns[j]`` (the polyline's turn there, within 90 degrees), else the
+    construction is rejected (``None``). With ``lead_in = (heading_rad, sign)`` the path
+    starts along that heading on the circle of ``radius_m`` tangent there, on the left
+    (``sign = +1``) or right, and leaves it along the tangent to the next circle.
+    """
+    m = len(centres)
+    dirs: list[float] = []  # direction of the line before circle j, then the last line
+    lam: list[float] = []
+    if lead_in is not None:
+        h = np.array([math.cos(lead_in[0]), math.sin(lead_in[0])])
+        lead_centre = start + lead_in[1] * radius_m * _left(h)
+    for j in range(m + 1):
+        if j == 0 and lead_in is not None:
+            nxt = centres[0] if m else goal
+            v = nxt - lead_centre
+            off = radius_m * ((signs[0] if m else 0.0) - lead_in[1])
+        elif j == 0:
+            v = centres[0] - start
+            off = signs[0] * radius_m
+        elif j == m:
+            v = goal - centres[m - 1]
+            off = -signs[m - 1] * radius_m
+        else:
+            v = centres[j] - centres[j - 1]
+            off = radius_m * (signs[j] - signs[j - 1])
+        d2 = float(v @ v) - off * off
+        if d2 <= 0.0:
+            return None
+        ln = math.sqrt(d2)
+        dirs.append(_angle(v) - math.atan2(off, ln))
+        lam.append(ln)
+    pieces: list[_Piece] = []
+    total = 0.0
+    cursor = start
+    if lead_in is not None:
+        sweep = (lead_in[1] * (dirs[0] - lead_in[0])) % (2 * math.pi)
+        lead = _Piece(start, h, radius_m * sweep, lead_in[1] / radius_m)
+        pieces.append(lead)
+        total += lead.length
+        d0 = np.array([math.cos(dirs[0]), math.sin(dirs[0])])
+        cursor = lead_centre - lead_in[1] * radius_m * _left(d0)
+    for j in range(m + 1):
+        d = np.array([math.cos(dirs[j]), math.sin(dirs[j])])
+        pieces.append(_Piece(cursor, d, lam[j], 0.0))
+        total += lam[j]
+        if j == m:
+            break
+        sweep = (signs[j] * (dirs[j + 1] - dirs[j])) % (2 * math.pi)
+        if abs(sweep - abs(turns[j])) > math.pi / 2:
+            return None
+        q = centres[j] - signs[j] * radius_m * _left(d)
+        pieces.append(_Piece(q, d, radius_m * sweep, signs[j] / radius_m))
+        total += radius_m * sweep
+        dn = np.array([math.cos(dirs[j + 1]), math.sin(dirs[j + 1])])
+        cursor = centres[j] - signs[j] * radius_m * _left(dn)
+    return total, pieces
+
+
+def _pieces_path(pieces: list[_Piece], goal: np.ndarray, spacing_m: float) -> ArcLengthPath:
+    """Sample lines and arcs at uniform arc length and fit the quintic path."""
+    pieces = [p for p in pieces if p.length > 0.0] or pieces[:1]
+    lengths = np.array([p.length for p in pieces])
+    total = float(lengths.sum())
+    n = max(8, int(math.ceil(total / spacing_m)) + 1)
+    s = np.linspace(0.0, total, n)
+    edges = np.concatenate([[0.0], np.cumsum(lengths)])
+    which = np.clip(np.searchsorted(edges, s, side="right") - 1, 0, len(pieces) - 1)
+    out = np.empty((n, 2))
+    for j, piece in enumerate(pieces):
+        sel = which == j
+        if np.any(sel):
+            out[sel] = piece.at(np.clip(s[sel] - edges[j], 0.0, piece.length))
+    out[-1] = goal  # end exactly at the goal
+    first, last = pieces[0], pieces[-1]
+    ends = (first.direction, first.signed_curvature * _left(first.direction),
+            _end_direction(last), last.signed_curvature * _left(_end_direction(last)))
+    return ArcLengthPath(s, out, end_derivatives=ends)
+
+
+def tangent_circle_path(points: np.ndarray, radius_m: float, spacing_m: float = 0.005,
+                        inset_m: float = 1e-4, start_heading_rad: float | None = None
+                        ) -> ArcLengthPath | None:
+    """Round each corner group with a circle that *contains* its corners.
+
+    A fillet tangent to both legs of a corner cuts inside it; on a shortest path every
+    corner touches an obstacle, so such a fillet enters it. Here each run of corners
+    (:func:`_corner_groups`) gets a circle of ``radius_m`` whose disk contains the
+    run's vertices -- the path goes round the outside of the corner -- and the path is
+    the chain of lines tangent to consecutive circles (and from the start, to the goal)
+    with arcs on the circles. The circle centres are placed to minimise the length
+    (SLSQP) subject to the containment constraints, so only the corners that need room
+    move the path, and only by what they need.
+
+    Parameters
+    ----------
+    points : numpy.ndarray
+        ``(k, 2)`` polyline [m] (a shortest path; free end heading).
+    radius_m : float
+        Radius of every arc [m].
+    spacing_m : float
+        Arc-length spacing of the samples fitted by the quintic spline [m].
+    inset_m : float
+        The vertices are kept at least this far inside the circles [m], for the
+        quintic fit's small departures from the arcs.
+    start_heading_rad : float, optional
+        Heading at the start [rad]: the path begins with an arc of ``radius_m`` tangent
+        to it (turning left or right, whichever gives the shorter path).
+
+    Returns
+    -------
+    ArcLengthPath or None
+        ``None`` when the construction does not exist (a start or goal inside a
+        circle, opposite turns too close for the S-bend, or the optimiser fails). The
+        path is *not* verified here; see :func:`check_path`.
+    """
+    pts = clean_polyline(points)
+    if len(pts) < 2 or (len(pts) < 3 and start_heading_rad is None):
+        return None
+    groups = _corner_groups(pts, radius_m) if len(pts) > 2 else []
+    if not groups and start_heading_rad is None:
+        return None
+    _seg_len, unit, turn = _turns(pts)
+    signs = np.array([g[2] for g in groups])
+    turns = np.array([float(np.sum(turn[a:b + 1])) for a, b, _ in groups])
+    members = [pts[a:b + 1] for a, b, _ in groups]
+    centres0 = []
+    for (a, b, sign), mem in zip(groups, members, strict=True):
+        bis = _left(unit[a - 1]) + _left(unit[b])
+        bis = sign * bis / max(float(np.hypot(*bis)), 1e-12)
+        mid = mem.mean(axis=0)
+        spread = float(np.max(np.hypot(*(mem - mid).T)))
+        if spread >= radius_m - inset_m:
+            return None
+        centres0.append(mid + (radius_m - inset_m - spread) * bis)
+    x0 = np.concatenate(centres0) if centres0 else np.zeros(0)
+    start, goal = pts[0], pts[-1]
+    owner = np.concatenate([[j] * len(m) for j, m in enumerate(members)]).astype(int) \
+        if members else np.zeros(0, dtype=int)
+    stacked = np.vstack(members) if members else np.zeros((0, 2))
+
+    def containment(x: np.ndarray) -> np.ndarray:
+        c = x.reshape(-1, 2)[owner]
+        return (radius_m - inset_m) ** 2 - np.sum((c - stacked) ** 2, axis=1)
+
+    leads: list[tuple[float, float] | None] = [None]
+    if start_heading_rad is not None:
+        leads = [(start_heading_rad, 1.0), (start_heading_rad, -1.0)]
+    best: tuple[float, list[_Piece]] | None = None
+    for lead in leads:
+        def length(x: np.ndarray, lead: tuple[float, float] | None = lead) -> float:
+            res = _tangent_chain(start, goal, x.reshape(-1, 2), signs, turns, radius_m, lead)
+            return math.inf if res is None else res[0]
+
+        if not math.isfinite(length(x0)):
+            continue
+        x = x0
+        if len(x0):
+            try:
+                from scipy.optimize import minimize
+
+                res = minimize(lambda x, f=length: min(f(x), 1e6), x0, method="SLSQP",
+                               constraints=[{"type": "ineq", "fun": containment}],
+                               options={"maxiter": 200, "ftol": 1e-12})
+                if np.all(containment(res.x) >= -1e-12) and length(res.x) < length(x0):
+                    x = res.x
+            except (ValueError, FloatingPointError):  # pragma: no cover - optimiser trouble
+                x = x0
+        chain = _tangent_chain(start, goal, x.reshape(-1, 2), signs, turns, radius_m, lead)
+        if chain is not None and (best is None or chain[0] < best[0]):
+            best = chain
+    if best is None:
+        return None
+    return _pieces_path(best[1], goal, spacing_m)
+
 def smooth(polyline: np.ndarray, free: FreeSpace,
            replan: Callable[[float, tuple[float, float]], np.ndarray | None] | None = None,
            start_heading_rad: float | None = None, max_curvature_per_m: float = 10.0,
@@ -444,6 +673,14 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
     done = consider(cubic_spline(pts, start_heading_rad), "cubic", 0.0, pts)
     if done:
         return done
+    # local repair first: each corner group is rounded from outside, nothing else moves
+    for factor in _CIRCLE_RADIUS_FACTORS:
+        path = tangent_circle_path(pts, factor / max_curvature_per_m,
+                                   start_heading_rad=start_heading_rad)
+        if path is not None:
+            done = consider(path, "circles", 0.0, pts)
+            if done:
+                return done
     if margins_m is None:
         seg = np.diff(pts, axis=0)
         ang = np.abs(np.diff(np.unwrap(np.arctan2(seg[:, 1], seg[:, 0])))) if len(seg) > 1 \
