@@ -145,19 +145,32 @@ def smoothing_stats(free, planner, pts, n_queries):
             continue
         if not check_path(cubic_spline(shortest.points), free).collision_free:
             cubic_bad += 1
+        t0 = time.perf_counter()
         out = smooth(shortest.points, free, margins.replanner(g))
-        rows.append((out.check.collision_free, out.check.length_m / shortest.length_m,
-                     out.check.max_curvature_per_m, out.method))
+        t_smooth = time.perf_counter() - t0
+        # re-verified 4x more densely than the smoother's own check
+        fine = check_path(out.path, free, check_spacing_m=0.0005)
+        ratio = fine.length_m / shortest.length_m
+        rows.append((fine.collision_free, ratio, fine.max_curvature_per_m, out.method,
+                     t_smooth))
+        if ratio > 1.01 or not fine.collision_free or fine.max_curvature_per_m > 10:
+            print(f"    query {k}: start {s}, goal {g}, polyline {shortest.length_m:.4f} m "
+                  f"({len(shortest.points)} points), smoothed ratio {ratio:.5f}, |curvature| "
+                  f"{fine.max_curvature_per_m:.3f} 1/m, free {fine.collision_free}, "
+                  f"{out.method} (margin {out.margin_m:g} m)")
     free_ok = sum(r[0] for r in rows)
     ratios = np.array([r[1] for r in rows])
     curv = np.array([r[2] for r in rows])
+    times = np.array([r[4] for r in rows])
+    methods = {m: sum(r[3] == m for r in rows) for m in ("cubic", "circles", "fillet")}
     print(f"  smoothing on {len(rows)} queries: plain cubic spline leaves free space on "
           f"{cubic_bad}/{len(rows)} ({100 * cubic_bad / max(1, len(rows)):.0f} %); verified "
-          f"smoother leaves it on {len(rows) - free_ok}/{len(rows)}")
+          f"smoother leaves it on {len(rows) - free_ok}/{len(rows)} (checked every 0.5 mm)")
     print(f"    length ratio smoothed/polyline: median {np.median(ratios):.5f}, max "
           f"{ratios.max():.5f}, > 1.01 on {(ratios > 1.01).sum()}; |curvature| max median "
-          f"{np.median(curv):.2f} 1/m, worst {curv.max():.2f} 1/m, > 10 on "
-          f"{(curv > 10).sum()}; repaired {sum(r[3] == 'fillet' for r in rows)}")
+          f"{np.median(curv):.2f} 1/m, worst {curv.max():.3f} 1/m, > 10 on "
+          f"{(curv > 10).sum()}; method {methods}; smoothing median "
+          f"{np.median(times) * 1e3:.0f} ms, max {times.max() * 1e3:.0f} ms")
 
 
 def degenerate_cases(cap_s: float) -> None:

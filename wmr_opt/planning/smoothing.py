@@ -57,6 +57,8 @@ _RADIUS_FACTOR = 1.25
 #: the quintic fit overshoots the curvature where an arc meets a line, so the first is
 #: usually rejected by the verification and a slightly larger one passes.
 _CIRCLE_RADIUS_FACTORS = (1.01, 1.03, 1.06, 1.12, 1.25)
+#: Sampled curvature maxima above this fraction of the largest are refined.
+_PEAK_FRACTION = 0.8
 
 
 @dataclass(frozen=True)
@@ -132,15 +134,60 @@ def clean_polyline(points: np.ndarray) -> np.ndarray:
     return np.array(out)
 
 
+def _curvature(path: ArcLengthPath, s: np.ndarray) -> np.ndarray:
+    d = path.evaluate(s)
+    d1, d2 = d[1], d[2]
+    speed = np.hypot(d1[..., 0], d1[..., 1])
+    return np.abs(d1[..., 0] * d2[..., 1] - d1[..., 1] * d2[..., 0]) \
+        / np.maximum(speed, 1e-12) ** 3
+
+
+def max_curvature(path: ArcLengthPath, spacing_m: float = 0.0005, refine: int = 32) -> float:
+    """Largest |curvature| of a path [1/m], sampled and refined at the peaks.
+
+    The curvature is sampled every ``spacing_m``; around the ``refine`` highest local
+    maxima of the samples the peak is located by a bounded scalar search (to 1e-8 m),
+    so a narrow curvature bump between samples is not missed. Only maxima above
+    ``0.8`` of the sampled maximum are refined: the bumps of the quintic fit are a few
+    millimetres wide, so sampling them every 0.5 mm underestimates them by a few
+    percent at most (measured: 10.484 sampled vs 10.499 1/m refined).
+
+    Parameters
+    ----------
+    path : ArcLengthPath
+        The path.
+    spacing_m : float
+        Sampling step [m].
+    refine : int
+        Number of sampled local maxima refined.
+    """
+    from scipy.optimize import minimize_scalar
+
+    n = max(16, int(math.ceil(path.length_m / spacing_m)) + 1)
+    s = np.linspace(0.0, path.length_m, n)
+    curv = _curvature(path, s)
+    best = float(np.max(curv))
+    peaks = np.nonzero((curv[1:-1] >= curv[:-2]) & (curv[1:-1] >= curv[2:])
+                       & (curv[1:-1] >= _PEAK_FRACTION * best))[0] + 1
+    peaks = peaks[np.argsort(curv[peaks])[::-1][:refine]]
+    for i in peaks:
+        res = minimize_scalar(lambda x: -float(_curvature(path, np.array([x]))[0]),
+                              bounds=(s[i - 1], s[i + 1]), method="bounded",
+                              options={"xatol": 1e-8})
+        best = max(best, -float(res.fun))
+    return best
+
+
 def check_path(path: ArcLengthPath, free: FreeSpace, check_spacing_m: float = 0.002
                ) -> PathCheck:
-    """Verify a smooth path: containment in the free space, clearance and curvature."""
+    """Verify a smooth path: containment in the free space, clearance and curvature.
+
+    Containment and clearance are checked on samples every ``check_spacing_m``; the
+    curvature on samples 4x denser, refined at its peaks (:func:`max_curvature`).
+    """
     n = max(16, int(math.ceil(path.length_m / check_spacing_m)) + 1)
     s = np.linspace(0.0, path.length_m, n)
-    d = path.evaluate(s)
-    pts, d1, d2 = d[0], d[1], d[2]
-    speed = np.hypot(d1[:, 0], d1[:, 1])
-    curv = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / np.maximum(speed, 1e-12) ** 3
+    pts = path.evaluate(s)[0]
     region = free.region
     shapely.prepare(region)
     line = LineString(pts) if path.length_m > 0 else shapely.points(pts[0])
@@ -154,7 +201,8 @@ def check_path(path: ArcLengthPath, free: FreeSpace, check_spacing_m: float = 0.
     clearance = float(np.min(signed))
     if not inside:
         clearance = min(clearance, 0.0)
-    return PathCheck(inside, clearance, float(np.max(curv)), float(path.length_m))
+    kappa = max_curvature(path, check_spacing_m / 4)
+    return PathCheck(inside, clearance, kappa, float(path.length_m))
 
 
 def cubic_spline(points: np.ndarray, start_heading_rad: float | None = None,
