@@ -151,6 +151,23 @@ def test_small_robot_corners_are_rounded_from_outside_within_one_percent():
         assert out.method == "circles" and out.margin_m == 0.0
 
 
+def test_tangent_circles_put_a_start_close_to_its_corner_on_the_circle():
+    # Query 65 of the same map starts 0.10 m before a 113-degree grown corner: inside
+    # every circle of radius 0.1 m that contains the corner, so the path starts on it.
+    from wmr_opt.planning.smoothing import tangent_circle_path
+
+    free, pts = _bench_map_queries(50, 2074, 100)
+    s, g = tuple(pts[130]), tuple(pts[131])
+    shortest = Planner(free).query(s, g)
+    assert np.hypot(*(shortest.points[1] - shortest.points[0])) < 0.101
+    path = tangent_circle_path(shortest.points, 0.125)
+    check = check_path(path, free, check_spacing_m=0.0005)
+    assert check.collision_free and check.max_curvature_per_m <= 10.0
+    assert 1.0 < check.length_m / shortest.length_m <= 1.015
+    out = smooth(shortest.points, free, margin_replanner(free, s, g))
+    assert out.check.collision_free and out.check.length_m <= 1.01 * shortest.length_m
+
+
 def test_tangent_circles_contain_the_corner_and_honour_a_heading():
     from wmr_opt.planning.smoothing import tangent_circle_path
 

@@ -57,6 +57,9 @@ _RADIUS_FACTOR = 1.25
 #: the quintic fit overshoots the curvature where an arc meets a line, so the first is
 #: usually rejected by the verification and a slightly larger one passes.
 _CIRCLE_RADIUS_FACTORS = (1.01, 1.03, 1.06, 1.12, 1.25)
+#: A tangent-circle repair within this fraction of the allowed excess length is taken
+#: at once; a longer one is compared with the margin re-plans (the shortest wins).
+_NEAR_FRACTION = 0.1
 #: Sampled curvature maxima above this fraction of the largest are refined.
 _PEAK_FRACTION = 0.8
 
@@ -472,70 +475,77 @@ def _corner_groups(pts: np.ndarray, radius_m: float) -> list[tuple[int, int, flo
     return [(g[0], g[1], g[2]) for g in groups]
 
 
+class _BackwardArcError(Exception):
+    """A corner circle would be travelled backwards: the neighbouring arcs clear it."""
+
+    def __init__(self, index: int) -> None:
+        super().__init__(index)
+        self.index = index
+
+
 def _tangent_chain(start: np.ndarray, goal: np.ndarray, centres: np.ndarray,
                    signs: np.ndarray, turns: np.ndarray, radius_m: float,
-                   lead_in: tuple[float, float] | None = None
+                   lead_in: tuple[float, float] | None = None,
+                   lead_out: tuple[float, float] | None = None
                    ) -> tuple[float, list[_Piece]] | None:
     """Lines tangent to consecutive circles and arcs on them, from ``start`` to ``goal``.
 
     Circle ``j`` (centre ``centres[j]``, radius ``radius_m``) is travelled
     counter-clockwise for ``signs[j] = +1`` and clockwise for ``-1``; its arc must turn
     by about ``turns[j]`` (the polyline's turn there, within 90 degrees), else the
-    construction is rejected (``None``). With ``lead_in = (heading_rad, sign)`` the path
+    construction is rejected (``None``; :class:`_BackwardArcError` when the arc would turn
+    backwards a little). With ``lead_in = (heading_rad, sign)`` the path
     starts along that heading on the circle of ``radius_m`` tangent there, on the left
-    (``sign = +1``) or right, and leaves it along the tangent to the next circle.
+    (``sign = +1``) or right, and leaves it along the tangent to the next circle; with
+    ``lead_out`` it likewise arrives at the goal along a heading on such a circle.
     """
     m = len(centres)
-    dirs: list[float] = []  # direction of the line before circle j, then the last line
-    lam: list[float] = []
+    # nodes: (centre, signed radius); a point is a circle of radius 0
+    nodes: list[tuple[np.ndarray, float]] = []
     if lead_in is not None:
-        h = np.array([math.cos(lead_in[0]), math.sin(lead_in[0])])
-        lead_centre = start + lead_in[1] * radius_m * _left(h)
-    for j in range(m + 1):
-        if j == 0 and lead_in is not None:
-            nxt = centres[0] if m else goal
-            v = nxt - lead_centre
-            off = radius_m * ((signs[0] if m else 0.0) - lead_in[1])
-        elif j == 0:
-            v = centres[0] - start
-            off = signs[0] * radius_m
-        elif j == m:
-            v = goal - centres[m - 1]
-            off = -signs[m - 1] * radius_m
-        else:
-            v = centres[j] - centres[j - 1]
-            off = radius_m * (signs[j] - signs[j - 1])
+        h_in = np.array([math.cos(lead_in[0]), math.sin(lead_in[0])])
+        nodes.append((start + lead_in[1] * radius_m * _left(h_in), lead_in[1] * radius_m))
+    else:
+        nodes.append((start, 0.0))
+    nodes += [(centres[j], signs[j] * radius_m) for j in range(m)]
+    if lead_out is not None:
+        h_out = np.array([math.cos(lead_out[0]), math.sin(lead_out[0])])
+        nodes.append((goal + lead_out[1] * radius_m * _left(h_out), lead_out[1] * radius_m))
+    else:
+        nodes.append((goal, 0.0))
+    dirs: list[float] = []  # direction of line j, from node j to node j + 1
+    lam: list[float] = []
+    for (ca, ra), (cb, rb) in zip(nodes[:-1], nodes[1:], strict=True):
+        v = cb - ca
+        off = rb - ra
         d2 = float(v @ v) - off * off
         if d2 <= 0.0:
             return None
         ln = math.sqrt(d2)
         dirs.append(_angle(v) - math.atan2(off, ln))
         lam.append(ln)
+    units = [np.array([math.cos(t), math.sin(t)]) for t in dirs]
     pieces: list[_Piece] = []
-    total = 0.0
-    cursor = start
     if lead_in is not None:
         sweep = (lead_in[1] * (dirs[0] - lead_in[0])) % (2 * math.pi)
-        lead = _Piece(start, h, radius_m * sweep, lead_in[1] / radius_m)
-        pieces.append(lead)
-        total += lead.length
-        d0 = np.array([math.cos(dirs[0]), math.sin(dirs[0])])
-        cursor = lead_centre - lead_in[1] * radius_m * _left(d0)
-    for j in range(m + 1):
-        d = np.array([math.cos(dirs[j]), math.sin(dirs[j])])
-        pieces.append(_Piece(cursor, d, lam[j], 0.0))
-        total += lam[j]
-        if j == m:
-            break
-        sweep = (signs[j] * (dirs[j + 1] - dirs[j])) % (2 * math.pi)
-        if abs(sweep - abs(turns[j])) > math.pi / 2:
-            return None
-        q = centres[j] - signs[j] * radius_m * _left(d)
-        pieces.append(_Piece(q, d, radius_m * sweep, signs[j] / radius_m))
-        total += radius_m * sweep
-        dn = np.array([math.cos(dirs[j + 1]), math.sin(dirs[j + 1])])
-        cursor = centres[j] - signs[j] * radius_m * _left(dn)
-    return total, pieces
+        pieces.append(_Piece(start, h_in, radius_m * sweep, lead_in[1] / radius_m))
+    for j, ((ca, ra), d) in enumerate(zip(nodes[:-1], units, strict=True)):
+        if 1 <= j <= m:  # node j is corner circle j - 1: its arc, then line j
+            k = j - 1
+            sweep = (signs[k] * (dirs[j] - dirs[j - 1])) % (2 * math.pi)
+            if abs(sweep - abs(turns[k])) > math.pi / 2:
+                if sweep > 1.5 * math.pi:
+                    raise _BackwardArcError(k)
+                return None
+            q = ca - ra * _left(units[j - 1])
+            pieces.append(_Piece(q, units[j - 1], radius_m * sweep, signs[k] / radius_m))
+        pieces.append(_Piece(ca - ra * _left(d), d, lam[j], 0.0))
+    if lead_out is not None:
+        cb, rb = nodes[-1]
+        sweep = (lead_out[1] * (lead_out[0] - dirs[-1])) % (2 * math.pi)
+        pieces.append(_Piece(cb - rb * _left(units[-1]), units[-1], radius_m * sweep,
+                             lead_out[1] / radius_m))
+    return float(sum(p.length for p in pieces)), pieces
 
 
 def _pieces_path(pieces: list[_Piece], goal: np.ndarray, spacing_m: float) -> ArcLengthPath:
@@ -602,6 +612,27 @@ def tangent_circle_path(points: np.ndarray, radius_m: float, spacing_m: float = 
     if not groups and start_heading_rad is None:
         return None
     _seg_len, unit, turn = _turns(pts)
+    while True:
+        # a corner whose circle would be travelled backwards is dropped and the rest
+        # re-solved (the verification still checks the path against the obstacles)
+        best, backward = _solve_circles(pts, groups, unit, turn, radius_m, inset_m,
+                                        start_heading_rad)
+        if best is None and backward is not None and len(groups) > 1:
+            del groups[backward]
+            continue
+        break
+    if best is None:
+        return None
+    return _pieces_path(best[1], pts[-1], spacing_m)
+
+
+def _solve_circles(pts: np.ndarray, groups: list[tuple[int, int, float]], unit: np.ndarray,
+                   turn: np.ndarray, radius_m: float, inset_m: float,
+                   start_heading_rad: float | None
+                   ) -> tuple[tuple[float, list[_Piece]] | None, int | None]:
+    """Place the circles of :func:`tangent_circle_path`; also the first backward arc."""
+    from scipy.optimize import minimize
+
     signs = np.array([g[2] for g in groups])
     turns = np.array([float(np.sum(turn[a:b + 1])) for a, b, _ in groups])
     members = [pts[a:b + 1] for a, b, _ in groups]
@@ -612,47 +643,105 @@ def tangent_circle_path(points: np.ndarray, radius_m: float, spacing_m: float = 
         mid = mem.mean(axis=0)
         spread = float(np.max(np.hypot(*(mem - mid).T)))
         if spread >= radius_m - inset_m:
-            return None
+            return None, None
         centres0.append(mid + (radius_m - inset_m - spread) * bis)
-    x0 = np.concatenate(centres0) if centres0 else np.zeros(0)
     start, goal = pts[0], pts[-1]
-    owner = np.concatenate([[j] * len(m) for j, m in enumerate(members)]).astype(int) \
+    owner = np.concatenate([[j] * len(g) for j, g in enumerate(members)]).astype(int) \
         if members else np.zeros(0, dtype=int)
     stacked = np.vstack(members) if members else np.zeros((0, 2))
+    m = len(groups)
 
-    def containment(x: np.ndarray) -> np.ndarray:
-        c = x.reshape(-1, 2)[owner]
+    def decode(x: np.ndarray, attach: tuple[bool, bool]) -> np.ndarray:
+        # attach[0]: circle 0 passes through the start (x[0] is the start's angle on it);
+        # attach[1]: the last circle passes through the goal (x[-1] likewise)
+        lo = 1 if attach[0] else 0
+        hi = len(x) - (1 if attach[1] else 0)
+        parts = []
+        if attach[0]:
+            parts.append(start - radius_m * np.array([math.cos(x[0]), math.sin(x[0])]))
+        parts += list(x[lo:hi].reshape(-1, 2))
+        if attach[1]:
+            parts.append(goal - radius_m * np.array([math.cos(x[-1]), math.sin(x[-1])]))
+        return np.array(parts).reshape(-1, 2)
+
+    def chain(x: np.ndarray, attach: tuple[bool, bool], lead: tuple[float, float] | None
+              ) -> tuple[float, list[_Piece]] | None:
+        cs = decode(x, attach)
+        lead_in, lead_out = lead, None
+        lo, hi = 0, m
+        if attach[0]:  # the path starts on circle 0, tangent to it at the start
+            lead_in = (float(x[0]) + signs[0] * math.pi / 2, float(signs[0]))
+            lo = 1
+        if attach[1]:
+            lead_out = (float(x[-1]) + signs[-1] * math.pi / 2, float(signs[-1]))
+            hi = m - 1
+        try:
+            return _tangent_chain(start, goal, cs[lo:hi], signs[lo:hi], turns[lo:hi],
+                                  radius_m, lead_in, lead_out)
+        except _BackwardArcError as err:
+            raise _BackwardArcError(err.index + lo) from None
+
+    def containment(x: np.ndarray, attach: tuple[bool, bool]) -> np.ndarray:
+        c = decode(x, attach)[owner]
         return (radius_m - inset_m) ** 2 - np.sum((c - stacked) ** 2, axis=1)
+
+    def initial(attach: tuple[bool, bool]) -> np.ndarray:
+        x = [np.asarray(c) for c in centres0]
+        if attach[0]:
+            x[0] = np.array([_angle(start - centres0[0])])
+        if attach[1]:
+            x[-1] = np.array([_angle(goal - centres0[-1])])
+        return np.concatenate(x) if x else np.zeros(0)
+
+    def length(x: np.ndarray, attach: tuple[bool, bool],
+               lead: tuple[float, float] | None) -> float:
+        try:
+            res = chain(x, attach, lead)
+        except _BackwardArcError:
+            return 1e6
+        return 1e6 if res is None else res[0]
 
     leads: list[tuple[float, float] | None] = [None]
     if start_heading_rad is not None:
         leads = [(start_heading_rad, 1.0), (start_heading_rad, -1.0)]
+    modes = [(False, False)]
+    if start_heading_rad is None and m > 0:
+        # a start or goal too close to its corner lies inside the circle: put it on it
+        modes += [(True, False), (False, True)] + ([(True, True)] if m > 1 else [])
     best: tuple[float, list[_Piece]] | None = None
-    for lead in leads:
-        def length(x: np.ndarray, lead: tuple[float, float] | None = lead) -> float:
-            res = _tangent_chain(start, goal, x.reshape(-1, 2), signs, turns, radius_m, lead)
-            return math.inf if res is None else res[0]
-
-        if not math.isfinite(length(x0)):
-            continue
-        x = x0
-        if len(x0):
+    backward: int | None = None
+    for attach in modes:
+        for lead in leads:
+            x0 = initial(attach)
             try:
-                from scipy.optimize import minimize
+                if chain(x0, attach, lead) is None:
+                    continue
+            except _BackwardArcError as err:
+                backward = err.index if backward is None else backward
+                continue
+            x = x0
+            if len(x0):
+                try:
+                    res = minimize(length, x0, args=(attach, lead), method="SLSQP",
+                                   constraints=[{"type": "ineq", "fun": containment,
+                                                 "args": (attach,)}],
+                                   options={"maxiter": 200, "ftol": 1e-12})
+                    if length(res.x, attach, lead) < length(x0, attach, lead):
+                        x = res.x
+                except (ValueError, FloatingPointError):  # pragma: no cover
+                    x = x0
+            if not np.all(containment(x, attach) >= -1e-12):
+                continue
+            try:
+                found = chain(x, attach, lead)
+            except _BackwardArcError:
+                found = None
+            if found is not None and (best is None or found[0] < best[0]):
+                best = found
+        if best is not None:
+            break  # the attached modes are only for when the plain one fails
+    return best, backward
 
-                res = minimize(lambda x, f=length: min(f(x), 1e6), x0, method="SLSQP",
-                               constraints=[{"type": "ineq", "fun": containment}],
-                               options={"maxiter": 200, "ftol": 1e-12})
-                if np.all(containment(res.x) >= -1e-12) and length(res.x) < length(x0):
-                    x = res.x
-            except (ValueError, FloatingPointError):  # pragma: no cover - optimiser trouble
-                x = x0
-        chain = _tangent_chain(start, goal, x.reshape(-1, 2), signs, turns, radius_m, lead)
-        if chain is not None and (best is None or chain[0] < best[0]):
-            best = chain
-    if best is None:
-        return None
-    return _pieces_path(best[1], goal, spacing_m)
 
 def smooth(polyline: np.ndarray, free: FreeSpace,
            replan: Callable[[float, tuple[float, float]], np.ndarray | None] | None = None,
@@ -684,9 +773,11 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
     Returns
     -------
     SmoothedPath
-        The first candidate that is collision-free, within the curvature bound and
-        within ``max_length_ratio``; otherwise the best collision-free candidate
-        (within both bounds before within one, then the shortest).
+        The cubic spline or the tangent-circle repair if collision-free, within the
+        curvature bound and within a tenth of the allowed excess length; else the
+        shortest of the candidates tried until the first margin re-plan within all
+        bounds; otherwise the best collision-free candidate (within both bounds before
+        within one, then the shortest).
 
     Raises
     ------
@@ -698,7 +789,10 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
         raise GeometryError("smoothing: the path has fewer than 2 distinct points")
     start = (float(pts[0][0]), float(pts[0][1]))
     min_radius = _RADIUS_FACTOR / max_curvature_per_m
-    max_length = max_length_ratio * float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
+    poly_length = float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
+    max_length = max_length_ratio * poly_length
+    # a local repair this close to the polyline is taken without trying the re-plans
+    near_length = (1.0 + _NEAR_FRACTION * (max_length_ratio - 1.0)) * poly_length
     candidates: list[SmoothedPath] = []
 
     def score(c: SmoothedPath) -> tuple[bool, bool, float]:
@@ -727,8 +821,10 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
                                    start_heading_rad=start_heading_rad)
         if path is not None:
             done = consider(path, "circles", 0.0, pts)
-            if done:
+            if done and done.check.length_m <= near_length:
                 return done
+            if done:
+                break  # within the targets but not near the polyline: try the re-plans too
     if margins_m is None:
         seg = np.diff(pts, axis=0)
         ang = np.abs(np.diff(np.unwrap(np.arctan2(seg[:, 1], seg[:, 0])))) if len(seg) > 1 \
@@ -759,7 +855,7 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
                     continue
                 done = consider(path, "fillet", margin, clean_polyline(poly))
                 if done:
-                    return done
+                    return min(candidates, key=score)
     if candidates:
         return min(candidates, key=score)
     raise GeometryError("smoothing: no collision-free smooth path found (the passage may be "
