@@ -16,6 +16,7 @@ import logging
 import math
 import tomllib
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -326,10 +327,45 @@ class FreeSpace:
     blocked: Any
     components: tuple[Polygon, ...]
 
-    @property
+    @cached_property
     def region(self) -> Any:
-        """The free space as one shapely geometry (Polygon or MultiPolygon)."""
+        """The free space as one shapely geometry (Polygon or MultiPolygon), computed once."""
         return shapely.union_all(list(self.components)) if self.components else Polygon()
+
+    @cached_property
+    def boundary_segments(self) -> tuple[np.ndarray, Any]:
+        """Edges of the free space's rings and an R-tree on them, built once.
+
+        Returns
+        -------
+        segments, tree
+            Array of shapely ``LineString`` edges and a ``shapely.STRtree`` on them.
+        """
+        rings = [np.asarray(r.coords) for p in self.components
+                 for r in [p.exterior, *p.interiors]]
+        if rings:
+            ends = np.concatenate([np.stack([r[:-1], r[1:]], axis=1) for r in rings])
+        else:
+            ends = np.zeros((0, 2, 2))
+        segments = shapely.linestrings(ends)
+        return segments, shapely.STRtree(segments)
+
+    def distance_to_boundary(self, points: np.ndarray) -> np.ndarray:
+        """Distance of each point to the free space's boundary [m].
+
+        Parameters
+        ----------
+        points : numpy.ndarray
+            ``(n, 2)`` points [m].
+        """
+        segments, tree = self.boundary_segments
+        pts = shapely.points(np.asarray(points, dtype=float).reshape(-1, 2))
+        if len(segments) == 0:
+            return np.full(len(pts), np.inf)
+        which, seg = tree.query_nearest(pts, all_matches=False)
+        out = np.full(len(pts), np.inf)
+        np.minimum.at(out, which, shapely.distance(pts[which], segments[seg]))
+        return out
 
     def component_of(self, point: tuple[float, float]) -> int:
         """Index of the free component covering ``point``, or -1."""

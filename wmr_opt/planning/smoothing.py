@@ -191,16 +191,14 @@ def check_path(path: ArcLengthPath, free: FreeSpace, check_spacing_m: float = 0.
     n = max(16, int(math.ceil(path.length_m / check_spacing_m)) + 1)
     s = np.linspace(0.0, path.length_m, n)
     pts = path.evaluate(s)[0]
-    region = free.region
+    region = free.region  # computed and prepared once per free space
     shapely.prepare(region)
     line = LineString(pts) if path.length_m > 0 else shapely.points(pts[0])
     inside = bool(region.covers(line))
-    boundary = region.boundary
-    shapely.prepare(boundary)
     points = shapely.points(pts)
     # signed: negative for samples outside the free space (depth of the violation)
-    signed = shapely.distance(boundary, points) * np.where(shapely.covers(region, points),
-                                                           1.0, -1.0)
+    signed = free.distance_to_boundary(pts) * np.where(shapely.covers(region, points),
+                                                       1.0, -1.0)
     clearance = float(np.min(signed))
     if not inside:
         clearance = min(clearance, 0.0)
@@ -819,12 +817,15 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
     for factor in _CIRCLE_RADIUS_FACTORS:
         path = tangent_circle_path(pts, factor / max_curvature_per_m,
                                    start_heading_rad=start_heading_rad)
-        if path is not None:
-            done = consider(path, "circles", 0.0, pts)
-            if done and done.check.length_m <= near_length:
-                return done
-            if done:
-                break  # within the targets but not near the polyline: try the re-plans too
+        if path is None:
+            continue
+        if factor != _CIRCLE_RADIUS_FACTORS[-1] and max_curvature(path) > max_curvature_per_m:
+            continue  # the fit overshoots the bound: a larger radius next (cheap test first)
+        done = consider(path, "circles", 0.0, pts)
+        if done and done.check.length_m <= near_length:
+            return done
+        if done:
+            break  # within the targets but not near the polyline: try the re-plans too
     if margins_m is None:
         seg = np.diff(pts, axis=0)
         ang = np.abs(np.diff(np.unwrap(np.arctan2(seg[:, 1], seg[:, 0])))) if len(seg) > 1 \
