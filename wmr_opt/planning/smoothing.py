@@ -3,7 +3,18 @@
 The paper's smoother is a cubic spline through the polyline's corners. Every corner
 of a shortest path touches an obstacle, so such a spline usually cuts into one; it is
 kept as the default and *verified*, and when it leaves the free space (or bends more
-than the curvature bound) the path is *repaired*:
+than the curvature bound) the path is *repaired*, locally first:
+
+* each run of corners is rounded by a circle of radius slightly above
+  ``1 / max_curvature`` whose disk *contains* the corners (the path goes round the
+  outside of the obstacle corner instead of cutting it), the path being the chain of
+  lines tangent to consecutive circles; the centres are placed by SLSQP to minimise
+  the length (:func:`tangent_circle_path`). Only the corners that need room move the
+  path, so it stays within a fraction of a percent of the polyline's length. The
+  radius is raised in small steps until the fitted path passes the verification.
+
+If that fails (another obstacle in the way of a shifted line, an S-bend too tight for
+two circles), the older global repair runs:
 
 1. the polyline is re-planned with obstacles and walls grown by a small extra margin
    ``delta`` (so every point of it is at least ``delta`` from the grown obstacles);
@@ -42,6 +53,15 @@ _DEVIATION_USE = 0.9
 #: Fillet and lead-in radii are designed this much above 1 / max curvature, for the
 #: curvature overshoot of the quintic fit where an arc meets a line.
 _RADIUS_FACTOR = 1.25
+#: Radii (times 1 / max curvature) tried by the tangent-circle repair, smallest first;
+#: the quintic fit overshoots the curvature where an arc meets a line, so the first is
+#: usually rejected by the verification and a slightly larger one passes.
+_CIRCLE_RADIUS_FACTORS = (1.01, 1.03, 1.06, 1.12, 1.25)
+#: A tangent-circle repair within this fraction of the allowed excess length is taken
+#: at once; a longer one is compared with the margin re-plans (the shortest wins).
+_NEAR_FRACTION = 0.1
+#: Sampled curvature maxima above this fraction of the largest are refined.
+_PEAK_FRACTION = 0.8
 
 
 @dataclass(frozen=True)
@@ -76,7 +96,9 @@ class SmoothedPath:
     path : ArcLengthPath
         The smooth path, parameterised by arc length.
     method : str
-        ``"cubic"`` (the paper's spline passed verification) or ``"fillet"`` (repaired).
+        ``"cubic"`` (the paper's spline passed verification), ``"circles"`` (repaired
+        locally by :func:`tangent_circle_path`) or ``"fillet"`` (repaired by re-planning
+        with a margin).
     check : PathCheck
         Its verification.
     margin_m : float
@@ -115,29 +137,73 @@ def clean_polyline(points: np.ndarray) -> np.ndarray:
     return np.array(out)
 
 
+def _curvature(path: ArcLengthPath, s: np.ndarray) -> np.ndarray:
+    d = path.evaluate(s)
+    d1, d2 = d[1], d[2]
+    speed = np.hypot(d1[..., 0], d1[..., 1])
+    return np.abs(d1[..., 0] * d2[..., 1] - d1[..., 1] * d2[..., 0]) \
+        / np.maximum(speed, 1e-12) ** 3
+
+
+def max_curvature(path: ArcLengthPath, spacing_m: float = 0.0005, refine: int = 32) -> float:
+    """Largest |curvature| of a path [1/m], sampled and refined at the peaks.
+
+    The curvature is sampled every ``spacing_m``; around the ``refine`` highest local
+    maxima of the samples the peak is located by a bounded scalar search (to 1e-8 m),
+    so a narrow curvature bump between samples is not missed. Only maxima above
+    ``0.8`` of the sampled maximum are refined: the bumps of the quintic fit are a few
+    millimetres wide, so sampling them every 0.5 mm underestimates them by a few
+    percent at most (measured: 10.484 sampled vs 10.499 1/m refined).
+
+    Parameters
+    ----------
+    path : ArcLengthPath
+        The path.
+    spacing_m : float
+        Sampling step [m].
+    refine : int
+        Number of sampled local maxima refined.
+    """
+    from scipy.optimize import minimize_scalar
+
+    n = max(16, int(math.ceil(path.length_m / spacing_m)) + 1)
+    s = np.linspace(0.0, path.length_m, n)
+    curv = _curvature(path, s)
+    best = float(np.max(curv))
+    peaks = np.nonzero((curv[1:-1] >= curv[:-2]) & (curv[1:-1] >= curv[2:])
+                       & (curv[1:-1] >= _PEAK_FRACTION * best))[0] + 1
+    peaks = peaks[np.argsort(curv[peaks])[::-1][:refine]]
+    for i in peaks:
+        res = minimize_scalar(lambda x: -float(_curvature(path, np.array([x]))[0]),
+                              bounds=(s[i - 1], s[i + 1]), method="bounded",
+                              options={"xatol": 1e-8})
+        best = max(best, -float(res.fun))
+    return best
+
+
 def check_path(path: ArcLengthPath, free: FreeSpace, check_spacing_m: float = 0.002
                ) -> PathCheck:
-    """Verify a smooth path: containment in the free space, clearance and curvature."""
+    """Verify a smooth path: containment in the free space, clearance and curvature.
+
+    Containment and clearance are checked on samples every ``check_spacing_m``; the
+    curvature on samples 4x denser, refined at its peaks (:func:`max_curvature`).
+    """
     n = max(16, int(math.ceil(path.length_m / check_spacing_m)) + 1)
     s = np.linspace(0.0, path.length_m, n)
-    d = path.evaluate(s)
-    pts, d1, d2 = d[0], d[1], d[2]
-    speed = np.hypot(d1[:, 0], d1[:, 1])
-    curv = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / np.maximum(speed, 1e-12) ** 3
-    region = free.region
+    pts = path.evaluate(s)[0]
+    region = free.region  # computed and prepared once per free space
     shapely.prepare(region)
     line = LineString(pts) if path.length_m > 0 else shapely.points(pts[0])
     inside = bool(region.covers(line))
-    boundary = region.boundary
-    shapely.prepare(boundary)
     points = shapely.points(pts)
     # signed: negative for samples outside the free space (depth of the violation)
-    signed = shapely.distance(boundary, points) * np.where(shapely.covers(region, points),
-                                                           1.0, -1.0)
+    signed = free.distance_to_boundary(pts) * np.where(shapely.covers(region, points),
+                                                       1.0, -1.0)
     clearance = float(np.min(signed))
     if not inside:
         clearance = min(clearance, 0.0)
-    return PathCheck(inside, clearance, float(np.max(curv)), float(path.length_m))
+    kappa = max_curvature(path, check_spacing_m / 4)
+    return PathCheck(inside, clearance, kappa, float(path.length_m))
 
 
 def cubic_spline(points: np.ndarray, start_heading_rad: float | None = None,
@@ -377,6 +443,304 @@ def _end_direction(piece: _Piece) -> np.ndarray:
     return np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]])
 
 
+def _angle(v: np.ndarray) -> float:
+    return math.atan2(float(v[1]), float(v[0]))
+
+
+def _corner_groups(pts: np.ndarray, radius_m: float) -> list[tuple[int, int, float]]:
+    """Runs of interior vertices rounded by one circle: ``(first, last, sign)``.
+
+    Consecutive same-direction corners are grouped while they are closer than
+    ``radius_m`` or a circle of that radius cannot round them separately (the tangent
+    lengths overlap on the segment between); the chain of vertices a grown obstacle
+    corner has becomes one group.
+    Collinear (zero-turn) vertices are skipped.
+    """
+    seg_len, _unit, turn = _turns(pts)
+    groups: list[list] = []
+    for i in range(1, len(pts) - 1):
+        if turn[i] == 0.0:
+            continue
+        sign = math.copysign(1.0, turn[i])
+        if groups and groups[-1][2] == sign and groups[-1][1] == i - 1:
+            last = groups[-1]
+            need = radius_m * (math.tan(min(abs(last[3]), 3.0) / 2)
+                               + math.tan(min(abs(turn[i]), 3.0) / 2))
+            if max(need, radius_m) > seg_len[i - 1]:
+                last[1], last[3] = i, last[3] + turn[i]
+                continue
+        groups.append([i, i, sign, turn[i]])
+    return [(g[0], g[1], g[2]) for g in groups]
+
+
+class _BackwardArcError(Exception):
+    """A corner circle would be travelled backwards: the neighbouring arcs clear it."""
+
+    def __init__(self, index: int) -> None:
+        super().__init__(index)
+        self.index = index
+
+
+def _tangent_chain(start: np.ndarray, goal: np.ndarray, centres: np.ndarray,
+                   signs: np.ndarray, turns: np.ndarray, radius_m: float,
+                   lead_in: tuple[float, float] | None = None,
+                   lead_out: tuple[float, float] | None = None
+                   ) -> tuple[float, list[_Piece]] | None:
+    """Lines tangent to consecutive circles and arcs on them, from ``start`` to ``goal``.
+
+    Circle ``j`` (centre ``centres[j]``, radius ``radius_m``) is travelled
+    counter-clockwise for ``signs[j] = +1`` and clockwise for ``-1``; its arc must turn
+    by about ``turns[j]`` (the polyline's turn there, within 90 degrees), else the
+    construction is rejected (``None``; :class:`_BackwardArcError` when the arc would turn
+    backwards a little). With ``lead_in = (heading_rad, sign)`` the path
+    starts along that heading on the circle of ``radius_m`` tangent there, on the left
+    (``sign = +1``) or right, and leaves it along the tangent to the next circle; with
+    ``lead_out`` it likewise arrives at the goal along a heading on such a circle.
+    """
+    m = len(centres)
+    # nodes: (centre, signed radius); a point is a circle of radius 0
+    nodes: list[tuple[np.ndarray, float]] = []
+    if lead_in is not None:
+        h_in = np.array([math.cos(lead_in[0]), math.sin(lead_in[0])])
+        nodes.append((start + lead_in[1] * radius_m * _left(h_in), lead_in[1] * radius_m))
+    else:
+        nodes.append((start, 0.0))
+    nodes += [(centres[j], signs[j] * radius_m) for j in range(m)]
+    if lead_out is not None:
+        h_out = np.array([math.cos(lead_out[0]), math.sin(lead_out[0])])
+        nodes.append((goal + lead_out[1] * radius_m * _left(h_out), lead_out[1] * radius_m))
+    else:
+        nodes.append((goal, 0.0))
+    dirs: list[float] = []  # direction of line j, from node j to node j + 1
+    lam: list[float] = []
+    for (ca, ra), (cb, rb) in zip(nodes[:-1], nodes[1:], strict=True):
+        v = cb - ca
+        off = rb - ra
+        d2 = float(v @ v) - off * off
+        if d2 <= 0.0:
+            return None
+        ln = math.sqrt(d2)
+        dirs.append(_angle(v) - math.atan2(off, ln))
+        lam.append(ln)
+    units = [np.array([math.cos(t), math.sin(t)]) for t in dirs]
+    pieces: list[_Piece] = []
+    if lead_in is not None:
+        sweep = (lead_in[1] * (dirs[0] - lead_in[0])) % (2 * math.pi)
+        pieces.append(_Piece(start, h_in, radius_m * sweep, lead_in[1] / radius_m))
+    for j, ((ca, ra), d) in enumerate(zip(nodes[:-1], units, strict=True)):
+        if 1 <= j <= m:  # node j is corner circle j - 1: its arc, then line j
+            k = j - 1
+            sweep = (signs[k] * (dirs[j] - dirs[j - 1])) % (2 * math.pi)
+            if abs(sweep - abs(turns[k])) > math.pi / 2:
+                if sweep > 1.5 * math.pi:
+                    raise _BackwardArcError(k)
+                return None
+            q = ca - ra * _left(units[j - 1])
+            pieces.append(_Piece(q, units[j - 1], radius_m * sweep, signs[k] / radius_m))
+        pieces.append(_Piece(ca - ra * _left(d), d, lam[j], 0.0))
+    if lead_out is not None:
+        cb, rb = nodes[-1]
+        sweep = (lead_out[1] * (lead_out[0] - dirs[-1])) % (2 * math.pi)
+        pieces.append(_Piece(cb - rb * _left(units[-1]), units[-1], radius_m * sweep,
+                             lead_out[1] / radius_m))
+    return float(sum(p.length for p in pieces)), pieces
+
+
+def _pieces_path(pieces: list[_Piece], goal: np.ndarray, spacing_m: float) -> ArcLengthPath:
+    """Sample lines and arcs at uniform arc length and fit the quintic path."""
+    pieces = [p for p in pieces if p.length > 0.0] or pieces[:1]
+    lengths = np.array([p.length for p in pieces])
+    total = float(lengths.sum())
+    n = max(8, int(math.ceil(total / spacing_m)) + 1)
+    s = np.linspace(0.0, total, n)
+    edges = np.concatenate([[0.0], np.cumsum(lengths)])
+    which = np.clip(np.searchsorted(edges, s, side="right") - 1, 0, len(pieces) - 1)
+    out = np.empty((n, 2))
+    for j, piece in enumerate(pieces):
+        sel = which == j
+        if np.any(sel):
+            out[sel] = piece.at(np.clip(s[sel] - edges[j], 0.0, piece.length))
+    out[-1] = goal  # end exactly at the goal
+    first, last = pieces[0], pieces[-1]
+    ends = (first.direction, first.signed_curvature * _left(first.direction),
+            _end_direction(last), last.signed_curvature * _left(_end_direction(last)))
+    return ArcLengthPath(s, out, end_derivatives=ends)
+
+
+def tangent_circle_path(points: np.ndarray, radius_m: float, spacing_m: float = 0.005,
+                        inset_m: float = 1e-4, start_heading_rad: float | None = None
+                        ) -> ArcLengthPath | None:
+    """Round each corner group with a circle that *contains* its corners.
+
+    A fillet tangent to both legs of a corner cuts inside it; on a shortest path every
+    corner touches an obstacle, so such a fillet enters it. Here each run of corners
+    (:func:`_corner_groups`) gets a circle of ``radius_m`` whose disk contains the
+    run's vertices -- the path goes round the outside of the corner -- and the path is
+    the chain of lines tangent to consecutive circles (and from the start, to the goal)
+    with arcs on the circles. The circle centres are placed to minimise the length
+    (SLSQP) subject to the containment constraints, so only the corners that need room
+    move the path, and only by what they need.
+
+    Parameters
+    ----------
+    points : numpy.ndarray
+        ``(k, 2)`` polyline [m] (a shortest path; free end heading).
+    radius_m : float
+        Radius of every arc [m].
+    spacing_m : float
+        Arc-length spacing of the samples fitted by the quintic spline [m].
+    inset_m : float
+        The vertices are kept at least this far inside the circles [m], for the
+        quintic fit's small departures from the arcs.
+    start_heading_rad : float, optional
+        Heading at the start [rad]: the path begins with an arc of ``radius_m`` tangent
+        to it (turning left or right, whichever gives the shorter path).
+
+    Returns
+    -------
+    ArcLengthPath or None
+        ``None`` when the construction does not exist (a start or goal inside a
+        circle, opposite turns too close for the S-bend, or the optimiser fails). The
+        path is *not* verified here; see :func:`check_path`.
+    """
+    pts = clean_polyline(points)
+    if len(pts) < 2 or (len(pts) < 3 and start_heading_rad is None):
+        return None
+    groups = _corner_groups(pts, radius_m) if len(pts) > 2 else []
+    if not groups and start_heading_rad is None:
+        return None
+    _seg_len, unit, turn = _turns(pts)
+    while True:
+        # a corner whose circle would be travelled backwards is dropped and the rest
+        # re-solved (the verification still checks the path against the obstacles)
+        best, backward = _solve_circles(pts, groups, unit, turn, radius_m, inset_m,
+                                        start_heading_rad)
+        if best is None and backward is not None and len(groups) > 1:
+            del groups[backward]
+            continue
+        break
+    if best is None:
+        return None
+    return _pieces_path(best[1], pts[-1], spacing_m)
+
+
+def _solve_circles(pts: np.ndarray, groups: list[tuple[int, int, float]], unit: np.ndarray,
+                   turn: np.ndarray, radius_m: float, inset_m: float,
+                   start_heading_rad: float | None
+                   ) -> tuple[tuple[float, list[_Piece]] | None, int | None]:
+    """Place the circles of :func:`tangent_circle_path`; also the first backward arc."""
+    from scipy.optimize import minimize
+
+    signs = np.array([g[2] for g in groups])
+    turns = np.array([float(np.sum(turn[a:b + 1])) for a, b, _ in groups])
+    members = [pts[a:b + 1] for a, b, _ in groups]
+    centres0 = []
+    for (a, b, sign), mem in zip(groups, members, strict=True):
+        bis = _left(unit[a - 1]) + _left(unit[b])
+        bis = sign * bis / max(float(np.hypot(*bis)), 1e-12)
+        mid = mem.mean(axis=0)
+        spread = float(np.max(np.hypot(*(mem - mid).T)))
+        if spread >= radius_m - inset_m:
+            return None, None
+        centres0.append(mid + (radius_m - inset_m - spread) * bis)
+    start, goal = pts[0], pts[-1]
+    owner = np.concatenate([[j] * len(g) for j, g in enumerate(members)]).astype(int) \
+        if members else np.zeros(0, dtype=int)
+    stacked = np.vstack(members) if members else np.zeros((0, 2))
+    m = len(groups)
+
+    def decode(x: np.ndarray, attach: tuple[bool, bool]) -> np.ndarray:
+        # attach[0]: circle 0 passes through the start (x[0] is the start's angle on it);
+        # attach[1]: the last circle passes through the goal (x[-1] likewise)
+        lo = 1 if attach[0] else 0
+        hi = len(x) - (1 if attach[1] else 0)
+        parts = []
+        if attach[0]:
+            parts.append(start - radius_m * np.array([math.cos(x[0]), math.sin(x[0])]))
+        parts += list(x[lo:hi].reshape(-1, 2))
+        if attach[1]:
+            parts.append(goal - radius_m * np.array([math.cos(x[-1]), math.sin(x[-1])]))
+        return np.array(parts).reshape(-1, 2)
+
+    def chain(x: np.ndarray, attach: tuple[bool, bool], lead: tuple[float, float] | None
+              ) -> tuple[float, list[_Piece]] | None:
+        cs = decode(x, attach)
+        lead_in, lead_out = lead, None
+        lo, hi = 0, m
+        if attach[0]:  # the path starts on circle 0, tangent to it at the start
+            lead_in = (float(x[0]) + signs[0] * math.pi / 2, float(signs[0]))
+            lo = 1
+        if attach[1]:
+            lead_out = (float(x[-1]) + signs[-1] * math.pi / 2, float(signs[-1]))
+            hi = m - 1
+        try:
+            return _tangent_chain(start, goal, cs[lo:hi], signs[lo:hi], turns[lo:hi],
+                                  radius_m, lead_in, lead_out)
+        except _BackwardArcError as err:
+            raise _BackwardArcError(err.index + lo) from None
+
+    def containment(x: np.ndarray, attach: tuple[bool, bool]) -> np.ndarray:
+        c = decode(x, attach)[owner]
+        return (radius_m - inset_m) ** 2 - np.sum((c - stacked) ** 2, axis=1)
+
+    def initial(attach: tuple[bool, bool]) -> np.ndarray:
+        x = [np.asarray(c) for c in centres0]
+        if attach[0]:
+            x[0] = np.array([_angle(start - centres0[0])])
+        if attach[1]:
+            x[-1] = np.array([_angle(goal - centres0[-1])])
+        return np.concatenate(x) if x else np.zeros(0)
+
+    def length(x: np.ndarray, attach: tuple[bool, bool],
+               lead: tuple[float, float] | None) -> float:
+        try:
+            res = chain(x, attach, lead)
+        except _BackwardArcError:
+            return 1e6
+        return 1e6 if res is None else res[0]
+
+    leads: list[tuple[float, float] | None] = [None]
+    if start_heading_rad is not None:
+        leads = [(start_heading_rad, 1.0), (start_heading_rad, -1.0)]
+    modes = [(False, False)]
+    if start_heading_rad is None and m > 0:
+        # a start or goal too close to its corner lies inside the circle: put it on it
+        modes += [(True, False), (False, True)] + ([(True, True)] if m > 1 else [])
+    best: tuple[float, list[_Piece]] | None = None
+    backward: int | None = None
+    for attach in modes:
+        for lead in leads:
+            x0 = initial(attach)
+            try:
+                if chain(x0, attach, lead) is None:
+                    continue
+            except _BackwardArcError as err:
+                backward = err.index if backward is None else backward
+                continue
+            x = x0
+            if len(x0):
+                try:
+                    res = minimize(length, x0, args=(attach, lead), method="SLSQP",
+                                   constraints=[{"type": "ineq", "fun": containment,
+                                                 "args": (attach,)}],
+                                   options={"maxiter": 200, "ftol": 1e-12})
+                    if length(res.x, attach, lead) < length(x0, attach, lead):
+                        x = res.x
+                except (ValueError, FloatingPointError):  # pragma: no cover
+                    x = x0
+            if not np.all(containment(x, attach) >= -1e-12):
+                continue
+            try:
+                found = chain(x, attach, lead)
+            except _BackwardArcError:
+                found = None
+            if found is not None and (best is None or found[0] < best[0]):
+                best = found
+        if best is not None:
+            break  # the attached modes are only for when the plain one fails
+    return best, backward
+
+
 def smooth(polyline: np.ndarray, free: FreeSpace,
            replan: Callable[[float, tuple[float, float]], np.ndarray | None] | None = None,
            start_heading_rad: float | None = None, max_curvature_per_m: float = 10.0,
@@ -407,9 +771,11 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
     Returns
     -------
     SmoothedPath
-        The first candidate that is collision-free, within the curvature bound and
-        within ``max_length_ratio``; otherwise the best collision-free candidate
-        (within both bounds before within one, then the shortest).
+        The cubic spline or the tangent-circle repair if collision-free, within the
+        curvature bound and within a tenth of the allowed excess length; else the
+        shortest of the candidates tried until the first margin re-plan within all
+        bounds; otherwise the best collision-free candidate (within both bounds before
+        within one, then the shortest).
 
     Raises
     ------
@@ -421,7 +787,10 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
         raise GeometryError("smoothing: the path has fewer than 2 distinct points")
     start = (float(pts[0][0]), float(pts[0][1]))
     min_radius = _RADIUS_FACTOR / max_curvature_per_m
-    max_length = max_length_ratio * float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
+    poly_length = float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
+    max_length = max_length_ratio * poly_length
+    # a local repair this close to the polyline is taken without trying the re-plans
+    near_length = (1.0 + _NEAR_FRACTION * (max_length_ratio - 1.0)) * poly_length
     candidates: list[SmoothedPath] = []
 
     def score(c: SmoothedPath) -> tuple[bool, bool, float]:
@@ -444,6 +813,19 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
     done = consider(cubic_spline(pts, start_heading_rad), "cubic", 0.0, pts)
     if done:
         return done
+    # local repair first: each corner group is rounded from outside, nothing else moves
+    for factor in _CIRCLE_RADIUS_FACTORS:
+        path = tangent_circle_path(pts, factor / max_curvature_per_m,
+                                   start_heading_rad=start_heading_rad)
+        if path is None:
+            continue
+        if factor != _CIRCLE_RADIUS_FACTORS[-1] and max_curvature(path) > max_curvature_per_m:
+            continue  # the fit overshoots the bound: a larger radius next (cheap test first)
+        done = consider(path, "circles", 0.0, pts)
+        if done and done.check.length_m <= near_length:
+            return done
+        if done:
+            break  # within the targets but not near the polyline: try the re-plans too
     if margins_m is None:
         seg = np.diff(pts, axis=0)
         ang = np.abs(np.diff(np.unwrap(np.arctan2(seg[:, 1], seg[:, 0])))) if len(seg) > 1 \
@@ -474,7 +856,7 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
                     continue
                 done = consider(path, "fillet", margin, clean_polyline(poly))
                 if done:
-                    return done
+                    return min(candidates, key=score)
     if candidates:
         return min(candidates, key=score)
     raise GeometryError("smoothing: no collision-free smooth path found (the passage may be "
