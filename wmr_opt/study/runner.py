@@ -289,9 +289,14 @@ class DaskBackend(_Backend):
         if scheduler:
             self.client = Client(scheduler, timeout="20s")
         else:
-            self.cluster = LocalCluster(n_workers=local_workers or 1, threads_per_worker=1,
-                                        processes=True, host="127.0.0.1",
-                                        dashboard_address=None, silence_logs=logging.ERROR)
+            import dask
+
+            # Our own cluster: no statistical profiler sampling the workers every 10 ms.
+            with dask.config.set({"distributed.worker.profile.enabled": False}):
+                self.cluster = LocalCluster(n_workers=local_workers or 1,
+                                            threads_per_worker=1, processes=True,
+                                            host="127.0.0.1", dashboard_address=None,
+                                            silence_logs=logging.ERROR)
             self.client = Client(self.cluster)
         info = self.client.scheduler_info()
         self.workers = max(1, len(info.get("workers", {})))
