@@ -88,7 +88,7 @@ def test_console_script_reports_bad_input_without_traceback(tmp_path):
     assert "robot.mass_kg" in done.stderr and "Traceback" not in done.stderr
     missing = subprocess.run([sys.executable, "-m", "wmr_opt", "simulate",
                               str(tmp_path / "nope.toml")], capture_output=True, text=True)
-    assert missing.returncode == 2 and "no such file" in missing.stderr
+    assert missing.returncode == 2 and "does not exist" in missing.stderr
 
 
 def test_tracking_a_planned_path(tmp_path):

@@ -20,18 +20,26 @@ from wmr_opt.errors import ConfigError
 _MISSING = object()
 
 
-def load_toml(path: str | Path) -> dict[str, Any]:
-    """Read a TOML file; a missing file or a syntax error is a :class:`ConfigError`."""
+def load_toml(path: str | Path, what: str = "file") -> dict[str, Any]:
+    """Read a TOML file; a missing file or a syntax error is a :class:`ConfigError`.
+
+    Parameters
+    ----------
+    path : path
+        The file.
+    what : str
+        What the file is, for the message (``"calibration file"``, ``"camera file"``...).
+    """
     p = Path(path)
     try:
         with p.open("rb") as fh:
             return tomllib.load(fh)
     except FileNotFoundError:
-        raise ConfigError(f"{p}: no such file") from None
+        raise ConfigError(f"{what} {p} does not exist") from None
     except IsADirectoryError:
-        raise ConfigError(f"{p}: is a folder, expected a TOML file") from None
+        raise ConfigError(f"{what} {p} is a folder, expected a TOML file") from None
     except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{p}: not valid TOML ({err})") from None
+        raise ConfigError(f"{what} {p}: not valid TOML ({err})") from None
 
 
 def _is_number(value: object) -> bool:

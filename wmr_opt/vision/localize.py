@@ -9,11 +9,11 @@ data). All functions are vectorised over points (batch first).
 from __future__ import annotations
 
 import logging
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
+from wmr_opt.config import load_toml
 from wmr_opt.errors import CalibrationError, ConfigError
 from wmr_opt.vision.homography import HomographyCalibration
 from wmr_opt.vision.model import PARAMETER_NAMES, Calibration, Diagnostics
@@ -253,13 +253,7 @@ def std_map(calibration: AnyCalibration, x_mm: np.ndarray, y_mm: np.ndarray,
 def load_calibration(path: str | Path) -> AnyCalibration:
     """Read a calibration file written by ``wmr-opt calibrate --out`` (either model)."""
     path = Path(path)
-    try:
-        with path.open("rb") as handle:
-            data = tomllib.load(handle)
-    except FileNotFoundError as err:
-        raise ConfigError(f"calibration file {path} does not exist") from err
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"calibration file {path}: {err}") from err
+    data = load_toml(path, "calibration file")
     if "homography" not in data:
         return Calibration.load(path)
     unknown = sorted(set(data) - {"camera", "homography", "diagnostics"})

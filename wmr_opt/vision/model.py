@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import logging
 import math
-import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
-from wmr_opt.config import toml_value
+from wmr_opt.config import load_toml, toml_value
 from wmr_opt.errors import CalibrationError, ConfigError
 from wmr_opt.vision.sensor import (
     CameraConstants,
@@ -277,13 +276,7 @@ class Calibration:
     def load(cls, path: str | Path) -> Calibration:
         """Read a file written by :meth:`save`."""
         path = Path(path)
-        try:
-            with path.open("rb") as handle:
-                data = tomllib.load(handle)
-        except FileNotFoundError as err:
-            raise ConfigError(f"calibration file {path} does not exist") from err
-        except tomllib.TOMLDecodeError as err:
-            raise ConfigError(f"calibration file {path}: {err}") from err
+        data = load_toml(path, "calibration file")
         unknown = sorted(set(data) - {"camera", "calibration", "diagnostics"})
         if unknown:
             raise ConfigError(f"{path}: unknown table(s) {unknown}")

@@ -16,12 +16,12 @@ from __future__ import annotations
 
 import logging
 import math
-import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
 
+from wmr_opt.config import load_toml
 from wmr_opt.errors import ConfigError
 
 logger = logging.getLogger(__name__)
@@ -118,13 +118,7 @@ class CameraConstants:
     def from_toml(cls, path: str | Path) -> CameraConstants:
         """Read a ``CAMERA.toml`` file (keys as :meth:`from_mapping`)."""
         path = Path(path)
-        try:
-            with path.open("rb") as handle:
-                data = tomllib.load(handle)
-        except FileNotFoundError as err:
-            raise ConfigError(f"camera file {path} does not exist") from err
-        except tomllib.TOMLDecodeError as err:
-            raise ConfigError(f"camera file {path}: {err}") from err
+        data = load_toml(path, "camera file")
         if "camera" in data and isinstance(data["camera"], dict) and len(data) == 1:
             data = data["camera"]
         return cls.from_mapping(data, source=str(path))
