@@ -16,6 +16,7 @@ import signal
 import sys
 import threading
 import time
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from multiprocessing import get_context
@@ -71,7 +72,7 @@ def _die_with_parent(driver_pid: int) -> None:
     threading.Thread(target=watchdog, daemon=True).start()
 
 
-class _Backend:
+class _Backend(ABC):
     """Submit tasks and collect finished ones; subclasses wrap one executor."""
 
     name = "inline"
@@ -82,22 +83,22 @@ class _Backend:
         """Tasks kept submitted at once, so no worker waits while the driver commits."""
         return 3 * self.workers
 
+    @abstractmethod
     def submit(self, task: dict[str, Any]) -> Any:
         """Start evaluating a task; returns a future."""
-        raise NotImplementedError
 
+    @abstractmethod
     def wait_any(self, pending: set) -> tuple[set, set]:
         """Block until at least one future is done: (done, still pending)."""
-        raise NotImplementedError
 
     def result(self, fut: Any) -> list[dict[str, Any]]:
         """The outcomes of a finished task."""
         return fut.result()
 
-    def abort(self, pending: set) -> None:
+    def abort(self, pending: set) -> None:  # noqa: B027 - nothing to stop by default
         """Stop everything at once (Ctrl-C)."""
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 - nothing to release by default
         """Release the executor."""
 
 
