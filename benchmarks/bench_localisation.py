@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import math
 
-import cv2
 import numpy as np
 
 from wmr_opt.vision.detect import (
@@ -30,29 +29,16 @@ from wmr_opt.vision.detect import (
     render_marker_frame,
 )
 from wmr_opt.vision.localize import pixel_to_floor, rms_error_quantiles_mm
-from wmr_opt.vision.synthetic import PAPER_CAMERA, overhead_camera, visible_grid
+from wmr_opt.vision.synthetic import (
+    PAPER_CAMERA,
+    opencv_floor_positions,
+    overhead_camera,
+    rms_floor_error_mm,
+    visible_grid,
+)
 from wmr_opt.vision.tsai import calibrate
 
 NOISE_PX = 0.15
-
-
-def opencv_floor(world, pixels, test_pixels):
-    K0 = np.array([[500.0, 0, PAPER_CAMERA.Cx_px], [0, 500.0, PAPER_CAMERA.Cy_px], [0, 0, 1]])
-    flags = (cv2.CALIB_FIX_PRINCIPAL_POINT | cv2.CALIB_FIX_ASPECT_RATIO
-             | cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K2 | cv2.CALIB_FIX_K3)
-    _, K, dist, rvecs, tvecs = cv2.calibrateCamera(
-        [world.astype(np.float32)], [pixels.astype(np.float32)], (320, 240), K0, None,
-        flags=flags)
-    und = cv2.undistortPoints(test_pixels.reshape(-1, 1, 2), K, dist).reshape(-1, 2)
-    R, _ = cv2.Rodrigues(rvecs[0])
-    centre = -R.T @ tvecs[0].ravel()
-    ray = np.column_stack([und, np.ones(len(und))]) @ R
-    s = -centre[2] / ray[:, 2]
-    return centre[:2] + s[:, None] * ray[:, :2]
-
-
-def rms(estimate, truth):
-    return float(np.sqrt(np.mean(np.sum((estimate - truth[:, :2]) ** 2, axis=1))))
 
 
 def line(name, e):
@@ -84,10 +70,11 @@ def main() -> None:
             observed = test_px + rng.normal(0, NOISE_PX, test_px.shape)
             cal = calibrate(world, pixels, PAPER_CAMERA, full=True, free_centre=False)
             model = type(cal).__name__
-            res["ours"].append(rms(pixel_to_floor(cal, test_px), test))
-            res["ours_obs"].append(rms(pixel_to_floor(cal, observed), test))
-            res["opencv"].append(rms(opencv_floor(world, pixels, test_px), test))
-            res["opencv_obs"].append(rms(opencv_floor(world, pixels, observed), test))
+            res["ours"].append(rms_floor_error_mm(pixel_to_floor(cal, test_px), test))
+            res["ours_obs"].append(rms_floor_error_mm(pixel_to_floor(cal, observed), test))
+            rival = opencv_floor_positions
+            res["opencv"].append(rms_floor_error_mm(rival(world, pixels, test_px), test))
+            res["opencv_obs"].append(rms_floor_error_mm(rival(world, pixels, observed), test))
         print(f"tilt {tilt:4.1f} deg, {len(world)} calibration points, {len(test)} test "
               f"points, {args.trials} trials, model {model}")
         print(line("ours, noise-free test px", res["ours"]))

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 import pytest
 
@@ -16,31 +15,17 @@ from wmr_opt.vision.localize import (
     rms_error_quantiles_mm,
 )
 from wmr_opt.vision.model import Calibration
-from wmr_opt.vision.synthetic import PAPER_CAMERA, overhead_camera, visible_grid
+from wmr_opt.vision.synthetic import (
+    PAPER_CAMERA,
+    opencv_floor_positions,
+    overhead_camera,
+    rms_floor_error_mm,
+    visible_grid,
+)
 from wmr_opt.vision.tsai import _free_mask, calibrate, refine_full
 
 NOISE_PX = 0.15
 TRIALS = 60
-
-
-def opencv_floor(world, pixels, test_pixels):
-    """OpenCV calibrateCamera on the single view, centre fixed, kappa1 only -> floor."""
-    K0 = np.array([[500.0, 0, PAPER_CAMERA.Cx_px], [0, 500.0, PAPER_CAMERA.Cy_px], [0, 0, 1]])
-    flags = (cv2.CALIB_FIX_PRINCIPAL_POINT | cv2.CALIB_FIX_ASPECT_RATIO
-             | cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K2 | cv2.CALIB_FIX_K3)
-    _, K, dist, rvecs, tvecs = cv2.calibrateCamera(
-        [world.astype(np.float32)], [pixels.astype(np.float32)], (320, 240), K0, None,
-        flags=flags)
-    und = cv2.undistortPoints(test_pixels.reshape(-1, 1, 2), K, dist).reshape(-1, 2)
-    R, _ = cv2.Rodrigues(rvecs[0])
-    centre = -R.T @ tvecs[0].ravel()
-    ray = np.column_stack([und, np.ones(len(und))]) @ R
-    s = -centre[2] / ray[:, 2]
-    return centre[:2] + s[:, None] * ray[:, :2]
-
-
-def rms_floor_error(estimate, truth):
-    return float(np.sqrt(np.mean(np.sum((estimate - truth[:, :2]) ** 2, axis=1))))
 
 
 @pytest.mark.parametrize("tilt_deg", [2.0, 10.0, 30.0])
@@ -60,10 +45,10 @@ def test_floor_localisation_vs_opencv(tilt_deg):
             assert "degenerate" in cal.diagnostics.warnings[0]
         else:
             assert isinstance(cal, Calibration)
-        ours.append(rms_floor_error(pixel_to_floor(cal, test_px), test))
-        ours_obs.append(rms_floor_error(pixel_to_floor(cal, observed), test))
-        rival.append(rms_floor_error(opencv_floor(world, pixels, test_px), test))
-        rival_obs.append(rms_floor_error(opencv_floor(world, pixels, observed), test))
+        ours.append(rms_floor_error_mm(pixel_to_floor(cal, test_px), test))
+        ours_obs.append(rms_floor_error_mm(pixel_to_floor(cal, observed), test))
+        rival.append(rms_floor_error_mm(opencv_floor_positions(world, pixels, test_px), test))
+        rival_obs.append(rms_floor_error_mm(opencv_floor_positions(world, pixels, observed), test))
     ours, rival = np.array(ours), np.array(rival)
     ours_obs, rival_obs = np.array(ours_obs), np.array(rival_obs)
     # calibration-induced error (noise-free test pixels): no worse than OpenCV
@@ -97,7 +82,7 @@ def test_calibration_only_tail_is_the_predicted_statistics_at_30_deg():
         pixels = truth.world_to_pixel(world) + rng.normal(0, NOISE_PX, (len(world), 2))
         cal = calibrate(world, pixels, PAPER_CAMERA, full=True, free_centre=False)
         assert isinstance(cal, Calibration)
-        errors.append(rms_floor_error(pixel_to_floor(cal, test_px), test))
+        errors.append(rms_floor_error_mm(pixel_to_floor(cal, test_px), test))
         from_truth = Calibration.from_parameter_vector(
             PAPER_CAMERA, refine_full(world, pixels, PAPER_CAMERA, truth.parameter_vector,
                                       free), 1.0)

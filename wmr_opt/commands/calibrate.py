@@ -10,7 +10,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from wmr_opt.commands.common import cli_errors
+from wmr_opt.commands.common import cli_errors, read_table
 from wmr_opt.errors import CalibrationError, ConfigError
 from wmr_opt.vision.detect import find_chessboard, read_grey
 from wmr_opt.vision.homography import HomographyCalibration
@@ -23,15 +23,8 @@ logger = logging.getLogger(__name__)
 
 def read_points(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """Rows ``xw yw zw Xf Yf`` (mm, mm, mm, px, px; Willson's format)."""
-    try:
-        data = np.loadtxt(path, ndmin=2)
-    except FileNotFoundError as err:
-        raise ConfigError(f"points file {path} does not exist") from err
-    except ValueError as err:
-        raise ConfigError(f"points file {path}: {err}") from err
-    if data.shape[1] != 5:
-        raise ConfigError(f"points file {path}: expected 5 columns (xw yw zw Xf Yf), got "
-                          f"{data.shape[1]}")
+    # Non-finite values are left to the calibration, which names the point.
+    data = read_table(path, "xw yw zw Xf Yf", "points file", finite=False)
     return data[:, :3], data[:, 3:]
 
 

@@ -6,8 +6,10 @@ import json
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from pathlib import Path
 
 import click
+import numpy as np
 
 from wmr_opt.errors import ConfigError, GeometryError, NoPathError, WmrOptError
 
@@ -51,3 +53,27 @@ def cli_errors(as_json: bool = False,
         else:
             click.echo(f"wmr-opt: error: {err}", err=True)
         sys.exit(code)
+
+
+def read_table(path: Path, columns: str, what: str, finite: bool = True) -> np.ndarray:
+    """A whitespace-separated numeric table with the named ``columns`` (e.g. ``"Xf Yf"``).
+
+    Raises
+    ------
+    ConfigError
+        Missing file, unreadable rows, wrong column count, or (with ``finite``)
+        non-finite values.
+    """
+    n = len(columns.split())
+    try:
+        data = np.loadtxt(path, ndmin=2)
+    except FileNotFoundError as err:
+        raise ConfigError(f"{what} {path} does not exist") from err
+    except ValueError as err:
+        raise ConfigError(f"{what} {path}: {err}") from err
+    if data.shape[1] != n:
+        raise ConfigError(f"{what} {path}: expected {n} columns ({columns}), got "
+                          f"{data.shape[1]}")
+    if finite and not np.isfinite(data).all():
+        raise ConfigError(f"{what} {path}: contains NaN or infinite values")
+    return data

@@ -10,7 +10,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from wmr_opt.commands.common import cli_errors
+from wmr_opt.commands.common import cli_errors, read_table
 from wmr_opt.errors import ConfigError
 from wmr_opt.vision.detect import detect_blob_pose, detect_robot_pose, read_colour, read_grey
 from wmr_opt.vision.localize import load_calibration, pixel_to_floor, position_std_mm
@@ -20,17 +20,7 @@ logger = logging.getLogger(__name__)
 
 def read_pixels(path: Path) -> np.ndarray:
     """Rows ``Xf Yf`` [px]."""
-    try:
-        data = np.loadtxt(path, ndmin=2)
-    except FileNotFoundError as err:
-        raise ConfigError(f"pixels file {path} does not exist") from err
-    except ValueError as err:
-        raise ConfigError(f"pixels file {path}: {err}") from err
-    if data.shape[1] != 2:
-        raise ConfigError(f"pixels file {path}: expected 2 columns (Xf Yf), got "
-                          f"{data.shape[1]}")
-    if not np.isfinite(data).all():
-        raise ConfigError(f"pixels file {path}: contains NaN or infinite values")
+    data = read_table(path, "Xf Yf", "pixels file")
     return data
 
 

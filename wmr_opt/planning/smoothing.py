@@ -418,22 +418,7 @@ def fillet_path(points: np.ndarray, max_deviation_m: float,
             pieces.append(_Piece(cursor, unit[i - 1], radius[i] * abs(turn[i]),
                                  sigma / radius[i]))
             cursor = pts[i] + t_in * unit[i]
-    lengths = np.array([p.length for p in pieces])
-    total = float(lengths.sum())
-    n = max(8, int(math.ceil(total / spacing_m)) + 1)
-    s = np.linspace(0.0, total, n)
-    edges = np.concatenate([[0.0], np.cumsum(lengths)])
-    which = np.clip(np.searchsorted(edges, s, side="right") - 1, 0, len(pieces) - 1)
-    out = np.empty((n, 2))
-    for j, piece in enumerate(pieces):
-        sel = which == j
-        if np.any(sel):
-            out[sel] = piece.at(np.clip(s[sel] - edges[j], 0.0, piece.length))
-    out[-1] = pts[-1]  # end exactly at the goal
-    first, last = pieces[0], pieces[-1]
-    ends = (first.direction, first.signed_curvature * _left(first.direction),
-            _end_direction(last), last.signed_curvature * _left(_end_direction(last)))
-    return ArcLengthPath(s, out, end_derivatives=ends)
+    return _pieces_path(pieces, pts[-1], spacing_m)
 
 
 def _end_direction(piece: _Piece) -> np.ndarray:

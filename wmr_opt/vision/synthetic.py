@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 
 from wmr_opt.vision.model import Calibration
@@ -80,3 +81,47 @@ def visible_grid(truth: Calibration, spacing_mm: float, margin_px: float = 8.0
     ok = (np.isfinite(px).all(axis=1) & (px[:, 0] > margin_px) & (px[:, 1] > margin_px)
           & (px[:, 0] < width - margin_px) & (px[:, 1] < height - margin_px))
     return world[ok]
+
+
+def opencv_floor_positions(world_mm: np.ndarray, pixels_px: np.ndarray,
+                           test_pixels_px: np.ndarray,
+                           camera: CameraConstants = PAPER_CAMERA) -> np.ndarray:
+    """The rival baseline: OpenCV ``calibrateCamera`` on one view, then pixels -> floor.
+
+    Centre fixed at the camera's nominal centre, one radial term (k1), no tangential
+    distortion; the test pixels are undistorted and their rays cut the plane z = 0.
+
+    Parameters
+    ----------
+    world_mm : numpy.ndarray
+        Calibration points on the floor, shape (n, 3) [mm].
+    pixels_px : numpy.ndarray
+        Their image positions, shape (n, 2) [px].
+    test_pixels_px : numpy.ndarray
+        Pixels to localise, shape (m, 2) [px].
+    camera : CameraConstants
+        Image centre and size.
+
+    Returns
+    -------
+    numpy.ndarray
+        Floor positions of the test pixels, shape (m, 2) [mm].
+    """
+    K0 = np.array([[500.0, 0, camera.Cx_px], [0, 500.0, camera.Cy_px], [0, 0, 1]])
+    flags = (cv2.CALIB_FIX_PRINCIPAL_POINT | cv2.CALIB_FIX_ASPECT_RATIO
+             | cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K2 | cv2.CALIB_FIX_K3)
+    size = (int(camera.width_px or 2 * camera.Cx_px), int(camera.height_px or 2 * camera.Cy_px))
+    _, K, dist, rvecs, tvecs = cv2.calibrateCamera(
+        [world_mm.astype(np.float32)], [pixels_px.astype(np.float32)], size, K0, None,
+        flags=flags)
+    und = cv2.undistortPoints(test_pixels_px.reshape(-1, 1, 2), K, dist).reshape(-1, 2)
+    R, _ = cv2.Rodrigues(rvecs[0])
+    centre = -R.T @ tvecs[0].ravel()
+    ray = np.column_stack([und, np.ones(len(und))]) @ R
+    s = -centre[2] / ray[:, 2]
+    return centre[:2] + s[:, None] * ray[:, :2]
+
+
+def rms_floor_error_mm(estimate_mm: np.ndarray, truth_mm: np.ndarray) -> float:
+    """RMS distance [mm] between estimated (m, 2) and true (m, >= 2) floor positions."""
+    return float(np.sqrt(np.mean(np.sum((estimate_mm - truth_mm[:, :2]) ** 2, axis=1))))
