@@ -12,12 +12,14 @@ from __future__ import annotations
 import math
 import tomllib
 from collections.abc import Sequence
+from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from wmr_opt.errors import ConfigError
 
 _MISSING = object()
+T = TypeVar("T")
 
 
 def load_toml(path: str | Path, what: str = "file") -> dict[str, Any]:
@@ -88,20 +90,23 @@ class Table:
 
     def number(self, key: str, default: float | object = _MISSING, *, unit: str = "",
                minimum: float | None = None, exclusive: bool = False,
-               maximum: float | None = None) -> float:
+               maximum: float | None = None, maximum_exclusive: bool = False) -> float:
         """A finite number, optionally bounded below (``> minimum`` if ``exclusive``)."""
         value = self.raw(key, default)
         what = "a finite number" + (f" [{unit}]" if unit else "")
-        if minimum is not None:
+        if minimum is not None and maximum is not None:
+            what += (f" in {'(' if exclusive else '['}{minimum:g}, {maximum:g}"
+                     f"{')' if maximum_exclusive else ']'}")
+        elif minimum is not None:
             what += f" {'>' if exclusive else '>='} {minimum:g}"
-        if maximum is not None:
-            what += f" <= {maximum:g}"
+        elif maximum is not None:
+            what += f" {'<' if maximum_exclusive else '<='} {maximum:g}"
         if not _is_number(value) or not math.isfinite(float(value)):  # type: ignore[arg-type]
             raise ConfigError(f"{self._name(key)}: expected {what}, got {value!r}")
         x = float(value)  # type: ignore[arg-type]
         if minimum is not None and (x < minimum or (exclusive and x == minimum)):
             raise ConfigError(f"{self._name(key)}: expected {what}, got {value!r}")
-        if maximum is not None and x > maximum:
+        if maximum is not None and (x > maximum or (maximum_exclusive and x == maximum)):
             raise ConfigError(f"{self._name(key)}: expected {what}, got {value!r}")
         return x
 
@@ -176,6 +181,173 @@ class Table:
             known = ", ".join(sorted(self._used)) or "none"
             raise ConfigError(f"{self._name(unknown[0])}: unknown key (known keys here: "
                               f"{known})")
+
+
+#: Marks a key without a default: it must be present.
+REQUIRED = _MISSING
+
+KINDS = ("number", "integer", "boolean", "string", "vector", "points")
+
+
+@dataclass(frozen=True)
+class KeySpec:
+    """The declaration of one config key: its type, unit, bounds and help text.
+
+    Attached to a dataclass field by :func:`key`; read by :func:`read_table`, checked by
+    :func:`check_fields`, written by :func:`table_values` and documented by
+    :func:`key_rows`.
+
+    Attributes
+    ----------
+    kind : str
+        One of :data:`KINDS`.
+    unit : str
+        Unit of the value (``"m"``, ``"N m"``...; ``""`` for dimensionless).
+    help : str
+        One line saying what the key is.
+    minimum, maximum : float or None
+        Bounds; ``exclusive`` / ``maximum_exclusive`` make them strict.
+    length : int
+        Number of elements of a ``"vector"`` key.
+    scalar_ok : bool
+        A ``"vector"`` key may be given as one number (repeated).
+    choices : tuple of str or None
+        Allowed values of a ``"string"`` key.
+    optional : bool
+        The value may be absent (``None``; TOML has no null, so it is simply left out).
+    min_count : int
+        Least number of pairs of a ``"points"`` key.
+    """
+
+    kind: str
+    unit: str = ""
+    help: str = ""
+    minimum: float | None = None
+    exclusive: bool = False
+    maximum: float | None = None
+    maximum_exclusive: bool = False
+    length: int = 0
+    scalar_ok: bool = False
+    choices: tuple[str, ...] | None = None
+    optional: bool = False
+    min_count: int = 1
+
+
+def key(default: object, kind: str, *, help: str, unit: str = "",  # noqa: A002
+        minimum: float | None = None, exclusive: bool = False,
+        maximum: float | None = None, maximum_exclusive: bool = False, length: int = 0,
+        scalar_ok: bool = False, choices: Sequence[str] | None = None,
+        optional: bool = False, min_count: int = 1) -> Any:
+    """A dataclass field that is a config key (see :class:`KeySpec`).
+
+    ``default`` may be :data:`REQUIRED`; an ``optional`` key defaults to ``None``.
+    """
+    if kind not in KINDS:
+        raise ValueError(f"unknown key kind {kind!r}")
+    spec = KeySpec(kind, unit, help, minimum, exclusive, maximum, maximum_exclusive, length,
+                   scalar_ok, tuple(choices) if choices is not None else None, optional,
+                   min_count)
+    value = None if default is REQUIRED else default
+    return field(default=value, metadata={"key": spec, "required": default is REQUIRED})
+
+
+def key_fields(cls: type) -> list[tuple[str, KeySpec, object, bool]]:
+    """``(name, spec, default, required)`` of every config key of a dataclass, in order."""
+    out = []
+    for f in fields(cls):
+        spec = f.metadata.get("key")
+        if spec is not None:
+            out.append((f.name, spec, f.default, bool(f.metadata.get("required"))))
+    return out
+
+
+def _read_key(table: Table, name: str, spec: KeySpec, default: object) -> object:
+    if spec.optional and table.raw(name, None) is None:
+        return None
+    if spec.kind == "number":
+        return table.number(name, default, unit=spec.unit, minimum=spec.minimum,
+                            exclusive=spec.exclusive, maximum=spec.maximum,
+                            maximum_exclusive=spec.maximum_exclusive)
+    if spec.kind == "integer":
+        return table.integer(name, default,
+                             minimum=None if spec.minimum is None else int(spec.minimum))
+    if spec.kind == "boolean":
+        return table.boolean(name, default)
+    if spec.kind == "string":
+        return table.string(name, default, spec.choices)
+    if spec.kind == "vector":
+        return table.vector(name, spec.length, default, unit=spec.unit, minimum=spec.minimum,
+                            exclusive=spec.exclusive, scalar_ok=spec.scalar_ok)
+    return tuple(table.points(name, default, unit=spec.unit or "m",
+                              min_count=spec.min_count))
+
+
+def read_table(cls: type[T], table: Table, base: object | None = None) -> T:
+    """Read a TOML table into the dataclass ``cls`` whose fields are :func:`key` s.
+
+    Every key is checked against its declaration; unknown keys are errors. Defaults come
+    from ``base`` (an instance of ``cls``) where given, else from the declaration.
+    """
+    values = {}
+    for name, spec, default, required in key_fields(cls):
+        if base is not None:
+            default = getattr(base, name)
+        elif required:
+            default = _MISSING
+        values[name] = _read_key(table, name, spec, default)
+    table.finish()
+    return cls(**values)
+
+
+def check_fields(obj: object, path: str) -> None:
+    """Validate and normalise (floats, tuples) the key fields of a frozen dataclass.
+
+    Call from ``__post_init__``: values built in Python get the same checks and the same
+    messages (``"<path>.<key>: expected ..."``) as values read from TOML.
+    """
+    for name, spec, _default, _required in key_fields(type(obj)):
+        value = getattr(obj, name)
+        if value is None and spec.optional:
+            continue
+        if spec.kind == "points" and value is not None and not isinstance(value, list):
+            value = [list(p) for p in value] if isinstance(value, (list, tuple)) else value
+        if spec.kind == "vector" and isinstance(value, Sequence) and \
+                not isinstance(value, str):
+            value = list(value)
+        checked = _read_key(Table({name: value}, path), name, spec, _MISSING)
+        object.__setattr__(obj, name, checked)
+
+
+def _plain(value: object) -> object:
+    if isinstance(value, tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
+def table_values(obj: object) -> dict[str, Any]:
+    """The key fields of a config dataclass as TOML-ready values (``None`` left out)."""
+    return {name: _plain(getattr(obj, name)) for name, _s, _d, _r in key_fields(type(obj))
+            if getattr(obj, name) is not None}
+
+
+def _default_text(spec: KeySpec, default: object, required: bool) -> str:
+    if required:
+        return "required"
+    if default is None:
+        return "none"
+    return toml_value(_plain(default))
+
+
+def key_rows(cls: type, prefix: str) -> list[tuple[str, str, str, str]]:
+    """``(key, default, unit, help)`` rows documenting a config dataclass."""
+    rows = []
+    for name, spec, default, required in key_fields(cls):
+        unit = spec.unit
+        if spec.choices:
+            unit = " \\| ".join(f'"{c}"' for c in spec.choices)
+        rows.append((f"{prefix}.{name}", _default_text(spec, default, required), unit,
+                     spec.help))
+    return rows
 
 
 def toml_value(value: object) -> str:

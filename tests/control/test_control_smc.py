@@ -8,11 +8,19 @@ from wmr_opt.control.smc import SMCConfig, control_law, guidance_signals
 from wmr_opt.errors import ConfigError
 from wmr_opt.model.dynamics import reduced_rhs
 from wmr_opt.model.params import PlantBatch, RobotParams, UncertaintyBox
-from wmr_opt.sim.batch import simulate_batch
+from wmr_opt.sim.batch import BatchInputs, RunSettings, simulate_batch
 from wmr_opt.trajectory import CircleTrajectory, FigureEightTrajectory
 
 PAPER_Q0 = np.array([0.28, 0.395, math.radians(5.0), 0.0, 0.0])
 CIRCLE = CircleTrajectory((0.3, 0.9), 0.5, 0.1, -math.pi / 2, 20.0)
+
+
+def _run(trajectory, plants, cps, q0, *, disturbance_amplitude_Nm=None, record=False,
+         backend="auto", threads=None, progress=None, **settings):
+    """simulate_batch with the per-sample inputs and settings spelled out."""
+    inputs = BatchInputs(plants, cps, q0, disturbance_amplitude_Nm)
+    return simulate_batch(trajectory, inputs, RunSettings(**settings), record=record,
+                          backend=backend, threads=threads, progress=progress)
 
 
 def test_guidance_signals_match_central_differences():
@@ -87,7 +95,7 @@ def test_paper_sign_diverges_corrected_converges():
     rp, box = RobotParams(), UncertaintyBox()
     cps = np.stack([cfg_ok.parameter_vector(rp, box), cfg_paper.parameter_vector(rp, box)])
     plants = PlantBatch.single(rp, (0.3, 0.3)).concat(PlantBatch.single(rp, (0.3, 0.3)))
-    res = simulate_batch(CIRCLE, plants, cps, PAPER_Q0)
+    res = _run(CIRCLE, plants, cps, PAPER_Q0)
     m = res.metrics
     assert not m["diverged"][0] and m["t_settle_1mm_s"][0] < 3.0
     assert m["rms_error_m"][0] < 1e-4

@@ -7,7 +7,7 @@ from wmr_opt.control.smc import SMCConfig
 from wmr_opt.errors import SimulationError
 from wmr_opt.model.params import PlantBatch, RobotParams, UncertaintyBox
 from wmr_opt.sim import kernel
-from wmr_opt.sim.batch import simulate_batch
+from wmr_opt.sim.batch import BatchInputs, RunSettings, simulate_batch
 from wmr_opt.trajectory import CircleTrajectory
 
 RP, BOX = RobotParams(), UncertaintyBox()
@@ -17,13 +17,21 @@ NEEDS_CC = pytest.mark.skipif(kernel.find_compiler() is None,
                               reason="no C compiler on this machine: only the NumPy path runs")
 
 
+def _run(trajectory, plants, cps, q0, *, disturbance_amplitude_Nm=None, record=False,
+         backend="auto", threads=None, progress=None, **settings):
+    """simulate_batch with the per-sample inputs and settings spelled out."""
+    inputs = BatchInputs(plants, cps, q0, disturbance_amplitude_Nm)
+    return simulate_batch(trajectory, inputs, RunSettings(**settings), record=record,
+                          backend=backend, threads=threads, progress=progress)
+
+
 def _cp(**kw):
     return SMCConfig(**kw).parameter_vector(RP, BOX)
 
 
 def test_paper_scenario_matches_equations_md():
     """EQUATIONS.md §3: 27 um RMS floor with sign(); peak torque ~9.5 N m."""
-    r = simulate_batch(CIRCLE, PlantBatch.single(RP, (0.3, 0.3)), _cp(), Q0)
+    r = _run(CIRCLE, PlantBatch.single(RP, (0.3, 0.3)), _cp(), Q0)
     m = r.metrics
     assert 20e-6 < m["rms_error_m"][0] < 35e-6
     assert 9.0 < m["peak_wheel_torque_Nm"][0] < 10.0
@@ -34,10 +42,10 @@ def test_paper_scenario_matches_equations_md():
 def test_boundary_layer_stops_switching_and_bounds_rms():
     """EQUATIONS.md §3: Phi = (5 mm/s, 10 mrad/s) -> 0.08 mm at d = 0.3, <= 0.13 mm."""
     cp = _cp(boundary_layer=(0.005, 0.01))
-    r = simulate_batch(CIRCLE, PlantBatch.single(RP, (0.3, 0.3)), cp, Q0)
+    r = _run(CIRCLE, PlantBatch.single(RP, (0.3, 0.3)), cp, Q0)
     assert r.metrics["rms_error_m"][0] == pytest.approx(0.08e-3, rel=0.05)
     assert r.metrics["s1_switches_per_s"][0] < 1.0
-    v = simulate_batch(CIRCLE, BOX.vertices(RP), cp, Q0)
+    v = _run(CIRCLE, BOX.vertices(RP), cp, Q0)
     assert v.metrics["rms_error_m"].max() < 0.14e-3
 
 
@@ -46,7 +54,7 @@ def test_large_offset_needs_torque_and_diverges_with_a_limit():
     traj = CircleTrajectory((0.0, 0.5), 0.5, 0.1, -math.pi / 2, 20.0)
     cps = np.stack([_cp(), _cp(wheel_torque_limit_Nm=20.0)])
     plants = PlantBatch.single(RP, (0.3, 0.3)).concat(PlantBatch.single(RP, (0.3, 0.3)))
-    m = simulate_batch(traj, plants, cps, Q0).metrics
+    m = _run(traj, plants, cps, Q0).metrics
     assert m["peak_wheel_torque_Nm"][0] == pytest.approx(184, rel=0.03)
     assert not m["diverged"][0]
     assert m["diverged"][1] and m["peak_wheel_torque_Nm"][1] <= 20.0 + 1e-9
@@ -56,7 +64,7 @@ def test_large_offset_needs_torque_and_diverges_with_a_limit():
 def test_acceleration_estimates_settle_alike():
     times = []
     for acc in ("nominal", "equivalent", "true"):
-        r = simulate_batch(CIRCLE, PlantBatch.single(RP, (0.3, 0.3)), _cp(accel_estimate=acc),
+        r = _run(CIRCLE, PlantBatch.single(RP, (0.3, 0.3)), _cp(accel_estimate=acc),
                            Q0, accel_estimate=acc)
         times.append(r.metrics["t_settle_1mm_s"][0])
     assert max(times) - min(times) <= 1e-3 + 1e-12
@@ -67,9 +75,9 @@ def test_batch_equals_individual_runs():
     q0 = np.tile(Q0, (5, 1))
     q0[:, 0] += np.linspace(-0.05, 0.05, 5)
     cps = np.stack([_cp(gamma=g, boundary_layer=(0.005, 0.01)) for g in (3, 4, 5, 6, 7)])
-    together = simulate_batch(CIRCLE, plants, cps, q0, duration_s=6.0)
+    together = _run(CIRCLE, plants, cps, q0, duration_s=6.0)
     for i in range(5):
-        alone = simulate_batch(CIRCLE, PlantBatch(plants.params[i:i + 1],
+        alone = _run(CIRCLE, PlantBatch(plants.params[i:i + 1],
                                                   plants.disturbance_Nm[i:i + 1]),
                                cps[i], q0[i], duration_s=6.0)
         for name, values in together.metrics.items():
@@ -82,8 +90,8 @@ def test_c_and_numpy_paths_agree():
     cps = np.stack([_cp(boundary_layer=(0.005, 0.01)), _cp(), _cp(wheel_torque_limit_Nm=8.0)])
     kw = dict(duration_s=3.0, rms_after_s=1.0, record=True, disturbance_amplitude_Nm=[0.2, 0.1],
               disturbance_frequency_hz=0.5)
-    c = simulate_batch(CIRCLE, plants, cps, Q0, backend="c", **kw)
-    p = simulate_batch(CIRCLE, plants, cps, Q0, backend="numpy", **kw)
+    c = _run(CIRCLE, plants, cps, Q0, backend="c", **kw)
+    p = _run(CIRCLE, plants, cps, Q0, backend="numpy", **kw)
     assert c.backend == "c" and p.backend == "numpy"
     # smooth (boundary layer) sample: trajectories agree to rounding
     for name in ("x_m", "y_m", "phi_rad", "v_mps", "w_radps"):
@@ -96,7 +104,7 @@ def test_c_and_numpy_paths_agree():
 def test_divergence_is_flagged_and_the_batch_goes_on():
     plants = PlantBatch.single(RP, (0.0, 0.0)).concat(PlantBatch.single(RP, (0.0, 0.0)))
     cps = np.stack([_cp(), _cp(heading_switch="paper")])
-    r = simulate_batch(CIRCLE, plants, cps, Q0, error_bound_m=1.0)
+    r = _run(CIRCLE, plants, cps, Q0, error_bound_m=1.0)
     m = r.metrics
     assert list(m["diverged"]) == [False, True]
     assert math.isinf(m["t_settle_1mm_s"][1]) and math.isinf(m["rms_error_m"][1])
@@ -107,18 +115,18 @@ def test_divergence_is_flagged_and_the_batch_goes_on():
 def test_zero_order_hold_at_camera_rate():
     """A 1/30 s controller with 1 ms plant steps still converges (boundary layer)."""
     cp = _cp(boundary_layer=(0.02, 0.05), control_period_s=1 / 30)
-    r = simulate_batch(CIRCLE, PlantBatch.single(RP, (0.0, 0.0)), cp, Q0,
+    r = _run(CIRCLE, PlantBatch.single(RP, (0.0, 0.0)), cp, Q0,
                        control_period_s=1 / 30, step_s=1 / 300)
     assert not r.metrics["diverged"][0]
     assert r.metrics["t_settle_1cm_s"][0] < 5.0
     # the step must divide the control period
     with pytest.raises(SimulationError, match="does not divide"):
-        simulate_batch(CIRCLE, PlantBatch.single(RP), cp, Q0, control_period_s=1 / 30,
+        _run(CIRCLE, PlantBatch.single(RP), cp, Q0, control_period_s=1 / 30,
                        step_s=0.007)
 
 
 def test_settle_time_semantics_and_trace():
-    r = simulate_batch(CIRCLE, PlantBatch.single(RP, (0.3, 0.3)), _cp(), Q0, record=True)
+    r = _run(CIRCLE, PlantBatch.single(RP, (0.3, 0.3)), _cp(), Q0, record=True)
     err = r.trace.channels["error_m"][:, 0]
     t = r.trace.t_s
     t1 = r.metrics["t_settle_1mm_s"][0]
@@ -129,10 +137,10 @@ def test_settle_time_semantics_and_trace():
 
 def test_inputs_are_not_modified_and_shapes_checked():
     q0 = Q0.copy()
-    simulate_batch(CIRCLE, PlantBatch.single(RP), _cp(), q0, duration_s=0.5)
+    _run(CIRCLE, PlantBatch.single(RP), _cp(), q0, duration_s=0.5)
     assert np.array_equal(q0, Q0)
     with pytest.raises(SimulationError, match="initial_state"):
-        simulate_batch(CIRCLE, PlantBatch.single(RP), _cp(), np.zeros(4))
+        _run(CIRCLE, PlantBatch.single(RP), _cp(), np.zeros(4))
 
 
 @pytest.mark.parametrize("backend", ["auto", "numpy"])
@@ -141,10 +149,10 @@ def test_a_sample_does_not_depend_on_its_position_in_the_batch(backend):
     plants = BOX.sample(21, np.random.default_rng(11), RP)
     cp = _cp()
     kw = dict(duration_s=6.0, backend=backend, threads=2)
-    full = simulate_batch(CIRCLE, plants, cp, Q0, **kw)
-    part = simulate_batch(CIRCLE, PlantBatch(plants.params[10:17], plants.disturbance_Nm[10:17]),
+    full = _run(CIRCLE, plants, cp, Q0, **kw)
+    part = _run(CIRCLE, PlantBatch(plants.params[10:17], plants.disturbance_Nm[10:17]),
                           cp, Q0, **kw)
-    alone = simulate_batch(CIRCLE, PlantBatch(plants.params[12:13],
+    alone = _run(CIRCLE, PlantBatch(plants.params[12:13],
                                               plants.disturbance_Nm[12:13]), cp, Q0, **kw)
     for name in ("rms_error_m", "t_settle_1mm_s", "torque_variation_Nm_per_s"):
         assert full.metrics[name][12] == part.metrics[name][2] == alone.metrics[name][0], name

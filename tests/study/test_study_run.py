@@ -10,11 +10,11 @@ import pytest
 from click.testing import CliRunner
 
 from wmr_opt.cli import cli
+from wmr_opt.control.tuned import load_tuned
 from wmr_opt.study.export import rows
 from wmr_opt.study.runner import run_study
 from wmr_opt.study.spec import load_spec, spec_from_dict
 from wmr_opt.study.store import StudyStore
-from wmr_opt.study.tune import load_tuned
 
 STUDIES = Path(__file__).resolve().parents[2] / "studies"
 
@@ -92,7 +92,8 @@ def test_cli_run_status_export_and_tuned_config(tmp_path):
     table = pq.read_table(tmp_path / "t.parquet")
     assert table.num_rows == len(csv_text.strip().splitlines()) - 1
     assert "rms_error_m" in table.column_names
-    ctl, doc = load_tuned(out / "tuned.toml")
+    tuned = load_tuned(out / "tuned.toml")
+    ctl, doc = tuned.controller, tuned.document
     assert doc["verification"]["vertices"]["samples"] == 64
     summary = json.loads((out / "summary.json").read_text())
     assert ctl.gamma[0] == pytest.approx(summary["refine"]["best"]["gamma"][0])

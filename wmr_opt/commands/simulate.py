@@ -78,6 +78,7 @@ def simulate_command(scenario_file: Path, as_json: bool, plot_dir: Path | None, 
                      controller_file: Path | None, backend: str) -> None:
     """Simulate SCENARIO_FILE (TOML) and report per-sample metrics."""
     from wmr_opt.sim.scenario import load_scenario, with_tuned_controller
+    from wmr_opt.sim.settings import Samples
 
     with cli_errors(as_json):
         scenario = load_scenario(scenario_file)
@@ -98,7 +99,7 @@ def simulate_command(scenario_file: Path, as_json: bool, plot_dir: Path | None, 
                               dump_toml(scenario.resolved,
                                         header=f"Resolved from {scenario_file}"))
             if result.trace is None:
-                single = dataclasses.replace(scenario, sample_count=1)
+                single = dataclasses.replace(scenario, samples=Samples(1, scenario.samples.seed))
                 result_plot = single.run(record=True, backend=backend)
             else:
                 result_plot = result

@@ -12,6 +12,20 @@ from rich.console import Console
 from wmr_opt.commands.common import cli_errors
 
 
+def _finish(out_dir: Path, write_html: bool = True) -> dict:
+    """Write ``summary.json``, ``tuned.toml`` (tune) and the HTML report from the store."""
+    from wmr_opt.study.finish import finish
+    from wmr_opt.study.runner import require_store
+
+    with require_store(out_dir) as store:
+        analysis = finish(out_dir, store)
+        if write_html:
+            from wmr_opt.report.study_report import write_report
+
+            analysis["report"] = str(write_report(out_dir, analysis, store))
+    return analysis
+
+
 @click.group("study")
 def study_group() -> None:
     """Parameter studies: sweeps, Monte Carlo, worst-case search, region, tuning."""
@@ -36,7 +50,6 @@ def run_command(spec_file: Path, out_dir: Path, fresh: bool, workers: int | None
                 scheduler: str | None, dask_local: int | None, no_report: bool,
                 quiet: bool) -> None:
     """Run or resume SPEC_FILE into OUT; only points not yet done are computed."""
-    from wmr_opt.study.finish import finish
     from wmr_opt.study.runner import run_study
     from wmr_opt.study.spec import load_spec
 
@@ -58,7 +71,7 @@ def run_command(spec_file: Path, out_dir: Path, fresh: bool, workers: int | None
                        "they are retried on the next run", err=True)
             sys.exit(1)
         if outcome.complete:
-            analysis = finish(out_dir, write_html=not no_report)
+            analysis = _finish(out_dir, write_html=not no_report)
             if "report" in analysis:
                 click.echo(f"report: {analysis['report']}")
             if "tuned_hash" in analysis:
@@ -106,10 +119,6 @@ def export_command(out_dir: Path, fmt: str, output: Path | None) -> None:
 @click.argument("out_dir", type=click.Path(file_okay=False, path_type=Path))
 def report_command(out_dir: Path) -> None:
     """(Re)write summary.json, the HTML report and (tune) tuned.toml from the store."""
-    from wmr_opt.study.finish import finish
-    from wmr_opt.study.runner import require_store
-
     with cli_errors():
-        require_store(out_dir).close()
-        analysis = finish(out_dir)
+        analysis = _finish(out_dir)
         click.echo(f"report: {analysis['report']}")

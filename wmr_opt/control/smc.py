@@ -1,11 +1,11 @@
-"""The corrected two-surface sliding-mode law of EQUATIONS.md §2, built from CasADi.
+"""The corrected two-surface sliding-mode law of docs/equations.md §2, built from CasADi.
 
 The commanded velocity field ``p = r_ref' - gamma e`` and its derivatives, ``fp = d|p|/dt``,
 the heading ``Psi = atan2(p2, p1)`` and its first two derivatives are CasADi expressions
 obtained by symbolic differentiation along the model (:func:`time_derivative`), built
 once per variant and cached. Nothing is differentiated by hand or by finite differences.
 
-Corrections to the paper (EQUATIONS.md §2): the sign of ``u2n`` is ``+``; ``Psi`` is the
+Corrections to the paper (docs/equations.md §2): the sign of ``u2n`` is ``+``; ``Psi`` is the
 four-quadrant ``atan2``; ``M = wrap(Psi - phi)`` in (-pi, pi]; ``s1`` uses the signed
 speed ``v``; ``|p|`` is guarded away from 0; the acceleration inside ``Psi''`` is an
 explicit choice (``nominal``, ``equivalent`` or ``true``).
@@ -14,12 +14,13 @@ explicit choice (``nominal``, ``equivalent`` or ``true``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from functools import cache
 
 import casadi as ca
 import numpy as np
 
+from wmr_opt.config import Table, check_fields, key
 from wmr_opt.control.limits import saturate_expr
 from wmr_opt.errors import ConfigError
 from wmr_opt.model.dynamics import reduced_rhs_expr
@@ -43,27 +44,12 @@ ACCEL_ESTIMATES = ("nominal", "equivalent", "true")
 HEADING_SWITCH = ("corrected", "paper")
 
 
-def _pair(name: str, value: object, positive: bool = True, allow_zero: bool = False
-          ) -> tuple[float, float]:
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        value = (value, value)
-    if not isinstance(value, (list, tuple)) or len(value) != 2:
-        raise ConfigError(f"controller.{name}: expected a number or a pair of numbers, "
-                          f"got {value!r}")
-    out = []
-    for x in value:
-        if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
-            raise ConfigError(f"controller.{name}: expected finite numbers, got {value!r}")
-        if positive and (x < 0 or (x == 0 and not allow_zero)):
-            bound = ">= 0" if allow_zero else "> 0"
-            raise ConfigError(f"controller.{name}: expected values {bound}, got {value!r}")
-        out.append(float(x))
-    return out[0], out[1]
-
-
 @dataclass(frozen=True)
 class SMCConfig:
-    """Gains and options of the sliding-mode controller.
+    """Gains and options of the sliding-mode controller: the scenario's ``[controller]``.
+
+    Each field but ``d_max_Nm`` is a config key (see :func:`wmr_opt.config.key`; units,
+    bounds and help text are declared with it).
 
     Parameters
     ----------
@@ -77,54 +63,51 @@ class SMCConfig:
         Phi1 [m/s] and Phi2 [rad/s]; 0 switches with ``sign()``, > 0 with ``sat(s/Phi)``.
     wheel_torque_limit_Nm : float
         Symmetric limit on each wheel torque [N m]; 0 for none.
-    d_max_Nm : tuple of float
-        Disturbance bounds d1max, d2max the law assumes [N m].
     accel_estimate : str
         Forward acceleration used inside ``Psi''``: ``"nominal"`` (``u1 / beta_hat1``,
         default), ``"equivalent"`` (``fp``, the sliding value) or ``"true"`` (an ideal
         accelerometer: the plant's ``b1 (u1 + d1)``).
     heading_switch : str
-        ``"corrected"`` (``u2n = +eta2 (...) sgn(s2)``, EQUATIONS.md §2) or ``"paper"``
+        ``"corrected"`` (``u2n = +eta2 (...) sgn(s2)``, docs/equations.md §2) or ``"paper"``
         (the printed, destabilising minus sign; for comparison only).
     p_min_mps : float
         Guard on ``|p|`` [m/s]: below it, ``p`` is rescaled to this length for ``Psi``,
         ``Psi'``, ``Psi''`` and ``fp``.
     control_period_s : float
         Sampling period of the zero-order-hold controller [s].
+    d_max_Nm : tuple of float
+        Disturbance bounds d1max, d2max the law assumes [N m]; not a key of its own: the
+        scenario sets it from ``[uncertainty] d_max_Nm``.
     """
 
-    gamma: tuple[float, float] = (5.0, 5.0)
-    rho: float = 7.5
-    eta: tuple[float, float] = (7.5, 7.5)
-    boundary_layer: tuple[float, float] = (0.0, 0.0)
-    wheel_torque_limit_Nm: float = 0.0
+    gamma: tuple[float, float] = key((5.0, 5.0), "vector", length=2, scalar_ok=True,
+                                     unit="1/s", minimum=0, exclusive=True,
+                                     help="position-error gains gamma1, gamma2 of p")
+    rho: float = key(7.5, "number", unit="1/s", minimum=0, exclusive=True,
+                     help="heading-surface gain")
+    eta: tuple[float, float] = key((7.5, 7.5), "vector", length=2, scalar_ok=True, minimum=0,
+                                   exclusive=True,
+                                   help="switching gains eta1, eta2 (> 1 to reach the surfaces)")
+    boundary_layer: tuple[float, float] = key(
+        (0.0, 0.0), "vector", length=2, scalar_ok=True, unit="m/s, rad/s", minimum=0,
+        help="boundary layer Phi1, Phi2: 0 switches with sign(), > 0 with sat(s/Phi)")
+    wheel_torque_limit_Nm: float = key(0.0, "number", unit="N m", minimum=0,
+                                       help="symmetric limit on each wheel torque; 0: none")
+    accel_estimate: str = key("nominal", "string", choices=ACCEL_ESTIMATES,
+                              help="forward acceleration used inside Psi''")
+    heading_switch: str = key("corrected", "string", choices=HEADING_SWITCH,
+                              help='sign of u2n; "paper" reproduces the misprint')
+    p_min_mps: float = key(1e-3, "number", unit="m/s", minimum=0, exclusive=True,
+                           help="guard on |p|: below it p is rescaled to this length")
+    control_period_s: float = key(0.001, "number", unit="s", minimum=0, exclusive=True,
+                                  help="zero-order-hold period of the controller")
     d_max_Nm: tuple[float, float] = (0.5, 0.5)
-    accel_estimate: str = "nominal"
-    heading_switch: str = "corrected"
-    p_min_mps: float = 1e-3
-    control_period_s: float = 0.001
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "gamma", _pair("gamma", self.gamma))
-        object.__setattr__(self, "eta", _pair("eta", self.eta))
-        object.__setattr__(self, "boundary_layer",
-                           _pair("boundary_layer", self.boundary_layer, allow_zero=True))
-        object.__setattr__(self, "d_max_Nm", _pair("d_max_Nm", self.d_max_Nm, allow_zero=True))
-        for name, allow_zero in (("rho", False), ("wheel_torque_limit_Nm", True),
-                                 ("p_min_mps", False), ("control_period_s", False)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                    or not math.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
-                bound = ">= 0" if allow_zero else "> 0"
-                raise ConfigError(f"controller.{name}: expected a finite number {bound}, "
-                                  f"got {value!r}")
-            object.__setattr__(self, name, float(value))
-        if self.accel_estimate not in ACCEL_ESTIMATES:
-            raise ConfigError(f"controller.accel_estimate: expected one of {ACCEL_ESTIMATES}, "
-                              f"got {self.accel_estimate!r}")
-        if self.heading_switch not in HEADING_SWITCH:
-            raise ConfigError(f"controller.heading_switch: expected one of {HEADING_SWITCH}, "
-                              f"got {self.heading_switch!r}")
+        check_fields(self, "controller")
+        d = Table({"d_max_Nm": self.d_max_Nm}, "uncertainty").vector(
+            "d_max_Nm", 2, unit="N m", minimum=0)
+        object.__setattr__(self, "d_max_Nm", d)
 
     def parameter_vector(self, nominal: RobotParams, box: UncertaintyBox) -> np.ndarray:
         """The per-sample parameter vector in :data:`CONTROLLER_PARAM_NAMES` order.
@@ -138,10 +121,6 @@ class SMCConfig:
             1.0 if self.heading_switch == "corrected" else -1.0, self.p_min_mps,
         ])
 
-    def to_dict(self) -> dict:
-        """The configuration as plain TOML/JSON-ready values."""
-        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
-                for f in fields(self) if not f.name.startswith("_")}
 
 
 def time_derivative(expr: ca.SX, q: ca.SX, qdot: ca.SX, ref: ca.SX, ref_dot: ca.SX) -> ca.SX:
@@ -171,14 +150,14 @@ def _symbols() -> dict[str, ca.SX]:
 
 def _guidance(q: ca.SX, ref: ca.SX, gamma: tuple[ca.SX, ca.SX], vd: ca.SX, p_min: ca.SX
               ) -> dict[str, ca.SX]:
-    """p, p', p'', |p|, fp, Psi, Psi', Psi'' as CasADi expressions (EQUATIONS.md §2).
+    """p, p', p'', |p|, fp, Psi, Psi', Psi'' as CasADi expressions (docs/equations.md §2).
 
     ``vd`` is the forward acceleration used where ``p''`` needs the robot's acceleration.
     """
     x, y, phi, v, w = (q[i] for i in range(5))
     xr, xr1, xr2, xr3, yr, yr1, yr2, yr3 = (ref[i] for i in range(8))
     wd = ca.SX.sym("wd")  # never appears: p'' does not depend on the yaw acceleration
-    # Kinematic rows of the model (EQUATIONS.md §1a); the accelerations are the estimates.
+    # Kinematic rows of the model (docs/equations.md §1a); the accelerations are the estimates.
     kinematics = reduced_rhs_expr(q, ca.DM.zeros(2), ca.DM.zeros(2), ca.DM.ones(5))[0:3]
     qdot = ca.vertcat(kinematics, vd, wd)
     ref_dot = ca.vertcat(xr1, xr2, xr3, 0.0, yr1, yr2, yr3, 0.0)

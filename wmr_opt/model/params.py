@@ -1,17 +1,16 @@
 """Physical parameters of the robot and the box of their uncertainty (SI units).
 
-The defaults are the paper's values read as ``shared/reference/EQUATIONS.md`` §1c says.
+The defaults are the paper's values read as ``docs/equations.md`` §1c says.
 """
 
 from __future__ import annotations
 
 import itertools
-import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass
 
 import numpy as np
 
-from wmr_opt.errors import ConfigError
+from wmr_opt.config import check_fields, key
 
 #: Order of the physical parameters in every parameter vector of this package.
 PARAMETER_NAMES = ("mass_kg", "yaw_inertia_kgm2", "wheel_radius_m", "half_track_m",
@@ -46,24 +45,19 @@ class RobotParams:
     side slip (EQUATIONS.md §1).
     """
 
-    mass_kg: float = 20.6
-    yaw_inertia_kgm2: float = 2.0
-    wheel_radius_m: float = 0.110
-    half_track_m: float = 0.200
-    wheel_inertia_kgm2: float = 0.0
+    mass_kg: float = key(20.6, "number", unit="kg", minimum=0, exclusive=True,
+                         help="total mass m")
+    yaw_inertia_kgm2: float = key(2.0, "number", unit="kg m^2", minimum=0, exclusive=True,
+                                  help="yaw inertia I about the axle midpoint")
+    wheel_radius_m: float = key(0.110, "number", unit="m", minimum=0, exclusive=True,
+                                help="wheel radius r")
+    half_track_m: float = key(0.200, "number", unit="m", minimum=0, exclusive=True,
+                              help="half the wheel separation b")
+    wheel_inertia_kgm2: float = key(0.0, "number", unit="kg m^2", minimum=0,
+                                    help="spin inertia Iw of one wheel")
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ConfigError(f"{f.name}: expected a number, got {value!r}")
-            if not math.isfinite(value):
-                raise ConfigError(f"{f.name}: expected a finite number, got {value!r}")
-            minimum_ok = value >= 0.0 if f.name == "wheel_inertia_kgm2" else value > 0.0
-            if not minimum_ok:
-                what = ">= 0" if f.name == "wheel_inertia_kgm2" else "> 0"
-                raise ConfigError(f"{f.name}: expected a value {what}, got {value!r}")
-            object.__setattr__(self, f.name, float(value))
+        check_fields(self, "robot")
 
     def as_vector(self) -> np.ndarray:
         """The parameters as a vector in :data:`PARAMETER_NAMES` order."""
@@ -148,25 +142,20 @@ class UncertaintyBox:
         Bounds |d1| <= d_max[0], |d2| <= d_max[1] on the input disturbances [N m].
     """
 
-    mass: float = 0.2
-    yaw_inertia: float = 0.2
-    wheel_radius: float = 0.02
-    half_track: float = 0.02
-    d_max_Nm: tuple[float, float] = field(default=(0.5, 0.5))
+    mass: float = key(0.2, "number", minimum=0, maximum=1, maximum_exclusive=True,
+                      help="relative half-width of the mass interval (0.2 = ±20 %)")
+    yaw_inertia: float = key(0.2, "number", minimum=0, maximum=1, maximum_exclusive=True,
+                             help="relative half-width of the yaw-inertia interval")
+    wheel_radius: float = key(0.02, "number", minimum=0, maximum=1, maximum_exclusive=True,
+                              help="relative half-width of the wheel-radius interval")
+    half_track: float = key(0.02, "number", minimum=0, maximum=1, maximum_exclusive=True,
+                            help="relative half-width of the half-track interval")
+    d_max_Nm: tuple[float, float] = key((0.5, 0.5), "vector", length=2, unit="N m", minimum=0,
+                                        help="bounds on the magnitudes of the input "
+                                             "disturbances d1, d2")
 
     def __post_init__(self) -> None:
-        for name in ("mass", "yaw_inertia", "wheel_radius", "half_track"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                    or not math.isfinite(value) or not 0.0 <= value < 1.0:
-                raise ConfigError(f"uncertainty.{name}: expected a relative half-width in "
-                                  f"[0, 1), got {value!r}")
-        d = tuple(self.d_max_Nm)
-        if len(d) != 2 or any(isinstance(x, bool) or not isinstance(x, (int, float))
-                              or not math.isfinite(x) or x < 0 for x in d):
-            raise ConfigError(f"uncertainty.d_max_Nm: expected two finite bounds >= 0 N m, "
-                              f"got {self.d_max_Nm!r}")
-        object.__setattr__(self, "d_max_Nm", (float(d[0]), float(d[1])))
+        check_fields(self, "uncertainty")
 
     @property
     def relative_half_widths(self) -> np.ndarray:

@@ -80,6 +80,79 @@ class BatchResult:
         return int(self.final_state.shape[0])
 
 
+@dataclass(frozen=True)
+class RunSettings:
+    """What every sample of a batch run shares.
+
+    Attributes
+    ----------
+    duration_s : float
+        Simulated time [s].
+    step_s : float
+        RK4 step of the plant [s]; must divide ``control_period_s``.
+    control_period_s : float
+        Zero-order-hold period of the controller [s].
+    rms_after_s : float
+        Start of the window for the RMS and maximum error [s].
+    error_bound_m : float
+        A sample whose position error exceeds this [m] is marked diverged and stopped.
+    accel_estimate : str
+        Acceleration estimate inside ``Psi''`` (see :class:`~wmr_opt.control.SMCConfig`).
+    disturbance_frequency_hz : float
+        Frequency f of the sinusoidal disturbance [Hz].
+    """
+
+    duration_s: float = 20.0
+    step_s: float = 1e-3
+    control_period_s: float = 1e-3
+    rms_after_s: float = 5.0
+    error_bound_m: float = 5.0
+    accel_estimate: str = "nominal"
+    disturbance_frequency_hz: float = 0.0
+
+
+@dataclass(frozen=True)
+class BatchInputs:
+    """The per-sample inputs of a batch run (batch dimension first).
+
+    Attributes
+    ----------
+    plants : PlantBatch
+        True plant parameters ``(N, 5)`` and constant disturbances ``(N, 2)`` [N m].
+    controller_params : numpy.ndarray
+        Shape ``(N, 16)`` or ``(16,)``: see
+        :data:`wmr_opt.control.smc.CONTROLLER_PARAM_NAMES` and
+        :meth:`wmr_opt.control.smc.SMCConfig.parameter_vector`.
+    initial_state : numpy.ndarray
+        Shape ``(N, 5)`` or ``(5,)``: ``[x_m, y_m, phi_rad, v_mps, w_radps]``.
+    disturbance_amplitude_Nm : numpy.ndarray or None
+        Shape ``(N, 2)`` or ``(2,)``: amplitude of ``a sin(2 pi f t)`` added to the constant
+        disturbance [N m]; None for none.
+    """
+
+    plants: PlantBatch
+    controller_params: np.ndarray
+    initial_state: np.ndarray
+    disturbance_amplitude_Nm: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class _KernelArrays:
+    """Everything the kernel reads, as C-contiguous float64 arrays."""
+
+    n_periods: int
+    n_sub: int
+    step_s: float
+    table: np.ndarray
+    wave: np.ndarray
+    params: np.ndarray
+    dconst: np.ndarray
+    damp: np.ndarray
+    cpar: np.ndarray
+    q0: np.ndarray
+    opts: np.ndarray
+
+
 def _broadcast(name: str, value: np.ndarray | None, n: int, width: int,
                default: float = 0.0) -> np.ndarray:
     if value is None:
@@ -117,18 +190,9 @@ def reference_table(trajectory: Trajectory, t_s: np.ndarray) -> tuple[np.ndarray
 
 def simulate_batch(
     trajectory: Trajectory,
-    plants: PlantBatch,
-    controller_params: np.ndarray,
-    initial_state: np.ndarray,
+    inputs: BatchInputs,
+    settings: RunSettings,
     *,
-    accel_estimate: str = "nominal",
-    duration_s: float = 20.0,
-    step_s: float = 1e-3,
-    control_period_s: float = 1e-3,
-    rms_after_s: float = 5.0,
-    disturbance_amplitude_Nm: np.ndarray | None = None,
-    disturbance_frequency_hz: float = 0.0,
-    error_bound_m: float = 5.0,
     record: bool = False,
     backend: str = "auto",
     threads: int | None = None,
@@ -139,32 +203,12 @@ def simulate_batch(
     Parameters
     ----------
     trajectory : Trajectory
-        The reference (shared by all samples).
-    plants : PlantBatch
-        True plant parameters ``(N, 5)`` and constant disturbances ``(N, 2)`` [N m].
-    controller_params : numpy.ndarray
-        Shape ``(N, 16)`` or ``(16,)``: see
-        :data:`wmr_opt.control.smc.CONTROLLER_PARAM_NAMES` and
-        :meth:`wmr_opt.control.smc.SMCConfig.parameter_vector`.
-    initial_state : numpy.ndarray
-        Shape ``(N, 5)`` or ``(5,)``: ``[x_m, y_m, phi_rad, v_mps, w_radps]``.
-    accel_estimate : str
-        Acceleration estimate inside ``Psi''`` (see :class:`~wmr_opt.control.SMCConfig`).
-    duration_s : float
-        Simulated time [s].
-    step_s : float
-        RK4 step of the plant [s]; must divide ``control_period_s``.
-    control_period_s : float
-        Zero-order-hold period of the controller [s].
-    rms_after_s : float
-        Start of the window for the RMS and maximum error [s].
-    disturbance_amplitude_Nm : numpy.ndarray, optional
-        Shape ``(N, 2)`` or ``(2,)``: amplitude of ``a sin(2 pi f t)`` added to the constant
-        disturbance [N m].
-    disturbance_frequency_hz : float
-        Frequency f of the sinusoidal disturbance [Hz].
-    error_bound_m : float
-        A sample whose position error exceeds this [m] is marked diverged and stopped.
+        The reference (the same for all samples).
+    inputs : BatchInputs
+        Plants, controller parameters, initial states and disturbance amplitudes per
+        sample.
+    settings : RunSettings
+        Duration, steps, metric window and options shared by all samples.
     record : bool
         Keep time histories (memory grows as ``K x N x 11`` doubles).
     backend : {"auto", "c", "numpy"}
@@ -182,62 +226,71 @@ def simulate_batch(
     """
     if backend not in BACKENDS:
         raise SimulationError(f"backend: expected one of {BACKENDS}, got {backend!r}")
-    n = len(plants)
-    if n < 1:
-        raise SimulationError("plants: expected at least one sample")
-    n_sub = substeps(control_period_s, step_s)
-    if not (duration_s > 0 and math.isfinite(duration_s)):
-        raise SimulationError(f"duration_s: expected a positive finite time, got {duration_s}")
-    n_periods = int(round(duration_s / control_period_s))
-    cpar = _broadcast("controller_params", controller_params, n, len(CONTROLLER_PARAM_NAMES))
-    q0 = _broadcast("initial_state", initial_state, n, 5)
-    damp = _broadcast("disturbance_amplitude_Nm", disturbance_amplitude_Nm, n, 2)
-    params = _broadcast("plants.params", plants.params, n, 5)
-    dconst = _broadcast("plants.disturbance_Nm", plants.disturbance_Nm, n, 2)
-
-    t_ctrl = np.arange(n_periods) * control_period_s
-    table, ref = reference_table(trajectory, t_ctrl)
-    t_stage = (t_ctrl[:, None, None] + step_s * (np.arange(n_sub)[None, :, None]
-               + np.array([0.0, 0.5, 1.0])[None, None, :]))
-    wave = np.ascontiguousarray(
-        np.sin(2 * math.pi * disturbance_frequency_hz * t_stage).reshape(-1, 3))
-    opts = np.array([control_period_s, rms_after_s, error_bound_m, 0.0])
-
+    arrays, ref, t_ctrl = _prepare(trajectory, inputs, settings)
     kernel = None
     if backend in ("auto", "c"):
-        kernel = kern.compiled_kernel(accel_estimate)
+        kernel = kern.compiled_kernel(settings.accel_estimate)
         if kernel is None and backend == "c":
             raise SimulationError("backend 'c' asked for, but no C compiler could build the "
                                   "kernel (see the log); use backend='numpy'")
-    if kernel is not None:
-        run = _run_c
-        used = "c"
-    else:
-        run = _run_numpy
-        used = "numpy"
     start = time.perf_counter()
-    acc, q_end, trace_arr = run(kernel, accel_estimate, n_periods, n_sub, step_s, table, wave,
-                                params, dconst, damp, cpar, q0, opts, record, threads, progress)
+    if kernel is not None:
+        used = "c"
+        acc, q_end, trace_arr = _run_c(kernel, arrays, record, threads)
+        if progress is not None:
+            progress(arrays.n_periods, arrays.n_periods)
+    else:
+        used = "numpy"
+        acc, q_end, trace_arr = _run_numpy(settings.accel_estimate, arrays, record, progress)
     elapsed = time.perf_counter() - start
-    if progress is not None and used == "c":
-        progress(n_periods, n_periods)
-    metrics = finalize(acc, control_period_s)
+    metrics = finalize(acc, settings.control_period_s)
     trace = None
     if record:
         channels = {name: trace_arr[:, j, :] for j, name in enumerate(kern.TRACE_NAMES)}
         trace = Trace(t_ctrl, channels, ref)
-    logger.info("simulated %d samples x %d steps in %.3f s (%s)", n, n_periods * n_sub,
-                elapsed, used)
+    logger.info("simulated %d samples x %d steps in %.3f s (%s)", len(inputs.plants),
+                arrays.n_periods * arrays.n_sub, elapsed, used)
     return BatchResult(metrics, q_end, elapsed, used, trace)
 
 
-def _run_c(kernel: kern.CompiledKernel, accel_estimate: str, n_periods: int, n_sub: int,
-           step_s: float, table: np.ndarray, wave: np.ndarray, params: np.ndarray,
-           dconst: np.ndarray, damp: np.ndarray, cpar: np.ndarray, q0: np.ndarray,
-           opts: np.ndarray, record: bool, threads: int | None,
-           progress: Callable | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+def _prepare(trajectory: Trajectory, inputs: BatchInputs, settings: RunSettings
+             ) -> tuple[_KernelArrays, ReferenceSample, np.ndarray]:
+    """Check the inputs and lay them out for the kernel."""
+    n = len(inputs.plants)
+    if n < 1:
+        raise SimulationError("plants: expected at least one sample")
+    n_sub = substeps(settings.control_period_s, settings.step_s)
+    duration_s = settings.duration_s
+    if not (duration_s > 0 and math.isfinite(duration_s)):
+        raise SimulationError(f"duration_s: expected a positive finite time, got {duration_s}")
+    n_periods = int(round(duration_s / settings.control_period_s))
+    plants = inputs.plants
+    t_ctrl = np.arange(n_periods) * settings.control_period_s
+    table, ref = reference_table(trajectory, t_ctrl)
+    t_stage = (t_ctrl[:, None, None] + settings.step_s * (np.arange(n_sub)[None, :, None]
+               + np.array([0.0, 0.5, 1.0])[None, None, :]))
+    wave = np.ascontiguousarray(
+        np.sin(2 * math.pi * settings.disturbance_frequency_hz * t_stage).reshape(-1, 3))
+    arrays = _KernelArrays(
+        n_periods=n_periods, n_sub=n_sub, step_s=settings.step_s, table=table, wave=wave,
+        params=_broadcast("plants.params", plants.params, n, 5),
+        dconst=_broadcast("plants.disturbance_Nm", plants.disturbance_Nm, n, 2),
+        damp=_broadcast("disturbance_amplitude_Nm", inputs.disturbance_amplitude_Nm, n, 2),
+        cpar=_broadcast("controller_params", inputs.controller_params, n,
+                        len(CONTROLLER_PARAM_NAMES)),
+        q0=_broadcast("initial_state", inputs.initial_state, n, 5),
+        opts=np.array([settings.control_period_s, settings.rms_after_s,
+                       settings.error_bound_m, 0.0]))
+    return arrays, ref, t_ctrl
+
+
+def _run_c(kernel: kern.CompiledKernel, arrays: _KernelArrays, record: bool,
+           threads: int | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     import os
 
+    a = arrays
+    n_periods, n_sub, step_s, table, wave = a.n_periods, a.n_sub, a.step_s, a.table, a.wave
+    params, dconst, damp, cpar, q0, opts = a.params, a.dconst, a.damp, a.cpar, a.q0, a.opts
     n = q0.shape[0]
     if threads is None:
         threads = os.cpu_count() or 1
@@ -279,11 +332,11 @@ def _run_c(kernel: kern.CompiledKernel, accel_estimate: str, n_periods: int, n_s
     return acc_all, q_all, trace_all
 
 
-def _run_numpy(kernel: None, accel_estimate: str, n_periods: int, n_sub: int, step_s: float,
-               table: np.ndarray, wave: np.ndarray, params: np.ndarray, dconst: np.ndarray,
-               damp: np.ndarray, cpar: np.ndarray, q0: np.ndarray, opts: np.ndarray,
-               record: bool, threads: int | None, progress: Callable | None
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+def _run_numpy(accel_estimate: str, arrays: _KernelArrays, record: bool,
+               progress: Callable | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    a = arrays
+    n_periods, n_sub, step_s, table, wave = a.n_periods, a.n_sub, a.step_s, a.table, a.wave
+    params, dconst, damp, cpar, q0, opts = a.params, a.dconst, a.damp, a.cpar, a.q0, a.opts
     law, step = kern.numpy_functions(accel_estimate)
     n = q0.shape[0]
     dt, rms_after, bound, t0 = opts

@@ -34,6 +34,13 @@ METRIC_DESCRIPTIONS = {
     "final_error_m": "position error at the last control instant [m]",
 }
 
+#: Metrics for which larger is better: their criteria are lower bounds.
+LOWER_BOUND_METRICS = ("min_p_norm_mps",)
+#: Metric used as "chattering" in Pareto fronts and tuning limits.
+CHATTER_METRIC = "torque_variation_Nm_per_s"
+#: Metrics that can carry a pass/fail criterion (all numeric metrics).
+CRITERIA_METRICS = tuple(m for m in METRIC_NAMES if m not in ("diverged", "diverged_at_s"))
+
 
 def finalize(acc: np.ndarray, control_period_s: float) -> dict[str, np.ndarray]:
     """Turn the kernel's accumulators (shape ``(len(ACC_NAMES), N)``) into metrics."""

@@ -3,41 +3,47 @@
 A scenario has the tables ``[robot]``, ``[nominal]``, ``[uncertainty]``, ``[controller]``,
 ``[reference]``, ``[initial]``, ``[disturbance]``, ``[simulation]`` and ``[samples]``; all
 keys are optional and unknown keys are errors (see the README and ``studies/paper.toml``).
-Degrees appear only here, in keys ending ``_deg``; everything returned is SI.
+Each table is declared once, as a dataclass of :func:`wmr_opt.config.key` fields, in the
+module that owns it (:data:`TABLES`); reading, checking, the resolved dump and the README's
+key table (:func:`key_table_markdown`) all come from those declarations.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
+import dataclasses
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from wmr_opt.config import Table, load_toml
-from wmr_opt.control.smc import ACCEL_ESTIMATES, HEADING_SWITCH, SMCConfig
+from wmr_opt.config import Table, load_toml, read_table, table_values
+from wmr_opt.control.smc import SMCConfig
+from wmr_opt.control.tuned import load_tuned
 from wmr_opt.errors import ConfigError, SimulationError
-from wmr_opt.model.params import PARAMETER_NAMES, PlantBatch, RobotParams, UncertaintyBox
-from wmr_opt.sim.batch import BatchResult, simulate_batch, substeps
-from wmr_opt.trajectory import (
-    CircleTrajectory,
-    FigureEightTrajectory,
-    LineTrajectory,
-    Trajectory,
-    WaypointTrajectory,
+from wmr_opt.model.params import PlantBatch, RobotParams, UncertaintyBox
+from wmr_opt.sim.batch import BatchInputs, BatchResult, RunSettings, simulate_batch, substeps
+from wmr_opt.sim.references import (
+    REFERENCE_KINDS,
+    AnyReference,
+    read_reference,
+    reference_values,
 )
+from wmr_opt.sim.settings import Disturbance, InitialState, Samples, SimulationSettings
+from wmr_opt.trajectory import Trajectory
 
-_UNITS = {"mass_kg": "kg", "yaw_inertia_kgm2": "kg m^2", "wheel_radius_m": "m",
-          "half_track_m": "m", "wheel_inertia_kgm2": "kg m^2"}
-REFERENCE_KINDS = ("circle", "line", "figure8", "waypoints", "plan")
-SECTIONS = ("robot", "nominal", "uncertainty", "controller", "reference", "initial",
-            "disturbance", "simulation", "samples")
+#: The scenario's tables in file order, with their declarations (``[reference]`` has one
+#: declaration per kind: :data:`wmr_opt.sim.references.REFERENCE_KINDS`).
+TABLES: dict[str, type] = {
+    "robot": RobotParams, "nominal": RobotParams, "uncertainty": UncertaintyBox,
+    "controller": SMCConfig, "initial": InitialState, "disturbance": Disturbance,
+    "simulation": SimulationSettings, "samples": Samples,
+}
 
 
 @dataclass(frozen=True)
 class Scenario:
-    """A fully resolved scenario (SI units).
+    """A fully resolved scenario (SI units inside the objects' methods).
 
     Attributes
     ----------
@@ -48,135 +54,87 @@ class Scenario:
     uncertainty : UncertaintyBox
         Bounds the controller is designed for, and the box samples are drawn from.
     controller : SMCConfig
-        Gains and options.
+        Gains and options (``d_max_Nm`` from the box).
+    reference_spec : dataclass
+        The ``[reference]`` table (one of :data:`~wmr_opt.sim.references.REFERENCE_KINDS`).
     reference : Trajectory
-        The reference trajectory.
-    initial_state : numpy.ndarray
-        ``[x_m, y_m, phi_rad, v_mps, w_radps]``.
-    disturbance_Nm : tuple of float
-        Constant input disturbance of the first sample [N m].
-    disturbance_amplitude_Nm : tuple of float
-        Amplitude of the sinusoidal disturbance [N m].
-    disturbance_frequency_hz : float
-        Its frequency [Hz].
-    duration_s, step_s, rms_after_s, error_bound_m : float
-        Simulation length, RK4 step, start of the RMS window, divergence bound.
-    sample_count : int
-        Number of samples; more than one draws plants from the box.
-    seed : int
-        Seed of the sample draw.
-    resolved : dict
-        The scenario with every default filled in, as written next to outputs.
+        The reference trajectory built from it.
+    initial : InitialState
+        ``[initial]``.
+    disturbance : Disturbance
+        ``[disturbance]``.
+    simulation : SimulationSettings
+        ``[simulation]``.
+    samples : Samples
+        ``[samples]``.
     """
 
     robot: RobotParams
     nominal: RobotParams
     uncertainty: UncertaintyBox
     controller: SMCConfig
+    reference_spec: AnyReference
     reference: Trajectory
-    initial_state: np.ndarray
-    disturbance_Nm: tuple[float, float]
-    disturbance_amplitude_Nm: tuple[float, float]
-    disturbance_frequency_hz: float
-    duration_s: float
-    step_s: float
-    rms_after_s: float
-    error_bound_m: float
-    sample_count: int
-    seed: int
-    resolved: dict[str, Any] = field(default_factory=dict)
+    initial: InitialState
+    disturbance: Disturbance
+    simulation: SimulationSettings
+    samples: Samples
+
+    @property
+    def resolved(self) -> dict[str, Any]:
+        """The scenario with every default filled in, as written next to outputs."""
+        return {"robot": table_values(self.robot), "nominal": table_values(self.nominal),
+                "uncertainty": table_values(self.uncertainty),
+                "controller": table_values(self.controller),
+                "reference": reference_values(self.reference_spec),
+                "initial": table_values(self.initial),
+                "disturbance": table_values(self.disturbance),
+                "simulation": table_values(self.simulation),
+                "samples": table_values(self.samples)}
+
+    @property
+    def initial_state(self) -> np.ndarray:
+        """``[x_m, y_m, phi_rad, v_mps, w_radps]`` at t = 0."""
+        return self.initial.state()
+
+    @property
+    def sample_count(self) -> int:
+        """Number of samples of :meth:`run`."""
+        return self.samples.count
+
+    def settings(self, disturbance_frequency_hz: float | None = None) -> RunSettings:
+        """The batch run settings (optionally with another sinusoid frequency [Hz])."""
+        sim = self.simulation
+        freq = (self.disturbance.frequency_hz if disturbance_frequency_hz is None
+                else disturbance_frequency_hz)
+        return RunSettings(duration_s=sim.duration_s, step_s=sim.step_s,
+                           control_period_s=self.controller.control_period_s,
+                           rms_after_s=sim.rms_after_s, error_bound_m=sim.error_bound_m,
+                           accel_estimate=self.controller.accel_estimate,
+                           disturbance_frequency_hz=freq)
 
     def plants(self) -> PlantBatch:
         """The plants of the samples: the first is the scenario's robot and disturbance."""
-        first = PlantBatch.single(self.robot, self.disturbance_Nm)
-        if self.sample_count == 1:
+        first = PlantBatch.single(self.robot, self.disturbance.constant_Nm)
+        if self.samples.count == 1:
             return first
-        rng = np.random.default_rng(self.seed)
-        rest = self.uncertainty.sample(self.sample_count - 1, rng, self.nominal)
+        rng = np.random.default_rng(self.samples.seed)
+        rest = self.uncertainty.sample(self.samples.count - 1, rng, self.nominal)
         return first.concat(rest)
 
-    def controller_parameters(self) -> np.ndarray:
+    def controller_parameters(self, controller: SMCConfig | None = None) -> np.ndarray:
         """The controller's parameter vector (the same for every sample)."""
-        return self.controller.parameter_vector(self.nominal, self.uncertainty)
+        return (controller or self.controller).parameter_vector(self.nominal,
+                                                                 self.uncertainty)
 
     def run(self, *, record: bool | None = None, backend: str = "auto") -> BatchResult:
         """Simulate the scenario (recording time histories for a single sample by default)."""
         if record is None:
-            record = self.sample_count == 1
-        return simulate_batch(
-            self.reference, self.plants(), self.controller_parameters(), self.initial_state,
-            accel_estimate=self.controller.accel_estimate, duration_s=self.duration_s,
-            step_s=self.step_s, control_period_s=self.controller.control_period_s,
-            rms_after_s=self.rms_after_s,
-            disturbance_amplitude_Nm=np.array(self.disturbance_amplitude_Nm),
-            disturbance_frequency_hz=self.disturbance_frequency_hz,
-            error_bound_m=self.error_bound_m, record=record, backend=backend)
-
-
-def _robot(table: Table, base: RobotParams | None = None) -> RobotParams:
-    base = base or RobotParams()
-    values = {}
-    for name in PARAMETER_NAMES:
-        values[name] = table.number(name, getattr(base, name), unit=_UNITS[name],
-                                    minimum=0.0, exclusive=name != "wheel_inertia_kgm2")
-    table.finish()
-    return RobotParams(**values)
-
-
-def _reference(table: Table, duration_s: float, base_dir: Path) -> tuple[Trajectory, dict]:
-    kind = table.string("kind", "circle", REFERENCE_KINDS)
-    spec: dict[str, Any] = {"kind": kind}
-    if kind == "circle":
-        spec["center_m"] = list(table.vector("center_m", 2, (0.3, 0.9), unit="m"))
-        spec["radius_m"] = table.number("radius_m", 0.5, unit="m", minimum=0, exclusive=True)
-        spec["speed_mps"] = table.number("speed_mps", 0.1, unit="m/s", minimum=0,
-                                         exclusive=True)
-        spec["start_angle_deg"] = table.number("start_angle_deg", -90.0, unit="deg")
-        spec["clockwise"] = table.boolean("clockwise", False)
-        traj: Trajectory = CircleTrajectory(
-            tuple(spec["center_m"]), spec["radius_m"], spec["speed_mps"],
-            math.radians(spec["start_angle_deg"]), duration_s, spec["clockwise"])
-    elif kind == "line":
-        spec["start_m"] = list(table.vector("start_m", 2, (0.3, 0.4), unit="m"))
-        spec["heading_deg"] = table.number("heading_deg", 0.0, unit="deg")
-        spec["speed_mps"] = table.number("speed_mps", 0.1, unit="m/s", minimum=0,
-                                         exclusive=True)
-        traj = LineTrajectory(tuple(spec["start_m"]), math.radians(spec["heading_deg"]),
-                              spec["speed_mps"], duration_s)
-    elif kind == "figure8":
-        spec["center_m"] = list(table.vector("center_m", 2, (0.0, 0.0), unit="m"))
-        spec["amplitude_m"] = table.number("amplitude_m", 0.5, unit="m", minimum=0,
-                                           exclusive=True)
-        spec["period_s"] = table.number("period_s", 40.0, unit="s", minimum=0, exclusive=True)
-        traj = FigureEightTrajectory(tuple(spec["center_m"]), spec["amplitude_m"],
-                                     spec["period_s"], duration_s)
-    elif kind == "waypoints":
-        spec["points_m"] = [list(p) for p in table.points("points_m", min_count=2)]
-        spec["speed_mps"] = table.number("speed_mps", 0.1, unit="m/s", minimum=0,
-                                         exclusive=True)
-        accel = table.raw("max_accel_mps2", None)
-        if accel is not None:
-            accel = table.number("max_accel_mps2", unit="m/s^2", minimum=0, exclusive=True)
-        spec["max_accel_mps2"] = accel
-        traj = WaypointTrajectory(np.array(spec["points_m"]), spec["speed_mps"], accel)
-    else:  # plan
-        from wmr_opt.planning import trajectory_from_map
-
-        map_name = table.string("map")
-        map_path = (base_dir / map_name).resolve()
-        spec["map"] = str(map_path)
-        speed = table.raw("speed_mps", None)
-        if speed is not None:
-            speed = table.number("speed_mps", unit="m/s", minimum=0, exclusive=True)
-        accel = table.raw("max_accel_mps2", None)
-        if accel is not None:
-            accel = table.number("max_accel_mps2", unit="m/s^2", minimum=0, exclusive=True)
-        spec["speed_mps"], spec["max_accel_mps2"] = speed, accel
-        if not map_path.is_file():
-            raise ConfigError(f"reference.map: no such map file {map_path}")
-        traj = trajectory_from_map(map_path, speed_mps=speed, max_accel_mps2=accel)
-    table.finish()
-    return traj, spec
+            record = self.samples.count == 1
+        inputs = BatchInputs(self.plants(), self.controller_parameters(), self.initial_state,
+                             np.array(self.disturbance.amplitude_Nm))
+        return simulate_batch(self.reference, inputs, self.settings(), record=record,
+                              backend=backend)
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -188,130 +146,72 @@ def load_scenario(path: str | Path) -> Scenario:
         Naming the key and what was expected, for any unknown key or bad value.
     """
     path = Path(path)
-    return scenario_from_dict(load_toml(path), base_dir=path.parent)
+    return scenario_from_dict(load_toml(path, "scenario file"), base_dir=path.parent)
+
+
+def _check_timing(controller: SMCConfig, sim: SimulationSettings) -> None:
+    try:
+        substeps(controller.control_period_s, sim.step_s)
+    except SimulationError:
+        raise ConfigError(f"simulation.step_s: expected a step that divides "
+                          f"controller.control_period_s = {controller.control_period_s} s, "
+                          f"got {sim.step_s}") from None
+    if sim.duration_s < controller.control_period_s:
+        raise ConfigError(f"simulation.duration_s: expected at least one control period "
+                          f"({controller.control_period_s} s), got {sim.duration_s}")
 
 
 def scenario_from_dict(data: dict[str, Any], base_dir: Path | None = None) -> Scenario:
     """Build a :class:`Scenario` from a parsed TOML document (see :func:`load_scenario`)."""
     base_dir = base_dir or Path.cwd()
     root = Table(data, "")
-    robot = _robot(root.table("robot"))
-    nominal = _robot(root.table("nominal"), robot)  # defaults to [robot]
-
-    unc = root.table("uncertainty")
-    box = UncertaintyBox(
-        mass=unc.number("mass", 0.2, minimum=0, maximum=0.99),
-        yaw_inertia=unc.number("yaw_inertia", 0.2, minimum=0, maximum=0.99),
-        wheel_radius=unc.number("wheel_radius", 0.02, minimum=0, maximum=0.99),
-        half_track=unc.number("half_track", 0.02, minimum=0, maximum=0.99),
-        d_max_Nm=unc.vector("d_max_Nm", 2, (0.5, 0.5), unit="N m", minimum=0),
-    )
-    unc.finish()
-
-    ctl = root.table("controller")
-    controller = SMCConfig(
-        gamma=ctl.vector("gamma", 2, (5.0, 5.0), unit="1/s", minimum=0, exclusive=True,
-                         scalar_ok=True),
-        rho=ctl.number("rho", 7.5, unit="1/s", minimum=0, exclusive=True),
-        eta=ctl.vector("eta", 2, (7.5, 7.5), minimum=0, exclusive=True, scalar_ok=True),
-        boundary_layer=ctl.vector("boundary_layer", 2, (0.0, 0.0), unit="m/s, rad/s",
-                                  minimum=0, scalar_ok=True),
-        wheel_torque_limit_Nm=ctl.number("wheel_torque_limit_Nm", 0.0, unit="N m", minimum=0),
-        d_max_Nm=box.d_max_Nm,
-        accel_estimate=ctl.string("accel_estimate", "nominal", ACCEL_ESTIMATES),
-        heading_switch=ctl.string("heading_switch", "corrected", HEADING_SWITCH),
-        p_min_mps=ctl.number("p_min_mps", 1e-3, unit="m/s", minimum=0, exclusive=True),
-        control_period_s=ctl.number("control_period_s", 0.001, unit="s", minimum=0,
-                                    exclusive=True),
-    )
-    ctl.finish()
-
-    sim = root.table("simulation")
-    duration = sim.number("duration_s", 20.0, unit="s", minimum=0, exclusive=True)
-    step = sim.number("step_s", 0.001, unit="s", minimum=0, exclusive=True)
-    rms_after = sim.number("rms_after_s", 5.0, unit="s", minimum=0)
-    bound = sim.number("error_bound_m", 5.0, unit="m", minimum=0, exclusive=True)
-    try:
-        substeps(controller.control_period_s, step)
-    except SimulationError:
-        raise ConfigError(f"simulation.step_s: expected a step that divides "
-                          f"controller.control_period_s = {controller.control_period_s} s, "
-                          f"got {step}") from None
-    if duration < controller.control_period_s:
-        raise ConfigError(f"simulation.duration_s: expected at least one control period "
-                          f"({controller.control_period_s} s), got {duration}")
-    sim.finish()
-
-    ref_table = root.table("reference")
-    reference, ref_spec = _reference(ref_table, duration, base_dir)
-
-    ini = root.table("initial")
-    pos = ini.vector("position_m", 2, (0.28, 0.395), unit="m")
-    heading = ini.number("heading_deg", 5.0, unit="deg")
-    speed = ini.number("speed_mps", 0.0, unit="m/s")
-    yaw_rate = ini.number("yaw_rate_radps", 0.0, unit="rad/s")
-    ini.finish()
-
-    dist = root.table("disturbance")
-    d_const = dist.vector("constant_Nm", 2, (0.0, 0.0), unit="N m")
-    d_amp = dist.vector("amplitude_Nm", 2, (0.0, 0.0), unit="N m", minimum=0)
-    d_freq = dist.number("frequency_hz", 0.0, unit="Hz", minimum=0)
-    dist.finish()
-
-    smp = root.table("samples")
-    count = smp.integer("count", 1, minimum=1)
-    seed = smp.integer("seed", 0, minimum=0)
-    smp.finish()
+    robot = read_table(RobotParams, root.table("robot"))
+    nominal = read_table(RobotParams, root.table("nominal"), base=robot)  # defaults: [robot]
+    box = read_table(UncertaintyBox, root.table("uncertainty"))
+    controller = dataclasses.replace(read_table(SMCConfig, root.table("controller")),
+                                     d_max_Nm=box.d_max_Nm)
+    sim = read_table(SimulationSettings, root.table("simulation"))
+    _check_timing(controller, sim)
+    ref_spec = read_reference(root.table("reference"), base_dir)
+    initial = read_table(InitialState, root.table("initial"))
+    disturbance = read_table(Disturbance, root.table("disturbance"))
+    samples = read_table(Samples, root.table("samples"))
     root.finish()
-
-    resolved = {
-        "robot": {n: getattr(robot, n) for n in PARAMETER_NAMES},
-        "nominal": {n: getattr(nominal, n) for n in PARAMETER_NAMES},
-        "uncertainty": {"mass": box.mass, "yaw_inertia": box.yaw_inertia,
-                        "wheel_radius": box.wheel_radius, "half_track": box.half_track,
-                        "d_max_Nm": list(box.d_max_Nm)},
-        "controller": {k: v for k, v in controller.to_dict().items() if k != "d_max_Nm"},
-        "reference": {k: v for k, v in ref_spec.items() if v is not None},
-        "initial": {"position_m": list(pos), "heading_deg": heading, "speed_mps": speed,
-                    "yaw_rate_radps": yaw_rate},
-        "disturbance": {"constant_Nm": list(d_const), "amplitude_Nm": list(d_amp),
-                        "frequency_hz": d_freq},
-        "simulation": {"duration_s": duration, "step_s": step, "rms_after_s": rms_after,
-                       "error_bound_m": bound},
-        "samples": {"count": count, "seed": seed},
-    }
-    return Scenario(
-        robot=robot, nominal=nominal, uncertainty=box, controller=controller,
-        reference=reference,
-        initial_state=np.array([pos[0], pos[1], math.radians(heading), speed, yaw_rate]),
-        disturbance_Nm=(d_const[0], d_const[1]), disturbance_amplitude_Nm=(d_amp[0], d_amp[1]),
-        disturbance_frequency_hz=d_freq, duration_s=duration, step_s=step,
-        rms_after_s=rms_after, error_bound_m=bound, sample_count=count, seed=seed,
-        resolved=resolved)
+    return Scenario(robot=robot, nominal=nominal, uncertainty=box, controller=controller,
+                    reference_spec=ref_spec, reference=ref_spec.trajectory(sim.duration_s),
+                    initial=initial, disturbance=disturbance, simulation=sim,
+                    samples=samples)
 
 
 def with_tuned_controller(scenario: Scenario, path: str | Path) -> Scenario:
     """The scenario with the controller, nominal model and box of a tuned config.
 
-    The config's hash is checked (:func:`wmr_opt.study.tune.load_tuned`).
+    The config's hash is checked (:func:`wmr_opt.control.tuned.load_tuned`).
     """
-    import dataclasses
+    tuned = load_tuned(path)
+    return dataclasses.replace(scenario, controller=tuned.controller, nominal=tuned.nominal,
+                               uncertainty=tuned.uncertainty)
 
-    from wmr_opt.study.tune import load_tuned
 
-    controller, doc = load_tuned(path)
-    nominal = _robot(Table(doc.get("nominal"), "nominal"))
-    unc = Table(doc.get("uncertainty"), "uncertainty")
-    box = UncertaintyBox(mass=unc.number("mass"), yaw_inertia=unc.number("yaw_inertia"),
-                         wheel_radius=unc.number("wheel_radius"),
-                         half_track=unc.number("half_track"),
-                         d_max_Nm=unc.vector("d_max_Nm", 2))
-    unc.finish()
-    resolved = dict(scenario.resolved)
-    resolved["controller"] = {k: v for k, v in controller.to_dict().items() if k != "d_max_Nm"}
-    resolved["nominal"] = {n: getattr(nominal, n) for n in PARAMETER_NAMES}
-    resolved["uncertainty"] = {"mass": box.mass, "yaw_inertia": box.yaw_inertia,
-                               "wheel_radius": box.wheel_radius, "half_track": box.half_track,
-                               "d_max_Nm": list(box.d_max_Nm)}
-    return dataclasses.replace(scenario, controller=controller, nominal=nominal,
-                               uncertainty=box, resolved=resolved)
+def key_table_markdown() -> str:
+    """The README's table of scenario keys, generated from the declarations."""
+    from wmr_opt.config import key_rows
+
+    lines = ["| key | default | unit / choices | meaning |", "| --- | --- | --- | --- |"]
+    rows = []
+    for name, cls in TABLES.items():
+        if name == "nominal":
+            rows.append(("nominal.*", "= [robot]", "", "the controller's model: the keys of "
+                         "[robot], each defaulting to the [robot] value"))
+            continue
+        rows.extend(key_rows(cls, name))
+        if name == "controller":
+            rows.append(("reference.kind", '"circle"',
+                         " \\| ".join(f'"{k}"' for k in REFERENCE_KINDS),
+                         "the reference; its other keys depend on the kind"))
+            for kind, ref_cls in REFERENCE_KINDS.items():
+                rows.extend((f"{k} ({kind})", d, u, h) for k, d, u, h in
+                            key_rows(ref_cls, "reference"))
+    for k, d, u, h in rows:
+        lines.append(f"| `{k}` | {d} | {u} | {h} |")
+    return "\n".join(lines) + "\n"

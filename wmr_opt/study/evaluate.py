@@ -1,30 +1,23 @@
-"""Evaluating study points: the code that runs in the workers.
+"""Evaluating study points: batch simulations over vertices, samples and offsets.
 
-A *task* is a plain dict (picklable, JSON-able): the resolved scenario, the study's
-criteria and kind parameters, and a list of points of one stage. :func:`run_task`
-evaluates them, vectorising all points of a task into as few batch simulations as
-possible, and returns one outcome per point. Nothing here touches the store: the driver
-alone writes results.
+The evaluators here vectorise all points of a task into as few batch simulations as
+possible and return one result per point; :mod:`wmr_opt.study.stages` maps each stage to
+its evaluator. Nothing here touches the store: the driver alone writes results.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
-import time
-import traceback
 from typing import Any
 
 import numpy as np
 
 from wmr_opt.control.smc import SMCConfig
 from wmr_opt.model.params import PlantBatch
-from wmr_opt.sim.batch import BatchResult, simulate_batch
-from wmr_opt.sim.metrics import METRIC_NAMES
-from wmr_opt.sim.scenario import Scenario, scenario_from_dict
-from wmr_opt.study.spec import LOWER_BOUND_METRICS
-
-#: Metric used as "chattering" in Pareto fronts and tuning limits.
-CHATTER_METRIC = "torque_variation_Nm_per_s"
+from wmr_opt.sim.batch import BatchInputs, BatchResult, simulate_batch
+from wmr_opt.sim.metrics import LOWER_BOUND_METRICS, METRIC_NAMES
+from wmr_opt.sim.scenario import Scenario
 
 
 def seed_of(point_id: str) -> int:
@@ -34,34 +27,29 @@ def seed_of(point_id: str) -> int:
 
 def controller_config(scenario: Scenario, gains: dict[str, Any] | None) -> SMCConfig:
     """The scenario's controller with ``gains`` (gamma, rho, eta, boundary_layer, ...) set."""
-    base = scenario.controller.to_dict()
-    for key, value in (gains or {}).items():
-        base[key] = tuple(value) if isinstance(value, list) else value
-    return SMCConfig(**base)
+    changes = {k: tuple(v) if isinstance(v, list) else v for k, v in (gains or {}).items()}
+    return dataclasses.replace(scenario.controller, **changes)
 
 
 def controller_vector(scenario: Scenario, gains: dict[str, Any] | None) -> np.ndarray:
     """The per-sample controller parameter vector for ``gains``."""
-    return controller_config(scenario, gains).parameter_vector(scenario.nominal,
-                                                               scenario.uncertainty)
+    return scenario.controller_parameters(controller_config(scenario, gains))
 
 
 def simulate(scenario: Scenario, plants: PlantBatch, cpar: np.ndarray,
              initial_state: np.ndarray | None = None,
              amplitude_Nm: np.ndarray | None = None,
              frequency_hz: float | None = None) -> BatchResult:
-    """One batch run with the scenario's timing (single-threaded: workers are processes)."""
-    return simulate_batch(
-        scenario.reference, plants, cpar,
-        scenario.initial_state if initial_state is None else initial_state,
-        accel_estimate=scenario.controller.accel_estimate, duration_s=scenario.duration_s,
-        step_s=scenario.step_s, control_period_s=scenario.controller.control_period_s,
-        rms_after_s=scenario.rms_after_s,
-        disturbance_amplitude_Nm=(np.array(scenario.disturbance_amplitude_Nm)
-                                  if amplitude_Nm is None else amplitude_Nm),
-        disturbance_frequency_hz=(scenario.disturbance_frequency_hz
-                                  if frequency_hz is None else frequency_hz),
-        error_bound_m=scenario.error_bound_m, threads=1)
+    """One batch run with the scenario's settings (one thread: workers are processes).
+
+    ``initial_state``, ``amplitude_Nm`` [N m] and ``frequency_hz`` [Hz] default to the
+    scenario's.
+    """
+    inputs = BatchInputs(
+        plants, cpar, scenario.initial_state if initial_state is None else initial_state,
+        np.array(scenario.disturbance.amplitude_Nm) if amplitude_Nm is None else amplitude_Nm)
+    return simulate_batch(scenario.reference, inputs, scenario.settings(frequency_hz),
+                          threads=1)
 
 
 def sample_failures(metrics: dict[str, np.ndarray], criteria: dict[str, float]) -> np.ndarray:
@@ -203,7 +191,7 @@ def evaluate_region(scenario: Scenario, points: list[dict[str, Any]],
         sizes.append(k)
     n = sum(sizes)
     plants = PlantBatch(np.tile(scenario.robot.as_vector(), (n, 1)),
-                        np.tile(np.array(scenario.disturbance_Nm), (n, 1)))
+                        np.tile(np.array(scenario.disturbance.constant_Nm), (n, 1)))
     res = simulate(scenario, plants, np.vstack(cpars), initial_state=np.vstack(states))
     out, lo = [], 0
     for size in sizes:
@@ -211,40 +199,3 @@ def evaluate_region(scenario: Scenario, points: list[dict[str, Any]],
         lo += size
         out.append({"metrics": m, "summary": summarize(_as_arrays(m), criteria)})
     return out
-
-
-def run_task(task: dict[str, Any]) -> list[dict[str, Any]]:
-    """Evaluate a task's points; one outcome dict per point (``ok``, ``result`` or ``error``).
-
-    An exception fails every point of the task (recorded, retried on the next run); a
-    diverged simulation is a result, not an error.
-    """
-    start = time.perf_counter()
-    points = task["points"]
-    try:
-        scenario = scenario_from_dict(task["scenario"])
-        stage, criteria, kp = task["stage"], task["criteria"], task["kind_params"]
-        if stage in ("grid", "vertices", "verify_vertices"):
-            results = evaluate_on_vertices(scenario, [p["params"].get("gains", p["params"])
-                                                      for p in points], criteria,
-                                           with_vertices=stage == "vertices")
-        elif stage in ("mc", "verify_mc"):
-            results = evaluate_montecarlo(scenario, points, criteria, kp)
-        elif stage == "region":
-            results = evaluate_region(scenario, points, criteria)
-        elif stage == "search":
-            from wmr_opt.study.worstcase import search_point
-
-            results = [search_point(scenario, p, criteria, kp) for p in points]
-        elif stage == "refine":
-            from wmr_opt.study.tune import refine_point
-
-            results = [refine_point(scenario, p, criteria, kp) for p in points]
-        else:
-            raise ValueError(f"unknown stage {stage!r}")
-    except Exception as err:  # noqa: BLE001 - recorded in the store and retried
-        text = f"{type(err).__name__}: {err}\n{traceback.format_exc(limit=8)}"
-        return [{"id": p["id"], "ok": False, "error": text} for p in points]
-    elapsed = (time.perf_counter() - start) / max(1, len(points))
-    return [{"id": p["id"], "ok": True, "result": r, "elapsed_s": elapsed}
-            for p, r in zip(points, results, strict=True)]

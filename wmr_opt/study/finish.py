@@ -1,4 +1,7 @@
-"""After a run: the analysis (``summary.json``), the tuned config and the HTML report."""
+"""After a run: the analysis (``summary.json``) and, for tuning, the tuned config.
+
+The HTML report is drawn one layer up (:mod:`wmr_opt.report`), from the same analysis.
+"""
 
 from __future__ import annotations
 
@@ -8,10 +11,11 @@ from pathlib import Path
 from typing import Any
 
 from wmr_opt.config import write_text_atomic
+from wmr_opt.control.tuned import tuned_document, write_tuned
 from wmr_opt.sim.scenario import scenario_from_dict
-from wmr_opt.study import plan
+from wmr_opt.study import analysis as study_analysis
+from wmr_opt.study.evaluate import controller_config
 from wmr_opt.study.store import StudyStore
-from wmr_opt.study.tune import tuned_document, write_tuned
 
 
 def _clean_json(value: Any) -> Any:
@@ -40,27 +44,23 @@ def _verification(analysis: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def finish(out_dir: str | Path, write_html: bool = True) -> dict[str, Any]:
-    """Analyse the store in ``out_dir`` and write the outputs.
+def finish(out_dir: str | Path, store: StudyStore) -> dict[str, Any]:
+    """Analyse the open store of ``out_dir`` and write ``summary.json`` (and ``tuned.toml``).
 
-    Writes ``summary.json``, ``tuned.toml`` (tune studies) and the report; returns the
-    analysis.
+    Returns the analysis (what the report draws).
     """
     out = Path(out_dir)
-    with StudyStore(out) as store:
-        spec = store.spec()
-        meta = store.meta()
-        analysis = plan.analyse(spec, store)
-        if spec["study"]["kind"] == "tune" and analysis.get("refine") and \
-                analysis.get("verify_vertices"):
-            scenario = scenario_from_dict(spec["scenario"])
-            doc = tuned_document(spec["study"]["name"], meta.get("spec_hash", ""),
-                                 meta.get("code_version", ""), scenario,
-                                 analysis["refine"]["best"], _verification(analysis))
-            analysis["tuned_hash"] = write_tuned(out / "tuned.toml", doc)
-        write_text_atomic(out / "summary.json", json.dumps(_clean_json(analysis), indent=1))
-        if write_html:
-            from wmr_opt.report.study_report import write_report
-
-            analysis["report"] = str(write_report(out, analysis, store))
+    spec = store.spec()
+    meta = store.meta()
+    analysis = study_analysis.analyse(spec, store)
+    if spec["study"]["kind"] == "tune" and analysis.get("refine") and \
+            analysis.get("verify_vertices"):
+        scenario = scenario_from_dict(spec["scenario"])
+        controller = controller_config(scenario, analysis["refine"]["best"])
+        provenance = {"study": spec["study"]["name"], "spec_hash": meta.get("spec_hash", ""),
+                      "code_version": meta.get("code_version", "")}
+        doc = tuned_document(controller, scenario.nominal, scenario.uncertainty,
+                             _verification(analysis), provenance)
+        analysis["tuned_hash"] = write_tuned(out / "tuned.toml", doc)
+    write_text_atomic(out / "summary.json", json.dumps(_clean_json(analysis), indent=1))
     return analysis

@@ -8,9 +8,8 @@ from typing import Any
 import numpy as np
 from scipy.stats import beta
 
-from wmr_opt.sim.metrics import METRIC_NAMES
+from wmr_opt.sim.metrics import LOWER_BOUND_METRICS, METRIC_NAMES
 from wmr_opt.study.evaluate import sample_failures, worst
-from wmr_opt.study.spec import LOWER_BOUND_METRICS
 
 QUANTILES = (0.5, 0.9, 0.95, 0.99)
 

@@ -34,8 +34,7 @@ from rich.progress import (
 )
 
 from wmr_opt.errors import StudyError
-from wmr_opt.study import plan
-from wmr_opt.study.evaluate import run_task
+from wmr_opt.study import stages
 from wmr_opt.study.spec import StudySpec
 from wmr_opt.study.store import StudyStore
 from wmr_opt.study.version import code_version
@@ -121,7 +120,7 @@ class InlineBackend(_Backend):
 
     def result(self, fut: _InlineFuture) -> list[dict[str, Any]]:
         """The outcomes of a finished task."""
-        return run_task(fut.task)
+        return stages.run_task(fut.task)
 
 
 def _worker_main(conn: Any, driver_pid: int) -> None:
@@ -135,7 +134,7 @@ def _worker_main(conn: Any, driver_pid: int) -> None:
         if job is None:
             return
         key, task = job
-        conn.send((key, run_task(task)))
+        conn.send((key, stages.run_task(task)))
 
 
 @dataclass
@@ -305,7 +304,7 @@ class DaskBackend(_Backend):
 
     def submit(self, task: dict[str, Any]) -> Any:
         """Start evaluating a task; returns a future."""
-        return self.client.submit(run_task, task, pure=False)
+        return self.client.submit(stages.run_task, task, pure=False)
 
     def wait_any(self, pending: set) -> tuple[set, set]:
         """Block until at least one future is done: (done, still pending)."""
@@ -435,7 +434,7 @@ class _StageRun:
 def _tasks(spec: StudySpec, stage: str, store: StudyStore, todo: list[str],
            per_task: int) -> Iterator[dict[str, Any]]:
     records = {r.id: r for r in store.points(stage=stage)}
-    kp = plan.kind_params_for_stage(spec, stage)
+    kp = stages.kind_params_for_stage(spec, stage)
     for k in range(0, len(todo), per_task):
         ids = todo[k:k + per_task]
         yield {"stage": stage, "scenario": spec.scenario, "criteria": spec.criteria,
@@ -490,9 +489,9 @@ def run_study(spec: StudySpec, out_dir: str | Path, *, fresh: bool = False,
                         disable=not show_progress, transient=False)
     try:
         with progress:
-            for stage in plan.STAGES[spec.kind]:
-                params = plan.plan_stage(spec, stage, store)
-                ids = [plan.point_id(spec.hash, version, stage, p) for p in params]
+            for stage in stages.KIND_STAGES[spec.kind]:
+                params = stages.plan_stage(spec, stage, store)
+                ids = [stages.point_id(spec.hash, version, stage, p) for p in params]
                 store.register(stage, zip(ids, params, strict=True))
                 todo = store.todo(ids)
                 outcome.stages.append(stage)
@@ -503,7 +502,7 @@ def run_study(spec: StudySpec, out_dir: str | Path, *, fresh: bool = False,
                 if backend is None:
                     backend = make_backend(workers, scheduler, dask_local)
                     outcome.backend = backend.name
-                per_task = plan.points_per_task(spec, stage, len(todo), backend.workers)
+                per_task = stages.points_per_task(spec, stage, len(todo), backend.workers)
                 run = _StageRun(backend, store, outcome, on_commit,
                                 _tasks(spec, stage, store, todo, per_task))
                 try:
@@ -522,7 +521,7 @@ def run_study(spec: StudySpec, out_dir: str | Path, *, fresh: bool = False,
             backend.close()
         outcome.status = store.status()
         outcome.complete = (not outcome.interrupted and outcome.failed == 0
-                            and len(outcome.stages) == len(plan.STAGES[spec.kind])
+                            and len(outcome.stages) == len(stages.KIND_STAGES[spec.kind])
                             and outcome.status["done"] == outcome.status["total"])
         store.close()
         outcome.wall_seconds = time.perf_counter() - t_start

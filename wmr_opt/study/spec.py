@@ -19,14 +19,10 @@ from typing import Any
 
 from wmr_opt.config import Table, load_toml
 from wmr_opt.errors import ConfigError
-from wmr_opt.sim.metrics import METRIC_NAMES
+from wmr_opt.sim.metrics import CRITERIA_METRICS
 from wmr_opt.sim.scenario import Scenario, scenario_from_dict
 
 KINDS = ("sweep", "montecarlo", "worstcase", "region", "tune")
-#: Metrics for which larger is better: their criteria are lower bounds.
-LOWER_BOUND_METRICS = ("min_p_norm_mps",)
-#: Metrics that can carry a criterion (all numeric metrics).
-CRITERIA_METRICS = tuple(m for m in METRIC_NAMES if m not in ("diverged", "diverged_at_s"))
 
 
 def _merge(base: dict, over: dict) -> dict:

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from wmr_opt.study.evaluate import CHATTER_METRIC
+from wmr_opt.sim.metrics import CHATTER_METRIC
 
 #: The three objectives of the Pareto front (all minimised, worst case over vertices).
 PARETO_AXES = ("max_error_m", "peak_wheel_torque_Nm", CHATTER_METRIC)

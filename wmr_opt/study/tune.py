@@ -3,26 +3,21 @@
 The grid stage is a sweep; the best feasible grid point starts a Nelder-Mead refinement
 in log-gain space (each evaluation is one batch over the box's vertices); the tuned gains
 are then verified on the vertices and by Monte Carlo, and written to ``tuned.toml`` with
-the box they were verified against, the verification results and a hash.
+the box they were verified against, the verification results and a hash
+(:mod:`wmr_opt.control.tuned`).
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
-import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from scipy.optimize import minimize
 
-from wmr_opt.config import Table, dump_toml, load_toml, write_text_atomic
-from wmr_opt.control.smc import SMCConfig
-from wmr_opt.errors import ConfigError
+from wmr_opt.sim.metrics import CHATTER_METRIC
 from wmr_opt.sim.scenario import Scenario
-from wmr_opt.study.evaluate import CHATTER_METRIC, evaluate_on_vertices
+from wmr_opt.study.evaluate import evaluate_on_vertices
 
 PENALTY = 1e3
 
@@ -105,75 +100,3 @@ def refine_point(scenario: Scenario, point: dict[str, Any], criteria: dict[str, 
     return {"start": start, "start_value": f(z0), "best": best,
             "value": objective_value(final["metrics"], kind_params),
             "history": history, "evaluations": len(history), "summary": final["summary"]}
-
-
-def tuned_document(spec_name: str, spec_hash: str, code_version: str, scenario: Scenario,
-                   gains: dict[str, Any], verification: dict[str, Any]) -> dict[str, Any]:
-    """The content of ``tuned.toml`` (without its hash)."""
-    cfg = SMCConfig(**{**scenario.controller.to_dict(),
-                       **{k: tuple(v) if isinstance(v, list) else v for k, v in gains.items()}})
-    ctl = {k: v for k, v in cfg.to_dict().items()}
-    box = scenario.uncertainty
-    return {
-        "controller": ctl,
-        "nominal": {k: v for k, v in scenario.resolved["nominal"].items()},
-        "uncertainty": {"mass": box.mass, "yaw_inertia": box.yaw_inertia,
-                        "wheel_radius": box.wheel_radius, "half_track": box.half_track,
-                        "d_max_Nm": list(box.d_max_Nm)},
-        "verification": verification,
-        "provenance": {"study": spec_name, "spec_hash": spec_hash,
-                       "code_version": code_version, "created_unix_s": float(int(time.time()))},
-    }
-
-
-def _clean(value: Any) -> Any:
-    """Drop None (TOML has no null) and turn tuples into lists, recursively."""
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items() if v is not None}
-    if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
-    return value
-
-
-def _content_hash(doc: dict[str, Any]) -> str:
-    body = _clean({k: v for k, v in doc.items() if k != "hash"})
-    return hashlib.sha256(json.dumps(body, sort_keys=True, allow_nan=True).encode()).hexdigest()
-
-
-def write_tuned(path: str | Path, doc: dict[str, Any]) -> str:
-    """Write ``tuned.toml`` atomically; returns its hash (SHA-256 of the content)."""
-    doc = _clean(doc)
-    digest = _content_hash(doc)
-    text = dump_toml({"hash": digest, **doc},
-                     header="Tuned controller config written by 'wmr-opt study run'.\n"
-                            "Read by 'wmr-opt simulate --controller' and the deployment code;\n"
-                            "the hash covers every other key: edit nothing by hand.")
-    write_text_atomic(path, text)
-    return digest
-
-
-def load_tuned(path: str | Path) -> tuple[SMCConfig, dict[str, Any]]:
-    """Read ``tuned.toml``, check its hash, and return the controller config and the document.
-
-    Raises
-    ------
-    ConfigError
-        If a key is missing or the hash does not match the content (edited or truncated).
-    """
-    doc = load_toml(path)
-    stored = doc.get("hash")
-    if not isinstance(stored, str):
-        raise ConfigError(f"{path}: hash: required key is missing (not a tuned config?)")
-    if _content_hash(doc) != stored:
-        raise ConfigError(f"{path}: hash: does not match the content (the file was edited "
-                          "or damaged)")
-    t = Table(doc.get("controller"), "controller")
-    kw: dict[str, Any] = {}
-    for key in ("gamma", "eta", "boundary_layer", "d_max_Nm"):
-        kw[key] = t.vector(key, 2, scalar_ok=True)
-    for key in ("rho", "wheel_torque_limit_Nm", "p_min_mps", "control_period_s"):
-        kw[key] = t.number(key)
-    kw["accel_estimate"] = t.string("accel_estimate")
-    kw["heading_switch"] = t.string("heading_switch")
-    t.finish()
-    return SMCConfig(**kw), doc

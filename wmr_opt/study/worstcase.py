@@ -16,9 +16,9 @@ from scipy.optimize import differential_evolution
 from scipy.stats import qmc
 
 from wmr_opt.model.params import PlantBatch
+from wmr_opt.sim.metrics import LOWER_BOUND_METRICS
 from wmr_opt.sim.scenario import Scenario
 from wmr_opt.study.evaluate import controller_vector, metrics_lists, seed_of, simulate
-from wmr_opt.study.spec import LOWER_BOUND_METRICS
 
 X_NAMES = ("mass_kg", "yaw_inertia_kgm2", "wheel_radius_m", "half_track_m", "d1_Nm", "d2_Nm")
 

@@ -1,0 +1,132 @@
+"""Tuned controller configs (``tuned.toml``): writing, hashing and strict reading.
+
+A tuned config holds the controller's ``[controller]`` table, the nominal model
+(``[nominal]``) and the uncertainty box (``[uncertainty]``) it was tuned and verified for,
+the verification results and the provenance, and a SHA-256 ``hash`` over everything
+else, so an edited or truncated file is refused. The tables are read with the same
+declarations as a scenario's (:class:`~wmr_opt.control.smc.SMCConfig`,
+:class:`~wmr_opt.model.params.RobotParams`, :class:`~wmr_opt.model.params.UncertaintyBox`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from wmr_opt.config import Table, dump_toml, load_toml, read_table, table_values, write_text_atomic
+from wmr_opt.control.smc import SMCConfig
+from wmr_opt.errors import ConfigError
+from wmr_opt.model.params import RobotParams, UncertaintyBox
+
+_HEADER = ("Tuned controller config written by 'wmr-opt study run'.\n"
+           "Read by 'wmr-opt simulate --controller' and the deployment code;\n"
+           "the hash covers every other key: edit nothing by hand.")
+
+
+@dataclass(frozen=True)
+class TunedConfig:
+    """A tuned controller config as read from ``tuned.toml``.
+
+    Attributes
+    ----------
+    controller : SMCConfig
+        The tuned gains and options (``d_max_Nm`` from the box).
+    nominal : RobotParams
+        The controller's model the gains were tuned for.
+    uncertainty : UncertaintyBox
+        The box the gains were verified against.
+    document : dict
+        The whole file (verification, provenance, hash).
+    """
+
+    controller: SMCConfig
+    nominal: RobotParams
+    uncertainty: UncertaintyBox
+    document: dict[str, Any]
+
+    @property
+    def hash(self) -> str:
+        """The config's content hash (SHA-256, hex)."""
+        return str(self.document["hash"])
+
+
+def clean_for_toml(value: Any) -> Any:
+    """Drop ``None`` (TOML has no null) and turn tuples into lists, recursively."""
+    if isinstance(value, dict):
+        return {k: clean_for_toml(v) for k, v in value.items() if v is not None}
+    if isinstance(value, (list, tuple)):
+        return [clean_for_toml(v) for v in value]
+    return value
+
+
+def content_hash(doc: dict[str, Any]) -> str:
+    """SHA-256 of the canonical JSON of a tuned document without its ``hash`` key."""
+    body = clean_for_toml({k: v for k, v in doc.items() if k != "hash"})
+    return hashlib.sha256(json.dumps(body, sort_keys=True, allow_nan=True).encode()).hexdigest()
+
+
+def tuned_document(controller: SMCConfig, nominal: RobotParams, box: UncertaintyBox,
+                   verification: dict[str, Any], provenance: dict[str, Any]
+                   ) -> dict[str, Any]:
+    """The content of ``tuned.toml`` (without its hash).
+
+    Parameters
+    ----------
+    controller : SMCConfig
+        The tuned controller.
+    nominal : RobotParams
+        Its nominal model.
+    box : UncertaintyBox
+        The uncertainty box it was verified against.
+    verification : dict
+        Verification results (vertices, Monte Carlo).
+    provenance : dict
+        Where it comes from (study name, spec hash, code version); the creation time
+        [unix s] is added.
+    """
+    return {
+        "controller": table_values(controller),
+        "nominal": table_values(nominal),
+        "uncertainty": table_values(box),
+        "verification": verification,
+        "provenance": {**provenance, "created_unix_s": float(int(time.time()))},
+    }
+
+
+def write_tuned(path: str | Path, doc: dict[str, Any]) -> str:
+    """Write ``tuned.toml`` atomically; returns its hash (SHA-256 of the content)."""
+    doc = clean_for_toml(doc)
+    digest = content_hash(doc)
+    write_text_atomic(path, dump_toml({"hash": digest, **doc}, header=_HEADER))
+    return digest
+
+
+def load_tuned(path: str | Path) -> TunedConfig:
+    """Read ``tuned.toml``, check its hash, and return the config.
+
+    Raises
+    ------
+    ConfigError
+        If a key is missing or malformed, or the hash does not match the content (the
+        file was edited or truncated).
+    """
+    doc = load_toml(path, "tuned config")
+    stored = doc.get("hash")
+    if not isinstance(stored, str):
+        raise ConfigError(f"{path}: hash: required key is missing (not a tuned config?)")
+    if content_hash(doc) != stored:
+        raise ConfigError(f"{path}: hash: does not match the content (the file was edited "
+                          "or damaged)")
+    try:
+        box = read_table(UncertaintyBox, Table(doc.get("uncertainty"), "uncertainty"))
+        nominal = read_table(RobotParams, Table(doc.get("nominal"), "nominal"))
+        controller = read_table(SMCConfig, Table(doc.get("controller"), "controller"))
+    except ConfigError as err:
+        raise ConfigError(f"{path}: {err}") from None
+    controller = dataclasses.replace(controller, d_max_Nm=box.d_max_Nm)
+    return TunedConfig(controller, nominal, box, doc)

@@ -1,0 +1,163 @@
+"""The scenario's ``[reference]`` table: one declaration per reference kind.
+
+``kind`` selects the dataclass; its fields are the kind's config keys
+(:func:`wmr_opt.config.key`), and its ``trajectory`` method builds the
+:class:`~wmr_opt.trajectory.Trajectory` the controller tracks. Degrees appear only in keys
+ending ``_deg``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wmr_opt.config import REQUIRED, Table, check_fields, key, read_table, table_values
+from wmr_opt.errors import ConfigError
+from wmr_opt.trajectory import (
+    CircleTrajectory,
+    FigureEightTrajectory,
+    LineTrajectory,
+    Trajectory,
+    WaypointTrajectory,
+)
+
+
+@dataclass(frozen=True)
+class CircleReference:
+    """``kind = "circle"``: constant speed on a circle."""
+
+    center_m: tuple[float, float] = key((0.3, 0.9), "vector", length=2, unit="m",
+                                        help="centre of the circle")
+    radius_m: float = key(0.5, "number", unit="m", minimum=0, exclusive=True, help="radius")
+    speed_mps: float = key(0.1, "number", unit="m/s", minimum=0, exclusive=True,
+                           help="speed along the circle")
+    start_angle_deg: float = key(-90.0, "number", unit="deg",
+                                 help="polar angle of the start point about the centre")
+    clockwise: bool = key(False, "boolean", help="travel clockwise")
+
+    def __post_init__(self) -> None:
+        check_fields(self, "reference")
+
+    def trajectory(self, duration_s: float) -> Trajectory:
+        """The reference over ``duration_s`` [s]."""
+        return CircleTrajectory(self.center_m, self.radius_m, self.speed_mps,
+                                math.radians(self.start_angle_deg), duration_s, self.clockwise)
+
+
+@dataclass(frozen=True)
+class LineReference:
+    """``kind = "line"``: constant speed along a straight line."""
+
+    start_m: tuple[float, float] = key((0.3, 0.4), "vector", length=2, unit="m",
+                                       help="start point")
+    heading_deg: float = key(0.0, "number", unit="deg", help="direction of travel")
+    speed_mps: float = key(0.1, "number", unit="m/s", minimum=0, exclusive=True,
+                           help="speed")
+
+    def __post_init__(self) -> None:
+        check_fields(self, "reference")
+
+    def trajectory(self, duration_s: float) -> Trajectory:
+        """The reference over ``duration_s`` [s]."""
+        return LineTrajectory(self.start_m, math.radians(self.heading_deg), self.speed_mps,
+                              duration_s)
+
+
+@dataclass(frozen=True)
+class FigureEightReference:
+    """``kind = "figure8"``: a lemniscate-like figure eight."""
+
+    center_m: tuple[float, float] = key((0.0, 0.0), "vector", length=2, unit="m",
+                                        help="centre of the figure")
+    amplitude_m: float = key(0.5, "number", unit="m", minimum=0, exclusive=True,
+                             help="half-width of the figure")
+    period_s: float = key(40.0, "number", unit="s", minimum=0, exclusive=True,
+                          help="time of one figure")
+
+    def __post_init__(self) -> None:
+        check_fields(self, "reference")
+
+    def trajectory(self, duration_s: float) -> Trajectory:
+        """The reference over ``duration_s`` [s]."""
+        return FigureEightTrajectory(self.center_m, self.amplitude_m, self.period_s,
+                                     duration_s)
+
+
+@dataclass(frozen=True)
+class WaypointsReference:
+    """``kind = "waypoints"``: a polyline through points, rounded and timed."""
+
+    points_m: tuple[tuple[float, float], ...] = key(
+        REQUIRED, "points", unit="m", min_count=2, help="the waypoints [[x, y], ...]")
+    speed_mps: float = key(0.1, "number", unit="m/s", minimum=0, exclusive=True,
+                           help="cruise speed")
+    max_accel_mps2: float | None = key(None, "number", unit="m/s^2", minimum=0,
+                                       exclusive=True, optional=True,
+                                       help="peak acceleration of the start and stop ramps; "
+                                            "none: start and end at cruise speed")
+
+    def __post_init__(self) -> None:
+        check_fields(self, "reference")
+
+    def trajectory(self, duration_s: float) -> Trajectory:
+        """The reference (its own duration; ``duration_s`` is not used)."""
+        return WaypointTrajectory(np.array(self.points_m), self.speed_mps, self.max_accel_mps2)
+
+
+@dataclass(frozen=True)
+class PlanReference:
+    """``kind = "plan"``: the planned, smoothed and timed path of a map file."""
+
+    map: str = key(REQUIRED, "string",
+                   help="map file for 'wmr-opt plan', relative to the scenario")
+    speed_mps: float | None = key(None, "number", unit="m/s", minimum=0, exclusive=True,
+                                  optional=True, help="cruise speed (default: the map's)")
+    max_accel_mps2: float | None = key(None, "number", unit="m/s^2", minimum=0,
+                                       exclusive=True, optional=True,
+                                       help="peak ramp acceleration (default: the map's)")
+
+    def __post_init__(self) -> None:
+        check_fields(self, "reference")
+
+    def trajectory(self, duration_s: float) -> Trajectory:
+        """The planned reference (its own duration; ``duration_s`` is not used)."""
+        from wmr_opt.planning import trajectory_from_map
+
+        path = Path(self.map)
+        if not path.is_file():
+            raise ConfigError(f"reference.map: no such map file {path}")
+        return trajectory_from_map(path, speed_mps=self.speed_mps,
+                                   max_accel_mps2=self.max_accel_mps2)
+
+
+#: Reference kinds and their declarations.
+REFERENCE_KINDS: dict[str, type] = {
+    "circle": CircleReference, "line": LineReference, "figure8": FigureEightReference,
+    "waypoints": WaypointsReference, "plan": PlanReference,
+}
+
+AnyReference = (CircleReference | LineReference | FigureEightReference | WaypointsReference
+                | PlanReference)
+
+
+def read_reference(table: Table, base_dir: Path) -> AnyReference:
+    """Read ``[reference]``: ``kind`` (default ``"circle"``) and that kind's keys.
+
+    A ``plan`` reference's map path is resolved against ``base_dir``.
+    """
+    kind = table.string("kind", "circle", tuple(REFERENCE_KINDS))
+    spec = read_table(REFERENCE_KINDS[kind], table)
+    if isinstance(spec, PlanReference):
+        spec = PlanReference(str((base_dir / spec.map).resolve()), spec.speed_mps,
+                             spec.max_accel_mps2)
+    return spec
+
+
+def reference_values(spec: AnyReference) -> dict[str, Any]:
+    """The resolved ``[reference]`` table: ``kind`` and the kind's keys."""
+    kind = next(k for k, cls in REFERENCE_KINDS.items() if isinstance(spec, cls))
+    return {"kind": kind, **table_values(spec)}
