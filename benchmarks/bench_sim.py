@@ -30,7 +30,7 @@ from scipy.integrate import solve_ivp
 from wmr_opt.control.smc import SMCConfig
 from wmr_opt.model.params import RobotParams, UncertaintyBox
 from wmr_opt.sim import kernel
-from wmr_opt.sim.batch import simulate_batch
+from wmr_opt.sim.batch import BatchInputs, RunSettings, simulate_batch
 from wmr_opt.trajectory import CircleTrajectory
 
 RP, BOX = RobotParams(), UncertaintyBox()
@@ -133,13 +133,14 @@ def peak_memory_child(n: int) -> float:
         "import math, numpy as np, resource\n"
         "from wmr_opt.control.smc import SMCConfig\n"
         "from wmr_opt.model.params import RobotParams, UncertaintyBox\n"
-        "from wmr_opt.sim.batch import simulate_batch\n"
+        "from wmr_opt.sim.batch import BatchInputs, RunSettings, simulate_batch\n"
         "from wmr_opt.trajectory import CircleTrajectory\n"
         "rp, box = RobotParams(), UncertaintyBox()\n"
         f"pl = box.sample({n}, np.random.default_rng(0), rp)\n"
         "cp = SMCConfig().parameter_vector(rp, box)\n"
         "tr = CircleTrajectory((0.3, 0.9), 0.5, 0.1, -math.pi / 2, 20.0)\n"
-        "r = simulate_batch(tr, pl, cp, [0.28, 0.395, math.radians(5), 0, 0])\n"
+        "r = simulate_batch(tr, BatchInputs(pl, cp, [0.28, 0.395, math.radians(5), 0, 0]),\n"
+        "                   RunSettings())\n"
         "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, r.elapsed_s)\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
@@ -160,12 +161,13 @@ def main() -> None:
     if kernel.find_compiler() is None:
         print("no C compiler: wmr_opt runs its NumPy path")
     t0 = time.perf_counter()
-    simulate_batch(TRAJ, plants, cp, Q0, duration_s=0.01)  # build + compile (cached)
+    # build + compile (cached)
+    simulate_batch(TRAJ, BatchInputs(plants, cp, Q0), RunSettings(duration_s=0.01))
     print(f"kernel build/compile/load: {time.perf_counter() - t0:.2f} s (cached after the "
           "first run)")
     best = math.inf
     for _ in range(3):
-        res = simulate_batch(TRAJ, plants, cp, Q0)
+        res = simulate_batch(TRAJ, BatchInputs(plants, cp, Q0), RunSettings())
         best = min(best, res.elapsed_s)
     ours = n * steps / best
     print(f"wmr_opt ({res.backend}): {best:.3f} s  ->  {ours / 1e6:.1f} M sample-steps/s, "
@@ -192,7 +194,8 @@ def main() -> None:
 
     npath_n, npath_steps = 1000, 500
     t0 = time.perf_counter()
-    simulate_batch(TRAJ, plants, cp, Q0, duration_s=npath_steps * DT, backend="numpy")
+    simulate_batch(TRAJ, BatchInputs(plants, cp, Q0), RunSettings(duration_s=npath_steps * DT),
+                   backend="numpy")
     t_gen = (time.perf_counter() - t0) * (n / npath_n) * (steps / npath_steps)
     print(f"wmr_opt NumPy path (no compiler): {t_gen:.1f} s extrapolated  ->  "
           f"{t_gen / best:.1f}x slower than the C kernel")

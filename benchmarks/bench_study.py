@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from wmr_opt.model.params import PlantBatch
-from wmr_opt.sim.batch import simulate_batch
+from wmr_opt.sim.batch import BatchInputs, simulate_batch
 from wmr_opt.study.evaluate import controller_vector
 from wmr_opt.study.runner import run_study
 from wmr_opt.study.spec import spec_from_dict
@@ -53,10 +53,8 @@ def direct_simulation_time(spec: object, workers: int) -> tuple[float, int]:
     plants = PlantBatch(np.vstack([vert.params] * len(gains)),
                         np.vstack([vert.disturbance_Nm] * len(gains)))
     t0 = time.perf_counter()
-    res = simulate_batch(scenario.reference, plants, cpar, scenario.initial_state,
-                         duration_s=scenario.duration_s, step_s=scenario.step_s,
-                         control_period_s=scenario.controller.control_period_s,
-                         rms_after_s=scenario.rms_after_s, threads=workers)
+    res = simulate_batch(scenario.reference, BatchInputs(plants, cpar, scenario.initial_state),
+                         scenario.settings(), threads=workers)
     return time.perf_counter() - t0, res.n_samples
 
 

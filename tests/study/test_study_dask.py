@@ -39,3 +39,14 @@ def test_same_results_on_an_existing_dask_scheduler_and_a_local_cluster(tmp_path
     assert _results(tmp_path / "local") == expected
     with StudyStore(tmp_path / "local") as st:
         assert st.status()["done"] == 4
+
+
+def test_missing_dask_is_one_clear_error(monkeypatch):
+    import sys
+
+    from wmr_opt.errors import StudyError
+    from wmr_opt.study.backends import make_backend
+
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
+    with pytest.raises(StudyError, match=r"wmr-opt\[dask\]"):
+        make_backend(dask_local=1)

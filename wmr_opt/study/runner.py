@@ -9,338 +9,26 @@ after committing what finished; a killed driver takes its local workers with it.
 
 from __future__ import annotations
 
-import ctypes
 import logging
-import os
-import signal
-import sys
-import threading
 import time
-from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
 from rich.console import Console
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
+from rich.progress import Progress
 
 from wmr_opt.errors import StudyError
+from wmr_opt.sim.kernel import compiled_kernel
 from wmr_opt.study import stages
+from wmr_opt.study.backends import Backend, make_backend
+from wmr_opt.study.progress import stage_progress
 from wmr_opt.study.spec import StudySpec
 from wmr_opt.study.store import StudyStore
 from wmr_opt.study.version import code_version
 
 logger = logging.getLogger(__name__)
-
-
-def _die_with_parent(driver_pid: int) -> None:
-    """Worker initializer: exit when the driver dies, and leave Ctrl-C to the driver.
-
-    The driver may have died while this worker was still starting, so its pid is checked
-    at once; then the kernel is asked to kill us with it (Linux), and a watchdog thread
-    covers other systems.
-    """
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    parent = driver_pid
-    if os.getppid() != parent:
-        os._exit(1)
-    if sys.platform.startswith("linux"):
-        try:
-            libc = ctypes.CDLL("libc.so.6", use_errno=True)
-            libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-        except OSError:
-            pass
-        if os.getppid() != parent:  # died between the check and prctl
-            os._exit(1)
-
-    def watchdog() -> None:  # fallback where prctl is unavailable
-        while True:
-            time.sleep(1.0)
-            if os.getppid() != parent:
-                os._exit(1)
-
-    threading.Thread(target=watchdog, daemon=True).start()
-
-
-class _Backend(ABC):
-    """Submit tasks and collect finished ones; subclasses wrap one executor."""
-
-    name = "inline"
-    workers = 1
-
-    @property
-    def in_flight(self) -> int:
-        """Tasks kept submitted at once, so no worker waits while the driver commits."""
-        return 3 * self.workers
-
-    @abstractmethod
-    def submit(self, task: dict[str, Any]) -> Any:
-        """Start evaluating a task; returns a future."""
-
-    @abstractmethod
-    def wait_any(self, pending: set) -> tuple[set, set]:
-        """Block until at least one future is done: (done, still pending)."""
-
-    def result(self, fut: Any) -> list[dict[str, Any]]:
-        """The outcomes of a finished task."""
-        return fut.result()
-
-    def abort(self, pending: set) -> None:  # noqa: B027 - nothing to stop by default
-        """Stop everything at once (Ctrl-C)."""
-
-    def close(self) -> None:  # noqa: B027 - nothing to release by default
-        """Release the executor."""
-
-
-class _InlineFuture:
-    def __init__(self, task: dict[str, Any]) -> None:
-        self.task = task
-
-
-class InlineBackend(_Backend):
-    """Evaluate in the driver process, one task at a time (debugging, tiny studies)."""
-
-    def submit(self, task: dict[str, Any]) -> _InlineFuture:
-        """Start evaluating a task; returns a future."""
-        return _InlineFuture(task)
-
-    def wait_any(self, pending: set) -> tuple[set, set]:
-        """Block until at least one future is done: (done, still pending)."""
-        fut = next(iter(pending))
-        return {fut}, pending - {fut}
-
-    def result(self, fut: _InlineFuture) -> list[dict[str, Any]]:
-        """The outcomes of a finished task."""
-        return stages.run_task(fut.task)
-
-
-def _worker_main(conn: Any, driver_pid: int) -> None:
-    """Loop of a local worker process: evaluate the tasks sent on ``conn`` until ``None``."""
-    _die_with_parent(driver_pid)
-    while True:
-        try:
-            job = conn.recv()
-        except EOFError:
-            return
-        if job is None:
-            return
-        key, task = job
-        conn.send((key, stages.run_task(task)))
-
-
-@dataclass
-class _Worker:
-    proc: Any
-    conn: Any
-    task_key: int | None = None
-
-
-class LocalPoolBackend(_Backend):
-    """Spawned worker processes on this machine, each with its own pipe.
-
-    Workers start with SIGINT ignored (a Ctrl-C in the terminal reaches the driver alone,
-    which stops cleanly) and die with the driver. Each has a private pipe, so a worker
-    killed at any moment (e.g. by the OOM killer) can hold no lock the others need: only
-    its own task fails, a replacement starts, and the run goes on.
-
-    Parameters
-    ----------
-    workers : int
-        Number of worker processes.
-    """
-
-    name = "local"
-
-    def __init__(self, workers: int) -> None:
-        self.workers = workers
-        self.ctx = get_context("spawn")
-        self.pool: list[_Worker] = []
-        self.backlog: list[tuple[int, dict[str, Any]]] = []
-        self.finished: dict[int, list[dict[str, Any]] | Exception] = {}
-        self._next_key = 0
-        for _ in range(workers):
-            self._spawn()
-
-    def _spawn(self) -> None:
-        parent, child = self.ctx.Pipe()
-        try:
-            previous = signal.signal(signal.SIGINT, signal.SIG_IGN)  # inherited by the child
-        except ValueError:  # not the main thread
-            previous = None
-        try:
-            proc = self.ctx.Process(target=_worker_main, args=(child, os.getpid()),
-                                    daemon=True)
-            proc.start()
-        finally:
-            if previous is not None:
-                signal.signal(signal.SIGINT, previous)
-        child.close()
-        self.pool.append(_Worker(proc, parent))
-
-    def submit(self, task: dict[str, Any]) -> int:
-        """Queue a task; returns its key."""
-        key = self._next_key
-        self._next_key += 1
-        self.backlog.append((key, task))
-        self._dispatch()
-        return key
-
-    def _dispatch(self) -> None:
-        for w in self.pool:
-            if not self.backlog:
-                return
-            if w.task_key is None and w.proc.exitcode is None:
-                key, task = self.backlog.pop(0)
-                try:
-                    w.conn.send((key, task))
-                    w.task_key = key
-                except OSError as err:
-                    self.finished[key] = RuntimeError(f"could not reach worker: {err}")
-
-    def _retire(self, w: _Worker, why: str) -> None:
-        if w.task_key is not None:
-            self.finished[w.task_key] = RuntimeError(why)
-        self.pool.remove(w)
-        w.conn.close()
-        self._spawn()
-
-    def wait_any(self, pending: set) -> tuple[set, set]:
-        """Block until at least one submitted task is done: (done, still pending)."""
-        from multiprocessing.connection import wait as conn_wait
-
-        while not (pending & self.finished.keys()):
-            self._dispatch()
-            busy = {w.conn: w for w in self.pool if w.task_key is not None}
-            sentinels = {w.proc.sentinel: w for w in self.pool}
-            for ready in conn_wait(list(busy) + list(sentinels), timeout=1.0):
-                if ready in busy:
-                    w = busy[ready]
-                    try:
-                        key, items = w.conn.recv()
-                    except (EOFError, OSError):
-                        continue  # the sentinel reports the death
-                    self.finished[key] = items
-                    w.task_key = None
-            for w in list(self.pool):
-                if w.proc.exitcode is not None:
-                    self._retire(w, f"worker process {w.proc.pid} died "
-                                    f"(exit code {w.proc.exitcode})")
-        done = pending & self.finished.keys()
-        return done, pending - done
-
-    def result(self, key: int) -> list[dict[str, Any]]:
-        """The outcomes of a finished task (raises if its worker died)."""
-        out = self.finished.pop(key)
-        if isinstance(out, Exception):
-            raise out
-        return out
-
-    def abort(self, pending: set) -> None:
-        """Stop everything at once (Ctrl-C)."""
-        for w in self.pool:
-            w.proc.kill()
-        for w in self.pool:
-            w.proc.join(timeout=5)
-            w.conn.close()
-        self.pool = []
-
-    def close(self) -> None:
-        """Stop the workers (they finish no further task)."""
-        for w in self.pool:
-            try:
-                w.conn.send(None)
-            except OSError:
-                pass
-        for w in self.pool:
-            w.proc.join(timeout=10)
-            if w.proc.exitcode is None:
-                w.proc.kill()
-            w.conn.close()
-        self.pool = []
-
-
-class DaskBackend(_Backend):
-    """A Dask cluster: an existing scheduler, or a local one bound to 127.0.0.1.
-
-    Parameters
-    ----------
-    scheduler : str, optional
-        Address of a running scheduler, ``tcp://HOST:PORT``.
-    local_workers : int, optional
-        Without ``scheduler``: start a ``LocalCluster`` of this many single-threaded worker
-        processes on 127.0.0.1, dashboard off.
-    """
-
-    name = "dask"
-
-    def __init__(self, scheduler: str | None = None, local_workers: int | None = None) -> None:
-        from distributed import Client, LocalCluster
-
-        self.cluster = None
-        if scheduler:
-            self.client = Client(scheduler, timeout="20s")
-        else:
-            import dask
-
-            # Our own cluster: no statistical profiler sampling the workers every 10 ms.
-            with dask.config.set({"distributed.worker.profile.enabled": False}):
-                self.cluster = LocalCluster(n_workers=local_workers or 1,
-                                            threads_per_worker=1, processes=True,
-                                            host="127.0.0.1", dashboard_address=None,
-                                            silence_logs=logging.ERROR)
-            self.client = Client(self.cluster)
-        info = self.client.scheduler_info()
-        self.workers = max(1, len(info.get("workers", {})))
-        self.address = self.client.scheduler.address
-
-    def submit(self, task: dict[str, Any]) -> Any:
-        """Start evaluating a task; returns a future."""
-        return self.client.submit(stages.run_task, task, pure=False)
-
-    def wait_any(self, pending: set) -> tuple[set, set]:
-        """Block until at least one future is done: (done, still pending)."""
-        from distributed import wait as dwait
-
-        res = dwait(list(pending), return_when="FIRST_COMPLETED")
-        return set(res.done), set(res.not_done)
-
-    def abort(self, pending: set) -> None:
-        """Stop everything at once (Ctrl-C)."""
-        self.client.cancel(list(pending))
-        self.close()
-
-    def close(self) -> None:
-        """Release the executor."""
-        try:
-            self.client.close()
-        finally:
-            if self.cluster is not None:
-                self.cluster.close()
-
-
-def make_backend(workers: int | None = None, scheduler: str | None = None,
-                 dask_local: int | None = None) -> _Backend:
-    """Choose the back end for a run.
-
-    ``scheduler`` (or ``DASK_SCHEDULER_ADDRESS``) for an existing Dask cluster, a local
-    Dask cluster, in-process (``workers=0``), or a local pool (default: one per core).
-    """
-    scheduler = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS") or None
-    if scheduler or dask_local:
-        return DaskBackend(scheduler, dask_local)
-    n = (os.cpu_count() or 1) if workers is None else workers
-    if n == 0:
-        return InlineBackend()
-    return LocalPoolBackend(n)
 
 
 @dataclass
@@ -366,7 +54,7 @@ class _StageRun:
     recorded as failed, to be retried on the next run.
     """
 
-    def __init__(self, backend: _Backend, store: StudyStore, outcome: RunOutcome,
+    def __init__(self, backend: Backend, store: StudyStore, outcome: RunOutcome,
                  on_commit: Callable[[int], None] | None,
                  tasks: Iterator[dict[str, Any]]) -> None:
         self.backend, self.store, self.outcome = backend, store, outcome
@@ -442,6 +130,15 @@ def _tasks(spec: StudySpec, stage: str, store: StudyStore, todo: list[str],
                "points": [{"id": i, "params": records[i].params} for i in ids]}
 
 
+def _register_stage(spec: StudySpec, stage: str, store: StudyStore, version: str
+                    ) -> tuple[list[str], list[str]]:
+    """Plan a stage's points, register them in the store; returns (all ids, ids to do)."""
+    params = stages.plan_stage(spec, stage, store)
+    ids = [stages.point_id(spec.hash, version, stage, p) for p in params]
+    store.register(stage, zip(ids, params, strict=True))
+    return ids, store.todo(ids)
+
+
 def run_study(spec: StudySpec, out_dir: str | Path, *, fresh: bool = False,
               workers: int | None = None, scheduler: str | None = None,
               dask_local: int | None = None, show_progress: bool = True,
@@ -479,21 +176,14 @@ def run_study(spec: StudySpec, out_dir: str | Path, *, fresh: bool = False,
     store = StudyStore(out_dir, spec.hash, spec.resolved, version, fresh=fresh)
     outcome = RunOutcome(Path(out_dir), store.status())
     console = console or Console(stderr=True)
-    from wmr_opt.sim.kernel import compiled_kernel
 
     compiled_kernel(spec.scenario["controller"]["accel_estimate"])  # compile once, here
-    backend: _Backend | None = None
-    progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(),
-                        MofNCompleteColumn(), TextColumn("{task.fields[rate]}"),
-                        TimeElapsedColumn(), TimeRemainingColumn(), console=console,
-                        disable=not show_progress, transient=False)
+    backend: Backend | None = None
+    progress = stage_progress(console, show_progress)
     try:
         with progress:
             for stage in stages.KIND_STAGES[spec.kind]:
-                params = stages.plan_stage(spec, stage, store)
-                ids = [stages.point_id(spec.hash, version, stage, p) for p in params]
-                store.register(stage, zip(ids, params, strict=True))
-                todo = store.todo(ids)
+                ids, todo = _register_stage(spec, stage, store, version)
                 outcome.stages.append(stage)
                 bar = progress.add_task(f"{spec.name}: {stage}", total=len(ids),
                                         completed=len(ids) - len(todo), rate="")

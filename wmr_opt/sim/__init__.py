@@ -1,0 +1,1 @@
+"""The vectorised closed-loop simulator: generated C kernel, batch runs, metrics, scenarios."""
