@@ -22,6 +22,7 @@ import numpy as np
 
 from wmr_opt.control.limits import saturate_expr
 from wmr_opt.errors import ConfigError
+from wmr_opt.model.angles import wrap_angle
 from wmr_opt.model.dynamics import reduced_rhs_expr
 from wmr_opt.model.params import RobotParams, UncertaintyBox, b1_of
 
@@ -158,11 +159,6 @@ def _switch(s: ca.SX, width: ca.SX) -> ca.SX:
     return ca.if_else(width > 0, layer, ca.sign(s))
 
 
-def _wrap(angle: ca.SX) -> ca.SX:
-    """Wrap to (-pi, pi] without trigonometry: ``a - 2 pi ceil((a - pi) / (2 pi))``."""
-    return angle - 2.0 * math.pi * ca.ceil((angle - math.pi) / (2.0 * math.pi))
-
-
 def _symbols() -> dict[str, ca.SX]:
     return {"q": ca.SX.sym("q", 5), "ref": ca.SX.sym("ref", 8),
             "cpar": ca.SX.sym("cpar", len(CONTROLLER_PARAM_NAMES)),
@@ -255,7 +251,7 @@ def control_law(accel_estimate: str = "nominal") -> ca.Function:
         vd_value = b1_of(*(plant[i] for i in range(5))) * (u1 + d[0])
     psi, psid = g["psi"], g["psid"]
     psidd = ca.substitute(g["psidd"], vd, vd_value)
-    M = _wrap(psi - phi)
+    M = wrap_angle(psi - phi)
     s2 = (psid - w) + rho * M
     h = psidd + rho * (psid - w)
     u2 = bh2 * h + u2n_sign * eta2 * (d2max + bm2 * ca.fabs(h)) * _switch(s2, phi2)

@@ -14,22 +14,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from wmr_opt.model.angles import wrap_angle  # noqa: E402
 from wmr_opt.model.params import RobotParams  # noqa: E402
+from wmr_opt.report.figures import save_figure  # noqa: E402
 from wmr_opt.sim.batch import Trace  # noqa: E402
 
 logger = logging.getLogger(__name__)
-
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2 * np.pi) - np.pi
-
-
-def _save(fig: plt.Figure, folder: Path, name: str, fmt: str) -> Path:
-    path = folder / f"{name}.{fmt}"
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
 
 
 def plot_run(trace: Trace, robot: RobotParams, folder: str | Path, sample: int = 0,
@@ -56,7 +46,7 @@ def plot_run(trace: Trace, robot: RobotParams, folder: str | Path, sample: int =
     ref = trace.reference
     e1_mm = 1e3 * (ch["x_m"] - ref.x[0])
     e2_mm = 1e3 * (ch["y_m"] - ref.y[0])
-    e3_deg = np.degrees(_wrap(ch["phi_rad"] - ref.phi[0]))
+    e3_deg = np.degrees(wrap_angle(ch["phi_rad"] - ref.phi[0]))
     files = []
 
     for name, t_end, title in (("fig11_tracking_errors", t[-1], "Tracking errors (full time)"),
@@ -76,7 +66,7 @@ def plot_run(trace: Trace, robot: RobotParams, folder: str | Path, sample: int =
         lines2 = ax2.get_legend_handles_labels()
         ax.legend(lines[0] + lines2[0], lines[1] + lines2[1], loc="upper right")
         ax.grid(True, alpha=0.3)
-        files.append(_save(fig, out, name, fmt))
+        files.append(save_figure(fig, out, name, fmt))
 
     for name, key, label, title in (
             ("fig13_s1", "s1_mps", "s1 [m/s]", "Sliding surface s1 (speed)"),
@@ -89,7 +79,7 @@ def plot_run(trace: Trace, robot: RobotParams, folder: str | Path, sample: int =
         ax.set_ylabel(label)
         ax.set_title(title)
         ax.grid(True, alpha=0.3)
-        files.append(_save(fig, out, name, fmt))
+        files.append(save_figure(fig, out, name, fmt))
 
     keep6 = t <= 6.0
     fig, ax = plt.subplots(figsize=(7, 3.5))
@@ -98,7 +88,7 @@ def plot_run(trace: Trace, robot: RobotParams, folder: str | Path, sample: int =
     ax.set_ylabel("omega [rad/s]")
     ax.set_title("Angular velocity (first 6 s)")
     ax.grid(True, alpha=0.3)
-    files.append(_save(fig, out, "fig17_angular_velocity_6s", fmt))
+    files.append(save_figure(fig, out, "fig17_angular_velocity_6s", fmt))
 
     right = (ch["v_mps"] + robot.half_track_m * ch["w_radps"]) / robot.wheel_radius_m
     left = (ch["v_mps"] - robot.half_track_m * ch["w_radps"]) / robot.wheel_radius_m
@@ -112,7 +102,7 @@ def plot_run(trace: Trace, robot: RobotParams, folder: str | Path, sample: int =
         ax.set_title(title)
         ax.legend()
         ax.grid(True, alpha=0.3)
-        files.append(_save(fig, out, name, fmt))
+        files.append(save_figure(fig, out, name, fmt))
 
     fig, ax = plt.subplots(figsize=(5.5, 5.5))
     ax.plot(ref.x[0], ref.y[0], "k--", lw=1, label="reference")
@@ -124,7 +114,7 @@ def plot_run(trace: Trace, robot: RobotParams, folder: str | Path, sample: int =
     ax.set_title("Path of the axle midpoint")
     ax.legend()
     ax.grid(True, alpha=0.3)
-    files.append(_save(fig, out, "path", fmt))
+    files.append(save_figure(fig, out, "path", fmt))
 
     fig, ax = plt.subplots(figsize=(7, 3.5))
     ax.plot(t, ch["tau1_Nm"], lw=0.6, label="tau1 (right)")
@@ -134,6 +124,6 @@ def plot_run(trace: Trace, robot: RobotParams, folder: str | Path, sample: int =
     ax.set_title("Wheel torques")
     ax.legend()
     ax.grid(True, alpha=0.3)
-    files.append(_save(fig, out, "wheel_torques", fmt))
+    files.append(save_figure(fig, out, "wheel_torques", fmt))
     logger.info("wrote %d figures to %s", len(files), out)
     return files
