@@ -13,7 +13,6 @@ explicit choice (``nominal``, ``equivalent`` or ``true``).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from functools import cache
 

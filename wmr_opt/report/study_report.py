@@ -1,7 +1,7 @@
 """The report of a study: a static HTML page with figures, read from the store.
 
 Nothing is recomputed: the page shows the resolved spec, the code version, the store's
-status and the kind's analysis (:func:`wmr_opt.study.plan.analyse`). The page is the
+status and the kind's analysis (:func:`wmr_opt.study.analysis.analyse`). The page is the
 template ``templates/study.html`` (one included template per section), figures are PNGs
 next to it (:mod:`wmr_opt.report.study_figures`).
 """
@@ -137,7 +137,7 @@ def write_report(out_dir: str | Path, analysis: dict[str, Any],
     out_dir : path
         The study's output folder; the page goes to its ``report/`` subfolder.
     analysis : dict
-        The kind's analysis (:func:`wmr_opt.study.plan.analyse`), with ``kind`` and
+        The kind's analysis (:func:`wmr_opt.study.analysis.analyse`), with ``kind`` and
         ``status``.
     store : StudyStore
         The open store (resolved spec, metadata and the Monte Carlo results).
