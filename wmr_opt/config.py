@@ -395,6 +395,28 @@ def dump_toml(data: dict[str, Any], header: str = "") -> str:
     return "\n".join(lines) + "\n"
 
 
+def json_ready(value: Any) -> Any:
+    """A value as strict JSON can hold it, recursively.
+
+    NumPy arrays and scalars become lists and Python numbers, tuples become lists, and
+    non-finite floats (NaN, infinity: "does not exist", e.g. never settled) become
+    ``None`` (JSON null).
+    """
+    import numpy as np
+
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    elif isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(v) for v in value]
+    return value
+
+
 def write_text_atomic(path: str | Path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file and a rename (never truncated)."""
     import os

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 from pathlib import Path
 
 import click
@@ -14,15 +13,8 @@ from rich.markup import escape
 from rich.table import Table as RichTable
 
 from wmr_opt.commands.common import cli_errors
-from wmr_opt.config import dump_toml, write_text_atomic
+from wmr_opt.config import dump_toml, json_ready, write_text_atomic
 from wmr_opt.sim.metrics import METRIC_DESCRIPTIONS, METRIC_NAMES
-
-
-def _jsonable(values: np.ndarray) -> list:
-    """Per-sample values for JSON: booleans stay booleans, non-finite numbers become null."""
-    if values.dtype == bool:
-        return [bool(v) for v in values]
-    return [float(v) if math.isfinite(v) else None for v in values]
 
 
 def metrics_payload(result, scenario) -> dict:  # noqa: ANN001 - BatchResult, Scenario
@@ -31,7 +23,7 @@ def metrics_payload(result, scenario) -> dict:  # noqa: ANN001 - BatchResult, Sc
         "samples": result.n_samples,
         "elapsed_s": result.elapsed_s,
         "backend": result.backend,
-        "metrics": {name: _jsonable(result.metrics[name]) for name in METRIC_NAMES},
+        "metrics": {name: json_ready(result.metrics[name]) for name in METRIC_NAMES},
         "units_note": "null marks a value that does not exist (e.g. never settled)",
         "scenario": scenario.resolved,
     }

@@ -1,4 +1,4 @@
-"""Dynamics of the differential-drive robot (EQUATIONS.md §1), symbolic and numeric.
+"""Dynamics of the differential-drive robot (docs/equations.md §1), symbolic and numeric.
 
 State ``q = [x, y, phi, v, w]``: position of the axle midpoint [m], heading [rad],
 forward speed [m/s], yaw rate [rad/s]. Inputs ``u = [u1, u2] = [tau1 + tau2, tau1 - tau2]``
@@ -17,12 +17,9 @@ import numpy as np
 
 from wmr_opt.model.params import b1_of, b2_of
 
-#: Names of the reduced state, in order.
-STATE_NAMES = ("x_m", "y_m", "phi_rad", "v_mps", "w_radps")
-
 
 def reduced_rhs_expr(q: ca.SX, u: ca.SX, d: ca.SX, params: ca.SX) -> ca.SX:
-    """Right-hand side of the reduced dynamics, EQUATIONS.md §1a, as a CasADi expression.
+    """Right-hand side of the reduced dynamics, docs/equations.md §1a, as a CasADi expression.
 
     ``xd = v cos(phi)``, ``yd = v sin(phi)``, ``phid = w``, ``vd = b1 (u1 + d1)``,
     ``wd = b2 (u2 + d2)``.
@@ -37,7 +34,7 @@ def reduced_rhs_expr(q: ca.SX, u: ca.SX, d: ca.SX, params: ca.SX) -> ca.SX:
 
 @cache
 def reduced_dynamics() -> ca.Function:
-    """CasADi function ``qdot = F(q[5], u[2], d[2], params[5])`` (EQUATIONS.md §1a)."""
+    """CasADi function ``qdot = F(q[5], u[2], d[2], params[5])`` (docs/equations.md §1a)."""
     q, u, d, p = ca.SX.sym("q", 5), ca.SX.sym("u", 2), ca.SX.sym("d", 2), ca.SX.sym("p", 5)
     return ca.Function("reduced_dynamics", [q, u, d, p], [reduced_rhs_expr(q, u, d, p)],
                        ["q", "u", "d", "params"], ["qdot"])
@@ -45,7 +42,7 @@ def reduced_dynamics() -> ca.Function:
 
 @cache
 def cartesian_dynamics() -> ca.Function:
-    """CasADi function ``zdd = f(z, zd) + g(z) (u + d)`` (EQUATIONS.md §1b, corrected).
+    """CasADi function ``zdd = f(z, zd) + g(z) (u + d)`` (docs/equations.md §1b, corrected).
 
     ``f(z, zd) = v w [-sin(phi), cos(phi), 0]`` with ``v = xd cos(phi) + yd sin(phi)``
     and ``w = phid``; ``g(z) = [[b1 cos(phi), 0], [b1 sin(phi), 0], [0, b2]]``.

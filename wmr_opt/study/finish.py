@@ -6,26 +6,15 @@ The HTML report is drawn one layer up (:mod:`wmr_opt.report`), from the same ana
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any
 
-from wmr_opt.config import write_text_atomic
+from wmr_opt.config import json_ready, write_text_atomic
 from wmr_opt.control.tuned import tuned_document, write_tuned
 from wmr_opt.sim.scenario import scenario_from_dict
 from wmr_opt.study import analysis as study_analysis
 from wmr_opt.study.evaluate import controller_config
 from wmr_opt.study.store import StudyStore
-
-
-def _clean_json(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _clean_json(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_clean_json(v) for v in value]
-    return value
 
 
 def _verification(analysis: dict[str, Any]) -> dict[str, Any]:
@@ -62,5 +51,5 @@ def finish(out_dir: str | Path, store: StudyStore) -> dict[str, Any]:
         doc = tuned_document(controller, scenario.nominal, scenario.uncertainty,
                              _verification(analysis), provenance)
         analysis["tuned_hash"] = write_tuned(out / "tuned.toml", doc)
-    write_text_atomic(out / "summary.json", json.dumps(_clean_json(analysis), indent=1))
+    write_text_atomic(out / "summary.json", json.dumps(json_ready(analysis), indent=1))
     return analysis
