@@ -1,4 +1,4 @@
-"""Shared test fixtures: the location of the reference data in ../shared/data."""
+"""Shared test fixtures: the location of the vendored reference data in ``tests/data``."""
 
 from __future__ import annotations
 
@@ -6,13 +6,20 @@ from pathlib import Path
 
 import pytest
 
-SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+REFERENCE_DATA = Path(__file__).resolve().parent / "data"
+REQUIRED = (
+    "calibration/tsai/cc_cd.dat",
+    "calibration/tsai/ncc_cd.dat",
+    "calibration/opencv_left/left01.jpg",
+)
 
 
 @pytest.fixture(scope="session")
-def shared_data() -> Path:
-    """Path of ``../shared/data``; skips the test with a reason where it is absent."""
-    if not SHARED_DATA.is_dir():
-        pytest.skip(f"reference data folder {SHARED_DATA} is absent (it ships with CI, "
-                    "not with a user's clone)")
-    return SHARED_DATA
+def reference_data() -> Path:
+    """Path of ``tests/data`` (see its README); fails loudly where a reference file is missing."""
+    missing = [name for name in REQUIRED if not (REFERENCE_DATA / name).is_file()]
+    if missing:
+        raise FileNotFoundError(
+            f"reference data missing under {REFERENCE_DATA}: {', '.join(missing)} "
+            "(the files are part of the repository; restore them from git)")
+    return REFERENCE_DATA

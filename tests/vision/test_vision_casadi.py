@@ -62,8 +62,8 @@ def test_distort_inverts_undistort():
                                    atol=1e-12)
 
 
-def test_lm_and_ipopt_agree(shared_data):
-    data = np.loadtxt(shared_data / "calibration" / "tsai" / "cc_cd.dat")
+def test_lm_and_ipopt_agree(reference_data):
+    data = np.loadtxt(reference_data / "calibration" / "tsai" / "cc_cd.dat")
     from wmr_opt.vision.sensor import CameraConstants
 
     camera = CameraConstants(576, 576, 0.023, 0.023, 258.0, 204.0, 1.0)

@@ -36,8 +36,8 @@ def camera_file(tmp_path):
     return path
 
 
-def test_calibrate_points_json_and_localize(shared_data, camera_file, tmp_path):
-    points = shared_data / "calibration" / "tsai" / "cc_cd.dat"
+def test_calibrate_points_json_and_localize(reference_data, camera_file, tmp_path):
+    points = reference_data / "calibration" / "tsai" / "cc_cd.dat"
     cal_file = tmp_path / "cal.toml"
     report = tmp_path / "report"
     result = CliRunner().invoke(cli, ["calibrate", "--points", str(points), "--camera",
@@ -68,8 +68,8 @@ def test_calibrate_points_json_and_localize(shared_data, camera_file, tmp_path):
     assert all(0 < r["std_mm"] < 1.0 for r in rows)
 
 
-def test_calibrate_basic_text_output(shared_data, camera_file):
-    points = shared_data / "calibration" / "tsai" / "cc_cd.dat"
+def test_calibrate_basic_text_output(reference_data, camera_file):
+    points = reference_data / "calibration" / "tsai" / "cc_cd.dat"
     result = CliRunner().invoke(cli, ["calibrate", "--points", str(points), "--camera",
                                       str(camera_file)])
     assert result.exit_code == 0, result.output
@@ -77,8 +77,8 @@ def test_calibrate_basic_text_output(shared_data, camera_file):
     assert "Rx = 20.059182  Ry = 5.194842  Rz = 88.005639" in result.output
 
 
-def test_calibrate_willson_stage2_json(shared_data, camera_file):
-    points = shared_data / "calibration" / "tsai" / "cc_cd.dat"
+def test_calibrate_willson_stage2_json(reference_data, camera_file):
+    points = reference_data / "calibration" / "tsai" / "cc_cd.dat"
     result = CliRunner().invoke(cli, ["calibrate", "--points", str(points), "--camera",
                                       str(camera_file), "--stage2-solver", "willson",
                                       "--json"])
@@ -89,8 +89,8 @@ def test_calibrate_willson_stage2_json(shared_data, camera_file):
     assert out["error"]["distorted"]["max_px"] == pytest.approx(0.370579, abs=1e-4)
 
 
-def test_calibrate_images(shared_data):
-    folder = shared_data / "calibration" / "opencv_left"
+def test_calibrate_images(reference_data):
+    folder = reference_data / "calibration" / "opencv_left"
     result = CliRunner().invoke(cli, ["calibrate", "--images", str(folder), "--pattern", "9x6",
                                       "--square-mm", "25", "--kappa2", "--json"])
     assert result.exit_code == 0, result.output
@@ -164,10 +164,10 @@ def test_too_few_points_json_error(tmp_path, camera_file):
     assert err["type"] == "CalibrationError" and "at least 5" in err["message"]
 
 
-def test_unknown_camera_key(tmp_path, shared_data):
+def test_unknown_camera_key(tmp_path, reference_data):
     camera = tmp_path / "cam.toml"
     camera.write_text(CAMERA_TOML + "focal = 3\n")
-    points = shared_data / "calibration" / "tsai" / "cc_cd.dat"
+    points = reference_data / "calibration" / "tsai" / "cc_cd.dat"
     result = CliRunner().invoke(cli, ["calibrate", "--points", str(points), "--camera",
                                       str(camera)])
     assert result.exit_code == 2 and "unknown key" in result.output

@@ -38,8 +38,8 @@ BLOB_HEADING_BOUND_DEG = 0.25
 
 
 @pytest.fixture(scope="module")
-def left_views(shared_data):
-    paths = sorted((shared_data / "calibration" / "opencv_left").glob("left*.jpg"))
+def left_views(reference_data):
+    paths = sorted((reference_data / "calibration" / "opencv_left").glob("left*.jpg"))
     views = []
     for path in paths:
         found = find_chessboard(read_grey(path), (9, 6), 25.0)

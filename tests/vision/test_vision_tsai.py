@@ -26,8 +26,8 @@ BASIC_UND = {"mean_px": 0.128330, "std_px": 0.068395, "max_px": 0.358776, "sse_p
 
 
 @pytest.fixture(scope="module")
-def cc_data(shared_data):
-    data = np.loadtxt(shared_data / "calibration" / "tsai" / "cc_cd.dat")
+def cc_data(reference_data):
+    data = np.loadtxt(reference_data / "calibration" / "tsai" / "cc_cd.dat")
     return data[:, :3], data[:, 3:]
 
 
@@ -257,8 +257,8 @@ def test_calibration_file_round_trip(full, tmp_path):
     assert back.camera == full.camera
 
 
-def test_non_coplanar_reference_data_is_refused(shared_data):
-    data = np.loadtxt(shared_data / "calibration" / "tsai" / "ncc_cd.dat")
+def test_non_coplanar_reference_data_is_refused(reference_data):
+    data = np.loadtxt(reference_data / "calibration" / "tsai" / "ncc_cd.dat")
     assert data.shape == (300, 5)
     with pytest.raises(CalibrationError, match="not coplanar"):
         calibrate(data[:, :3], data[:, 3:], STAR_I)
