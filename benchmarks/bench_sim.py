@@ -5,7 +5,7 @@ parameters drawn from the +-20 % box. Prints sample-steps per second for wmr_opt
 compiled kernel and, measured in the same run, the ratio against
 
 * a plain NumPy-vectorised implementation of the same loop, written here by hand from
-  EQUATIONS.md (the usual way to write it in Python), run in full;
+  docs/equations.md (the usual way to write it in Python), run in full;
 * ``scipy.integrate.solve_ivp`` one sample at a time (RK45 between control instants, the
   controller under a zero-order hold), extrapolated from a few samples and seconds;
 * wmr_opt's own pure NumPy path (used where no C compiler exists), extrapolated.

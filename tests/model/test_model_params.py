@@ -9,7 +9,7 @@ def test_paper_defaults_and_gains():
     rp = RobotParams()
     assert (rp.mass_kg, rp.yaw_inertia_kgm2, rp.wheel_radius_m, rp.half_track_m,
             rp.wheel_inertia_kgm2) == (20.6, 2.0, 0.110, 0.200, 0.0)
-    # EQUATIONS.md §1c: 1/b1 = 2.266, 1/b2 = 1.100, b1 = 0.441, b2 = 0.909
+    # docs/equations.md §1c: 1/b1 = 2.266, 1/b2 = 1.100, b1 = 0.441, b2 = 0.909
     assert rp.beta1 == pytest.approx(2.266, abs=1e-3)
     assert rp.beta2 == pytest.approx(1.100, abs=1e-3)
     assert rp.b1 == pytest.approx(0.441, abs=1e-3)

@@ -30,7 +30,7 @@ def _cp(**kw):
 
 
 def test_paper_scenario_matches_equations_md():
-    """EQUATIONS.md §3: 27 um RMS floor with sign(); peak torque ~9.5 N m."""
+    """docs/equations.md §3: 27 um RMS floor with sign(); peak torque ~9.5 N m."""
     r = _run(CIRCLE, PlantBatch.single(RP, (0.3, 0.3)), _cp(), Q0)
     m = r.metrics
     assert 20e-6 < m["rms_error_m"][0] < 35e-6
@@ -40,7 +40,7 @@ def test_paper_scenario_matches_equations_md():
 
 
 def test_boundary_layer_stops_switching_and_bounds_rms():
-    """EQUATIONS.md §3: Phi = (5 mm/s, 10 mrad/s) -> 0.08 mm at d = 0.3, <= 0.13 mm."""
+    """docs/equations.md §3: Phi = (5 mm/s, 10 mrad/s) -> 0.08 mm at d = 0.3, <= 0.13 mm."""
     cp = _cp(boundary_layer=(0.005, 0.01))
     r = _run(CIRCLE, PlantBatch.single(RP, (0.3, 0.3)), cp, Q0)
     assert r.metrics["rms_error_m"][0] == pytest.approx(0.08e-3, rel=0.05)
@@ -50,7 +50,7 @@ def test_boundary_layer_stops_switching_and_bounds_rms():
 
 
 def test_large_offset_needs_torque_and_diverges_with_a_limit():
-    """EQUATIONS.md §3: 184 N m for a 0.49 m offset; +-20 N m diverges."""
+    """docs/equations.md §3: 184 N m for a 0.49 m offset; +-20 N m diverges."""
     traj = CircleTrajectory((0.0, 0.5), 0.5, 0.1, -math.pi / 2, 20.0)
     cps = np.stack([_cp(), _cp(wheel_torque_limit_Nm=20.0)])
     plants = PlantBatch.single(RP, (0.3, 0.3)).concat(PlantBatch.single(RP, (0.3, 0.3)))

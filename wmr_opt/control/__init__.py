@@ -1,4 +1,4 @@
-"""The corrected two-surface sliding-mode controller (EQUATIONS.md §2)."""
+"""The corrected two-surface sliding-mode controller (docs/equations.md §2)."""
 
 from wmr_opt.control.smc import SMCConfig, control_law, guidance_signals
 

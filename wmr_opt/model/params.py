@@ -28,7 +28,7 @@ class RobotParams:
     yaw_inertia_kgm2 : float
         Total yaw inertia I about the vertical axis through the axle midpoint [kg m^2]
         (including the wheels' inertia about their diameters). The paper prints
-        "2 Kgmm^2"; read as 2.0 kg m^2 (EQUATIONS.md §1c: 2 kg mm^2 is absurd for a
+        "2 Kgmm^2"; read as 2.0 kg m^2 (docs/equations.md §1c: 2 kg mm^2 is absurd for a
         20 kg robot).
     wheel_radius_m : float
         Wheel radius r [m]. Paper: 110 mm.
@@ -42,7 +42,7 @@ class RobotParams:
     Notes
     -----
     The model assumes the centre of mass on the axle, rolling without slipping and no
-    side slip (EQUATIONS.md §1).
+    side slip (docs/equations.md §1).
     """
 
     mass_kg: float = key(20.6, "number", unit="kg", minimum=0, exclusive=True,
@@ -65,12 +65,12 @@ class RobotParams:
 
     @property
     def b1(self) -> float:
-        """Speed gain ``b1 = 1 / (r (m + 2 Iw / r^2))`` [m/s^2 per N m] (EQUATIONS.md §1a)."""
+        """Speed gain ``b1 = 1 / (r (m + 2 Iw / r^2))`` [m/s^2 per N m] (docs/equations.md §1a)."""
         return float(b1_of(*self.as_vector()))
 
     @property
     def b2(self) -> float:
-        """Yaw gain ``b2 = b r / (I r^2 + 2 Iw b^2)`` [rad/s^2 per N m] (EQUATIONS.md §1a)."""
+        """Yaw gain ``b2 = b r / (I r^2 + 2 Iw b^2)`` [rad/s^2 per N m] (docs/equations.md §1a)."""
         return float(b2_of(*self.as_vector()))
 
     @property

@@ -213,5 +213,5 @@ def key_table_markdown() -> str:
                 rows.extend((f"{k} ({kind})", d, u, h) for k, d, u, h in
                             key_rows(ref_cls, "reference"))
     for k, d, u, h in rows:
-        lines.append(f"| `{k}` | {d} | {u} | {h} |")
+        lines.append(f"| `{k}` | {d} | {u} | {h.replace('|', chr(92) + '|')} |")
     return "\n".join(lines) + "\n"
