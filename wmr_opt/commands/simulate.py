@@ -64,18 +64,33 @@ def _summary(result, console: Console) -> None:  # noqa: ANN001
               default=None, help="A tuned controller config (tuned.toml from 'wmr-opt study "
                                  "run'): its gains, nominal model and uncertainty box replace "
                                  "the scenario's.")
+@click.option("--unverified", is_flag=True,
+              help="Accept a tuned config whose verification did not pass (said in every "
+                   "output).")
+@click.option("--other-box", is_flag=True,
+              help="Accept a tuned config verified under another uncertainty box than the "
+                   "scenario's.")
 @click.option("--backend", type=click.Choice(["auto", "c", "numpy"]), default="auto",
               show_default=True, help="Compiled C kernel or the pure NumPy path.")
 def simulate_command(scenario_file: Path, as_json: bool, plot_dir: Path | None, svg: bool,
-                     controller_file: Path | None, backend: str) -> None:
+                     controller_file: Path | None, unverified: bool, other_box: bool,
+                     backend: str) -> None:
     """Simulate SCENARIO_FILE (TOML) and report per-sample metrics."""
     from wmr_opt.sim.scenario import load_scenario, with_tuned_controller
     from wmr_opt.sim.settings import Samples
 
     with cli_errors(as_json):
         scenario = load_scenario(scenario_file)
+        warning = None
         if controller_file is not None:
-            scenario = with_tuned_controller(scenario, controller_file)
+            scenario = with_tuned_controller(scenario, controller_file,
+                                             allow_unverified=unverified,
+                                             allow_other_box=other_box)
+            if unverified or other_box:
+                warning = (f"controller {controller_file} used with "
+                           + " and ".join(w for w, on in (("--unverified", unverified),
+                                                          ("--other-box", other_box)) if on))
+                click.echo(f"warning: {warning}", err=True)
         record = plot_dir is not None or None
         if plot_dir is not None and scenario.sample_count > 1:
             record = None  # the figures show the first sample: record only when N is 1
@@ -84,6 +99,8 @@ def simulate_command(scenario_file: Path, as_json: bool, plot_dir: Path | None, 
                                 spinner="dots"):
             result = scenario.run(record=record, backend=backend)
         payload = metrics_payload(result, scenario)
+        if warning is not None:
+            payload["warning"] = warning
         if plot_dir is not None:
             plot_dir.mkdir(parents=True, exist_ok=True)
             write_text_atomic(plot_dir / "metrics.json", json.dumps(payload, indent=1))
@@ -102,5 +119,7 @@ def simulate_command(scenario_file: Path, as_json: bool, plot_dir: Path | None, 
             click.echo(json.dumps(payload))
         else:
             _summary(result, Console())
+            if warning is not None:
+                click.echo(f"warning: {warning}")
             if plot_dir is not None:
                 click.echo(f"figures, metrics.json and scenario.resolved.toml in {plot_dir}")

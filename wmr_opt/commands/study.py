@@ -7,7 +7,6 @@ import sys
 from pathlib import Path
 
 import click
-from rich.console import Console
 
 from wmr_opt.commands.common import cli_errors
 
@@ -24,6 +23,27 @@ def _finish(out_dir: Path, write_html: bool = True) -> dict:
 
             analysis["report"] = str(write_report(out_dir, analysis, store))
     return analysis
+
+
+#: Exit status of a tuning study whose verification did not pass.
+EXIT_UNVERIFIED = 4
+
+
+def _say_tuned(analysis: dict, exit_on_failure: bool) -> None:
+    """Name the tuned config written; for an unverified one, why, and exit 4 if asked."""
+    if "tuned_file" not in analysis:
+        return
+    record = analysis["verification"]
+    if record["passed"]:
+        click.echo(f"tuned controller config: {analysis['tuned_file']} "
+                   f"(verified; hash {analysis['tuned_hash'][:12]})")
+        return
+    click.echo(f"verification FAILED: best gains written only as {analysis['tuned_file']} "
+               "(unverified; no tuned.toml)", err=True)
+    for reason in record["reasons"]:
+        click.echo(f"  - {reason}", err=True)
+    if exit_on_failure:
+        sys.exit(EXIT_UNVERIFIED)
 
 
 @click.group("study")
@@ -49,7 +69,12 @@ def study_group() -> None:
 def run_command(spec_file: Path, out_dir: Path, fresh: bool, workers: int | None,
                 scheduler: str | None, dask_local: int | None, no_report: bool,
                 quiet: bool) -> None:
-    """Run or resume SPEC_FILE into OUT; only points not yet done are computed."""
+    """Run or resume SPEC_FILE into OUT; only points not yet done are computed.
+
+    Exit status: 0 done (or interrupted cleanly with 130), 1 some points failed (they are
+    retried on the next run), 2 bad input, 4 a tuning study whose verification did not
+    pass (its best gains are written as candidate.toml, never as tuned.toml).
+    """
     from wmr_opt.study.runner import run_study
     from wmr_opt.study.spec import load_spec
 
@@ -74,9 +99,7 @@ def run_command(spec_file: Path, out_dir: Path, fresh: bool, workers: int | None
             analysis = _finish(out_dir, write_html=not no_report)
             if "report" in analysis:
                 click.echo(f"report: {analysis['report']}")
-            if "tuned_hash" in analysis:
-                click.echo(f"tuned controller config: {out_dir / 'tuned.toml'} "
-                           f"(hash {analysis['tuned_hash'][:12]})")
+            _say_tuned(analysis, exit_on_failure=True)
 
 
 @study_group.command("status")
@@ -85,16 +108,23 @@ def run_command(spec_file: Path, out_dir: Path, fresh: bool, workers: int | None
 def status_command(out_dir: Path, as_json: bool) -> None:
     """Point counts of the study in OUT_DIR."""
     from wmr_opt.study.runner import require_store
+    from wmr_opt.study.stages import study_status
 
     with cli_errors(as_json):
         with require_store(out_dir) as store:
-            st = store.status()
-            name = store.spec().get("study", {}).get("name", "?")
+            study = store.spec().get("study", {})
+            st = study_status(study.get("kind", ""), store)
+            name = study.get("name", "?")
         if as_json:
             click.echo(json.dumps(st))
         else:
-            Console().print(f"{name}: total {st['total']}, done {st['done']}, failed "
-                            f"{st['failed']}, pending {st['pending']}")
+            later = st["stages_not_reached"]
+            click.echo(
+                f"{name}: total {st['total']}, done {st['done']}, failed {st['failed']}, "
+                f"pending {st['pending']}"
+                + (f" + {len(later)} stage(s) not reached ({', '.join(later)})" if later
+                   else "")
+                + ("" if st["complete"] else ": not complete"))
 
 
 @study_group.command("export")
@@ -122,3 +152,4 @@ def report_command(out_dir: Path) -> None:
     with cli_errors():
         analysis = _finish(out_dir)
         click.echo(f"report: {analysis['report']}")
+        _say_tuned(analysis, exit_on_failure=False)

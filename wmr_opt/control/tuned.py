@@ -54,6 +54,18 @@ class TunedConfig:
         """The config's content hash (SHA-256, hex)."""
         return str(self.document["hash"])
 
+    @property
+    def verified(self) -> bool:
+        """Whether every verification stage ran and passed (``verification.passed``)."""
+        ver = self.document.get("verification")
+        return isinstance(ver, dict) and ver.get("passed") is True
+
+    @property
+    def verified_under(self) -> dict[str, Any]:
+        """What the verification holds for (scenario hash, box, criteria, measurement)."""
+        ver = self.document.get("verification")
+        return dict(ver.get("verified_under", {})) if isinstance(ver, dict) else {}
+
 
 def clean_for_toml(value: Any) -> Any:
     """Drop ``None`` (TOML has no null) and turn tuples into lists, recursively."""
@@ -106,14 +118,22 @@ def write_tuned(path: str | Path, doc: dict[str, Any]) -> str:
     return digest
 
 
-def load_tuned(path: str | Path) -> TunedConfig:
-    """Read ``tuned.toml``, check its hash, and return the config.
+def load_tuned(path: str | Path, *, allow_unverified: bool = False) -> TunedConfig:
+    """Read a tuned config, check its hash and its verification, and return it.
+
+    Parameters
+    ----------
+    path : path
+        ``tuned.toml`` (or a ``candidate.toml``).
+    allow_unverified : bool
+        Accept a config whose verification did not pass (or never ran); the caller must
+        say so in its output.
 
     Raises
     ------
     ConfigError
-        If a key is missing or malformed, or the hash does not match the content (the
-        file was edited or truncated).
+        If a key is missing or malformed, the hash does not match the content (the file
+        was edited or truncated), or the config is unverified and that was not allowed.
     """
     doc = load_toml(path, "tuned config")
     stored = doc.get("hash")
@@ -129,4 +149,9 @@ def load_tuned(path: str | Path) -> TunedConfig:
     except ConfigError as err:
         raise ConfigError(f"{path}: {err}") from None
     controller = dataclasses.replace(controller, d_max_Nm=box.d_max_Nm)
-    return TunedConfig(controller, nominal, box, doc)
+    tuned = TunedConfig(controller, nominal, box, doc)
+    if not tuned.verified and not allow_unverified:
+        reasons = (doc.get("verification") or {}).get("reasons") or ["no verification"]
+        raise ConfigError(f"{path}: unverified tuned config ({'; '.join(reasons)}); pass "
+                          "--unverified to use it anyway")
+    return tuned

@@ -103,6 +103,7 @@ def _tune_section(a: dict[str, Any], folder: Path, tuned_path: Path | None,
             "table": _table(["quantity", "value"], [[k, v] for k, v in ref["value"].items()]),
             "verify_vertices": a.get("verify_vertices"),
             "verify_montecarlo": a.get("verify_montecarlo"),
+            "verification": a.get("verification"),
             "tuned_path": None if tuned_path is None else str(tuned_path)}
 
 
@@ -122,8 +123,8 @@ def _sections(out_dir: Path, analysis: dict[str, Any], store: StudyStore, spec: 
     if kind == "region":
         sections.append(_region_section(analysis["region"], folder))
     if kind == "tune":
-        tuned = out_dir / "tuned.toml"
-        sections.append(_tune_section(analysis, folder, tuned if tuned.exists() else None,
+        tuned = analysis.get("tuned_file")
+        sections.append(_tune_section(analysis, folder, Path(tuned) if tuned else None,
                                       spec.get("tune", {}).get("objective")))
     return sections
 

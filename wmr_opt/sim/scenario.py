@@ -183,12 +183,22 @@ def scenario_from_dict(data: dict[str, Any], base_dir: Path | None = None) -> Sc
                     samples=samples)
 
 
-def with_tuned_controller(scenario: Scenario, path: str | Path) -> Scenario:
+def with_tuned_controller(scenario: Scenario, path: str | Path, *,
+                          allow_unverified: bool = False,
+                          allow_other_box: bool = False) -> Scenario:
     """The scenario with the controller, nominal model and box of a tuned config.
 
-    The config's hash is checked (:func:`wmr_opt.control.tuned.load_tuned`).
+    The config's hash and verification are checked
+    (:func:`wmr_opt.control.tuned.load_tuned`), and it is refused where the scenario's
+    uncertainty box differs from the one it was verified against, unless
+    ``allow_other_box``.
     """
-    tuned = load_tuned(path)
+    tuned = load_tuned(path, allow_unverified=allow_unverified)
+    box = table_values(scenario.uncertainty)
+    verified_box = tuned.verified_under.get("uncertainty", table_values(tuned.uncertainty))
+    if box != verified_box and not allow_other_box:
+        raise ConfigError(f"{path}: verified under uncertainty {verified_box}, but the "
+                          f"scenario's is {box}; pass --other-box to use it anyway")
     return dataclasses.replace(scenario, controller=tuned.controller, nominal=tuned.nominal,
                                uncertainty=tuned.uncertainty)
 

@@ -28,6 +28,22 @@ def clopper_pearson_upper(failures: int, n: int, confidence: float = 0.95) -> fl
     return float(beta.ppf(confidence, failures + 1, n - failures))
 
 
+def zero_failure_samples(max_failure_probability: float, confidence: float = 0.95) -> int:
+    """Fewest samples whose zero-failure Clopper-Pearson bound is ``<= max_failure_probability``.
+
+    ``n = ceil(ln(1 - confidence) / ln(1 - p))``: with no failure in ``n`` samples,
+    ``P_fail <= p`` holds at ``confidence`` (e.g. 299 samples for 1 % at 95 %).
+    """
+    if not (0.0 < max_failure_probability < 1.0 and 0.0 < confidence < 1.0):
+        raise ValueError("expected 0 < max_failure_probability < 1 and 0 < confidence < 1")
+    n = math.ceil(math.log1p(-confidence) / math.log1p(-max_failure_probability))
+    while n > 1 and clopper_pearson_upper(0, n - 1, confidence) <= max_failure_probability:
+        n -= 1  # guard against rounding in the logarithms
+    while clopper_pearson_upper(0, n, confidence) > max_failure_probability:
+        n += 1
+    return int(n)
+
+
 def clopper_pearson_interval(failures: int, n: int, confidence: float = 0.95
                              ) -> tuple[float, float]:
     """Two-sided Clopper-Pearson interval on a failure probability."""

@@ -21,6 +21,7 @@ from wmr_opt.config import Table, load_toml
 from wmr_opt.errors import ConfigError
 from wmr_opt.sim.metrics import CRITERIA_METRICS
 from wmr_opt.sim.scenario import Scenario, scenario_from_dict
+from wmr_opt.study.montecarlo import zero_failure_samples
 
 KINDS = ("sweep", "montecarlo", "worstcase", "region", "tune")
 
@@ -146,7 +147,19 @@ def _kind_params(kind: str, table: Table, tune_table: Table | None = None) -> di
         p["max_torque_variation_Nm_per_s"] = table.number(
             "max_torque_variation_Nm_per_s", 0.0, unit="N m/s", minimum=0.0)
         p["refine_evaluations"] = table.integer("refine_evaluations", 60, minimum=0)
-        p["verify_samples"] = table.integer("verify_samples", 256, minimum=0)
+        p["max_failure_probability"] = table.number(
+            "max_failure_probability", 0.01, minimum=0, exclusive=True, maximum=1,
+            maximum_exclusive=True)
+        p["confidence"] = table.number("confidence", 0.95, minimum=0, exclusive=True,
+                                       maximum=1, maximum_exclusive=True)
+        needed = zero_failure_samples(p["max_failure_probability"], p["confidence"])
+        p["verify_samples"] = table.integer("verify_samples", needed, minimum=1)
+        if p["verify_samples"] < needed:
+            raise ConfigError(
+                f"tune.verify_samples: expected at least {needed} (the Monte Carlo samples "
+                f"that bound the failure probability by tune.max_failure_probability = "
+                f"{p['max_failure_probability']:g} at confidence {p['confidence']:g} with no "
+                f"failure), got {p['verify_samples']}")
         p["tune_boundary_layer"] = table.boolean("tune_boundary_layer", True)
     if kind in ("montecarlo", "worstcase"):
         p["samples"] = table.integer("samples", 1000 if kind == "montecarlo" else 256,

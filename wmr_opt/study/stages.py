@@ -191,6 +191,37 @@ KIND_STAGES: dict[str, tuple[str, ...]] = {
 }
 
 
+def study_status(kind: str, store: StudyStore) -> dict[str, Any]:
+    """Point counts and the state of every stage of the kind, reached or not.
+
+    A stage's points are known only once the stages before it are complete, so a stage
+    not yet reached has no points in the store: it is listed in ``stages_not_reached``
+    and the study is not ``complete``.
+
+    Returns
+    -------
+    dict
+        ``total``, ``done``, ``failed``, ``pending`` (registered points), ``stages``
+        (stage -> ``"done"``, ``"running"`` or ``"not reached"``), ``stages_not_reached``
+        and ``complete``.
+    """
+    out: dict[str, Any] = dict(store.status())
+    counts = store.stage_counts()
+    stages: dict[str, str] = {}
+    for name in KIND_STAGES[kind]:
+        c = counts.get(name)
+        if c is None:
+            stages[name] = "not reached"
+        elif c.get("pending", 0) or c.get("failed", 0):
+            stages[name] = "running"
+        else:
+            stages[name] = "done"
+    out["stages"] = stages
+    out["stages_not_reached"] = [k for k, v in stages.items() if v == "not reached"]
+    out["complete"] = all(v == "done" for v in stages.values())
+    return out
+
+
 def plan_stage(spec: StudySpec, stage: str, store: StudyStore) -> Points:
     """Parameters of the points of ``stage`` (earlier stages must be complete)."""
     return STAGES[stage].plan(spec, store)

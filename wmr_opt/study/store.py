@@ -201,6 +201,14 @@ class StudyStore:
         done = {r[0] for r in self.db.execute("SELECT id FROM points WHERE status='done'")}
         return [i for i in ids if i not in done]
 
+    def stage_counts(self) -> dict[str, dict[str, int]]:
+        """Per registered stage: point counts by status (``done``, ``failed``, ``pending``)."""
+        out: dict[str, dict[str, int]] = {}
+        for stage, status, count in self.db.execute(
+                "SELECT stage, status, COUNT(*) FROM points GROUP BY stage, status"):
+            out.setdefault(stage, {s: 0 for s in STATUSES})[status] = int(count)
+        return out
+
     def status(self) -> dict[str, int]:
         """Counts: ``total``, ``done``, ``failed``, ``pending``."""
         counts = dict(self.db.execute("SELECT status, COUNT(*) FROM points GROUP BY status")
