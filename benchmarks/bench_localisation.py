@@ -22,17 +22,14 @@ import math
 
 import numpy as np
 
-from wmr_opt.vision.detect import (
-    detect_blob_pose,
-    detect_robot_pose,
-    render_blob_frame,
-    render_marker_frame,
-)
+from wmr_opt.vision.detect import detect_blob_pose, detect_robot_pose
 from wmr_opt.vision.localize import pixel_to_floor, rms_error_quantiles_mm
 from wmr_opt.vision.synthetic import (
     PAPER_CAMERA,
     opencv_floor_positions,
     overhead_camera,
+    render_blob_frame,
+    render_marker_frame,
     rms_floor_error_mm,
     visible_grid,
 )

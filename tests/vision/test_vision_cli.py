@@ -11,8 +11,7 @@ import pytest
 from click.testing import CliRunner
 
 from wmr_opt.cli import cli
-from wmr_opt.vision.detect import render_blob_frame, render_marker_frame
-from wmr_opt.vision.synthetic import overhead_camera
+from wmr_opt.vision.synthetic import overhead_camera, render_blob_frame, render_marker_frame
 
 CAMERA_TOML = """Ncx = 576
 Nfx = 576

@@ -16,12 +16,16 @@ from wmr_opt.vision.detect import (
     detect_robot_pose,
     find_chessboard,
     read_grey,
-    render_blob_frame,
-    render_marker_frame,
 )
 from wmr_opt.vision.localize import pixel_to_floor
 from wmr_opt.vision.sensor import CameraConstants
-from wmr_opt.vision.synthetic import PAPER_CAMERA, overhead_camera, visible_grid
+from wmr_opt.vision.synthetic import (
+    PAPER_CAMERA,
+    overhead_camera,
+    render_blob_frame,
+    render_marker_frame,
+    visible_grid,
+)
 from wmr_opt.vision.tsai import calibrate
 
 #: OpenCV's left*.jpg camera: the pixel pitch is arbitrary (the images do not fix it).

@@ -3,12 +3,12 @@
 * :func:`find_chessboard` - ``cv2.findChessboardCorners`` plus ``cv2.cornerSubPix``;
 * :func:`detect_robot_pose` - the robot's floor position and heading from one ArUco
   marker on top of it, through the calibrated camera (:mod:`wmr_opt.vision.localize`);
-* :func:`render_marker_frame` - a synthetic camera frame of a marker at a known pose,
-  drawn through a calibrated model, with blur and noise (for tests and benchmarks);
 * :func:`detect_blob_pose` - the robot's pose from two coloured discs on its top plate
   (red at the front, blue at the rear by default): HSV threshold, contours, and the
-  floor-plane centroid of each disc;
-* :func:`render_blob_frame` - a synthetic colour frame of those discs at a known pose.
+  floor-plane centroid of each disc.
+
+Synthetic frames of the marker and of the discs, for tests and benchmarks, are drawn by
+:mod:`wmr_opt.vision.synthetic`.
 """
 
 from __future__ import annotations
@@ -104,12 +104,6 @@ class RobotPose:
     corners_px: np.ndarray
 
 
-def marker_bitmap(marker_id: int, cells: int = 6) -> np.ndarray:
-    """The ArUco marker as a ``cells x cells`` array of 0/1 (border included)."""
-    dictionary = cv2.aruco.getPredefinedDictionary(ARUCO_DICTIONARY)
-    return (cv2.aruco.generateImageMarker(dictionary, marker_id, cells) > 127).astype(float)
-
-
 def detect_robot_pose(image: np.ndarray, calibration: AnyCalibration, marker_id: int = 0,
                       height_mm: float = 0.0) -> RobotPose:
     """Floor position and heading of the robot's ArUco marker.
@@ -160,77 +154,6 @@ def detect_robot_pose(image: np.ndarray, calibration: AnyCalibration, marker_id:
     edge = (p1 - p0) + (p2 - p3)
     heading = math.atan2(edge[1], edge[0])
     return RobotPose(float(centre[0]), float(centre[1]), heading, px)
-
-
-def render_marker_frame(calibration: AnyCalibration, x_mm: float, y_mm: float,
-                        heading_rad: float, *, marker_id: int = 0, side_mm: float = 60.0,
-                        height_mm: float = 0.0, size_px: tuple[int, int] = (320, 240),
-                        blur_sigma_px: float = 0.7, noise_std: float = 2.0,
-                        supersample: int = 4, seed: int = 0) -> np.ndarray:
-    """Synthetic 8-bit frame of the robot's marker seen by ``calibration``.
-
-    The marker (black cells on white, with a white quiet zone of one cell) lies in the
-    plane ``zw = height_mm`` centred on ``(x_mm, y_mm)``, its x axis at ``heading_rad``;
-    the floor is mid grey. Each pixel is supersampled ``supersample^2`` times through the
-    camera model (distortion included), then Gaussian blur and noise are added.
-
-    Parameters
-    ----------
-    calibration : Calibration or HomographyCalibration
-        Camera that "takes" the frame.
-    x_mm, y_mm, heading_rad : float
-        Marker pose on the floor.
-    marker_id : int
-        Id of the marker in :data:`ARUCO_DICTIONARY`.
-    side_mm : float
-        Side of the marker's black square [mm].
-    height_mm : float
-        Height of the marker above the floor [mm].
-    size_px : (int, int)
-        Image width and height [px].
-    blur_sigma_px : float
-        Gaussian blur [px].
-    noise_std : float
-        Additive Gaussian noise [grey levels].
-    supersample : int
-        Samples per pixel side (anti-aliasing).
-    seed : int
-        Seed of the noise.
-
-    Returns
-    -------
-    ndarray, shape (height, width), uint8
-    """
-    width, height = size_px
-    bitmap = marker_bitmap(marker_id)
-    cells = bitmap.shape[0]
-    offsets = (np.arange(supersample) + 0.5) / supersample - 0.5
-    u, v = np.meshgrid(np.arange(width, dtype=float), np.arange(height, dtype=float))
-    su = (u[..., None, None] + offsets[None, None, None, :]).repeat(supersample, axis=2)
-    sv = (v[..., None, None] + offsets[None, None, :, None]).repeat(supersample, axis=3)
-    pixels = np.column_stack([su.ravel(), sv.ravel()])
-    floor = pixel_to_floor(calibration, pixels, height_mm)
-    c, s = math.cos(heading_rad), math.sin(heading_rad)
-    dx, dy = floor[:, 0] - x_mm, floor[:, 1] - y_mm
-    # marker frame: a along the marker's x axis, b along its y axis; image rows of the
-    # bitmap run along -b (row 0 is the marker's "top", corner 0 -> 1 along +a)
-    a = c * dx + s * dy
-    b = -s * dx + c * dy
-    cell_mm = side_mm / cells
-    col = np.floor((a + side_mm / 2) / cell_mm).astype(int)
-    row = np.floor((side_mm / 2 - b) / cell_mm).astype(int)
-    inside = (col >= 0) & (col < cells) & (row >= 0) & (row < cells)
-    quiet = (np.abs(a) < side_mm / 2 + cell_mm) & (np.abs(b) < side_mm / 2 + cell_mm)
-    value = np.full(a.shape, 128.0)
-    value[quiet] = 255.0
-    value[inside] = 255.0 * bitmap[row[inside], col[inside]]
-    value[~np.isfinite(a)] = 128.0
-    img = value.reshape(height, width, supersample * supersample).mean(axis=2)
-    if blur_sigma_px > 0:
-        img = cv2.GaussianBlur(img, (0, 0), blur_sigma_px)
-    rng = np.random.default_rng(seed)
-    img = img + rng.normal(0.0, noise_std, img.shape)
-    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
 
 @dataclass(frozen=True)
@@ -396,68 +319,3 @@ def detect_blob_pose(image_bgr: np.ndarray, calibration: AnyCalibration, *,
 def _colour_label(colour: HsvRange) -> str:
     """A short label of a colour class for messages (``hue 0-10, 170-179``)."""
     return "hue " + ", ".join(f"{lo}-{hi}" for lo, hi in colour.hue)
-
-
-def render_blob_frame(calibration: AnyCalibration, x_mm: float, y_mm: float,
-                      heading_rad: float, *, separation_mm: float = 50.0,
-                      radius_mm: float = 10.0, plate_radius_mm: float = 45.0,
-                      height_mm: float = 0.0, front_bgr: tuple[int, int, int] = (30, 30, 220),
-                      rear_bgr: tuple[int, int, int] = (200, 60, 20),
-                      size_px: tuple[int, int] = (320, 240), blur_sigma_px: float = 0.7,
-                      noise_std: float = 2.0, supersample: int = 4, seed: int = 0
-                      ) -> np.ndarray:
-    """Synthetic BGR frame of the robot's two colour discs seen by ``calibration``.
-
-    A dark grey top plate (radius ``plate_radius_mm``) in the plane ``zw = height_mm``
-    carries two discs of radius ``radius_mm``, ``separation_mm`` apart along the heading,
-    their midpoint at ``(x_mm, y_mm)``: ``front_bgr`` ahead, ``rear_bgr`` behind; the floor
-    is mid grey. Pixels are supersampled through the camera model (distortion included),
-    then blurred and given independent Gaussian noise per channel.
-
-    Parameters
-    ----------
-    calibration : Calibration or HomographyCalibration
-        Camera that "takes" the frame.
-    x_mm, y_mm, heading_rad : float
-        Pose of the blob pair (midpoint, direction rear -> front).
-    separation_mm, radius_mm, plate_radius_mm : float
-        Distance between the disc centres, disc radius, plate radius [mm].
-    height_mm : float
-        Height of the plate above the floor [mm].
-    front_bgr, rear_bgr : tuple of int
-        Disc colours (B, G, R).
-    size_px : (int, int)
-        Image width and height [px].
-    blur_sigma_px : float
-        Gaussian blur [px].
-    noise_std : float
-        Additive Gaussian noise per channel [grey levels].
-    supersample : int
-        Samples per pixel side.
-    seed : int
-        Seed of the noise.
-
-    Returns
-    -------
-    ndarray, shape (height, width, 3), uint8
-    """
-    width, height = size_px
-    offsets = (np.arange(supersample) + 0.5) / supersample - 0.5
-    u, v = np.meshgrid(np.arange(width, dtype=float), np.arange(height, dtype=float))
-    su = (u[..., None, None] + offsets[None, None, None, :]).repeat(supersample, axis=2)
-    sv = (v[..., None, None] + offsets[None, None, :, None]).repeat(supersample, axis=3)
-    floor = pixel_to_floor(calibration, np.column_stack([su.ravel(), sv.ravel()]), height_mm)
-    c, s = math.cos(heading_rad), math.sin(heading_rad)
-    half = 0.5 * separation_mm
-    value = np.full((floor.shape[0], 3), 128.0)
-    value[np.hypot(floor[:, 0] - x_mm, floor[:, 1] - y_mm) < plate_radius_mm] = 45.0
-    for sign, bgr in ((1.0, front_bgr), (-1.0, rear_bgr)):
-        cx, cy = x_mm + sign * half * c, y_mm + sign * half * s
-        value[np.hypot(floor[:, 0] - cx, floor[:, 1] - cy) < radius_mm] = bgr
-    value[~np.isfinite(floor).all(axis=1)] = 128.0
-    img = value.reshape(height, width, supersample * supersample, 3).mean(axis=2)
-    if blur_sigma_px > 0:
-        img = cv2.GaussianBlur(img, (0, 0), blur_sigma_px)
-    rng = np.random.default_rng(seed)
-    img = img + rng.normal(0.0, noise_std, img.shape)
-    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
