@@ -3,11 +3,14 @@
 ``kind`` selects the dataclass; its fields are the kind's config keys
 (:func:`wmr_opt.config.key`), and its ``trajectory`` method builds the
 :class:`~wmr_opt.trajectory.Trajectory` the controller tracks. Degrees appear only in keys
-ending ``_deg``.
+ending ``_deg``. A planned reference records the SHA-256 of its map file, so a resolved
+scenario (and so a study's hash and point ids) changes when the map's content does.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -119,6 +122,10 @@ class PlanReference:
     max_accel_mps2: float | None = key(None, "number", unit="m/s^2", minimum=0,
                                        exclusive=True, optional=True,
                                        help="peak ramp acceleration (default: the map's)")
+    map_sha256: str | None = key(None, "string", optional=True,
+                                 help="SHA-256 of the map file's content, written by the "
+                                      "resolved scenario; a map that changed since is an "
+                                      "error")
 
     def __post_init__(self) -> None:
         check_fields(self, "reference")
@@ -152,8 +159,15 @@ def read_reference(table: Table, base_dir: Path) -> AnyReference:
     kind = table.string("kind", "circle", tuple(REFERENCE_KINDS))
     spec = read_table(REFERENCE_KINDS[kind], table)
     if isinstance(spec, PlanReference):
-        spec = PlanReference(str((base_dir / spec.map).resolve()), spec.speed_mps,
-                             spec.max_accel_mps2)
+        path = (base_dir / spec.map).resolve()
+        if not path.is_file():
+            raise ConfigError(f"reference.map: no such map file {path}")
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()
+        if spec.map_sha256 is not None and spec.map_sha256 != digest:
+            raise ConfigError(f"reference.map_sha256: the map file {path} changed since the "
+                              f"scenario was resolved (expected {spec.map_sha256[:12]}..., "
+                              f"found {digest[:12]}...)")
+        spec = dataclasses.replace(spec, map=str(path), map_sha256=digest)
     return spec
 
 

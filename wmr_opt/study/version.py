@@ -8,19 +8,33 @@ from pathlib import Path
 
 import wmr_opt
 
-#: Sub-packages whose source decides simulation results.
-_RESULT_PACKAGES = ("model", "control", "sim", "study")
+#: Parts of the package that cannot change a study's results (drawing, printing).
+_PRESENTATION = ("commands", "report", "cli.py", "__main__.py")
+
+
+def result_sources() -> list[Path]:
+    """Every source file whose content can change a result, in a stable order.
+
+    That is the whole package (the config readers, model, control, planning, vision,
+    simulator, study code...) except the presentation layers :data:`_PRESENTATION`.
+    """
+    root = Path(wmr_opt.__file__).parent
+    files = []
+    for f in sorted(root.rglob("*")):
+        rel = f.relative_to(root)
+        if not f.is_file() or f.suffix not in (".py", ".c", ".h") or \
+                "__pycache__" in rel.parts or rel.parts[0] in _PRESENTATION:
+            continue
+        files.append(f)
+    return files
 
 
 @cache
 def code_version() -> str:
-    """``"<version>+<12 hex digits>"``: the hash covers the modules that compute results."""
+    """``"<version>+<12 hex digits>"``: the hash covers :func:`result_sources`."""
     root = Path(wmr_opt.__file__).parent
     digest = hashlib.sha256()
-    files = [root / "trajectory.py"]
-    for pkg in _RESULT_PACKAGES:
-        files.extend(sorted((root / pkg).glob("*.py")))
-    for f in files:
+    for f in result_sources():
         digest.update(f.relative_to(root).as_posix().encode())
         digest.update(f.read_bytes())
     return f"{wmr_opt.__version__}+{digest.hexdigest()[:12]}"
