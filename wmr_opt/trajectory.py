@@ -156,6 +156,19 @@ def _positive(name: str, value: float) -> float:
     return value
 
 
+#: Largest magnitude accepted for a reference's derivatives (4th order) [SI].
+_MAX_DERIVATIVE = 1e150
+
+
+def _finite_derivatives(names: str, amplitude: float, rate: float) -> None:
+    """Refuse a periodic reference whose 4th derivative ``amplitude * rate^4`` overflows."""
+    log_peak = math.log(amplitude) + 4.0 * math.log(abs(rate)) if rate else -math.inf
+    if log_peak > math.log(_MAX_DERIVATIVE):
+        raise ConfigError(f"{names}: the reference's derivatives overflow (4th derivative "
+                          f"{amplitude:g} * {abs(rate):g}^4 > {_MAX_DERIVATIVE:g}); expected "
+                          "a size and speed giving finite accelerations")
+
+
 @dataclass(frozen=True)
 class CircleTrajectory(Trajectory):
     """Uniform motion on a circle.
@@ -187,6 +200,8 @@ class CircleTrajectory(Trajectory):
         _positive("radius_m", self.radius_m)
         _positive("speed_mps", self.speed_mps)
         _positive("duration_s", self.duration_s)
+        _finite_derivatives("reference.radius_m, reference.speed_mps", self.radius_m,
+                            self.speed_mps / self.radius_m)
 
     @property
     def _rate(self) -> float:
@@ -271,6 +286,8 @@ class FigureEightTrajectory(Trajectory):
         _positive("amplitude_m", self.amplitude_m)
         _positive("period_s", self.period_s)
         _positive("duration_s", self.duration_s)
+        _finite_derivatives("reference.amplitude_m, reference.period_s", self.amplitude_m,
+                            2 * math.pi / self.period_s)
 
     def _derivatives(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         a = self.amplitude_m

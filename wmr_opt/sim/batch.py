@@ -226,7 +226,7 @@ def simulate_batch(
     """
     if backend not in BACKENDS:
         raise SimulationError(f"backend: expected one of {BACKENDS}, got {backend!r}")
-    arrays, ref, t_ctrl = _prepare(trajectory, inputs, settings)
+    arrays, ref, t_ctrl = _prepare(trajectory, inputs, settings, record)
     kernel = None
     if backend in ("auto", "c"):
         kernel = kern.compiled_kernel(settings.accel_estimate)
@@ -253,8 +253,42 @@ def simulate_batch(
     return BatchResult(metrics, q_end, elapsed, used, trace)
 
 
-def _prepare(trajectory: Trajectory, inputs: BatchInputs, settings: RunSettings
-             ) -> tuple[_KernelArrays, ReferenceSample, np.ndarray]:
+def available_memory_bytes() -> int:
+    """Memory this process may still use [bytes]: the machine's available physical memory."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    import os
+
+    return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+
+
+def work_size_bytes(n_periods: int, n_sub: int, n_samples: int, record: bool) -> int:
+    """Memory a run allocates [bytes]: reference table, disturbance wave, state and trace."""
+    per_step = 3 * 8 * n_periods * n_sub + 8 * 8 * n_periods
+    per_sample = 8 * (5 + 2 + 2 + 16 + 5 + 2 + 21) * n_samples
+    trace = 8 * 11 * n_periods * n_samples if record else 0
+    return per_step + per_sample + trace
+
+
+def check_work_size(n_periods: int, n_sub: int, n_samples: int, record: bool) -> None:
+    """Raise one clear :class:`SimulationError` when a run would not fit in memory."""
+    need = work_size_bytes(n_periods, n_sub, n_samples, record)
+    have = available_memory_bytes()
+    if need > 0.8 * have:
+        raise SimulationError(
+            f"the run needs {need / 2**30:.3g} GiB ({n_periods} control periods x {n_sub} "
+            f"steps x {n_samples} samples{', recorded' if record else ''}), more than the "
+            f"{have / 2**30:.3g} GiB available: shorten simulation.duration_s, lengthen "
+            f"simulation.step_s or use fewer samples")
+
+
+def _prepare(trajectory: Trajectory, inputs: BatchInputs, settings: RunSettings,
+             record: bool = False) -> tuple[_KernelArrays, ReferenceSample, np.ndarray]:
     """Check the inputs and lay them out for the kernel."""
     n = len(inputs.plants)
     if n < 1:
@@ -264,6 +298,7 @@ def _prepare(trajectory: Trajectory, inputs: BatchInputs, settings: RunSettings
     if not (duration_s > 0 and math.isfinite(duration_s)):
         raise SimulationError(f"duration_s: expected a positive finite time, got {duration_s}")
     n_periods = int(round(duration_s / settings.control_period_s))
+    check_work_size(n_periods, n_sub, n, record)
     plants = inputs.plants
     t_ctrl = np.arange(n_periods) * settings.control_period_s
     table, ref = reference_table(trajectory, t_ctrl)
