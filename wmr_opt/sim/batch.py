@@ -22,6 +22,7 @@ from wmr_opt.control.smc import CONTROLLER_PARAM_NAMES
 from wmr_opt.errors import SimulationError
 from wmr_opt.model.params import PlantBatch
 from wmr_opt.sim import kernel as kern
+from wmr_opt.sim.accumulators import SIGNAL_NAMES, updated
 from wmr_opt.sim.metrics import finalize
 from wmr_opt.trajectory import ReferenceSample, Trajectory
 
@@ -290,7 +291,9 @@ def _run_numpy(kernel: None, accel_estimate: str, n_periods: int, n_sub: int, st
     q = [q0[:, j].copy() for j in range(5)]
     pl = [params[:, j] for j in range(5)]
     cp = [cpar[:, j] for j in range(cpar.shape[1])]
-    A = {name: kern.initial_accumulators(n)[j] for j, name in enumerate(kern.ACC_NAMES)}
+    update = kern.numpy_accumulator_update()
+    A = dict(zip(kern.ACC_NAMES, kern.initial_accumulators(n), strict=True))
+    rows = [kern.ACC_NAMES[j] for j in updated(kern.ACCUMULATORS)]
     tr = np.empty((n_periods, len(kern.TRACE_NAMES), n)) if record else None
     report_every = max(1, n_periods // 100)
     for k in range(n_periods):
@@ -316,28 +319,12 @@ def _run_numpy(kernel: None, accel_estimate: str, n_periods: int, n_sub: int, st
                                      err)):
                 tr[k, j] = val
         after = lv if t >= rms_after - 1e-12 else np.zeros(n)
-        A["last_above_1mm_s"] = np.where(lv * err > 1e-3, t, A["last_above_1mm_s"])
-        A["last_above_1cm_s"] = np.where(lv * err > 1e-2, t, A["last_above_1cm_s"])
-        A["sum_sq_err_after"] = A["sum_sq_err_after"] + after * err * err
-        A["count_after"] = A["count_after"] + after
-        A["max_err_after_m"] = np.fmax(A["max_err_after_m"], after * err)
-        A["peak_torque_Nm"] = np.fmax(A["peak_torque_Nm"], np.fmax(np.abs(tau1), np.abs(tau2)))
-        A["sum_sq_torque"] = A["sum_sq_torque"] + lv * 0.5 * (tau1 * tau1 + tau2 * tau2)
-        A["count_all"] = A["count_all"] + lv
-        A["saturated_count"] = A["saturated_count"] + lv * sat
-        sg1, sg2 = lv * np.sign(s1), lv * np.sign(s2)
-        A["s1_switches"] = A["s1_switches"] + (sg1 * A["prev_sign_s1"] < 0)
-        A["s2_switches"] = A["s2_switches"] + (sg2 * A["prev_sign_s2"] < 0)
-        A["prev_sign_s1"] = np.where(sg1 != 0, sg1, A["prev_sign_s1"])
-        A["prev_sign_s2"] = np.where(sg2 != 0, sg2, A["prev_sign_s2"])
-        hp = A["has_prev"] * lv
-        A["torque_variation_Nm"] = A["torque_variation_Nm"] + hp * (
-            np.abs(tau1 - A["prev_tau1"]) + np.abs(tau2 - A["prev_tau2"]))
-        A["prev_tau1"] = np.where(live, tau1, A["prev_tau1"])
-        A["prev_tau2"] = np.where(live, tau2, A["prev_tau2"])
-        A["has_prev"] = np.where(live, 1.0, A["has_prev"])
-        A["min_p_mps"] = np.where(live, np.fmin(A["min_p_mps"], pn), A["min_p_mps"])
-        A["last_err_m"] = np.where(live, err, A["last_err_m"])
+        sig = dict(t=t, err=err, tau1=tau1, tau2=tau2, s1=s1, s2=s2, pn=pn, sat=sat, live=lv,
+                   after=after)
+        with np.errstate(all="ignore"):
+            new = update(list(A.values()), [sig[name] for name in SIGNAL_NAMES])
+        for name, value in zip(rows, new, strict=True):
+            A[name] = np.broadcast_to(value, (n,))
         u = [u1, u2]
         for j in range(n_sub):
             w3 = wave[k * n_sub + j]

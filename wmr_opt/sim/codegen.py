@@ -34,6 +34,10 @@ _NP_FUNC2 = {ca.OP_ATAN2: "np.arctan2", ca.OP_FMIN: "np.fmin", ca.OP_FMAX: "np.f
              ca.OP_COPYSIGN: "np.copysign", ca.OP_FMOD: "np.fmod", ca.OP_HYPOT: "np.hypot"}
 
 
+#: Pseudo-operation of :func:`emit` with ``ssa=True``: ``c ? a : b`` (not a CasADi code).
+_SELECT = -1
+
+
 class UnsupportedOperationError(RuntimeError):
     """The function uses a CasADi operation this generator does not translate."""
 
@@ -54,8 +58,61 @@ def _np_const(value: float) -> str:
     return repr(float(value))
 
 
+def _expression(fn: ca.Function, k: int, op: int, a: list[str], c: bool) -> str:
+    """Source of instruction ``k`` (operation ``op`` on the operands ``a``)."""
+    if op == ca.OP_CONST:
+        value = fn.instruction_constant(k)
+        return _c_const(value) if c else _np_const(value)
+    if op == ca.OP_ASSIGN:
+        return a[0]
+    if op in _C_BINARY:
+        return f"{a[0]} {_C_BINARY[op]} {a[1]}"
+    if op == ca.OP_NEG:
+        return f"-{a[0]}"
+    if op == ca.OP_SQ:
+        return f"{a[0]} * {a[0]}"
+    if op == ca.OP_TWICE:
+        return f"2.0 * {a[0]}"
+    if op == ca.OP_INV:
+        return f"1.0 / {a[0]}"
+    if op in _C_COMPARE:
+        sym = _C_COMPARE[op]
+        return f"(double)({a[0]} {sym} {a[1]})" if c else \
+            f"np.asarray({a[0]} {sym} {a[1]}, dtype=float)"
+    if op == ca.OP_NOT:
+        return f"(double)(!({a[0]}))" if c else f"np.asarray({a[0]} == 0, dtype=float)"
+    if op == ca.OP_AND:
+        return f"(double)(({a[0]} != 0) && ({a[1]} != 0))" if c else \
+            f"np.asarray(({a[0]} != 0) & ({a[1]} != 0), dtype=float)"
+    if op == ca.OP_OR:
+        return f"(double)(({a[0]} != 0) || ({a[1]} != 0))" if c else \
+            f"np.asarray(({a[0]} != 0) | ({a[1]} != 0), dtype=float)"
+    if op == ca.OP_IF_ELSE_ZERO:
+        return f"(({a[0]} != 0) ? {a[1]} : 0.0)" if c else \
+            f"np.where({a[0]} != 0, {a[1]}, 0.0)"
+    if op == _SELECT:
+        return f"(({a[0]} != 0) ? {a[1]} : {a[2]})" if c else \
+            f"np.where({a[0]} != 0, {a[1]}, {a[2]})"
+    if op == ca.OP_SIGN:
+        return f"(double)(({a[0]} > 0) - ({a[0]} < 0))" if c else f"np.sign({a[0]})"
+    if c and op == ca.OP_COS:
+        # cos(a) = sin(a + pi/2): GCC fuses sin(a) and cos(a) into sincos(), which has
+        # no vector variant and stops the whole loop from vectorising.
+        return f"sin({a[0]} + 1.5707963267948966)"
+    if c and op in _C_UNARY:
+        return f"{_C_UNARY[op]}({a[0]})"
+    if not c and op in _NP_UNARY:
+        return f"{_NP_UNARY[op]}({a[0]})"
+    if c and op in _C_FUNC2:
+        return f"{_C_FUNC2[op]}({a[0]}, {a[1]})"
+    if not c and op in _NP_FUNC2:
+        return f"{_NP_FUNC2[op]}({a[0]}, {a[1]})"
+    raise UnsupportedOperationError(f"{fn.name()}: CasADi operation {op} "
+                                    "is not supported by the code generator")
+
+
 def emit(fn: ca.Function, inputs: list[list[str]], outputs: list[list[str]], lang: str,
-         prefix: str = "w") -> list[str]:
+         prefix: str = "w", *, ssa: bool = False) -> list[str]:
     """Straight-line statements evaluating ``fn``.
 
     Parameters
@@ -71,6 +128,12 @@ def emit(fn: ca.Function, inputs: list[list[str]], outputs: list[list[str]], lan
         Target language.
     prefix : str
         Prefix of the work variables (``w0``, ``w1``, ...).
+    ssa : bool
+        False: one statement per instruction on CasADi's (reused) work variables. True:
+        one variable per instruction, every input read before any output is written (so
+        outputs may be the inputs' own storage, for updates in place), each ``if_else``
+        (``if_else_zero(c, a) + if_else_zero(!c, b)`` in SX) emitted as one select
+        ``c ? a : b``, and instructions no output needs dropped.
 
     Returns
     -------
@@ -84,6 +147,8 @@ def emit(fn: ca.Function, inputs: list[list[str]], outputs: list[list[str]], lan
             raise ValueError(f"{fn.name()}: input {k} has {fn.nnz_in(k)} nonzeros, "
                              f"got {len(inputs[k])} expressions")
     c = lang == "c"
+    if ssa:
+        return _emit_ssa(fn, inputs, outputs, c, prefix)
     lines: list[str] = []
     if c:
         n_work = fn.sz_w()
@@ -96,59 +161,69 @@ def emit(fn: ca.Function, inputs: list[list[str]], outputs: list[list[str]], lan
         a = [f"{w}{j}" for j in args]
         if op == ca.OP_INPUT:
             expr = inputs[args[0]][args[1]]
-            lines.append(f"{w}{res[0]} = {expr};" if c else f"{w}{res[0]} = {expr}")
-            continue
-        if op == ca.OP_OUTPUT:
+        elif op == ca.OP_OUTPUT:
             target = outputs[res[0]][res[1]]
             if target:
                 lines.append(f"{target} = {a[0]};" if c else f"{target} = {a[0]}")
             continue
-        if op == ca.OP_CONST:
-            value = fn.instruction_constant(k)
-            expr = _c_const(value) if c else _np_const(value)
-        elif op == ca.OP_ASSIGN:
-            expr = a[0]
-        elif op in _C_BINARY:
-            expr = f"{a[0]} {_C_BINARY[op]} {a[1]}"
-        elif op == ca.OP_NEG:
-            expr = f"-{a[0]}"
-        elif op == ca.OP_SQ:
-            expr = f"{a[0]} * {a[0]}"
-        elif op == ca.OP_TWICE:
-            expr = f"2.0 * {a[0]}"
-        elif op == ca.OP_INV:
-            expr = f"1.0 / {a[0]}"
-        elif op in _C_COMPARE:
-            sym = _C_COMPARE[op]
-            expr = f"(double)({a[0]} {sym} {a[1]})" if c else \
-                f"np.asarray({a[0]} {sym} {a[1]}, dtype=float)"
-        elif op == ca.OP_NOT:
-            expr = f"(double)(!({a[0]}))" if c else f"np.asarray({a[0]} == 0, dtype=float)"
-        elif op == ca.OP_AND:
-            expr = f"(double)(({a[0]} != 0) && ({a[1]} != 0))" if c else \
-                f"np.asarray(({a[0]} != 0) & ({a[1]} != 0), dtype=float)"
-        elif op == ca.OP_OR:
-            expr = f"(double)(({a[0]} != 0) || ({a[1]} != 0))" if c else \
-                f"np.asarray(({a[0]} != 0) | ({a[1]} != 0), dtype=float)"
-        elif op == ca.OP_IF_ELSE_ZERO:
-            expr = f"(({a[0]} != 0) ? {a[1]} : 0.0)" if c else \
-                f"np.where({a[0]} != 0, {a[1]}, 0.0)"
-        elif op == ca.OP_SIGN:
-            expr = f"(double)(({a[0]} > 0) - ({a[0]} < 0))" if c else f"np.sign({a[0]})"
-        elif c and op == ca.OP_COS:
-            # cos(a) = sin(a + pi/2): GCC fuses sin(a) and cos(a) into sincos(), which has
-            # no vector variant and stops the whole loop from vectorising.
-            expr = f"sin({a[0]} + 1.5707963267948966)"
-        elif c and op in _C_UNARY:
-            expr = f"{_C_UNARY[op]}({a[0]})"
-        elif not c and op in _NP_UNARY:
-            expr = f"{_NP_UNARY[op]}({a[0]})"
-        elif c and op in _C_FUNC2:
-            expr = f"{_C_FUNC2[op]}({a[0]}, {a[1]})"
-        elif not c and op in _NP_FUNC2:
-            expr = f"{_NP_FUNC2[op]}({a[0]}, {a[1]})"
         else:
-            raise UnsupportedOperationError(f"{fn.name()}: CasADi operation {op} "
-                                            "is not supported by the code generator")
+            expr = _expression(fn, k, op, a, c)
         lines.append(f"{w}{res[0]} = {expr};" if c else f"{w}{res[0]} = {expr}")
     return lines
+
+
+def _emit_ssa(fn: ca.Function, inputs: list[list[str]], outputs: list[list[str]], c: bool,
+              prefix: str) -> list[str]:
+    """``emit(..., ssa=True)``: see :func:`emit`."""
+    slot: dict[int, str] = {}  # CasADi work slot -> variable holding it now
+    defs: dict[str, tuple[int, list[str], int]] = {}  # variable -> (op, operands, k)
+    order: list[str] = []
+    stores: list[tuple[str, str]] = []
+    for k in range(fn.n_instructions()):
+        op = fn.instruction_id(k)
+        args = fn.instruction_input(k)
+        res = fn.instruction_output(k)
+        if op == ca.OP_OUTPUT:
+            target = outputs[res[0]][res[1]]
+            if target:
+                stores.append((target, slot[args[0]]))
+            continue
+        var = f"{prefix}{k}"
+        if op == ca.OP_INPUT:
+            operands = [inputs[args[0]][args[1]]]
+        else:
+            operands = [slot[j] for j in args]
+        if op == ca.OP_ADD:
+            operands, op = _fused_select(defs, operands, op)
+        defs[var] = (op, operands, k)
+        slot[res[0]] = var
+        order.append(var)
+    needed = {src for _, src in stores}
+    for var in reversed(order):
+        op, operands, _ = defs[var]
+        if var in needed and op != ca.OP_INPUT:
+            needed.update(operands)
+    kept = [v for v in order if v in needed]
+    # reads first, then the arithmetic, then the writes: outputs may alias inputs
+    kept.sort(key=lambda v: defs[v][0] != ca.OP_INPUT)
+    end = ";" if c else ""
+    lines = ["double " + ", ".join(kept) + ";"] if c and kept else []
+    for var in kept:
+        op, operands, k = defs[var]
+        expr = operands[0] if op == ca.OP_INPUT else _expression(fn, k, op, operands, c)
+        lines.append(f"{var} = {expr}{end}")
+    lines.extend(f"{target} = {src}{end}" for target, src in stores)
+    return lines
+
+
+def _fused_select(defs: dict[str, tuple[int, list[str], int]], operands: list[str],
+                  op: int) -> tuple[list[str], int]:
+    """``if_else_zero(c, a) + if_else_zero(!c, b)`` as ``select(c, a, b)``; else unchanged."""
+    for first, second in (operands, operands[::-1]):
+        d1, d2 = defs.get(first), defs.get(second)
+        if not (d1 and d2 and d1[0] == d2[0] == ca.OP_IF_ELSE_ZERO):
+            continue
+        negated = defs.get(d2[1][0])
+        if negated and negated[0] == ca.OP_NOT and negated[1] == [d1[1][0]]:
+            return [d1[1][0], d1[1][1], d2[1][1]], _SELECT
+    return operands, op

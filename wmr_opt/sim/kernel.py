@@ -3,15 +3,20 @@
 The kernel advances N closed-loop samples together over ``n_periods`` control periods:
 at each control instant the sliding-mode law (a CasADi function, :mod:`wmr_opt.control`)
 computes the wheel torques, which are held (zero-order hold) over ``n_sub`` RK4 steps of
-the plant. Per-sample metrics are accumulated in place, so memory does not grow with the
-duration unless a trace is requested.
+the plant. Per-sample accumulators (:mod:`.accumulators`) are updated in place, so memory
+does not grow with the duration unless a trace is requested.
 
-The C source is generated from the CasADi instruction lists (:mod:`.codegen`), compiled
-once with ``-O3 -march=native -ffast-math`` (finite-math kept off so NaN and infinity are
-detected) with the loop over samples innermost, so GCC vectorises it and calls glibc's
-vector maths (libmvec). The shared object is cached by the hash of its source and flags.
-Where no C compiler exists the NumPy twin, generated from the same instruction lists,
-computes the same formulas.
+The C source is generated from the CasADi instruction lists of the law, the plant step
+and the accumulator updates (:mod:`.codegen`), compiled once with
+``-O3 -march=native -ffast-math`` with the loop over samples innermost, so GCC vectorises
+it and calls glibc's vector maths (libmvec). ``-ffast-math`` lets the compiler assume
+that no value is NaN or infinite, so comparisons cannot be trusted to detect them: a
+sample's state, input and error are instead summed and the sum's exponent bits tested
+(``finite_bits`` in the generated C; any NaN or infinity makes the sum non-finite), and a
+sample found non-finite, or with an error above the bound, is stopped and flagged. The
+shared object is cached by the hash of its source, flags and CPU. Where no C compiler
+exists the NumPy twin, generated from the same instruction lists, computes the same
+formulas.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -32,25 +38,24 @@ import numpy as np
 
 from wmr_opt.control.smc import CONTROLLER_PARAM_NAMES, control_law
 from wmr_opt.model.dynamics import rk4_step_expr
+from wmr_opt.sim.accumulators import (
+    ACCUMULATORS,
+    SIGNAL_NAMES,
+    Accumulator,
+    accumulator_names,
+    emit_update,
+    start_values,
+    updated,
+)
 from wmr_opt.sim.codegen import emit
 
 logger = logging.getLogger(__name__)
 
-#: Accumulator rows of the kernel, per sample (see ``_ACC_INIT`` for start values).
-ACC_NAMES = (
-    "last_above_1mm_s", "last_above_1cm_s", "sum_sq_err_after", "count_after",
-    "max_err_after_m", "peak_torque_Nm", "sum_sq_torque", "count_all", "saturated_count",
-    "s1_switches", "s2_switches", "prev_sign_s1", "prev_sign_s2", "torque_variation_Nm",
-    "prev_tau1", "prev_tau2", "min_p_mps", "alive", "diverged_at_s", "last_err_m",
-    "has_prev",
-)
-_ACC_INIT = {"last_above_1mm_s": -1.0, "last_above_1cm_s": -1.0, "min_p_mps": np.inf,
-             "alive": 1.0, "diverged_at_s": np.inf}
+#: Accumulator rows of the kernel, per sample (declared in :mod:`.accumulators`).
+ACC_NAMES = accumulator_names(ACCUMULATORS)
 #: Channels of the optional trace, recorded at every control instant.
 TRACE_NAMES = ("x_m", "y_m", "phi_rad", "v_mps", "w_radps", "tau1_Nm", "tau2_Nm",
                "s1_mps", "s2_radps", "p_norm_mps", "error_m")
-#: Metric options passed to the kernel: control period, RMS window start, error bound.
-OPT_NAMES = ("control_period_s", "rms_after_s", "error_bound_m", "t0_s")
 
 N_CPAR = len(CONTROLLER_PARAM_NAMES)
 #: Samples per SIMD vector the batch is padded to (8 doubles = one AVX-512 register).
@@ -71,7 +76,8 @@ def _soa(name: str, rows: int) -> list[str]:
     return [f"{name}[{j} * n + i]" for j in range(rows)]
 
 
-def _c_source(accel_estimate: str) -> str:
+def _c_source(accel_estimate: str,
+              accumulators: tuple[Accumulator, ...] = ACCUMULATORS) -> str:
     law = control_law(accel_estimate)
     step = plant_step_function()
     dist_now = ["(dc[i] + da[i] * wv[0])", "(dc[n + i] + da[n + i] * wv[0])"]
@@ -88,7 +94,11 @@ def _c_source(accel_estimate: str) -> str:
                _soa("pl", 5), ["h"]]
     step_out = [[f"qn{j}" for j in range(5)]]
     step_body = "\n            ".join(emit(step, step_in, step_out, "c", "b"))
-    acc = {name: f"acc[{j} * n + i]" for j, name in enumerate(ACC_NAMES)}
+    acc_rows = [f"acc[{j} * n + i]" for j in range(len(accumulators))]
+    acc = dict(zip(accumulator_names(accumulators), acc_rows, strict=True))
+    acc_body = "\n            ".join(emit_update(
+        accumulators, acc_rows, list(SIGNAL_NAMES), [acc_rows[j] for j in updated(accumulators)],
+        "c", "m"))
     tr = {name: f"trace[(k * {len(TRACE_NAMES)} + {j}) * n + i]"
           for j, name in enumerate(TRACE_NAMES)}
     return f"""/* Generated by wmr_opt.sim.kernel from CasADi ({accel_estimate}). Do not edit. */
@@ -141,31 +151,7 @@ void wmr_simulate(int64_t n, int64_t n_periods, int64_t n_sub, double h,
                 {tr['s2_radps']} = s2; {tr['p_norm_mps']} = pn; {tr['error_m']} = err;
             }}
             const double after = (t >= rms_after - 1e-12) ? live : 0.0;
-            {acc['last_above_1mm_s']} = (live * err > 1e-3) ? t : {acc['last_above_1mm_s']};
-            {acc['last_above_1cm_s']} = (live * err > 1e-2) ? t : {acc['last_above_1cm_s']};
-            {acc['sum_sq_err_after']} += after * err * err;
-            {acc['count_after']} += after;
-            {acc['max_err_after_m']} = fmax({acc['max_err_after_m']}, after * err);
-            {acc['peak_torque_Nm']} = fmax({acc['peak_torque_Nm']},
-                                           fmax(fabs(tau1), fabs(tau2)));
-            {acc['sum_sq_torque']} += live * 0.5 * (tau1 * tau1 + tau2 * tau2);
-            {acc['count_all']} += live;
-            {acc['saturated_count']} += live * sat;
-            const double sg1 = live * ((s1 > 0.0) ? 1.0 : ((s1 < 0.0) ? -1.0 : 0.0));
-            const double sg2 = live * ((s2 > 0.0) ? 1.0 : ((s2 < 0.0) ? -1.0 : 0.0));
-            {acc['s1_switches']} += (sg1 * {acc['prev_sign_s1']} < 0.0) ? 1.0 : 0.0;
-            {acc['s2_switches']} += (sg2 * {acc['prev_sign_s2']} < 0.0) ? 1.0 : 0.0;
-            {acc['prev_sign_s1']} = (sg1 != 0.0) ? sg1 : {acc['prev_sign_s1']};
-            {acc['prev_sign_s2']} = (sg2 != 0.0) ? sg2 : {acc['prev_sign_s2']};
-            const double hp = {acc['has_prev']} * live;
-            {acc['torque_variation_Nm']} += hp * (fabs(tau1 - {acc['prev_tau1']})
-                                                  + fabs(tau2 - {acc['prev_tau2']}));
-            {acc['prev_tau1']} = (live > 0.5) ? tau1 : {acc['prev_tau1']};
-            {acc['prev_tau2']} = (live > 0.5) ? tau2 : {acc['prev_tau2']};
-            {acc['has_prev']} = (live > 0.5) ? 1.0 : {acc['has_prev']};
-            {acc['min_p_mps']} = (live > 0.5) ? fmin({acc['min_p_mps']}, pn)
-                                              : {acc['min_p_mps']};
-            {acc['last_err_m']} = (live > 0.5) ? err : {acc['last_err_m']};
+            {acc_body}
         }}
         for (int64_t j = 0; j < n_sub; j++) {{
             const double *wv = wave + 3 * (k * n_sub + j);
@@ -234,13 +220,28 @@ class CompiledKernel:
 
 
 @cache
-def compiled_kernel(accel_estimate: str) -> CompiledKernel | None:
-    """Compile (or load from the cache) the C kernel; None when no compiler is available."""
+def compiled_kernel(accel_estimate: str,
+                    accumulators: tuple[Accumulator, ...] = ACCUMULATORS
+                    ) -> CompiledKernel | None:
+    """Compile (or load from the cache) the C kernel; None when no compiler is available.
+
+    Parameters
+    ----------
+    accel_estimate : str
+        Acceleration estimate of the law (see :class:`~wmr_opt.control.SMCConfig`).
+    accumulators : tuple of Accumulator
+        The accumulator declaration (rows of the ``acc`` array the kernel updates).
+
+    Returns
+    -------
+    CompiledKernel or None
+        The loaded kernel, or None when no C compiler exists or the build failed.
+    """
     compiler = find_compiler()
     if compiler is None:
         logger.warning("no C compiler found; the simulator uses its NumPy path")
         return None
-    source = _c_source(accel_estimate)
+    source = _c_source(accel_estimate, accumulators)
     # -march=native code is only valid on this kind of CPU: the CPU is part of the key.
     key = hashlib.sha256((source + " ".join(CFLAGS + LDFLAGS) + compiler + _cpu_signature()
                           ).encode()
@@ -298,12 +299,40 @@ def numpy_functions(accel_estimate: str) -> tuple:
     return namespace["law"], namespace["step"]
 
 
-def initial_accumulators(n: int) -> np.ndarray:
-    """Accumulator array of shape ``(len(ACC_NAMES), n)`` with its start values."""
-    acc = np.zeros((len(ACC_NAMES), n))
-    for name, value in _ACC_INIT.items():
-        acc[ACC_NAMES.index(name)] = value
-    return acc
+@cache
+def numpy_accumulator_update(accumulators: tuple[Accumulator, ...] = ACCUMULATORS
+                             ) -> Callable[[list[np.ndarray], list[np.ndarray]], tuple]:
+    """The accumulator update as a NumPy function generated like the C kernel's.
+
+    Parameters
+    ----------
+    accumulators : tuple of Accumulator
+        The accumulator declaration.
+
+    Returns
+    -------
+    callable
+        ``update(acc, sig) -> values``: ``acc`` the previous rows (one array per
+        accumulator), ``sig`` the signals of :data:`~wmr_opt.sim.accumulators.SIGNAL_NAMES`;
+        ``values`` the new rows of the updated accumulators
+        (:func:`~wmr_opt.sim.accumulators.updated`), arrays or scalars.
+    """
+    rows = updated(accumulators)
+    body = "\n    ".join(emit_update(
+        accumulators, [f"acc[{j}]" for j in range(len(accumulators))],
+        [f"sig[{j}]" for j in range(len(SIGNAL_NAMES))], [f"new{j}" for j in rows],
+        "numpy", "m"))
+    source = (f"def update(acc, sig):\n    {body}\n"
+              f"    return ({', '.join(f'new{j}' for j in rows)},)\n")
+    namespace: dict = {"np": np}
+    exec(compile(source, "<wmr_opt numpy accumulators>", "exec"), namespace)  # noqa: S102
+    return namespace["update"]
+
+
+def initial_accumulators(n: int, accumulators: tuple[Accumulator, ...] = ACCUMULATORS
+                         ) -> np.ndarray:
+    """Accumulator array of shape ``(len(accumulators), n)`` with its start values."""
+    return start_values(n, accumulators)
 
 
 def as_pointer(array: np.ndarray | None) -> ctypes._Pointer | None:
