@@ -323,8 +323,7 @@ def _run_numpy(kernel: None, accel_estimate: str, n_periods: int, n_sub: int, st
                    after=after)
         with np.errstate(all="ignore"):
             new = update(list(A.values()), [sig[name] for name in SIGNAL_NAMES])
-        for name, value in zip(rows, new, strict=True):
-            A[name] = np.broadcast_to(value, (n,))
+        A.update(zip(rows, new, strict=True))  # a constant update stays a scalar
         u = [u1, u2]
         for j in range(n_sub):
             w3 = wave[k * n_sub + j]
@@ -336,5 +335,5 @@ def _run_numpy(kernel: None, accel_estimate: str, n_periods: int, n_sub: int, st
             q = [np.where(live, qn[i], q[i]) for i in range(5)]
         if progress is not None and (k % report_every == 0 or k == n_periods - 1):
             progress(k + 1, n_periods)
-    acc = np.stack([A[name] for name in kern.ACC_NAMES])
+    acc = np.stack([np.broadcast_to(A[name], (n,)) for name in kern.ACC_NAMES])
     return acc, np.stack(q, axis=1), tr

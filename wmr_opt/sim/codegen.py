@@ -208,9 +208,17 @@ def _emit_ssa(fn: ca.Function, inputs: list[list[str]], outputs: list[list[str]]
     kept.sort(key=lambda v: defs[v][0] != ca.OP_INPUT)
     end = ";" if c else ""
     lines = ["double " + ", ".join(kept) + ";"] if c and kept else []
+    masks = set() if c else _select_masks(defs, kept)
     for var in kept:
         op, operands, k = defs[var]
-        expr = operands[0] if op == ca.OP_INPUT else _expression(fn, k, op, operands, c)
+        if op == ca.OP_INPUT:
+            expr = operands[0]
+        elif var in masks:  # NumPy: a comparison only selects use stays boolean
+            expr = f"{operands[0]} {_C_COMPARE[op]} {operands[1]}"
+        elif op == _SELECT and operands[0] in masks:
+            expr = f"np.where({operands[0]}, {operands[1]}, {operands[2]})"
+        else:
+            expr = _expression(fn, k, op, operands, c)
         lines.append(f"{var} = {expr}{end}")
     lines.extend(f"{target} = {src}{end}" for target, src in stores)
     return lines
@@ -227,3 +235,19 @@ def _fused_select(defs: dict[str, tuple[int, list[str], int]], operands: list[st
         if negated and negated[0] == ca.OP_NOT and negated[1] == [d1[1][0]]:
             return [d1[1][0], d1[1][1], d2[1][1]], _SELECT
     return operands, op
+
+
+def _select_masks(defs: dict[str, tuple[int, list[str], int]], kept: list[str]) -> set[str]:
+    """Comparisons used only as the condition of selects (NumPy keeps them boolean)."""
+    other_use: set[str] = set()
+    select_cond: set[str] = set()
+    for var in kept:
+        op, operands, _ = defs[var]
+        if op == ca.OP_INPUT:
+            continue
+        if op == _SELECT:
+            select_cond.add(operands[0])
+            other_use.update(operands[1:])
+        else:
+            other_use.update(operands)
+    return {v for v in select_cond - other_use if defs[v][0] in _C_COMPARE}
