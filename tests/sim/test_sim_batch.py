@@ -3,11 +3,12 @@ import math
 import numpy as np
 import pytest
 
-from wmr_opt.control.smc import SMCConfig
+from wmr_opt.control.smc import CONTROLLER_PARAM_NAMES, SMCConfig
 from wmr_opt.errors import SimulationError
 from wmr_opt.model.params import PlantBatch, RobotParams, UncertaintyBox
 from wmr_opt.sim import kernel
 from wmr_opt.sim.batch import simulate_batch
+from wmr_opt.sim.metrics import METRIC_NAMES
 from wmr_opt.trajectory import CircleTrajectory
 
 RP, BOX = RobotParams(), UncertaintyBox()
@@ -88,9 +89,15 @@ def test_c_and_numpy_paths_agree():
     # smooth (boundary layer) sample: trajectories agree to rounding
     for name in ("x_m", "y_m", "phi_rad", "v_mps", "w_radps"):
         assert np.max(np.abs(c.trace.channels[name][:, 0] - p.trace.channels[name][:, 0])) < 1e-9
-    # switching samples: the same metrics (discontinuous law, so compare loosely)
-    for name in ("t_settle_1cm_s", "peak_wheel_torque_Nm", "rms_error_m"):
-        assert np.allclose(c.metrics[name], p.metrics[name], rtol=0.05), name
+    # every metric of every sample: the same formulas, so rounding-level differences on
+    # continuous metrics; event metrics (times, counts per second) at most one event apart
+    events = {"t_settle_1mm_s": 1e-3, "t_settle_1cm_s": 1e-3, "saturation_fraction": 1 / 3000,
+              "s1_switches_per_s": 1 / 3.0, "s2_switches_per_s": 1 / 3.0}
+    assert set(c.metrics) == set(METRIC_NAMES) == set(p.metrics)
+    for name in METRIC_NAMES:
+        np.testing.assert_allclose(c.metrics[name], p.metrics[name], rtol=1e-9,
+                                   atol=events.get(name, 0.0) + 1e-15, err_msg=name)
+    assert not np.any(c.metrics["diverged"])
 
 
 def test_divergence_is_flagged_and_the_batch_goes_on():
@@ -102,6 +109,31 @@ def test_divergence_is_flagged_and_the_batch_goes_on():
     assert math.isinf(m["t_settle_1mm_s"][1]) and math.isinf(m["rms_error_m"][1])
     assert np.all(np.isfinite(r.final_state))  # the diverged sample was stopped, not NaN
     assert m["rms_error_m"][0] < 1e-4
+
+
+@pytest.mark.parametrize("backend", [pytest.param("c", marks=NEEDS_CC), "numpy"])
+def test_non_finite_values_are_detected_despite_fast_math(backend):
+    """The C kernel is built with -ffast-math: NaN and inf are found from their bits.
+
+    Sample 1's switching gain overflows, so its torque is infinite while its error is
+    still a finite 2 cm: only the finiteness test can stop it, at the first instant.
+    Sample 2 has no yaw inertia: its state turns NaN after the first period (with an
+    error bound too large to catch it).
+    """
+    cps = np.tile(_cp(), (3, 1))
+    cps[1, CONTROLLER_PARAM_NAMES.index("d1_max_Nm")] = 1e308
+    params = np.tile(RP.as_vector(), (3, 1))
+    params[2, 1] = params[2, 4] = 0.0  # yaw and wheel inertia: b2 = 1/0
+    plants = PlantBatch(params, np.full((3, 2), 0.3))
+    r = simulate_batch(CIRCLE, plants, cps, Q0, duration_s=0.1, error_bound_m=1e300,
+                       backend=backend)
+    m = r.metrics
+    assert r.backend == backend
+    assert list(m["diverged"]) == [False, True, True]
+    assert list(m["diverged_at_s"]) == [math.inf, 0.0, 1e-3]
+    assert np.array_equal(r.final_state[1], Q0)  # stopped before its first step
+    assert np.all(np.isfinite(r.final_state[0])) and m["final_error_m"][0] < 0.03
+    assert math.isinf(m["rms_error_m"][1]) and math.isinf(m["final_error_m"][2])
 
 
 def test_zero_order_hold_at_camera_rate():
