@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from wmr_opt.config import check_fields, key
+from wmr_opt.errors import ConfigError
 
 #: Order of the physical parameters in every parameter vector of this package.
 PARAMETER_NAMES = ("mass_kg", "yaw_inertia_kgm2", "wheel_radius_m", "half_track_m",
@@ -58,6 +59,16 @@ class RobotParams:
 
     def __post_init__(self) -> None:
         check_fields(self, "robot")
+        with np.errstate(all="ignore"):
+            gains = np.array([b1_of(*self.as_vector()), b2_of(*self.as_vector())])
+            inverse = 1.0 / gains
+        if not (np.all(np.isfinite(gains)) and np.all(np.isfinite(inverse))
+                and np.all(gains > 0)):
+            raise ConfigError(
+                f"robot: the input gains b1 = {gains[0]:.3g} m/s^2 per N m and b2 = "
+                f"{gains[1]:.3g} rad/s^2 per N m are not finite and positive: expected "
+                f"mass_kg, yaw_inertia_kgm2, wheel_radius_m and half_track_m of physical "
+                f"size, got {self}")
 
     def as_vector(self) -> np.ndarray:
         """The parameters as a vector in :data:`PARAMETER_NAMES` order."""

@@ -11,6 +11,7 @@ key table (:func:`key_table_markdown`) all come from those declarations.
 from __future__ import annotations
 
 import dataclasses
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -22,7 +23,14 @@ from wmr_opt.control.smc import SMCConfig
 from wmr_opt.control.tuned import load_tuned
 from wmr_opt.errors import ConfigError, SimulationError
 from wmr_opt.model.params import PlantBatch, RobotParams, UncertaintyBox
-from wmr_opt.sim.batch import BatchInputs, BatchResult, RunSettings, simulate_batch, substeps
+from wmr_opt.sim.batch import (
+    BatchInputs,
+    BatchResult,
+    RunSettings,
+    check_work_size,
+    simulate_batch,
+    substeps,
+)
 from wmr_opt.sim.references import (
     REFERENCE_KINDS,
     AnyReference,
@@ -31,6 +39,8 @@ from wmr_opt.sim.references import (
 )
 from wmr_opt.sim.settings import Disturbance, InitialState, Samples, SimulationSettings
 from wmr_opt.trajectory import Trajectory
+
+logger = logging.getLogger(__name__)
 
 #: The scenario's tables in file order, with their declarations (``[reference]`` has one
 #: declaration per kind: :data:`wmr_opt.sim.references.REFERENCE_KINDS`).
@@ -131,9 +141,13 @@ class Scenario:
         """Simulate the scenario (recording time histories for a single sample by default)."""
         if record is None:
             record = self.samples.count == 1
+        settings = self.settings()
+        check_work_size(int(round(settings.duration_s / settings.control_period_s)),
+                        substeps(settings.control_period_s, settings.step_s),
+                        self.samples.count, record)  # before drawing the samples
         inputs = BatchInputs(self.plants(), self.controller_parameters(), self.initial_state,
                              np.array(self.disturbance.amplitude_Nm))
-        return simulate_batch(self.reference, inputs, self.settings(), record=record,
+        return simulate_batch(self.reference, inputs, settings, record=record,
                               backend=backend)
 
 
@@ -159,6 +173,10 @@ def _check_timing(controller: SMCConfig, sim: SimulationSettings) -> None:
     if sim.duration_s < controller.control_period_s:
         raise ConfigError(f"simulation.duration_s: expected at least one control period "
                           f"({controller.control_period_s} s), got {sim.duration_s}")
+    if sim.rms_after_s >= sim.duration_s:
+        logger.warning("simulation.rms_after_s = %g s is not before simulation.duration_s = "
+                       "%g s: the RMS and maximum error are taken over no time (inf)",
+                       sim.rms_after_s, sim.duration_s)
 
 
 def scenario_from_dict(data: dict[str, Any], base_dir: Path | None = None) -> Scenario:
