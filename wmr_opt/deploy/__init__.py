@@ -1,0 +1,1 @@
+"""Deploy to the PIC: the wmr-link protocol, the firmware C, its emulator and the serial link."""
