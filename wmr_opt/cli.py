@@ -14,6 +14,7 @@ import click
 
 from wmr_opt import __version__
 from wmr_opt.commands.calibrate import calibrate_command
+from wmr_opt.commands.deploy import deploy_group
 from wmr_opt.commands.localize import localize_command
 from wmr_opt.commands.plan import plan_command
 from wmr_opt.commands.simulate import simulate_command
@@ -36,6 +37,7 @@ cli.add_command(plan_command)
 cli.add_command(study_group)
 cli.add_command(calibrate_command)
 cli.add_command(localize_command)
+cli.add_command(deploy_group)
 
 
 def main(argv: list[str] | None = None) -> None:

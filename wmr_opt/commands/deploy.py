@@ -1,0 +1,52 @@
+"""``wmr-opt deploy ...``: talk to the PIC (or its emulator) over wmr-link."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+from wmr_opt.commands.common import cli_errors
+
+
+@click.group("deploy")
+def deploy_group() -> None:
+    """Take a controller to the robot: emulate the board, ping it, run hardware in the loop."""
+
+
+@deploy_group.command("emulate")
+@click.option("--scenario", "scenario_file", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, help="Scenario whose robot, initial state and disturbance the "
+                                 "emulated board drives (default: the paper robot at rest).")
+@click.option("--baud", type=int, default=115200, show_default=True,
+              help="Baud rate whose wire time the emulator paces replies at.")
+def emulate_command(scenario_file: Path | None, baud: int) -> None:
+    """Run the firmware's C code on a pseudo-terminal; print its device path, serve until ^C."""
+    from wmr_opt.deploy.emulator import serve
+
+    with cli_errors():
+        serve(scenario_file, baud)
+
+
+@deploy_group.command("ping")
+@click.option("--port", required=True, help="Serial device, e.g. /dev/ttyUSB0 or /dev/pts/N.")
+@click.option("--baud", type=int, default=115200, show_default=True, help="Baud rate.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+def ping_command(port: str, baud: int, as_json: bool) -> None:
+    """HELLO handshake only (never arms): protocol version, build, gain hash, link counters."""
+    from wmr_opt.deploy import protocol as p
+    from wmr_opt.deploy.link import Link
+
+    with cli_errors(as_json), Link(port, baud) as link:
+        hello = link.handshake()
+        summary = link.summary()
+    result = {"protocol_version": hello.version, "firmware_build": hello.build_id,
+              "gain_hash": hello.gain_hash, "armed": bool(hello.flags & p.FLAG_ARMED),
+              "stats": {k: summary[k] for k in ("good", "bad", "dropped")}}
+    if as_json:
+        click.echo(json.dumps(result))
+        return
+    click.echo(f"{port}: wmr-link v{hello.version}, firmware build 0x{hello.build_id:08X}, "
+               f"gain hash 0x{hello.gain_hash:08X}, flags 0x{hello.flags:02X}, "
+               f"rtt {summary['rtt_p50_ms']:.2f} ms")

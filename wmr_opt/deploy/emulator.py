@@ -1,0 +1,283 @@
+"""A stand-in for the board on a pseudo-terminal: the firmware's own C code in the loop.
+
+The emulator owns the master end of an ``os.openpty()`` pair; a client opens the slave
+(``/dev/pts/N``) as it would a USB-serial port. Received bytes reach the firmware (the
+host build of ``firmware/*.c``, see :mod:`wmr_opt.deploy.host_firmware`) only after their
+wire time at the configured baud rate, and replies leave after theirs (a pty has no baud
+limit of its own). Every board millisecond the plant (:class:`EncoderPlant`) is stepped with
+the applied torques and the firmware polled, so its watchdog runs on the emulated clock.
+
+Run it with ``wmr-opt deploy emulate`` or ``python -m wmr_opt.deploy.emulator``; it prints
+the device path on its first line and runs until interrupted. :func:`emulator_process`
+starts one in a child process for tests and ``deploy hil``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import contextlib
+import logging
+import os
+import select
+import signal
+import subprocess
+import sys
+import termios
+import time
+import tty
+import zlib
+from collections.abc import Iterator
+from pathlib import Path
+
+from wmr_opt.deploy.host_firmware import HostFirmware
+from wmr_opt.deploy.plant import EncoderPlant
+from wmr_opt.deploy.protocol import q_to_torque
+from wmr_opt.errors import LinkError
+from wmr_opt.model.params import RobotParams
+
+logger = logging.getLogger(__name__)
+
+#: Build id the emulated firmware reports ("EMU1").
+EMULATOR_BUILD_ID = 0x31554D45
+#: Default baud rate [bit/s].
+DEFAULT_BAUD = 115200
+
+
+#: termios speed constants → baud rate [bit/s].
+_SPEEDS = {getattr(termios, f"B{b}"): b for b in (1200, 2400, 4800, 9600, 19200, 38400,
+                                                  57600, 115200, 230400, 460800, 921600)
+           if hasattr(termios, f"B{b}")}
+#: Scramble of the bytes that survive a faster sender (see :func:`mismatched_line`).
+_GARBLE = bytes((b * 167 + 71) & 0xFF for b in range(256))
+
+
+def mismatched_line(data: bytes, sender_baud: int, receiver_baud: int) -> bytes:
+    """What a UART at ``receiver_baud`` makes of ``data`` sent at ``sender_baud``.
+
+    A crude model of a baud mismatch: each bit of a slower sender is sampled as a whole
+    byte, 0x00 (a 0 bit, framing error) or 0xFF (a 1 bit), after a 0x00 for its start bit;
+    of a faster sender only one byte in every ``ratio`` survives, scrambled.
+    """
+    if sender_baud == receiver_baud:
+        return data
+    if sender_baud < receiver_baud:
+        out = bytearray()
+        for byte in data:
+            out.append(0)
+            out += bytes(0xFF if (byte >> i) & 1 else 0x00 for i in range(8))
+        return bytes(out)
+    ratio = max(1, round(sender_baud / receiver_baud))
+    return data[::ratio].translate(_GARBLE)
+
+
+def wire_time_s(n_bytes: int, baud: int) -> float:
+    """Time ``n_bytes`` take on an 8N1 line (10 bit times per byte) [s]."""
+    return 10.0 * n_bytes / baud
+
+
+class _PacedLine:
+    """One direction of a serial line: chunks become available after their wire time."""
+
+    def __init__(self, baud: int) -> None:
+        self.baud = baud
+        self.free_at = 0.0
+        self.queue: collections.deque[tuple[float, bytes]] = collections.deque()
+
+    def push(self, data: bytes, now: float) -> None:
+        self.free_at = max(now, self.free_at) + wire_time_s(len(data), self.baud)
+        self.queue.append((self.free_at, data))
+
+    def due(self, now: float) -> bytes:
+        out = bytearray()
+        while self.queue and self.queue[0][0] <= now:
+            out += self.queue.popleft()[1]
+        return bytes(out)
+
+    def next_time(self) -> float | None:
+        return self.queue[0][0] if self.queue else None
+
+
+class Emulator:
+    """The board: firmware, plant and paced line on the master end of a pty.
+
+    Parameters
+    ----------
+    plant : EncoderPlant
+        The robot the encoders read.
+    baud : int
+        Baud rate whose wire time is emulated [bit/s]; 0 disables pacing.
+    gain_hash : int
+        Gain-set hash the firmware reports in HELLO.
+    """
+
+    def __init__(self, plant: EncoderPlant, baud: int = DEFAULT_BAUD, gain_hash: int = 0
+                 ) -> None:
+        self.plant = plant
+        self.baud = baud
+        self.firmware = HostFirmware(EMULATOR_BUILD_ID, gain_hash, clock_ms=0)
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave, termios.TCSANOW)
+        os.set_blocking(self.master, False)
+        self.path = os.ttyname(self.slave)
+        self.running = True
+        self._rx = _PacedLine(baud) if baud else None
+        self._tx = _PacedLine(baud) if baud else None
+
+    def close(self) -> None:
+        """Close both ends of the pty."""
+        for fd in (self.master, self.slave):
+            with contextlib.suppress(OSError):
+                os.close(fd)
+
+    def client_baud(self) -> int | None:
+        """The baud rate the client set on the slave end (None when unknown) [bit/s]."""
+        try:
+            return _SPEEDS.get(termios.tcgetattr(self.slave)[5])
+        except termios.error:
+            return None
+
+    def _line(self, data: bytes, to_board: bool) -> bytes:
+        """``data`` as it crosses the line: garbled when the two ends' baud rates differ."""
+        client = self.client_baud()
+        if not self.baud or client is None or client == self.baud:
+            return data
+        if to_board:
+            return mismatched_line(data, client, self.baud)
+        return mismatched_line(data, self.baud, client)
+
+    def _send(self, data: bytes, now: float) -> None:
+        if not data:
+            return
+        data = self._line(data, to_board=False)
+        if self._tx is None:
+            os.write(self.master, data)
+        else:
+            self._tx.push(data, now)
+
+    def _advance_clock(self, clock_ms: int, now: float) -> None:
+        fw = self.firmware
+        while fw.clock_ms < clock_ms:
+            tau1, tau2 = fw.pwm()
+            self.plant.step(q_to_torque(tau1), q_to_torque(tau2))
+            fw.set_encoders(*self.plant.encoder_counts())
+            fw.set_clock(fw.clock_ms + 1)
+            self._send(fw.poll(), now)
+
+    def _wait_s(self, now: float, start: float) -> float:
+        next_ms = start + (self.firmware.clock_ms + 1) / 1000.0
+        times = [next_ms] + [t for t in (self._rx and self._rx.next_time(),
+                                          self._tx and self._tx.next_time()) if t]
+        return max(0.0, min(times) - now)
+
+    def run(self) -> None:
+        """Serve until :attr:`running` is cleared (by a signal handler or another thread)."""
+        start = time.monotonic()
+        while self.running:
+            now = time.monotonic()
+            readable, _, _ = select.select([self.master], [], [], self._wait_s(now, start))
+            now = time.monotonic()
+            if readable:
+                try:
+                    data = self._line(os.read(self.master, 4096), to_board=True)
+                except (BlockingIOError, InterruptedError):
+                    data = b""
+                if self._rx is None:
+                    self._advance_clock(int((now - start) * 1000.0), now)
+                    self._send(self.firmware.receive(data), now)
+                elif data:
+                    self._rx.push(data, now)
+            self._advance_clock(int((now - start) * 1000.0), now)
+            if self._rx is not None:
+                data = self._rx.due(now)
+                if data:
+                    self._send(self.firmware.receive(data), now)
+            if self._tx is not None:
+                data = self._tx.due(time.monotonic())
+                if data:
+                    os.write(self.master, data)
+
+
+def gain_set_hash(parameters: object) -> int:
+    """The u32 gain-set hash of a controller parameter vector (CRC-32 of float64 LE)."""
+    import numpy as np
+
+    return zlib.crc32(np.asarray(parameters, dtype="<f8").tobytes()) & 0xFFFFFFFF
+
+
+def build_emulator(scenario_path: str | Path | None = None, baud: int = DEFAULT_BAUD
+                   ) -> Emulator:
+    """An emulator for a scenario's robot (initial state, constant disturbance, gains).
+
+    Without a scenario the default :class:`RobotParams` start at rest at the origin and the
+    gain hash is 0.
+    """
+    if scenario_path is None:
+        return Emulator(EncoderPlant(RobotParams()), baud)
+    from wmr_opt.sim.scenario import load_scenario
+
+    scenario = load_scenario(scenario_path)
+    plant = EncoderPlant(scenario.robot, scenario.initial_state, scenario.disturbance_Nm)
+    return Emulator(plant, baud, gain_set_hash(scenario.controller_parameters()))
+
+
+def serve(scenario_path: str | Path | None = None, baud: int = DEFAULT_BAUD) -> None:
+    """Start an emulator, print its device path on the first line, run until interrupted."""
+    emulator = build_emulator(scenario_path, baud)
+
+    def stop(signum: int, frame: object) -> None:
+        emulator.running = False
+
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+    print(emulator.path, flush=True)
+    try:
+        emulator.run()
+    finally:
+        emulator.close()
+
+
+@contextlib.contextmanager
+def emulator_process(scenario_path: str | Path | None = None, baud: int = DEFAULT_BAUD,
+                     timeout_s: float = 30.0) -> Iterator[str]:
+    """Run an emulator in a child process; yields its device path, always stops it.
+
+    Raises
+    ------
+    LinkError
+        When the child does not print a device path within ``timeout_s``.
+    """
+    cmd = [sys.executable, "-m", "wmr_opt.deploy.emulator", "--baud", str(baud)]
+    if scenario_path is not None:
+        cmd += ["--scenario", str(scenario_path)]
+    child = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        ready, _, _ = select.select([child.stdout], [], [], timeout_s)
+        line = child.stdout.readline().strip() if ready else ""
+        if not line.startswith("/dev/"):
+            err = child.stderr.read() if child.poll() is not None else ""
+            raise LinkError(f"emulator did not start (expected a device path on its first "
+                            f"line, got {line!r}) {err.strip()[-300:]}")
+        yield line
+    finally:
+        child.terminate()
+        try:
+            child.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            child.kill()
+            child.wait()
+        for stream in (child.stdout, child.stderr):
+            stream.close()
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``python -m wmr_opt.deploy.emulator [--scenario S.toml] [--baud N]``."""
+    parser = argparse.ArgumentParser(prog="wmr_opt.deploy.emulator")
+    parser.add_argument("--scenario", default=None)
+    parser.add_argument("--baud", type=int, default=DEFAULT_BAUD)
+    args = parser.parse_args(argv)
+    serve(args.scenario, args.baud)
+
+
+if __name__ == "__main__":
+    main()
