@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import collections
 import contextlib
+import ctypes
 import logging
 import os
 import select
@@ -42,6 +43,8 @@ logger = logging.getLogger(__name__)
 EMULATOR_BUILD_ID = 0x31554D45
 #: Default baud rate [bit/s].
 DEFAULT_BAUD = 115200
+#: The emulator polls instead of sleeping this long before a paced byte is due [s].
+SPIN_S = 0.0002
 
 
 #: termios speed constants → baud rate [bit/s].
@@ -96,6 +99,15 @@ class _PacedLine:
 
     def next_time(self) -> float | None:
         return self.queue[0][0] if self.queue else None
+
+
+def _tight_timer_slack() -> None:
+    """Ask Linux for 1 us timer slack (default 50 us) so timed wake-ups are punctual."""
+    try:
+        libc = ctypes.CDLL(None)
+        libc.prctl(29, 1000, 0, 0, 0)  # PR_SET_TIMERSLACK, in ns
+    except (OSError, AttributeError):
+        logger.debug("timer slack unchanged")
 
 
 class Emulator:
@@ -165,13 +177,22 @@ class Emulator:
             self._send(fw.poll(), now)
 
     def _wait_s(self, now: float, start: float) -> float:
-        next_ms = start + (self.firmware.clock_ms + 1) / 1000.0
-        times = [next_ms] + [t for t in (self._rx and self._rx.next_time(),
-                                          self._tx and self._tx.next_time()) if t]
-        return max(0.0, min(times) - now)
+        """How long the loop may block [s].
+
+        Until the next ms tick, or until shortly before the next paced byte is due: the last
+        :data:`SPIN_S` are polled, for a wire-time precision better than a timed wake-up
+        gives on a loaded machine.
+        """
+        wait = start + (self.firmware.clock_ms + 1) / 1000.0 - now
+        for line in (self._rx, self._tx):
+            due = line.next_time() if line is not None else None
+            if due is not None:
+                wait = min(wait, due - now - SPIN_S)
+        return max(0.0, wait)
 
     def run(self) -> None:
         """Serve until :attr:`running` is cleared (by a signal handler or another thread)."""
+        _tight_timer_slack()
         start = time.monotonic()
         while self.running:
             now = time.monotonic()
