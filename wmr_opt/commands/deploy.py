@@ -50,3 +50,44 @@ def ping_command(port: str, baud: int, as_json: bool) -> None:
     click.echo(f"{port}: wmr-link v{hello.version}, firmware build 0x{hello.build_id:08X}, "
                f"gain hash 0x{hello.gain_hash:08X}, flags 0x{hello.flags:02X}, "
                f"rtt {summary['rtt_p50_ms']:.2f} ms")
+
+
+@deploy_group.command("hil")
+@click.argument("scenario_file", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--port", default=None, help="Serial device of the board (or an emulator); "
+                                           "without it an emulator is started for the run.")
+@click.option("--baud", type=int, default=115200, show_default=True, help="Baud rate.")
+@click.option("--controller", "controller_file", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, help="A tuned controller config whose gains replace the "
+                                 "scenario's (the board must report its gain hash).")
+@click.option("--json", "as_json", is_flag=True,
+              help="Print the object of 'simulate --json' plus 'link'.")
+def hil_command(scenario_file: Path, port: str | None, baud: int, controller_file: Path | None,
+                as_json: bool) -> None:
+    """Hardware in the loop: the law on the PC, torques over the link, encoders back.
+
+    Runs in real time at the scenario's control period for the scenario's duration.
+    """
+    import types
+
+    from wmr_opt.commands.simulate import metrics_payload
+    from wmr_opt.deploy.hil import run_hil
+    from wmr_opt.sim.metrics import METRIC_NAMES
+    from wmr_opt.sim.scenario import load_scenario, with_tuned_controller
+
+    with cli_errors(as_json):
+        scenario = load_scenario(scenario_file)
+        if controller_file is not None:
+            scenario = with_tuned_controller(scenario, controller_file)
+        result = run_hil(scenario, port, baud, scenario_path=str(scenario_file))
+    shim = types.SimpleNamespace(n_samples=1, elapsed_s=result.elapsed_s, backend="hil",
+                                 metrics=result.metrics)
+    payload = metrics_payload(shim, scenario)
+    payload["link"] = result.link
+    if as_json:
+        click.echo(json.dumps(payload))
+        return
+    for name in METRIC_NAMES:
+        click.echo(f"{name:<28} {float(result.metrics[name][0]):.6g}")
+    click.echo("link: " + ", ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}"
+                                    for k, v in result.link.items()))

@@ -226,25 +226,29 @@ def gain_set_hash(parameters: object) -> int:
     return zlib.crc32(np.asarray(parameters, dtype="<f8").tobytes()) & 0xFFFFFFFF
 
 
-def build_emulator(scenario_path: str | Path | None = None, baud: int = DEFAULT_BAUD
-                   ) -> Emulator:
+def build_emulator(scenario_path: str | Path | None = None, baud: int = DEFAULT_BAUD,
+                   gain_hash: int | None = None) -> Emulator:
     """An emulator for a scenario's robot (initial state, constant disturbance, gains).
 
     Without a scenario the default :class:`RobotParams` start at rest at the origin and the
-    gain hash is 0.
+    gain hash is 0. ``gain_hash`` overrides the hash of the scenario's gains (for a tuned
+    controller flashed in place of the scenario's).
     """
     if scenario_path is None:
-        return Emulator(EncoderPlant(RobotParams()), baud)
+        return Emulator(EncoderPlant(RobotParams()), baud, gain_hash or 0)
     from wmr_opt.sim.scenario import load_scenario
 
     scenario = load_scenario(scenario_path)
     plant = EncoderPlant(scenario.robot, scenario.initial_state, scenario.disturbance_Nm)
-    return Emulator(plant, baud, gain_set_hash(scenario.controller_parameters()))
+    if gain_hash is None:
+        gain_hash = gain_set_hash(scenario.controller_parameters())
+    return Emulator(plant, baud, gain_hash)
 
 
-def serve(scenario_path: str | Path | None = None, baud: int = DEFAULT_BAUD) -> None:
+def serve(scenario_path: str | Path | None = None, baud: int = DEFAULT_BAUD,
+          gain_hash: int | None = None) -> None:
     """Start an emulator, print its device path on the first line, run until interrupted."""
-    emulator = build_emulator(scenario_path, baud)
+    emulator = build_emulator(scenario_path, baud, gain_hash)
 
     def stop(signum: int, frame: object) -> None:
         emulator.running = False
@@ -260,7 +264,7 @@ def serve(scenario_path: str | Path | None = None, baud: int = DEFAULT_BAUD) -> 
 
 @contextlib.contextmanager
 def emulator_process(scenario_path: str | Path | None = None, baud: int = DEFAULT_BAUD,
-                     timeout_s: float = 30.0) -> Iterator[str]:
+                     timeout_s: float = 30.0, gain_hash: int | None = None) -> Iterator[str]:
     """Run an emulator in a child process; yields its device path, always stops it.
 
     Raises
@@ -271,6 +275,8 @@ def emulator_process(scenario_path: str | Path | None = None, baud: int = DEFAUL
     cmd = [sys.executable, "-m", "wmr_opt.deploy.emulator", "--baud", str(baud)]
     if scenario_path is not None:
         cmd += ["--scenario", str(scenario_path)]
+    if gain_hash is not None:
+        cmd += ["--gain-hash", str(gain_hash)]
     child = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         ready, _, _ = select.select([child.stdout], [], [], timeout_s)
@@ -296,8 +302,9 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="wmr_opt.deploy.emulator")
     parser.add_argument("--scenario", default=None)
     parser.add_argument("--baud", type=int, default=DEFAULT_BAUD)
+    parser.add_argument("--gain-hash", type=int, default=None)
     args = parser.parse_args(argv)
-    serve(args.scenario, args.baud)
+    serve(args.scenario, args.baud, args.gain_hash)
 
 
 if __name__ == "__main__":

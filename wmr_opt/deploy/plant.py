@@ -18,8 +18,9 @@ import numpy as np
 from wmr_opt.model.params import RobotParams
 from wmr_opt.sim.kernel import numpy_functions
 
-#: Encoder resolution of the emulated board [counts per wheel revolution].
-ENCODER_COUNTS_PER_REV = 4096
+#: Encoder resolution of the emulated board [counts per wheel revolution] (e.g. a 512-line
+#: quadrature encoder on the motor behind a 32:1 gearbox).
+ENCODER_COUNTS_PER_REV = 65536
 #: Integration step of the emulated plant [s].
 PLANT_STEP_S = 0.001
 

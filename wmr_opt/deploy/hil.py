@@ -1,0 +1,179 @@
+"""Hardware in the loop: the law on the PC at the control period, the board over the link.
+
+Each control period the PC sends one TORQUE_CMD and reads its STATUS. The law for period
+``k`` needs the state at the instant its command takes effect on the board, one period after
+the encoders of the previous STATUS were read: :class:`EncoderOdometry` estimates the state
+at that sample and predicts it one period ahead with the nominal model and the torques held
+(a one-period delay compensation). Metrics are those of ``wmr-opt simulate``, computed on
+the estimated pose (all a real robot without a camera knows), plus the link's statistics.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from wmr_opt.deploy import protocol as p
+from wmr_opt.deploy.emulator import DEFAULT_BAUD, emulator_process, gain_set_hash, wire_time_s
+from wmr_opt.deploy.hil_metrics import series_metrics
+from wmr_opt.deploy.link import Link
+from wmr_opt.deploy.odometry import EncoderOdometry
+from wmr_opt.deploy.plant import ENCODER_COUNTS_PER_REV
+from wmr_opt.errors import ConfigError, LinkError
+from wmr_opt.sim.batch import reference_table
+from wmr_opt.sim.kernel import numpy_functions
+from wmr_opt.sim.scenario import Scenario
+
+logger = logging.getLogger(__name__)
+
+#: Margin the control period must leave over the wire time of one cycle [s].
+PERIOD_MARGIN_S = 0.002
+#: Busy-wait this long before each period starts, for a punctual send [s].
+_SPIN_S = 0.0005
+
+
+@dataclass
+class HilResult:
+    """Outcome of a HIL run.
+
+    Attributes
+    ----------
+    metrics : dict of numpy.ndarray
+        :data:`wmr_opt.sim.metrics.METRIC_NAMES`, each of shape ``(1,)``.
+    link : dict
+        ``rtt_p50_ms``, ``rtt_p99_ms``, ``bad_frames``, ``lost_frames``,
+        ``watchdog_trips``.
+    series : dict of numpy.ndarray
+        Per-period ``t_s``, ``x_m``, ``y_m``, ``error_m``, ``tau1_Nm``, ``tau2_Nm``, ...
+    elapsed_s : float
+        Wall time of the run [s].
+    """
+
+    metrics: dict
+    link: dict
+    series: dict = field(repr=False)
+    elapsed_s: float = 0.0
+
+
+def check_period(scenario: Scenario, baud: int) -> float:
+    """The control period, if the link can carry one cycle in it [s].
+
+    Raises
+    ------
+    ConfigError
+        When one TORQUE_CMD + STATUS at ``baud`` plus a 2 ms margin does not fit.
+    """
+    period = scenario.controller.control_period_s
+    cycle = wire_time_s(len(p.TorqueCmd(0, 0).encode(0)) + len(p.Status(0, 0, 0, 0, 0, 0)
+                                                               .encode(0)), baud)
+    if period < cycle + PERIOD_MARGIN_S:
+        raise ConfigError(f"controller.control_period_s: {period * 1e3:g} ms is too short "
+                          f"for hardware in the loop at {baud} baud (one cycle takes "
+                          f"{cycle * 1e3:.3f} ms on the wire; expected >= "
+                          f"{(cycle + PERIOD_MARGIN_S) * 1e3:.1f} ms)")
+    return period
+
+
+def _prepare(link: Link, scenario: Scenario) -> None:
+    """Handshake, limits (the scenario's torque limit, no slew limit), ARM."""
+    link.handshake()
+    limit = scenario.controller.wheel_torque_limit_Nm
+    link.param_set(p.PARAM_TORQUE_LIMIT, p.torque_to_q(limit) if limit > 0 else 32767)
+    link.param_set(p.PARAM_SLEW_LIMIT, 32767)
+    link.arm()
+
+
+def _wait_until(deadline: float) -> None:
+    remaining = deadline - time.perf_counter()
+    if remaining > _SPIN_S:
+        time.sleep(remaining - _SPIN_S)
+    while time.perf_counter() < deadline:
+        pass
+
+
+def _loop(link: Link, scenario: Scenario, period: float) -> tuple[dict, float, int]:
+    """The real-time loop; returns the series, the divergence time and the trip count."""
+    law, _ = numpy_functions(scenario.controller.accel_estimate)
+    n = int(round(scenario.duration_s / period))
+    table, _ = reference_table(scenario.reference, np.arange(n) * period)
+    cp = [float(x) for x in scenario.controller_parameters()]
+    pl = [float(x) for x in scenario.nominal.as_vector()]
+    odo = EncoderOdometry(scenario.nominal, scenario.initial_state, ENCODER_COUNTS_PER_REV)
+    rows, trips, diverged_at = [], 0, math.inf
+    q = list(odo.state)
+    u_prev, last_sent, start = (0.0, 0.0), None, time.perf_counter()
+    for k in range(n):
+        out = [float(x) for x in law(q, table[k], cp, pl, [0.0, 0.0])]
+        u1, u2, tau1, tau2, s1, s2, pn, sat = out[:8]
+        err = math.hypot(q[0] - table[k][0], q[1] - table[k][4])
+        if not (math.isfinite(err + u1 + u2) and err < scenario.error_bound_m):
+            diverged_at = k * period
+            break
+        _wait_until(start + k * period)
+        sent = time.perf_counter()
+        status = link.torque(tau1, tau2, timeout_s=0.8 * period)
+        rows.append((k * period, q[0], q[1], err, tau1, tau2, s1, s2, pn, sat))
+        if status is None:  # lost: carry the prediction on; the encoders catch up later
+            q = odo.predict(period, (u1, u2), start=q)
+            continue
+        if status.flags & p.FLAG_TRIPPED:
+            trips += 1
+            logger.warning("board watchdog tripped at t = %.3f s; stopping", k * period)
+            break
+        applied = (p.q_to_torque(status.tau1_q), p.q_to_torque(status.tau2_q))
+        u_applied = (applied[0] + applied[1], applied[0] - applied[1])
+        odo.update(status.enc1, status.enc2, sent - last_sent if last_sent else 0.0, u_prev)
+        last_sent, u_prev = sent, u_applied
+        # the next command takes effect one send-to-arrival delay after its send time,
+        # as this one did: predict over the time between the two sends
+        q = odo.predict(start + (k + 1) * period - sent, u_applied)
+    names = ("t_s", "x_m", "y_m", "error_m", "tau1_Nm", "tau2_Nm", "s1", "s2",
+             "p_norm_mps", "saturated")
+    data = np.array(rows, dtype=float).reshape(-1, len(names))
+    return {name: data[:, j] for j, name in enumerate(names)}, diverged_at, trips
+
+
+def run_hil_on_port(scenario: Scenario, port: str, baud: int = DEFAULT_BAUD) -> HilResult:
+    """Run the scenario's closed loop through the board at ``port``; always disarms after.
+
+    Raises
+    ------
+    ConfigError
+        When the control period is too short for the link.
+    LinkError
+        When the port is missing or busy, the handshake does not match, or ARM fails.
+    """
+    period = check_period(scenario, baud)
+    expected = gain_set_hash(scenario.controller_parameters())
+    with Link(port, baud, expected_gain_hash=expected) as link:
+        _prepare(link, scenario)
+        started = time.perf_counter()
+        try:
+            series, diverged_at, trips = _loop(link, scenario, period)
+        finally:
+            try:
+                link.disarm()
+            except LinkError:
+                logger.warning("could not DISARM at the end; the board's watchdog will")
+        elapsed = time.perf_counter() - started
+        summary = link.summary()
+    metrics = series_metrics(series, period, scenario.rms_after_s, diverged_at)
+    link_stats = {"rtt_p50_ms": summary["rtt_p50_ms"], "rtt_p99_ms": summary["rtt_p99_ms"],
+                  "bad_frames": summary["bad"], "lost_frames": summary["lost"],
+                  "watchdog_trips": trips}
+    return HilResult(metrics, link_stats, series, elapsed)
+
+
+def run_hil(scenario: Scenario, port: str | None = None, baud: int = DEFAULT_BAUD,
+            scenario_path: str | None = None) -> HilResult:
+    """HIL on ``port``, or on an emulator started for the run when ``port`` is None."""
+    if port is not None:
+        return run_hil_on_port(scenario, port, baud)
+    check_period(scenario, baud)
+    gain_hash = gain_set_hash(scenario.controller_parameters())
+    with emulator_process(scenario_path, baud, gain_hash=gain_hash) as emulated:
+        return run_hil_on_port(scenario, emulated, baud)
