@@ -91,3 +91,62 @@ def hil_command(scenario_file: Path, port: str | None, baud: int, controller_fil
         click.echo(f"{name:<28} {float(result.metrics[name][0]):.6g}")
     click.echo("link: " + ", ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}"
                                     for k, v in result.link.items()))
+
+
+def _read_tuned(path: Path) -> tuple:
+    """(controller, nominal, box, document) of a tuned config, hash checked.
+
+    Tuned-config reading is moving from ``wmr_opt.study.tune`` to
+    ``wmr_opt.control.tuned``; this accepts either while both exist.
+    """
+    try:
+        from wmr_opt.control.tuned import load_tuned
+    except ImportError:
+        from wmr_opt.config import Table
+        from wmr_opt.model.params import RobotParams, UncertaintyBox
+        from wmr_opt.study.tune import load_tuned as load_legacy
+
+        controller, doc = load_legacy(path)
+        unc = Table(doc.get("uncertainty"), "uncertainty")
+        box = UncertaintyBox(mass=unc.number("mass"), yaw_inertia=unc.number("yaw_inertia"),
+                             wheel_radius=unc.number("wheel_radius"),
+                             half_track=unc.number("half_track"),
+                             d_max_Nm=unc.vector("d_max_Nm", 2))
+        return controller, RobotParams(**doc["nominal"]), box, doc
+    tuned = load_tuned(path, allow_unverified=True)  # export checks verification itself
+    return tuned.controller, tuned.nominal, tuned.uncertainty, tuned.document
+
+
+@deploy_group.command("export")
+@click.argument("tuned_file", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
+              help="Folder to write wmr_gains.h into.")
+@click.option("--control-period", "control_period_s", type=float, default=None,
+              help="Control period the firmware runs at [s] (default: the config's).")
+@click.option("--measurement", default="ideal", show_default=True,
+              help="Measurement model of the deployment; the verification must match it.")
+@click.option("--torque-limit", "torque_limit_Nm", type=float, default=None,
+              help="Per-wheel torque limit [N m] (default: the config's, else 8).")
+@click.option("--slew", "slew_Nm_per_ms", type=float, default=1.0, show_default=True,
+              help="Torque slew limit [N m per ms].")
+def export_command(tuned_file: Path, out_dir: Path, control_period_s: float | None,
+                   measurement: str, torque_limit_Nm: float | None,
+                   slew_Nm_per_ms: float) -> None:
+    """Write wmr_gains.h (fixed-point gains, limits, gain hash) from a verified TUNED_FILE."""
+    from wmr_opt.config import write_text_atomic
+    from wmr_opt.control.smc import CONTROLLER_PARAM_NAMES
+    from wmr_opt.deploy.codegen import check_exportable, gain_header
+    from wmr_opt.deploy.emulator import gain_set_hash
+
+    with cli_errors():
+        controller, nominal, box, document = _read_tuned(tuned_file)
+        period = controller.control_period_s if control_period_s is None else control_period_s
+        check_exportable(document, str(tuned_file), period, measurement)
+        values = controller.parameter_vector(nominal, box)
+        limit = torque_limit_Nm or controller.wheel_torque_limit_Nm or 8.0
+        text = gain_header(CONTROLLER_PARAM_NAMES, values, gain_hash=gain_set_hash(values),
+                           control_period_s=period, torque_limit_Nm=limit,
+                           slew_Nm_per_ms=slew_Nm_per_ms, source=tuned_file.name)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(out_dir / "wmr_gains.h", text)
+    click.echo(f"wrote {out_dir / 'wmr_gains.h'} (gain hash 0x{gain_set_hash(values):08X})")

@@ -9,6 +9,10 @@
 
 #define WMR_PROTOCOL_VERSION 1u
 
+#if defined(WMR_GAINS_PROTOCOL_VERSION) && WMR_GAINS_PROTOCOL_VERSION != WMR_PROTOCOL_VERSION
+#error "wmr_gains.h was generated for another protocol version"
+#endif
+
 #ifndef WMR_WATCHDOG_MS
 #define WMR_WATCHDOG_MS 100u            /* no valid TORQUE_CMD this long while armed: trip */
 #endif
