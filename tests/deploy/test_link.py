@@ -110,6 +110,8 @@ def test_torque_round_trip_and_watchdog_trip(link):
     tripped = _wait_for(lambda: (s := link.request(p.StatusRequest())) and
                         s.flags & p.FLAG_TRIPPED and s, "the watchdog trip")
     assert (tripped.tau1_q, tripped.tau2_q) == (0, 0)
+    # the emulated robot turned on the spot under (+0.5, -0.5) N m for the 100 ms
+    assert tripped.enc1 > 10 and tripped.enc2 < -10
     assert tripped.clock_ms - last_clock >= p.WATCHDOG_MS
     after = link.torque(0.5, 0.5)
     assert after.flags == p.FLAG_TRIPPED and (after.tau1_q, after.tau2_q) == (0, 0)
@@ -177,3 +179,54 @@ def test_reconnect_comes_back_disarmed(tmp_path):
             assert link.request(p.StatusRequest()).flags & p.FLAG_ARMED == 0
     finally:
         link.close()
+
+
+def test_ack_retried_three_times_at_50ms_then_one_clear_error(tmp_path):
+    import os
+    import tty
+
+    from wmr_opt.deploy.framing import FrameDecoder
+
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    try:
+        with Link(os.ttyname(slave)) as silent:
+            silent.hello = p.HelloReply(p.PROTOCOL_VERSION, 0, 0, 0)
+            silent.handshake_ok = True
+            start = time.perf_counter()
+            with pytest.raises(LinkError, match="no ACK to Arm after 4 attempts of 50 ms"):
+                silent.arm()
+            elapsed = time.perf_counter() - start
+        os.set_blocking(master, False)
+        frames = list(FrameDecoder().feed(os.read(master, 4096)))
+        assert [f.msg_type for f in frames] == [p.ARM] * 4
+        assert len({f.seq for f in frames}) == 4
+        assert elapsed >= 4 * p.ACK_TIMEOUT_S
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+def test_cli_emulate_prints_the_device_path_first():
+    import subprocess
+    import sys
+
+    child = subprocess.Popen([sys.executable, "-m", "wmr_opt", "deploy", "emulate", "--baud",
+                              "115200"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                             text=True)
+    try:
+        import select
+
+        ready, _, _ = select.select([child.stdout], [], [], 30.0)
+        path = child.stdout.readline().strip() if ready else ""
+        assert path.startswith("/dev/")
+        with Link(path) as link:
+            assert link.handshake().flags == 0
+    finally:
+        child.terminate()
+        try:
+            child.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            child.kill()
+            child.wait()
+        child.stdout.close()

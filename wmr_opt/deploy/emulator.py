@@ -24,6 +24,7 @@ import select
 import signal
 import subprocess
 import sys
+import tempfile
 import termios
 import time
 import tty
@@ -277,12 +278,16 @@ def emulator_process(scenario_path: str | Path | None = None, baud: int = DEFAUL
         cmd += ["--scenario", str(scenario_path)]
     if gain_hash is not None:
         cmd += ["--gain-hash", str(gain_hash)]
-    child = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    errors = tempfile.TemporaryFile()  # a file, not a pipe: a chatty child never blocks
+    child = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=errors, text=True)
     try:
         ready, _, _ = select.select([child.stdout], [], [], timeout_s)
         line = child.stdout.readline().strip() if ready else ""
         if not line.startswith("/dev/"):
-            err = child.stderr.read() if child.poll() is not None else ""
+            child.kill()
+            child.wait()
+            errors.seek(0)
+            err = errors.read().decode(errors="replace")
             raise LinkError(f"emulator did not start (expected a device path on its first "
                             f"line, got {line!r}) {err.strip()[-300:]}")
         yield line
@@ -293,8 +298,8 @@ def emulator_process(scenario_path: str | Path | None = None, baud: int = DEFAUL
         except subprocess.TimeoutExpired:
             child.kill()
             child.wait()
-        for stream in (child.stdout, child.stderr):
-            stream.close()
+        child.stdout.close()
+        errors.close()
 
 
 def main(argv: list[str] | None = None) -> None:
