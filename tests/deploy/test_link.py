@@ -161,13 +161,14 @@ def test_baud_mismatch_counts_bad_frames_warns_never_arms(emulator_port, caplog)
 
 def test_reconnect_comes_back_disarmed(tmp_path):
     port = tmp_path / "ttyWMR"
-    with emulator_process() as first:
-        port.symlink_to(first)
-        link = Link(str(port))
-        link.handshake()
-        link.arm()
-        assert link.torque(0.1, 0.1).flags & p.FLAG_ARMED
+    link = None
     try:
+        with emulator_process() as first:
+            port.symlink_to(first)
+            link = Link(str(port))
+            link.handshake()
+            link.arm()
+            assert link.torque(0.1, 0.1).flags & p.FLAG_ARMED
         with pytest.raises(LinkError, match="failed"):
             for _ in range(10):
                 link.torque(0.1, 0.1)
@@ -178,7 +179,8 @@ def test_reconnect_comes_back_disarmed(tmp_path):
             assert hello.flags & p.FLAG_ARMED == 0
             assert link.request(p.StatusRequest()).flags & p.FLAG_ARMED == 0
     finally:
-        link.close()
+        if link is not None:
+            link.close()
 
 
 def test_ack_retried_three_times_at_50ms_then_one_clear_error(tmp_path):

@@ -78,13 +78,21 @@ def check_period(scenario: Scenario, baud: int) -> float:
     return period
 
 
-def _prepare(link: Link, scenario: Scenario) -> None:
-    """Handshake, limits (the scenario's torque limit, no slew limit), ARM."""
+def _prepare(link: Link, scenario: Scenario) -> float:
+    """Handshake, the scenario's torque limit (if it has one), ARM; the board's limit [N m].
+
+    The board's own limit and slew stay in force otherwise: HIL never widens what the
+    firmware was built or configured to allow.
+    """
     link.handshake()
     limit = scenario.controller.wheel_torque_limit_Nm
-    link.param_set(p.PARAM_TORQUE_LIMIT, p.torque_to_q(limit) if limit > 0 else 32767)
-    link.param_set(p.PARAM_SLEW_LIMIT, 32767)
+    if limit > 0:
+        link.param_set(p.PARAM_TORQUE_LIMIT, p.torque_to_q(limit))
+    reply = link.request(p.ParamGet(p.PARAM_TORQUE_LIMIT), p.ACK_TIMEOUT_S * 4)
+    if not isinstance(reply, p.ParamValue):
+        raise LinkError(f"serial port {link.port}: no answer to PARAM_GET torque limit")
     link.arm()
+    return p.q_to_torque(reply.value)
 
 
 def _wait_until(deadline: float) -> None:
@@ -95,7 +103,8 @@ def _wait_until(deadline: float) -> None:
         pass
 
 
-def _loop(link: Link, scenario: Scenario, period: float) -> tuple[dict, float, int]:
+def _loop(link: Link, scenario: Scenario, period: float, limit_Nm: float
+          ) -> tuple[dict, float, int]:
     """The real-time loop; returns the series, the divergence time and the trip count."""
     law, _ = numpy_functions(scenario.controller.accel_estimate)
     n = int(round(scenario.duration_s / period))
@@ -113,24 +122,26 @@ def _loop(link: Link, scenario: Scenario, period: float) -> tuple[dict, float, i
         if not (math.isfinite(err + u1 + u2) and err < scenario.error_bound_m):
             diverged_at = k * period
             break
+        # what the board will apply once its slew settles: the command within its limit
+        tau1, tau2 = (max(-limit_Nm, min(limit_Nm, tau)) for tau in (tau1, tau2))
+        sat = float(sat or max(abs(tau1), abs(tau2)) >= limit_Nm)
+        u_cmd = (tau1 + tau2, tau1 - tau2)
         _wait_until(start + k * period)
         sent = time.perf_counter()
         status = link.torque(tau1, tau2, timeout_s=0.8 * period)
         rows.append((k * period, q[0], q[1], err, tau1, tau2, s1, s2, pn, sat))
         if status is None:  # lost: carry the prediction on; the encoders catch up later
-            q = odo.predict(period, (u1, u2), start=q)
+            q = odo.predict(period, u_cmd, start=q)
             continue
         if status.flags & p.FLAG_TRIPPED:
             trips += 1
             logger.warning("board watchdog tripped at t = %.3f s; stopping", k * period)
             break
-        applied = (p.q_to_torque(status.tau1_q), p.q_to_torque(status.tau2_q))
-        u_applied = (applied[0] + applied[1], applied[0] - applied[1])
         odo.update(status.enc1, status.enc2, sent - last_sent if last_sent else 0.0, u_prev)
-        last_sent, u_prev = sent, u_applied
+        last_sent, u_prev = sent, u_cmd
         # the next command takes effect one send-to-arrival delay after its send time,
         # as this one did: predict over the time between the two sends
-        q = odo.predict(start + (k + 1) * period - sent, u_applied)
+        q = odo.predict(start + (k + 1) * period - sent, u_cmd)
     names = ("t_s", "x_m", "y_m", "error_m", "tau1_Nm", "tau2_Nm", "s1", "s2",
              "p_norm_mps", "saturated")
     data = np.array(rows, dtype=float).reshape(-1, len(names))
@@ -150,10 +161,10 @@ def run_hil_on_port(scenario: Scenario, port: str, baud: int = DEFAULT_BAUD) -> 
     period = check_period(scenario, baud)
     expected = gain_set_hash(scenario.controller_parameters())
     with Link(port, baud, expected_gain_hash=expected) as link:
-        _prepare(link, scenario)
+        limit_Nm = _prepare(link, scenario)
         started = time.perf_counter()
         try:
-            series, diverged_at, trips = _loop(link, scenario, period)
+            series, diverged_at, trips = _loop(link, scenario, period, limit_Nm)
         finally:
             try:
                 link.disarm()
