@@ -34,7 +34,11 @@ def emulate_command(scenario_file: Path | None, baud: int) -> None:
 @click.option("--baud", type=int, default=115200, show_default=True, help="Baud rate.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
 def ping_command(port: str, baud: int, as_json: bool) -> None:
-    """HELLO handshake only (never arms): protocol version, build, gain hash, link counters."""
+    """HELLO handshake only (never arms): protocol version, build, gain hash, link counters.
+
+    ``stats`` are the PC side's: frames received good, bad (CRC or length) and dropped
+    (undecodable, or requests left unanswered).
+    """
     from wmr_opt.deploy import protocol as p
     from wmr_opt.deploy.link import Link
 

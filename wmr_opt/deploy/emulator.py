@@ -164,9 +164,16 @@ class Emulator:
             return
         data = self._line(data, to_board=False)
         if self._tx is None:
-            os.write(self.master, data)
+            self._write(data)
         else:
             self._tx.push(data, now)
+
+    def _write(self, data: bytes) -> None:
+        """Put bytes on the line; a client that does not read loses them (an overrun)."""
+        try:
+            os.write(self.master, data)
+        except BlockingIOError:
+            logger.debug("client is not reading: %d reply bytes lost", len(data))
 
     def _advance_clock(self, clock_ms: int, now: float) -> None:
         fw = self.firmware
@@ -217,7 +224,7 @@ class Emulator:
             if self._tx is not None:
                 data = self._tx.due(time.monotonic())
                 if data:
-                    os.write(self.master, data)
+                    self._write(data)
 
 
 def gain_set_hash(parameters: object) -> int:
