@@ -1,0 +1,143 @@
+"""``wmr-opt deploy ...``: talk to the PIC (or its emulator) over wmr-link."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+from wmr_opt.commands.common import cli_errors
+
+
+@click.group("deploy")
+def deploy_group() -> None:
+    """Take a controller to the robot: emulate the board, ping it, run hardware in the loop."""
+
+
+@deploy_group.command("emulate")
+@click.option("--scenario", "scenario_file", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, help="Scenario whose robot, initial state and disturbance the "
+                                 "emulated board drives (default: the paper robot at rest).")
+@click.option("--baud", type=int, default=115200, show_default=True,
+              help="Baud rate whose wire time the emulator paces replies at.")
+def emulate_command(scenario_file: Path | None, baud: int) -> None:
+    """Run the firmware's C code on a pseudo-terminal; print its device path, serve until ^C."""
+    from wmr_opt.deploy.emulator import serve
+
+    with cli_errors():
+        serve(scenario_file, baud)
+
+
+@deploy_group.command("ping")
+@click.option("--port", required=True, help="Serial device, e.g. /dev/ttyUSB0 or /dev/pts/N.")
+@click.option("--baud", type=int, default=115200, show_default=True, help="Baud rate.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+def ping_command(port: str, baud: int, as_json: bool) -> None:
+    """HELLO handshake only (never arms): protocol version, build, gain hash, link counters.
+
+    ``stats`` are the PC side's: frames received good, bad (CRC or length) and dropped
+    (undecodable, or requests left unanswered).
+    """
+    from wmr_opt.deploy import protocol as p
+    from wmr_opt.deploy.link import Link
+
+    with cli_errors(as_json), Link(port, baud) as link:
+        hello = link.handshake()
+        summary = link.summary()
+    result = {"protocol_version": hello.version, "firmware_build": hello.build_id,
+              "gain_hash": hello.gain_hash, "armed": bool(hello.flags & p.FLAG_ARMED),
+              "stats": {k: summary[k] for k in ("good", "bad", "dropped")}}
+    if as_json:
+        click.echo(json.dumps(result))
+        return
+    click.echo(f"{port}: wmr-link v{hello.version}, firmware build 0x{hello.build_id:08X}, "
+               f"gain hash 0x{hello.gain_hash:08X}, flags 0x{hello.flags:02X}, "
+               f"rtt {summary['rtt_p50_ms']:.2f} ms")
+
+
+@deploy_group.command("hil")
+@click.argument("scenario_file", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--port", default=None, help="Serial device of the board (or an emulator); "
+                                           "without it an emulator is started for the run.")
+@click.option("--baud", type=int, default=115200, show_default=True, help="Baud rate.")
+@click.option("--controller", "controller_file", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, help="A tuned controller config whose gains replace the "
+                                 "scenario's (the board must report its gain hash).")
+@click.option("--json", "as_json", is_flag=True,
+              help="Print the object of 'simulate --json' plus 'link'.")
+def hil_command(scenario_file: Path, port: str | None, baud: int, controller_file: Path | None,
+                as_json: bool) -> None:
+    """Hardware in the loop: the law on the PC, torques over the link, encoders back.
+
+    Runs in real time at the scenario's control period for the scenario's duration.
+    """
+    import types
+
+    from wmr_opt.commands.simulate import metrics_payload
+    from wmr_opt.deploy.hil import run_hil
+    from wmr_opt.sim.metrics import METRIC_NAMES
+    from wmr_opt.sim.scenario import load_scenario, with_tuned_controller
+
+    with cli_errors(as_json):
+        scenario = load_scenario(scenario_file)
+        if controller_file is not None:
+            scenario = with_tuned_controller(scenario, controller_file)
+        result = run_hil(scenario, port, baud, scenario_path=str(scenario_file))
+    shim = types.SimpleNamespace(n_samples=1, elapsed_s=result.elapsed_s, backend="hil",
+                                 metrics=result.metrics)
+    payload = metrics_payload(shim, scenario)
+    payload["link"] = result.link
+    if as_json:
+        click.echo(json.dumps(payload))
+        return
+    for name in METRIC_NAMES:
+        click.echo(f"{name:<28} {float(result.metrics[name][0]):.6g}")
+    click.echo("link: " + ", ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}"
+                                    for k, v in result.link.items()))
+
+
+def _read_tuned(path: Path) -> tuple:
+    """(controller, nominal, box, document) of a tuned config, hash checked.
+
+    Its verification is checked by :func:`wmr_opt.deploy.codegen.check_exportable`.
+    """
+    from wmr_opt.control.tuned import load_tuned
+
+    tuned = load_tuned(path, allow_unverified=True)
+    return tuned.controller, tuned.nominal, tuned.uncertainty, tuned.document
+
+
+@deploy_group.command("export")
+@click.argument("tuned_file", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
+              help="Folder to write wmr_gains.h into.")
+@click.option("--control-period", "control_period_s", type=float, default=None,
+              help="Control period the firmware runs at [s] (default: the config's).")
+@click.option("--measurement", default="ideal", show_default=True,
+              help="Measurement model of the deployment; the verification must match it.")
+@click.option("--torque-limit", "torque_limit_Nm", type=float, default=None,
+              help="Per-wheel torque limit [N m] (default: the config's, else 8).")
+@click.option("--slew", "slew_Nm_per_ms", type=float, default=1.0, show_default=True,
+              help="Torque slew limit [N m per ms].")
+def export_command(tuned_file: Path, out_dir: Path, control_period_s: float | None,
+                   measurement: str, torque_limit_Nm: float | None,
+                   slew_Nm_per_ms: float) -> None:
+    """Write wmr_gains.h (fixed-point gains, limits, gain hash) from a verified TUNED_FILE."""
+    from wmr_opt.config import write_text_atomic
+    from wmr_opt.control.smc import CONTROLLER_PARAM_NAMES
+    from wmr_opt.deploy.codegen import check_exportable, gain_header
+    from wmr_opt.deploy.emulator import gain_set_hash
+
+    with cli_errors():
+        controller, nominal, box, document = _read_tuned(tuned_file)
+        period = controller.control_period_s if control_period_s is None else control_period_s
+        check_exportable(document, str(tuned_file), period, measurement)
+        values = controller.parameter_vector(nominal, box)
+        limit = torque_limit_Nm or controller.wheel_torque_limit_Nm or 8.0
+        text = gain_header(CONTROLLER_PARAM_NAMES, values, gain_hash=gain_set_hash(values),
+                           control_period_s=period, torque_limit_Nm=limit,
+                           slew_Nm_per_ms=slew_Nm_per_ms, source=tuned_file.name)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(out_dir / "wmr_gains.h", text)
+    click.echo(f"wrote {out_dir / 'wmr_gains.h'} (gain hash 0x{gain_set_hash(values):08X})")
