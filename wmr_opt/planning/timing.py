@@ -1,20 +1,45 @@
 """Time parameterisation of a smoothed path: the reference trajectory the controller tracks.
 
 The path is parameterised by true arc length (:class:`~wmr_opt.trajectory.ArcLengthPath`)
-and followed at a cruise speed with smooth start and stop ramps of bounded
-acceleration (:class:`~wmr_opt.trajectory.SpeedProfile`, quintic smoothstep: speed,
-acceleration and jerk continuous), so ``x_r, y_r`` have continuous derivatives to third
-order and ``phi_r`` to second order, as the sliding-mode law needs.
+and timed by one of two methods:
+
+* ``"cruise"`` (:func:`timed_trajectory`): a cruise speed with smooth start and stop
+  ramps of bounded acceleration (:class:`~wmr_opt.trajectory.SpeedProfile`, quintic
+  smoothstep: speed, acceleration and jerk continuous);
+* ``"optimal"`` (:func:`optimal_trajectory`): the minimum-time rest-to-rest profile
+  under speed, tangential and lateral acceleration, wheel-speed, wheel-torque (robust
+  over the vertices of the uncertainty box by default) and jerk limits, solved as a
+  convex program (:mod:`wmr_opt.planning.topp`), smoothed and checked
+  (:mod:`wmr_opt.planning.topp_profile`).
+
+Either way ``x_r, y_r`` have continuous derivatives to third order and ``phi_r`` to
+second order, as the sliding-mode law needs.
 """
 
 from __future__ import annotations
 
+import logging
 import math
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from wmr_opt.errors import ConfigError
+from wmr_opt.model.params import PlantBatch, RobotParams, UncertaintyBox
+from wmr_opt.planning.topp import GridSolution, TimingLimits, solve_grid
+from wmr_opt.planning.topp_model import (
+    path_curvature,
+    torque_rows,
+    wheel_speed_factor,
+    wheel_torques,
+)
+from wmr_opt.planning.topp_profile import SCALE_MARGIN, SMOOTHING_S, SmoothProfile
 from wmr_opt.trajectory import ArcLengthPath, PathTrajectory, SpeedProfile
+
+logger = logging.getLogger(__name__)
+
+#: The timing methods.
+TIMING_METHODS = ("cruise", "optimal")
 
 
 def timed_trajectory(path: ArcLengthPath, speed_mps: float = 0.1,
@@ -59,3 +84,212 @@ def sample_trajectory(trajectory: PathTrajectory, period_s: float = 0.05
     ref = trajectory.evaluate(t)
     return {"t_s": t.tolist(), "x_m": ref.x[0].tolist(), "y_m": ref.y[0].tolist(),
             "heading_rad": ref.phi[0].tolist()}
+
+
+@dataclass(frozen=True)
+class TimingReport:
+    """Diagnostics of a timed trajectory.
+
+    Attributes
+    ----------
+    method : str
+        ``"cruise"`` or ``"optimal"``.
+    duration_s : float
+        Duration of the trajectory [s].
+    solve_s : float
+        Wall time of the convex solves [s] (0 for cruise).
+    grid_points : int
+        Nodes of the arc-length grid (0 for cruise).
+    binding : dict
+        Limit name to ``[s_start, s_end]`` arc-length intervals [m] where it binds in the
+        grid optimum (empty for cruise).
+    grid_duration_s : float
+        Duration of the grid optimum before smoothing and slow-down [s].
+    time_scale : float
+        Uniform slow-down applied after smoothing so every limit holds [-].
+    robust_plants : int
+        Number of plants whose torques were bounded.
+    """
+
+    method: str
+    duration_s: float
+    solve_s: float = 0.0
+    grid_points: int = 0
+    binding: dict[str, list[list[float]]] = field(default_factory=dict)
+    grid_duration_s: float = 0.0
+    time_scale: float = 1.0
+    robust_plants: int = 0
+
+    def as_dict(self) -> dict:
+        """The report as JSON-ready values."""
+        return {"method": self.method, "duration_s": self.duration_s,
+                "solve_s": self.solve_s, "grid_points": self.grid_points,
+                "binding": self.binding, "grid_duration_s": self.grid_duration_s,
+                "time_scale": self.time_scale, "robust_plants": self.robust_plants}
+
+
+def timing_plants(robot: RobotParams | None = None, box: UncertaintyBox | None = None,
+                  nominal_only: bool = False) -> PlantBatch:
+    """The plants whose torques the optimal profile bounds.
+
+    Parameters
+    ----------
+    robot : RobotParams, optional
+        Nominal robot; the paper's by default.
+    box : UncertaintyBox, optional
+        Uncertainty box; the default box by default.
+    nominal_only : bool
+        Only the nominal plant, without disturbance.
+
+    Returns
+    -------
+    PlantBatch
+        One plant, or every vertex of the box (64 with the default box).
+    """
+    robot = robot or RobotParams()
+    if nominal_only:
+        return PlantBatch.single(robot)
+    return (box or UncertaintyBox()).vertices(robot)
+
+
+def required_time_scale(profile: SmoothProfile, path: ArcLengthPath, plants: PlantBatch,
+                        limits: TimingLimits) -> float:
+    """Smallest uniform slow-down ``lam >= 1`` under which ``profile`` keeps every limit.
+
+    Checked at :meth:`SmoothProfile.check_times`: speed and wheel speed scale with
+    ``1/lam``; tangential, lateral acceleration and the dynamic part of each torque with
+    ``1/lam^2``; jerk with ``1/lam^3``.
+    """
+    s = profile.evaluate(profile.check_times())
+    kappa, dkappa = path_curvature(path, s[0])
+    speed = np.abs(s[1])
+    need = [1.0, float(np.max(speed)) / limits.max_speed_mps,
+            math.sqrt(float(np.max(np.abs(s[2]))) / limits.max_accel_mps2),
+            math.sqrt(float(np.max(np.abs(kappa) * s[1] ** 2)) / limits.max_lateral_accel_mps2),
+            float(np.max(wheel_speed_factor(kappa, plants) * speed))
+            / limits.wheel_speed_limit_radps]
+    rows = torque_rows(plants, limits.usable_torque_Nm)
+    ca, cb = rows.coefficients(kappa, dkappa)
+    dyn = ca * s[2] + cb * s[1] ** 2  # (G, 2, n)
+    hi, lo = rows.hi[:, :, None], rows.lo[:, :, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(dyn > 0, dyn / hi, dyn / lo)
+    need.append(math.sqrt(max(float(np.nanmax(ratio)), 0.0)))
+    if limits.max_jerk_mps3 > 0:
+        need.append((float(np.max(np.abs(s[3]))) / limits.max_jerk_mps3) ** (1.0 / 3.0))
+    return max(need)
+
+
+def optimal_trajectory(path: ArcLengthPath, limits: TimingLimits | None = None,
+                       plants: PlantBatch | None = None, grid_points: int = 500
+                       ) -> tuple[PathTrajectory, TimingReport]:
+    """The minimum-time rest-to-rest trajectory along ``path`` under ``limits``.
+
+    Parameters
+    ----------
+    path : ArcLengthPath
+        Smooth path [m].
+    limits : TimingLimits, optional
+        The limits; :class:`~wmr_opt.planning.topp.TimingLimits` defaults otherwise.
+    plants : PlantBatch, optional
+        Plants whose wheel torques are bounded; by default the 64 vertices of the default
+        uncertainty box around the paper's robot (see :func:`timing_plants`).
+    grid_points : int
+        Nodes of the arc-length grid.
+
+    Returns
+    -------
+    trajectory : PathTrajectory
+        The timed reference (a :class:`~wmr_opt.planning.topp_profile.SmoothProfile`).
+    report : TimingReport
+        Solve diagnostics and the binding limits.
+
+    Raises
+    ------
+    ConfigError
+        For infeasible limits (e.g. a torque limit below the disturbance bound).
+    """
+    limits = limits or TimingLimits()
+    plants = plants if plants is not None else timing_plants()
+    grid: GridSolution = solve_grid(path, plants, limits, grid_points)
+    dt = 2.0 * np.diff(grid.s_m) / np.maximum(np.sqrt(grid.b[:-1]) + np.sqrt(grid.b[1:]),
+                                              1e-300)
+    w1 = SMOOTHING_S
+    if limits.max_jerk_mps3 > 0:
+        w1 = max(SMOOTHING_S, 0.5 * float(np.max(dt)))
+    profile = SmoothProfile(grid.s_m, grid.b, (w1, SMOOTHING_S))
+    scale = required_time_scale(profile, path, plants, limits)
+    if scale > 1.0:
+        profile = profile.scaled(scale * (1.0 + SCALE_MARGIN))
+    logger.info("optimal timing: grid %.3f s, smoothed and scaled x%.4f: %.3f s",
+                grid.duration_s, profile.time_scale, profile.duration_s)
+    report = TimingReport("optimal", profile.duration_s, grid.solve_s, grid_points,
+                          grid.binding, grid.duration_s, profile.time_scale, len(plants))
+    return PathTrajectory(path, profile), report
+
+
+def time_path(path: ArcLengthPath, method: str = "cruise", *, speed_mps: float = 0.1,
+              max_accel_mps2: float | None = 0.05, limits: TimingLimits | None = None,
+              plants: PlantBatch | None = None, grid_points: int = 500
+              ) -> tuple[PathTrajectory, TimingReport]:
+    """Time ``path`` by ``method`` (``"cruise"`` or ``"optimal"``).
+
+    Parameters
+    ----------
+    path : ArcLengthPath
+        Smooth path [m].
+    method : str
+        One of :data:`TIMING_METHODS`.
+    speed_mps, max_accel_mps2 : float
+        Cruise speed [m/s] and ramp acceleration [m/s^2] of ``"cruise"``.
+    limits, plants, grid_points
+        As :func:`optimal_trajectory`.
+
+    Returns
+    -------
+    trajectory : PathTrajectory
+        The timed reference.
+    report : TimingReport
+        Its diagnostics.
+    """
+    if method == "cruise":
+        traj = timed_trajectory(path, speed_mps, max_accel_mps2)
+        return traj, TimingReport("cruise", traj.duration_s)
+    if method == "optimal":
+        return optimal_trajectory(path, limits, plants, grid_points)
+    raise ConfigError(f"timing.method: expected one of {', '.join(TIMING_METHODS)}, "
+                      f"got {method!r}")
+
+
+def sample_profile(trajectory: PathTrajectory, period_s: float = 0.05,
+                   plant: PlantBatch | None = None) -> dict[str, list]:
+    """Arc length, curvature, speed, acceleration and feed-forward torques along a trajectory.
+
+    Parameters
+    ----------
+    trajectory : PathTrajectory
+        A timed path.
+    period_s : float
+        Sampling period [s]; the end is always sampled (the times of
+        :func:`sample_trajectory`).
+    plant : PlantBatch, optional
+        The plant of the feed-forward torques (its first plant); the nominal paper robot
+        without disturbance by default.
+
+    Returns
+    -------
+    dict
+        ``arc_length_m``, ``curvature_per_m``, ``speed_mps``, ``accel_mps2`` lists and
+        ``wheel_torque_Nm`` as ``[right, left]`` pairs [N m].
+    """
+    if not (math.isfinite(period_s) and period_s > 0):
+        raise ConfigError(f"sample period: expected a positive time in s, got {period_s!r}")
+    t = np.append(np.arange(0.0, trajectory.duration_s, period_s), trajectory.duration_s)
+    s = trajectory.profile.evaluate(t)
+    kappa, dkappa = path_curvature(trajectory.path, s[0])
+    plant = plant if plant is not None else PlantBatch.single(RobotParams())
+    first = PlantBatch(plant.params[:1], plant.disturbance_Nm[:1])
+    tau = wheel_torques(kappa, dkappa, s[2], s[1] ** 2, first)[0]
+    return {"arc_length_m": s[0].tolist(), "curvature_per_m": kappa.tolist(),
+            "speed_mps": s[1].tolist(), "accel_mps2": s[2].tolist(),
+            "wheel_torque_Nm": tau.tolist()}
