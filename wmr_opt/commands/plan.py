@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import math
@@ -12,17 +13,132 @@ import numpy as np
 
 from wmr_opt.commands.common import cli_errors
 from wmr_opt.errors import ConfigError
+from wmr_opt.model.params import PlantBatch, RobotParams, UncertaintyBox
 from wmr_opt.planning.geometry import load_map
 from wmr_opt.planning.pipeline import PlanResult, plan_path
-from wmr_opt.planning.timing import sample_trajectory
+from wmr_opt.planning.timing import (
+    TIMING_METHODS,
+    TimingReport,
+    sample_profile,
+    sample_trajectory,
+    time_path,
+    timing_plants,
+)
+from wmr_opt.planning.topp import TimingLimits
 
 logger = logging.getLogger(__name__)
 
+#: The limit keys of :class:`TimingLimits`, each a ``--key-with-dashes`` flag.
+LIMIT_KEYS = tuple(f.name for f in dataclasses.fields(TimingLimits))
 
-def plan_summary(result: PlanResult, sample_period_s: float) -> dict:
-    """The JSON document printed by ``wmr-opt plan --json``."""
+
+def _flag(key: str) -> str:
+    return "--" + key.replace("_", "-")
+
+
+def _with_flag_names(err: ConfigError) -> ConfigError:
+    """The error with a leading limit key replaced by its flag (``--key (key):``)."""
+    msg = str(err)
+    for key in LIMIT_KEYS:
+        if msg.startswith(key + ":"):
+            return ConfigError(f"{_flag(key)} ({key}){msg[len(key):]}")
+    return err
+
+
+@dataclasses.dataclass(frozen=True)
+class TimingRequest:
+    """What ``--timing`` and the limit flags ask for.
+
+    Attributes
+    ----------
+    method : str
+        ``"cruise"`` or ``"optimal"``.
+    limits : TimingLimits
+        The limits (optimal only).
+    robot : RobotParams
+        Nominal robot (feed-forward torques; centre of the box).
+    box : UncertaintyBox
+        Uncertainty box of the robust torque limits.
+    nominal_only : bool
+        Bound the nominal plant's torques only.
+    grid_points : int
+        Nodes of the arc-length grid.
+    """
+
+    method: str = "cruise"
+    limits: TimingLimits = dataclasses.field(default_factory=TimingLimits)
+    robot: RobotParams = dataclasses.field(default_factory=RobotParams)
+    box: UncertaintyBox = dataclasses.field(default_factory=UncertaintyBox)
+    nominal_only: bool = False
+    grid_points: int = 500
+
+
+def timing_request(method: str, flags: dict[str, float | None], nominal_only: bool,
+                   scenario_file: Path | None, grid_points: int) -> TimingRequest:
+    """Resolve the timing flags: defaults, then the scenario, then explicit flags.
+
+    A scenario gives the nominal robot (``[nominal]``, else ``[robot]``), the box
+    (``[uncertainty]``) and, when positive, ``controller.wheel_torque_limit_Nm``.
+
+    Raises
+    ------
+    ConfigError
+        Naming the flag (and key) of a bad limit.
+    """
+    robot, box = RobotParams(), UncertaintyBox()
+    values: dict[str, float] = {}
+    if scenario_file is not None:
+        from wmr_opt.sim.scenario import load_scenario
+
+        scenario = load_scenario(scenario_file)
+        robot, box = scenario.nominal, scenario.uncertainty
+        if scenario.controller.wheel_torque_limit_Nm > 0:
+            values["wheel_torque_limit_Nm"] = scenario.controller.wheel_torque_limit_Nm
+    values.update({k: v for k, v in flags.items() if v is not None})
+    try:
+        limits = TimingLimits(**values)
+    except ConfigError as err:
+        raise _with_flag_names(err) from None
+    if grid_points < 3:
+        raise ConfigError(f"--grid-points: expected an integer >= 3, got {grid_points}")
+    return TimingRequest(method, limits, robot, box, nominal_only, grid_points)
+
+
+def retime(result: PlanResult, request: TimingRequest) -> tuple[PlanResult, TimingReport]:
+    """The plan with its smoothed path timed as ``request`` asks.
+
+    ``cruise`` keeps the map's ``speed_mps`` and ``max_accel_mps2`` (the planner's
+    trajectory, unchanged).
+    """
+    if request.method == "cruise":
+        return result, TimingReport("cruise", result.trajectory.duration_s)
+    plants = timing_plants(request.robot, request.box, request.nominal_only)
+    try:
+        traj, report = time_path(result.smoothed.path, request.method,
+                                 limits=request.limits, plants=plants,
+                                 grid_points=request.grid_points)
+    except ConfigError as err:
+        raise _with_flag_names(err) from None
+    return dataclasses.replace(result, trajectory=traj), report
+
+
+def plan_summary(result: PlanResult, sample_period_s: float,
+                 timing: TimingReport | None = None, robot: RobotParams | None = None
+                 ) -> dict:
+    """The JSON document printed by ``wmr-opt plan --json``.
+
+    ``samples`` has ``t_s``, ``x_m``, ``y_m``, ``heading_rad``, ``arc_length_m``,
+    ``curvature_per_m``, ``speed_mps``, ``accel_mps2`` and ``wheel_torque_Nm`` (the
+    nominal ``robot``'s feed-forward ``[right, left]`` [N m]); ``timing`` has ``method``,
+    ``duration_s``, ``solve_s``, ``grid_points`` and ``binding`` (limit name to arc-length
+    intervals [m]).
+    """
     graph = result.planner.graph
     check = result.smoothed.check
+    timing = timing or TimingReport("cruise", result.trajectory.duration_s)
+    samples = sample_trajectory(result.trajectory, sample_period_s)
+    samples.update(sample_profile(result.trajectory, sample_period_s,
+                                  PlantBatch.single(robot or RobotParams())))
     return {
         "path": result.shortest.points.tolist(),
         "length_m": result.shortest.length_m,
@@ -35,7 +151,8 @@ def plan_summary(result: PlanResult, sample_period_s: float) -> dict:
         "graph": {"vertices": graph.n_nodes, "edges": graph.n_edges,
                   "build_s": graph.build_s, "query_s": result.shortest.query_s,
                   "visited": result.shortest.visited},
-        "samples": sample_trajectory(result.trajectory, sample_period_s),
+        "timing": timing.as_dict(),
+        "samples": samples,
     }
 
 
@@ -92,20 +209,49 @@ def plot_plan(result: PlanResult, out: Path) -> None:
               help="Draw the map, graph, path and trajectory to this PNG/SVG file.")
 @click.option("--sample-period-s", default=0.05, show_default=True, type=float,
               help="Sampling period of the trajectory in the JSON output [s].")
+@click.option("--timing", "timing_method", type=click.Choice(TIMING_METHODS),
+              default="cruise", show_default=True,
+              help="cruise: the map's speed with ramps; optimal: minimum time under the "
+                   "limits below.")
+@click.option("--max-speed-mps", type=float, help="Path speed limit [m/s] (default 0.1).")
+@click.option("--max-accel-mps2", type=float,
+              help="Tangential acceleration limit [m/s^2] (default 0.05).")
+@click.option("--max-lateral-accel-mps2", type=float,
+              help="Lateral acceleration limit [m/s^2] (default 0.1).")
+@click.option("--wheel-speed-limit-radps", type=float,
+              help="Wheel speed limit [rad/s] (default 5).")
+@click.option("--wheel-torque-limit-Nm", "wheel_torque_limit_Nm", type=float,
+              help="Wheel torque limit [N m] (default 20, or the scenario's).")
+@click.option("--torque-reserve", type=float,
+              help="Fraction of the torque limit left for the switching terms (default 0.3).")
+@click.option("--max-jerk-mps3", type=float,
+              help="Tangential jerk limit [m/s^3], 0 = none (default 0.1).")
+@click.option("--nominal", "nominal_only", is_flag=True,
+              help="Bound the nominal plant's torques only (default: every vertex of the "
+                   "uncertainty box, disturbance included).")
+@click.option("--scenario", "scenario_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="Scenario whose robot, uncertainty box and wheel torque limit to use.")
+@click.option("--grid-points", default=500, show_default=True, type=int,
+              help="Nodes of the arc-length grid of the optimal timing.")
 def plan_command(map_file: Path, as_json: bool, plot_file: Path | None,
-                 sample_period_s: float) -> None:
+                 sample_period_s: float, timing_method: str, nominal_only: bool,
+                 scenario_file: Path | None, grid_points: int, **limit_flags: float | None
+                 ) -> None:
     """Plan the shortest collision-free path on MAP (TOML or JSON), smooth and time it.
 
     MAP has `bounds` = [xmin, ymin, xmax, ymax], `obstacles` = list of polygons ([x, y]
     in metres), `start`, `goal`, and optionally `robot_radius_m`, `clearance_m`,
     `speed_mps`, `start_heading_deg`, `max_curvature_per_m`, `max_accel_mps2`.
+    `--timing optimal` re-times the smoothed path in minimum time under the limits.
     """
     with cli_errors(as_json=as_json):
         if not (math.isfinite(sample_period_s) and sample_period_s > 0):
             raise ConfigError(f"--sample-period-s: expected a positive time in s, "
                               f"got {sample_period_s}")
-        result = plan_path(load_map(map_file))
-        summary = plan_summary(result, sample_period_s)
+        request = timing_request(timing_method, limit_flags, nominal_only, scenario_file,
+                                 grid_points)
+        result, report = retime(plan_path(load_map(map_file)), request)
+        summary = plan_summary(result, sample_period_s, report, request.robot)
         if plot_file is not None:
             plot_plan(result, plot_file)
         if as_json:
@@ -117,7 +263,11 @@ def plan_command(map_file: Path, as_json: bool, plot_file: Path | None,
                        f"{summary['smoothed_length_m']:.4f} m, "
                        f"max curvature {summary['max_curvature_per_m']:.2f} 1/m, "
                        f"min clearance {summary['min_clearance_m'] * 1000:.2f} mm; "
-                       f"duration {summary['duration_s']:.2f} s")
+                       f"duration {summary['duration_s']:.2f} s ({report.method} timing)")
+            if report.method == "optimal":
+                binds = ", ".join(k for k, v in report.binding.items() if v) or "none"
+                click.echo(f"timing: {report.grid_points} grid points, solved in "
+                           f"{report.solve_s:.2f} s; binding limits: {binds}")
             click.echo(f"graph: {g['vertices']} vertices, {g['edges']} edges, built in "
                        f"{g['build_s'] * 1000:.1f} ms; query {g['query_s'] * 1000:.2f} ms")
             if plot_file is not None:

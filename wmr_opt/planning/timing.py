@@ -28,12 +28,13 @@ from wmr_opt.errors import ConfigError
 from wmr_opt.model.params import PlantBatch, RobotParams, UncertaintyBox
 from wmr_opt.planning.topp import GridSolution, TimingLimits, solve_grid
 from wmr_opt.planning.topp_model import (
-    path_curvature,
+    path_geometry,
+    path_speed_accel,
     torque_rows,
     wheel_speed_factor,
     wheel_torques,
 )
-from wmr_opt.planning.topp_profile import SCALE_MARGIN, SMOOTHING_S, SmoothProfile
+from wmr_opt.planning.topp_profile import JERK_WIDTH, SCALE_MARGIN, SMOOTHING_S, SmoothProfile
 from wmr_opt.trajectory import ArcLengthPath, PathTrajectory, SpeedProfile
 
 logger = logging.getLogger(__name__)
@@ -161,15 +162,16 @@ def required_time_scale(profile: SmoothProfile, path: ArcLengthPath, plants: Pla
     ``1/lam^2``; jerk with ``1/lam^3``.
     """
     s = profile.evaluate(profile.check_times())
-    kappa, dkappa = path_curvature(path, s[0])
-    speed = np.abs(s[1])
+    geom = path_geometry(path, s[0])
+    speed, accel = path_speed_accel(geom, s[2], s[1] ** 2)
+    lateral = np.abs(geom.sigma * geom.kappa) * s[1] ** 2
     need = [1.0, float(np.max(speed)) / limits.max_speed_mps,
-            math.sqrt(float(np.max(np.abs(s[2]))) / limits.max_accel_mps2),
-            math.sqrt(float(np.max(np.abs(kappa) * s[1] ** 2)) / limits.max_lateral_accel_mps2),
-            float(np.max(wheel_speed_factor(kappa, plants) * speed))
+            math.sqrt(float(np.max(np.abs(accel))) / limits.max_accel_mps2),
+            math.sqrt(float(np.max(lateral)) / limits.max_lateral_accel_mps2),
+            float(np.max(wheel_speed_factor(geom, plants) * np.abs(s[1])))
             / limits.wheel_speed_limit_radps]
     rows = torque_rows(plants, limits.usable_torque_Nm)
-    ca, cb = rows.coefficients(kappa, dkappa)
+    ca, cb = rows.coefficients(geom)
     dyn = ca * s[2] + cb * s[1] ** 2  # (G, 2, n)
     hi, lo = rows.hi[:, :, None], rows.lo[:, :, None]
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -216,10 +218,10 @@ def optimal_trajectory(path: ArcLengthPath, limits: TimingLimits | None = None,
                                               1e-300)
     w1 = SMOOTHING_S
     if limits.max_jerk_mps3 > 0:
-        w1 = max(SMOOTHING_S, 0.5 * float(np.max(dt)))
+        w1 = max(SMOOTHING_S, JERK_WIDTH * float(np.max(dt)))
     profile = SmoothProfile(grid.s_m, grid.b, (w1, SMOOTHING_S))
     scale = required_time_scale(profile, path, plants, limits)
-    if scale > 1.0:
+    if scale > 1.0 + 1e-9:  # not for rounding errors
         profile = profile.scaled(scale * (1.0 + SCALE_MARGIN))
     logger.info("optimal timing: grid %.3f s, smoothed and scaled x%.4f: %.3f s",
                 grid.duration_s, profile.time_scale, profile.duration_s)
@@ -286,10 +288,11 @@ def sample_profile(trajectory: PathTrajectory, period_s: float = 0.05,
         raise ConfigError(f"sample period: expected a positive time in s, got {period_s!r}")
     t = np.append(np.arange(0.0, trajectory.duration_s, period_s), trajectory.duration_s)
     s = trajectory.profile.evaluate(t)
-    kappa, dkappa = path_curvature(trajectory.path, s[0])
+    geom = path_geometry(trajectory.path, s[0])
+    speed, accel = path_speed_accel(geom, s[2], s[1] ** 2)
     plant = plant if plant is not None else PlantBatch.single(RobotParams())
     first = PlantBatch(plant.params[:1], plant.disturbance_Nm[:1])
-    tau = wheel_torques(kappa, dkappa, s[2], s[1] ** 2, first)[0]
-    return {"arc_length_m": s[0].tolist(), "curvature_per_m": kappa.tolist(),
-            "speed_mps": s[1].tolist(), "accel_mps2": s[2].tolist(),
+    tau = wheel_torques(geom, s[2], s[1] ** 2, first)[0]
+    return {"arc_length_m": s[0].tolist(), "curvature_per_m": geom.curvature_per_m.tolist(),
+            "speed_mps": speed.tolist(), "accel_mps2": accel.tolist(),
             "wheel_torque_Nm": tau.tolist()}

@@ -10,9 +10,12 @@ sqrt(b_{k+1}))``; with ``c_k <= sqrt(b_k)`` (a second-order cone) the objective
 ``sum 2 ds / (c_k + c_{k+1})`` is convex. Constraints:
 
 * ``b_0 = b_N = 0`` (rest to rest), ``b >= 0``;
-* ``b_k <= max_speed^2``, ``b_k <= max_lateral_accel / |kappa_k|`` and the wheel-speed
-  bound ``b_k <= (omega_max / max|1 +- b_h kappa_k|/r)^2`` over every plant;
-* ``|a_k| <= max_accel``;
+* the speed ``sigma_k^2 b_k <= max_speed^2``, the lateral acceleration
+  ``|sigma_k k_k| b_k <= max_lateral_accel`` and the wheel-speed bound
+  ``b_k <= (omega_max / max|sigma_k +- b_h k_k|/r)^2`` over every plant (``sigma = |P'|``,
+  ``k`` the heading rate per unit arc length, see :mod:`wmr_opt.planning.topp_model`);
+* the tangential acceleration ``|sigma a_k + sigma' b| <= max_accel`` at both ends of
+  each interval;
 * the wheel torques of :mod:`wmr_opt.planning.topp_model` (affine in ``(a, b)``) at both
   ends of each interval, for every plant, within ``(1 - reserve) limit`` with the plant's
   disturbance counted against the limit;
@@ -33,6 +36,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+import warnings
 from dataclasses import dataclass, field, fields
 
 import cvxpy as cp
@@ -42,7 +46,8 @@ import scipy.sparse as sp
 from wmr_opt.errors import ConfigError
 from wmr_opt.model.params import PlantBatch
 from wmr_opt.planning.topp_model import (
-    path_curvature,
+    PathGeometry,
+    path_geometry,
     torque_rows,
     wheel_speed_factor,
 )
@@ -52,8 +57,10 @@ logger = logging.getLogger(__name__)
 
 #: Relative slack under which a limit counts as binding.
 BINDING_TOLERANCE = 1e-3
-#: Number of sequential convex solves for the jerk bound (after the unbounded one).
-JERK_ITERATIONS = 3
+#: Most convex-concave iterations for the jerk bound (after the first two solves).
+JERK_ITERATIONS = 8
+#: Relative time gain below which the jerk iterations stop.
+JERK_TOLERANCE = 1e-3
 
 
 @dataclass(frozen=True)
@@ -143,9 +150,10 @@ class GridSolution:
 class _Problem:
     """Grid data shared by the solves."""
 
-    ds: float
+    ds: np.ndarray  # interval lengths [m]
     ub: np.ndarray  # upper bound of b at the nodes
     ub_name: np.ndarray  # which limit gives it (index into _UB_NAMES)
+    geom: PathGeometry  # the path at the nodes
     torque_a: sp.csr_matrix  # rows acting on a
     torque_b: sp.csr_matrix  # rows acting on b
     torque_lo: np.ndarray
@@ -155,19 +163,18 @@ class _Problem:
 _UB_NAMES = ("speed", "lateral_accel", "wheel_speed")
 
 
-def _node_bounds(kappa: np.ndarray, plants: PlantBatch, limits: TimingLimits
+def _node_bounds(geom: PathGeometry, plants: PlantBatch, limits: TimingLimits
                  ) -> tuple[np.ndarray, np.ndarray]:
     """Upper bounds of ``b`` at the nodes and the index of the limit giving each."""
-    n = kappa.size
+    lat = np.abs(geom.sigma * geom.kappa)
     with np.errstate(divide="ignore"):
-        lateral = np.where(np.abs(kappa) > 0, limits.max_lateral_accel_mps2 / np.abs(kappa),
-                           np.inf)
-    wheel = (limits.wheel_speed_limit_radps / wheel_speed_factor(kappa, plants)) ** 2
-    stack = np.stack([np.full(n, limits.max_speed_mps**2), lateral, wheel])
+        lateral = np.where(lat > 0, limits.max_lateral_accel_mps2 / lat, np.inf)
+    wheel = (limits.wheel_speed_limit_radps / wheel_speed_factor(geom, plants)) ** 2
+    stack = np.stack([(limits.max_speed_mps / geom.sigma) ** 2, lateral, wheel])
     return stack.min(axis=0), stack.argmin(axis=0)
 
 
-def _torque_matrices(kappa: np.ndarray, dkappa: np.ndarray, plants: PlantBatch,
+def _torque_matrices(geom: PathGeometry, plants: PlantBatch,
                      limits: TimingLimits) -> tuple[sp.csr_matrix, sp.csr_matrix,
                                                     np.ndarray, np.ndarray]:
     """Sparse rows ``lo <= A a + B b <= hi``: every kept plant, wheel and interval end."""
@@ -179,8 +186,8 @@ def _torque_matrices(kappa: np.ndarray, dkappa: np.ndarray, plants: PlantBatch,
             f"{limits.usable_torque_Nm:.4g} N m is below the disturbance bound {need:.4g} N m "
             f"the wheels must hold at rest; raise wheel_torque_limit_Nm or lower "
             f"torque_reserve or the disturbance bound")
-    ca, cb = rows.coefficients(kappa, dkappa)  # (G, 2, n)
-    n = kappa.size
+    ca, cb = rows.coefficients(geom)  # (G, 2, n)
+    n = geom.kappa.size
     m = n - 1
     blocks_a, blocks_b, lo, hi = [], [], [], []
     eye_lo = sp.eye(m, n, k=0, format="csr")
@@ -197,45 +204,122 @@ def _torque_matrices(kappa: np.ndarray, dkappa: np.ndarray, plants: PlantBatch,
 
 
 def _setup(path: ArcLengthPath, plants: PlantBatch, limits: TimingLimits,
-           grid_points: int) -> tuple[np.ndarray, _Problem]:
-    s = np.linspace(0.0, path.length_m, grid_points)
-    kappa, dkappa = path_curvature(path, s)
-    ub, ub_name = _node_bounds(kappa, plants, limits)
-    ta, tb, lo, hi = _torque_matrices(kappa, dkappa, plants, limits)
-    return s, _Problem(float(s[1] - s[0]), ub, ub_name, ta, tb, lo, hi)
+           s: np.ndarray) -> _Problem:
+    geom = path_geometry(path, s)
+    ub, ub_name = _node_bounds(geom, plants, limits)
+    ta, tb, lo, hi = _torque_matrices(geom, plants, limits)
+    return _Problem(np.diff(s), ub, ub_name, geom, ta, tb, lo, hi)
 
 
-def _solve_once(prob: _Problem, limits: TimingLimits, upper: np.ndarray | None
-                ) -> tuple[np.ndarray, np.ndarray]:
-    """One conic solve; ``upper`` (a previous solution) switches the jerk rows on."""
-    n = prob.ub.size
-    b, a, c = cp.Variable(n), cp.Variable(n - 1), cp.Variable(n)
-    ub = prob.ub if upper is None else np.minimum(prob.ub, upper)
-    cons = [b[0] == 0, b[-1] == 0, b >= 0, b <= ub, c >= 0, c <= cp.sqrt(b),
-            b[1:] - b[:-1] == 2.0 * prob.ds * a,
-            cp.abs(a) <= limits.max_accel_mps2]
-    torque = prob.torque_a @ a + prob.torque_b @ b
-    cons += [torque <= prob.torque_hi, torque >= prob.torque_lo]
-    if upper is not None:
+def graded_grid(s_m: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Nodes equidistributing ``s / L + t(s) / T`` along a profile (same number of nodes).
+
+    Every interval is then at most ``2 L / N`` long and at most ``2 T / N`` in time, so
+    the slow ends (starts and stops) get fine nodes, which the jerk bound needs.
+    """
+    root = np.sqrt(np.maximum(b, 0.0))
+    times = np.concatenate([[0.0], np.cumsum(2.0 * np.diff(s_m) / (root[:-1] + root[1:]))])
+    monitor = s_m / s_m[-1] + times / times[-1]
+    new = np.interp(np.linspace(0.0, 2.0, s_m.size), monitor, s_m)
+    new[0], new[-1] = 0.0, s_m[-1]
+    return new
+
+
+def _interval_times(ds: float, b: np.ndarray) -> np.ndarray:
+    """``T_k = 2 ds / (sqrt(b_k) + sqrt(b_k+1))`` [s]."""
+    root = np.sqrt(np.maximum(b, 0.0))
+    return 2.0 * ds / np.maximum(root[:-1] + root[1:], 1e-300)
+
+
+def _jerk_rows(prob: _Problem, limits: TimingLimits, b: cp.Variable, a: cp.Expression,
+               upper: np.ndarray, tangent: bool) -> list[cp.Constraint]:
+    """Conservative convex jerk rows around the profile ``upper`` (true units).
+
+    ``tangent=False``: interval times of ``upper`` with ``b <= upper`` imposed.
+    ``tangent=True``: interval times linearised at ``upper``; ``T_k(b)`` is convex in
+    ``b`` (one over a concave positive function), so its tangent plane bounds it from
+    below and the rows imply the discrete jerk bound (convex-concave procedure).
+    """
+    ds, jerk = prob.ds, limits.max_jerk_mps3
+    times = _interval_times(ds, upper)
+    if tangent:
         root = np.sqrt(np.maximum(upper, 0.0))
-        interval_t = 2.0 * prob.ds / np.maximum(root[:-1] + root[1:], 1e-300)
-        allow = limits.max_jerk_mps3 * interval_t
-        cons += [cp.abs(a[1:] - a[:-1]) <= 0.5 * (allow[:-1] + allow[1:]),
-                 cp.abs(a[0]) <= 0.5 * allow[0], cp.abs(a[-1]) <= 0.5 * allow[-1]]
-    objective = cp.Minimize(cp.sum(2.0 * prob.ds * cp.inv_pos(c[:-1] + c[1:])))
-    problem = cp.Problem(objective, cons)
+        with np.errstate(divide="ignore"):
+            g_left = np.where(root[:-1] > 0, times**2 / (4 * ds * root[:-1]), 0.0)
+            g_right = np.where(root[1:] > 0, times**2 / (4 * ds * root[1:]), 0.0)
+        times = (times - cp.multiply(g_left, b[:-1] - upper[:-1])
+                 - cp.multiply(g_right, b[1:] - upper[1:]))
+        extra: list[cp.Constraint] = []
+    else:
+        extra = [b <= upper]
+    return extra + [cp.abs(a[1:] - a[:-1]) <= 0.5 * jerk * (times[:-1] + times[1:]),
+                    cp.abs(a[0]) <= 0.5 * jerk * times[0],
+                    cp.abs(a[-1]) <= 0.5 * jerk * times[-1]]
+
+
+def _solve_once(prob: _Problem, limits: TimingLimits, upper: np.ndarray | None = None,
+                tangent: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """One conic solve; ``upper`` (a previous solution) switches the jerk rows on.
+
+    The variables are scaled to order 1-100 (``b`` by ``100 / max(ub)``), which the
+    interior-point solver needs for accurate solutions near rest.
+    """
+    n = prob.ub.size
+    b_scale = 100.0 / float(np.max(prob.ub))
+    bs = cp.Variable(n)  # b * b_scale
+    c = cp.Variable(n)  # <= sqrt(bs)
+    b = bs / b_scale
+    a = cp.multiply(1.0 / (2.0 * prob.ds * b_scale), bs[1:] - bs[:-1])
+    a_max = limits.max_accel_mps2
+    cons = [bs[0] == 0, bs[-1] == 0, bs >= 0, bs <= prob.ub * b_scale, c >= 0,
+            c <= cp.sqrt(bs)]
+    sig, dsig = prob.geom.sigma, prob.geom.dsigma
+    for end in (slice(0, n - 1), slice(1, n)):
+        cons.append(cp.abs(cp.multiply(sig[end], a) + cp.multiply(dsig[end], b[end]))
+                    <= a_max)
+    u = limits.usable_torque_Nm
+    torque = (prob.torque_a @ a + prob.torque_b @ b) / u
+    cons += [torque <= prob.torque_hi / u, torque >= prob.torque_lo / u]
+    if upper is not None:
+        cons += _jerk_rows(prob, limits, b, a, upper, tangent)
+    t_ref = float(np.sum(prob.ds)) / limits.max_speed_mps
+    weight = 2.0 * prob.ds * math.sqrt(b_scale) / t_ref
+    problem = cp.Problem(cp.Minimize(cp.sum(cp.multiply(weight, cp.inv_pos(c[:-1] + c[1:])))),
+                         cons)
     try:
-        problem.solve(solver=cp.CLARABEL)
+        with warnings.catch_warnings():  # "inaccurate" solutions are accepted and checked
+            warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+            problem.solve(solver=cp.CLARABEL)
     except cp.SolverError as exc:
         raise ConfigError(f"timing: the conic solver failed on the speed-profile problem "
                           f"({exc}); check the limits") from exc
-    if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or b.value is None:
+    if problem.status == cp.OPTIMAL_INACCURATE:
+        logger.debug("speed profile: the solver reports an inaccurate optimum")
+    if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or bs.value is None:
         raise ConfigError(f"timing: the speed-profile problem is {problem.status}; "
                           "check the limits (max_speed_mps, max_accel_mps2, ...)")
-    bv = np.clip(np.asarray(b.value, dtype=float), 0.0, None)
+    bv = np.clip(np.asarray(bs.value, dtype=float) / b_scale, 0.0, prob.ub)
+    if upper is not None and not tangent:
+        bv = np.minimum(bv, upper)
     bv[0] = bv[-1] = 0.0
-    bv = np.minimum(bv, ub)
     return bv, np.diff(bv) / (2.0 * prob.ds)
+
+
+def _jerk_solves(prob: _Problem, limits: TimingLimits, s: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, int]:
+    """Jerk-bounded profile: unbounded, conservative, then convex-concave iterations."""
+    b, _ = _solve_once(prob, limits)
+    b, a = _solve_once(prob, limits, b)
+    count = 2
+    previous = grid_duration(s, b)
+    for _ in range(JERK_ITERATIONS):
+        b, a = _solve_once(prob, limits, b, tangent=True)
+        count += 1
+        now = grid_duration(s, b)
+        if previous - now < JERK_TOLERANCE * now:
+            break
+        previous = now
+    return b, a, count
 
 
 def grid_duration(s_m: np.ndarray, b: np.ndarray) -> float:
@@ -274,14 +358,19 @@ def solve_grid(path: ArcLengthPath, plants: PlantBatch, limits: TimingLimits,
         raise ConfigError(f"grid_points: expected an integer >= 3, got {grid_points!r}")
     if not path.length_m > 0:
         raise ConfigError("timing: the path has zero length; nothing to time")
-    s, prob = _setup(path, plants, limits, grid_points)
+    s = np.linspace(0.0, path.length_m, grid_points)
+    prob = _setup(path, plants, limits, s)
     t0 = time.perf_counter()
-    b, a = _solve_once(prob, limits, None)
+    b, a = _solve_once(prob, limits)
     iterations = 1
     if limits.max_jerk_mps3 > 0:
-        for _ in range(JERK_ITERATIONS):
-            b, a = _solve_once(prob, limits, b)
-            iterations += 1
+        # twice: grade by the unbounded profile, then by the jerk-bounded one (whose
+        # starts and stops are slower, s ~ t^3)
+        for _ in range(2):
+            s = graded_grid(s, b)
+            prob = _setup(path, plants, limits, s)
+            b, a, count = _jerk_solves(prob, limits, s)
+            iterations += count
     solve_s = time.perf_counter() - t0
     logger.info("speed profile: %d nodes, %d solves in %.3f s", grid_points, iterations,
                 solve_s)
@@ -310,7 +399,10 @@ def binding_intervals(s_m: np.ndarray, b: np.ndarray, a: np.ndarray, prob: _Prob
     for idx, name in enumerate(_UB_NAMES):
         hit = node & (prob.ub_name == idx) & (b > 0)
         out[name] = _intervals(s_m, hit[:-1] | hit[1:])
-    out["tangential_accel"] = _intervals(s_m, np.abs(a) >= (1.0 - tol) * limits.max_accel_mps2)
+    sig, dsig = prob.geom.sigma, prob.geom.dsigma
+    tangential = np.maximum(np.abs(sig[:-1] * a + dsig[:-1] * b[:-1]),
+                            np.abs(sig[1:] * a + dsig[1:] * b[1:]))
+    out["tangential_accel"] = _intervals(s_m, tangential >= (1.0 - tol) * limits.max_accel_mps2)
     torque = prob.torque_a @ a + prob.torque_b @ b
     span = limits.usable_torque_Nm
     near = (torque >= prob.torque_hi - tol * span) | (torque <= prob.torque_lo + tol * span)

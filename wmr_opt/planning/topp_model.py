@@ -1,29 +1,37 @@
 """Wheel speeds and torques of the robot along a path, affine in ``(s'', s'^2)``.
 
-Derivation (EQUATIONS.md §1a). Let the axle midpoint follow a path ``P(s)`` parameterised
-by arc length with unit tangent ``P'(s)``, curvature ``kappa(s) = P' x P''`` and its
-derivative ``kappa'(s) = P' x P'''`` (the term ``P'' x P''`` vanishes). With the arc length
-``s(t)`` and the Verscheure et al. (2009) variables ``a = s''`` and ``b = s'^2``:
+Derivation (EQUATIONS.md §1a). Let the axle midpoint follow a path ``P(s)`` whose
+parameter ``s`` is (nearly) its arc length: ``sigma = |P'|`` is 1 up to the fitting error
+of :class:`~wmr_opt.trajectory.ArcLengthPath` (a few 1e-3 on sharp turns), which is kept
+exact here. With ``s(t)`` and the Verscheure et al. (2009) variables ``a = s''`` and
+``b = s'^2``:
 
-* forward speed ``v = s'`` and ``dv/dt = a``;
-* yaw rate ``w = kappa s'`` and ``dw/dt = kappa' s'^2 + kappa s'' = kappa' b + kappa a``.
+* forward speed ``v = sigma s'`` and ``dv/dt = sigma a + sigma' b`` with
+  ``sigma' = P'.P'' / sigma``;
+* yaw rate ``w = k s'`` with the heading rate per unit parameter
+  ``k = (P' x P'') / sigma^2`` (the curvature times ``sigma``), and
+  ``dw/dt = k a + k' b`` with ``k' = (P' x P3) / sigma^2 - 2 (P' x P'') (P'.P'') / sigma^4``
+  (``P3`` the third derivative).
 
 The reduced dynamics ``dv/dt = b1 (u1 + d1)``, ``dw/dt = b2 (u2 + d2)`` give the inputs
 that make the plant follow the path exactly, with ``beta1 = 1/b1`` and ``beta2 = 1/b2``::
 
-    u1 = beta1 a - d1
-    u2 = beta2 (kappa a + kappa' b) - d2
+    u1 = beta1 (sigma a + sigma' b) - d1
+    u2 = beta2 (k a + k' b) - d2
 
 and the wheel torques ``tau1 = (u1 + u2)/2`` (right) and ``tau2 = (u1 - u2)/2`` (left)::
 
-    tau_R = 1/2 (beta1 + beta2 kappa) a + 1/2 beta2 kappa' b - 1/2 (d1 + d2)
-    tau_L = 1/2 (beta1 - beta2 kappa) a - 1/2 beta2 kappa' b - 1/2 (d1 - d2)
+    tau_R = 1/2 (beta1 sigma + beta2 k) a + 1/2 (beta1 sigma' + beta2 k') b - 1/2 (d1 + d2)
+    tau_L = 1/2 (beta1 sigma - beta2 k) a + 1/2 (beta1 sigma' - beta2 k') b - 1/2 (d1 - d2)
 
-so each torque is ``c_a(s) a + c_b(s) b + o`` with coefficients fixed by the path and the
-plant, and an offset ``o`` fixed by the disturbance: affine in ``(a, b)``. The wheel
-speeds are ``theta'_R = (v + b_h w)/r = (1 + b_h kappa) s'/r`` and
-``theta'_L = (1 - b_h kappa) s'/r`` (``b_h`` the half track, ``r`` the wheel radius), so
-``|theta'| <= omega_max`` is the linear bound ``b <= (omega_max r / |1 +- b_h kappa|)^2``.
+so each torque is ``c_a(s) a + c_b(s) b + o``, with coefficients fixed by the path and the
+plant and an offset ``o`` fixed by the disturbance: affine in ``(a, b)``. (For a unit-speed
+path ``sigma = 1``, ``sigma' = 0``, ``k`` is the curvature ``kappa`` and ``k'`` its
+arc-length derivative.) The wheel speeds are ``theta'_R = (v + b_h w)/r = (sigma + b_h
+k) s'/r`` and ``theta'_L = (sigma - b_h k) s'/r`` (``b_h`` the half track, ``r`` the wheel
+radius), so ``|theta'| <= omega_max`` is the linear bound
+``b <= (omega_max r / |sigma +- b_h k|)^2``; the lateral acceleration is
+``v w = sigma k b`` and the speed ``sigma sqrt(b)``.
 """
 
 from __future__ import annotations
@@ -40,26 +48,51 @@ _R = PARAMETER_NAMES.index("wheel_radius_m")
 _B = PARAMETER_NAMES.index("half_track_m")
 
 
-def path_curvature(path: ArcLengthPath, s_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Curvature and its arc-length derivative at stations ``s_m``.
+@dataclass(frozen=True)
+class PathGeometry:
+    """Speed and heading rate of a path per unit of its parameter, at some stations.
 
-    Parameters
+    Attributes
     ----------
-    path : ArcLengthPath
-        The path [m].
-    s_m : numpy.ndarray
-        Arc-length stations [m].
-
-    Returns
-    -------
+    sigma, dsigma : numpy.ndarray
+        ``|P'|`` [-] and its derivative [1/m].
     kappa, dkappa : numpy.ndarray
-        ``kappa`` [1/m] (positive to the left) and ``dkappa/ds`` [1/m^2], shaped like ``s_m``.
+        Heading rate per unit parameter ``k = (P' x P'')/sigma^2`` [1/m] (positive to the
+        left; the curvature for a unit-speed path) and its derivative [1/m^2].
     """
+
+    sigma: np.ndarray
+    dsigma: np.ndarray
+    kappa: np.ndarray
+    dkappa: np.ndarray
+
+    @property
+    def curvature_per_m(self) -> np.ndarray:
+        """Curvature ``k / sigma`` [1/m]."""
+        return self.kappa / self.sigma
+
+
+def path_geometry(path: ArcLengthPath, s_m: np.ndarray) -> PathGeometry:
+    """The :class:`PathGeometry` of ``path`` at stations ``s_m`` [m] (any shape)."""
     d = path.evaluate(s_m)
     p1, p2, p3 = d[1], d[2], d[3]
-    kappa = p1[..., 0] * p2[..., 1] - p1[..., 1] * p2[..., 0]
-    dkappa = p1[..., 0] * p3[..., 1] - p1[..., 1] * p3[..., 0]
-    return kappa, dkappa
+    sigma2 = p1[..., 0] ** 2 + p1[..., 1] ** 2
+    sigma = np.sqrt(sigma2)
+    dot12 = p1[..., 0] * p2[..., 0] + p1[..., 1] * p2[..., 1]
+    cross12 = p1[..., 0] * p2[..., 1] - p1[..., 1] * p2[..., 0]
+    cross13 = p1[..., 0] * p3[..., 1] - p1[..., 1] * p3[..., 0]
+    return PathGeometry(sigma, dot12 / sigma, cross12 / sigma2,
+                        cross13 / sigma2 - 2.0 * cross12 * dot12 / sigma2**2)
+
+
+def path_speed_accel(geom: PathGeometry, accel: np.ndarray, speed2: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Robot speed ``v`` [m/s] and tangential acceleration ``dv/dt`` [m/s^2].
+
+    ``accel`` is ``s''`` [m/s^2] and ``speed2`` is ``s'^2`` [m^2/s^2] (nonnegative).
+    """
+    speed = geom.sigma * np.sqrt(np.maximum(speed2, 0.0))
+    return speed, geom.sigma * accel + geom.dsigma * speed2
 
 
 def plant_gains(plants: PlantBatch) -> tuple[np.ndarray, np.ndarray]:
@@ -68,18 +101,18 @@ def plant_gains(plants: PlantBatch) -> tuple[np.ndarray, np.ndarray]:
     return 1.0 / b1_of(*p), 1.0 / b2_of(*p)
 
 
-def wheel_torques(kappa: np.ndarray, dkappa: np.ndarray, accel: np.ndarray,
-                  speed2: np.ndarray, plants: PlantBatch) -> np.ndarray:
+def wheel_torques(geom: PathGeometry, accel: np.ndarray, speed2: np.ndarray,
+                  plants: PlantBatch) -> np.ndarray:
     """Feed-forward wheel torques that make each plant follow the path exactly.
 
     Parameters
     ----------
-    kappa, dkappa : numpy.ndarray
-        Curvature [1/m] and its arc-length derivative [1/m^2], shape ``S``.
+    geom : PathGeometry
+        The path at the stations, shape ``S``.
     accel : numpy.ndarray
-        Tangential acceleration ``s''`` [m/s^2], shape ``S``.
+        ``s''`` [m/s^2], shape ``S``.
     speed2 : numpy.ndarray
-        Squared speed ``s'^2`` [m^2/s^2], shape ``S``.
+        ``s'^2`` [m^2/s^2], shape ``S``.
     plants : PlantBatch
         ``P`` plants (parameters and constant disturbances).
 
@@ -89,26 +122,27 @@ def wheel_torques(kappa: np.ndarray, dkappa: np.ndarray, accel: np.ndarray,
         Shape ``(P, *S, 2)``: ``[tau_R, tau_L]`` [N m].
     """
     beta1, beta2 = plant_gains(plants)
-    shape = (len(plants),) + (1,) * np.ndim(kappa)
+    shape = (len(plants),) + (1,) * np.ndim(geom.kappa)
     beta1, beta2 = beta1.reshape(shape), beta2.reshape(shape)
     d1 = plants.disturbance_Nm[:, 0].reshape(shape)
     d2 = plants.disturbance_Nm[:, 1].reshape(shape)
-    u1 = beta1 * accel - d1
-    u2 = beta2 * (kappa * accel + dkappa * speed2) - d2
+    u1 = beta1 * (geom.sigma * accel + geom.dsigma * speed2) - d1
+    u2 = beta2 * (geom.kappa * accel + geom.dkappa * speed2) - d2
     return np.stack([0.5 * (u1 + u2), 0.5 * (u1 - u2)], axis=-1)
 
 
-def wheel_speed_factor(kappa: np.ndarray, plants: PlantBatch) -> np.ndarray:
-    """Largest ``|1 +- b_h kappa| / r`` over the plants and both wheels [1/m].
+def wheel_speed_factor(geom: PathGeometry, plants: PlantBatch) -> np.ndarray:
+    """Largest ``|sigma +- b_h k| / r`` over the plants and both wheels [1/m].
 
-    A wheel's speed is this factor times the path speed ``s'``, so
-    ``s' <= omega_max / factor`` bounds every wheel of every plant.
+    A wheel's speed is this factor times ``s'``, so ``s' <= omega_max / factor`` bounds
+    every wheel of every plant.
     """
     r = plants.params[:, _R][:, None]
     bh = plants.params[:, _B][:, None]
-    k = np.ravel(kappa)[None, :]
-    factor = np.maximum(np.abs(1.0 + bh * k), np.abs(1.0 - bh * k)) / r
-    return factor.max(axis=0).reshape(np.shape(kappa))
+    k = np.ravel(geom.kappa)[None, :]
+    sig = np.ravel(geom.sigma)[None, :]
+    factor = np.maximum(np.abs(sig + bh * k), np.abs(sig - bh * k)) / r
+    return factor.max(axis=0).reshape(np.shape(geom.kappa))
 
 
 @dataclass(frozen=True)
@@ -128,13 +162,14 @@ class TorqueRows:
     lo: np.ndarray
     hi: np.ndarray
 
-    def coefficients(self, kappa: np.ndarray, dkappa: np.ndarray
-                     ) -> tuple[np.ndarray, np.ndarray]:
+    def coefficients(self, geom: PathGeometry) -> tuple[np.ndarray, np.ndarray]:
         """``c_a`` [N m s^2/m] and ``c_b`` [N m s^2/m^2], each shape ``(G, 2, n)``."""
         b1 = self.beta[:, 0][:, None]
         b2 = self.beta[:, 1][:, None]
-        ca = np.stack([0.5 * (b1 + b2 * kappa), 0.5 * (b1 - b2 * kappa)], axis=1)
-        cb = np.stack([0.5 * b2 * dkappa, -0.5 * b2 * dkappa], axis=1)
+        lin_a, lin_b = b1 * geom.sigma, b1 * geom.dsigma
+        yaw_a, yaw_b = b2 * geom.kappa, b2 * geom.dkappa
+        ca = np.stack([0.5 * (lin_a + yaw_a), 0.5 * (lin_a - yaw_a)], axis=1)
+        cb = np.stack([0.5 * (lin_b + yaw_b), 0.5 * (lin_b - yaw_b)], axis=1)
         return ca, cb
 
 
