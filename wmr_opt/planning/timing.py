@@ -41,6 +41,12 @@ logger = logging.getLogger(__name__)
 
 #: The timing methods.
 TIMING_METHODS = ("cruise", "optimal")
+#: Most local repairs (re-solves with capped speed) after smoothing.
+REPAIRS = 3
+#: Slow-down factor above which a local repair is tried instead of a uniform slow-down.
+REPAIR_THRESHOLD = 0.005
+#: Relative margin of the speed caps of a repair.
+REPAIR_MARGIN = 0.01
 
 
 def timed_trajectory(path: ArcLengthPath, speed_mps: float = 0.1,
@@ -110,6 +116,8 @@ class TimingReport:
         Uniform slow-down applied after smoothing so every limit holds [-].
     robust_plants : int
         Number of plants whose torques were bounded.
+    repairs : int
+        Local repairs (re-solves with capped speed) after smoothing.
     """
 
     method: str
@@ -120,13 +128,15 @@ class TimingReport:
     grid_duration_s: float = 0.0
     time_scale: float = 1.0
     robust_plants: int = 0
+    repairs: int = 0
 
     def as_dict(self) -> dict:
         """The report as JSON-ready values."""
         return {"method": self.method, "duration_s": self.duration_s,
                 "solve_s": self.solve_s, "grid_points": self.grid_points,
                 "binding": self.binding, "grid_duration_s": self.grid_duration_s,
-                "time_scale": self.time_scale, "robust_plants": self.robust_plants}
+                "time_scale": self.time_scale, "robust_plants": self.robust_plants,
+                "repairs": self.repairs}
 
 
 def timing_plants(robot: RobotParams | None = None, box: UncertaintyBox | None = None,
@@ -153,39 +163,87 @@ def timing_plants(robot: RobotParams | None = None, box: UncertaintyBox | None =
     return (box or UncertaintyBox()).vertices(robot)
 
 
-def required_time_scale(profile: SmoothProfile, path: ArcLengthPath, plants: PlantBatch,
-                        limits: TimingLimits) -> float:
-    """Smallest uniform slow-down ``lam >= 1`` under which ``profile`` keeps every limit.
+def limit_ratios(profile: SmoothProfile, path: ArcLengthPath, plants: PlantBatch,
+                 limits: TimingLimits) -> tuple[np.ndarray, np.ndarray]:
+    """Slow-down each checked instant of ``profile`` needs to keep every limit.
 
-    Checked at :meth:`SmoothProfile.check_times`: speed and wheel speed scale with
-    ``1/lam``; tangential, lateral acceleration and the dynamic part of each torque with
+    At :meth:`SmoothProfile.check_times`: speed and wheel speed scale with ``1/lam``;
+    tangential, lateral acceleration and the dynamic part of each torque with
     ``1/lam^2``; jerk with ``1/lam^3``.
+
+    Returns
+    -------
+    s_m, lam : numpy.ndarray
+        Arc length [m] of each checked instant and the factor it needs (<= 1 if none).
     """
     s = profile.evaluate(profile.check_times())
     geom = path_geometry(path, s[0])
     speed, accel = path_speed_accel(geom, s[2], s[1] ** 2)
     lateral = np.abs(geom.sigma * geom.kappa) * s[1] ** 2
-    need = [1.0, float(np.max(speed)) / limits.max_speed_mps,
-            math.sqrt(float(np.max(np.abs(accel))) / limits.max_accel_mps2),
-            math.sqrt(float(np.max(lateral)) / limits.max_lateral_accel_mps2),
-            float(np.max(wheel_speed_factor(geom, plants) * np.abs(s[1])))
-            / limits.wheel_speed_limit_radps]
+    need = [speed / limits.max_speed_mps, np.sqrt(np.abs(accel) / limits.max_accel_mps2),
+            np.sqrt(lateral / limits.max_lateral_accel_mps2),
+            wheel_speed_factor(geom, plants) * np.abs(s[1]) / limits.wheel_speed_limit_radps]
     rows = torque_rows(plants, limits.usable_torque_Nm)
     ca, cb = rows.coefficients(geom)
     dyn = ca * s[2] + cb * s[1] ** 2  # (G, 2, n)
     hi, lo = rows.hi[:, :, None], rows.lo[:, :, None]
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(dyn > 0, dyn / hi, dyn / lo)
-    need.append(math.sqrt(max(float(np.nanmax(ratio)), 0.0)))
+    need.append(np.sqrt(np.maximum(np.nanmax(ratio, axis=(0, 1)), 0.0)))
     if limits.max_jerk_mps3 > 0:
-        need.append((float(np.max(np.abs(s[3]))) / limits.max_jerk_mps3) ** (1.0 / 3.0))
-    return max(need)
+        need.append(np.cbrt(np.abs(s[3]) / limits.max_jerk_mps3))
+    return s[0], np.max(np.stack(need), axis=0)
+
+
+def required_time_scale(profile: SmoothProfile, path: ArcLengthPath, plants: PlantBatch,
+                        limits: TimingLimits) -> float:
+    """Smallest uniform slow-down ``lam >= 1`` under which ``profile`` keeps every limit.
+
+    See :func:`limit_ratios`.
+    """
+    return max(1.0, float(np.max(limit_ratios(profile, path, plants, limits)[1])))
+
+
+def _smoothed(grid: GridSolution, limits: TimingLimits) -> SmoothProfile:
+    """The grid optimum smoothed (wider first box with a jerk bound, see topp_profile)."""
+    root = np.sqrt(grid.b)
+    dt = 2.0 * np.diff(grid.s_m) / np.maximum(root[:-1] + root[1:], 1e-300)
+    w1 = SMOOTHING_S
+    if limits.max_jerk_mps3 > 0:
+        w1 = max(SMOOTHING_S, JERK_WIDTH * float(np.max(dt)))
+    return SmoothProfile(grid.s_m, grid.b, (w1, SMOOTHING_S))
+
+
+def _tightened_cap(grid: GridSolution, profile: SmoothProfile, s_check: np.ndarray,
+                   lam: np.ndarray, cap: np.ndarray, s_fine: np.ndarray) -> np.ndarray:
+    """Lower the cap of ``s'^2`` around every instant that needs a slow-down.
+
+    Around each such instant (within the distance travelled during the smoothing
+    window, plus two grid intervals) the cap becomes the grid profile's ``s'^2``
+    divided by ``lam^2`` and by ``1 + REPAIR_MARGIN``.
+    """
+    b_fine = np.interp(s_fine, grid.s_m, grid.b)
+    reach = (float(np.sqrt(grid.b.max())) * sum(profile.widths_s)
+             + 2.0 * float(np.max(np.diff(grid.s_m))))
+    out = cap.copy()
+    for s0, factor in zip(s_check[lam > 1.0], lam[lam > 1.0], strict=True):
+        lo, hi = np.searchsorted(s_fine, [s0 - reach, s0 + reach])
+        window = b_fine[lo:hi] / (factor**2 * (1.0 + REPAIR_MARGIN))
+        out[lo:hi] = np.minimum(out[lo:hi], window)
+    return out
 
 
 def optimal_trajectory(path: ArcLengthPath, limits: TimingLimits | None = None,
                        plants: PlantBatch | None = None, grid_points: int = 500
                        ) -> tuple[PathTrajectory, TimingReport]:
     """The minimum-time rest-to-rest trajectory along ``path`` under ``limits``.
+
+    The grid optimum (:func:`~wmr_opt.planning.topp.solve_grid`) is smoothed
+    (:class:`~wmr_opt.planning.topp_profile.SmoothProfile`) and checked; where the
+    smoothed profile exceeds a limit (the smoothing shifts speed along the path, which
+    matters where the curvature changes quickly) the grid problem is solved again with
+    ``s'^2`` capped locally (up to :data:`REPAIRS` times), and any excess left is
+    removed by a uniform slow-down.
 
     Parameters
     ----------
@@ -213,20 +271,26 @@ def optimal_trajectory(path: ArcLengthPath, limits: TimingLimits | None = None,
     """
     limits = limits or TimingLimits()
     plants = plants if plants is not None else timing_plants()
-    grid: GridSolution = solve_grid(path, plants, limits, grid_points)
-    dt = 2.0 * np.diff(grid.s_m) / np.maximum(np.sqrt(grid.b[:-1]) + np.sqrt(grid.b[1:]),
-                                              1e-300)
-    w1 = SMOOTHING_S
-    if limits.max_jerk_mps3 > 0:
-        w1 = max(SMOOTHING_S, JERK_WIDTH * float(np.max(dt)))
-    profile = SmoothProfile(grid.s_m, grid.b, (w1, SMOOTHING_S))
-    scale = required_time_scale(profile, path, plants, limits)
+    s_fine = np.linspace(0.0, path.length_m, 4 * grid_points)
+    cap = np.full(s_fine.size, np.inf)
+    solve_s = 0.0
+    for attempt in range(REPAIRS + 1):
+        b_cap = None if attempt == 0 else (lambda s, c=cap: np.interp(s, s_fine, c))
+        grid = solve_grid(path, plants, limits, grid_points, b_cap)
+        solve_s += grid.solve_s
+        profile = _smoothed(grid, limits)
+        s_check, lam = limit_ratios(profile, path, plants, limits)
+        if lam.max() <= 1.0 + REPAIR_THRESHOLD or attempt == REPAIRS:
+            break
+        cap = _tightened_cap(grid, profile, s_check, lam, cap, s_fine)
+    scale = float(lam.max())
     if scale > 1.0 + 1e-9:  # not for rounding errors
         profile = profile.scaled(scale * (1.0 + SCALE_MARGIN))
-    logger.info("optimal timing: grid %.3f s, smoothed and scaled x%.4f: %.3f s",
-                grid.duration_s, profile.time_scale, profile.duration_s)
-    report = TimingReport("optimal", profile.duration_s, grid.solve_s, grid_points,
-                          grid.binding, grid.duration_s, profile.time_scale, len(plants))
+    logger.info("optimal timing: grid %.3f s, %d repairs, smoothed and scaled x%.4f: %.3f s",
+                grid.duration_s, attempt, profile.time_scale, profile.duration_s)
+    report = TimingReport("optimal", profile.duration_s, solve_s, grid_points,
+                          grid.binding, grid.duration_s, profile.time_scale, len(plants),
+                          attempt)
     return PathTrajectory(path, profile), report
 
 

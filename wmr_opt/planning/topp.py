@@ -37,6 +37,7 @@ import logging
 import math
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 
 import cvxpy as cp
@@ -58,7 +59,7 @@ logger = logging.getLogger(__name__)
 #: Relative slack under which a limit counts as binding.
 BINDING_TOLERANCE = 1e-3
 #: Most convex-concave iterations for the jerk bound (after the first two solves).
-JERK_ITERATIONS = 8
+JERK_ITERATIONS = 4
 #: Relative time gain below which the jerk iterations stop.
 JERK_TOLERANCE = 1e-3
 
@@ -160,7 +161,9 @@ class _Problem:
     torque_hi: np.ndarray
 
 
-_UB_NAMES = ("speed", "lateral_accel", "wheel_speed")
+#: Names of the bounds of ``s'^2``; "speed_cap" marks the caps of a local repair after
+#: smoothing (see :func:`wmr_opt.planning.timing.optimal_trajectory`).
+_UB_NAMES = ("speed", "lateral_accel", "wheel_speed", "speed_cap")
 
 
 def _node_bounds(geom: PathGeometry, plants: PlantBatch, limits: TimingLimits
@@ -204,9 +207,14 @@ def _torque_matrices(geom: PathGeometry, plants: PlantBatch,
 
 
 def _setup(path: ArcLengthPath, plants: PlantBatch, limits: TimingLimits,
-           s: np.ndarray) -> _Problem:
+           s: np.ndarray, b_cap: Callable[[np.ndarray], np.ndarray] | None = None
+           ) -> _Problem:
     geom = path_geometry(path, s)
     ub, ub_name = _node_bounds(geom, plants, limits)
+    if b_cap is not None:
+        cap = b_cap(s)
+        ub_name = np.where(cap < ub, _UB_NAMES.index("speed_cap"), ub_name)
+        ub = np.minimum(ub, cap)
     ta, tb, lo, hi = _torque_matrices(geom, plants, limits)
     return _Problem(np.diff(s), ub, ub_name, geom, ta, tb, lo, hi)
 
@@ -329,7 +337,8 @@ def grid_duration(s_m: np.ndarray, b: np.ndarray) -> float:
 
 
 def solve_grid(path: ArcLengthPath, plants: PlantBatch, limits: TimingLimits,
-               grid_points: int = 500) -> GridSolution:
+               grid_points: int = 500,
+               b_cap: Callable[[np.ndarray], np.ndarray] | None = None) -> GridSolution:
     """Minimum-time rest-to-rest profile on a uniform arc-length grid.
 
     Parameters
@@ -343,6 +352,9 @@ def solve_grid(path: ArcLengthPath, plants: PlantBatch, limits: TimingLimits,
         The limits.
     grid_points : int
         Number of nodes, >= 3.
+    b_cap : callable, optional
+        Extra upper bound of ``s'^2`` [m^2/s^2] as a function of arc length [m] (the
+        local repairs of :func:`wmr_opt.planning.timing.optimal_trajectory`).
 
     Returns
     -------
@@ -359,18 +371,15 @@ def solve_grid(path: ArcLengthPath, plants: PlantBatch, limits: TimingLimits,
     if not path.length_m > 0:
         raise ConfigError("timing: the path has zero length; nothing to time")
     s = np.linspace(0.0, path.length_m, grid_points)
-    prob = _setup(path, plants, limits, s)
+    prob = _setup(path, plants, limits, s, b_cap)
     t0 = time.perf_counter()
     b, a = _solve_once(prob, limits)
     iterations = 1
     if limits.max_jerk_mps3 > 0:
-        # twice: grade by the unbounded profile, then by the jerk-bounded one (whose
-        # starts and stops are slower, s ~ t^3)
-        for _ in range(2):
-            s = graded_grid(s, b)
-            prob = _setup(path, plants, limits, s)
-            b, a, count = _jerk_solves(prob, limits, s)
-            iterations += count
+        s = graded_grid(s, b)  # fine nodes where the profile is slow (starts, stops)
+        prob = _setup(path, plants, limits, s, b_cap)
+        b, a, count = _jerk_solves(prob, limits, s)
+        iterations += count
     solve_s = time.perf_counter() - t0
     logger.info("speed profile: %d nodes, %d solves in %.3f s", grid_points, iterations,
                 solve_s)
