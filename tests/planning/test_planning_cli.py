@@ -66,3 +66,74 @@ obstacles = [[[1, 1], [4, 1], [4, 1.2], [1, 1.2]], [[1, 3.8], [4, 3.8], [4, 4], 
     res = CliRunner().invoke(cli, ["plan", write(tmp_path, pocket), "--json"])
     assert res.exit_code == 3
     assert json.loads(res.output)["error"]["type"] == "NoPathError"
+
+
+def test_plan_optimal_timing_json(tmp_path):
+    args = ["plan", write(tmp_path, MAP), "--json", "--sample-period-s", "0.25",
+            "--timing", "optimal", "--grid-points", "200", "--max-jerk-mps3", "0",
+            "--max-speed-mps", "0.2"]
+    res = CliRunner().invoke(cli, args)
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.output)
+    timing = doc["timing"]
+    assert timing["method"] == "optimal" and timing["grid_points"] == 200
+    assert timing["solve_s"] > 0 and timing["robust_plants"] == 64
+    assert abs(timing["duration_s"] - doc["duration_s"]) < 1e-12
+    assert set(timing["binding"]) >= {"speed", "tangential_accel", "lateral_accel",
+                                      "wheel_speed", "wheel_torque"}
+    assert timing["binding"]["speed"], "0.2 m/s should be reached on this map"
+    samples = doc["samples"]
+    n = len(samples["t_s"])
+    for key in ("arc_length_m", "curvature_per_m", "speed_mps", "accel_mps2",
+                "wheel_torque_Nm"):
+        assert len(samples[key]) == n, key
+    assert samples["speed_mps"][0] == 0.0 and samples["speed_mps"][-1] == 0.0
+    assert max(samples["speed_mps"]) <= 0.2 * (1 + 1e-9)
+    assert abs(samples["arc_length_m"][-1] - doc["smoothed_length_m"]) < 1e-3
+    assert all(len(pair) == 2 for pair in samples["wheel_torque_Nm"])
+    assert abs(samples["x_m"][-1] - 2.7) < 1e-9
+    # cruise (the default) is the planner's timing, reported as such
+    res = CliRunner().invoke(cli, ["plan", write(tmp_path, MAP), "--json"])
+    cruise = json.loads(res.output)
+    assert cruise["timing"]["method"] == "cruise"
+    assert cruise["duration_s"] > doc["duration_s"]
+
+
+def test_plan_optimal_timing_errors_name_the_flag(tmp_path):
+    path = write(tmp_path, MAP)
+    res = CliRunner().invoke(cli, ["plan", path, "--json", "--timing", "optimal",
+                                   "--wheel-torque-limit-Nm", "0.6", "--grid-points", "50"])
+    assert res.exit_code == 2
+    err = json.loads(res.output)["error"]
+    assert err["type"] == "ConfigError"
+    assert "--wheel-torque-limit-Nm" in err["message"] and "disturbance" in err["message"]
+    res = CliRunner().invoke(cli, ["plan", path, "--timing", "optimal",
+                                   "--torque-reserve", "1.2"])
+    assert res.exit_code == 2 and "--torque-reserve" in res.output
+    res = CliRunner().invoke(cli, ["plan", path, "--timing", "fastest"])
+    assert res.exit_code == 2
+    # the nominal plant has no disturbance: the same limit is feasible
+    res = CliRunner().invoke(cli, ["plan", path, "--timing", "optimal", "--nominal",
+                                   "--wheel-torque-limit-Nm", "0.6", "--grid-points", "100",
+                                   "--max-jerk-mps3", "0"])
+    assert res.exit_code == 0, res.output
+    assert "optimal timing" in res.output
+
+
+def test_plan_optimal_timing_from_scenario(tmp_path):
+    scenario = write(tmp_path, """
+[robot]
+mass_kg = 25.0
+[uncertainty]
+d_max_Nm = [0.1, 0.1]
+[controller]
+wheel_torque_limit_Nm = 0.3
+[reference]
+kind = "line"
+""", "scenario.toml")
+    res = CliRunner().invoke(cli, ["plan", write(tmp_path, MAP), "--json", "--timing",
+                                   "optimal", "--scenario", scenario, "--torque-reserve",
+                                   "0.1", "--grid-points", "150", "--max-jerk-mps3", "0"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.output)
+    assert doc["timing"]["binding"]["wheel_torque"], "0.27 N m usable should bind"

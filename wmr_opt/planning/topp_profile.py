@@ -132,6 +132,10 @@ class SmoothProfile:
             mir = self._diff4(self._mir, n, np.where(first, 0.0, T - raw))
             back = (self.length_m if n == 0 else 0.0) - (-1.0) ** n * mir
             out[n] = np.where(first, fwd, back) / self.time_scale**n
+        # the held ends, exactly
+        out[:, t <= 0.0] = 0.0
+        out[:, t >= self.duration_s] = 0.0
+        out[0, t >= self.duration_s] = self.length_m
         return out
 
     def check_times(self) -> np.ndarray:
