@@ -34,7 +34,7 @@ from wmr_opt.planning.topp_model import (
     wheel_speed_factor,
     wheel_torques,
 )
-from wmr_opt.planning.topp_profile import JERK_WIDTH, SCALE_MARGIN, SMOOTHING_S, SmoothProfile
+from wmr_opt.planning.topp_profile import SCALE_MARGIN, SMOOTHING_S, SmoothProfile
 from wmr_opt.trajectory import ArcLengthPath, PathTrajectory, SpeedProfile
 
 logger = logging.getLogger(__name__)
@@ -205,12 +205,8 @@ def required_time_scale(profile: SmoothProfile, path: ArcLengthPath, plants: Pla
 
 
 def _smoothed(grid: GridSolution, limits: TimingLimits) -> SmoothProfile:
-    """The grid optimum smoothed (wider first box with a jerk bound, see topp_profile)."""
-    root = np.sqrt(grid.b)
-    dt = 2.0 * np.diff(grid.s_m) / np.maximum(root[:-1] + root[1:], 1e-300)
-    w1 = SMOOTHING_S
-    if limits.max_jerk_mps3 > 0:
-        w1 = max(SMOOTHING_S, JERK_WIDTH * float(np.max(dt)))
+    """The grid optimum smoothed (by the box its jerk rows were written for, if any)."""
+    w1 = grid.box_s if limits.max_jerk_mps3 > 0 else SMOOTHING_S
     return SmoothProfile(grid.s_m, grid.b, (w1, SMOOTHING_S))
 
 

@@ -19,14 +19,17 @@ sqrt(b_{k+1}))``; with ``c_k <= sqrt(b_k)`` (a second-order cone) the objective
 * the wheel torques of :mod:`wmr_opt.planning.topp_model` (affine in ``(a, b)``) at both
   ends of each interval, for every plant, within ``(1 - reserve) limit`` with the plant's
   disturbance counted against the limit;
-* optionally the jerk: the tangential jerk ``da/dt`` is not convex in ``(a, b)``; it is
-  bounded by ``|a_k - a_{k-1}| <= J (T_{k-1} + T_k) / 2`` (and ``|a_0|``, ``|a_{N-1}|``
-  against rest) with interval times ``T_k = 2 ds / (sqrt(B_k) + sqrt(B_{k+1}))``
-  computed from an upper bound ``B >= b`` that is imposed too. ``B`` starts as the
-  profile without jerk bound (the pointwise largest feasible profile) and is replaced by
-  each new solution (sequential convex programming: every iterate is feasible for the
-  next problem, so the time never increases). Since ``b <= B`` the true interval times
-  are at least ``T_k`` and the discrete jerk is at most ``J``.
+* optionally the jerk. The profile is smoothed afterwards by a box filter of width
+  ``w`` (:mod:`wmr_opt.planning.topp_profile`), whose jerk is
+  ``(a(t + w/2) - a(t - w/2)) / w`` for the piecewise-constant ``a``; it is at most ``J``
+  where ``|a_j - a_i| <= J w`` for every pair of intervals ``(i, j)`` that the filter
+  differences (:func:`box_jerk_pairs`; rest counts as ``a = 0`` before and after). The
+  pairs follow from the node times, which depend on ``b``: they are taken from the
+  previous solution (the unbounded one first) and the problem is solved again,
+  :data:`BOX_ITERATIONS` times; the rows are linear, so each solve is convex. The grid is
+  first graded (:func:`graded_grid`) so that starts and stops have short intervals.
+  Whatever the last change of node times leaves over the bound is caught by the checks
+  of :func:`wmr_opt.planning.timing.optimal_trajectory`.
 
 The solver is Clarabel through cvxpy (an interior-point conic solver).
 """
@@ -58,10 +61,12 @@ logger = logging.getLogger(__name__)
 
 #: Relative slack under which a limit counts as binding.
 BINDING_TOLERANCE = 1e-3
-#: Most convex-concave iterations for the jerk bound (after the first two solves).
-JERK_ITERATIONS = 4
-#: Relative time gain below which the jerk iterations stop.
-JERK_TOLERANCE = 1e-3
+#: Solves with the box-filter jerk pairs (each with the node times of the previous one).
+BOX_ITERATIONS = 4
+#: Width of the smoothing box with a jerk bound, in jerk phases ``max_accel / max_jerk``.
+BOX_SHARE = 0.35
+#: Bounds of that width [s].
+BOX_WIDTH_S = (0.01, 1.0)
 
 
 @dataclass(frozen=True)
@@ -136,6 +141,8 @@ class GridSolution:
         Number of convex solves.
     binding : dict
         Limit name to a list of ``[s_start, s_end]`` arc-length intervals [m] where it binds.
+    box_s : float
+        Width of the smoothing box the jerk rows were written for [s] (0: no jerk bound).
     """
 
     s_m: np.ndarray
@@ -145,6 +152,7 @@ class GridSolution:
     solve_s: float
     iterations: int
     binding: dict[str, list[list[float]]] = field(default_factory=dict)
+    box_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -239,35 +247,38 @@ def _interval_times(ds: float, b: np.ndarray) -> np.ndarray:
     return 2.0 * ds / np.maximum(root[:-1] + root[1:], 1e-300)
 
 
-def _jerk_rows(prob: _Problem, limits: TimingLimits, b: cp.Variable, a: cp.Expression,
-               upper: np.ndarray, tangent: bool) -> list[cp.Constraint]:
-    """Conservative convex jerk rows around the profile ``upper`` (true units).
+def box_jerk_pairs(node_t_s: np.ndarray, width_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs of intervals whose accelerations a box filter of ``width_s`` [s] differences.
 
-    ``tangent=False``: interval times of ``upper`` with ``b <= upper`` imposed.
-    ``tangent=True``: interval times linearised at ``upper``; ``T_k(b)`` is convex in
-    ``b`` (one over a concave positive function), so its tangent plane bounds it from
-    below and the rows imply the discrete jerk bound (convex-concave procedure).
+    The profile's acceleration is constant on each interval ``[t_i, t_i+1]`` (and 0 before
+    the start and after the end, intervals ``-1`` and ``N``). Filtered by a box of width
+    ``w``, its jerk at ``t`` is ``(a(t + w/2) - a(t - w/2)) / w``: it is bounded by ``J``
+    where ``|a_j - a_i| <= J w`` for every pair ``(i, j)`` with ``[t_i + w, t_i+1 + w]``
+    overlapping ``[t_j, t_j+1]``.
+
+    Returns
+    -------
+    i, j : numpy.ndarray
+        Interval indices from -1 to N (``N`` = number of intervals), ``i < j``.
     """
-    ds, jerk = prob.ds, limits.max_jerk_mps3
-    times = _interval_times(ds, upper)
-    if tangent:
-        root = np.sqrt(np.maximum(upper, 0.0))
-        with np.errstate(divide="ignore"):
-            g_left = np.where(root[:-1] > 0, times**2 / (4 * ds * root[:-1]), 0.0)
-            g_right = np.where(root[1:] > 0, times**2 / (4 * ds * root[1:]), 0.0)
-        times = (times - cp.multiply(g_left, b[:-1] - upper[:-1])
-                 - cp.multiply(g_right, b[1:] - upper[1:]))
-        extra: list[cp.Constraint] = []
-    else:
-        extra = [b <= upper]
-    return extra + [cp.abs(a[1:] - a[:-1]) <= 0.5 * jerk * (times[:-1] + times[1:]),
-                    cp.abs(a[0]) <= 0.5 * jerk * times[0],
-                    cp.abs(a[-1]) <= 0.5 * jerk * times[-1]]
+    t = np.asarray(node_t_s, dtype=float)
+    n = t.size - 1
+    starts = np.concatenate([[-np.inf], t[:-1], [t[-1]]])  # intervals -1 .. N
+    ends = np.concatenate([[t[0]], t[1:], [np.inf]])
+    lo = np.searchsorted(ends, starts + width_s, side="left")
+    hi = np.searchsorted(starts, ends + width_s, side="right") - 1
+    i_idx, j_idx = [], []
+    for i in range(n + 2):
+        for j in range(max(lo[i], i + 1), min(hi[i], n + 1) + 1):
+            i_idx.append(i - 1)
+            j_idx.append(j - 1)
+    return np.asarray(i_idx, dtype=int), np.asarray(j_idx, dtype=int)
 
 
-def _solve_once(prob: _Problem, limits: TimingLimits, upper: np.ndarray | None = None,
-                tangent: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """One conic solve; ``upper`` (a previous solution) switches the jerk rows on.
+def _solve_once(prob: _Problem, limits: TimingLimits,
+                pairs: tuple[np.ndarray, np.ndarray, float] | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """One conic solve; ``pairs`` (from :func:`box_jerk_pairs`) switch the jerk rows on.
 
     The variables are scaled to order 1-100 (``b`` by ``100 / max(ub)``), which the
     interior-point solver needs for accurate solutions near rest.
@@ -288,8 +299,10 @@ def _solve_once(prob: _Problem, limits: TimingLimits, upper: np.ndarray | None =
     u = limits.usable_torque_Nm
     torque = (prob.torque_a @ a + prob.torque_b @ b) / u
     cons += [torque <= prob.torque_hi / u, torque >= prob.torque_lo / u]
-    if upper is not None:
-        cons += _jerk_rows(prob, limits, b, a, upper, tangent)
+    if pairs is not None:
+        pi, pj, width = pairs
+        a_ext = cp.hstack([np.zeros(1), a, np.zeros(1)])
+        cons.append(cp.abs(a_ext[pj + 1] - a_ext[pi + 1]) <= limits.max_jerk_mps3 * width)
     t_ref = float(np.sum(prob.ds)) / limits.max_speed_mps
     weight = 2.0 * prob.ds * math.sqrt(b_scale) / t_ref
     problem = cp.Problem(cp.Minimize(cp.sum(cp.multiply(weight, cp.inv_pos(c[:-1] + c[1:])))),
@@ -307,26 +320,26 @@ def _solve_once(prob: _Problem, limits: TimingLimits, upper: np.ndarray | None =
         raise ConfigError(f"timing: the speed-profile problem is {problem.status}; "
                           "check the limits (max_speed_mps, max_accel_mps2, ...)")
     bv = np.clip(np.asarray(bs.value, dtype=float) / b_scale, 0.0, prob.ub)
-    if upper is not None and not tangent:
-        bv = np.minimum(bv, upper)
     bv[0] = bv[-1] = 0.0
     return bv, np.diff(bv) / (2.0 * prob.ds)
 
 
-def _jerk_solves(prob: _Problem, limits: TimingLimits, s: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray, int]:
-    """Jerk-bounded profile: unbounded, conservative, then convex-concave iterations."""
-    b, _ = _solve_once(prob, limits)
-    b, a = _solve_once(prob, limits, b)
-    count = 2
-    previous = grid_duration(s, b)
-    for _ in range(JERK_ITERATIONS):
-        b, a = _solve_once(prob, limits, b, tangent=True)
+def node_times(s_m: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Times [s] of the nodes of a grid profile (constant acceleration per interval)."""
+    root = np.sqrt(np.maximum(b, 0.0))
+    dt = 2.0 * np.diff(s_m) / np.maximum(root[:-1] + root[1:], 1e-300)
+    return np.concatenate([[0.0], np.cumsum(dt)])
+
+
+def _box_jerk_solves(prob: _Problem, limits: TimingLimits, s: np.ndarray, width_s: float
+                     ) -> tuple[np.ndarray, np.ndarray, int]:
+    """Jerk-bounded profile for a box filter of ``width_s``: pairs from the last times."""
+    b, a = _solve_once(prob, limits)
+    count = 1
+    for _ in range(BOX_ITERATIONS):
+        pairs = box_jerk_pairs(node_times(s, b), width_s)
+        b, a = _solve_once(prob, limits, pairs=(*pairs, width_s))
         count += 1
-        now = grid_duration(s, b)
-        if previous - now < JERK_TOLERANCE * now:
-            break
-        previous = now
     return b, a, count
 
 
@@ -375,16 +388,19 @@ def solve_grid(path: ArcLengthPath, plants: PlantBatch, limits: TimingLimits,
     t0 = time.perf_counter()
     b, a = _solve_once(prob, limits)
     iterations = 1
+    box_s = 0.0
     if limits.max_jerk_mps3 > 0:
+        box_s = float(np.clip(BOX_SHARE * limits.max_accel_mps2 / limits.max_jerk_mps3,
+                              *BOX_WIDTH_S))
         s = graded_grid(s, b)  # fine nodes where the profile is slow (starts, stops)
         prob = _setup(path, plants, limits, s, b_cap)
-        b, a, count = _jerk_solves(prob, limits, s)
+        b, a, count = _box_jerk_solves(prob, limits, s, box_s)
         iterations += count
     solve_s = time.perf_counter() - t0
     logger.info("speed profile: %d nodes, %d solves in %.3f s", grid_points, iterations,
                 solve_s)
     binding = binding_intervals(s, b, a, prob, limits)
-    return GridSolution(s, b, a, grid_duration(s, b), solve_s, iterations, binding)
+    return GridSolution(s, b, a, grid_duration(s, b), solve_s, iterations, binding, box_s)
 
 
 def _intervals(s_m: np.ndarray, active: np.ndarray) -> list[list[float]]:

@@ -38,8 +38,6 @@ from wmr_opt.errors import ConfigError
 
 #: Width of each smoothing box without jerk bound [s].
 SMOOTHING_S = 0.01
-#: Width of the first box with a jerk bound, in longest grid intervals [-].
-JERK_WIDTH = 2.0
 #: Relative margin on the uniform slow-down, for values between the checked instants.
 SCALE_MARGIN = 1e-3
 
