@@ -196,3 +196,35 @@ def test_cruise_method_is_unchanged_and_samples_have_torques():
                                * np.array(samples["accel_mps2"]), atol=1e-12)
     with pytest.raises(ConfigError, match="timing.method"):
         time_path(line_path(1.0), "fastest")
+
+
+def line_arc_path(spacing=0.005):
+    """A line into a quarter arc of radius 0.3 m: a curvature step, as the fillet repair."""
+    line = np.arange(0.0, 0.5, spacing)
+    radius = 0.3
+    angle = np.arange(0.0, math.pi / 2, spacing / radius)
+    pts = np.concatenate([np.stack([line, np.zeros_like(line)], axis=1),
+                          np.stack([0.5 + radius * np.sin(angle),
+                                    radius - radius * np.cos(angle)], axis=1)])
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+    return ArcLengthPath(s, pts)
+
+
+def test_curvature_step_is_repaired_locally():
+    # at the joint dk/ds is steep: the smoothed profile would exceed the torque limit
+    # there; local speed caps fix it instead of slowing the whole trajectory
+    limits = TimingLimits(max_speed_mps=0.5, max_accel_mps2=1.0, max_lateral_accel_mps2=1.0,
+                          wheel_torque_limit_Nm=2.0, max_jerk_mps3=0.0)
+    plants = timing_plants()
+    traj, report = optimal_trajectory(line_arc_path(), limits, plants, 300)
+    assert report.binding["wheel_torque"] or report.binding["speed_cap"]
+    assert report.time_scale <= 1.01
+    prof = traj.profile.evaluate(np.linspace(0.0, traj.duration_s, 20001))
+    tau = wheel_torques(path_geometry(traj.path, prof[0]), prof[2], prof[1] ** 2, plants)
+    assert np.abs(tau).max() <= limits.usable_torque_Nm
+
+
+def test_jerk_binding_is_reported(jerky):
+    (traj, report), limits = jerky
+    assert report.binding["jerk"], "a 0.05 m/s^3 bound binds at every start and stop"
+    assert report.binding["jerk"][0][0] < 0.05 * traj.path.length_m

@@ -400,7 +400,22 @@ def solve_grid(path: ArcLengthPath, plants: PlantBatch, limits: TimingLimits,
     logger.info("speed profile: %d nodes, %d solves in %.3f s", grid_points, iterations,
                 solve_s)
     binding = binding_intervals(s, b, a, prob, limits)
+    if box_s > 0:
+        binding["jerk"] = _jerk_binding(s, b, a, limits, box_s)
     return GridSolution(s, b, a, grid_duration(s, b), solve_s, iterations, binding, box_s)
+
+
+def _jerk_binding(s_m: np.ndarray, b: np.ndarray, a: np.ndarray, limits: TimingLimits,
+                  box_s: float) -> list[list[float]]:
+    """Arc-length ranges [m] spanned by the box pairs whose jerk row binds."""
+    pi, pj = box_jerk_pairs(node_times(s_m, b), box_s)
+    a_ext = np.concatenate([[0.0], a, [0.0]])
+    hit = np.abs(a_ext[pj + 1] - a_ext[pi + 1]) >= (1 - BINDING_TOLERANCE) * (
+        limits.max_jerk_mps3 * box_s)
+    active = np.zeros(a.size, dtype=bool)
+    for i, j in zip(pi[hit], pj[hit], strict=True):
+        active[max(i, 0):min(j, a.size - 1) + 1] = True
+    return _intervals(s_m, active)
 
 
 def _intervals(s_m: np.ndarray, active: np.ndarray) -> list[list[float]]:
