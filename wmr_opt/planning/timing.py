@@ -1,20 +1,52 @@
 """Time parameterisation of a smoothed path: the reference trajectory the controller tracks.
 
 The path is parameterised by true arc length (:class:`~wmr_opt.trajectory.ArcLengthPath`)
-and followed at a cruise speed with smooth start and stop ramps of bounded
-acceleration (:class:`~wmr_opt.trajectory.SpeedProfile`, quintic smoothstep: speed,
-acceleration and jerk continuous), so ``x_r, y_r`` have continuous derivatives to third
-order and ``phi_r`` to second order, as the sliding-mode law needs.
+and timed by one of two methods:
+
+* ``"cruise"`` (:func:`timed_trajectory`): a cruise speed with smooth start and stop
+  ramps of bounded acceleration (:class:`~wmr_opt.trajectory.SpeedProfile`, quintic
+  smoothstep: speed, acceleration and jerk continuous);
+* ``"optimal"`` (:func:`optimal_trajectory`): the minimum-time rest-to-rest profile
+  under speed, tangential and lateral acceleration, wheel-speed, wheel-torque (robust
+  over the vertices of the uncertainty box by default) and jerk limits, solved as a
+  convex program (:mod:`wmr_opt.planning.topp`), smoothed and checked
+  (:mod:`wmr_opt.planning.topp_profile`).
+
+Either way ``x_r, y_r`` have continuous derivatives to third order and ``phi_r`` to
+second order, as the sliding-mode law needs.
 """
 
 from __future__ import annotations
 
+import logging
 import math
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from wmr_opt.errors import ConfigError
+from wmr_opt.model.params import PlantBatch, RobotParams, UncertaintyBox
+from wmr_opt.planning.topp import GridSolution, TimingLimits, solve_grid
+from wmr_opt.planning.topp_model import (
+    path_geometry,
+    path_speed_accel,
+    torque_rows,
+    wheel_speed_factor,
+    wheel_torques,
+)
+from wmr_opt.planning.topp_profile import SCALE_MARGIN, SMOOTHING_S, SmoothProfile
 from wmr_opt.trajectory import ArcLengthPath, PathTrajectory, SpeedProfile
+
+logger = logging.getLogger(__name__)
+
+#: The timing methods.
+TIMING_METHODS = ("cruise", "optimal")
+#: Most local repairs (re-solves with capped speed) after smoothing.
+REPAIRS = 3
+#: Slow-down factor above which a local repair is tried instead of a uniform slow-down.
+REPAIR_THRESHOLD = 0.005
+#: Relative margin of the speed caps of a repair.
+REPAIR_MARGIN = 0.01
 
 
 def timed_trajectory(path: ArcLengthPath, speed_mps: float = 0.1,
@@ -59,3 +91,268 @@ def sample_trajectory(trajectory: PathTrajectory, period_s: float = 0.05
     ref = trajectory.evaluate(t)
     return {"t_s": t.tolist(), "x_m": ref.x[0].tolist(), "y_m": ref.y[0].tolist(),
             "heading_rad": ref.phi[0].tolist()}
+
+
+@dataclass(frozen=True)
+class TimingReport:
+    """Diagnostics of a timed trajectory.
+
+    Attributes
+    ----------
+    method : str
+        ``"cruise"`` or ``"optimal"``.
+    duration_s : float
+        Duration of the trajectory [s].
+    solve_s : float
+        Wall time of the convex solves [s] (0 for cruise).
+    grid_points : int
+        Nodes of the arc-length grid (0 for cruise).
+    binding : dict
+        Limit name to ``[s_start, s_end]`` arc-length intervals [m] where it binds in the
+        grid optimum (empty for cruise).
+    grid_duration_s : float
+        Duration of the grid optimum before smoothing and slow-down [s].
+    time_scale : float
+        Uniform slow-down applied after smoothing so every limit holds [-].
+    robust_plants : int
+        Number of plants whose torques were bounded.
+    repairs : int
+        Local repairs (re-solves with capped speed) after smoothing.
+    """
+
+    method: str
+    duration_s: float
+    solve_s: float = 0.0
+    grid_points: int = 0
+    binding: dict[str, list[list[float]]] = field(default_factory=dict)
+    grid_duration_s: float = 0.0
+    time_scale: float = 1.0
+    robust_plants: int = 0
+    repairs: int = 0
+
+    def as_dict(self) -> dict:
+        """The report as JSON-ready values."""
+        return {"method": self.method, "duration_s": self.duration_s,
+                "solve_s": self.solve_s, "grid_points": self.grid_points,
+                "binding": self.binding, "grid_duration_s": self.grid_duration_s,
+                "time_scale": self.time_scale, "robust_plants": self.robust_plants,
+                "repairs": self.repairs}
+
+
+def timing_plants(robot: RobotParams | None = None, box: UncertaintyBox | None = None,
+                  nominal_only: bool = False) -> PlantBatch:
+    """The plants whose torques the optimal profile bounds.
+
+    Parameters
+    ----------
+    robot : RobotParams, optional
+        Nominal robot; the paper's by default.
+    box : UncertaintyBox, optional
+        Uncertainty box; the default box by default.
+    nominal_only : bool
+        Only the nominal plant, without disturbance.
+
+    Returns
+    -------
+    PlantBatch
+        One plant, or every vertex of the box (64 with the default box).
+    """
+    robot = robot or RobotParams()
+    if nominal_only:
+        return PlantBatch.single(robot)
+    return (box or UncertaintyBox()).vertices(robot)
+
+
+def limit_ratios(profile: SmoothProfile, path: ArcLengthPath, plants: PlantBatch,
+                 limits: TimingLimits) -> tuple[np.ndarray, np.ndarray]:
+    """Slow-down each checked instant of ``profile`` needs to keep every limit.
+
+    At :meth:`SmoothProfile.check_times`: speed and wheel speed scale with ``1/lam``;
+    tangential, lateral acceleration and the dynamic part of each torque with
+    ``1/lam^2``; jerk with ``1/lam^3``.
+
+    Returns
+    -------
+    s_m, lam : numpy.ndarray
+        Arc length [m] of each checked instant and the factor it needs (<= 1 if none).
+    """
+    s = profile.evaluate(profile.check_times())
+    geom = path_geometry(path, s[0])
+    speed, accel = path_speed_accel(geom, s[2], s[1] ** 2)
+    lateral = np.abs(geom.sigma * geom.kappa) * s[1] ** 2
+    need = [speed / limits.max_speed_mps, np.sqrt(np.abs(accel) / limits.max_accel_mps2),
+            np.sqrt(lateral / limits.max_lateral_accel_mps2),
+            wheel_speed_factor(geom, plants) * np.abs(s[1]) / limits.wheel_speed_limit_radps]
+    rows = torque_rows(plants, limits.usable_torque_Nm)
+    ca, cb = rows.coefficients(geom)
+    dyn = ca * s[2] + cb * s[1] ** 2  # (G, 2, n)
+    hi, lo = rows.hi[:, :, None], rows.lo[:, :, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(dyn > 0, dyn / hi, dyn / lo)
+    need.append(np.sqrt(np.maximum(np.nanmax(ratio, axis=(0, 1)), 0.0)))
+    if limits.max_jerk_mps3 > 0:
+        need.append(np.cbrt(np.abs(s[3]) / limits.max_jerk_mps3))
+    return s[0], np.max(np.stack(need), axis=0)
+
+
+def required_time_scale(profile: SmoothProfile, path: ArcLengthPath, plants: PlantBatch,
+                        limits: TimingLimits) -> float:
+    """Smallest uniform slow-down ``lam >= 1`` under which ``profile`` keeps every limit.
+
+    See :func:`limit_ratios`.
+    """
+    return max(1.0, float(np.max(limit_ratios(profile, path, plants, limits)[1])))
+
+
+def _smoothed(grid: GridSolution, limits: TimingLimits) -> SmoothProfile:
+    """The grid optimum smoothed (by the box its jerk rows were written for, if any)."""
+    w1 = grid.box_s if limits.max_jerk_mps3 > 0 else SMOOTHING_S
+    return SmoothProfile(grid.s_m, grid.b, (w1, SMOOTHING_S))
+
+
+def _tightened_cap(grid: GridSolution, profile: SmoothProfile, s_check: np.ndarray,
+                   lam: np.ndarray, cap: np.ndarray, s_fine: np.ndarray) -> np.ndarray:
+    """Lower the cap of ``s'^2`` around every instant that needs a slow-down.
+
+    Around each such instant (within the distance travelled during the smoothing
+    window, plus two grid intervals) the cap becomes the grid profile's ``s'^2``
+    divided by ``lam^2`` and by ``1 + REPAIR_MARGIN``.
+    """
+    b_fine = np.interp(s_fine, grid.s_m, grid.b)
+    reach = (float(np.sqrt(grid.b.max())) * sum(profile.widths_s)
+             + 2.0 * float(np.max(np.diff(grid.s_m))))
+    out = cap.copy()
+    for s0, factor in zip(s_check[lam > 1.0], lam[lam > 1.0], strict=True):
+        lo, hi = np.searchsorted(s_fine, [s0 - reach, s0 + reach])
+        window = b_fine[lo:hi] / (factor**2 * (1.0 + REPAIR_MARGIN))
+        out[lo:hi] = np.minimum(out[lo:hi], window)
+    return out
+
+
+def optimal_trajectory(path: ArcLengthPath, limits: TimingLimits | None = None,
+                       plants: PlantBatch | None = None, grid_points: int = 500
+                       ) -> tuple[PathTrajectory, TimingReport]:
+    """The minimum-time rest-to-rest trajectory along ``path`` under ``limits``.
+
+    The grid optimum (:func:`~wmr_opt.planning.topp.solve_grid`) is smoothed
+    (:class:`~wmr_opt.planning.topp_profile.SmoothProfile`) and checked; where the
+    smoothed profile exceeds a limit (the smoothing shifts speed along the path, which
+    matters where the curvature changes quickly) the grid problem is solved again with
+    ``s'^2`` capped locally (up to :data:`REPAIRS` times), and any excess left is
+    removed by a uniform slow-down.
+
+    Parameters
+    ----------
+    path : ArcLengthPath
+        Smooth path [m].
+    limits : TimingLimits, optional
+        The limits; :class:`~wmr_opt.planning.topp.TimingLimits` defaults otherwise.
+    plants : PlantBatch, optional
+        Plants whose wheel torques are bounded; by default the 64 vertices of the default
+        uncertainty box around the paper's robot (see :func:`timing_plants`).
+    grid_points : int
+        Nodes of the arc-length grid.
+
+    Returns
+    -------
+    trajectory : PathTrajectory
+        The timed reference (a :class:`~wmr_opt.planning.topp_profile.SmoothProfile`).
+    report : TimingReport
+        Solve diagnostics and the binding limits.
+
+    Raises
+    ------
+    ConfigError
+        For infeasible limits (e.g. a torque limit below the disturbance bound).
+    """
+    limits = limits or TimingLimits()
+    plants = plants if plants is not None else timing_plants()
+    s_fine = np.linspace(0.0, path.length_m, 4 * grid_points)
+    cap = np.full(s_fine.size, np.inf)
+    solve_s = 0.0
+    for attempt in range(REPAIRS + 1):
+        b_cap = None if attempt == 0 else (lambda s, c=cap: np.interp(s, s_fine, c))
+        grid = solve_grid(path, plants, limits, grid_points, b_cap)
+        solve_s += grid.solve_s
+        profile = _smoothed(grid, limits)
+        s_check, lam = limit_ratios(profile, path, plants, limits)
+        if lam.max() <= 1.0 + REPAIR_THRESHOLD or attempt == REPAIRS:
+            break
+        cap = _tightened_cap(grid, profile, s_check, lam, cap, s_fine)
+    scale = float(lam.max())
+    if scale > 1.0 + 1e-9:  # not for rounding errors
+        profile = profile.scaled(scale * (1.0 + SCALE_MARGIN))
+    logger.info("optimal timing: grid %.3f s, %d repairs, smoothed and scaled x%.4f: %.3f s",
+                grid.duration_s, attempt, profile.time_scale, profile.duration_s)
+    report = TimingReport("optimal", profile.duration_s, solve_s, grid_points,
+                          grid.binding, grid.duration_s, profile.time_scale, len(plants),
+                          attempt)
+    return PathTrajectory(path, profile), report
+
+
+def time_path(path: ArcLengthPath, method: str = "cruise", *, speed_mps: float = 0.1,
+              max_accel_mps2: float | None = 0.05, limits: TimingLimits | None = None,
+              plants: PlantBatch | None = None, grid_points: int = 500
+              ) -> tuple[PathTrajectory, TimingReport]:
+    """Time ``path`` by ``method`` (``"cruise"`` or ``"optimal"``).
+
+    Parameters
+    ----------
+    path : ArcLengthPath
+        Smooth path [m].
+    method : str
+        One of :data:`TIMING_METHODS`.
+    speed_mps, max_accel_mps2 : float
+        Cruise speed [m/s] and ramp acceleration [m/s^2] of ``"cruise"``.
+    limits, plants, grid_points
+        As :func:`optimal_trajectory`.
+
+    Returns
+    -------
+    trajectory : PathTrajectory
+        The timed reference.
+    report : TimingReport
+        Its diagnostics.
+    """
+    if method == "cruise":
+        traj = timed_trajectory(path, speed_mps, max_accel_mps2)
+        return traj, TimingReport("cruise", traj.duration_s)
+    if method == "optimal":
+        return optimal_trajectory(path, limits, plants, grid_points)
+    raise ConfigError(f"timing.method: expected one of {', '.join(TIMING_METHODS)}, "
+                      f"got {method!r}")
+
+
+def sample_profile(trajectory: PathTrajectory, period_s: float = 0.05,
+                   plant: PlantBatch | None = None) -> dict[str, list]:
+    """Arc length, curvature, speed, acceleration and feed-forward torques along a trajectory.
+
+    Parameters
+    ----------
+    trajectory : PathTrajectory
+        A timed path.
+    period_s : float
+        Sampling period [s]; the end is always sampled (the times of
+        :func:`sample_trajectory`).
+    plant : PlantBatch, optional
+        The plant of the feed-forward torques (its first plant); the nominal paper robot
+        without disturbance by default.
+
+    Returns
+    -------
+    dict
+        ``arc_length_m``, ``curvature_per_m``, ``speed_mps``, ``accel_mps2`` lists and
+        ``wheel_torque_Nm`` as ``[right, left]`` pairs [N m].
+    """
+    if not (math.isfinite(period_s) and period_s > 0):
+        raise ConfigError(f"sample period: expected a positive time in s, got {period_s!r}")
+    t = np.append(np.arange(0.0, trajectory.duration_s, period_s), trajectory.duration_s)
+    s = trajectory.profile.evaluate(t)
+    geom = path_geometry(trajectory.path, s[0])
+    speed, accel = path_speed_accel(geom, s[2], s[1] ** 2)
+    plant = plant if plant is not None else PlantBatch.single(RobotParams())
+    first = PlantBatch(plant.params[:1], plant.disturbance_Nm[:1])
+    tau = wheel_torques(geom, s[2], s[1] ** 2, first)[0]
+    return {"arc_length_m": s[0].tolist(), "curvature_per_m": geom.curvature_per_m.tolist(),
+            "speed_mps": speed.tolist(), "accel_mps2": accel.tolist(),
+            "wheel_torque_Nm": tau.tolist()}
