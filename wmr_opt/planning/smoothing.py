@@ -113,11 +113,6 @@ class SmoothedPath:
     margin_m: float
     polyline: np.ndarray
 
-    @property
-    def acceptable(self) -> bool:
-        """Collision-free (the curvature bound is checked separately)."""
-        return self.check.collision_free
-
 
 def clean_polyline(points: np.ndarray) -> np.ndarray:
     """Drop consecutive duplicate points and exactly collinear interior points."""

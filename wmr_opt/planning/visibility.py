@@ -556,22 +556,6 @@ class VisibilityGraph:
         cand = cand[_tangent_ok(X[cand], self.node_prev[cand], self.node_next[cand], pt)]
         return cand[wedges.admits(X[cand])]
 
-    def visible_nodes(self, wedges: PointWedges) -> tuple[np.ndarray, np.ndarray]:
-        """Graph nodes visible from a query point along a tangent line.
-
-        Returns
-        -------
-        tuple of numpy.ndarray
-            Node indices and distances [m].
-        """
-        cand = self.tangent_candidates(wedges)
-        if len(cand) == 0:
-            return cand, np.zeros(0)
-        ok = self.tester.clear(np.broadcast_to(wedges.point, (len(cand), 2)), self.nodes[cand])
-        cand = cand[ok]
-        d = self.nodes[cand] - wedges.point
-        return cand, np.hypot(d[:, 0], d[:, 1])
-
     def sees(self, a: PointWedges, b: PointWedges) -> bool:
         """Whether the straight segment between two query points lies in free space."""
         if a.component != b.component:
