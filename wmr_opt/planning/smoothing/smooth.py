@@ -1,0 +1,277 @@
+"""The smoothing driver: cubic spline first, then the repairs; the shortest verified wins.
+
+The paper's cubic spline (:func:`~wmr_opt.planning.smoothing.cubic_spline`) is tried
+first and verified. When it leaves the free space or bends more than the bound, the
+local tangent-circle repair runs with radii slightly above ``1 / max_curvature``
+(:func:`~wmr_opt.planning.smoothing.tangent_circle_path`); if that is not close enough
+to the polyline's length, the polyline is re-planned with obstacles grown by small
+extra margins and filleted within them
+(:func:`~wmr_opt.planning.smoothing.fillet_path`), an optional start heading being
+honoured by a lead-in arc the re-plan starts from (:func:`_aim_lead_in`).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from wmr_opt.errors import GeometryError
+from wmr_opt.planning.geometry import FreeSpace
+from wmr_opt.planning.smoothing.fillet import DEVIATION_USE, fillet_path, lead_in_arc
+from wmr_opt.planning.smoothing.spline import clean_polyline, cubic_spline
+from wmr_opt.planning.smoothing.tangent_circles import tangent_circle_path
+from wmr_opt.planning.smoothing.verify import PathCheck, check_path, max_curvature
+from wmr_opt.trajectory import ArcLengthPath
+
+logger = logging.getLogger(__name__)
+
+#: Fillet and lead-in radii are designed this much above 1 / max curvature, for the
+#: curvature overshoot of the quintic fit where an arc meets a line.
+_RADIUS_FACTOR = 1.25
+#: Radii (times 1 / max curvature) tried by the tangent-circle repair, smallest first;
+#: the quintic fit overshoots the curvature where an arc meets a line, so the first is
+#: usually rejected by the verification and a slightly larger one passes.
+_CIRCLE_RADIUS_FACTORS = (1.01, 1.03, 1.06, 1.12, 1.25)
+#: A tangent-circle repair within this fraction of the allowed excess length is taken
+#: at once; a longer one is compared with the margin re-plans (the shortest wins).
+_NEAR_FRACTION = 0.1
+
+#: ``replan(margin_m, start)``: shortest polyline with obstacles grown by the margin.
+Replan = Callable[[float, tuple[float, float]], np.ndarray | None]
+
+
+@dataclass(frozen=True)
+class SmoothedPath:
+    """A smoothed path and how it was obtained.
+
+    Attributes
+    ----------
+    path : ArcLengthPath
+        The smooth path, parameterised by arc length.
+    method : str
+        ``"cubic"`` (the paper's spline passed verification), ``"circles"`` (repaired
+        locally by :func:`tangent_circle_path`) or ``"fillet"`` (repaired by re-planning
+        with a margin).
+    check : PathCheck
+        Its verification.
+    margin_m : float
+        Extra margin of the re-planned polyline (0 for ``"cubic"``) [m].
+    polyline : numpy.ndarray
+        The polyline that was smoothed, ``(k, 2)`` [m].
+    """
+
+    path: ArcLengthPath
+    method: str
+    check: PathCheck
+    margin_m: float
+    polyline: np.ndarray
+
+
+def _aim_lead_in(poly: np.ndarray, heading: float, radius: float,
+                 replan_from: Callable[[tuple[float, float]], np.ndarray | None],
+                 reverse_turn: bool = False, iterations: int = 4) -> np.ndarray:
+    """Re-plan from the end of the lead-in arc until the arc aims at the first corner.
+
+    The lead-in arc leaves the start along ``heading`` and ends where its tangent
+    points at the polyline's first corner; the rest of the path is re-planned from
+    that point, which may change the first corner, so the two are iterated.
+    """
+    for _ in range(iterations):
+        lead = lead_in_arc(poly[0], heading, poly[1], radius, reverse_turn)
+        if lead is None or not lead[0]:
+            return poly
+        rest = replan_from((float(lead[1][0]), float(lead[1][1])))
+        if rest is None or len(rest) < 2:
+            return poly
+        new = np.vstack([poly[0], rest[1:]])
+        if len(new) == len(poly) and np.array_equal(new[1], poly[1]):
+            return new
+        poly = new
+    return poly
+
+
+def _default_margins(pts: np.ndarray, min_radius_m: float) -> tuple[float, ...]:
+    """Re-plan margins to try [m], derived from the polyline's sharpest corner.
+
+    The first is the deviation of a fillet of ``min_radius_m`` at the sharpest turn
+    (capped at 120 degrees), over :data:`~wmr_opt.planning.smoothing.fillet.DEVIATION_USE`,
+    rounded up to 1e-4 m times a power of two (so graphs per margin can be reused across
+    queries); then larger and smaller multiples of it.
+    """
+    seg = np.diff(pts, axis=0)
+    ang = np.abs(np.diff(np.unwrap(np.arctan2(seg[:, 1], seg[:, 0])))) if len(seg) > 1 \
+        else np.zeros(1)
+    th = float(min(np.max(ang, initial=0.0), math.radians(120)))
+    base = max(min_radius_m * (1.0 / math.cos(th / 2) - 1.0) / DEVIATION_USE, 1e-4)
+    base = 1e-4 * 2.0 ** math.ceil(math.log2(base / 1e-4))
+    return (base, 2 * base, 4 * base, base / 4, base / 16, 8 * base, 16 * base)
+
+
+class _Candidates:
+    """The collision-free candidates of one :func:`smooth` call, ranked by the bounds.
+
+    Parameters
+    ----------
+    free : FreeSpace
+        The free space the candidates are verified against.
+    max_curvature_per_m : float
+        Curvature bound [1/m].
+    max_length_m : float
+        Length bound [m].
+    """
+
+    def __init__(self, free: FreeSpace, max_curvature_per_m: float,
+                 max_length_m: float) -> None:
+        self.free = free
+        self.max_curvature_per_m = max_curvature_per_m
+        self.max_length_m = max_length_m
+        self.found: list[SmoothedPath] = []
+
+    def score(self, c: SmoothedPath) -> tuple[bool, bool, float]:
+        """Sort key: within both bounds first, then within the curvature bound, then length."""
+        k_ok = c.check.max_curvature_per_m <= self.max_curvature_per_m
+        l_ok = c.check.length_m <= self.max_length_m
+        return (not (k_ok and l_ok), not k_ok, c.check.length_m)
+
+    def consider(self, path: ArcLengthPath, method: str, margin: float,
+                 poly: np.ndarray) -> SmoothedPath | None:
+        """Verify a path and keep it if collision-free; returned if also within both bounds."""
+        cand = SmoothedPath(path, method, check_path(path, self.free), margin, poly)
+        logger.debug("smoothing %s margin %.4g: free=%s kappa=%.3g length=%.4f", method,
+                     margin, cand.check.collision_free, cand.check.max_curvature_per_m,
+                     cand.check.length_m)
+        if cand.check.collision_free:
+            self.found.append(cand)
+            if not self.score(cand)[0]:
+                return cand
+        return None
+
+    def best(self) -> SmoothedPath:
+        """The best candidate so far (the first of equal ones); needs at least one."""
+        return min(self.found, key=self.score)
+
+
+def _circle_repair(pts: np.ndarray, candidates: _Candidates, max_curvature_per_m: float,
+                   start_heading_rad: float | None) -> SmoothedPath | None:
+    """The first tangent-circle repair within both bounds, trying radii smallest first."""
+    for factor in _CIRCLE_RADIUS_FACTORS:
+        path = tangent_circle_path(pts, factor / max_curvature_per_m,
+                                   start_heading_rad=start_heading_rad)
+        if path is None:
+            continue
+        if factor != _CIRCLE_RADIUS_FACTORS[-1] and max_curvature(path) > max_curvature_per_m:
+            continue  # the fit overshoots the bound: a larger radius next (cheap test first)
+        done = candidates.consider(path, "circles", 0.0, pts)
+        if done:
+            return done
+    return None
+
+
+def _margin_repair(candidates: _Candidates, replan: Replan, margins_m: tuple[float, ...],
+                   start: tuple[float, float], min_radius_m: float,
+                   start_heading_rad: float | None) -> bool:
+    """Re-plan with each margin and fillet; ``True`` at the first result within both bounds.
+
+    With a start heading, lead-in arcs of three radii turning either way are tried, and
+    the re-plan starts where the arc ends (:func:`_aim_lead_in`); each polyline is
+    filleted with and without merging close corner chains.
+    """
+    for margin in margins_m:
+        first = replan(margin, start)
+        if first is None:
+            continue
+        options = [(min_radius_m, False)]
+        if start_heading_rad is not None:
+            options = [(r, rev) for r in (min_radius_m, min_radius_m / 2, min_radius_m / 8)
+                       for rev in (False, True)]
+        for lead, reverse in options:
+            poly = first
+            if start_heading_rad is not None:
+                poly = _aim_lead_in(first, start_heading_rad, lead,
+                                    lambda p, m=margin: replan(m, p), reverse)
+            for merge_radius in (min_radius_m, 0.0):  # with and without merged chains
+                try:
+                    path = fillet_path(poly, margin, start_heading_rad, lead,
+                                       reverse_turn=reverse, min_radius_m=merge_radius)
+                except GeometryError:
+                    continue
+                if candidates.consider(path, "fillet", margin, clean_polyline(poly)):
+                    return True
+    return False
+
+
+def smooth(polyline: np.ndarray, free: FreeSpace,
+           replan: Callable[[float, tuple[float, float]], np.ndarray | None] | None = None,
+           start_heading_rad: float | None = None, max_curvature_per_m: float = 10.0,
+           margins_m: tuple[float, ...] | None = None,
+           max_length_ratio: float = 1.01) -> SmoothedPath:
+    """Smooth a shortest polyline, verify it, and repair it until it is collision-free.
+
+    Parameters
+    ----------
+    polyline : numpy.ndarray
+        ``(k, 2)`` shortest path [m].
+    free : FreeSpace
+        The free space it must stay in.
+    replan : callable, optional
+        ``replan(margin_m, start)`` returns the shortest polyline from ``start`` to the
+        goal with obstacles grown by ``margin_m`` more, or ``None`` if there is none;
+        without it only the cubic spline and the tangent-circle repair are tried.
+    start_heading_rad : float, optional
+        Heading at the start [rad].
+    max_curvature_per_m : float
+        Curvature bound [1/m].
+    margins_m : tuple of float, optional
+        Margins to try, in order; by default derived from the sharpest corner so that
+        fillets of radius ``1 / max_curvature_per_m`` fit, then larger and smaller ones.
+    max_length_ratio : float
+        Target on the smoothed length relative to the given polyline.
+
+    Returns
+    -------
+    SmoothedPath
+        The cubic spline or the tangent-circle repair if collision-free, within the
+        curvature bound and within a tenth of the allowed excess length; else the
+        shortest of the candidates tried until the first margin re-plan within all
+        bounds; otherwise the best collision-free candidate (within both bounds before
+        within one, then the shortest).
+
+    Raises
+    ------
+    GeometryError
+        If no candidate is collision-free.
+    """
+    pts = clean_polyline(polyline)
+    if len(pts) < 2:
+        raise GeometryError("smoothing: the path has fewer than 2 distinct points")
+    pts = clean_polyline(polyline)
+    if len(pts) < 2:
+        raise GeometryError("smoothing: the path has fewer than 2 distinct points")
+    start = (float(pts[0][0]), float(pts[0][1]))
+    min_radius = _RADIUS_FACTOR / max_curvature_per_m
+    poly_length = float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
+    # a local repair this close to the polyline is taken without trying the re-plans
+    near_length = (1.0 + _NEAR_FRACTION * (max_length_ratio - 1.0)) * poly_length
+    candidates = _Candidates(free, max_curvature_per_m, max_length_ratio * poly_length)
+    done = candidates.consider(cubic_spline(pts, start_heading_rad), "cubic", 0.0, pts)
+    if done:
+        return done
+    # local repair first: each corner group is rounded from outside, nothing else moves
+    done = _circle_repair(pts, candidates, max_curvature_per_m, start_heading_rad)
+    if done and done.check.length_m <= near_length:
+        return done
+    # within the targets but not near the polyline (or not found): try the re-plans too
+    if margins_m is None:
+        margins_m = _default_margins(pts, min_radius)
+    if replan is not None and _margin_repair(candidates, replan, margins_m, start,
+                                             min_radius, start_heading_rad):
+        return candidates.best()
+    if candidates.found:
+        return candidates.best()
+    raise GeometryError("smoothing: no collision-free smooth path found (the passage may be "
+                        "exactly as wide as the robot); try a smaller robot_radius_m or "
+                        "clearance_m")

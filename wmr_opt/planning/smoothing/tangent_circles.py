@@ -1,0 +1,366 @@
+"""Tangent-circle repair: round each run of corners from outside with a circle.
+
+A fillet tangent to both legs of a corner cuts inside it; on a shortest path every
+corner touches an obstacle, so such a fillet enters it. Here each run of corners
+(:func:`_corner_groups`) is rounded by a circle whose disk *contains* the run's
+vertices (the path goes round the outside of the obstacle corner), the path being the
+chain of lines tangent to consecutive circles (:func:`_tangent_chain`); the centres
+are placed by SLSQP to minimise the length (:func:`_solve_circles`). Only the corners
+that need room move the path, so it stays within a fraction of a percent of the
+polyline's length.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from wmr_opt.planning.smoothing.pieces import Piece, left_normal, pieces_path
+from wmr_opt.planning.smoothing.spline import clean_polyline, polyline_turns
+from wmr_opt.trajectory import ArcLengthPath
+
+
+def _angle(v: np.ndarray) -> float:
+    return math.atan2(float(v[1]), float(v[0]))
+
+
+def _corner_groups(pts: np.ndarray, radius_m: float) -> list[tuple[int, int, float]]:
+    """Runs of interior vertices rounded by one circle: ``(first, last, sign)``.
+
+    Consecutive same-direction corners are grouped while they are closer than
+    ``radius_m`` or a circle of that radius cannot round them separately (the tangent
+    lengths overlap on the segment between); the chain of vertices a grown obstacle
+    corner has becomes one group.
+    Collinear (zero-turn) vertices are skipped.
+    """
+    seg_len, _unit, turn = polyline_turns(pts)
+    groups: list[list] = []
+    for i in range(1, len(pts) - 1):
+        if turn[i] == 0.0:
+            continue
+        sign = math.copysign(1.0, turn[i])
+        if groups and groups[-1][2] == sign and groups[-1][1] == i - 1:
+            last = groups[-1]
+            need = radius_m * (math.tan(min(abs(last[3]), 3.0) / 2)
+                               + math.tan(min(abs(turn[i]), 3.0) / 2))
+            if max(need, radius_m) > seg_len[i - 1]:
+                last[1], last[3] = i, last[3] + turn[i]
+                continue
+        groups.append([i, i, sign, turn[i]])
+    return [(g[0], g[1], g[2]) for g in groups]
+
+
+class _BackwardArcError(Exception):
+    """A corner circle would be travelled backwards: the neighbouring arcs clear it."""
+
+    def __init__(self, index: int) -> None:
+        super().__init__(index)
+        self.index = index
+
+
+def _tangent_chain(start: np.ndarray, goal: np.ndarray, centres: np.ndarray,
+                   signs: np.ndarray, turns: np.ndarray, radius_m: float,
+                   lead_in: tuple[float, float] | None = None,
+                   lead_out: tuple[float, float] | None = None
+                   ) -> tuple[float, list[Piece]] | None:
+    """Lines tangent to consecutive circles and arcs on them, from ``start`` to ``goal``.
+
+    Circle ``j`` (centre ``centres[j]``, radius ``radius_m``) is travelled
+    counter-clockwise for ``signs[j] = +1`` and clockwise for ``-1``; its arc must turn
+    by about ``turns[j]`` (the polyline's turn there, within 90 degrees), else the
+    construction is rejected (``None``; :class:`_BackwardArcError` when the arc would turn
+    backwards a little). With ``lead_in = (heading_rad, sign)`` the path
+    starts along that heading on the circle of ``radius_m`` tangent there, on the left
+    (``sign = +1``) or right, and leaves it along the tangent to the next circle; with
+    ``lead_out`` it likewise arrives at the goal along a heading on such a circle.
+    """
+    m = len(centres)
+    # nodes: (centre, signed radius); a point is a circle of radius 0
+    nodes: list[tuple[np.ndarray, float]] = []
+    if lead_in is not None:
+        h_in = np.array([math.cos(lead_in[0]), math.sin(lead_in[0])])
+        nodes.append((start + lead_in[1] * radius_m * left_normal(h_in), lead_in[1] * radius_m))
+    else:
+        nodes.append((start, 0.0))
+    nodes += [(centres[j], signs[j] * radius_m) for j in range(m)]
+    if lead_out is not None:
+        h_out = np.array([math.cos(lead_out[0]), math.sin(lead_out[0])])
+        nodes.append((goal + lead_out[1] * radius_m * left_normal(h_out), lead_out[1] * radius_m))
+    else:
+        nodes.append((goal, 0.0))
+    dirs: list[float] = []  # direction of line j, from node j to node j + 1
+    lam: list[float] = []
+    for (ca, ra), (cb, rb) in zip(nodes[:-1], nodes[1:], strict=True):
+        v = cb - ca
+        off = rb - ra
+        d2 = float(v @ v) - off * off
+        if d2 <= 0.0:
+            return None
+        ln = math.sqrt(d2)
+        dirs.append(_angle(v) - math.atan2(off, ln))
+        lam.append(ln)
+    units = [np.array([math.cos(t), math.sin(t)]) for t in dirs]
+    pieces: list[Piece] = []
+    if lead_in is not None:
+        sweep = (lead_in[1] * (dirs[0] - lead_in[0])) % (2 * math.pi)
+        pieces.append(Piece(start, h_in, radius_m * sweep, lead_in[1] / radius_m))
+    for j, ((ca, ra), d) in enumerate(zip(nodes[:-1], units, strict=True)):
+        if 1 <= j <= m:  # node j is corner circle j - 1: its arc, then line j
+            k = j - 1
+            sweep = (signs[k] * (dirs[j] - dirs[j - 1])) % (2 * math.pi)
+            if abs(sweep - abs(turns[k])) > math.pi / 2:
+                if sweep > 1.5 * math.pi:
+                    raise _BackwardArcError(k)
+                return None
+            q = ca - ra * left_normal(units[j - 1])
+            pieces.append(Piece(q, units[j - 1], radius_m * sweep, signs[k] / radius_m))
+        pieces.append(Piece(ca - ra * left_normal(d), d, lam[j], 0.0))
+    if lead_out is not None:
+        cb, rb = nodes[-1]
+        sweep = (lead_out[1] * (lead_out[0] - dirs[-1])) % (2 * math.pi)
+        pieces.append(Piece(cb - rb * left_normal(units[-1]), units[-1], radius_m * sweep,
+                             lead_out[1] / radius_m))
+    return float(sum(p.length for p in pieces)), pieces
+
+
+def tangent_circle_path(points: np.ndarray, radius_m: float, spacing_m: float = 0.005,
+                        inset_m: float = 1e-4, start_heading_rad: float | None = None
+                        ) -> ArcLengthPath | None:
+    """Round each corner group with a circle that *contains* its corners.
+
+    A fillet tangent to both legs of a corner cuts inside it; on a shortest path every
+    corner touches an obstacle, so such a fillet enters it. Here each run of corners
+    (:func:`_corner_groups`) gets a circle of ``radius_m`` whose disk contains the
+    run's vertices -- the path goes round the outside of the corner -- and the path is
+    the chain of lines tangent to consecutive circles (and from the start, to the goal)
+    with arcs on the circles. The circle centres are placed to minimise the length
+    (SLSQP) subject to the containment constraints, so only the corners that need room
+    move the path, and only by what they need.
+
+    Parameters
+    ----------
+    points : numpy.ndarray
+        ``(k, 2)`` polyline [m] (a shortest path; free end heading).
+    radius_m : float
+        Radius of every arc [m].
+    spacing_m : float
+        Arc-length spacing of the samples fitted by the quintic spline [m].
+    inset_m : float
+        The vertices are kept at least this far inside the circles [m], for the
+        quintic fit's small departures from the arcs.
+    start_heading_rad : float, optional
+        Heading at the start [rad]: the path begins with an arc of ``radius_m`` tangent
+        to it (turning left or right, whichever gives the shorter path).
+
+    Returns
+    -------
+    ArcLengthPath or None
+        ``None`` when the construction does not exist (a start or goal inside a
+        circle, opposite turns too close for the S-bend, or the optimiser fails). The
+        path is *not* verified here; see :func:`check_path`.
+    """
+    pts = clean_polyline(points)
+    if len(pts) < 2 or (len(pts) < 3 and start_heading_rad is None):
+        return None
+    groups = _corner_groups(pts, radius_m) if len(pts) > 2 else []
+    if not groups and start_heading_rad is None:
+        return None
+    _seg_len, unit, turn = polyline_turns(pts)
+    while True:
+        # a corner whose circle would be travelled backwards is dropped and the rest
+        # re-solved (the verification still checks the path against the obstacles)
+        best, backward = _solve_circles(pts, groups, unit, turn, radius_m, inset_m,
+                                        start_heading_rad)
+        if best is None and backward is not None and len(groups) > 1:
+            del groups[backward]
+            continue
+        break
+    if best is None:
+        return None
+    return pieces_path(best[1], pts[-1], spacing_m)
+
+
+def _initial_centres(pts: np.ndarray, groups: list[tuple[int, int, float]], unit: np.ndarray,
+                     radius_m: float, inset_m: float) -> list[np.ndarray] | None:
+    """Starting centres: each group's circle pushed out along its corner bisector.
+
+    The centre lies on the bisector of the group's incoming and outgoing legs, on the
+    inside of the turn, as far from the vertices' mean as the disk of radius
+    ``radius_m - inset_m`` allows while still containing all of them. ``None`` when a
+    group's vertices spread too far for such a disk.
+    """
+    centres0 = []
+    for a, b, sign in groups:
+        mem = pts[a:b + 1]
+        bis = left_normal(unit[a - 1]) + left_normal(unit[b])
+        bis = sign * bis / max(float(np.hypot(*bis)), 1e-12)
+        mid = mem.mean(axis=0)
+        spread = float(np.max(np.hypot(*(mem - mid).T)))
+        if spread >= radius_m - inset_m:
+            return None
+        centres0.append(mid + (radius_m - inset_m - spread) * bis)
+    return centres0
+
+
+_Attach = tuple[bool, bool]
+_Lead = tuple[float, float] | None
+_Chain = tuple[float, list[Piece]]
+
+
+@dataclass(frozen=True)
+class _CircleLayout:
+    """The optimisation problem of :func:`_solve_circles` for fixed corner groups.
+
+    The variables ``x`` are the circle centres, except that with ``attach[0]`` circle 0
+    passes through the start (``x[0]`` is the start's angle on it) and with
+    ``attach[1]`` the last circle passes through the goal (``x[-1]`` likewise).
+    """
+
+    start: np.ndarray
+    goal: np.ndarray
+    radius_m: float
+    inset_m: float
+    signs: np.ndarray  # +1 counter-clockwise, per group
+    turns: np.ndarray  # the polyline's turn per group [rad]
+    owner: np.ndarray  # group of each stacked vertex
+    stacked: np.ndarray  # the groups' vertices, (n, 2) [m]
+    centres0: list[np.ndarray]
+
+    @classmethod
+    def of(cls, pts: np.ndarray, groups: list[tuple[int, int, float]], turn: np.ndarray,
+           radius_m: float, inset_m: float, centres0: list[np.ndarray]) -> _CircleLayout:
+        """The layout of ``groups`` on the polyline ``pts`` (per-vertex ``turn``)."""
+        signs = np.array([g[2] for g in groups])
+        turns = np.array([float(np.sum(turn[a:b + 1])) for a, b, _ in groups])
+        members = [pts[a:b + 1] for a, b, _ in groups]
+        owner = np.concatenate([[j] * len(g) for j, g in enumerate(members)]).astype(int) \
+            if members else np.zeros(0, dtype=int)
+        stacked = np.vstack(members) if members else np.zeros((0, 2))
+        return cls(pts[0], pts[-1], radius_m, inset_m, signs, turns, owner, stacked,
+                   centres0)
+
+    @property
+    def m(self) -> int:
+        """Number of circles."""
+        return len(self.centres0)
+
+    def decode(self, x: np.ndarray, attach: _Attach) -> np.ndarray:
+        """Circle centres ``(m, 2)`` [m] from the variables."""
+        lo = 1 if attach[0] else 0
+        hi = len(x) - (1 if attach[1] else 0)
+        parts = []
+        if attach[0]:
+            parts.append(self.start - self.radius_m * np.array([math.cos(x[0]),
+                                                                 math.sin(x[0])]))
+        parts += list(x[lo:hi].reshape(-1, 2))
+        if attach[1]:
+            parts.append(self.goal - self.radius_m * np.array([math.cos(x[-1]),
+                                                                math.sin(x[-1])]))
+        return np.array(parts).reshape(-1, 2)
+
+    def chain(self, x: np.ndarray, attach: _Attach, lead: _Lead) -> _Chain | None:
+        """Length and pieces of the tangent chain (see :func:`_tangent_chain`)."""
+        cs = self.decode(x, attach)
+        signs = self.signs
+        lead_in, lead_out = lead, None
+        lo, hi = 0, self.m
+        if attach[0]:  # the path starts on circle 0, tangent to it at the start
+            lead_in = (float(x[0]) + signs[0] * math.pi / 2, float(signs[0]))
+            lo = 1
+        if attach[1]:
+            lead_out = (float(x[-1]) + signs[-1] * math.pi / 2, float(signs[-1]))
+            hi = self.m - 1
+        try:
+            return _tangent_chain(self.start, self.goal, cs[lo:hi], signs[lo:hi],
+                                  self.turns[lo:hi], self.radius_m, lead_in, lead_out)
+        except _BackwardArcError as err:
+            raise _BackwardArcError(err.index + lo) from None
+
+    def containment(self, x: np.ndarray, attach: _Attach) -> np.ndarray:
+        """Per vertex: ``(radius - inset)^2`` minus its squared distance to its centre."""
+        c = self.decode(x, attach)[self.owner]
+        return (self.radius_m - self.inset_m) ** 2 - np.sum((c - self.stacked) ** 2, axis=1)
+
+    def initial(self, attach: _Attach) -> np.ndarray:
+        """The variables of the starting centres."""
+        x = [np.asarray(c) for c in self.centres0]
+        if attach[0]:
+            x[0] = np.array([_angle(self.start - self.centres0[0])])
+        if attach[1]:
+            x[-1] = np.array([_angle(self.goal - self.centres0[-1])])
+        return np.concatenate(x) if x else np.zeros(0)
+
+    def length(self, x: np.ndarray, attach: _Attach, lead: _Lead) -> float:
+        """Chain length [m], 1e6 where the chain does not exist (the SLSQP objective)."""
+        try:
+            res = self.chain(x, attach, lead)
+        except _BackwardArcError:
+            return 1e6
+        return 1e6 if res is None else res[0]
+
+
+def _place_circles(layout: _CircleLayout, attach: _Attach, lead: _Lead
+                   ) -> tuple[_Chain | None, int | None]:
+    """Optimise the centres for one attachment and lead-in; also a backward arc's index."""
+    from scipy.optimize import minimize
+
+    x0 = layout.initial(attach)
+    try:
+        if layout.chain(x0, attach, lead) is None:
+            return None, None
+    except _BackwardArcError as err:
+        return None, err.index
+    x = x0
+    if len(x0):
+        try:
+            res = minimize(layout.length, x0, args=(attach, lead), method="SLSQP",
+                           constraints=[{"type": "ineq", "fun": layout.containment,
+                                         "args": (attach,)}],
+                           options={"maxiter": 200, "ftol": 1e-12})
+            if layout.length(res.x, attach, lead) < layout.length(x0, attach, lead):
+                x = res.x
+        except (ValueError, FloatingPointError):  # pragma: no cover
+            x = x0
+    if not np.all(layout.containment(x, attach) >= -1e-12):
+        return None, None
+    try:
+        return layout.chain(x, attach, lead), None
+    except _BackwardArcError:
+        return None, None
+
+
+def _solve_circles(pts: np.ndarray, groups: list[tuple[int, int, float]], unit: np.ndarray,
+                   turn: np.ndarray, radius_m: float, inset_m: float,
+                   start_heading_rad: float | None
+                   ) -> tuple[_Chain | None, int | None]:
+    """Place the circles of :func:`tangent_circle_path`; also the first backward arc.
+
+    Without a start heading, a start or goal too close to its corner lies inside the
+    circle; the modes that put it on the circle are tried only when the plain one
+    fails. With a heading, lead-in arcs turning left and right are both tried.
+    """
+    centres0 = _initial_centres(pts, groups, unit, radius_m, inset_m)
+    if centres0 is None:
+        return None, None
+    layout = _CircleLayout.of(pts, groups, turn, radius_m, inset_m, centres0)
+    m = layout.m
+    leads: list[_Lead] = [None]
+    if start_heading_rad is not None:
+        leads = [(start_heading_rad, 1.0), (start_heading_rad, -1.0)]
+    modes: list[_Attach] = [(False, False)]
+    if start_heading_rad is None and m > 0:
+        modes += [(True, False), (False, True)] + ([(True, True)] if m > 1 else [])
+    best: _Chain | None = None
+    backward: int | None = None
+    for attach in modes:
+        for lead in leads:
+            found, back = _place_circles(layout, attach, lead)
+            if backward is None:
+                backward = back
+            if found is not None and (best is None or found[0] < best[0]):
+                best = found
+        if best is not None:
+            break  # the attached modes are only for when the plain one fails
+    return best, backward

@@ -1,0 +1,116 @@
+"""Verification of a smooth path: containment in the free space, clearance, curvature.
+
+The final path is sampled densely (``check_spacing_m``) and the sampled polyline is
+checked to be covered by the free space (GEOS); the chord between samples departs from
+the curve by at most ``kappa h^2 / 8`` (5e-6 m at 2 mm and 10 1/m). The curvature is
+sampled 4x more densely and refined at its peaks (:func:`max_curvature`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString
+
+from wmr_opt.planning.geometry import FreeSpace
+from wmr_opt.trajectory import ArcLengthPath
+
+#: Sampled curvature maxima above this fraction of the largest are refined.
+_PEAK_FRACTION = 0.8
+
+
+@dataclass(frozen=True)
+class PathCheck:
+    """Verification of a smoothed path against the free space.
+
+    Attributes
+    ----------
+    collision_free : bool
+        The densely sampled path lies in the closed free space.
+    min_clearance_m : float
+        Smallest distance of a sample to the grown obstacles or walls [m]; negative
+        (minus the deepest sample's distance) when the path leaves the free space.
+    max_curvature_per_m : float
+        Largest |curvature| over the samples [1/m].
+    length_m : float
+        Arc length [m].
+    """
+
+    collision_free: bool
+    min_clearance_m: float
+    max_curvature_per_m: float
+    length_m: float
+
+
+
+def _curvature(path: ArcLengthPath, s: np.ndarray) -> np.ndarray:
+    d = path.evaluate(s)
+    d1, d2 = d[1], d[2]
+    speed = np.hypot(d1[..., 0], d1[..., 1])
+    return np.abs(d1[..., 0] * d2[..., 1] - d1[..., 1] * d2[..., 0]) \
+        / np.maximum(speed, 1e-12) ** 3
+
+
+def max_curvature(path: ArcLengthPath, spacing_m: float = 0.0005, refine: int = 32) -> float:
+    """Largest |curvature| of a path [1/m], sampled and refined at the peaks.
+
+    The curvature is sampled every ``spacing_m``; around the ``refine`` highest local
+    maxima of the samples the peak is located by a bounded scalar search (to 1e-8 m),
+    so a narrow curvature bump between samples is not missed. Only maxima above
+    ``0.8`` of the sampled maximum are refined: the bumps of the quintic fit are a few
+    millimetres wide, so sampling them every 0.5 mm underestimates them by a few
+    percent at most (measured: 10.484 sampled vs 10.499 1/m refined).
+
+    Parameters
+    ----------
+    path : ArcLengthPath
+        The path.
+    spacing_m : float
+        Sampling step [m].
+    refine : int
+        Number of sampled local maxima refined.
+    """
+    from scipy.optimize import minimize_scalar
+
+    n = max(16, int(math.ceil(path.length_m / spacing_m)) + 1)
+    s = np.linspace(0.0, path.length_m, n)
+    curv = _curvature(path, s)
+    best = float(np.max(curv))
+    peaks = np.nonzero((curv[1:-1] >= curv[:-2]) & (curv[1:-1] >= curv[2:])
+                       & (curv[1:-1] >= _PEAK_FRACTION * best))[0] + 1
+    peaks = peaks[np.argsort(curv[peaks])[::-1][:refine]]
+    for i in peaks:
+        res = minimize_scalar(lambda x: -float(_curvature(path, np.array([x]))[0]),
+                              bounds=(s[i - 1], s[i + 1]), method="bounded",
+                              options={"xatol": 1e-8})
+        best = max(best, -float(res.fun))
+    return best
+
+
+def check_path(path: ArcLengthPath, free: FreeSpace, check_spacing_m: float = 0.002
+               ) -> PathCheck:
+    """Verify a smooth path: containment in the free space, clearance and curvature.
+
+    Containment and clearance are checked on samples every ``check_spacing_m``; the
+    curvature on samples 4x denser, refined at its peaks (:func:`max_curvature`).
+    """
+    n = max(16, int(math.ceil(path.length_m / check_spacing_m)) + 1)
+    s = np.linspace(0.0, path.length_m, n)
+    pts = path.evaluate(s)[0]
+    region = free.region  # computed and prepared once per free space
+    shapely.prepare(region)
+    line = LineString(pts) if path.length_m > 0 else shapely.points(pts[0])
+    inside = bool(region.covers(line))
+    points = shapely.points(pts)
+    # signed: negative for samples outside the free space (depth of the violation)
+    signed = free.distance_to_boundary(pts) * np.where(shapely.covers(region, points),
+                                                       1.0, -1.0)
+    clearance = float(np.min(signed))
+    if not inside:
+        clearance = min(clearance, 0.0)
+    kappa = max_curvature(path, check_spacing_m / 4)
+    return PathCheck(inside, clearance, kappa, float(path.length_m))
+
