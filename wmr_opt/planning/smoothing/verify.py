@@ -72,6 +72,11 @@ def max_curvature(path: ArcLengthPath, spacing_m: float = 0.0005, refine: int = 
         Sampling step [m].
     refine : int
         Number of sampled local maxima refined.
+
+    Returns
+    -------
+    float
+        The largest |curvature| found [1/m].
     """
     from scipy.optimize import minimize_scalar
 
@@ -96,6 +101,20 @@ def check_path(path: ArcLengthPath, free: FreeSpace, check_spacing_m: float = 0.
 
     Containment and clearance are checked on samples every ``check_spacing_m``; the
     curvature on samples 4x denser, refined at its peaks (:func:`max_curvature`).
+
+    Parameters
+    ----------
+    path : ArcLengthPath
+        The path to verify.
+    free : FreeSpace
+        The free space it must stay in.
+    check_spacing_m : float
+        Arc-length step of the containment samples [m].
+
+    Returns
+    -------
+    PathCheck
+        Containment, clearance [m], largest |curvature| [1/m] and length [m].
     """
     n = max(16, int(math.ceil(path.length_m / check_spacing_m)) + 1)
     s = np.linspace(0.0, path.length_m, n)
