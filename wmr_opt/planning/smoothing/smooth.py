@@ -54,8 +54,8 @@ class SmoothedPath:
         The smooth path, parameterised by arc length.
     method : str
         ``"cubic"`` (the paper's spline passed verification), ``"circles"`` (repaired
-        locally by :func:`tangent_circle_path`) or ``"fillet"`` (repaired by re-planning
-        with a margin).
+        locally by :func:`~wmr_opt.planning.smoothing.tangent_circle_path`) or
+        ``"fillet"`` (repaired by re-planning with a margin).
     check : PathCheck
         Its verification.
     margin_m : float
@@ -248,9 +248,6 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
     pts = clean_polyline(polyline)
     if len(pts) < 2:
         raise GeometryError("smoothing: the path has fewer than 2 distinct points")
-    pts = clean_polyline(polyline)
-    if len(pts) < 2:
-        raise GeometryError("smoothing: the path has fewer than 2 distinct points")
     start = (float(pts[0][0]), float(pts[0][1]))
     min_radius = _RADIUS_FACTOR / max_curvature_per_m
     poly_length = float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
@@ -267,9 +264,8 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
     # within the targets but not near the polyline (or not found): try the re-plans too
     if margins_m is None:
         margins_m = _default_margins(pts, min_radius)
-    if replan is not None and _margin_repair(candidates, replan, margins_m, start,
-                                             min_radius, start_heading_rad):
-        return candidates.best()
+    if replan is not None:  # stops at the first re-plan within all bounds
+        _margin_repair(candidates, replan, margins_m, start, min_radius, start_heading_rad)
     if candidates.found:
         return candidates.best()
     raise GeometryError("smoothing: no collision-free smooth path found (the passage may be "

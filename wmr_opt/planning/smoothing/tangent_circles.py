@@ -159,7 +159,7 @@ def tangent_circle_path(points: np.ndarray, radius_m: float, spacing_m: float = 
     ArcLengthPath or None
         ``None`` when the construction does not exist (a start or goal inside a
         circle, opposite turns too close for the S-bend, or the optimiser fails). The
-        path is *not* verified here; see :func:`check_path`.
+        path is *not* verified here; see :func:`~wmr_opt.planning.smoothing.check_path`.
     """
     pts = clean_polyline(points)
     if len(pts) < 2 or (len(pts) < 3 and start_heading_rad is None):
