@@ -1,10 +1,9 @@
-"""wmr_opt: plan, control, verify and localise a camera-guided two-wheeled mobile robot.
+"""wmr_opt: plan, control, verify, localise and deploy a camera-guided two-wheeled robot.
 
 The public names most users need (the exceptions and the reference trajectories) are
 re-exported here; everything else lives in the sub-packages (``model``, ``control``,
-``planning``, ``vision``, ``sim``, ``study``, ``report``, ``commands``). The deployment
-layer (the serial link to the robot's low-level controller) is being built and is not
-part of this version. See ``docs/architecture.md`` and ``docs/equations.md``.
+``planning``, ``vision``, ``sim``, ``study``, ``deploy``, ``report``, ``commands``). See
+``docs/architecture.md``, ``docs/equations.md`` and ``docs/protocol.md``.
 """
 
 from __future__ import annotations
