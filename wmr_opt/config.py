@@ -1,4 +1,10 @@
-"""Strict reading of TOML tables: every key checked, every error naming the key.
+"""Config keys declared once, and strict reading of TOML tables.
+
+A config table is a frozen dataclass whose fields are :func:`key` s: each carries its
+type, unit, bounds and help text. From that one declaration come the strict reader
+(:func:`read_table`), the checks of values built in Python (:func:`check_fields`), the
+resolved dump written next to outputs (:func:`table_values`) and the documentation rows
+(:func:`key_rows`, the README's key table).
 
 A :class:`Table` wraps one TOML table with its dotted path (``controller``,
 ``reference``...). Each accessor takes the key, the default and the constraint, and
