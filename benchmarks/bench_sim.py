@@ -198,7 +198,7 @@ def load() -> str:
     return f"load average {one:.2f}, {five:.2f}, {fifteen:.2f} on {os.cpu_count()} cores"
 
 
-def time_ours(plants: PlantBatch, cp: np.ndarray, threads: int, repeats: int = 3
+def time_ours(plants: PlantBatch, cp: np.ndarray, threads: int | None, repeats: int = 3
               ) -> tuple[float, BatchResult]:
     """Best wall-clock simulation time [s] of the full run over ``repeats``, and a result."""
     best, res = math.inf, None
@@ -215,6 +215,11 @@ def rate(seconds: float, sample_steps: float) -> str:
     return f"{speed} sample-steps/s, {1e9 / per:.4g} ns per sample-step"
 
 
+def plural_threads(count: int) -> str:
+    """``"1 thread"``, ``"2 threads"``."""
+    return f"{count} thread{'' if count == 1 else 's'}"
+
+
 def times(factor: float) -> str:
     """A speed ratio as text, e.g. ``7.5x`` or ``6257x``."""
     return f"{factor:.1f}x" if factor < 100 else f"{factor:.0f}x"
@@ -223,21 +228,25 @@ def times(factor: float) -> str:
 def ratio(t_rival: float, ours: Ours) -> str:
     """wmr_opt's speed-up over a single-threaded rival, at equal and at all threads."""
     return (f"wmr_opt is {times(t_rival / ours.t1_s)} faster at equal threads (1 vs 1); "
-            f"{times(t_rival / ours.tall_s)} with its {ours.threads} threads vs the rival's 1")
+            f"{times(t_rival / ours.tall_s)} with its {plural_threads(ours.threads)} vs "
+            "the rival's 1")
 
 
 def report_ours(plants: PlantBatch, cp: np.ndarray) -> Ours:
     """Time the C kernel at 1 thread and at all cores; print both."""
     n = len(plants)
-    threads = os.cpu_count() or 1
+    cores = os.cpu_count() or 1
+    # what sim/batch.py does with threads=None: one per core, at most one per 64 samples
+    n_threads = max(1, min(cores, n // 64 if n >= 128 else 1))
     t1, res = time_ours(plants, cp, 1)
-    tall, _ = time_ours(plants, cp, threads)
+    tall, _ = time_ours(plants, cp, None)
     print(f"wmr_opt ({res.backend}), 1 thread: {t1:.3f} s  ->  {rate(t1, n * STEPS)}")
-    print(f"wmr_opt ({res.backend}), all {threads} threads (the default): {tall:.3f} s  ->  "
-          f"{rate(tall, n * STEPS)}; {t1 / tall:.2f}x the 1-thread speed   (target <= 1.5 s)")
+    print(f"wmr_opt ({res.backend}), all threads (the default: {n_threads} on {cores} cores): "
+          f"{tall:.3f} s  ->  {rate(tall, n * STEPS)}; {t1 / tall:.2f}x the 1-thread speed   "
+          "(target <= 1.5 s)")
     print(f"  (best of 3 runs each; diverged: {int(res.metrics['diverged'].sum())}, worst "
           f"t_settle_1mm = {np.max(res.metrics['t_settle_1mm_s']):.3f} s)")
-    return Ours(t1, tall, threads, res)
+    return Ours(t1, tall, n_threads, res)
 
 
 def report_numpy_rival(plants: PlantBatch, ours: Ours, quick: bool) -> None:
@@ -299,7 +308,7 @@ def report_numpy_path(plants: PlantBatch, cp: np.ndarray, ours: Ours) -> None:
           f"{run_steps} steps in {res.elapsed_s:.2f} s, scaled linearly x {n}/{k} in samples "
           f"and x {STEPS}/{run_steps} in steps)  ->  {rate(t_gen, n * STEPS)}")
     print(f"  {times(t_gen / ours.t1_s)} slower than the C kernel at 1 thread, "
-          f"{times(t_gen / ours.tall_s)} slower than it at {ours.threads} threads")
+          f"{times(t_gen / ours.tall_s)} slower than it at {plural_threads(ours.threads)}")
 
 
 def main() -> None:
