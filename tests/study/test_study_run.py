@@ -80,7 +80,10 @@ def test_cli_run_status_export_and_tuned_config(tmp_path):
     assert res.exit_code == 0, res.output
     assert (out / "report" / "index.html").exists() and (out / "summary.json").exists()
     st = json.loads(CliRunner().invoke(cli, ["study", "status", str(out), "--json"]).output)
-    assert st == {"total": 5, "done": 5, "failed": 0, "pending": 0}
+    assert st == {"total": 5, "done": 5, "failed": 0, "pending": 0, "complete": True,
+                  "stages": dict.fromkeys(("grid", "refine", "verify_vertices", "verify_mc"),
+                                          "done"),
+                  "stages_not_reached": []}
     csv_text = CliRunner().invoke(cli, ["study", "export", str(out), "--format", "csv"]).output
     assert csv_text.splitlines()[0].startswith("point_id,stage,seq,status,params,sample")
     with StudyStore(out) as store:
