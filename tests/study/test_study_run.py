@@ -154,6 +154,36 @@ def _done(out):
         return 0
 
 
+def _signal_if_alive(pid, sig):
+    try:
+        os.kill(pid, sig)
+    except ProcessLookupError:
+        pass
+
+
+def _freeze_after_progress(proc, out, done_before, timeout_s=300):
+    """Wait until the run in ``proc`` has committed beyond ``done_before``; SIGSTOP its workers.
+
+    Returns the stopped workers and the store's done count once they are stopped: from then
+    on at most one result per worker (already in its pipe) can still be committed.
+    """
+    deadline = time.time() + timeout_s  # a safety net for a hung run, not a timing
+    while time.time() < deadline:
+        assert proc.poll() is None, "the run ended before it could be interrupted"
+        workers = _workers(proc.pid)
+        if workers and _done(out) > done_before:
+            for w in workers:
+                _signal_if_alive(w, signal.SIGSTOP)
+            return workers, _done(out)
+        time.sleep(0.05)
+    raise AssertionError(f"no progress beyond {done_before} done points in {timeout_s} s")
+
+
+def _workers(pid):
+    return [c for c in _children(pid) if _alive(c)
+            and "spawn_main" in open(f"/proc/{c}/cmdline").read()]
+
+
 @pytest.mark.integration
 def test_sigkill_and_sigint_of_the_driver_lose_nothing_and_resume_identically(tmp_path):
     spec_file = tmp_path / "mc.toml"
@@ -165,19 +195,15 @@ def test_sigkill_and_sigint_of_the_driver_lose_nothing_and_resume_identically(tm
     cmd = [sys.executable, "-m", "wmr_opt", "study", "run", str(spec_file), "--out", str(out),
            "--workers", "2", "--quiet", "--no-report"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    workers, deadline = [], time.time() + 60
-    while time.time() < deadline:
-        time.sleep(0.2)
-        workers = [c for c in _children(proc.pid) if _alive(c)
-                   and "spawn_main" in open(f"/proc/{c}/cmdline").read()]
-        if len(workers) >= 2 and _done(out) >= 3:
-            break
-    assert len(workers) >= 2 and _done(out) >= 3
+    workers, _ = _freeze_after_progress(proc, out, 2)  # >= 3 points done, run unfinished
+    assert len(workers) >= 2
     proc.send_signal(signal.SIGKILL)
     proc.wait()
+    for w in workers:
+        _signal_if_alive(w, signal.SIGCONT)  # a stopped process acts on SIGKILL anyway
     t0 = time.time()
-    while any(_alive(w) for w in workers) and time.time() - t0 < 10:
-        time.sleep(0.2)
+    while any(_alive(w) for w in workers) and time.time() - t0 < 30:  # safety net
+        time.sleep(0.1)
     left = {w: open(f"/proc/{w}/cmdline").read()[:120] for w in workers if _alive(w)}
     assert not left, f"orphaned worker processes: {left}"
     with StudyStore(out) as st:
@@ -185,13 +211,16 @@ def test_sigkill_and_sigint_of_the_driver_lose_nothing_and_resume_identically(tm
         assert st.status()["total"] == 161
     assert len(killed) >= 3
 
-    # Ctrl-C: a clean stop after committing what finished, exit status 130.
+    # Ctrl-C: a clean stop after committing what finished, exit status 130. The signal is
+    # sent only once this run has committed a point and its workers are frozen (SIGSTOP),
+    # so the run cannot finish before the signal arrives, however loaded the machine.
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 60
-    while _done(out) < len(killed) + 5 and time.time() < deadline:
-        time.sleep(0.1)
+    frozen, before = _freeze_after_progress(proc, out, len(killed))
+    assert len(killed) < before and before + len(frozen) < 161, (before, frozen)
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
+    for w in frozen:
+        _signal_if_alive(w, signal.SIGCONT)  # the driver kills them anyway
+    _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert "interrupted" in err and "Traceback" not in err
     with StudyStore(out) as st:
@@ -237,16 +266,11 @@ def test_a_killed_worker_fails_its_points_cleanly_and_they_are_retried(tmp_path)
     cmd = [sys.executable, "-m", "wmr_opt", "study", "run", str(spec_file), "--out", str(out),
            "--workers", "2", "--quiet", "--no-report"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 60
-    workers = []
-    while time.time() < deadline:
-        time.sleep(0.2)
-        workers = [c for c in _children(proc.pid) if _alive(c)
-                   and "spawn_main" in open(f"/proc/{c}/cmdline").read()]
-        if workers and _done(out) >= 2:
-            break
-    assert workers
+    workers, before = _freeze_after_progress(proc, out, 1)  # the run cannot finish meanwhile
+    assert workers and before + len(workers) < 61
     os.kill(workers[0], signal.SIGKILL)  # e.g. the OOM killer
+    for w in workers[1:]:
+        _signal_if_alive(w, signal.SIGCONT)
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 1, stderr
     assert "Traceback" not in stderr and "retried on the next run" in stderr
