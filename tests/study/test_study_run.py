@@ -54,59 +54,110 @@ def test_interrupted_run_resumes_without_redoing_and_matches(tmp_path):
 
 
 def test_failed_points_are_recorded_and_retried(tmp_path):
-    spec = load_spec(STUDIES / "gain_sweep_smoke.toml")
-    # A scenario that the workers cannot build: the reference map is missing at run time.
+    # A scenario that the workers cannot build: a plant with a negative mass.
     bad = spec_from_dict({"study": {"kind": "sweep", "scenario": str(STUDIES / "paper.toml")},
                           "sweep": {"gamma": [5.0]}})
     broken = bad.__class__(**{**bad.__dict__, "scenario": {**bad.scenario,
                                                            "robot": {"mass_kg": -1.0}}})
     out = run_study(broken, tmp_path, workers=0, show_progress=False)
     assert out.failed == 1 and not out.complete
+    assert out.status == {"total": 1, "done": 0, "failed": 1, "pending": 0}
     with StudyStore(tmp_path) as st:
         rec = st.points()[0]
-        assert rec.status == "failed" and "robot.mass_kg" in rec.error
+        assert rec.status == "failed" and rec.result is None
+        assert "robot.mass_kg" in rec.error and "-1" in rec.error
     fixed = broken.__class__(**{**broken.__dict__, "scenario": bad.scenario})
-    # same spec hash: the store accepts it, and the failed point is retried (new id, too)
+    # same spec hash: the store accepts it, and the failed point is retried
     assert fixed.hash == broken.hash
     again = run_study(fixed, tmp_path, workers=0, show_progress=False)
-    assert again.failed == 0 and again.computed == 1
-    assert spec.kind == "sweep"
+    assert again.failed == 0 and again.computed == 1 and again.complete
+    assert again.status == {"total": 1, "done": 1, "failed": 0, "pending": 0}
+    # the retried point holds what a run that never failed computes
+    clean = run_study(fixed, tmp_path / "clean", workers=0, show_progress=False)
+    assert clean.complete
+    retried = _results(tmp_path)
+    assert list(retried.values()) == list(_results(tmp_path / "clean").values())
+    assert not any(next(iter(retried.values()))["metrics"]["diverged"])  # 64 vertices
 
 
-def test_cli_run_status_export_and_tuned_config(tmp_path):
-    out = tmp_path / "tune"
+@pytest.fixture(scope="module")
+def tune_smoke(tmp_path_factory):
+    """``studies/tune_smoke.toml`` run once through the CLI; its output directory."""
+    out = tmp_path_factory.mktemp("tune") / "tune"
     res = CliRunner().invoke(cli, ["study", "run", str(STUDIES / "tune_smoke.toml"), "--out",
                                    str(out), "--workers", "0", "--quiet"])
     assert res.exit_code == 0, res.output
+    return out
+
+
+def _csv_lines(out):
+    text = CliRunner().invoke(cli, ["study", "export", str(out), "--format", "csv"]).output
+    return text.strip().splitlines()
+
+
+def test_cli_run_status_and_csv_export(tune_smoke):
+    out = tune_smoke
     assert (out / "report" / "index.html").exists() and (out / "summary.json").exists()
     st = json.loads(CliRunner().invoke(cli, ["study", "status", str(out), "--json"]).output)
-    assert st == {"total": 5, "done": 5, "failed": 0, "pending": 0}
-    csv_text = CliRunner().invoke(cli, ["study", "export", str(out), "--format", "csv"]).output
-    assert csv_text.splitlines()[0].startswith("point_id,stage,seq,status,params,sample")
+    assert st == {"total": 5, "done": 5, "failed": 0, "pending": 0, "complete": True,
+                  "stages": dict.fromkeys(("grid", "refine", "verify_vertices", "verify_mc"),
+                                          "done"),
+                  "stages_not_reached": []}
+    lines = _csv_lines(out)
+    assert lines[0].startswith("point_id,stage,seq,status,params,sample")
     with StudyStore(out) as store:
-        assert len(csv_text.strip().splitlines()) == 1 + len(rows(store))
+        assert len(lines) == 1 + len(rows(store))
+
+
+def test_cli_parquet_export_matches_the_csv(tune_smoke, tmp_path):
     pq = pytest.importorskip("pyarrow.parquet", reason="parquet export needs pyarrow")
-    res = CliRunner().invoke(cli, ["study", "export", str(out), "--format", "parquet",
+    res = CliRunner().invoke(cli, ["study", "export", str(tune_smoke), "--format", "parquet",
                                    "--output", str(tmp_path / "t.parquet")])
     assert res.exit_code == 0, res.output
     table = pq.read_table(tmp_path / "t.parquet")
-    assert table.num_rows == len(csv_text.strip().splitlines()) - 1
+    assert table.num_rows == len(_csv_lines(tune_smoke)) - 1
     assert "rms_error_m" in table.column_names
+
+
+def test_cli_tuned_config_records_its_verification_and_drives_the_simulator(tune_smoke):
+    out = tune_smoke
     tuned = load_tuned(out / "tuned.toml")
-    ctl, doc = tuned.controller, tuned.document
-    assert doc["verification"]["vertices"]["samples"] == 64
-    summary = json.loads((out / "summary.json").read_text())
-    assert ctl.gamma[0] == pytest.approx(summary["refine"]["best"]["gamma"][0])
-    # the tuned config drives the simulator, and a tampered one is refused
+    ctl, ver = tuned.controller, tuned.document["verification"]
+    assert tuned.verified and ver["passed"] is True and ver["reasons"] == []
+    # the vertex record is the verify_vertices point's result: 64 corners, all within 1 mm
+    with StudyStore(out) as store:
+        vert = store.points(stage="verify_vertices")[0].result
+        mc = [r.result for r in store.points(stage="verify_mc")]
+    vrec = ver["vertices"]
+    assert (vrec["samples"], vrec["failed"], vrec["passed"]) == (64, 0, True)
+    assert vrec["failed_by_criterion"] == {}
+    assert vrec["worst_max_error_m"] == pytest.approx(max(vert["metrics"]["max_error_m"]))
+    assert vrec["worst_max_error_m"] <= 0.001
+    assert vrec["worst_t_settle_1mm_s"] == pytest.approx(max(vert["metrics"]["t_settle_1mm_s"]))
+    # the Monte Carlo record counts every verification sample (verify_samples = 32)
+    mrec = ver["montecarlo"]
+    assert sum(len(r["metrics"]["max_error_m"]) for r in mc) == mrec["samples"] == 32
+    assert mrec["failures"] == 0 and mrec["required_samples"] == 29
+    assert mrec["failure_upper"] == pytest.approx(1 - 0.05 ** (1 / 32), rel=1e-9)
+    # the written gains are the refinement's best, every component
+    best = json.loads((out / "summary.json").read_text())["refine"]["best"]
+    assert list(ctl.gamma) == pytest.approx(best["gamma"])
+    assert list(ctl.eta) == pytest.approx(best["eta"]) and ctl.rho == pytest.approx(best["rho"])
+    assert list(ctl.boundary_layer) == pytest.approx(best["boundary_layer"])
     sim = CliRunner().invoke(cli, ["simulate", str(STUDIES / "paper.toml"), "--controller",
                                    str(out / "tuned.toml"), "--json"])
-    assert sim.exit_code == 0
+    assert sim.exit_code == 0, sim.output
     assert json.loads(sim.output)["scenario"]["controller"]["gamma"] == list(ctl.gamma)
-    text = (out / "tuned.toml").read_text().replace("rho = ", "rho = 1")
-    (out / "bad.toml").write_text(text)
+
+
+def test_cli_refuses_a_tampered_tuned_config(tune_smoke, tmp_path):
+    text = (tune_smoke / "tuned.toml").read_text()
+    assert "rho = " in text
+    (tmp_path / "bad.toml").write_text(text.replace("rho = ", "rho = 1"))
     bad = CliRunner().invoke(cli, ["simulate", str(STUDIES / "paper.toml"), "--controller",
-                                   str(out / "bad.toml")])
-    assert bad.exit_code == 2 and "hash" in bad.output
+                                   str(tmp_path / "bad.toml")])
+    assert bad.exit_code == 2 and "hash: does not match the content" in bad.output
+    assert "bad.toml" in bad.output
 
 
 def test_cli_refuses_a_store_of_another_spec(tmp_path):

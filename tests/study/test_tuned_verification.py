@@ -11,8 +11,10 @@ from scipy.stats import binom
 
 from wmr_opt.cli import cli
 from wmr_opt.config import dump_toml
-from wmr_opt.control.tuned import load_tuned
+from wmr_opt.control.smc import SMCConfig
+from wmr_opt.control.tuned import load_tuned, tuned_document, write_tuned
 from wmr_opt.errors import ConfigError
+from wmr_opt.model.params import RobotParams, UncertaintyBox
 from wmr_opt.study.montecarlo import clopper_pearson_upper, zero_failure_samples
 from wmr_opt.study.runner import run_study
 from wmr_opt.study.spec import spec_from_dict
@@ -149,3 +151,33 @@ def test_clopper_pearson_upper_against_the_binomial(k, n):
     upper = clopper_pearson_upper(k, n, 0.95)
     assert binom.cdf(k, n, upper) == pytest.approx(0.05, abs=1e-9)
     assert math.isfinite(upper) and k / n < upper < 1
+
+
+def _written(tmp_path, verification):
+    doc = tuned_document(SMCConfig(gamma=4.0), RobotParams(), UncertaintyBox(),
+                         verification, {"study": "unit"})
+    if verification is None:
+        doc.pop("verification")
+    path = tmp_path / "t.toml"
+    write_tuned(path, doc)  # a valid hash: only the verification decides
+    return path
+
+
+@pytest.mark.parametrize(("verification", "reason"), [
+    ({"passed": False, "reasons": ["2 of 64 vertices fail"]}, "2 of 64 vertices fail"),
+    ({"passed": "true", "reasons": []}, "no verification"),  # a string is not a pass
+    ({"passed": 1, "reasons": []}, "no verification"),
+    ({"reasons": []}, "no verification"),
+    (None, "no verification"),
+])
+def test_load_tuned_accepts_only_verification_passed_true(tmp_path, verification, reason):
+    path = _written(tmp_path, verification)
+    with pytest.raises(ConfigError, match=rf"t\.toml: unverified tuned config \({reason}\)"):
+        load_tuned(path)
+    tuned = load_tuned(path, allow_unverified=True)
+    assert not tuned.verified and tuned.controller.gamma == (4.0, 4.0)
+
+
+def test_load_tuned_accepts_a_passed_verification(tmp_path):
+    tuned = load_tuned(_written(tmp_path, {"passed": True, "reasons": []}))
+    assert tuned.verified and tuned.controller.gamma == (4.0, 4.0)
