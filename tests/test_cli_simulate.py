@@ -3,11 +3,15 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
 from wmr_opt.cli import cli
+from wmr_opt.config import dump_toml
+from wmr_opt.model.params import PARAMETER_NAMES
 from wmr_opt.sim.metrics import METRIC_NAMES
+from wmr_opt.sim.scenario import scenario_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "studies" / "paper.toml"
@@ -36,6 +40,27 @@ def test_batch_samples_first_is_nominal(tmp_path):
     assert out["samples"] == 50 and len(out["metrics"]["rms_error_m"]) == 50
     assert out["metrics"]["rms_error_m"][0] == pytest.approx(single["metrics"]["rms_error_m"][0])
     assert len(set(out["metrics"]["rms_error_m"])) > 40  # the samples differ
+    # the draw of the resolved scenario lies in its box; the first sample is the robot
+    scn = scenario_from_dict(out["scenario"], base_dir=PAPER.parent)
+    plants = scn.plants()
+    nom, w = scn.nominal.as_vector(), scn.uncertainty.relative_half_widths
+    assert len(plants) == 50
+    assert np.all(plants.params >= nom * (1 - w)) and np.all(plants.params <= nom * (1 + w))
+    assert np.all(np.abs(plants.disturbance_Nm[1:]) <= scn.uncertainty.d_max_Nm)
+    assert plants.params[0] == pytest.approx(scn.robot.as_vector(), rel=0)
+    assert np.all(plants.params[1:, :4] != nom[:4])  # drawn, not the nominal
+    # ... and it is what the CLI simulated: a sample rerun alone gives its metrics
+    for i in (1, 37):
+        doc = json.loads(json.dumps(out["scenario"]))
+        doc["robot"] = dict(zip(PARAMETER_NAMES, plants.params[i].tolist(), strict=True))
+        doc["disturbance"]["constant_Nm"] = plants.disturbance_Nm[i].tolist()
+        doc["samples"]["count"] = 1
+        one = tmp_path / f"sample{i}.toml"
+        one.write_text(dump_toml(doc))
+        alone = json.loads(_run(["simulate", str(one), "--json"]).output)
+        for name in ("rms_error_m", "max_error_m", "peak_wheel_torque_Nm"):
+            assert alone["metrics"][name][0] == pytest.approx(out["metrics"][name][i],
+                                                              rel=1e-9), (i, name)
 
 
 def test_plot_writes_figures_and_resolved_scenario(tmp_path):

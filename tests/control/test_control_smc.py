@@ -80,13 +80,44 @@ def test_heading_is_four_quadrant_and_wrapped():
         assert -math.pi < M <= math.pi
 
 
-def test_guard_keeps_law_finite_at_p_zero():
-    # robot ahead of the reference such that p = r' - gamma e = 0 exactly
-    ref = [0.0, 0.1, 0, 0, 0.0, 0.0, 0, 0]
-    q = [0.02, 0.0, 0.0, 0.0, 0.0]  # e1 = 0.02, gamma 5 -> p1 = 0.1 - 0.1 = 0
-    out = _law_outputs(q, ref)
-    assert all(math.isfinite(v) for v in out)
-    assert out[6] == pytest.approx(0.0, abs=1e-15)  # |p| reported as is
+def _hand_heading(p, pd, phi, p_min):
+    """Psi and Psi' of the guarded p, by hand: P = p p_min / |p| (P = p_min (cos phi, sin phi)
+    at p = 0) when |p| < p_min; Psi = atan2(P2, P1), Psi' = (P1 p2' - P2 p1') / |P|^2."""
+    norm = math.hypot(*p)
+    if norm >= p_min:
+        P = p
+    elif norm > 0:
+        P = (p[0] * p_min / norm, p[1] * p_min / norm)
+    else:
+        P = (p_min * math.cos(phi), p_min * math.sin(phi))
+    return math.atan2(P[1], P[0]), (P[0] * pd[1] - P[1] * pd[0]) / (P[0] ** 2 + P[1] ** 2)
+
+
+@pytest.mark.parametrize(("q", "case"), [
+    ([0.02, 0.0, 0.7, 0.0, 0.0], "p = 0: the robot's heading"),
+    ([0.0199, 0.00006, 0.3, 0.0, 0.0], "0 < |p| < p_min: rescaled to p_min"),
+    ([0.0199, 0.00006, 0.3, 0.05, 0.2], "0 < |p| < p_min, moving"),
+    ([0.01, 0.01, -2.0, 0.05, 0.2], "|p| >= p_min: untouched"),
+])
+def test_guard_rescales_p_to_p_min_and_keeps_its_direction(q, case):
+    # ref: x_r = 0 moving at 0.1 m/s in x, y'' = 0.05; gamma 5: p = r' - 5 (q - r)
+    ref = [0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.05, 0.0]
+    cfg = SMCConfig()
+    p_min = cfg.p_min_mps
+    x, y, phi, v, w = q
+    p = (0.1 - 5.0 * x, 0.0 - 5.0 * y)
+    pd = (0.0 - 5.0 * (v * math.cos(phi) - 0.1), 0.05 - 5.0 * v * math.sin(phi))
+    psi, psid = _hand_heading(p, pd, phi, p_min)
+    g = [np.array(o).ravel() for o in guidance_signals()(q, ref, [5.0, 5.0], 0.0, p_min)]
+    assert g[0] == pytest.approx(p, abs=1e-15) and g[1] == pytest.approx(pd, abs=1e-15)
+    assert g[3][0] == pytest.approx(math.hypot(*p), rel=1e-12)  # |p| reported unguarded
+    assert g[5][0] == pytest.approx(psi, abs=1e-12), case
+    assert g[6][0] == pytest.approx(psid, rel=1e-9), case
+    out = _law_outputs(q, ref, cfg)
+    assert all(math.isfinite(val) for val in out)
+    M = math.remainder(psi - phi, 2 * math.pi)
+    assert out[8] == pytest.approx(M, abs=1e-12)
+    assert out[5] == pytest.approx(psid - w + cfg.rho * M, rel=1e-9)  # s2 uses them
 
 
 def test_paper_sign_diverges_corrected_converges():

@@ -1,10 +1,12 @@
 import json
+import tomllib
 from pathlib import Path
 
 import pytest
 from scipy.stats import binom
 
 from wmr_opt.errors import ConfigError, StudyError
+from wmr_opt.sim.scenario import load_scenario
 from wmr_opt.study.montecarlo import analyse as mc_analyse
 from wmr_opt.study.montecarlo import clopper_pearson_upper
 from wmr_opt.study.spec import load_spec, spec_from_dict
@@ -17,14 +19,50 @@ STUDIES = Path(__file__).resolve().parents[2] / "studies"
 SCENARIO_FILES = {"paper", "plan_tracking"}  # scenarios for `wmr-opt simulate`, not specs
 
 
+def _matches(written, resolved):
+    """A resolved value is what the file wrote (a scalar written for a pair fills both)."""
+    if isinstance(written, dict):
+        return isinstance(resolved, dict) and all(
+            k in resolved and _matches(v, resolved[k]) for k, v in written.items())
+    if isinstance(written, list):
+        return isinstance(resolved, list) and len(written) == len(resolved) and all(
+            _matches(a, b) for a, b in zip(written, resolved, strict=True))
+    if isinstance(resolved, list) and len(resolved) == 2 and not isinstance(written, str):
+        return resolved == [written, written]
+    return written == resolved and type(written) is type(resolved) or (
+        isinstance(written, (int, float)) and not isinstance(written, bool)
+        and isinstance(resolved, float) and float(written) == resolved)
+
+
+def _merged(base, over):
+    out = {k: dict(v) if isinstance(v, dict) else v for k, v in base.items()}
+    for table, values in over.items():
+        out[table] = {**out.get(table, {}), **values}
+    return out
+
+
 @pytest.mark.parametrize("name", sorted(p.stem for p in STUDIES.glob("*.toml")
                                         if p.stem not in SCENARIO_FILES))
-def test_shipped_specs_load(name):
+def test_shipped_specs_resolve_to_what_they_say(name):
+    written = tomllib.loads((STUDIES / f"{name}.toml").read_text())
     spec = load_spec(STUDIES / f"{name}.toml")
-    assert spec.kind in name.replace("gain_sweep", "sweep").replace("monte_carlo", "montecarlo")\
-        .replace("worst_case", "worstcase")
-    assert spec.resolved["scenario"]["robot"]["mass_kg"] == 20.6
-    assert len(spec.hash) == 64
+    res = spec.resolved
+    kind = written["study"]["kind"]
+    assert spec.kind == kind and res["study"]["kind"] == kind
+    assert res["study"]["name"] == written["study"].get("name", name)
+    # every kind-specific key the file sets is resolved to its value ([sweep] feeds a tune)
+    for table, values in written.items():
+        if table in ("study", "scenario"):
+            continue
+        target = "criteria" if table == "criteria" else kind
+        assert _matches(values, res[target]), (table, values, res[target])
+        assert _matches(values, spec.params if target == kind else spec.criteria)
+    # the scenario is the referenced file, resolved, with the spec's overrides on top
+    base = load_scenario(STUDIES / written["study"]["scenario"]).resolved
+    expected = _merged(base, written.get("scenario", {}))
+    assert _matches(expected, res["scenario"]), name
+    assert set(res["scenario"]) == set(base)
+    assert len(spec.hash) == 64 and spec.hash == load_spec(STUDIES / f"{name}.toml").hash
 
 
 def _base(**over):
