@@ -94,6 +94,10 @@ def test_calibration_only_tail_is_the_predicted_statistics_at_30_deg():
     modes = rms_error_modes_mm2(cal, test_px)
     median, p95 = rms_error_quantiles_mm(cal, test_px)
     assert 1.3 < p95 / median < 1.7  # 8 unequal modes (measured 1.507)
+    # The prediction comes from one fit's covariance (its residual variance and Jacobian
+    # vary from fit to fit) and the Monte Carlo median of 200 trials spreads by +-7 % at
+    # 99.8 % on its own: over seeds 2024, 1, 2 the two differed by 3.5, 0.8 and 13.7 %, so
+    # 20 % is the tightest bound the first-order prediction reliably meets here.
     assert median == pytest.approx(np.median(errors), rel=0.2)
     draws = np.sqrt((np.random.default_rng(1).standard_normal((2000, trials, modes.size)) ** 2)
                     @ modes)
@@ -155,4 +159,8 @@ def test_predicted_std_matches_monte_carlo(tilt_deg):
         estimates.append(pixel_to_floor(cal, probe_px))
         predicted.append(position_std_mm(cal, probe_px))
     scatter = np.sqrt(np.sum(np.var(np.array(estimates), axis=0), axis=1))
-    np.testing.assert_allclose(np.mean(predicted, axis=0), scatter, rtol=0.35)
+    # A 2-D scatter from 40 fits has a sampling spread of about 9 % (1 sigma, chi-square
+    # with 39 dof per axis, the axes' variances split 25/75 to 45/55 here); over seeds 7,
+    # 1-4 and both tilts the 30 ratios scatter / predicted lay in 0.81-1.19. 27 % is 3
+    # sigma of that spread: a covariance off by a third (e.g. a missing parameter) fails.
+    np.testing.assert_allclose(np.mean(predicted, axis=0), scatter, rtol=0.27)

@@ -124,16 +124,26 @@ def test_willson_stage2_with_fixed_f(cc_data):
 def test_full_refinement_rms(full, cc_data):
     dist, _ = full.error_stats(*cc_data)
     assert dist.rms_px <= 0.1102
-    # Willson's ccal_fo: Cx 262.156687, Cy 211.703998 (truth 262, 212)
-    assert full.Cx_px == pytest.approx(262.16, abs=1.0)
-    assert full.Cy_px == pytest.approx(211.70, abs=1.0)
+    # The data are fixed, so the fit is deterministic: the NLP lands on the same minimum
+    # (Cx 261.8531, Cy 211.5795) from Willson's stage-2 start as from ours, to 1e-10 px; 0.01 px
+    # leaves room for solver tolerances on other platforms.
+    assert full.Cx_px == pytest.approx(261.8531, abs=0.01)
+    assert full.Cy_px == pytest.approx(211.5795, abs=0.01)
+    # Willson's ccal_fo (Cx 262.156687, Cy 211.703998; truth 262, 212) stops his lmdif at a
+    # slightly higher SSE, 0.30 and 0.12 px away along the f-Tz valley: a tenth of the 1-sigma
+    # (2.7, 1.1 px) of the centre; the bounds leave 0.05 px / 0.03 px over what is measured.
+    assert full.Cx_px == pytest.approx(262.156687, abs=0.35)
+    assert full.Cy_px == pytest.approx(211.703998, abs=0.15)
 
 
 def test_diagnostics_covariance_and_degeneracy(full):
     d = full.diagnostics
-    # README: 1-sigma about 14 mm on f and 344 mm on Tz, corr about 1.0000
-    assert d.std("f_mm") == pytest.approx(14.0, rel=0.15)
-    assert d.std("Tz_mm") == pytest.approx(344.0, rel=0.15)
+    # README: 1-sigma about 14 mm on f and 344 mm on Tz, corr about 1.0000. The covariance is
+    # a deterministic function of the fixed data at the converged fit (13.979 and 343.82, the
+    # same to 1e-9 from either stage-2 start): 0.5 % covers the README's rounding and solver
+    # tolerances; dropping a tenth of the points moves both by 7 %.
+    assert d.std("f_mm") == pytest.approx(13.98, rel=0.005)
+    assert d.std("Tz_mm") == pytest.approx(343.8, rel=0.005)
     assert abs(d.corr_f_Tz) > 0.999
     assert d.degenerate
     assert any("degenerate" in w for w in d.warnings)
