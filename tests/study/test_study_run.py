@@ -240,6 +240,16 @@ def _default_sigint():
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
+def _computing(pid):
+    """Whether the (stopped) process's main thread is in user space, i.e. not in a syscall
+    such as the read that waits for its next task."""
+    try:
+        with open(f"/proc/{pid}/syscall") as fh:
+            return fh.read().split()[0] == "-1"
+    except OSError:
+        return False
+
+
 def _workers(pid):
     return [c for c in _children(pid) if _alive(c)
             and "spawn_main" in open(f"/proc/{c}/cmdline").read()]
@@ -328,10 +338,16 @@ def test_a_killed_worker_fails_its_points_cleanly_and_they_are_retried(tmp_path)
     cmd = [sys.executable, "-m", "wmr_opt", "study", "run", str(spec_file), "--out", str(out),
            "--workers", "2", "--quiet", "--no-report"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    workers, before = _freeze_after_progress(proc, out, 1)  # the run cannot finish meanwhile
-    assert workers and before + len(workers) < 61
-    os.kill(workers[0], signal.SIGKILL)  # e.g. the OOM killer
-    for w in workers[1:]:
+    for _ in range(200):  # until a frozen worker is caught computing, not waiting for a task
+        workers, before = _freeze_after_progress(proc, out, 1)  # the run cannot finish
+        busy = [w for w in workers if _computing(w)]
+        if busy:
+            break
+        for w in workers:
+            _signal_if_alive(w, signal.SIGCONT)
+    assert busy and before + len(workers) < 61, (busy, before)
+    os.kill(busy[0], signal.SIGKILL)  # e.g. the OOM killer, mid-task
+    for w in workers:
         _signal_if_alive(w, signal.SIGCONT)
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 1, stderr
