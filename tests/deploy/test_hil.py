@@ -68,7 +68,7 @@ def test_period_too_short_for_the_link(tmp_path):
 @pytest.mark.integration
 def test_hil_against_pure_simulation(tmp_path):
     path = _scenario_file(tmp_path)
-    done = CliRunner().invoke(cli, ["deploy", "hil", str(path), "--json"])
+    done = CliRunner().invoke(cli, ["deploy", "hil", str(path), "--lockstep", "--json"])
     assert done.exit_code == 0, done.output
     hil = json.loads(done.stdout)
     sim = json.loads(CliRunner().invoke(cli, ["simulate", str(path), "--json",
@@ -85,3 +85,18 @@ def test_hil_against_pure_simulation(tmp_path):
     assert abs(h["rms_error_m"][0] - s["rms_error_m"][0]) < 5e-3
     assert abs(h["final_error_m"][0] - s["final_error_m"][0]) < 5e-3
     assert abs(h["t_settle_1cm_s"][0] - s["t_settle_1cm_s"][0]) < 0.15
+
+
+def test_lockstep_needs_the_emulator_and_whole_milliseconds(tmp_path):
+    import dataclasses
+
+    from wmr_opt.deploy.hil import run_hil
+    from wmr_opt.errors import ConfigError
+
+    scenario = load_scenario(_scenario_file(tmp_path))
+    with pytest.raises(ConfigError, match="cannot be used with --port"):
+        run_hil(scenario, port="/dev/null", lockstep=True)
+    odd = dataclasses.replace(scenario, controller=dataclasses.replace(
+        scenario.controller, control_period_s=0.0125))
+    with pytest.raises(ConfigError, match="whole milliseconds"):
+        run_hil(odd, lockstep=True)

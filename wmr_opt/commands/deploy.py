@@ -64,13 +64,18 @@ def ping_command(port: str, baud: int, as_json: bool) -> None:
 @click.option("--controller", "controller_file", type=click.Path(dir_okay=False, path_type=Path),
               default=None, help="A tuned controller config whose gains replace the "
                                  "scenario's (the board must report its gain hash).")
+@click.option("--lockstep", is_flag=True,
+              help="Emulator only: simulated time, the board's clock advancing one control "
+                   "period per torque command (reproducible on a loaded machine; the wire's "
+                   "timing is not modelled).")
 @click.option("--json", "as_json", is_flag=True,
               help="Print the object of 'simulate --json' plus 'link'.")
 def hil_command(scenario_file: Path, port: str | None, baud: int, controller_file: Path | None,
-                as_json: bool) -> None:
+                lockstep: bool, as_json: bool) -> None:
     """Hardware in the loop: the law on the PC, torques over the link, encoders back.
 
-    Runs in real time at the scenario's control period for the scenario's duration.
+    Runs in real time at the scenario's control period for the scenario's duration (or, with
+    --lockstep, in the emulator's simulated time).
     """
     import types
 
@@ -83,7 +88,8 @@ def hil_command(scenario_file: Path, port: str | None, baud: int, controller_fil
         scenario = load_scenario(scenario_file)
         if controller_file is not None:
             scenario = with_tuned_controller(scenario, controller_file)
-        result = run_hil(scenario, port, baud, scenario_path=str(scenario_file))
+        result = run_hil(scenario, port, baud, scenario_path=str(scenario_file),
+                         lockstep=lockstep)
     shim = types.SimpleNamespace(n_samples=1, elapsed_s=result.elapsed_s, backend="hil",
                                  metrics=result.metrics)
     payload = metrics_payload(shim, scenario)

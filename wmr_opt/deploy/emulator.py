@@ -122,11 +122,19 @@ class Emulator:
         Baud rate whose wire time is emulated [bit/s]; 0 disables pacing.
     gain_hash : int
         Gain-set hash the firmware reports in HELLO.
+    lockstep_ms : int
+        0 (default): the board's clock follows the wall clock. Otherwise simulated time:
+        the clock advances this many milliseconds after each frame received (one control
+        period per torque command), so a host that stalls never trips the watchdog and a
+        run is reproducible; the wire's timing is then not modelled [ms].
     """
 
-    def __init__(self, plant: EncoderPlant, baud: int = DEFAULT_BAUD, gain_hash: int = 0
-                 ) -> None:
+    def __init__(self, plant: EncoderPlant, baud: int = DEFAULT_BAUD, gain_hash: int = 0,
+                 lockstep_ms: int = 0) -> None:
         self.plant = plant
+        self.lockstep_ms = int(lockstep_ms)
+        if self.lockstep_ms:
+            baud = 0  # simulated time: the wire's timing is not modelled
         self.baud = baud
         self.firmware = HostFirmware(EMULATOR_BUILD_ID, gain_hash, clock_ms=0)
         self.master, self.slave = os.openpty()
@@ -198,8 +206,28 @@ class Emulator:
                 wait = min(wait, due - now - SPIN_S)
         return max(0.0, wait)
 
+    def _run_lockstep(self) -> None:
+        """Serve in simulated time: each frame is answered, then the clock advances."""
+        while self.running:
+            readable, _, _ = select.select([self.master], [], [], 0.05)
+            if not readable:
+                continue
+            try:
+                data = os.read(self.master, 4096)
+            except (BlockingIOError, InterruptedError):
+                continue
+            while data:
+                end = data.find(b"\x00")
+                chunk, data = (data, b"") if end < 0 else (data[:end + 1], data[end + 1:])
+                self._send(self.firmware.receive(chunk), 0.0)
+                if end >= 0:
+                    self._advance_clock(self.firmware.clock_ms + self.lockstep_ms, 0.0)
+
     def run(self) -> None:
         """Serve until :attr:`running` is cleared (by a signal handler or another thread)."""
+        if self.lockstep_ms:
+            self._run_lockstep()
+            return
         _tight_timer_slack()
         start = time.monotonic()
         while self.running:
@@ -235,7 +263,7 @@ def gain_set_hash(parameters: object) -> int:
 
 
 def build_emulator(scenario_path: str | Path | None = None, baud: int = DEFAULT_BAUD,
-                   gain_hash: int | None = None) -> Emulator:
+                   gain_hash: int | None = None, lockstep_ms: int = 0) -> Emulator:
     """An emulator for a scenario's robot (initial state, constant disturbance, gains).
 
     Without a scenario the default :class:`RobotParams` start at rest at the origin and the
@@ -243,20 +271,20 @@ def build_emulator(scenario_path: str | Path | None = None, baud: int = DEFAULT_
     controller flashed in place of the scenario's).
     """
     if scenario_path is None:
-        return Emulator(EncoderPlant(RobotParams()), baud, gain_hash or 0)
+        return Emulator(EncoderPlant(RobotParams()), baud, gain_hash or 0, lockstep_ms)
     from wmr_opt.sim.scenario import load_scenario
 
     scenario = load_scenario(scenario_path)
     plant = EncoderPlant(scenario.robot, scenario.initial_state, scenario.disturbance.constant_Nm)
     if gain_hash is None:
         gain_hash = gain_set_hash(scenario.controller_parameters())
-    return Emulator(plant, baud, gain_hash)
+    return Emulator(plant, baud, gain_hash, lockstep_ms)
 
 
 def serve(scenario_path: str | Path | None = None, baud: int = DEFAULT_BAUD,
-          gain_hash: int | None = None) -> None:
+          gain_hash: int | None = None, lockstep_ms: int = 0) -> None:
     """Start an emulator, print its device path on the first line, run until interrupted."""
-    emulator = build_emulator(scenario_path, baud, gain_hash)
+    emulator = build_emulator(scenario_path, baud, gain_hash, lockstep_ms)
 
     def stop(signum: int, frame: object) -> None:
         emulator.running = False
@@ -272,7 +300,8 @@ def serve(scenario_path: str | Path | None = None, baud: int = DEFAULT_BAUD,
 
 @contextlib.contextmanager
 def emulator_process(scenario_path: str | Path | None = None, baud: int = DEFAULT_BAUD,
-                     timeout_s: float = 30.0, gain_hash: int | None = None) -> Iterator[str]:
+                     timeout_s: float = 30.0, gain_hash: int | None = None,
+                     lockstep_ms: int = 0) -> Iterator[str]:
     """Run an emulator in a child process; yields its device path, always stops it.
 
     Raises
@@ -285,6 +314,8 @@ def emulator_process(scenario_path: str | Path | None = None, baud: int = DEFAUL
         cmd += ["--scenario", str(scenario_path)]
     if gain_hash is not None:
         cmd += ["--gain-hash", str(gain_hash)]
+    if lockstep_ms:
+        cmd += ["--lockstep-ms", str(int(lockstep_ms))]
     errors = tempfile.TemporaryFile()  # a file, not a pipe: a chatty child never blocks
     child = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=errors, text=True)
     try:
@@ -315,8 +346,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--scenario", default=None)
     parser.add_argument("--baud", type=int, default=DEFAULT_BAUD)
     parser.add_argument("--gain-hash", type=int, default=None)
+    parser.add_argument("--lockstep-ms", type=int, default=0)
     args = parser.parse_args(argv)
-    serve(args.scenario, args.baud, args.gain_hash)
+    serve(args.scenario, args.baud, args.gain_hash, args.lockstep_ms)
 
 
 if __name__ == "__main__":

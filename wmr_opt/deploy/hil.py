@@ -103,9 +103,14 @@ def _wait_until(deadline: float) -> None:
         pass
 
 
-def _loop(link: Link, scenario: Scenario, period: float, limit_Nm: float
-          ) -> tuple[dict, float, int]:
-    """The real-time loop; returns the series, the divergence time and the trip count."""
+def _loop(link: Link, scenario: Scenario, period: float, limit_Nm: float,
+          realtime: bool = True) -> tuple[dict, float, int]:
+    """The control loop; returns the series, the divergence time and the trip count.
+
+    ``realtime``: commands leave at the control instants by the wall clock; otherwise (a
+    lockstep emulator, simulated time) each waits for the previous reply and the
+    intervals are the nominal period.
+    """
     law, _ = numpy_functions(scenario.controller.accel_estimate)
     n = int(round(scenario.simulation.duration_s / period))
     table, _ = reference_table(scenario.reference, np.arange(n) * period)
@@ -126,9 +131,12 @@ def _loop(link: Link, scenario: Scenario, period: float, limit_Nm: float
         tau1, tau2 = (max(-limit_Nm, min(limit_Nm, tau)) for tau in (tau1, tau2))
         sat = float(sat or max(abs(tau1), abs(tau2)) >= limit_Nm)
         u_cmd = (tau1 + tau2, tau1 - tau2)
-        _wait_until(start + k * period)
-        sent = time.perf_counter()
-        status = link.torque(tau1, tau2, timeout_s=0.8 * period)
+        if realtime:
+            _wait_until(start + k * period)
+            sent = time.perf_counter()
+        else:
+            sent = start + k * period  # simulated time
+        status = link.torque(tau1, tau2, timeout_s=0.8 * period if realtime else 5.0)
         rows.append((k * period, q[0], q[1], err, tau1, tau2, s1, s2, pn, sat))
         if status is None:  # lost: carry the prediction on; the encoders catch up later
             q = odo.predict(period, u_cmd, start=q)
@@ -141,15 +149,19 @@ def _loop(link: Link, scenario: Scenario, period: float, limit_Nm: float
         last_sent, u_prev = sent, u_cmd
         # the next command takes effect one send-to-arrival delay after its send time,
         # as this one did: predict over the time between the two sends
-        q = odo.predict(start + (k + 1) * period - sent, u_cmd)
+        q = odo.predict(start + (k + 1) * period - sent if realtime else period, u_cmd)
     names = ("t_s", "x_m", "y_m", "error_m", "tau1_Nm", "tau2_Nm", "s1", "s2",
              "p_norm_mps", "saturated")
     data = np.array(rows, dtype=float).reshape(-1, len(names))
     return {name: data[:, j] for j, name in enumerate(names)}, diverged_at, trips
 
 
-def run_hil_on_port(scenario: Scenario, port: str, baud: int = DEFAULT_BAUD) -> HilResult:
+def run_hil_on_port(scenario: Scenario, port: str, baud: int = DEFAULT_BAUD,
+                    realtime: bool = True) -> HilResult:
     """Run the scenario's closed loop through the board at ``port``; always disarms after.
+
+    ``realtime=False`` drives a lockstep emulator in simulated time (see
+    :class:`~wmr_opt.deploy.emulator.Emulator`).
 
     Raises
     ------
@@ -164,7 +176,7 @@ def run_hil_on_port(scenario: Scenario, port: str, baud: int = DEFAULT_BAUD) -> 
         limit_Nm = _prepare(link, scenario)
         started = time.perf_counter()
         try:
-            series, diverged_at, trips = _loop(link, scenario, period, limit_Nm)
+            series, diverged_at, trips = _loop(link, scenario, period, limit_Nm, realtime)
         finally:
             try:
                 link.disarm()
@@ -180,8 +192,29 @@ def run_hil_on_port(scenario: Scenario, port: str, baud: int = DEFAULT_BAUD) -> 
 
 
 def run_hil(scenario: Scenario, port: str | None = None, baud: int = DEFAULT_BAUD,
-            scenario_path: str | None = None) -> HilResult:
-    """HIL on ``port``, or on an emulator started for the run when ``port`` is None."""
+            scenario_path: str | None = None, lockstep: bool = False) -> HilResult:
+    """HIL on ``port``, or on an emulator started for the run when ``port`` is None.
+
+    ``lockstep`` (emulator only): simulated time, one control period per torque command
+    on the board's clock, so the run is reproducible on a loaded machine.
+
+    Raises
+    ------
+    ConfigError
+        For ``lockstep`` with a port, or a control period that is not whole milliseconds.
+    """
+    if lockstep:
+        if port is not None:
+            raise ConfigError("--lockstep drives the emulator this run starts; it cannot "
+                              "be used with --port")
+        period_ms = scenario.controller.control_period_s * 1000.0
+        if abs(period_ms - round(period_ms)) > 1e-9 or round(period_ms) < 1:
+            raise ConfigError(f"controller.control_period_s: expected whole milliseconds "
+                              f"for a lockstep emulator, got {period_ms:g} ms")
+        gain_hash = gain_set_hash(scenario.controller_parameters())
+        with emulator_process(scenario_path, baud, gain_hash=gain_hash,
+                              lockstep_ms=round(period_ms)) as emulated:
+            return run_hil_on_port(scenario, emulated, baud, realtime=False)
     if port is not None:
         return run_hil_on_port(scenario, port, baud)
     check_period(scenario, baud)
