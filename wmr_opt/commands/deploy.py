@@ -64,6 +64,11 @@ def ping_command(port: str, baud: int, as_json: bool) -> None:
 @click.option("--controller", "controller_file", type=click.Path(dir_okay=False, path_type=Path),
               default=None, help="A tuned controller config whose gains replace the "
                                  "scenario's (the board must report its gain hash).")
+@click.option("--unverified", is_flag=True,
+              help="Accept a tuned config whose verification did not pass (said in the "
+                   "output).")
+@click.option("--other-box", is_flag=True,
+              help="Accept a tuned config verified under another uncertainty box.")
 @click.option("--lockstep", is_flag=True,
               help="Emulator only: simulated time, the board's clock advancing one control "
                    "period per torque command (reproducible on a loaded machine; the wire's "
@@ -71,7 +76,7 @@ def ping_command(port: str, baud: int, as_json: bool) -> None:
 @click.option("--json", "as_json", is_flag=True,
               help="Print the object of 'simulate --json' plus 'link'.")
 def hil_command(scenario_file: Path, port: str | None, baud: int, controller_file: Path | None,
-                lockstep: bool, as_json: bool) -> None:
+                unverified: bool, other_box: bool, lockstep: bool, as_json: bool) -> None:
     """Hardware in the loop: the law on the PC, torques over the link, encoders back.
 
     Runs in real time at the scenario's control period for the scenario's duration (or, with
@@ -86,14 +91,24 @@ def hil_command(scenario_file: Path, port: str | None, baud: int, controller_fil
 
     with cli_errors(as_json):
         scenario = load_scenario(scenario_file)
+        warning = None
         if controller_file is not None:
-            scenario = with_tuned_controller(scenario, controller_file)
+            scenario = with_tuned_controller(scenario, controller_file,
+                                             allow_unverified=unverified,
+                                             allow_other_box=other_box)
+            if unverified or other_box:
+                warning = (f"controller {controller_file} used with "
+                           + " and ".join(w for w, on in (("--unverified", unverified),
+                                                          ("--other-box", other_box)) if on))
+                click.echo(f"warning: {warning}", err=True)
         result = run_hil(scenario, port, baud, scenario_path=str(scenario_file),
                          lockstep=lockstep)
     shim = types.SimpleNamespace(n_samples=1, elapsed_s=result.elapsed_s, backend="hil",
                                  metrics=result.metrics)
     payload = metrics_payload(shim, scenario)
     payload["link"] = result.link
+    if warning is not None:
+        payload["warning"] = warning
     if as_json:
         click.echo(json.dumps(payload))
         return
@@ -101,6 +116,8 @@ def hil_command(scenario_file: Path, port: str | None, baud: int, controller_fil
         click.echo(f"{name:<28} {float(result.metrics[name][0]):.6g}")
     click.echo("link: " + ", ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}"
                                     for k, v in result.link.items()))
+    if warning is not None:
+        click.echo(f"warning: {warning}")
 
 
 def _read_tuned(path: Path) -> tuple:
