@@ -20,25 +20,35 @@ import casadi as ca
 import numpy as np
 
 from wmr_opt.config import Table, check_fields, key
+from wmr_opt.control.arrival import arrived_flag, hold_surfaces, signed_speed_target
+from wmr_opt.control.heading import blended_heading, plain_heading
 from wmr_opt.control.limits import saturate_expr
 from wmr_opt.errors import ConfigError
 from wmr_opt.model.angles import wrap_angle
 from wmr_opt.model.dynamics import reduced_rhs_expr
 from wmr_opt.model.params import RobotParams, UncertaintyBox, b1_of
 
-#: Reference inputs of the law, in order: x_r and y_r with 1st-3rd time derivatives.
-REFERENCE_NAMES = ("xr_m", "xr_d1", "xr_d2", "xr_d3", "yr_m", "yr_d1", "yr_d2", "yr_d3")
+#: Reference inputs of the law, in order: x_r and y_r with 1st-3rd time derivatives, the
+#: reference heading phi_r with its 1st-2nd, and 1 once the reference has stopped.
+REFERENCE_NAMES = ("xr_m", "xr_d1", "xr_d2", "xr_d3", "yr_m", "yr_d1", "yr_d2", "yr_d3",
+                   "phir_rad", "phir_d1", "phir_d2", "ref_stopped")
 
 #: Per-sample controller parameters, in the order the compiled law takes them.
 CONTROLLER_PARAM_NAMES = (
     "gamma1", "gamma2", "rho", "eta1", "eta2", "boundary_layer1", "boundary_layer2",
     "wheel_torque_limit_Nm", "d1_max_Nm", "d2_max_Nm", "beta_hat1", "beta_hat2",
-    "beta_max1", "beta_max2", "u2n_sign", "p_min_mps",
+    "beta_max1", "beta_max2", "u2n_sign", "p_min_mps", "heading_blend_speed_mps",
+    "arrival_position_tol_m", "arrival_heading_tol_rad",
 )
 
 #: Outputs of the compiled law, in order.
 LAW_OUTPUT_NAMES = ("u1_Nm", "u2_Nm", "tau1_Nm", "tau2_Nm", "s1_mps", "s2_radps",
-                    "p_norm_mps", "saturated", "M_rad")
+                    "p_norm_mps", "saturated", "M_rad", "arrived")
+
+#: Short names of :data:`CONTROLLER_PARAM_NAMES` inside :func:`control_law`.
+_PARAM_SHORT = ("g1", "g2", "rho", "eta1", "eta2", "phi1", "phi2", "tau_max", "d1max",
+                "d2max", "bh1", "bh2", "bm1", "bm2", "u2n_sign", "p_min", "blend", "pos_tol",
+                "head_tol")
 
 ACCEL_ESTIMATES = ("nominal", "equivalent", "true")
 HEADING_SWITCH = ("corrected", "paper")
@@ -75,6 +85,14 @@ class SMCConfig:
         ``Psi'``, ``Psi''`` and ``fp``.
     control_period_s : float
         Sampling period of the zero-order-hold controller [s].
+    heading_blend_speed_mps : float
+        Blend speed [m/s]: below it the heading target blends into ``phi_r``
+        (docs/equations.md §6); 0 for none (the law without the blend). Must exceed
+        ``p_min_mps`` when > 0.
+    arrival_position_tol_m : float
+        Position tolerance of the arrival mode [m]; 0 for no arrival mode.
+    arrival_heading_tol_rad : float
+        Heading tolerance of the arrival mode [rad].
     d_max_Nm : tuple of float
         Disturbance bounds d1max, d2max the law assumes [N m]; not a key of its own: the
         scenario sets it from ``[uncertainty] d_max_Nm``.
@@ -101,10 +119,23 @@ class SMCConfig:
                            help="guard on |p|: below it p is rescaled to this length")
     control_period_s: float = key(0.001, "number", unit="s", minimum=0, exclusive=True,
                                   help="zero-order-hold period of the controller")
+    heading_blend_speed_mps: float = key(
+        0.02, "number", unit="m/s", minimum=0,
+        help="below this |p| the heading target blends into the reference heading; 0: off")
+    arrival_position_tol_m: float = key(
+        0.002, "number", unit="m", minimum=0,
+        help="arrival mode: position tolerance to the stopped reference; 0: off")
+    arrival_heading_tol_rad: float = key(
+        0.05, "number", unit="rad", minimum=0,
+        help="arrival mode: heading tolerance to the stopped reference")
     d_max_Nm: tuple[float, float] = (0.5, 0.5)
 
     def __post_init__(self) -> None:
         check_fields(self, "controller")
+        if 0 < self.heading_blend_speed_mps <= self.p_min_mps:
+            raise ConfigError(f"controller.heading_blend_speed_mps: expected 0 or more than "
+                              f"controller.p_min_mps = {self.p_min_mps} m/s, got "
+                              f"{self.heading_blend_speed_mps}")
         d = Table({"d_max_Nm": self.d_max_Nm}, "uncertainty").vector(
             "d_max_Nm", 2, unit="N m", minimum=0)
         object.__setattr__(self, "d_max_Nm", d)
@@ -119,6 +150,8 @@ class SMCConfig:
             *self.gamma, self.rho, *self.eta, *self.boundary_layer,
             self.wheel_torque_limit_Nm, *self.d_max_Nm, *beta_hat, *beta_max,
             1.0 if self.heading_switch == "corrected" else -1.0, self.p_min_mps,
+            self.heading_blend_speed_mps, self.arrival_position_tol_m,
+            self.arrival_heading_tol_rad,
         ])
 
 
@@ -138,16 +171,20 @@ def _switch(s: ca.SX, width: ca.SX) -> ca.SX:
 
 
 def _symbols() -> dict[str, ca.SX]:
-    return {"q": ca.SX.sym("q", 5), "ref": ca.SX.sym("ref", 8),
+    return {"q": ca.SX.sym("q", 5), "ref": ca.SX.sym("ref", len(REFERENCE_NAMES)),
             "cpar": ca.SX.sym("cpar", len(CONTROLLER_PARAM_NAMES)),
             "plant": ca.SX.sym("plant", 5), "d": ca.SX.sym("d", 2)}
 
 
-def _guidance(q: ca.SX, ref: ca.SX, gamma: tuple[ca.SX, ca.SX], vd: ca.SX, p_min: ca.SX
-              ) -> dict[str, ca.SX]:
+def _guidance(q: ca.SX, ref: ca.SX, gamma: tuple[ca.SX, ca.SX], vd: ca.SX, p_min: ca.SX,
+              blend_speed: ca.SX | None) -> dict[str, ca.SX]:
     """p, p', p'', |p|, fp, Psi, Psi', Psi'' as CasADi expressions (docs/equations.md §2).
 
-    ``vd`` is the forward acceleration used where ``p''`` needs the robot's acceleration.
+    ``vd`` is the forward acceleration used where ``p''`` needs the robot's acceleration;
+    ``blend_speed`` > 0 blends the heading target into ``phi_r`` at low ``|p|``
+    (:mod:`wmr_opt.control.heading`, docs/equations.md §6); None leaves the blend out of
+    the expressions altogether (today's law, operation for operation). Also returns the time
+    derivative ``vt_dot`` of the arrival mode's signed speed target.
     """
     x, y, phi, v, w = (q[i] for i in range(5))
     xr, xr1, xr2, xr3, yr, yr1, yr2, yr3 = (ref[i] for i in range(8))
@@ -155,7 +192,7 @@ def _guidance(q: ca.SX, ref: ca.SX, gamma: tuple[ca.SX, ca.SX], vd: ca.SX, p_min
     # Kinematic rows of the model (docs/equations.md §1a); the accelerations are the estimates.
     kinematics = reduced_rhs_expr(q, ca.DM.zeros(2), ca.DM.zeros(2), ca.DM.ones(5))[0:3]
     qdot = ca.vertcat(kinematics, vd, wd)
-    ref_dot = ca.vertcat(xr1, xr2, xr3, 0.0, yr1, yr2, yr3, 0.0)
+    ref_dot = ca.vertcat(xr1, xr2, xr3, 0.0, yr1, yr2, yr3, 0.0, ref[9], ref[10], 0.0, 0.0)
     p = ca.vertcat(xr1 - gamma[0] * (x - xr), yr1 - gamma[1] * (y - yr))
     pd = time_derivative(p, q, qdot, ref, ref_dot)
     pdd = time_derivative(pd, q, qdot, ref, ref_dot)
@@ -168,61 +205,81 @@ def _guidance(q: ca.SX, ref: ca.SX, gamma: tuple[ca.SX, ca.SX], vd: ca.SX, p_min
     p_guarded = ca.if_else(p_norm >= p_min, p,
                            ca.if_else(p_norm > 0, p * scale, p_min * heading_dir))
     # Psi and fp as functions of (P, P', P''), differentiated symbolically.
-    P, Pd, Pdd = ca.SX.sym("P", 2), ca.SX.sym("Pd", 2), ca.SX.sym("Pdd", 2)
-    psi_P = ca.atan2(P[1], P[0])
-    psid_P = ca.jtimes(psi_P, P, Pd)
-    psidd_P = ca.jtimes(psid_P, ca.vertcat(P, Pd), ca.vertcat(Pd, Pdd))
-    fp_P = ca.jtimes(ca.norm_2(P), P, Pd)
-    heading = ca.Function("heading", [P, Pd, Pdd], [psi_P, psid_P, psidd_P, fp_P])
-    psi, psid, psidd, fp = heading(p_guarded, pd, pdd)
+    psi, psid, psidd, fp = plain_heading()(p_guarded, pd, pdd)
+    if blend_speed is not None:
+        blended = blended_heading()(p_guarded, pd, pdd, ref[8:11], blend_speed, p_min)
+        on = blend_speed > 0
+        psi, psid, psidd = (ca.if_else(on, b, a) for a, b in zip((psi, psid, psidd), blended,
+                                                                 strict=True))
+    vt_dot = time_derivative(signed_speed_target(q, p), q, qdot, ref, ref_dot)
     return {"p": p, "pd": pd, "pdd": pdd, "p_norm": p_norm, "fp": fp, "psi": psi,
-            "psid": psid, "psidd": psidd}
+            "psid": psid, "psidd": psidd, "vt_dot": vt_dot}
 
 
 @cache
 def guidance_signals() -> ca.Function:
     """CasADi function of the guidance signals, for inspection and tests.
 
-    Inputs ``q[5]``, ``ref[8]``, ``gamma[2]``, ``vd`` (the forward acceleration [m/s^2]),
-    ``p_min``; outputs ``p[2]``, ``pd[2]``, ``pdd[2]``, ``p_norm``, ``fp``, ``psi``,
-    ``psid``, ``psidd``.
+    Inputs ``q[5]``, ``ref[12]`` (:data:`REFERENCE_NAMES`), ``gamma[2]``, ``vd`` (the
+    forward acceleration [m/s^2]), ``p_min`` and ``blend`` (the blend speed [m/s]);
+    outputs ``p[2]``, ``pd[2]``, ``pdd[2]``, ``p_norm``, ``fp``, ``psi``, ``psid``,
+    ``psidd``.
     """
-    q, ref = ca.SX.sym("q", 5), ca.SX.sym("ref", 8)
+    q, ref = ca.SX.sym("q", 5), ca.SX.sym("ref", len(REFERENCE_NAMES))
     gamma, vd, p_min = ca.SX.sym("gamma", 2), ca.SX.sym("vd"), ca.SX.sym("p_min")
-    g = _guidance(q, ref, (gamma[0], gamma[1]), vd, p_min)
+    blend = ca.SX.sym("blend")
+    g = _guidance(q, ref, (gamma[0], gamma[1]), vd, p_min, blend)
     names = ["p", "pd", "pdd", "p_norm", "fp", "psi", "psid", "psidd"]
-    return ca.Function("guidance_signals", [q, ref, gamma, vd, p_min], [g[n] for n in names],
-                       ["q", "ref", "gamma", "vd", "p_min"], names)
+    return ca.Function("guidance_signals", [q, ref, gamma, vd, p_min, blend],
+                       [g[n] for n in names], ["q", "ref", "gamma", "vd", "p_min", "blend"],
+                       names)
+
+
+def _control_terms(fp: ca.SX, h: ca.SX, s1: ca.SX, s2: ca.SX, layers: tuple[ca.SX, ca.SX],
+                   c: dict[str, ca.SX]) -> tuple[ca.SX, ca.SX]:
+    """``u1, u2`` [N m] of the two surfaces: nominal terms plus switching (§2)."""
+    u1 = c["bh1"] * fp - c["eta1"] * (c["d1max"] + c["bm1"] * ca.fabs(fp)) * _switch(
+        s1, layers[0])
+    u2 = c["bh2"] * h + c["u2n_sign"] * c["eta2"] * (c["d2max"] + c["bm2"] * ca.fabs(h)) * \
+        _switch(s2, layers[1])
+    return u1, u2
 
 
 @cache
-def control_law(accel_estimate: str = "nominal") -> ca.Function:
-    """The complete law as one CasADi function, built once per acceleration estimate.
+def control_law(accel_estimate: str = "nominal", blend: bool = True, arrival: bool = True
+                ) -> ca.Function:
+    """The complete law as one CasADi function, built once per variant.
 
-    Inputs: ``q[5]`` (state), ``ref[8]`` (:data:`REFERENCE_NAMES`), ``cpar``
+    ``blend`` and ``arrival`` include the heading blend and the arrival mode
+    (docs/equations.md §6; each is then on or off per sample, by its keys). A variant
+    without them is today's law operation for operation, so a batch where no sample uses
+    them (the simulator's choice) gives bit-identical results.
+
+    Inputs: ``q[5]`` (state), ``ref[12]`` (:data:`REFERENCE_NAMES`), ``cpar``
     (:data:`CONTROLLER_PARAM_NAMES`), ``plant[5]`` and ``d[2]`` (the true plant and the
     present disturbance, used only by ``accel_estimate="true"``).
     Outputs: :data:`LAW_OUTPUT_NAMES` — the applied ``u1, u2`` [N m] after the wheel-torque
-    limit, the wheel torques, the surfaces, ``|p|``, a saturation flag and ``M``.
+    limit, the wheel torques, the surfaces, ``|p|``, a saturation flag, ``M`` and the
+    arrival flag (docs/equations.md §6: the surfaces and ``M`` are then the hold mode's).
     """
     if accel_estimate not in ACCEL_ESTIMATES:
         raise ConfigError(f"controller.accel_estimate: expected one of {ACCEL_ESTIMATES}, "
                           f"got {accel_estimate!r}")
     sym = _symbols()
-    q, ref, c, plant, d = sym["q"], sym["ref"], sym["cpar"], sym["plant"], sym["d"]
-    (g1, g2, rho, eta1, eta2, phi1, phi2, tau_max, d1max, d2max, bh1, bh2, bm1, bm2,
-     u2n_sign, p_min) = (c[i] for i in range(len(CONTROLLER_PARAM_NAMES)))
-    v, w, phi = q[3], q[4], q[2]
+    q, ref, cp, plant, d = sym["q"], sym["ref"], sym["cpar"], sym["plant"], sym["d"]
+    c = {name: cp[i] for i, name in enumerate(_PARAM_SHORT)}
+    w, phi = q[4], q[2]
     # Speed surface (needs only p'): build with a placeholder acceleration first.
     vd = ca.SX.sym("vd")
-    g = _guidance(q, ref, (g1, g2), vd, p_min)
+    g = _guidance(q, ref, (c["g1"], c["g2"]), vd, c["p_min"], c["blend"] if blend else None)
     fp = g["fp"]
     if ca.depends_on(fp, vd):
         raise AssertionError("fp must not depend on the acceleration")
-    s1 = v - g["p_norm"]
-    u1 = bh1 * fp - eta1 * (d1max + bm1 * ca.fabs(fp)) * _switch(s1, phi1)
+    s1 = q[3] - g["p_norm"]
+    u1 = c["bh1"] * fp - c["eta1"] * (c["d1max"] + c["bm1"] * ca.fabs(fp)) * _switch(
+        s1, c["phi1"])
     if accel_estimate == "nominal":
-        vd_value = u1 / bh1
+        vd_value = u1 / c["bh1"]
     elif accel_estimate == "equivalent":
         vd_value = fp
     else:
@@ -230,13 +287,27 @@ def control_law(accel_estimate: str = "nominal") -> ca.Function:
     psi, psid = g["psi"], g["psid"]
     psidd = ca.substitute(g["psidd"], vd, vd_value)
     M = wrap_angle(psi - phi)
-    s2 = (psid - w) + rho * M
-    h = psidd + rho * (psid - w)
-    u2 = bh2 * h + u2n_sign * eta2 * (d2max + bm2 * ca.fabs(h)) * _switch(s2, phi2)
+    s2 = (psid - w) + c["rho"] * M
+    h = psidd + c["rho"] * (psid - w)
+    u2 = c["bh2"] * h + c["u2n_sign"] * c["eta2"] * (c["d2max"] + c["bm2"] * ca.fabs(h)) * \
+        _switch(s2, c["phi2"])
+    arrived = ca.SX(0.0)
+    if arrival:  # control/arrival.py: hold the goal pose in tolerance-wide layers
+        hold = hold_surfaces(q, g["p"], g["vt_dot"], ref, c["rho"])
+        layers = (ca.fmax(c["phi1"], ca.fmin(c["g1"], c["g2"]) * c["pos_tol"]),
+                  ca.fmax(c["phi2"], c["rho"] * c["head_tol"]))
+        u1a, u2a = _control_terms(hold["fp"], hold["h"], hold["s1"], hold["s2"], layers, c)
+        arrived = arrived_flag(q, ref, c["pos_tol"], c["head_tol"])
+        u1, u2, s1, s2, M = (ca.if_else(arrived, b, a) for a, b in
+                             ((u1, u1a), (u2, u2a), (s1, hold["s1"]), (s2, hold["s2"]),
+                              (M, hold["M"])))
+    tau_max = c["tau_max"]
     tau1_cmd, tau2_cmd = 0.5 * (u1 + u2), 0.5 * (u1 - u2)
     tau1, tau2 = saturate_expr(tau1_cmd, tau_max), saturate_expr(tau2_cmd, tau_max)
     saturated = ca.if_else(tau_max > 0,
                            ca.fmax(ca.fabs(tau1_cmd), ca.fabs(tau2_cmd)) > tau_max, 0)
-    outputs = [tau1 + tau2, tau1 - tau2, tau1, tau2, s1, s2, g["p_norm"], saturated, M]
-    return ca.Function(f"smc_{accel_estimate}", [q, ref, c, plant, d], outputs,
+    outputs = [tau1 + tau2, tau1 - tau2, tau1, tau2, s1, s2, g["p_norm"], saturated, M,
+               arrived]
+    name = f"smc_{accel_estimate}" + ("_blend" if blend else "") + ("_arrival" if arrival else "")
+    return ca.Function(name, [q, ref, cp, plant, d], outputs,
                        ["q", "ref", "cpar", "plant", "d"], list(LAW_OUTPUT_NAMES))

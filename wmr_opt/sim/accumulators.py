@@ -26,7 +26,7 @@ import numpy as np
 from wmr_opt.sim.codegen import emit
 
 #: Signals of one control instant, as the accumulator updates see them.
-SIGNAL_NAMES = ("t", "err", "tau1", "tau2", "s1", "s2", "pn", "sat", "live", "after")
+SIGNAL_NAMES = ("t", "err", "tau1", "tau2", "s1", "s2", "pn", "sat", "live", "after", "arr")
 SIGNAL_DESCRIPTIONS = {
     "t": "time of the control instant [s]",
     "err": "position error |(x, y) - (x_r, y_r)| [m]",
@@ -38,6 +38,7 @@ SIGNAL_DESCRIPTIONS = {
     "sat": "1 when a wheel torque is at its limit, else 0",
     "live": "1 while the sample runs, 0 from its divergence on",
     "after": "live, inside the RMS window (t >= rms_after_s), else 0",
+    "arr": "1 while the law is in its arrival mode (docs/equations.md §6), else 0",
 }
 
 Update = Callable[[Mapping[str, ca.SX], Mapping[str, ca.SX]], ca.SX]
@@ -135,6 +136,13 @@ ACCUMULATORS: tuple[Accumulator, ...] = (
                 "time of divergence [s] (inf: none; kernel-managed)"),
     Accumulator("last_err_m", 0.0, _hold_while_live("last_err_m", lambda a, s: s["err"]),
                 "error at the last live instant [m]"),
+    Accumulator("last_not_arrived_s", -1.0,
+                _hold_while_live("last_not_arrived_s",
+                                 lambda a, s: ca.if_else(s["arr"] > 0.5, a["last_not_arrived_s"],
+                                                         s["t"])),
+                "last live instant outside the arrival mode [s] (-1: none)"),
+    Accumulator("arrived_last", 0.0, _hold_while_live("arrived_last", lambda a, s: s["arr"]),
+                "arrival flag at the last live instant"),
     Accumulator("has_prev", 0.0, _hold_while_live("has_prev", lambda a, s: 1.0),
                 "1 once a torque was applied (prev_tau* are valid)"),
 )

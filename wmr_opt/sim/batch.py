@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wmr_opt.control.smc import CONTROLLER_PARAM_NAMES
+from wmr_opt.control.smc import CONTROLLER_PARAM_NAMES, REFERENCE_NAMES
 from wmr_opt.errors import SimulationError
 from wmr_opt.model.params import PlantBatch
 from wmr_opt.sim import kernel as kern
@@ -121,7 +121,7 @@ class BatchInputs:
     plants : PlantBatch
         True plant parameters ``(N, 5)`` and constant disturbances ``(N, 2)`` [N m].
     controller_params : numpy.ndarray
-        Shape ``(N, 16)`` or ``(16,)``: see
+        Shape ``(N, 19)`` or ``(19,)``: see
         :data:`wmr_opt.control.smc.CONTROLLER_PARAM_NAMES` and
         :meth:`wmr_opt.control.smc.SMCConfig.parameter_vector`.
     initial_state : numpy.ndarray
@@ -183,9 +183,28 @@ def substeps(control_period_s: float, step_s: float) -> int:
 
 def reference_table(trajectory: Trajectory, t_s: np.ndarray) -> tuple[np.ndarray,
                                                                        ReferenceSample]:
-    """The reference at ``t_s`` as the kernel's table, shape ``(K, 8)``, and as a sample."""
+    """The reference at ``t_s`` as the kernel's table and as a sample.
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        The reference.
+    t_s : numpy.ndarray
+        Control instants, shape ``(K,)`` [s].
+
+    Returns
+    -------
+    table : numpy.ndarray
+        Shape ``(K, 12)``, columns :data:`wmr_opt.control.smc.REFERENCE_NAMES`: ``x_r``,
+        ``y_r`` with 1st-3rd derivatives [m, m/s, m/s^2, m/s^3], ``phi_r`` with 1st-2nd
+        [rad, rad/s, rad/s^2], and 1 from ``t_s >= duration_s`` on (the reference has
+        stopped), else 0.
+    ref : ReferenceSample
+        The reference at ``t_s``.
+    """
     ref = trajectory.evaluate(t_s)
-    table = np.concatenate([ref.x.T, ref.y.T], axis=1)
+    stopped = (np.asarray(t_s, dtype=float) >= trajectory.duration_s).astype(float)
+    table = np.concatenate([ref.x.T, ref.y.T, ref.phi[:3].T, stopped[:, None]], axis=1)
     return np.ascontiguousarray(table), ref
 
 
@@ -228,9 +247,10 @@ def simulate_batch(
     if backend not in BACKENDS:
         raise SimulationError(f"backend: expected one of {BACKENDS}, got {backend!r}")
     arrays, ref, t_ctrl = _prepare(trajectory, inputs, settings, record)
+    variant = law_variant(arrays.cpar, arrays.table)
     kernel = None
     if backend in ("auto", "c"):
-        kernel = kern.compiled_kernel(settings.accel_estimate)
+        kernel = kern.compiled_kernel(settings.accel_estimate, kern.ACCUMULATORS, *variant)
         if kernel is None and backend == "c":
             raise SimulationError("backend 'c' asked for, but no C compiler could build the "
                                   "kernel (see the log); use backend='numpy'")
@@ -242,7 +262,8 @@ def simulate_batch(
             progress(arrays.n_periods, arrays.n_periods)
     else:
         used = "numpy"
-        acc, q_end, trace_arr = _run_numpy(settings.accel_estimate, arrays, record, progress)
+        acc, q_end, trace_arr = _run_numpy(settings.accel_estimate, arrays, record, progress,
+                                           variant)
     elapsed = time.perf_counter() - start
     metrics = finalize(acc, settings.control_period_s)
     trace = None
@@ -252,6 +273,32 @@ def simulate_batch(
     logger.info("simulated %d samples x %d steps in %.3f s (%s)", len(inputs.plants),
                 arrays.n_periods * arrays.n_sub, elapsed, used)
     return BatchResult(metrics, q_end, elapsed, used, trace)
+
+
+def law_variant(controller_params: np.ndarray, table: np.ndarray) -> tuple[bool, bool]:
+    """Which parts of the law a batch needs: ``(blend, arrival)``.
+
+    The heading blend where a sample has ``heading_blend_speed_mps > 0``; the arrival mode
+    where a sample has ``arrival_position_tol_m > 0`` and the reference stops within the
+    run. A batch that needs neither runs today's law, operation for operation.
+
+    Parameters
+    ----------
+    controller_params : numpy.ndarray
+        Shape ``(N, len(CONTROLLER_PARAM_NAMES))``.
+    table : numpy.ndarray
+        The reference table, shape ``(K, len(REFERENCE_NAMES))``.
+
+    Returns
+    -------
+    tuple of bool
+        ``(blend, arrival)``.
+    """
+    cp = np.atleast_2d(controller_params)
+    blend = bool(np.any(cp[:, CONTROLLER_PARAM_NAMES.index("heading_blend_speed_mps")] > 0))
+    arrival = bool(np.any(cp[:, CONTROLLER_PARAM_NAMES.index("arrival_position_tol_m")] > 0)
+                   and np.any(table[:, REFERENCE_NAMES.index("ref_stopped")] > 0.5))
+    return blend, arrival
 
 
 def available_memory_bytes() -> int:
@@ -270,8 +317,8 @@ def available_memory_bytes() -> int:
 
 def work_size_bytes(n_periods: int, n_sub: int, n_samples: int, record: bool) -> int:
     """Memory a run allocates [bytes]: reference table, disturbance wave, state and trace."""
-    per_step = 3 * 8 * n_periods * n_sub + 8 * 8 * n_periods
-    per_sample = 8 * (5 + 2 + 2 + 16 + 5 + 2 + 21) * n_samples
+    per_step = 3 * 8 * n_periods * n_sub + 8 * kern.N_REF * n_periods
+    per_sample = 8 * (5 + 2 + 2 + kern.N_CPAR + 5 + 2 + len(kern.ACC_NAMES)) * n_samples
     trace = 8 * 11 * n_periods * n_samples if record else 0
     return per_step + per_sample + trace
 
@@ -369,11 +416,12 @@ def _run_c(kernel: kern.CompiledKernel, arrays: _KernelArrays, record: bool,
 
 
 def _run_numpy(accel_estimate: str, arrays: _KernelArrays, record: bool,
-               progress: Callable | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+               progress: Callable | None, variant: tuple[bool, bool] = (True, True)
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     a = arrays
     n_periods, n_sub, step_s, table, wave = a.n_periods, a.n_sub, a.step_s, a.table, a.wave
     params, dconst, damp, cpar, q0, opts = a.params, a.dconst, a.damp, a.cpar, a.q0, a.opts
-    law, step = kern.numpy_functions(accel_estimate)
+    law, step = kern.numpy_functions(accel_estimate, *variant)
     n = q0.shape[0]
     dt, rms_after, bound, t0 = opts
     q = [q0[:, j].copy() for j in range(5)]
@@ -391,7 +439,7 @@ def _run_numpy(accel_estimate: str, arrays: _KernelArrays, record: bool,
         dnow = [dconst[:, 0] + damp[:, 0] * wv[0], dconst[:, 1] + damp[:, 1] * wv[0]]
         with np.errstate(all="ignore"):
             out = law(q, r, cp, pl, dnow)
-        u1, u2, tau1, tau2, s1, s2, pn, sat = (np.broadcast_to(np.asarray(x, float), (n,))
+        u1, u2, tau1, tau2, s1, s2, pn, sat, arr = (np.broadcast_to(np.asarray(x, float), (n,))
                                                for x in out)
         err = np.hypot(q[0] - r[0], q[1] - r[4])
         total = q[0] + q[1] + q[2] + q[3] + q[4] + u1 + u2 + err
@@ -408,7 +456,7 @@ def _run_numpy(accel_estimate: str, arrays: _KernelArrays, record: bool,
                 tr[k, j] = val
         after = lv if t >= rms_after - 1e-12 else np.zeros(n)
         sig = dict(t=t, err=err, tau1=tau1, tau2=tau2, s1=s1, s2=s2, pn=pn, sat=sat, live=lv,
-                   after=after)
+                   after=after, arr=arr)
         with np.errstate(all="ignore"):
             new = update(list(A.values()), [sig[name] for name in SIGNAL_NAMES])
         A.update(zip(rows, new, strict=True))  # a constant update stays a scalar

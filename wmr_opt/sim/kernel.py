@@ -37,7 +37,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from wmr_opt.control.smc import CONTROLLER_PARAM_NAMES, control_law
+from wmr_opt.control.smc import CONTROLLER_PARAM_NAMES, REFERENCE_NAMES, control_law
 from wmr_opt.model.dynamics import rk4_step_expr
 from wmr_opt.sim.accumulators import (
     ACCUMULATORS,
@@ -59,6 +59,8 @@ TRACE_NAMES = ("x_m", "y_m", "phi_rad", "v_mps", "w_radps", "tau1_Nm", "tau2_Nm"
                "s1_mps", "s2_radps", "p_norm_mps", "error_m")
 
 N_CPAR = len(CONTROLLER_PARAM_NAMES)
+#: Columns of the reference table (:data:`wmr_opt.control.smc.REFERENCE_NAMES`).
+N_REF = len(REFERENCE_NAMES)
 #: Samples per SIMD vector the batch is padded to (8 doubles = one AVX-512 register).
 LANES = 8
 _ALIGN_BYTES = 64
@@ -101,11 +103,11 @@ void wmr_simulate(int64_t n, int64_t n_periods, int64_t n_sub, double h,
     const double dt = opt[0], rms_after = opt[1], bound = opt[2], t0 = opt[3];
     for (int64_t k = 0; k < n_periods; k++) {
         const double t = t0 + (double)k * dt;
-        const double *r = ref + 8 * k;
+        const double *r = ref + ${n_ref} * k;
         const double *wv = wave + 3 * (k * n_sub);
         #pragma omp simd
         for (int64_t i = 0; i < n; i++) {
-            double tau1, tau2, s1, s2, pn, sat;
+            double tau1, tau2, s1, s2, pn, sat, arr;
             ${law_body}
             const double alive = ${alive};
             const double ex = q[i] - r[0], ey = q[n + i] - r[4];
@@ -150,14 +152,15 @@ void wmr_simulate(int64_t n, int64_t n_periods, int64_t n_sub, double h,
 """)
 
 
-def _law_body(accel_estimate: str) -> str:
+def _law_body(accel_estimate: str, blend: bool = True, arrival: bool = True) -> str:
     """C statements of the control law for sample ``i``, from its CasADi function."""
     dist_now = ["(dc[i] + da[i] * wv[0])", "(dc[n + i] + da[n + i] * wv[0])"]
-    law_in = [_soa("q", 5), [f"r[{j}]" for j in range(8)], _soa("cp", N_CPAR), _soa("pl", 5),
-              dist_now]
+    law_in = [_soa("q", 5), [f"r[{j}]" for j in range(N_REF)], _soa("cp", N_CPAR),
+              _soa("pl", 5), dist_now]
     law_out = [["u[i]"], ["u[n + i]"], ["tau1"], ["tau2"], ["s1"], ["s2"], ["pn"], ["sat"],
-               [""]]
-    return "\n            ".join(emit(control_law(accel_estimate), law_in, law_out, "c", "a"))
+               [""], ["arr"]]
+    law = control_law(accel_estimate, blend, arrival)
+    return "\n            ".join(emit(law, law_in, law_out, "c", "a"))
 
 
 def _step_body() -> str:
@@ -172,8 +175,9 @@ def _step_body() -> str:
 
 
 def _c_source(accel_estimate: str,
-              accumulators: tuple[Accumulator, ...] = ACCUMULATORS) -> str:
-    """The kernel's C source for one acceleration estimate and accumulator declaration."""
+              accumulators: tuple[Accumulator, ...] = ACCUMULATORS, blend: bool = True,
+              arrival: bool = True) -> str:
+    """The kernel's C source for one law variant and accumulator declaration."""
     acc_rows = [f"acc[{j} * n + i]" for j in range(len(accumulators))]
     acc = dict(zip(accumulator_names(accumulators), acc_rows, strict=True))
     acc_body = "\n            ".join(emit_update(
@@ -182,7 +186,8 @@ def _c_source(accel_estimate: str,
     trace = {f"tr_{name}": f"trace[(k * {len(TRACE_NAMES)} + {j}) * n + i]"
              for j, name in enumerate(TRACE_NAMES)}
     return _KERNEL_TEMPLATE.substitute(
-        accel_estimate=accel_estimate, law_body=_law_body(accel_estimate),
+        accel_estimate=control_law(accel_estimate, blend, arrival).name(), n_ref=N_REF,
+        law_body=_law_body(accel_estimate, blend, arrival),
         step_body=_step_body(), acc_body=acc_body, alive=acc["alive"],
         diverged_at=acc["diverged_at_s"], **trace)
 
@@ -236,8 +241,8 @@ class CompiledKernel:
 
 @cache
 def compiled_kernel(accel_estimate: str,
-                    accumulators: tuple[Accumulator, ...] = ACCUMULATORS
-                    ) -> CompiledKernel | None:
+                    accumulators: tuple[Accumulator, ...] = ACCUMULATORS, blend: bool = True,
+                    arrival: bool = True) -> CompiledKernel | None:
     """Compile (or load from the cache) the C kernel; None when no compiler is available.
 
     Parameters
@@ -246,6 +251,9 @@ def compiled_kernel(accel_estimate: str,
         Acceleration estimate of the law (see :class:`~wmr_opt.control.SMCConfig`).
     accumulators : tuple of Accumulator
         The accumulator declaration (rows of the ``acc`` array the kernel updates).
+    blend, arrival : bool
+        Law variant: with the heading blend and the arrival mode
+        (:func:`~wmr_opt.control.smc.control_law`).
 
     Returns
     -------
@@ -256,12 +264,13 @@ def compiled_kernel(accel_estimate: str,
     if compiler is None:
         logger.warning("no C compiler found; the simulator uses its NumPy path")
         return None
-    source = _c_source(accel_estimate, accumulators)
+    source = _c_source(accel_estimate, accumulators, blend, arrival)
     # -march=native code is only valid on this kind of CPU: the CPU is part of the key.
     key = hashlib.sha256((source + " ".join(CFLAGS + LDFLAGS) + compiler + _cpu_signature()
                           ).encode()
                          ).hexdigest()[:16]
-    target = cache_dir() / f"wmr_kernel_{accel_estimate}_{key}.so"
+    variant = control_law(accel_estimate, blend, arrival).name()
+    target = cache_dir() / f"wmr_kernel_{variant}_{key}.so"
     if not target.exists():
         with tempfile.TemporaryDirectory(dir=cache_dir()) as tmp:
             src = Path(tmp) / "kernel.c"
@@ -286,30 +295,34 @@ def compiled_kernel(accel_estimate: str,
     return CompiledKernel(target, fn)
 
 
-def _np_source(accel_estimate: str) -> str:
-    law = control_law(accel_estimate)
+def _np_source(accel_estimate: str, blend: bool = True, arrival: bool = True) -> str:
+    law = control_law(accel_estimate, blend, arrival)
     step = plant_step_function()
-    law_in = [[f"q[{j}]" for j in range(5)], [f"r[{j}]" for j in range(8)],
+    law_in = [[f"q[{j}]" for j in range(5)], [f"r[{j}]" for j in range(N_REF)],
               [f"cp[{j}]" for j in range(N_CPAR)], [f"pl[{j}]" for j in range(5)],
               ["dnow[0]", "dnow[1]"]]
-    law_out = [["u1"], ["u2"], ["tau1"], ["tau2"], ["s1"], ["s2"], ["pn"], ["sat"], [""]]
+    law_out = [["u1"], ["u2"], ["tau1"], ["tau2"], ["s1"], ["s2"], ["pn"], ["sat"], [""],
+               ["arr"]]
     body = "\n    ".join(emit(law, law_in, law_out, "numpy", "a"))
     step_in = [[f"q[{j}]" for j in range(5)], ["u[0]", "u[1]"], ["d0[0]", "d0[1]"],
                ["dm[0]", "dm[1]"], ["d1[0]", "d1[1]"], [f"pl[{j}]" for j in range(5)], ["h"]]
     step_out = [[f"qn{j}" for j in range(5)]]
     sbody = "\n    ".join(emit(step, step_in, step_out, "numpy", "b"))
     return (f"def law(q, r, cp, pl, dnow):\n    {body}\n"
-            f"    return u1, u2, tau1, tau2, s1, s2, pn, sat\n\n"
+            f"    return u1, u2, tau1, tau2, s1, s2, pn, sat, arr\n\n"
             f"def step(q, u, d0, dm, d1, pl, h):\n    {sbody}\n"
             f"    return qn0, qn1, qn2, qn3, qn4\n")
 
 
 @cache
-def numpy_functions(accel_estimate: str) -> tuple:
-    """The law and the plant step as NumPy functions generated from the same CasADi code."""
+def numpy_functions(accel_estimate: str, blend: bool = True, arrival: bool = True) -> tuple:
+    """The law and the plant step as NumPy functions generated from the same CasADi code.
+
+    ``blend`` and ``arrival`` select the law variant, as for :func:`compiled_kernel`.
+    """
     namespace: dict = {"np": np}
-    code = compile(_np_source(accel_estimate), f"<wmr_opt numpy kernel {accel_estimate}>",
-                   "exec")
+    code = compile(_np_source(accel_estimate, blend, arrival),
+                   f"<wmr_opt numpy kernel {accel_estimate}>", "exec")
     exec(code, namespace)  # noqa: S102 - our own generated source
     return namespace["law"], namespace["step"]
 

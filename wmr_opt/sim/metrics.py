@@ -72,6 +72,11 @@ def _per_live_second(count: str) -> Callable[[Accs, float], np.ndarray]:
     return lambda a, dt: a[count] / (a["count_all"] * dt)
 
 
+def _arrived_at(a: Accs, dt: float) -> np.ndarray:
+    t = np.where(a["last_not_arrived_s"] < 0, 0.0, a["last_not_arrived_s"] + dt)
+    return np.where(_diverged(a) | (a["arrived_last"] < 0.5), np.inf, t)
+
+
 def _copy(name: str) -> Callable[[Accs, float], np.ndarray]:
     return lambda a, dt: a[name].copy()
 
@@ -109,6 +114,9 @@ METRICS: tuple[Metric, ...] = (
            False, False, lambda a, dt: _diverged(a)),
     Metric("diverged_at_s", "s", "time of divergence [s] (inf if it did not diverge)", True,
            False, _copy("diverged_at_s")),
+    Metric("arrived_at_s", "s",
+           "time from which the law stays in its arrival mode, holding the goal [s] "
+           "(inf if never)", False, True, _arrived_at),
     Metric("final_error_m", "m", "position error at the last control instant [m]", False,
            True, _unless_diverged(lambda a: a["last_err_m"])),
 )
