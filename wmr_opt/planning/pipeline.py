@@ -6,7 +6,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -146,8 +148,32 @@ def plan_path(planning_map: PlanningMap, disk_sides: int = DEFAULT_DISK_SIDES) -
     return PlanResult(planning_map, free, planner, shortest, smoothed, trajectory)
 
 
+def with_start_pose(planning_map: PlanningMap,
+                    start_pose: tuple[float, float, float]) -> PlanningMap:
+    """The map with its start point and start heading replaced by a robot's pose.
+
+    Parameters
+    ----------
+    planning_map : PlanningMap
+        The map.
+    start_pose : tuple of float
+        ``(x_m, y_m, phi_rad)``: the robot's initial position [m] and heading [rad].
+
+    Returns
+    -------
+    PlanningMap
+        The same map starting at ``(x_m, y_m)`` heading ``phi_rad``.
+    """
+    x, y, phi = (float(v) for v in start_pose)
+    if not all(math.isfinite(v) for v in (x, y, phi)):
+        raise ConfigError(f"initial: expected a finite start pose, got {start_pose}")
+    return dataclasses.replace(planning_map, start=(x, y), start_heading_rad=phi)
+
+
 def trajectory_from_map(path: str | Path, speed_mps: float | None = None,
-                        max_accel_mps2: float | None = None) -> PathTrajectory:
+                        max_accel_mps2: float | None = None,
+                        start_pose: tuple[float, float, float] | None = None
+                        ) -> PathTrajectory:
     """Load a map file, plan the shortest path, smooth it and time it.
 
     Parameters
@@ -158,13 +184,25 @@ def trajectory_from_map(path: str | Path, speed_mps: float | None = None,
         Cruise speed [m/s]; the map's ``speed_mps`` by default.
     max_accel_mps2 : float, optional
         Peak ramp acceleration [m/s^2]; the map's ``max_accel_mps2`` by default.
+    start_pose : tuple of float, optional
+        ``(x_m, y_m, phi_rad)``: plan from this pose (the robot's initial position [m] and
+        heading [rad]) instead of the map's ``start`` and ``start_heading_deg``.
 
     Returns
     -------
     PathTrajectory
         The timed reference (x_r, y_r, phi_r and derivatives to third order).
     """
-    result = plan_path(load_map(path))
+    planning_map = load_map(path)
+    if start_pose is not None:
+        planning_map = with_start_pose(planning_map, start_pose)
+    try:
+        result = plan_path(planning_map)
+    except GeometryError as err:
+        if start_pose is None:
+            raise
+        raise GeometryError(f"initial: the start pose {tuple(start_pose)} on map {path}: "
+                            f"{err}") from err
     if speed_mps is None and max_accel_mps2 is None:
         return result.trajectory
     return timed_trajectory(result.smoothed.path,

@@ -28,6 +28,9 @@ from wmr_opt.trajectory import (
     WaypointTrajectory,
 )
 
+#: A robot's initial pose ``(x_m, y_m, phi_rad)`` [m, m, rad], or None.
+StartPose = tuple[float, float, float] | None
+
 
 @dataclass(frozen=True)
 class CircleReference:
@@ -45,8 +48,8 @@ class CircleReference:
     def __post_init__(self) -> None:
         check_fields(self, "reference")
 
-    def trajectory(self, duration_s: float) -> Trajectory:
-        """The reference over ``duration_s`` [s]."""
+    def trajectory(self, duration_s: float, start_pose: StartPose = None) -> Trajectory:
+        """The reference over ``duration_s`` [s] (``start_pose`` is not used)."""
         return CircleTrajectory(self.center_m, self.radius_m, self.speed_mps,
                                 math.radians(self.start_angle_deg), duration_s, self.clockwise)
 
@@ -64,8 +67,8 @@ class LineReference:
     def __post_init__(self) -> None:
         check_fields(self, "reference")
 
-    def trajectory(self, duration_s: float) -> Trajectory:
-        """The reference over ``duration_s`` [s]."""
+    def trajectory(self, duration_s: float, start_pose: StartPose = None) -> Trajectory:
+        """The reference over ``duration_s`` [s] (``start_pose`` is not used)."""
         return LineTrajectory(self.start_m, math.radians(self.heading_deg), self.speed_mps,
                               duration_s)
 
@@ -84,8 +87,8 @@ class FigureEightReference:
     def __post_init__(self) -> None:
         check_fields(self, "reference")
 
-    def trajectory(self, duration_s: float) -> Trajectory:
-        """The reference over ``duration_s`` [s]."""
+    def trajectory(self, duration_s: float, start_pose: StartPose = None) -> Trajectory:
+        """The reference over ``duration_s`` [s] (``start_pose`` is not used)."""
         return FigureEightTrajectory(self.center_m, self.amplitude_m, self.period_s,
                                      duration_s)
 
@@ -106,8 +109,8 @@ class WaypointsReference:
     def __post_init__(self) -> None:
         check_fields(self, "reference")
 
-    def trajectory(self, duration_s: float) -> Trajectory:
-        """The reference (its own duration; ``duration_s`` is not used)."""
+    def trajectory(self, duration_s: float, start_pose: StartPose = None) -> Trajectory:
+        """The reference (its own duration; ``duration_s`` and ``start_pose`` are not used)."""
         return WaypointTrajectory(np.array(self.points_m), self.speed_mps, self.max_accel_mps2)
 
 
@@ -130,15 +133,30 @@ class PlanReference:
     def __post_init__(self) -> None:
         check_fields(self, "reference")
 
-    def trajectory(self, duration_s: float) -> Trajectory:
-        """The planned reference (its own duration; ``duration_s`` is not used)."""
+    def trajectory(self, duration_s: float, start_pose: StartPose = None) -> Trajectory:
+        """The planned reference (its own duration; ``duration_s`` is not used).
+
+        Parameters
+        ----------
+        duration_s : float
+            Not used [s].
+        start_pose : tuple of float, optional
+            ``(x_m, y_m, phi_rad)``, the robot's initial pose (``[initial]``): the planner
+            starts there, heading ``phi_rad``, instead of at the map's start point and
+            start heading.
+
+        Returns
+        -------
+        Trajectory
+            The planned, smoothed and timed reference.
+        """
         from wmr_opt.planning import trajectory_from_map
 
         path = Path(self.map)
         if not path.is_file():
             raise ConfigError(f"reference.map: no such map file {path}")
         return trajectory_from_map(path, speed_mps=self.speed_mps,
-                                   max_accel_mps2=self.max_accel_mps2)
+                                   max_accel_mps2=self.max_accel_mps2, start_pose=start_pose)
 
 
 #: Reference kinds and their declarations.
