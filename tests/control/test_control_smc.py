@@ -42,9 +42,9 @@ def test_guidance_signals_match_central_differences():
     def signals(t):
         q = sol.sol(t)
         r = ref.evaluate(np.array(t))
-        refv = np.concatenate([r.x.ravel(), r.y.ravel()])
+        refv = np.concatenate([r.x.ravel(), r.y.ravel(), r.phi[:3].ravel(), [0.0]])
         vd = b1 * (u_of(t)[0] + d[0])  # the true forward acceleration
-        out = g(q, refv, gamma, vd, 1e-6)
+        out = g(q, refv, gamma, vd, 1e-6, 0.0)
         return [np.array(o).ravel() for o in out]
 
     h = 1e-4
@@ -62,6 +62,7 @@ def test_guidance_signals_match_central_differences():
 def _law_outputs(q, ref, cfg=None):
     cfg = cfg or SMCConfig()
     cp = cfg.parameter_vector(RobotParams(), UncertaintyBox())
+    ref = list(ref) + [0.0] * (12 - len(ref))  # phi_r, its derivatives, not stopped
     out = control_law(cfg.accel_estimate)(q, ref, cp, RobotParams().as_vector(), [0.0, 0.0])
     return [float(o) for o in out]
 
