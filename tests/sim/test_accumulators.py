@@ -46,9 +46,10 @@ def test_kernel_rows_and_start_values_come_from_the_declaration():
     assert start.shape == (len(ACCUMULATORS), 3)
     for row, acc in zip(start, ACCUMULATORS, strict=True):
         assert np.array_equal(row, np.full(3, acc.start)), acc.name
-    # only the divergence check's two rows are written by hand
+    # only the divergence check's and the arrival flag's rows are written by the kernel
     assert {ACCUMULATORS[j].name for j in range(len(ACCUMULATORS))
-            if j not in updated()} == {"alive", "diverged_at_s"}
+            if j not in updated()} == {"alive", "diverged_at_s", "last_not_arrived_s",
+                                       "arrived_last"}
 
 
 def test_metric_name_sets_are_derived_from_the_declaration():
@@ -75,7 +76,7 @@ def test_a_toy_accumulator_appears_in_both_generated_back_ends():
     acc = [np.zeros(2) for _ in TOY]
     sig = dict(t=0.5, err=np.zeros(2), tau1=np.zeros(2), tau2=np.zeros(2),
                s1=np.array([-2.0, 3.0]), s2=np.zeros(2), pn=np.ones(2), sat=np.array([1.0, 0.0]),
-               live=np.array([1.0, 0.0]), after=np.zeros(2), arr=np.zeros(2))
+               live=np.array([1.0, 0.0]), after=np.zeros(2))
     new = dict(zip([TOY[j].name for j in rows],
                    update(acc, [sig[n] for n in SIGNAL_NAMES]), strict=True))
     assert list(new["sum_abs_s1"]) == [2.0, 0.0]
@@ -134,7 +135,7 @@ def test_generated_c_and_numpy_updates_agree(tmp_path):
                "s1": rng.normal(size=n) * (rng.random(n) > 0.1),  # exact zeros too
                "s2": rng.normal(size=n), "pn": np.abs(rng.normal(0.1, 0.01, n)),
                "sat": (rng.random(n) > 0.7).astype(float), "live": live,
-               "after": live * (k >= 50), "arr": (rng.random(n) > 0.5).astype(float)}
+               "after": live * (k >= 50)}
         table = kernel.aligned_copy(np.stack([sig[name] for name in SIGNAL_NAMES]))
         c_update(n, kernel.as_pointer(table), kernel.as_pointer(acc_c))
         for j, value in zip(rows, np_update(acc_np, [sig[name] for name in SIGNAL_NAMES]),

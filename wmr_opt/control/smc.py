@@ -9,6 +9,11 @@ Corrections to the paper (docs/equations.md §2): the sign of ``u2n`` is ``+``; 
 four-quadrant ``atan2``; ``M = wrap(Psi - phi)`` in (-pi, pi]; ``s1`` uses the signed
 speed ``v``; ``|p|`` is guarded away from 0; the acceleration inside ``Psi''`` is an
 explicit choice (``nominal``, ``equivalent`` or ``true``).
+
+From rest to rest (docs/equations.md §6): below ``heading_blend_speed_mps`` the heading
+target blends into the reference heading (:mod:`wmr_opt.control.heading`), and once the
+reference has stopped with the robot within tolerance the law holds the pose
+(:mod:`wmr_opt.control.arrival`).
 """
 
 from __future__ import annotations

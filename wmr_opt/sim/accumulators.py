@@ -10,8 +10,10 @@ the C kernel's loop body and into a NumPy function, so both back ends compute th
 formulas from the same entry. Updates are simultaneous: every update sees the values of
 the previous instant, whatever the order of the entries.
 
-Two accumulators, ``alive`` and ``diverged_at_s``, have no update here: the kernel's
-divergence check sets them before the updates run (see :mod:`wmr_opt.sim.kernel`).
+Four accumulators have no update here: the kernel's divergence check sets ``alive`` and
+``diverged_at_s`` before the updates run, and the kernel sets ``last_not_arrived_s`` and
+``arrived_last`` from the law's arrival flag (docs/equations.md §6; see
+:mod:`wmr_opt.sim.kernel`).
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ import numpy as np
 from wmr_opt.sim.codegen import emit
 
 #: Signals of one control instant, as the accumulator updates see them.
-SIGNAL_NAMES = ("t", "err", "tau1", "tau2", "s1", "s2", "pn", "sat", "live", "after", "arr")
+SIGNAL_NAMES = ("t", "err", "tau1", "tau2", "s1", "s2", "pn", "sat", "live", "after")
 SIGNAL_DESCRIPTIONS = {
     "t": "time of the control instant [s]",
     "err": "position error |(x, y) - (x_r, y_r)| [m]",
@@ -38,7 +40,6 @@ SIGNAL_DESCRIPTIONS = {
     "sat": "1 when a wheel torque is at its limit, else 0",
     "live": "1 while the sample runs, 0 from its divergence on",
     "after": "live, inside the RMS window (t >= rms_after_s), else 0",
-    "arr": "1 while the law is in its arrival mode (docs/equations.md §6), else 0",
 }
 
 Update = Callable[[Mapping[str, ca.SX], Mapping[str, ca.SX]], ca.SX]
@@ -136,13 +137,12 @@ ACCUMULATORS: tuple[Accumulator, ...] = (
                 "time of divergence [s] (inf: none; kernel-managed)"),
     Accumulator("last_err_m", 0.0, _hold_while_live("last_err_m", lambda a, s: s["err"]),
                 "error at the last live instant [m]"),
-    Accumulator("last_not_arrived_s", -1.0,
-                _hold_while_live("last_not_arrived_s",
-                                 lambda a, s: ca.if_else(s["arr"] > 0.5, a["last_not_arrived_s"],
-                                                         s["t"])),
-                "last live instant outside the arrival mode [s] (-1: none)"),
-    Accumulator("arrived_last", 0.0, _hold_while_live("arrived_last", lambda a, s: s["arr"]),
-                "arrival flag at the last live instant"),
+    Accumulator("last_not_arrived_s", -1.0, None,
+                "last live instant outside the arrival mode of the law [s] (-1: none; "
+                "kernel-managed)"),
+    Accumulator("arrived_last", 0.0, None,
+                "1 when the law was in its arrival mode at the last live instant "
+                "(kernel-managed)"),
     Accumulator("has_prev", 0.0, _hold_while_live("has_prev", lambda a, s: 1.0),
                 "1 once a torque was applied (prev_tau* are valid)"),
 )

@@ -448,6 +448,8 @@ def _run_numpy(accel_estimate: str, arrays: _KernelArrays, record: bool,
         live = alive & ok
         A["diverged_at_s"] = np.where(alive & ~ok, t, A["diverged_at_s"])
         A["alive"] = live.astype(float)
+        A["last_not_arrived_s"] = np.where(live & (arr < 0.5), t, A["last_not_arrived_s"])
+        A["arrived_last"] = np.where(live, arr, A["arrived_last"])
         lv = live.astype(float)
         u1, u2, tau1, tau2 = lv * u1, lv * u2, lv * tau1, lv * tau2
         if tr is not None:
@@ -456,7 +458,7 @@ def _run_numpy(accel_estimate: str, arrays: _KernelArrays, record: bool,
                 tr[k, j] = val
         after = lv if t >= rms_after - 1e-12 else np.zeros(n)
         sig = dict(t=t, err=err, tau1=tau1, tau2=tau2, s1=s1, s2=s2, pn=pn, sat=sat, live=lv,
-                   after=after, arr=arr)
+                   after=after)
         with np.errstate(all="ignore"):
             new = update(list(A.values()), [sig[name] for name in SIGNAL_NAMES])
         A.update(zip(rows, new, strict=True))  # a constant update stays a scalar

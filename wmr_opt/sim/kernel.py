@@ -120,6 +120,8 @@ void wmr_simulate(int64_t n, int64_t n_periods, int64_t n_sub, double h,
             const double live = (alive > 0.5 && ok > 0.5) ? 1.0 : 0.0;
             ${diverged_at} = (alive > 0.5 && ok < 0.5) ? t : ${diverged_at};
             ${alive} = live;
+            ${last_not_arrived} = (live > 0.5 && arr < 0.5) ? t : ${last_not_arrived};
+            ${arrived_last} = (live > 0.5) ? arr : ${arrived_last};
             u[i] = live * u[i];
             u[n + i] = live * u[n + i];
             tau1 = live * tau1;
@@ -189,7 +191,8 @@ def _c_source(accel_estimate: str,
         accel_estimate=control_law(accel_estimate, blend, arrival).name(), n_ref=N_REF,
         law_body=_law_body(accel_estimate, blend, arrival),
         step_body=_step_body(), acc_body=acc_body, alive=acc["alive"],
-        diverged_at=acc["diverged_at_s"], **trace)
+        diverged_at=acc["diverged_at_s"], last_not_arrived=acc["last_not_arrived_s"],
+        arrived_last=acc["arrived_last"], **trace)
 
 
 CFLAGS = ("-O3", "-march=native", "-mprefer-vector-width=512", "-ffast-math", "-fopenmp-simd",
