@@ -112,6 +112,12 @@ def test_arrival_mode_holds_the_goal_with_the_reference_heading():
     out = _law(ahead, [*goal, 1.0])
     assert out[9] == 1.0 and out[4] > 0  # s1 = v - p.h > 0: u1 brakes / reverses
     assert out[0] < 0
+    # 5 mm ahead: not arrived, but still held (the hold corrects the error along phi_r)
+    far_ahead = [1.0 + 0.005 * math.cos(0.5), 2.0 + 0.005 * math.sin(0.5), 0.5, 0.0, 0.0]
+    out = _law(far_ahead, [*goal, 1.0])
+    assert out[9] == 0.0
+    assert out[4] == pytest.approx(5.0 * 0.005, rel=1e-9)  # hold: s1 = 0 - p.h = gamma e_h
+    assert out[0] < 0
 
 
 def test_blend_speed_must_exceed_the_guard():

@@ -1,8 +1,9 @@
 """The arrival mode of the law: holding the goal pose once the reference has stopped.
 
 When the reference has stopped (``t >= duration_s``) and the robot is within
-``arrival_position_tol_m`` of the goal and ``arrival_heading_tol_rad`` of the goal
-heading, the two surfaces are redefined for holding the pose (docs/equations.md §6):
+``arrival_heading_tol_rad`` of the goal heading and ``arrival_position_tol_m`` of the line
+through the goal along it, the two surfaces are redefined for holding the pose
+(docs/equations.md §6.2):
 
 * speed: ``s1 = v - p . h`` with ``h = (cos phi, sin phi)``, a *signed* speed target, so
   the robot may back up to the goal instead of turning round to drive forwards to it;
@@ -21,8 +22,15 @@ import casadi as ca
 from wmr_opt.model.angles import wrap_angle
 
 
-def arrived_flag(q: ca.SX, ref: ca.SX, position_tol: ca.SX, heading_tol: ca.SX) -> ca.SX:
-    """1 where the reference has stopped and the pose is within both tolerances, else 0.
+def arrival_flags(q: ca.SX, ref: ca.SX, position_tol: ca.SX, heading_tol: ca.SX
+                  ) -> tuple[ca.SX, ca.SX]:
+    """Whether the law holds the goal pose, and whether the robot has arrived.
+
+    The law holds the pose where the reference has stopped, the heading is within
+    ``heading_tol`` of ``phi_r`` and the error *across* ``phi_r`` within ``position_tol``:
+    the error along the heading is what the hold mode corrects itself (its signed speed
+    target), so a push along the heading does not throw the law out of the mode. The robot
+    has arrived where, in addition, the whole position error is within ``position_tol``.
 
     Parameters
     ----------
@@ -35,13 +43,15 @@ def arrived_flag(q: ca.SX, ref: ca.SX, position_tol: ca.SX, heading_tol: ca.SX) 
 
     Returns
     -------
-    casadi.SX
-        The flag (0 or 1).
+    tuple of casadi.SX
+        ``(hold, arrived)``, each 0 or 1.
     """
-    err = ca.sqrt((q[0] - ref[0]) ** 2 + (q[1] - ref[4]) ** 2)
+    ex, ey = q[0] - ref[0], q[1] - ref[4]
+    across = ca.fabs(-ex * ca.sin(ref[8]) + ey * ca.cos(ref[8]))
     heading_err = ca.fabs(wrap_angle(ref[8] - q[2]))
-    return ca.logic_and(ca.logic_and(ref[11] > 0.5, err < position_tol),
+    hold = ca.logic_and(ca.logic_and(ref[11] > 0.5, across < position_tol),
                         heading_err < heading_tol)
+    return hold, ca.logic_and(hold, ca.sqrt(ex * ex + ey * ey) < position_tol)
 
 
 def hold_surfaces(q: ca.SX, p: ca.SX, vt_dot: ca.SX, ref: ca.SX, rho: ca.SX

@@ -25,7 +25,7 @@ import casadi as ca
 import numpy as np
 
 from wmr_opt.config import Table, check_fields, key
-from wmr_opt.control.arrival import arrived_flag, hold_surfaces, signed_speed_target
+from wmr_opt.control.arrival import arrival_flags, hold_surfaces, signed_speed_target
 from wmr_opt.control.heading import blended_heading, plain_heading
 from wmr_opt.control.limits import saturate_expr
 from wmr_opt.errors import ConfigError
@@ -265,7 +265,9 @@ def control_law(accel_estimate: str = "nominal", blend: bool = True, arrival: bo
     present disturbance, used only by ``accel_estimate="true"``).
     Outputs: :data:`LAW_OUTPUT_NAMES` — the applied ``u1, u2`` [N m] after the wheel-torque
     limit, the wheel torques, the surfaces, ``|p|``, a saturation flag, ``M`` and the
-    arrival flag (docs/equations.md §6: the surfaces and ``M`` are then the hold mode's).
+    arrival flag (1 where the law holds the stopped reference's pose and the robot is within
+    the position tolerance; docs/equations.md §6.2: while the law holds the pose, the
+    surfaces and ``M`` are the hold mode's).
     """
     if accel_estimate not in ACCEL_ESTIMATES:
         raise ConfigError(f"controller.accel_estimate: expected one of {ACCEL_ESTIMATES}, "
@@ -302,8 +304,8 @@ def control_law(accel_estimate: str = "nominal", blend: bool = True, arrival: bo
         layers = (ca.fmax(c["phi1"], ca.fmin(c["g1"], c["g2"]) * c["pos_tol"]),
                   ca.fmax(c["phi2"], c["rho"] * c["head_tol"]))
         u1a, u2a = _control_terms(hold["fp"], hold["h"], hold["s1"], hold["s2"], layers, c)
-        arrived = arrived_flag(q, ref, c["pos_tol"], c["head_tol"])
-        u1, u2, s1, s2, M = (ca.if_else(arrived, b, a) for a, b in
+        hold_on, arrived = arrival_flags(q, ref, c["pos_tol"], c["head_tol"])
+        u1, u2, s1, s2, M = (ca.if_else(hold_on, b, a) for a, b in
                              ((u1, u1a), (u2, u2a), (s1, hold["s1"]), (s2, hold["s2"]),
                               (M, hold["M"])))
     tau_max = c["tau_max"]
