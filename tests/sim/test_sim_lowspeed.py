@@ -116,3 +116,25 @@ def test_plan_reference_starts_from_the_robots_pose(tmp_path):
     default = spec.trajectory(10.0).evaluate(np.array([0.0]))
     assert (default.x[0][0], default.y[0][0]) == pytest.approx((0.15, 0.15), abs=1e-12)
     assert default.phi[0][0] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_arrival_metric_agrees_between_back_ends():
+    from wmr_opt.control.smc import CONTROLLER_PARAM_NAMES, SMCConfig
+    from wmr_opt.model.params import PlantBatch, RobotParams, UncertaintyBox
+    from wmr_opt.sim.batch import BatchInputs, RunSettings, simulate_batch
+    from wmr_opt.trajectory import WaypointTrajectory
+
+    traj = WaypointTrajectory(np.array([[0.0, 0.0], [0.04, 0.03]]), 0.1, 0.05)
+    cp = SMCConfig(boundary_layer=(0.005, 0.01)).parameter_vector(RobotParams(),
+                                                                   UncertaintyBox())
+    plants = PlantBatch(np.array([RobotParams().as_vector()] * 2), np.array([[0.3, 0.3]] * 2))
+    cps = np.stack([cp, cp])
+    cps[1, CONTROLLER_PARAM_NAMES.index("arrival_position_tol_m")] = 0.0  # mode off
+    q0 = np.array([0.0, 0.0, math.atan2(0.03, 0.04), 0.0, 0.0])
+    settings = RunSettings(duration_s=traj.duration_s + 1.0, rms_after_s=0.5)
+    out = {b: simulate_batch(traj, BatchInputs(plants, cps, q0), settings, backend=b).metrics
+           for b in ("c", "numpy")}
+    for metrics in out.values():
+        assert traj.duration_s <= metrics["arrived_at_s"][0] < traj.duration_s + 0.5
+        assert math.isinf(metrics["arrived_at_s"][1])
+    assert out["c"]["arrived_at_s"][0] == out["numpy"]["arrived_at_s"][0]
