@@ -115,8 +115,8 @@ METRICS: tuple[Metric, ...] = (
     Metric("diverged_at_s", "s", "time of divergence [s] (inf if it did not diverge)", True,
            False, _copy("diverged_at_s")),
     Metric("arrived_at_s", "s",
-           "time from which the law stays in its arrival mode, holding the goal [s] "
-           "(inf if never)", False, True, _arrived_at),
+           "time from which the robot stays arrived: reference stopped, pose held within "
+           "the arrival tolerances [s] (inf if never)", False, True, _arrived_at),
     Metric("final_error_m", "m", "position error at the last control instant [m]", False,
            True, _unless_diverged(lambda a: a["last_err_m"])),
 )
