@@ -46,9 +46,10 @@ def test_kernel_rows_and_start_values_come_from_the_declaration():
     assert start.shape == (len(ACCUMULATORS), 3)
     for row, acc in zip(start, ACCUMULATORS, strict=True):
         assert np.array_equal(row, np.full(3, acc.start)), acc.name
-    # only the divergence check's two rows are written by hand
+    # only the divergence check's and the arrival flag's rows are written by the kernel
     assert {ACCUMULATORS[j].name for j in range(len(ACCUMULATORS))
-            if j not in updated()} == {"alive", "diverged_at_s"}
+            if j not in updated()} == {"alive", "diverged_at_s", "last_not_arrived_s",
+                                       "arrived_last"}
 
 
 def test_metric_name_sets_are_derived_from_the_declaration():

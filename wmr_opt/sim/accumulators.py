@@ -10,8 +10,10 @@ the C kernel's loop body and into a NumPy function, so both back ends compute th
 formulas from the same entry. Updates are simultaneous: every update sees the values of
 the previous instant, whatever the order of the entries.
 
-Two accumulators, ``alive`` and ``diverged_at_s``, have no update here: the kernel's
-divergence check sets them before the updates run (see :mod:`wmr_opt.sim.kernel`).
+Four accumulators have no update here: the kernel's divergence check sets ``alive`` and
+``diverged_at_s`` before the updates run, and the kernel sets ``last_not_arrived_s`` and
+``arrived_last`` from the law's arrival flag (docs/equations.md §6; see
+:mod:`wmr_opt.sim.kernel`).
 """
 
 from __future__ import annotations
@@ -135,6 +137,12 @@ ACCUMULATORS: tuple[Accumulator, ...] = (
                 "time of divergence [s] (inf: none; kernel-managed)"),
     Accumulator("last_err_m", 0.0, _hold_while_live("last_err_m", lambda a, s: s["err"]),
                 "error at the last live instant [m]"),
+    Accumulator("last_not_arrived_s", -1.0, None,
+                "last live instant outside the arrival mode of the law [s] (-1: none; "
+                "kernel-managed)"),
+    Accumulator("arrived_last", 0.0, None,
+                "1 when the law was in its arrival mode at the last live instant "
+                "(kernel-managed)"),
     Accumulator("has_prev", 0.0, _hold_while_live("has_prev", lambda a, s: 1.0),
                 "1 once a torque was applied (prev_tau* are valid)"),
 )
