@@ -102,14 +102,15 @@ def _hand_heading(p, pd, phi, p_min):
 ])
 def test_guard_rescales_p_to_p_min_and_keeps_its_direction(q, case):
     # ref: x_r = 0 moving at 0.1 m/s in x, y'' = 0.05; gamma 5: p = r' - 5 (q - r)
-    ref = [0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.05, 0.0]
-    cfg = SMCConfig()
+    ref = [0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.05, 0.0] + [0.0] * 4  # phi_r.., not stopped
+    cfg = SMCConfig(heading_blend_speed_mps=0.0)  # the guard alone, without the blend
     p_min = cfg.p_min_mps
     x, y, phi, v, w = q
     p = (0.1 - 5.0 * x, 0.0 - 5.0 * y)
     pd = (0.0 - 5.0 * (v * math.cos(phi) - 0.1), 0.05 - 5.0 * v * math.sin(phi))
     psi, psid = _hand_heading(p, pd, phi, p_min)
-    g = [np.array(o).ravel() for o in guidance_signals()(q, ref, [5.0, 5.0], 0.0, p_min)]
+    g = [np.array(o).ravel() for o in guidance_signals()(q, ref, [5.0, 5.0], 0.0, p_min,
+                                                          0.0)]
     assert g[0] == pytest.approx(p, abs=1e-15) and g[1] == pytest.approx(pd, abs=1e-15)
     assert g[3][0] == pytest.approx(math.hypot(*p), rel=1e-12)  # |p| reported unguarded
     assert g[5][0] == pytest.approx(psi, abs=1e-12), case

@@ -123,6 +123,7 @@ def _loop(link: Link, scenario: Scenario, period: float, limit_Nm: float,
     for k in range(n):
         out = [float(x) for x in law(q, table[k], cp, pl, [0.0, 0.0])]
         u1, u2, tau1, tau2, s1, s2, pn, sat = out[:8]
+        arrived = out[9] if len(out) > 9 else 0.0
         err = math.hypot(q[0] - table[k][0], q[1] - table[k][4])
         if not (math.isfinite(err + u1 + u2) and err < scenario.simulation.error_bound_m):
             diverged_at = k * period
@@ -137,7 +138,7 @@ def _loop(link: Link, scenario: Scenario, period: float, limit_Nm: float,
         else:
             sent = start + k * period  # simulated time
         status = link.torque(tau1, tau2, timeout_s=0.8 * period if realtime else 5.0)
-        rows.append((k * period, q[0], q[1], err, tau1, tau2, s1, s2, pn, sat))
+        rows.append((k * period, q[0], q[1], err, tau1, tau2, s1, s2, pn, sat, arrived))
         if status is None:  # lost: carry the prediction on; the encoders catch up later
             q = odo.predict(period, u_cmd, start=q)
             continue
@@ -151,7 +152,7 @@ def _loop(link: Link, scenario: Scenario, period: float, limit_Nm: float,
         # as this one did: predict over the time between the two sends
         q = odo.predict(start + (k + 1) * period - sent if realtime else period, u_cmd)
     names = ("t_s", "x_m", "y_m", "error_m", "tau1_Nm", "tau2_Nm", "s1", "s2",
-             "p_norm_mps", "saturated")
+             "p_norm_mps", "saturated", "arrived")
     data = np.array(rows, dtype=float).reshape(-1, len(names))
     return {name: data[:, j] for j, name in enumerate(names)}, diverged_at, trips
 

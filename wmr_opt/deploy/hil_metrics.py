@@ -30,8 +30,9 @@ def series_metrics(series: dict[str, np.ndarray], control_period_s: float,
     Parameters
     ----------
     series : dict of numpy.ndarray
-        ``t_s``, ``error_m``, ``tau1_Nm``, ``tau2_Nm``, ``s1``, ``s2``, ``p_norm_mps`` and
-        ``saturated`` (0/1), one value per control period, up to the end or the divergence.
+        ``t_s``, ``error_m``, ``tau1_Nm``, ``tau2_Nm``, ``s1``, ``s2``, ``p_norm_mps``,
+        ``saturated`` (0/1) and optionally ``arrived`` (0/1, the law's arrival flag), one
+        value per control period, up to the end or the divergence.
     control_period_s : float
         Control period [s].
     rms_after_s : float
@@ -57,6 +58,11 @@ def series_metrics(series: dict[str, np.ndarray], control_period_s: float,
         with np.errstate(all="ignore"):
             new = update(list(acc.values()), [sig[name] for name in SIGNAL_NAMES])
         acc.update(zip(rows, new, strict=True))
+    # set by the kernel from the law's arrival flag, not by the declared updates
+    arrived = np.asarray(series.get("arrived", np.zeros(values.shape[0])), dtype=float)
+    outside = values[arrived < 0.5, 0]
+    acc["last_not_arrived_s"] = np.array([outside.max() if outside.size else -1.0])
+    acc["arrived_last"] = np.array([arrived[-1] if arrived.size else 0.0])
     acc["alive"] = np.array([0.0 if math.isfinite(diverged_at_s) else 1.0])
     acc["diverged_at_s"] = np.array([diverged_at_s])
     column = np.stack([np.broadcast_to(np.asarray(acc[name], float), (1,))

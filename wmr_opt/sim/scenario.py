@@ -196,7 +196,9 @@ def scenario_from_dict(data: dict[str, Any], base_dir: Path | None = None) -> Sc
     samples = read_table(Samples, root.table("samples"))
     root.finish()
     return Scenario(robot=robot, nominal=nominal, uncertainty=box, controller=controller,
-                    reference_spec=ref_spec, reference=ref_spec.trajectory(sim.duration_s),
+                    reference_spec=ref_spec,
+                    reference=ref_spec.trajectory(sim.duration_s,
+                                                  start_pose=tuple(initial.state()[:3])),
                     initial=initial, disturbance=disturbance, simulation=sim,
                     samples=samples)
 
