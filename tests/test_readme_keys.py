@@ -9,7 +9,8 @@ import re
 from pathlib import Path
 
 from wmr_opt.config import key_fields
-from wmr_opt.sim.references import REFERENCE_KINDS
+from wmr_opt.planning.topp import TimingLimits
+from wmr_opt.sim.references import REFERENCE_KINDS, PlanTiming
 from wmr_opt.sim.scenario import TABLES, key_table_markdown
 
 README = Path(__file__).resolve().parents[1] / "README.md"
@@ -40,3 +41,6 @@ def test_every_declared_key_is_in_the_table():
     for kind, cls in REFERENCE_KINDS.items():
         for key, _spec, _default, _required in key_fields(cls):
             assert f"`reference.{key} ({kind})`" in table
+    for cls in (PlanTiming, TimingLimits):
+        for key, _spec, _default, _required in key_fields(cls):
+            assert f"`reference.timing.{key} (plan)`" in table

@@ -40,8 +40,9 @@ def _with_flag_names(err: ConfigError) -> ConfigError:
     """The error with a leading limit key replaced by its flag (``--key (key):``)."""
     msg = str(err)
     for key in LIMIT_KEYS:
-        if msg.startswith(key + ":"):
-            return ConfigError(f"{_flag(key)} ({key}){msg[len(key):]}")
+        for prefix in (f"timing.{key}:", f"{key}:"):
+            if msg.startswith(prefix):
+                return ConfigError(f"{_flag(key)} (timing.{key}):{msg[len(prefix):]}")
     return err
 
 

@@ -28,7 +28,7 @@ from wmr_opt.planning.geometry import (
 from wmr_opt.planning.search import PlannedPath, Planner
 from wmr_opt.planning.smoothing import SmoothedPath, smooth
 from wmr_opt.planning.timing import timed_trajectory
-from wmr_opt.trajectory import PathTrajectory
+from wmr_opt.trajectory import ArcLengthPath, PathTrajectory
 
 logger = logging.getLogger(__name__)
 
@@ -172,7 +172,8 @@ def with_start_pose(planning_map: PlanningMap,
 
 def trajectory_from_map(path: str | Path, speed_mps: float | None = None,
                         max_accel_mps2: float | None = None,
-                        start_pose: tuple[float, float, float] | None = None
+                        start_pose: tuple[float, float, float] | None = None,
+                        timing: Callable[[ArcLengthPath], PathTrajectory] | None = None
                         ) -> PathTrajectory:
     """Load a map file, plan the shortest path, smooth it and time it.
 
@@ -187,6 +188,9 @@ def trajectory_from_map(path: str | Path, speed_mps: float | None = None,
     start_pose : tuple of float, optional
         ``(x_m, y_m, phi_rad)``: plan from this pose (the robot's initial position [m] and
         heading [rad]) instead of the map's ``start`` and ``start_heading_deg``.
+    timing : callable, optional
+        Times the smoothed path (e.g. the time-optimal profile of
+        :func:`wmr_opt.planning.timing.time_path`); replaces the cruise timing.
 
     Returns
     -------
@@ -203,6 +207,8 @@ def trajectory_from_map(path: str | Path, speed_mps: float | None = None,
             raise
         raise GeometryError(f"initial: the start pose {tuple(start_pose)} on map {path}: "
                             f"{err}") from err
+    if timing is not None:
+        return timing(result.smoothed.path)
     if speed_mps is None and max_accel_mps2 is None:
         return result.trajectory
     return timed_trajectory(result.smoothed.path,

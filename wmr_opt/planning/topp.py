@@ -41,12 +41,13 @@ import math
 import time
 import warnings
 from collections.abc import Callable
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
+from wmr_opt.config import check_fields, key
 from wmr_opt.errors import ConfigError
 from wmr_opt.model.params import PlantBatch
 from wmr_opt.planning.topp_model import (
@@ -91,29 +92,25 @@ class TimingLimits:
         Tangential jerk [m/s^3]; 0 for no jerk bound.
     """
 
-    max_speed_mps: float = 0.1
-    max_accel_mps2: float = 0.05
-    max_lateral_accel_mps2: float = 0.1
-    wheel_speed_limit_radps: float = 5.0
-    wheel_torque_limit_Nm: float = 20.0
-    torque_reserve: float = 0.3
-    max_jerk_mps3: float = 0.1
+    max_speed_mps: float = key(0.1, "number", unit="m/s", minimum=0, exclusive=True,
+                               help="path speed limit")
+    max_accel_mps2: float = key(0.05, "number", unit="m/s^2", minimum=0, exclusive=True,
+                                help="tangential acceleration limit")
+    max_lateral_accel_mps2: float = key(0.1, "number", unit="m/s^2", minimum=0,
+                                        exclusive=True,
+                                        help="lateral (centripetal) acceleration limit")
+    wheel_speed_limit_radps: float = key(5.0, "number", unit="rad/s", minimum=0,
+                                         exclusive=True, help="speed limit of each wheel")
+    wheel_torque_limit_Nm: float = key(20.0, "number", unit="N m", minimum=0, exclusive=True,
+                                       help="torque limit of each wheel")
+    torque_reserve: float = key(0.3, "number", minimum=0, maximum=1, maximum_exclusive=True,
+                                help="fraction of the torque limit kept for the switching "
+                                     "terms")
+    max_jerk_mps3: float = key(0.1, "number", unit="m/s^3", minimum=0,
+                               help="tangential jerk limit; 0: none")
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                    or not math.isfinite(value):
-                raise ConfigError(f"{f.name}: expected a finite number, got {value!r}")
-            if f.name == "torque_reserve":
-                ok, what = 0.0 <= value < 1.0, "in [0, 1)"
-            elif f.name == "max_jerk_mps3":
-                ok, what = value >= 0.0, ">= 0 (0 = no jerk bound)"
-            else:
-                ok, what = value > 0.0, "> 0"
-            if not ok:
-                raise ConfigError(f"{f.name}: expected a value {what}, got {value!r}")
-            object.__setattr__(self, f.name, float(value))
+        check_fields(self, "timing")
 
     @property
     def usable_torque_Nm(self) -> float:

@@ -12,15 +12,26 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from wmr_opt.config import REQUIRED, Table, check_fields, key, read_table, table_values
+from wmr_opt.config import (
+    REQUIRED,
+    Table,
+    check_fields,
+    key,
+    key_fields,
+    read_table,
+    table_values,
+)
 from wmr_opt.errors import ConfigError
+from wmr_opt.model.params import RobotParams, UncertaintyBox
+from wmr_opt.planning.topp import TimingLimits
 from wmr_opt.trajectory import (
+    ArcLengthPath,
     CircleTrajectory,
     FigureEightTrajectory,
     LineTrajectory,
@@ -115,6 +126,40 @@ class WaypointsReference:
 
 
 @dataclass(frozen=True)
+class PlanTiming:
+    """``[reference.timing]`` of a plan reference: how the smoothed path is timed.
+
+    Its other keys are those of :class:`~wmr_opt.planning.topp.TimingLimits` (the limits of
+    the ``"optimal"`` profile), held in :attr:`limits`.
+    """
+
+    method: str = key("cruise", "string", choices=("cruise", "optimal"),
+                      help="cruise: the map's speed with ramps; optimal: minimum time under "
+                           "the limits")
+    grid_points: int = key(500, "integer", minimum=3,
+                           help="arc-length grid of the optimal profile")
+    nominal: bool = key(False, "boolean",
+                        help="bound the nominal plant's torques only (default: every vertex "
+                             "of the scenario's box, disturbance included)")
+    limits: TimingLimits = field(default_factory=TimingLimits)
+
+    def __post_init__(self) -> None:
+        check_fields(self, "reference.timing")
+
+    def values(self) -> dict[str, Any]:
+        """The resolved ``[reference.timing]`` table."""
+        return {**table_values(self), **table_values(self.limits)}
+
+
+def read_plan_timing(table: Table) -> PlanTiming:
+    """Read ``[reference.timing]`` (its own keys, then the limits'; unknown keys are errors)."""
+    own = {name: table.raw(name) for name, _s, _d, _r in key_fields(PlanTiming)
+           if table.has(name)}
+    timing = PlanTiming(**own)
+    return dataclasses.replace(timing, limits=read_table(TimingLimits, table))
+
+
+@dataclass(frozen=True)
 class PlanReference:
     """``kind = "plan"``: the planned, smoothed and timed path of a map file."""
 
@@ -129,11 +174,14 @@ class PlanReference:
                                  help="SHA-256 of the map file's content, written by the "
                                       "resolved scenario; a map that changed since is an "
                                       "error")
+    timing: PlanTiming = field(default_factory=PlanTiming)
 
     def __post_init__(self) -> None:
         check_fields(self, "reference")
 
-    def trajectory(self, duration_s: float, start_pose: StartPose = None) -> Trajectory:
+    def trajectory(self, duration_s: float, start_pose: StartPose = None,
+                   nominal: RobotParams | None = None, box: UncertaintyBox | None = None
+                   ) -> Trajectory:
         """The planned reference (its own duration; ``duration_s`` is not used).
 
         Parameters
@@ -144,6 +192,9 @@ class PlanReference:
             ``(x_m, y_m, phi_rad)``, the robot's initial pose (``[initial]``): the planner
             starts there, heading ``phi_rad``, instead of at the map's start point and
             start heading.
+        nominal, box : RobotParams, UncertaintyBox, optional
+            The plants whose wheel torques an ``"optimal"`` timing bounds (the nominal model
+            and, unless ``timing.nominal``, every vertex of the box).
 
         Returns
         -------
@@ -151,12 +202,22 @@ class PlanReference:
             The planned, smoothed and timed reference.
         """
         from wmr_opt.planning import trajectory_from_map
+        from wmr_opt.planning.timing import time_path, timing_plants
 
         path = Path(self.map)
         if not path.is_file():
             raise ConfigError(f"reference.map: no such map file {path}")
+        timing = None
+        if self.timing.method == "optimal":
+            plants = timing_plants(nominal, box, self.timing.nominal)
+
+            def timing(smooth_path: ArcLengthPath) -> Trajectory:
+                return time_path(smooth_path, "optimal", limits=self.timing.limits,
+                                 plants=plants, grid_points=self.timing.grid_points)[0]
+
         return trajectory_from_map(path, speed_mps=self.speed_mps,
-                                   max_accel_mps2=self.max_accel_mps2, start_pose=start_pose)
+                                   max_accel_mps2=self.max_accel_mps2, start_pose=start_pose,
+                                   timing=timing)
 
 
 #: Reference kinds and their declarations.
@@ -175,7 +236,10 @@ def read_reference(table: Table, base_dir: Path) -> AnyReference:
     A ``plan`` reference's map path is resolved against ``base_dir``.
     """
     kind = table.string("kind", "circle", tuple(REFERENCE_KINDS))
+    timing = read_plan_timing(table.table("timing")) if kind == "plan" else None
     spec = read_table(REFERENCE_KINDS[kind], table)
+    if timing is not None:
+        spec = dataclasses.replace(spec, timing=timing)
     if isinstance(spec, PlanReference):
         path = (base_dir / spec.map).resolve()
         if not path.is_file():
@@ -192,4 +256,7 @@ def read_reference(table: Table, base_dir: Path) -> AnyReference:
 def reference_values(spec: AnyReference) -> dict[str, Any]:
     """The resolved ``[reference]`` table: ``kind`` and the kind's keys."""
     kind = next(k for k, cls in REFERENCE_KINDS.items() if isinstance(spec, cls))
-    return {"kind": kind, **table_values(spec)}
+    values: dict[str, Any] = {"kind": kind, **table_values(spec)}
+    if isinstance(spec, PlanReference):
+        values["timing"] = spec.timing.values()
+    return values

@@ -23,6 +23,7 @@ from wmr_opt.control.smc import SMCConfig
 from wmr_opt.control.tuned import load_tuned
 from wmr_opt.errors import ConfigError, SimulationError
 from wmr_opt.model.params import PlantBatch, RobotParams, UncertaintyBox
+from wmr_opt.planning.topp import TimingLimits
 from wmr_opt.sim.batch import (
     BatchInputs,
     BatchResult,
@@ -34,6 +35,8 @@ from wmr_opt.sim.batch import (
 from wmr_opt.sim.references import (
     REFERENCE_KINDS,
     AnyReference,
+    PlanReference,
+    PlanTiming,
     read_reference,
     reference_values,
 )
@@ -179,6 +182,15 @@ def _check_timing(controller: SMCConfig, sim: SimulationSettings) -> None:
                        sim.rms_after_s, sim.duration_s)
 
 
+def _reference(spec: AnyReference, sim: SimulationSettings, initial: InitialState,
+               nominal: RobotParams, box: UncertaintyBox) -> Trajectory:
+    """The reference trajectory: from the robot's initial pose; a plan timed for its plants."""
+    pose = tuple(initial.state()[:3])
+    if isinstance(spec, PlanReference):
+        return spec.trajectory(sim.duration_s, start_pose=pose, nominal=nominal, box=box)
+    return spec.trajectory(sim.duration_s, start_pose=pose)
+
+
 def scenario_from_dict(data: dict[str, Any], base_dir: Path | None = None) -> Scenario:
     """Build a :class:`Scenario` from a parsed TOML document (see :func:`load_scenario`)."""
     base_dir = base_dir or Path.cwd()
@@ -197,8 +209,7 @@ def scenario_from_dict(data: dict[str, Any], base_dir: Path | None = None) -> Sc
     root.finish()
     return Scenario(robot=robot, nominal=nominal, uncertainty=box, controller=controller,
                     reference_spec=ref_spec,
-                    reference=ref_spec.trajectory(sim.duration_s,
-                                                  start_pose=tuple(initial.state()[:3])),
+                    reference=_reference(ref_spec, sim, initial, nominal, box),
                     initial=initial, disturbance=disturbance, simulation=sim,
                     samples=samples)
 
@@ -242,6 +253,9 @@ def key_table_markdown() -> str:
             for kind, ref_cls in REFERENCE_KINDS.items():
                 rows.extend((f"{k} ({kind})", d, u, h) for k, d, u, h in
                             key_rows(ref_cls, "reference"))
+            for timing_cls in (PlanTiming, TimingLimits):
+                rows.extend((f"{k} (plan)", d, u, h) for k, d, u, h in
+                            key_rows(timing_cls, "reference.timing"))
     for k, d, u, h in rows:
         lines.append(f"| `{k}` | {d} | {u} | {h.replace('|', chr(92) + '|')} |")
     return "\n".join(lines) + "\n"
