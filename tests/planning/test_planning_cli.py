@@ -127,7 +127,7 @@ mass_kg = 25.0
 [uncertainty]
 d_max_Nm = [0.1, 0.1]
 [controller]
-wheel_torque_limit_Nm = 0.3
+wheel_torque_limit_Nm = 0.2
 [reference]
 kind = "line"
 """, "scenario.toml")
@@ -136,4 +136,5 @@ kind = "line"
                                    "0.1", "--grid-points", "150", "--max-jerk-mps3", "0"])
     assert res.exit_code == 0, res.output
     doc = json.loads(res.output)
-    assert doc["timing"]["binding"]["wheel_torque"], "0.27 N m usable should bind"
+    # 0.18 N m usable binds; 0.27 N m bound only at the curvature steps the G2 repairs removed
+    assert doc["timing"]["binding"]["wheel_torque"], "0.18 N m usable should bind"

@@ -44,13 +44,16 @@ def test_repaired_path_is_free_bounded_short_and_honours_heading(heading_deg):
         assert abs(err) < 1e-6
 
 
-def test_infeasible_start_heading_is_still_collision_free_and_reported():
-    # Facing the wall corner 0.18 m away: no lead-in of radius 0.1 m fits, so the
-    # curvature bound cannot hold; the path must still stay free and say so.
+def test_start_heading_facing_a_wall_corner_turns_the_long_way_round():
+    # Facing the wall corner 0.18 m away: no fillet lead-in of radius 0.1 m fits; the
+    # tangent-circle repair turns the long way round, within the curvature and rate
+    # bounds, curvature-continuous.
     result = plan_path(map_from_dict({**TWO_WALLS, "start_heading_deg": -135.0}))
     check = check_path(result.smoothed.path, result.free, check_spacing_m=0.001)
     assert check.collision_free
-    assert result.smoothed.check.max_curvature_per_m > 10.0
+    assert result.smoothed.method == "circles"
+    assert check.max_curvature_per_m <= 10.0
+    assert check.max_curvature_rate_per_m2 <= 100.0
     ref = result.trajectory.evaluate(np.array([0.0]))
     assert ref.phi[0, 0] == pytest.approx(math.radians(-135.0), abs=1e-6)
 

@@ -97,9 +97,10 @@ def test_fillet_radius_uses_the_margin_or_the_legs():
     assert deviation == pytest.approx(DEVIATION_USE * 0.01, rel=1e-12)
     # a huge margin: the fillets of a 0.1 m step share its middle leg half and half
     step = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.1], [0.0, 0.1]])
-    _unit, radius, tan_half, _turn = _fillet_radii(step, np.zeros(4), 1.0)
-    assert radius[1] * tan_half[1] == pytest.approx(0.05, rel=1e-12)
-    assert radius[1] * tan_half[1] + radius[2] * tan_half[2] <= 0.1 + 1e-12
+    _unit, radius, tangent, _turn = _fillet_radii(step, np.zeros(4), 1.0)
+    assert tangent[1] == pytest.approx(0.05, rel=1e-12)
+    assert tangent[1] + tangent[2] <= 0.1 + 1e-12
+    assert tangent[1] == pytest.approx(radius[1] * math.tan(math.pi / 4), rel=1e-12)
 
 
 def test_fillet_pieces_are_connected_and_round_the_corner():

@@ -22,6 +22,11 @@ import numpy as np
 from wmr_opt.errors import GeometryError
 from wmr_opt.planning.geometry import FreeSpace
 from wmr_opt.planning.smoothing.fillet import DEVIATION_USE, fillet_path, lead_in_arc
+from wmr_opt.planning.smoothing.pieces import (
+    DEFAULT_MAX_CURVATURE_RATE_PER_M2,
+    Piece,
+    pieces_path,
+)
 from wmr_opt.planning.smoothing.spline import clean_polyline, cubic_spline
 from wmr_opt.planning.smoothing.tangent_circles import tangent_circle_path
 from wmr_opt.planning.smoothing.verify import PathCheck, check_path, max_curvature
@@ -36,6 +41,10 @@ _RADIUS_FACTOR = 1.25
 #: the quintic fit overshoots the curvature where an arc meets a line, so the first is
 #: usually rejected by the verification and a slightly larger one passes.
 _CIRCLE_RADIUS_FACTORS = (1.01, 1.03, 1.06, 1.12, 1.25)
+#: Clothoids are designed at the rate bound over this factor: the quintic fit overshoots
+#: ``|d kappa / ds|`` by ~14 % where a clothoid meets a line or an arc and by ~25 % where
+#: two clothoids meet (measured).
+_RATE_FACTOR = 1.3
 #: A tangent-circle repair within this fraction of the allowed excess length is taken
 #: at once; a longer one is compared with the margin re-plans (the shortest wins).
 _NEAR_FRACTION = 0.1
@@ -73,7 +82,8 @@ class SmoothedPath:
 
 def _aim_lead_in(poly: np.ndarray, heading: float, radius: float,
                  replan_from: Callable[[tuple[float, float]], np.ndarray | None],
-                 reverse_turn: bool = False, iterations: int = 4) -> np.ndarray:
+                 reverse_turn: bool = False, iterations: int = 4,
+                 rate: float = math.inf) -> np.ndarray:
     """Re-plan from the end of the lead-in arc until the arc aims at the first corner.
 
     The lead-in arc leaves the start along ``heading`` and ends where its tangent
@@ -81,7 +91,7 @@ def _aim_lead_in(poly: np.ndarray, heading: float, radius: float,
     that point, which may change the first corner, so the two are iterated.
     """
     for _ in range(iterations):
-        lead = lead_in_arc(poly[0], heading, poly[1], radius, reverse_turn)
+        lead = lead_in_arc(poly[0], heading, poly[1], radius, reverse_turn, rate)
         if lead is None or not lead[0]:
             return poly
         rest = replan_from((float(lead[1][0]), float(lead[1][1])))
@@ -122,31 +132,41 @@ class _Candidates:
         Curvature bound [1/m].
     max_length_m : float
         Length bound [m].
+    max_curvature_rate_per_m2 : float
+        Bound on ``|d kappa / ds|`` [1/m^2].
     """
 
     def __init__(self, free: FreeSpace, max_curvature_per_m: float,
-                 max_length_m: float) -> None:
+                 max_length_m: float, max_curvature_rate_per_m2: float = math.inf) -> None:
         self.free = free
         self.max_curvature_per_m = max_curvature_per_m
         self.max_length_m = max_length_m
+        self.max_curvature_rate_per_m2 = max_curvature_rate_per_m2
         self.found: list[SmoothedPath] = []
 
-    def score(self, c: SmoothedPath) -> tuple[bool, bool, float]:
-        """Sort key: within both bounds first, then within the curvature bound, then length."""
+    def score(self, c: SmoothedPath) -> tuple[bool, bool, bool, float]:
+        """Sort key: all bounds met, then the curvature bound, then the rate bound, then length."""
         k_ok = c.check.max_curvature_per_m <= self.max_curvature_per_m
+        r_ok = c.check.max_curvature_rate_per_m2 <= self.max_curvature_rate_per_m2
         l_ok = c.check.length_m <= self.max_length_m
-        return (not (k_ok and l_ok), not k_ok, c.check.length_m)
+        return (not (k_ok and l_ok and r_ok), not k_ok, not r_ok, c.check.length_m)
 
     def consider(self, path: ArcLengthPath, method: str, margin: float,
-                 poly: np.ndarray) -> SmoothedPath | None:
-        """Verify a path and keep it if collision-free; returned if also within both bounds."""
+                 poly: np.ndarray, rate_bound: bool = True) -> SmoothedPath | None:
+        """Verify a path and keep it if collision-free; returned if also within the bounds.
+
+        With ``rate_bound=False`` (the paper's cubic spline, accepted as before) the
+        ``|d kappa / ds|`` bound does not decide whether it is returned.
+        """
         cand = SmoothedPath(path, method, check_path(path, self.free), margin, poly)
         logger.debug("smoothing %s margin %.4g: free=%s kappa=%.3g length=%.4f", method,
                      margin, cand.check.collision_free, cand.check.max_curvature_per_m,
                      cand.check.length_m)
         if cand.check.collision_free:
             self.found.append(cand)
-            if not self.score(cand)[0]:
+            key = self.score(cand)
+            if not key[0] or (not rate_bound and not key[1]
+                              and cand.check.length_m <= self.max_length_m):
                 return cand
         return None
 
@@ -157,10 +177,12 @@ class _Candidates:
 
 def _circle_repair(pts: np.ndarray, candidates: _Candidates, max_curvature_per_m: float,
                    start_heading_rad: float | None) -> SmoothedPath | None:
-    """The first tangent-circle repair within both bounds, trying radii smallest first."""
+    """The first tangent-circle repair within the bounds, trying radii smallest first."""
+    rate = candidates.max_curvature_rate_per_m2 / _RATE_FACTOR
     for factor in _CIRCLE_RADIUS_FACTORS:
         path = tangent_circle_path(pts, factor / max_curvature_per_m,
-                                   start_heading_rad=start_heading_rad)
+                                   start_heading_rad=start_heading_rad,
+                                   max_curvature_rate_per_m2=rate)
         if path is None:
             continue
         if factor != _CIRCLE_RADIUS_FACTORS[-1] and max_curvature(path) > max_curvature_per_m:
@@ -173,12 +195,13 @@ def _circle_repair(pts: np.ndarray, candidates: _Candidates, max_curvature_per_m
 
 def _margin_repair(candidates: _Candidates, replan: Replan, margins_m: tuple[float, ...],
                    start: tuple[float, float], min_radius_m: float,
-                   start_heading_rad: float | None) -> bool:
+                   start_heading_rad: float | None, rate: float) -> bool:
     """Re-plan with each margin and fillet; ``True`` at the first result within both bounds.
 
     With a start heading, lead-in arcs of three radii turning either way are tried, and
     the re-plan starts where the arc ends (:func:`_aim_lead_in`); each polyline is
-    filleted with and without merging close corner chains.
+    filleted with and without merging close corner chains; ``rate`` is the clothoids'
+    ``|d kappa / ds|`` [1/m^2] (``inf``: arcs, curvature steps).
     """
     for margin in margins_m:
         first = replan(margin, start)
@@ -192,11 +215,12 @@ def _margin_repair(candidates: _Candidates, replan: Replan, margins_m: tuple[flo
             poly = first
             if start_heading_rad is not None:
                 poly = _aim_lead_in(first, start_heading_rad, lead,
-                                    lambda p, m=margin: replan(m, p), reverse)
+                                    lambda p, m=margin: replan(m, p), reverse, rate=rate)
             for merge_radius in (min_radius_m, 0.0):  # with and without merged chains
                 try:
                     path = fillet_path(poly, margin, start_heading_rad, lead,
-                                       reverse_turn=reverse, min_radius_m=merge_radius)
+                                       reverse_turn=reverse, min_radius_m=merge_radius,
+                                       max_curvature_rate_per_m2=rate)
                 except GeometryError:
                     continue
                 if candidates.consider(path, "fillet", margin, clean_polyline(poly)):
@@ -204,11 +228,18 @@ def _margin_repair(candidates: _Candidates, replan: Replan, margins_m: tuple[flo
     return False
 
 
+def _within_curvature(candidates: _Candidates) -> bool:
+    """Some candidate so far is within the curvature bound."""
+    return any(not candidates.score(c)[1] for c in candidates.found)
+
+
 def smooth(polyline: np.ndarray, free: FreeSpace,
            replan: Callable[[float, tuple[float, float]], np.ndarray | None] | None = None,
            start_heading_rad: float | None = None, max_curvature_per_m: float = 10.0,
            margins_m: tuple[float, ...] | None = None,
-           max_length_ratio: float = 1.01) -> SmoothedPath:
+           max_length_ratio: float = 1.01,
+           max_curvature_rate_per_m2: float = DEFAULT_MAX_CURVATURE_RATE_PER_M2
+           ) -> SmoothedPath:
     """Smooth a shortest polyline, verify it, and repair it until it is collision-free.
 
     Parameters
@@ -230,6 +261,11 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
         fillets of radius ``1 / max_curvature_per_m`` fit, then larger and smaller ones.
     max_length_ratio : float
         Target on the smoothed length relative to the given polyline.
+    max_curvature_rate_per_m2 : float
+        Bound on ``|d kappa / ds|`` [1/m^2] of the repairs, whose lines join their arcs
+        through clothoids (curvature-continuous). The paper's cubic spline is
+        curvature-continuous already and is accepted on the other bounds alone (its
+        rate is reported in the check).
 
     Returns
     -------
@@ -237,13 +273,15 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
         The cubic spline or the tangent-circle repair if collision-free, within the
         curvature bound and within a tenth of the allowed excess length; else the
         shortest of the candidates tried until the first margin re-plan within all
-        bounds; otherwise the best collision-free candidate (within both bounds before
-        within one, then the shortest).
+        bounds; otherwise the best collision-free candidate (within all bounds first,
+        then within the curvature bound, then the rate bound, then the shortest). When
+        no candidate is collision-free, the polyline itself (method ``"polyline"``,
+        see :func:`polyline_fallback`).
 
     Raises
     ------
     GeometryError
-        If no candidate is collision-free.
+        If the polyline has fewer than 2 distinct points.
     """
     pts = clean_polyline(polyline)
     if len(pts) < 2:
@@ -253,8 +291,10 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
     poly_length = float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
     # a local repair this close to the polyline is taken without trying the re-plans
     near_length = (1.0 + _NEAR_FRACTION * (max_length_ratio - 1.0)) * poly_length
-    candidates = _Candidates(free, max_curvature_per_m, max_length_ratio * poly_length)
-    done = candidates.consider(cubic_spline(pts, start_heading_rad), "cubic", 0.0, pts)
+    candidates = _Candidates(free, max_curvature_per_m, max_length_ratio * poly_length,
+                             max_curvature_rate_per_m2)
+    done = candidates.consider(cubic_spline(pts, start_heading_rad), "cubic", 0.0, pts,
+                               rate_bound=False)
     if done:
         return done
     # local repair first: each corner group is rounded from outside, nothing else moves
@@ -265,9 +305,49 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
     if margins_m is None:
         margins_m = _default_margins(pts, min_radius)
     if replan is not None:  # stops at the first re-plan within all bounds
-        _margin_repair(candidates, replan, margins_m, start, min_radius, start_heading_rad)
+        rate = max_curvature_rate_per_m2 / _RATE_FACTOR
+        if not _margin_repair(candidates, replan, margins_m, start, min_radius,
+                              start_heading_rad, rate) and not _within_curvature(candidates):
+            # no room for clothoids within the curvature bound: arcs (curvature steps,
+            # reported by the check's rate and jump) rank before a bound exceeded
+            logger.info("smoothing: no curvature-continuous repair within %.3g 1/m; trying "
+                        "arc fillets", max_curvature_per_m)
+            _margin_repair(candidates, replan, margins_m, start, min_radius,
+                           start_heading_rad, math.inf)
     if candidates.found:
         return candidates.best()
-    raise GeometryError("smoothing: no collision-free smooth path found (the passage may be "
-                        "exactly as wide as the robot); try a smaller robot_radius_m or "
-                        "clearance_m")
+    logger.warning("smoothing: no collision-free smooth path; the polyline is driven with "
+                   "stops and turns on the spot at its %d corner(s)", len(pts) - 2)
+    return polyline_fallback(pts, free)
+
+
+def polyline_fallback(polyline: np.ndarray, free: FreeSpace) -> SmoothedPath:
+    """The polyline itself, for when no smooth path is verified collision-free.
+
+    The shortest polyline is valid by the planner's exact predicates, but a smooth path
+    near it may fail the sampled check by rounding (a query along an obstacle edge) or
+    have no room to turn. The fallback's path is the polyline's lines, each sampled
+    and fitted exactly (a straight line is its own quintic); with corners the robot
+    stops at each and turns on the spot (see
+    :func:`~wmr_opt.planning.pipeline.plan_path`), the fitted ``path`` then only
+    describing where it goes.
+
+    Parameters
+    ----------
+    polyline : numpy.ndarray
+        ``(k, 2)`` cleaned polyline [m], ``k >= 2``.
+    free : FreeSpace
+        The free space (for the check, reported as is).
+
+    Returns
+    -------
+    SmoothedPath
+        Method ``"polyline"``, margin 0.
+    """
+    pts = clean_polyline(polyline)
+    seg = np.diff(pts, axis=0)
+    lengths = np.hypot(seg[:, 0], seg[:, 1])
+    pieces = [Piece(a, d / n, float(n), 0.0) for a, d, n in zip(pts[:-1], seg, lengths,
+                                                                strict=True)]
+    path = pieces_path(pieces, pts[-1], 0.005)
+    return SmoothedPath(path, "polyline", check_path(path, free), 0.0, pts)

@@ -17,7 +17,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wmr_opt.planning.smoothing.pieces import Piece, left_normal, pieces_path
+from wmr_opt.planning.smoothing.pieces import (
+    DEFAULT_MAX_CURVATURE_RATE_PER_M2,
+    HalfTurn,
+    Piece,
+    half_turn,
+    left_normal,
+    pieces_path,
+    turn_pieces,
+)
 from wmr_opt.planning.smoothing.spline import clean_polyline, polyline_turns
 from wmr_opt.trajectory import ArcLengthPath
 
@@ -60,73 +68,163 @@ class _BackwardArcError(Exception):
         self.index = index
 
 
-def _tangent_chain(start: np.ndarray, goal: np.ndarray, centres: np.ndarray,
-                   signs: np.ndarray, turns: np.ndarray, radius_m: float,
-                   lead_in: tuple[float, float] | None = None,
-                   lead_out: tuple[float, float] | None = None
-                   ) -> tuple[float, list[Piece]] | None:
-    """Lines tangent to consecutive circles and arcs on them, from ``start`` to ``goal``.
+def corner_geometry(radius_m: float, rate_per_m2: float, sweep_rad: float
+                    ) -> tuple[HalfTurn, float, float]:
+    """The clothoids of a corner turn by ``sweep_rad`` that stays outside a disk.
 
-    Circle ``j`` (centre ``centres[j]``, radius ``radius_m``) is travelled
-    counter-clockwise for ``signs[j] = +1`` and clockwise for ``-1``; its arc must turn
-    by about ``turns[j]`` (the polyline's turn there, within 90 degrees), else the
-    construction is rejected (``None``; :class:`_BackwardArcError` when the arc would turn
-    backwards a little). With ``lead_in = (heading_rad, sign)`` the path
-    starts along that heading on the circle of ``radius_m`` tangent there, on the left
-    (``sign = +1``) or right, and leaves it along the tangent to the next circle; with
-    ``lead_out`` it likewise arrives at the goal along a heading on such a circle.
+    The turn stays outside the disk of ``radius_m`` about a centre. A turn of at least
+    the two full clothoids' turn is clothoid, arc on the circle, clothoid; a smaller
+    one is two clothoids of the same rate meeting at a peak curvature
+    ``sqrt(rate sweep) < 1 / radius``, the peak touching the circle from outside (the
+    curve stays outside its peak's osculating disk, which contains the circle's).
+
+    Parameters
+    ----------
+    radius_m : float
+        Circle radius [m].
+    rate_per_m2 : float
+        ``|d kappa / ds|`` [1/m^2] (``inf``: an arc on the circle, no clothoids).
+    sweep_rad : float
+        The turn [rad], >= 0.
+
+    Returns
+    -------
+    half, tangency, offset
+        The clothoid of each end; the distance from the centre to the lines [m]; and
+        how far before the centre's foot on a line the turn starts [m].
     """
-    m = len(centres)
-    # nodes: (centre, signed radius); a point is a circle of radius 0
-    nodes: list[tuple[np.ndarray, float]] = []
-    if lead_in is not None:
-        h_in = np.array([math.cos(lead_in[0]), math.sin(lead_in[0])])
-        nodes.append((start + lead_in[1] * radius_m * left_normal(h_in), lead_in[1] * radius_m))
-    else:
-        nodes.append((start, 0.0))
-    nodes += [(centres[j], signs[j] * radius_m) for j in range(m)]
-    if lead_out is not None:
-        h_out = np.array([math.cos(lead_out[0]), math.sin(lead_out[0])])
-        nodes.append((goal + lead_out[1] * radius_m * left_normal(h_out), lead_out[1] * radius_m))
-    else:
-        nodes.append((goal, 0.0))
+    full = half_turn(radius_m, rate_per_m2)
+    if sweep_rad >= 2.0 * full.turn or full.length == 0.0:
+        return full, full.y_centre, full.x_centre
+    if sweep_rad <= 0.0:
+        return half_turn(radius_m, math.inf), radius_m, 0.0
+    peak_radius = 1.0 / math.sqrt(rate_per_m2 * sweep_rad)
+    half = half_turn(peak_radius, rate_per_m2)
+    shift = peak_radius - radius_m  # the peak's centre lies this far beyond the circle's
+    return (half, half.y_centre - shift * math.cos(sweep_rad / 2),
+            half.x_centre + shift * math.sin(sweep_rad / 2))
+
+
+def _chain_lines(nodes: list[tuple[np.ndarray, float]], offsets: list[float]
+                 ) -> tuple[list[float], list[float]] | None:
+    """Direction and length of each line between consecutive nodes (``None``: none)."""
     dirs: list[float] = []  # direction of line j, from node j to node j + 1
     lam: list[float] = []
-    for (ca, ra), (cb, rb) in zip(nodes[:-1], nodes[1:], strict=True):
+    for j, ((ca, ra), (cb, rb)) in enumerate(zip(nodes[:-1], nodes[1:], strict=True)):
         v = cb - ca
         off = rb - ra
         d2 = float(v @ v) - off * off
         if d2 <= 0.0:
             return None
-        ln = math.sqrt(d2)
-        dirs.append(_angle(v) - math.atan2(off, ln))
+        ln = math.sqrt(d2) - offsets[j] - offsets[j + 1]
+        if ln < 0.0:
+            return None
+        dirs.append(_angle(v) - math.atan2(off, math.sqrt(d2)))
         lam.append(ln)
-    units = [np.array([math.cos(t), math.sin(t)]) for t in dirs]
-    pieces: list[Piece] = []
+    return dirs, lam
+
+
+def _tangent_chain(start: np.ndarray, goal: np.ndarray, centres: np.ndarray,
+                   signs: np.ndarray, turns: np.ndarray, radius_m: float,
+                   lead_in: tuple[float, float] | None = None,
+                   lead_out: tuple[float, float] | None = None,
+                   rate_per_m2: float = math.inf, iterations: int = 30
+                   ) -> tuple[float, list[Piece]] | None:
+    """Lines tangent to consecutive circles and turns on them, from ``start`` to ``goal``.
+
+    Circle ``j`` (centre ``centres[j]``, radius ``radius_m``) is travelled
+    counter-clockwise for ``signs[j] = +1`` and clockwise for ``-1``; its turn must be
+    about ``turns[j]`` (the polyline's turn there, within 90 degrees), else the
+    construction is rejected (``None``; :class:`_BackwardArcError` when the arc would turn
+    backwards a little). With ``lead_in = (heading_rad, sign)`` the path
+    starts along that heading on the circle of ``radius_m`` tangent there, on the left
+    (``sign = +1``) or right, and leaves it along the tangent to the next circle; with
+    ``lead_out`` it likewise arrives at the goal along a heading on such a circle.
+
+    With a finite ``rate_per_m2`` every line joins a turn through a clothoid of that
+    ``|d kappa / ds|`` (:func:`corner_geometry`): the path stays outside every circle's
+    disk, the lines being tangent to slightly larger concentric circles whose radius
+    depends on the turn (small turns are two clothoids), so the directions are found by
+    fixed-point iteration. ``None`` also when a lead turn is smaller than its clothoid,
+    a line shorter than the clothoids' offsets, or the iteration does not converge.
+    """
+    full = half_turn(radius_m, rate_per_m2)
+    m = len(centres)
+    # nodes: (centre, signed tangency radius); a point is a circle of radius 0
+    first: list[tuple[np.ndarray, float]] = []
+    last: list[tuple[np.ndarray, float]] = []
     if lead_in is not None:
-        sweep = (lead_in[1] * (dirs[0] - lead_in[0])) % (2 * math.pi)
-        pieces.append(Piece(start, h_in, radius_m * sweep, lead_in[1] / radius_m))
-    for j, ((ca, ra), d) in enumerate(zip(nodes[:-1], units, strict=True)):
-        if 1 <= j <= m:  # node j is corner circle j - 1: its arc, then line j
-            k = j - 1
-            sweep = (signs[k] * (dirs[j] - dirs[j - 1])) % (2 * math.pi)
-            if abs(sweep - abs(turns[k])) > math.pi / 2:
-                if sweep > 1.5 * math.pi:
+        h_in = np.array([math.cos(lead_in[0]), math.sin(lead_in[0])])
+        first = [(start + lead_in[1] * radius_m * left_normal(h_in), lead_in[1] * full.y_centre)]
+    if lead_out is not None:
+        h_out = np.array([math.cos(lead_out[0]), math.sin(lead_out[0])])
+        last = [(goal + lead_out[1] * radius_m * left_normal(h_out),
+                 lead_out[1] * full.y_centre)]
+    geo = [(full, full.y_centre, full.x_centre)] * m
+    for _ in range(iterations):
+        nodes = (first or [(start, 0.0)]) + [(centres[j], signs[j] * geo[j][1])
+                                             for j in range(m)] + (last or [(goal, 0.0)])
+        offsets = ([full.x_centre] if first else [0.0]) + [g[2] for g in geo] \
+            + ([full.x_centre] if last else [0.0])
+        lines = _chain_lines(nodes, offsets)
+        if lines is None:
+            return None
+        dirs, lam = lines
+        sweeps = [(signs[k] * (dirs[k + 1] - dirs[k])) % (2 * math.pi) for k in range(m)]
+        for k in range(m):
+            if abs(sweeps[k] - abs(turns[k])) > math.pi / 2:
+                if sweeps[k] > 1.5 * math.pi:
                     raise _BackwardArcError(k)
                 return None
-            q = ca - ra * left_normal(units[j - 1])
-            pieces.append(Piece(q, units[j - 1], radius_m * sweep, signs[k] / radius_m))
-        pieces.append(Piece(ca - ra * left_normal(d), d, lam[j], 0.0))
+        new = [corner_geometry(radius_m, rate_per_m2, sw) for sw in sweeps]
+        change = max([abs(a[1] - b[1]) + abs(a[2] - b[2]) for a, b in zip(new, geo,
+                                                                          strict=True)],
+                     default=0.0)
+        geo = new
+        if change <= 1e-13:
+            break
+    else:
+        return None
+    return _chain_pieces(start, h_in if first else None, nodes, dirs, lam, sweeps, geo,
+                         signs, full, lead_out)
+
+
+def _chain_pieces(start: np.ndarray, h_in: np.ndarray | None,
+                  nodes: list[tuple[np.ndarray, float]], dirs: list[float], lam: list[float],
+                  sweeps: list[float], geo: list[tuple[HalfTurn, float, float]],
+                  signs: np.ndarray, full: HalfTurn, lead_out: tuple[float, float] | None
+                  ) -> tuple[float, list[Piece]] | None:
+    """The pieces of a converged tangent chain (see :func:`_tangent_chain`)."""
+    units = [np.array([math.cos(t), math.sin(t)]) for t in dirs]
+    pieces: list[Piece] = []
+    m = len(geo)
+    offsets = ([full.x_centre] if h_in is not None else [0.0]) + [g[2] for g in geo]
+    if h_in is not None:
+        sign = math.copysign(1.0, nodes[0][1])
+        sweep = (sign * (dirs[0] - math.atan2(h_in[1], h_in[0]))) % (2 * math.pi)
+        if sweep < full.turn:
+            return None
+        pieces += turn_pieces(start, h_in, sign, full, sweep, lead_in=False)
+    for j, ((ca, ra), d) in enumerate(zip(nodes[:-1], units, strict=True)):
+        if 1 <= j <= m:  # node j is corner circle j - 1: its turn, then line j
+            k = j - 1
+            q = ca - ra * left_normal(units[j - 1]) - geo[k][2] * units[j - 1]
+            pieces += turn_pieces(q, units[j - 1], signs[k], geo[k][0], sweeps[k])
+        line_start = ca - ra * left_normal(d) + offsets[j] * d
+        pieces.append(Piece(line_start, d, lam[j], 0.0))
     if lead_out is not None:
         cb, rb = nodes[-1]
         sweep = (lead_out[1] * (lead_out[0] - dirs[-1])) % (2 * math.pi)
-        pieces.append(Piece(cb - rb * left_normal(units[-1]), units[-1], radius_m * sweep,
-                             lead_out[1] / radius_m))
+        if sweep < full.turn:
+            return None
+        q = cb - rb * left_normal(units[-1]) - full.x_centre * units[-1]
+        pieces += turn_pieces(q, units[-1], lead_out[1], full, sweep, lead_out=False)
     return float(sum(p.length for p in pieces)), pieces
 
 
 def tangent_circle_path(points: np.ndarray, radius_m: float, spacing_m: float = 0.005,
-                        inset_m: float = 1e-4, start_heading_rad: float | None = None
+                        inset_m: float = 1e-4, start_heading_rad: float | None = None,
+                        max_curvature_rate_per_m2: float = DEFAULT_MAX_CURVATURE_RATE_PER_M2
                         ) -> ArcLengthPath | None:
     """Round each corner group with a circle that *contains* its corners.
 
@@ -137,7 +235,9 @@ def tangent_circle_path(points: np.ndarray, radius_m: float, spacing_m: float = 
     the chain of lines tangent to consecutive circles (and from the start, to the goal)
     with arcs on the circles. The circle centres are placed to minimise the length
     (SLSQP) subject to the containment constraints, so only the corners that need room
-    move the path, and only by what they need.
+    move the path, and only by what they need. Lines join arcs through clothoids of
+    ``|d kappa / ds| = max_curvature_rate_per_m2`` (curvature-continuous; the lines are
+    then tangent to slightly larger concentric circles, see :func:`_tangent_chain`).
 
     Parameters
     ----------
@@ -153,6 +253,9 @@ def tangent_circle_path(points: np.ndarray, radius_m: float, spacing_m: float = 
     start_heading_rad : float, optional
         Heading at the start [rad]: the path begins with an arc of ``radius_m`` tangent
         to it (turning left or right, whichever gives the shorter path).
+    max_curvature_rate_per_m2 : float
+        ``|d kappa / ds|`` of the clothoids [1/m^2]; ``inf`` joins lines and arcs
+        directly (a curvature step).
 
     Returns
     -------
@@ -172,7 +275,7 @@ def tangent_circle_path(points: np.ndarray, radius_m: float, spacing_m: float = 
         # a corner whose circle would be travelled backwards is dropped and the rest
         # re-solved (the verification still checks the path against the obstacles)
         best, backward = _solve_circles(pts, groups, unit, turn, radius_m, inset_m,
-                                        start_heading_rad)
+                                        start_heading_rad, max_curvature_rate_per_m2)
         if best is None and backward is not None and len(groups) > 1:
             del groups[backward]
             continue
@@ -227,10 +330,12 @@ class _CircleLayout:
     owner: np.ndarray  # group of each stacked vertex
     stacked: np.ndarray  # the groups' vertices, (n, 2) [m]
     centres0: list[np.ndarray]
+    rate_per_m2: float = math.inf  # |d kappa / ds| of the clothoids (inf: none)
 
     @classmethod
     def of(cls, pts: np.ndarray, groups: list[tuple[int, int, float]], turn: np.ndarray,
-           radius_m: float, inset_m: float, centres0: list[np.ndarray]) -> _CircleLayout:
+           radius_m: float, inset_m: float, centres0: list[np.ndarray],
+           rate_per_m2: float = math.inf) -> _CircleLayout:
         """The layout of ``groups`` on the polyline ``pts`` (per-vertex ``turn``)."""
         signs = np.array([g[2] for g in groups])
         turns = np.array([float(np.sum(turn[a:b + 1])) for a, b, _ in groups])
@@ -239,7 +344,7 @@ class _CircleLayout:
             if members else np.zeros(0, dtype=int)
         stacked = np.vstack(members) if members else np.zeros((0, 2))
         return cls(pts[0], pts[-1], radius_m, inset_m, signs, turns, owner, stacked,
-                   centres0)
+                   centres0, rate_per_m2)
 
     @property
     def m(self) -> int:
@@ -274,7 +379,8 @@ class _CircleLayout:
             hi = self.m - 1
         try:
             return _tangent_chain(self.start, self.goal, cs[lo:hi], signs[lo:hi],
-                                  self.turns[lo:hi], self.radius_m, lead_in, lead_out)
+                                  self.turns[lo:hi], self.radius_m, lead_in, lead_out,
+                                  self.rate_per_m2)
         except _BackwardArcError as err:
             raise _BackwardArcError(err.index + lo) from None
 
@@ -333,7 +439,7 @@ def _place_circles(layout: _CircleLayout, attach: _Attach, lead: _Lead
 
 def _solve_circles(pts: np.ndarray, groups: list[tuple[int, int, float]], unit: np.ndarray,
                    turn: np.ndarray, radius_m: float, inset_m: float,
-                   start_heading_rad: float | None
+                   start_heading_rad: float | None, rate_per_m2: float = math.inf
                    ) -> tuple[_Chain | None, int | None]:
     """Place the circles of :func:`tangent_circle_path`; also the first backward arc.
 
@@ -344,7 +450,7 @@ def _solve_circles(pts: np.ndarray, groups: list[tuple[int, int, float]], unit: 
     centres0 = _initial_centres(pts, groups, unit, radius_m, inset_m)
     if centres0 is None:
         return None, None
-    layout = _CircleLayout.of(pts, groups, turn, radius_m, inset_m, centres0)
+    layout = _CircleLayout.of(pts, groups, turn, radius_m, inset_m, centres0, rate_per_m2)
     m = layout.m
     leads: list[_Lead] = [None]
     if start_heading_rad is not None:

@@ -1,5 +1,10 @@
 """Verification of a smooth path: containment in the free space, clearance, curvature.
 
+The curvature is also checked for continuity: ``|d kappa / ds|`` on the same dense
+samples (:func:`curvature_profile`) and the largest jump of the signed curvature
+between consecutive samples (a step in curvature shows as a jump the size of the
+step; a continuous curvature as at most ``|d kappa / ds|`` times the spacing).
+
 The final path is sampled densely (``check_spacing_m``) and the sampled polyline is
 checked to be covered by the free space (GEOS); the chord between samples departs from
 the curve by at most ``kappa h^2 / 8`` (5e-6 m at 2 mm and 10 1/m). The curvature is
@@ -37,12 +42,28 @@ class PathCheck:
         Largest |curvature| over the samples [1/m].
     length_m : float
         Arc length [m].
+    max_curvature_rate_per_m2 : float
+        Largest ``|d kappa / ds|`` over the samples [1/m^2].
+    max_curvature_jump_per_m : float
+        Largest change of the signed curvature between consecutive samples (every
+        ``check_spacing_m / 4``) [1/m].
     """
 
     collision_free: bool
     min_clearance_m: float
     max_curvature_per_m: float
     length_m: float
+    max_curvature_rate_per_m2: float = 0.0
+    max_curvature_jump_per_m: float = 0.0
+
+    def as_dict(self) -> dict[str, float | bool]:
+        """The check's fields by name (for JSON output)."""
+        return {"collision_free": self.collision_free,
+                "min_clearance_m": self.min_clearance_m,
+                "max_curvature_per_m": self.max_curvature_per_m,
+                "max_curvature_rate_per_m2": self.max_curvature_rate_per_m2,
+                "max_curvature_jump_per_m": self.max_curvature_jump_per_m,
+                "length_m": self.length_m}
 
 
 
@@ -52,6 +73,34 @@ def _curvature(path: ArcLengthPath, s: np.ndarray) -> np.ndarray:
     speed = np.hypot(d1[..., 0], d1[..., 1])
     return np.abs(d1[..., 0] * d2[..., 1] - d1[..., 1] * d2[..., 0]) \
         / np.maximum(speed, 1e-12) ** 3
+
+
+def curvature_profile(path: ArcLengthPath, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Signed curvature and its arc-length derivative at stations ``s``.
+
+    Parameters
+    ----------
+    path : ArcLengthPath
+        The path.
+    s : numpy.ndarray
+        Arc lengths [m].
+
+    Returns
+    -------
+    kappa, rate
+        Signed curvature [1/m] and ``d kappa / ds`` [1/m^2] (exact for the spline's
+        own parameter, which is arc length to sampling accuracy).
+    """
+    d = path.evaluate(s)
+    v, a, j = d[1], d[2], d[3]
+    speed = np.maximum(np.hypot(v[..., 0], v[..., 1]), 1e-12)
+    num = v[..., 0] * a[..., 1] - v[..., 1] * a[..., 0]
+    num_rate = v[..., 0] * j[..., 1] - v[..., 1] * j[..., 0]
+    den = speed ** 3
+    den_rate = 3.0 * speed * (v[..., 0] * a[..., 0] + v[..., 1] * a[..., 1])
+    kappa = num / den
+    # d kappa / du divided by |dP/du| gives d kappa / ds
+    return kappa, (num_rate * den - num * den_rate) / den ** 2 / speed
 
 
 def max_curvature(path: ArcLengthPath, spacing_m: float = 0.0005, refine: int = 32) -> float:
@@ -114,7 +163,8 @@ def check_path(path: ArcLengthPath, free: FreeSpace, check_spacing_m: float = 0.
     Returns
     -------
     PathCheck
-        Containment, clearance [m], largest |curvature| [1/m] and length [m].
+        Containment, clearance [m], largest |curvature| [1/m], length [m], largest
+        ``|d kappa / ds|`` [1/m^2] and curvature jump [1/m].
     """
     n = max(16, int(math.ceil(path.length_m / check_spacing_m)) + 1)
     s = np.linspace(0.0, path.length_m, n)
@@ -131,5 +181,8 @@ def check_path(path: ArcLengthPath, free: FreeSpace, check_spacing_m: float = 0.
     if not inside:
         clearance = min(clearance, 0.0)
     kappa = max_curvature(path, check_spacing_m / 4)
-    return PathCheck(inside, clearance, kappa, float(path.length_m))
+    fine = np.linspace(0.0, path.length_m, max(16, 4 * (n - 1) + 1))
+    signed, rate = curvature_profile(path, fine)
+    return PathCheck(inside, clearance, kappa, float(path.length_m),
+                     float(np.max(np.abs(rate))), float(np.max(np.abs(np.diff(signed)))))
 
