@@ -108,10 +108,10 @@ def retime(result: PlanResult, request: TimingRequest) -> tuple[PlanResult, Timi
     """The plan with its smoothed path timed as ``request`` asks.
 
     ``cruise`` keeps the map's ``speed_mps`` and ``max_accel_mps2`` (the planner's
-    trajectory, unchanged).
+    trajectory, unchanged), as does a plan that holds its pose (start = goal).
     """
-    if request.method == "cruise":
-        return result, TimingReport("cruise", result.trajectory.duration_s)
+    if request.method == "cruise" or result.smoothed.method == "hold":
+        return result, TimingReport(request.method, result.trajectory.duration_s)
     plants = timing_plants(request.robot, request.box, request.nominal_only)
     try:
         traj, report = time_path(result.smoothed.path, request.method,

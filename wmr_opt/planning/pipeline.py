@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wmr_opt.errors import ConfigError, GeometryError, NoPathError
+from wmr_opt.errors import GeometryError, NoPathError
 from wmr_opt.planning.geometry import (
     DEFAULT_DISK_SIDES,
     FreeSpace,
@@ -25,6 +25,7 @@ from wmr_opt.planning.geometry import (
 )
 from wmr_opt.planning.search import PlannedPath, Planner
 from wmr_opt.planning.smoothing import SmoothedPath, smooth
+from wmr_opt.planning.smoothing.hold import hold_path, hold_trajectory
 from wmr_opt.planning.timing import timed_trajectory
 from wmr_opt.trajectory import PathTrajectory
 
@@ -133,9 +134,10 @@ def plan_path(planning_map: PlanningMap, disk_sides: int = DEFAULT_DISK_SIDES) -
         raise NoPathError("map: the grown obstacles and walls leave no free space")
     planner = Planner(free)
     shortest = planner.query(planning_map.start, planning_map.goal)
-    if shortest.length_m == 0.0:
-        raise ConfigError(f"start {planning_map.start} and goal {planning_map.goal} coincide: "
-                          "nothing to plan")
+    if shortest.length_m == 0.0:  # already there: a trajectory of length 0 holds the pose
+        smoothed = hold_path(planning_map.start, planning_map.start_heading_rad, free)
+        trajectory = hold_trajectory(smoothed, planning_map.speed_mps)
+        return PlanResult(planning_map, free, planner, shortest, smoothed, trajectory)
     t0 = time.perf_counter()
     smoothed = smooth(shortest.points, free,
                       margin_replanner(free, planning_map.start, planning_map.goal, disk_sides),
@@ -165,7 +167,7 @@ def trajectory_from_map(path: str | Path, speed_mps: float | None = None,
         The timed reference (x_r, y_r, phi_r and derivatives to third order).
     """
     result = plan_path(load_map(path))
-    if speed_mps is None and max_accel_mps2 is None:
+    if (speed_mps is None and max_accel_mps2 is None) or result.smoothed.method == "hold":
         return result.trajectory
     return timed_trajectory(result.smoothed.path,
                             result.map.speed_mps if speed_mps is None else speed_mps,

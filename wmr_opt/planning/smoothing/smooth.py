@@ -12,12 +12,15 @@ honoured by a lead-in arc the re-plan starts from (:func:`_aim_lead_in`).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
+from shapely.geometry import LineString
 
 from wmr_opt.errors import GeometryError
 from wmr_opt.planning.geometry import FreeSpace
@@ -297,6 +300,10 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
                                rate_bound=False)
     if done:
         return done
+    if len(pts) == 2 and start_heading_rad is None:
+        # a straight line is the best path there is; the cubic spline through its ends
+        # is that line and failed only the sampled check (a line along an obstacle edge)
+        return polyline_fallback(pts, free)
     # local repair first: each corner group is rounded from outside, nothing else moves
     done = _circle_repair(pts, candidates, max_curvature_per_m, start_heading_rad)
     if done and done.check.length_m <= near_length:
@@ -337,7 +344,8 @@ def polyline_fallback(polyline: np.ndarray, free: FreeSpace) -> SmoothedPath:
     polyline : numpy.ndarray
         ``(k, 2)`` cleaned polyline [m], ``k >= 2``.
     free : FreeSpace
-        The free space (for the check, reported as is).
+        The free space. The check's containment and clearance are those of the
+        polyline's own segments (exact); curvature and rate those of the fitted path.
 
     Returns
     -------
@@ -350,4 +358,12 @@ def polyline_fallback(polyline: np.ndarray, free: FreeSpace) -> SmoothedPath:
     pieces = [Piece(a, d / n, float(n), 0.0) for a, d, n in zip(pts[:-1], seg, lengths,
                                                                 strict=True)]
     path = pieces_path(pieces, pts[-1], 0.005)
-    return SmoothedPath(path, "polyline", check_path(path, free), 0.0, pts)
+    sampled = check_path(path, free)
+    region = free.region
+    shapely.prepare(region)
+    exact = LineString(pts)  # the polyline's own segments, by GEOS's exact predicates
+    inside = bool(region.covers(exact))
+    clearance = float(np.min(free.distance_to_boundary(pts))) if inside \
+        else sampled.min_clearance_m
+    check = dataclasses.replace(sampled, collision_free=inside, min_clearance_m=clearance)
+    return SmoothedPath(path, "polyline", check, 0.0, pts)
