@@ -127,3 +127,24 @@ def test_map_from_dict_checks_keys_and_types(tmp_path):
 def test_growth_zero_keeps_polygons():
     free = build_free_space((0, 0, 3, 3), [SQUARE], growth_m=0.0)
     assert shapely.equals(free.grown[0], Polygon(SQUARE))
+
+
+def test_obstacles_crossing_or_touching_the_bounds_are_clipped_not_rejected():
+    # a shelf on the left wall drawn across it, a U crossing the top wall twice (two
+    # parts), a block touching the right wall from inside, one wholly outside
+    shelf = np.array([[-0.5, 1.0], [1.0, 1.0], [1.0, 1.5], [-0.5, 1.5]], float)
+    u_shape = np.array([[2.0, 2.5], [2.2, 2.5], [2.2, 3.3], [2.6, 3.3], [2.6, 2.5],
+                        [2.8, 2.5], [2.8, 3.5], [2.0, 3.5]], float)
+    touching = np.array([[2.5, 0.5], [3.0, 0.5], [3.0, 1.0], [2.5, 1.0]], float)
+    outside = np.array([[4.0, 0.0], [5.0, 0.0], [5.0, 1.0]], float)
+    free = build_free_space((0, 0, 3, 3), [shelf, u_shape, touching, outside], 0.0)
+    assert free.obstacle_index == (0, 1, 1, 2)
+    assert free.raw[0].equals(Polygon([(0, 1), (1, 1), (1, 1.5), (0, 1.5)]))
+    assert [p.area for p in free.raw[1:3]] == pytest.approx([0.1, 0.1])  # the two legs
+    assert all(p.exterior.is_ccw for p in free.raw)
+    assert free.raw[3].area == pytest.approx(0.25)
+    with pytest.raises(GeometryError, match=r"start \(0\.5, 1\.2\) lies inside obstacle 0"):
+        free.check_point((0.5, 1.2), "start")
+    with pytest.raises(GeometryError, match=r"goal \(2\.1, 2\.9\) lies inside obstacle 1"):
+        free.check_point((2.1, 2.9), "goal")
+    assert free.check_point((0.5, 0.5), "start") >= 0

@@ -122,6 +122,21 @@ def retime(result: PlanResult, request: TimingRequest) -> tuple[PlanResult, Timi
     return dataclasses.replace(result, trajectory=traj), report
 
 
+def bounds_exceeded(result: PlanResult) -> list[str]:
+    """Names of the bounds the smoothed path does not meet (empty when within all).
+
+    ``collision_free`` (the verification found a sample outside the free space),
+    ``max_curvature_per_m`` and ``max_curvature_rate_per_m2`` (the map's bounds).
+    """
+    check, bounds = result.smoothed.check, result.map
+    out = [] if check.collision_free else ["collision_free"]
+    if check.max_curvature_per_m > bounds.max_curvature_per_m:
+        out.append("max_curvature_per_m")
+    if check.max_curvature_rate_per_m2 > bounds.max_curvature_rate_per_m2:
+        out.append("max_curvature_rate_per_m2")
+    return out
+
+
 def plan_summary(result: PlanResult, sample_period_s: float,
                  timing: TimingReport | None = None, robot: RobotParams | None = None
                  ) -> dict:
@@ -131,7 +146,9 @@ def plan_summary(result: PlanResult, sample_period_s: float,
     ``curvature_per_m``, ``speed_mps``, ``accel_mps2`` and ``wheel_torque_Nm`` (the
     nominal ``robot``'s feed-forward ``[right, left]`` [N m]); ``timing`` has ``method``,
     ``duration_s``, ``solve_s``, ``grid_points`` and ``binding`` (limit name to arc-length
-    intervals [m]).
+    intervals [m]). ``smoothing_check`` has the verification's fields (containment,
+    clearance, largest curvature, ``|d kappa / ds|`` and curvature jump, length) and
+    ``bounds_exceeded`` names the map's bounds the smoothed path does not meet.
     """
     graph = result.planner.graph
     check = result.smoothed.check
@@ -148,6 +165,9 @@ def plan_summary(result: PlanResult, sample_period_s: float,
         "duration_s": result.trajectory.duration_s,
         "min_clearance_m": check.min_clearance_m,
         "max_curvature_per_m": check.max_curvature_per_m,
+        "max_curvature_rate_per_m2": check.max_curvature_rate_per_m2,
+        "smoothing_check": check.as_dict(),
+        "bounds_exceeded": bounds_exceeded(result),
         "graph": {"vertices": graph.n_nodes, "edges": graph.n_edges,
                   "build_s": graph.build_s, "query_s": result.shortest.query_s,
                   "visited": result.shortest.visited},
@@ -241,7 +261,8 @@ def plan_command(map_file: Path, as_json: bool, plot_file: Path | None,
 
     MAP has `bounds` = [xmin, ymin, xmax, ymax], `obstacles` = list of polygons ([x, y]
     in metres), `start`, `goal`, and optionally `robot_radius_m`, `clearance_m`,
-    `speed_mps`, `start_heading_deg`, `max_curvature_per_m`, `max_accel_mps2`.
+    `speed_mps`, `start_heading_deg`, `max_curvature_per_m`, `max_accel_mps2`,
+    `max_curvature_rate_per_m2`.
     `--timing optimal` re-times the smoothed path in minimum time under the limits.
     """
     with cli_errors(as_json=as_json):
@@ -264,6 +285,9 @@ def plan_command(map_file: Path, as_json: bool, plot_file: Path | None,
                        f"max curvature {summary['max_curvature_per_m']:.2f} 1/m, "
                        f"min clearance {summary['min_clearance_m'] * 1000:.2f} mm; "
                        f"duration {summary['duration_s']:.2f} s ({report.method} timing)")
+            if summary["bounds_exceeded"]:
+                click.echo("warning: the smoothed path exceeds "
+                           + ", ".join(summary["bounds_exceeded"]) + " (see --json)")
             if report.method == "optimal":
                 binds = ", ".join(k for k, v in report.binding.items() if v) or "none"
                 click.echo(f"timing: {report.grid_points} grid points, solved in "

@@ -35,7 +35,7 @@ DEFAULT_DISK_SIDES = 16
 
 _MAP_KEYS = {"bounds", "obstacles", "start", "goal", "robot_radius_m", "clearance_m",
              "speed_mps", "start_heading_deg", "max_curvature_per_m", "max_accel_mps2",
-             "name", "description"}
+             "max_curvature_rate_per_m2", "name", "description"}
 
 
 @dataclass(frozen=True)
@@ -62,6 +62,8 @@ class PlanningMap:
         Bound on the smoothed path's curvature [1/m].
     max_accel_mps2 : float
         Peak acceleration of the start and stop ramps [m/s^2].
+    max_curvature_rate_per_m2 : float
+        Bound on the smoothed path's ``|d kappa / ds|`` [1/m^2].
     """
 
     bounds: tuple[float, float, float, float]
@@ -75,6 +77,7 @@ class PlanningMap:
     max_curvature_per_m: float = 10.0
     max_accel_mps2: float = 0.05
     name: str = ""
+    max_curvature_rate_per_m2: float = 100.0
 
     @property
     def growth_m(self) -> float:
@@ -110,7 +113,8 @@ def map_from_dict(data: dict[str, Any], source: str = "map") -> PlanningMap:
     data : dict
         Keys ``bounds``, ``obstacles``, ``start``, ``goal`` and optionally
         ``robot_radius_m``, ``clearance_m``, ``speed_mps``, ``start_heading_deg``,
-        ``max_curvature_per_m``, ``max_accel_mps2``, ``name``, ``description``.
+        ``max_curvature_per_m``, ``max_accel_mps2``, ``max_curvature_rate_per_m2``,
+        ``name``, ``description``.
     source : str
         Name used in error messages.
 
@@ -167,6 +171,8 @@ def map_from_dict(data: dict[str, Any], source: str = "map") -> PlanningMap:
         max_accel_mps2=_number(data.get("max_accel_mps2", 0.05), "max_accel_mps2",
                                positive=True),
         name=str(data.get("name", "")),
+        max_curvature_rate_per_m2=_number(data.get("max_curvature_rate_per_m2", 100.0),
+                                          "max_curvature_rate_per_m2", positive=True),
     )
 
 
@@ -255,6 +261,35 @@ def validate_polygon(points: np.ndarray, index: int,
     return orient_polygon(poly, 1.0)
 
 
+def clip_to_bounds(poly: Polygon, bounds: tuple[float, float, float, float],
+                   index: int) -> list[Polygon]:
+    """The parts of an obstacle inside the workspace (a wall-mounted shelf is drawn across).
+
+    Parameters
+    ----------
+    poly : shapely.Polygon
+        A validated obstacle (counter-clockwise).
+    bounds : tuple of float
+        ``(xmin, ymin, xmax, ymax)`` [m].
+    index : int
+        Index of the obstacle in the map (for the log).
+
+    Returns
+    -------
+    list of shapely.Polygon
+        ``[poly]`` if it lies inside the bounds; else the counter-clockwise parts of
+        positive area of its intersection with them (none if it lies outside).
+    """
+    workspace = box(*bounds)
+    if workspace.covers(poly):
+        return [poly]
+    parts = [orient_polygon(g, 1.0) for g in shapely.get_parts(poly.intersection(workspace))
+             if isinstance(g, Polygon) and g.area > 0.0]
+    logger.info("obstacle %d crosses the bounds %s: clipped to %d part(s)", index,
+                tuple(bounds), len(parts))
+    return parts
+
+
 def disk_polygon(radius_m: float, sides: int = DEFAULT_DISK_SIDES) -> np.ndarray:
     """Vertices of a regular polygon circumscribed about a disk.
 
@@ -310,7 +345,8 @@ class FreeSpace:
     growth_m : float
         The growth applied to obstacles and walls [m].
     raw : tuple of shapely.Polygon
-        Validated obstacles, counter-clockwise.
+        Validated obstacles, counter-clockwise, clipped to the bounds (an obstacle
+        crossing them may give several parts).
     grown : tuple of shapely.Polygon
         Each obstacle grown by the footprint (before union).
     blocked : shapely.Geometry
@@ -326,6 +362,11 @@ class FreeSpace:
     grown: tuple[Polygon, ...]
     blocked: Any
     components: tuple[Polygon, ...]
+    obstacle_index: tuple[int, ...] = ()
+
+    def obstacle_of(self, part: int) -> int:
+        """Index in the map of the obstacle ``raw[part]`` was clipped from."""
+        return self.obstacle_index[part] if self.obstacle_index else part
 
     @cached_property
     def region(self) -> Any:
@@ -391,8 +432,8 @@ class FreeSpace:
         if comp >= 0:
             return comp
         p = Point(point)
-        hits = [i for i, g in enumerate(self.grown) if g.covers(p)]
-        raw_hits = [i for i, g in enumerate(self.raw) if g.covers(p)]
+        hits = sorted({self.obstacle_of(i) for i, g in enumerate(self.grown) if g.covers(p)})
+        raw_hits = sorted({self.obstacle_of(i) for i, g in enumerate(self.raw) if g.covers(p)})
         if raw_hits:
             raise GeometryError(f"{name} {tuple(point)} lies inside obstacle "
                                 f"{', '.join(map(str, raw_hits))}")
@@ -428,7 +469,8 @@ def with_margin(free: FreeSpace, margin_m: float, keep_points: tuple = (),
     grown = tuple(grow_polygon(p, growth, disk_sides) for p in free.raw)
     xmin, ymin, xmax, ymax = free.bounds
     if xmax - xmin <= 2 * growth or ymax - ymin <= 2 * growth:
-        return FreeSpace(free.bounds, growth, free.raw, grown, Polygon(), ())
+        return FreeSpace(free.bounds, growth, free.raw, grown, Polygon(), (),
+                         free.obstacle_index)
     inner = box(xmin + growth, ymin + growth, xmax - growth, ymax - growth)
     blocked = shapely.union_all(list(grown)) if grown else Polygon()
     region = inner.difference(blocked) if grown else inner
@@ -437,7 +479,8 @@ def with_margin(free: FreeSpace, margin_m: float, keep_points: tuple = (),
         region = shapely.union_all([region, free.region.intersection(disks)])
     parts = [g for g in shapely.get_parts(region) if isinstance(g, Polygon) and g.area > 0.0]
     components = tuple(orient_polygon(shapely.normalize(p), 1.0) for p in parts)
-    return FreeSpace(free.bounds, growth, free.raw, grown, blocked, components)
+    return FreeSpace(free.bounds, growth, free.raw, grown, blocked, components,
+                     free.obstacle_index)
 
 
 def build_free_space(bounds: tuple[float, float, float, float],
@@ -456,6 +499,9 @@ def build_free_space(bounds: tuple[float, float, float, float],
     disk_sides : int
         Sides of the polygon circumscribing the footprint disk.
 
+    Obstacles that cross or touch the bounds are clipped to them
+    (:func:`clip_to_bounds`), not rejected.
+
     Raises
     ------
     GeometryError
@@ -463,7 +509,10 @@ def build_free_space(bounds: tuple[float, float, float, float],
     """
     if not (math.isfinite(growth_m) and growth_m >= 0.0):
         raise GeometryError(f"growth: expected a finite distance >= 0 m, got {growth_m}")
-    raw = tuple(validate_polygon(p, i, bounds) for i, p in enumerate(obstacles))
+    parts = [(i, part) for i, p in enumerate(obstacles)
+             for part in clip_to_bounds(validate_polygon(p, i), bounds, i)]
+    raw = tuple(part for _, part in parts)
+    index = tuple(i for i, _ in parts)
     grown = tuple(grow_polygon(p, growth_m, disk_sides) for p in raw)
     xmin, ymin, xmax, ymax = bounds
     if xmax - xmin <= 2 * growth_m or ymax - ymin <= 2 * growth_m:
@@ -476,7 +525,8 @@ def build_free_space(bounds: tuple[float, float, float, float],
     components = tuple(orient_polygon(shapely.normalize(p), 1.0) for p in parts)
     logger.debug("free space: %d component(s), %d obstacle(s)", len(components), len(raw))
     return FreeSpace(bounds=tuple(bounds), growth_m=growth_m, raw=raw,  # type: ignore[arg-type]
-                     grown=grown, blocked=blocked, components=components)
+                     grown=grown, blocked=blocked, components=components,
+                     obstacle_index=index if index != tuple(range(len(raw))) else ())
 
 
 def free_space_of(planning_map: PlanningMap, disk_sides: int = DEFAULT_DISK_SIDES) -> FreeSpace:

@@ -141,7 +141,8 @@ def plan_path(planning_map: PlanningMap, disk_sides: int = DEFAULT_DISK_SIDES) -
     t0 = time.perf_counter()
     smoothed = smooth(shortest.points, free,
                       margin_replanner(free, planning_map.start, planning_map.goal, disk_sides),
-                      planning_map.start_heading_rad, planning_map.max_curvature_per_m)
+                      planning_map.start_heading_rad, planning_map.max_curvature_per_m,
+                      max_curvature_rate_per_m2=planning_map.max_curvature_rate_per_m2)
     logger.info("smoothing (%s) took %.3f s", smoothed.method, time.perf_counter() - t0)
     trajectory = timed_trajectory(smoothed.path, planning_map.speed_mps,
                                   planning_map.max_accel_mps2)
