@@ -182,11 +182,15 @@ def half_turn(radius_m: float, rate_per_m2: float, length_m: float | None = None
         length_m = 0.0 if math.isinf(rate_per_m2) else 1.0 / (radius_m * rate_per_m2)
     if length_m <= 0.0:
         return HalfTurn(radius_m, 0.0, math.inf, 0.0, 0.0, radius_m)
+    from scipy.special import fresnel
+
     rate = 1.0 / (radius_m * length_m)
-    end = _clothoid_offsets(np.array([1.0, 0.0]), 0.0, rate, np.array([length_m]))[0]
+    scale = math.sqrt(math.pi / rate)
+    s_end, c_end = fresnel(length_m / scale)  # the clothoid's end, from its start
     tau = length_m / (2.0 * radius_m)
-    return HalfTurn(radius_m, length_m, rate, tau, float(end[0] - radius_m * math.sin(tau)),
-                    float(end[1] + radius_m * math.cos(tau)))
+    return HalfTurn(radius_m, length_m, rate, tau,
+                    float(scale * c_end - radius_m * math.sin(tau)),
+                    float(scale * s_end + radius_m * math.cos(tau)))
 
 
 def turn_pieces(start: np.ndarray, direction: np.ndarray, sign: float, half: HalfTurn,

@@ -68,8 +68,8 @@ class _BackwardArcError(Exception):
         self.index = index
 
 
-def corner_geometry(radius_m: float, rate_per_m2: float, sweep_rad: float
-                    ) -> tuple[HalfTurn, float, float]:
+def corner_geometry(radius_m: float, rate_per_m2: float, sweep_rad: float,
+                    full: HalfTurn | None = None) -> tuple[HalfTurn, float, float]:
     """The clothoids of a corner turn by ``sweep_rad`` that stays outside a disk.
 
     The turn stays outside the disk of ``radius_m`` about a centre. A turn of at least
@@ -86,6 +86,8 @@ def corner_geometry(radius_m: float, rate_per_m2: float, sweep_rad: float
         ``|d kappa / ds|`` [1/m^2] (``inf``: an arc on the circle, no clothoids).
     sweep_rad : float
         The turn [rad], >= 0.
+    full : HalfTurn, optional
+        ``half_turn(radius_m, rate_per_m2)`` if already computed.
 
     Returns
     -------
@@ -93,7 +95,7 @@ def corner_geometry(radius_m: float, rate_per_m2: float, sweep_rad: float
         The clothoid of each end; the distance from the centre to the lines [m]; and
         how far before the centre's foot on a line the turn starts [m].
     """
-    full = half_turn(radius_m, rate_per_m2)
+    full = full if full is not None else half_turn(radius_m, rate_per_m2)
     if sweep_rad >= 2.0 * full.turn or full.length == 0.0:
         return full, full.y_centre, full.x_centre
     if sweep_rad <= 0.0:
@@ -128,8 +130,8 @@ def _tangent_chain(start: np.ndarray, goal: np.ndarray, centres: np.ndarray,
                    signs: np.ndarray, turns: np.ndarray, radius_m: float,
                    lead_in: tuple[float, float] | None = None,
                    lead_out: tuple[float, float] | None = None,
-                   rate_per_m2: float = math.inf, iterations: int = 30
-                   ) -> tuple[float, list[Piece]] | None:
+                   rate_per_m2: float = math.inf, iterations: int = 30,
+                   length_only: bool = False) -> tuple[float, list[Piece]] | None:
     """Lines tangent to consecutive circles and turns on them, from ``start`` to ``goal``.
 
     Circle ``j`` (centre ``centres[j]``, radius ``radius_m``) is travelled
@@ -147,6 +149,9 @@ def _tangent_chain(start: np.ndarray, goal: np.ndarray, centres: np.ndarray,
     depends on the turn (small turns are two clothoids), so the directions are found by
     fixed-point iteration. ``None`` also when a lead turn is smaller than its clothoid,
     a line shorter than the clothoids' offsets, or the iteration does not converge.
+    With ``length_only`` the pieces are not built (an empty list); with
+    ``iterations=0`` as well, every turn has full clothoids (a small turn's arc length
+    counted as 0): the smooth proxy of the length the optimiser minimises.
     """
     full = half_turn(radius_m, rate_per_m2)
     m = len(centres)
@@ -161,7 +166,7 @@ def _tangent_chain(start: np.ndarray, goal: np.ndarray, centres: np.ndarray,
         last = [(goal + lead_out[1] * radius_m * left_normal(h_out),
                  lead_out[1] * full.y_centre)]
     geo = [(full, full.y_centre, full.x_centre)] * m
-    for _ in range(iterations):
+    for _ in range(max(iterations, 1)):
         nodes = (first or [(start, 0.0)]) + [(centres[j], signs[j] * geo[j][1])
                                              for j in range(m)] + (last or [(goal, 0.0)])
         offsets = ([full.x_centre] if first else [0.0]) + [g[2] for g in geo] \
@@ -176,7 +181,9 @@ def _tangent_chain(start: np.ndarray, goal: np.ndarray, centres: np.ndarray,
                 if sweeps[k] > 1.5 * math.pi:
                     raise _BackwardArcError(k)
                 return None
-        new = [corner_geometry(radius_m, rate_per_m2, sw) for sw in sweeps]
+        if iterations == 0:  # the proxy: every turn with full clothoids
+            break
+        new = [corner_geometry(radius_m, rate_per_m2, sw, full) for sw in sweeps]
         change = max([abs(a[1] - b[1]) + abs(a[2] - b[2]) for a, b in zip(new, geo,
                                                                           strict=True)],
                      default=0.0)
@@ -185,8 +192,34 @@ def _tangent_chain(start: np.ndarray, goal: np.ndarray, centres: np.ndarray,
             break
     else:
         return None
+    if length_only:
+        total = _chain_length(lead_in, lead_out, dirs, lam, sweeps, geo, full)
+        return None if total is None else (total, [])
     return _chain_pieces(start, h_in if first else None, nodes, dirs, lam, sweeps, geo,
                          signs, full, lead_out)
+
+
+def _turn_length(half: HalfTurn, sweep: float, ends: int) -> float:
+    """Length of a turn of ``sweep`` [rad] with clothoids at ``ends`` (1 or 2) ends [m]."""
+    return ends * half.length + half.radius * max(sweep - ends * half.turn, 0.0)
+
+
+def _chain_length(lead_in: tuple[float, float] | None, lead_out: tuple[float, float] | None,
+                  dirs: list[float], lam: list[float], sweeps: list[float],
+                  geo: list[tuple[HalfTurn, float, float]], full: HalfTurn) -> float | None:
+    """Length of a converged tangent chain without building its pieces [m]."""
+    total = float(sum(lam)) + sum(_turn_length(g[0], sw, 2) for g, sw in zip(geo, sweeps,
+                                                                              strict=True))
+    leads = []
+    if lead_in is not None:
+        leads.append((lead_in[1] * (dirs[0] - lead_in[0])) % (2 * math.pi))
+    if lead_out is not None:
+        leads.append((lead_out[1] * (lead_out[0] - dirs[-1])) % (2 * math.pi))
+    for sweep in leads:
+        if sweep < full.turn:
+            return None
+        total += _turn_length(full, sweep, 1)
+    return total
 
 
 def _chain_pieces(start: np.ndarray, h_in: np.ndarray | None,
@@ -365,8 +398,12 @@ class _CircleLayout:
                                                                 math.sin(x[-1])]))
         return np.array(parts).reshape(-1, 2)
 
-    def chain(self, x: np.ndarray, attach: _Attach, lead: _Lead) -> _Chain | None:
-        """Length and pieces of the tangent chain (see :func:`_tangent_chain`)."""
+    def chain(self, x: np.ndarray, attach: _Attach, lead: _Lead,
+              proxy: bool = False) -> _Chain | None:
+        """Length and pieces of the tangent chain (see :func:`_tangent_chain`).
+
+        With ``proxy`` only the length of the proxy chain (full clothoids everywhere).
+        """
         cs = self.decode(x, attach)
         signs = self.signs
         lead_in, lead_out = lead, None
@@ -380,7 +417,8 @@ class _CircleLayout:
         try:
             return _tangent_chain(self.start, self.goal, cs[lo:hi], signs[lo:hi],
                                   self.turns[lo:hi], self.radius_m, lead_in, lead_out,
-                                  self.rate_per_m2)
+                                  self.rate_per_m2, 0 if proxy else 30,
+                                  length_only=proxy)
         except _BackwardArcError as err:
             raise _BackwardArcError(err.index + lo) from None
 
@@ -398,10 +436,14 @@ class _CircleLayout:
             x[-1] = np.array([_angle(self.goal - self.centres0[-1])])
         return np.concatenate(x) if x else np.zeros(0)
 
-    def length(self, x: np.ndarray, attach: _Attach, lead: _Lead) -> float:
-        """Chain length [m], 1e6 where the chain does not exist (the SLSQP objective)."""
+    def length(self, x: np.ndarray, attach: _Attach, lead: _Lead,
+               proxy: bool = False) -> float:
+        """Chain length [m], 1e6 where the chain does not exist (the SLSQP objective).
+
+        With ``proxy`` the length of the proxy chain (see :meth:`chain`).
+        """
         try:
-            res = self.chain(x, attach, lead)
+            res = self.chain(x, attach, lead, proxy=proxy)
         except _BackwardArcError:
             return 1e6
         return 1e6 if res is None else res[0]
@@ -419,16 +461,21 @@ def _place_circles(layout: _CircleLayout, attach: _Attach, lead: _Lead
     except _BackwardArcError as err:
         return None, err.index
     x = x0
-    if len(x0):
+    # with clothoids, the smooth proxy length first (cheap), then the exact length
+    objectives = [True, False] if math.isfinite(layout.rate_per_m2) else [False]
+    for proxy in objectives:
+        if not len(x0):
+            break
         try:
-            res = minimize(layout.length, x0, args=(attach, lead), method="SLSQP",
+            res = minimize(layout.length, x, args=(attach, lead, proxy), method="SLSQP",
                            constraints=[{"type": "ineq", "fun": layout.containment,
                                          "args": (attach,)}],
                            options={"maxiter": 200, "ftol": 1e-12})
-            if layout.length(res.x, attach, lead) < layout.length(x0, attach, lead):
+            if layout.length(res.x, attach, lead) < layout.length(x, attach, lead) \
+                    and np.all(layout.containment(res.x, attach) >= -1e-12):
                 x = res.x
         except (ValueError, FloatingPointError):  # pragma: no cover
-            x = x0
+            pass
     if not np.all(layout.containment(x, attach) >= -1e-12):
         return None, None
     try:
