@@ -6,10 +6,14 @@ obstacle). All three planners get the same grown polygons; the walls are moved f
 so they play no part. Rivals run in a child process under a time cap. Every rival path
 is checked against ours (same length to 1e-6 relative) and against the free space.
 Then the smoothing is measured on random queries: collision rate of the paper's plain
-cubic spline vs the verified smoother, length ratio and curvature.
+cubic spline vs the verified smoother, length ratio, curvature, and the curvature
+continuity of the G2 repairs: largest |d kappa / ds| (bound ``--max-curvature-rate-per-m2``,
+``inf`` for the former arc repairs with curvature steps) and curvature jump between
+samples 0.5 mm apart, and the smoothing time.
 
 Run:  python benchmarks/bench_planner.py [--sizes 50 200 500] [--queries 20]
-      [--smooth-queries 100] [--cap-s 60]   (needs the ``bench`` extra for the rivals)
+      [--smooth-queries 100] [--cap-s 60] [--max-curvature-rate-per-m2 100]
+      (needs the ``bench`` extra for the rivals)
 """
 
 from __future__ import annotations
@@ -134,7 +138,7 @@ def compare(name, ours, rival, region, cap_s):
     return build, med
 
 
-def smoothing_stats(free, planner, pts, n_queries):
+def smoothing_stats(free, planner, pts, n_queries, rate=100.0):
     cubic_bad = 0
     rows = []
     margins = MarginPlanners(free, DISK_SIDES)  # graphs per margin shared by all queries
@@ -146,13 +150,14 @@ def smoothing_stats(free, planner, pts, n_queries):
         if not check_path(cubic_spline(shortest.points), free).collision_free:
             cubic_bad += 1
         t0 = time.perf_counter()
-        out = smooth(shortest.points, free, margins.replanner(g))
+        out = smooth(shortest.points, free, margins.replanner(g),
+                     max_curvature_rate_per_m2=rate)
         t_smooth = time.perf_counter() - t0
         # re-verified 4x more densely than the smoother's own check
         fine = check_path(out.path, free, check_spacing_m=0.0005)
         ratio = fine.length_m / shortest.length_m
         rows.append((fine.collision_free, ratio, fine.max_curvature_per_m, out.method,
-                     t_smooth))
+                     t_smooth, fine.max_curvature_rate_per_m2, fine.max_curvature_jump_per_m))
         if ratio > 1.01 or not fine.collision_free or fine.max_curvature_per_m > 10:
             print(f"    query {k}: start {s}, goal {g}, polyline {shortest.length_m:.4f} m "
                   f"({len(shortest.points)} points), smoothed ratio {ratio:.5f}, |curvature| "
@@ -162,7 +167,11 @@ def smoothing_stats(free, planner, pts, n_queries):
     ratios = np.array([r[1] for r in rows])
     curv = np.array([r[2] for r in rows])
     times = np.array([r[4] for r in rows])
-    methods = {m: sum(r[3] == m for r in rows) for m in ("cubic", "circles", "fillet")}
+    methods = {m: sum(r[3] == m for r in rows) for m in ("cubic", "circles", "fillet",
+                                                         "polyline")}
+    rates = np.array([r[5] for r in rows])
+    jumps = np.array([r[6] for r in rows])
+    repaired = np.array([r[3] != "cubic" for r in rows])
     print(f"  smoothing on {len(rows)} queries: plain cubic spline leaves free space on "
           f"{cubic_bad}/{len(rows)} ({100 * cubic_bad / max(1, len(rows)):.0f} %); verified "
           f"smoother leaves it on {len(rows) - free_ok}/{len(rows)} (checked every 0.5 mm)")
@@ -171,6 +180,13 @@ def smoothing_stats(free, planner, pts, n_queries):
           f"{np.median(curv):.2f} 1/m, worst {curv.max():.3f} 1/m, > 10 on "
           f"{(curv > 10).sum()}; method {methods}; smoothing median "
           f"{np.median(times) * 1e3:.0f} ms, max {times.max() * 1e3:.0f} ms")
+    rep_rates = rates[repaired] if repaired.any() else np.zeros(1)
+    print(f"    G2 (rate bound {rate:g} 1/m^2): > 1 % longer on {(ratios > 1.01).mean():.1%}; "
+          f"|dkappa/ds| worst {rates.max():.1f} 1/m^2 (repairs: median "
+          f"{np.median(rep_rates):.1f}, worst {rep_rates.max():.1f}, over the bound on "
+          f"{(rep_rates > rate).sum()}/{int(repaired.sum())}; cubic worst "
+          f"{rates[~repaired].max(initial=0.0):.1f}); curvature jump per 0.5 mm worst "
+          f"{jumps.max():.4f} 1/m")
 
 
 def degenerate_cases(cap_s: float) -> None:
@@ -219,6 +235,8 @@ def main() -> None:
     ap.add_argument("--cap-s", type=float, default=60.0)
     ap.add_argument("--seed", type=int, default=2024)
     ap.add_argument("--no-rivals", action="store_true")
+    ap.add_argument("--max-curvature-rate-per-m2", type=float, default=100.0,
+                    help="bound on |dkappa/ds| of the repairs (inf: arcs, curvature steps)")
     args = ap.parse_args()
     if not args.no_rivals:
         degenerate_cases(min(args.cap_s, 30.0))
@@ -261,8 +279,8 @@ def main() -> None:
                     print(f"  {'':22s} ratio rival/ours: build {res[0] / t_build:8.1f}x, "
                           f"query {res[1] / statistics.median(qtimes):8.1f}x")
         if args.smooth_queries:
-            smoothing_stats(free, planner, pts,
-                            args.smooth_queries)
+            smoothing_stats(free, planner, pts, args.smooth_queries,
+                            args.max_curvature_rate_per_m2)
 
 
 if __name__ == "__main__":

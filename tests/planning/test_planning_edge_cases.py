@@ -91,3 +91,28 @@ def test_narrow_pre_grown_gap_is_reported_never_silent(tmp_path):
     res = CliRunner().invoke(cli, ["plan", str(path)])
     assert res.exit_code == 0 and "warning: the smoothed path exceeds max_curvature_per_m" \
         in res.output
+
+
+def test_polyline_fallback_is_driven_with_stops_and_turns_on_the_spot():
+    from wmr_opt.planning.pipeline import reference_of
+
+    free = build_free_space((0.0, 0.0, 1.0, 1.0), [], 0.0)
+    out = smooth(np.array([[0.0, 0.5], [0.0, 0.9], [0.4, 0.9]]), free,
+                 start_heading_rad=np.pi)
+    plan_map = map_from_dict({"bounds": [0, 0, 1, 1], "obstacles": [], "start": [0, 0.5],
+                              "goal": [0.4, 0.9], "start_heading_deg": 180.0})
+    traj = reference_of(out, plan_map, 0.1, 0.05)
+    t = np.linspace(-1.0, traj.duration_s + 1.0, 40001)
+    ref = traj.evaluate(t)
+    assert (ref.x[0, 0], ref.y[0, 0], ref.phi[0, 0]) == (0.0, 0.5, pytest.approx(np.pi))
+    assert (ref.x[0, -1], ref.y[0, -1]) == pytest.approx((0.4, 0.9), abs=1e-12)
+    assert ref.phi[0, -1] == pytest.approx(0.0, abs=1e-12)
+    # the robot is on the polyline throughout: x = 0 on the first leg, y = 0.9 after
+    assert np.all((np.abs(ref.x[0]) < 1e-12) | (np.abs(ref.y[0] - 0.9) < 1e-12))
+    turning = np.abs(ref.phi[1]) > 0
+    assert np.all(ref.speed_mps[turning] == 0.0)  # turns on the spot only
+    assert np.max(np.abs(ref.phi[1])) == pytest.approx(0.1 * 10.0, rel=1e-6)
+    dt = t[1] - t[0]
+    # heading and position continuous: their rates are the derivatives reported
+    assert np.max(np.abs(np.gradient(ref.phi[0], dt) - ref.phi[1])[2:-2]) < 1e-5
+    assert np.max(np.abs(np.gradient(ref.y[0], dt) - ref.y[1])[2:-2]) < 1e-5

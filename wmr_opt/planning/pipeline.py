@@ -26,6 +26,7 @@ from wmr_opt.planning.geometry import (
 from wmr_opt.planning.search import PlannedPath, Planner
 from wmr_opt.planning.smoothing import SmoothedPath, smooth
 from wmr_opt.planning.smoothing.hold import hold_path, hold_trajectory
+from wmr_opt.planning.smoothing.stop_and_turn import StopAndTurnTrajectory
 from wmr_opt.planning.timing import timed_trajectory
 from wmr_opt.trajectory import PathTrajectory
 
@@ -144,9 +145,28 @@ def plan_path(planning_map: PlanningMap, disk_sides: int = DEFAULT_DISK_SIDES) -
                       planning_map.start_heading_rad, planning_map.max_curvature_per_m,
                       max_curvature_rate_per_m2=planning_map.max_curvature_rate_per_m2)
     logger.info("smoothing (%s) took %.3f s", smoothed.method, time.perf_counter() - t0)
-    trajectory = timed_trajectory(smoothed.path, planning_map.speed_mps,
-                                  planning_map.max_accel_mps2)
+    trajectory = reference_of(smoothed, planning_map, planning_map.speed_mps,
+                              planning_map.max_accel_mps2)
     return PlanResult(planning_map, free, planner, shortest, smoothed, trajectory)
+
+
+def reference_of(smoothed: SmoothedPath, planning_map: PlanningMap, speed_mps: float,
+                 max_accel_mps2: float) -> PathTrajectory:
+    """The cruise-timed reference of a smoothed path.
+
+    A ``"polyline"`` fallback with corners (or a start heading to turn to) is driven
+    leg by leg from rest to rest with turns on the spot at a peak yaw rate of
+    ``speed_mps * max_curvature_per_m``
+    (:class:`~wmr_opt.planning.smoothing.stop_and_turn.StopAndTurnTrajectory`); any
+    other path is followed at the cruise speed with ramps.
+    """
+    if smoothed.method == "polyline" and (len(smoothed.polyline) > 2
+                                          or planning_map.start_heading_rad is not None):
+        return StopAndTurnTrajectory(smoothed.polyline, smoothed.path, speed_mps,
+                                     max_accel_mps2,
+                                     speed_mps * planning_map.max_curvature_per_m,
+                                     planning_map.start_heading_rad)
+    return timed_trajectory(smoothed.path, speed_mps, max_accel_mps2)
 
 
 def trajectory_from_map(path: str | Path, speed_mps: float | None = None,
@@ -170,7 +190,7 @@ def trajectory_from_map(path: str | Path, speed_mps: float | None = None,
     result = plan_path(load_map(path))
     if (speed_mps is None and max_accel_mps2 is None) or result.smoothed.method == "hold":
         return result.trajectory
-    return timed_trajectory(result.smoothed.path,
-                            result.map.speed_mps if speed_mps is None else speed_mps,
-                            result.map.max_accel_mps2 if max_accel_mps2 is None
-                            else max_accel_mps2)
+    return reference_of(result.smoothed, result.map,
+                        result.map.speed_mps if speed_mps is None else speed_mps,
+                        result.map.max_accel_mps2 if max_accel_mps2 is None
+                        else max_accel_mps2)
