@@ -25,30 +25,57 @@ two circles), the older global repair runs:
 4. the result is sampled at uniform arc length and fitted with the C4 quintic
    :class:`~wmr_opt.trajectory.ArcLengthPath`, which is verified again.
 
+Both repairs are curvature-continuous (G2): every line joins an arc through a clothoid
+(Euler spiral, Fresnel integrals) whose ``|d kappa / ds|`` is bounded by
+``max_curvature_rate_per_m2`` (default 100 1/m^2: a 0.1 m transition into the
+tightest 0.1 m arc), and a turn too small for two full clothoids is two clothoids
+meeting at a lower peak curvature. The tangent circles keep their disks (the lines are
+tangent to slightly larger concentric circles), the fillets their deviation from the
+corner. Only when no G2 re-plan meets the curvature bound are arc fillets (curvature
+steps) tried too, and the check reports their rate. The paper's cubic spline is G2
+already and is accepted as before.
+
 Verification samples the final path densely (``check_spacing_m``) and checks that the
 sampled polyline is covered by the free space (GEOS) and the curvature bound; the
 chord between samples departs from the curve by at most ``kappa h^2 / 8`` (5e-6 m at
-2 mm and 10 1/m).
+2 mm and 10 1/m). It also reports ``|d kappa / ds|`` and the largest jump of the
+curvature between samples every ``check_spacing_m / 4``.
+
+When no smooth candidate is collision-free, the shortest polyline itself is the result
+(``"polyline"``): a straight one as it is, one with corners driven with stops and turns
+on the spot (:mod:`.stop_and_turn`). A query whose start is its goal is a path of
+length 0 that holds the pose (:mod:`.hold`).
 
 Modules: :mod:`.verify` (the verification), :mod:`.spline` (polylines and the cubic
-spline), :mod:`.pieces` (lines and arcs, sampled into the quintic path), :mod:`.fillet`,
-:mod:`.tangent_circles` (the two repairs) and :mod:`.smooth` (the driver).
+spline), :mod:`.pieces` (lines, arcs and clothoids, sampled into the quintic path),
+:mod:`.fillet`, :mod:`.tangent_circles` (the two repairs), :mod:`.smooth` (the driver),
+:mod:`.hold` and :mod:`.stop_and_turn` (the zero-length and polyline references).
 """
 
 from wmr_opt.planning.smoothing.fillet import fillet_path
-from wmr_opt.planning.smoothing.smooth import SmoothedPath, smooth
+from wmr_opt.planning.smoothing.pieces import DEFAULT_MAX_CURVATURE_RATE_PER_M2, half_turn
+from wmr_opt.planning.smoothing.smooth import SmoothedPath, polyline_fallback, smooth
 from wmr_opt.planning.smoothing.spline import clean_polyline, cubic_spline
 from wmr_opt.planning.smoothing.tangent_circles import tangent_circle_path
-from wmr_opt.planning.smoothing.verify import PathCheck, check_path, max_curvature
+from wmr_opt.planning.smoothing.verify import (
+    PathCheck,
+    check_path,
+    curvature_profile,
+    max_curvature,
+)
 
 __all__ = [
+    "DEFAULT_MAX_CURVATURE_RATE_PER_M2",
     "PathCheck",
     "SmoothedPath",
     "check_path",
     "clean_polyline",
     "cubic_spline",
+    "curvature_profile",
     "fillet_path",
+    "half_turn",
     "max_curvature",
+    "polyline_fallback",
     "smooth",
     "tangent_circle_path",
 ]

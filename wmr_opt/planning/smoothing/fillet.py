@@ -1,10 +1,11 @@
-"""Fillet repair: round every corner of a (margin re-planned) polyline with an arc.
+"""Fillet repair: round every corner of a (margin re-planned) polyline with a turn.
 
-Each corner of the polyline is rounded with a circular fillet whose deviation from the
+Each corner of the polyline is rounded with a fillet -- clothoid, arc, clothoid
+(:func:`corner_turn`; an arc alone without a rate bound) -- whose deviation from the
 corner is at most the re-plan margin -- so, on a polyline planned with obstacles grown
 by that margin, the fillet stays in the free space -- and whose radius is the largest
 that fits between neighbouring fillets. An optional start heading is honoured with a
-lead-in arc (:func:`lead_in_arc`).
+lead-in arc ending in a clothoid (:func:`lead_in_arc`).
 """
 
 from __future__ import annotations
