@@ -27,6 +27,8 @@ from wmr_opt.planning.geometry import (
 )
 from wmr_opt.planning.search import PlannedPath, Planner
 from wmr_opt.planning.smoothing import SmoothedPath, smooth
+from wmr_opt.planning.smoothing.hold import hold_path, hold_trajectory
+from wmr_opt.planning.smoothing.stop_and_turn import StopAndTurnTrajectory
 from wmr_opt.planning.timing import timed_trajectory
 from wmr_opt.trajectory import ArcLengthPath, PathTrajectory
 
@@ -135,16 +137,18 @@ def plan_path(planning_map: PlanningMap, disk_sides: int = DEFAULT_DISK_SIDES) -
         raise NoPathError("map: the grown obstacles and walls leave no free space")
     planner = Planner(free)
     shortest = planner.query(planning_map.start, planning_map.goal)
-    if shortest.length_m == 0.0:
-        raise ConfigError(f"start {planning_map.start} and goal {planning_map.goal} coincide: "
-                          "nothing to plan")
+    if shortest.length_m == 0.0:  # already there: a trajectory of length 0 holds the pose
+        smoothed = hold_path(planning_map.start, planning_map.start_heading_rad, free)
+        trajectory = hold_trajectory(smoothed, planning_map.speed_mps)
+        return PlanResult(planning_map, free, planner, shortest, smoothed, trajectory)
     t0 = time.perf_counter()
     smoothed = smooth(shortest.points, free,
                       margin_replanner(free, planning_map.start, planning_map.goal, disk_sides),
-                      planning_map.start_heading_rad, planning_map.max_curvature_per_m)
+                      planning_map.start_heading_rad, planning_map.max_curvature_per_m,
+                      max_curvature_rate_per_m2=planning_map.max_curvature_rate_per_m2)
     logger.info("smoothing (%s) took %.3f s", smoothed.method, time.perf_counter() - t0)
-    trajectory = timed_trajectory(smoothed.path, planning_map.speed_mps,
-                                  planning_map.max_accel_mps2)
+    trajectory = reference_of(smoothed, planning_map, planning_map.speed_mps,
+                              planning_map.max_accel_mps2)
     return PlanResult(planning_map, free, planner, shortest, smoothed, trajectory)
 
 
@@ -168,6 +172,25 @@ def with_start_pose(planning_map: PlanningMap,
     if not all(math.isfinite(v) for v in (x, y, phi)):
         raise ConfigError(f"initial: expected a finite start pose, got {start_pose}")
     return dataclasses.replace(planning_map, start=(x, y), start_heading_rad=phi)
+
+
+def reference_of(smoothed: SmoothedPath, planning_map: PlanningMap, speed_mps: float,
+                 max_accel_mps2: float) -> PathTrajectory:
+    """The cruise-timed reference of a smoothed path.
+
+    A ``"polyline"`` fallback with corners (or a start heading to turn to) is driven
+    leg by leg from rest to rest with turns on the spot at a peak yaw rate of
+    ``speed_mps * max_curvature_per_m``
+    (:class:`~wmr_opt.planning.smoothing.stop_and_turn.StopAndTurnTrajectory`); any
+    other path is followed at the cruise speed with ramps.
+    """
+    if smoothed.method == "polyline" and (len(smoothed.polyline) > 2
+                                          or planning_map.start_heading_rad is not None):
+        return StopAndTurnTrajectory(smoothed.polyline, smoothed.path, speed_mps,
+                                     max_accel_mps2,
+                                     speed_mps * planning_map.max_curvature_per_m,
+                                     planning_map.start_heading_rad)
+    return timed_trajectory(smoothed.path, speed_mps, max_accel_mps2)
 
 
 def trajectory_from_map(path: str | Path, speed_mps: float | None = None,
@@ -207,11 +230,13 @@ def trajectory_from_map(path: str | Path, speed_mps: float | None = None,
             raise
         raise GeometryError(f"initial: the start pose {tuple(start_pose)} on map {path}: "
                             f"{err}") from err
-    if timing is not None:
+    if result.smoothed.method == "hold":
+        return result.trajectory
+    if timing is not None and result.smoothed.method != "polyline":
         return timing(result.smoothed.path)
     if speed_mps is None and max_accel_mps2 is None:
         return result.trajectory
-    return timed_trajectory(result.smoothed.path,
-                            result.map.speed_mps if speed_mps is None else speed_mps,
-                            result.map.max_accel_mps2 if max_accel_mps2 is None
-                            else max_accel_mps2)
+    return reference_of(result.smoothed, result.map,
+                        result.map.speed_mps if speed_mps is None else speed_mps,
+                        result.map.max_accel_mps2 if max_accel_mps2 is None
+                        else max_accel_mps2)
