@@ -131,6 +131,18 @@ class PlanTiming:
 
     Its other keys are those of :class:`~wmr_opt.planning.topp.TimingLimits` (the limits of
     the ``"optimal"`` profile), held in :attr:`limits`.
+
+    Parameters
+    ----------
+    method : {"cruise", "optimal"}
+        The map's cruise speed with ramps, or the minimum-time profile under the limits.
+    grid_points : int
+        Nodes of the arc-length grid of the optimal profile.
+    nominal : bool
+        Bound only the nominal plant's wheel torques (else every vertex of the box, with
+        the disturbance bound).
+    limits : TimingLimits
+        Speed, acceleration, wheel-speed [rad/s], wheel-torque [N m] and jerk limits.
     """
 
     method: str = key("cruise", "string", choices=("cruise", "optimal"),
