@@ -50,9 +50,18 @@ def test_plan_errors_exit_codes(tmp_path):
     err = json.loads(res.output)["error"]
     assert err["type"] == "GeometryError" and "goal" in err["message"]
     assert "obstacle 0" in err["message"]
-    blocked = MAP.replace("robot_radius_m = 0.12", "robot_radius_m = 0.32")
-    res = CliRunner().invoke(cli, ["plan", write(tmp_path, blocked)])
-    assert res.exit_code in (2, 3)
+    too_big = MAP.replace("robot_radius_m = 0.12", "robot_radius_m = 0.32")
+    res = CliRunner().invoke(cli, ["plan", write(tmp_path, too_big)])
+    assert res.exit_code == 2  # the start itself is no longer free
+    assert res.output.startswith("wmr-opt: error: start (0.3, 0.3) lies outside the free")
+    assert "shrunk by 0.32 m" in res.output and len(res.output.splitlines()) == 1
+    # a wall across the whole workspace: both ends free, no path between them
+    walled = MAP.replace("obstacles = [", "obstacles = [[[1.4, 0.0], [1.6, 0.0], [1.6, 2.0], "
+                                          "[1.4, 2.0]],\n             ")
+    res = CliRunner().invoke(cli, ["plan", write(tmp_path, walled), "--json"])
+    assert res.exit_code == 3, res.output
+    err = json.loads(res.output)["error"]
+    assert err["type"] == "NoPathError" and "goal" in err["message"]
     typo = MAP + "\nrobot_radius = 0.1\n"
     res = CliRunner().invoke(cli, ["plan", write(tmp_path, typo)])
     assert res.exit_code == 2 and "robot_radius" in res.output

@@ -71,11 +71,8 @@ def test_touching_and_overlapping_grown_obstacles_are_united():
 
 
 def test_walls_grow_and_pockets_are_components():
-    ring = np.array([[1, 1], [4, 1], [4, 4], [1, 4], [1, 1.5], [1.5, 1.5], [1.5, 3.5],
-                     [3.5, 3.5], [3.5, 1.5], [1, 1.5]], float)
-    ring = np.array([[1, 1], [4, 1], [4, 4], [1, 4]], float)
-    hole_wall = [ring, ]
-    free = build_free_space((0, 0, 5, 5), hole_wall, growth_m=0.2)
+    square = np.array([[1, 1], [4, 1], [4, 4], [1, 4]], float)
+    free = build_free_space((0, 0, 5, 5), [square], growth_m=0.2)
     xmin, ymin, xmax, ymax = free.region.bounds
     assert (xmin, ymin, xmax, ymax) == pytest.approx((0.2, 0.2, 4.8, 4.8))
     # a closed ring of four bars encloses a pocket: two free components
