@@ -39,5 +39,5 @@ class Board:
 @pytest.fixture
 def board() -> Board:
     if shutil.which("gcc") is None and shutil.which("cc") is None:
-        pytest.skip("no C compiler to build the firmware for the host")
+        pytest.fail("the firmware tests need gcc (apt-get install gcc; .ci/run does)")
     return Board(HostFirmware(build_id=0x0B, gain_hash=0xC0FFEE, clock_ms=1000))

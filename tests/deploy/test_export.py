@@ -67,7 +67,7 @@ def test_export_writes_header_that_compiles_and_matches(tmp_path):
     assert "#define WMR_WATCHDOG_MS 100u" in text and "#define WMR_CONTROL_PERIOD_US 1000u" in text
     gcc = shutil.which("gcc")
     if gcc is None:
-        pytest.skip("gcc is not installed")
+        pytest.fail("the firmware tests need gcc (apt-get install gcc; .ci/run does)")
     for source in FIRMWARE_SOURCES:
         cmd = [gcc, *STRICT_FLAGS, "-DWMR_HAVE_GAINS_H", f"-I{out}", "-c",
                str(FIRMWARE_DIR / source), "-o", str(tmp_path / "x.o")]

@@ -24,7 +24,7 @@ CCITT_FALSE = crc.Calculator(crc.Crc16.IBM_3740)
 def test_compiles_with_strict_flags(source, tmp_path):
     gcc = shutil.which("gcc")
     if gcc is None:
-        pytest.skip("gcc is not installed")
+        pytest.fail("the firmware tests need gcc (apt-get install gcc; .ci/run does)")
     cmd = [gcc, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-c",
            str(FIRMWARE_DIR / source), "-o", str(tmp_path / "x.o")]
     done = subprocess.run(cmd, capture_output=True, text=True)
