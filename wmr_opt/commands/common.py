@@ -7,6 +7,7 @@ import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import click
 import numpy as np
@@ -77,3 +78,38 @@ def read_table(path: Path, columns: str, what: str, finite: bool = True) -> np.n
     if finite and not np.isfinite(data).all():
         raise ConfigError(f"{what} {path}: contains NaN or infinite values")
     return data
+
+
+def tuned_scenario(scenario: Any, controller_file: Path | None, unverified: bool,
+                   other_box: bool) -> tuple[Any, str | None]:
+    """The scenario with a tuned controller, and the warning every output must carry.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+    controller_file : Path or None
+        A tuned config (``tuned.toml``); None leaves the scenario as it is.
+    unverified, other_box : bool
+        Accept an unverified config / one verified under another uncertainty box.
+
+    Returns
+    -------
+    scenario : Scenario
+        With the tuned controller, nominal model and box.
+    warning : str or None
+        Said on stderr here; the caller prints it in its own output too.
+    """
+    if controller_file is None:
+        return scenario, None
+    from wmr_opt.sim.scenario import with_tuned_controller
+
+    scenario = with_tuned_controller(scenario, controller_file, allow_unverified=unverified,
+                                     allow_other_box=other_box)
+    if not (unverified or other_box):
+        return scenario, None
+    flags = " and ".join(w for w, on in (("--unverified", unverified),
+                                         ("--other-box", other_box)) if on)
+    warning = f"controller {controller_file} used with {flags}"
+    click.echo(f"warning: {warning}", err=True)
+    return scenario, warning

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from wmr_opt.commands.common import cli_errors
+from wmr_opt.commands.common import cli_errors, tuned_scenario
 
 
 @click.group("deploy")
@@ -87,20 +87,11 @@ def hil_command(scenario_file: Path, port: str | None, baud: int, controller_fil
     from wmr_opt.commands.simulate import metrics_payload
     from wmr_opt.deploy.hil import run_hil
     from wmr_opt.sim.metrics import METRIC_NAMES
-    from wmr_opt.sim.scenario import load_scenario, with_tuned_controller
+    from wmr_opt.sim.scenario import load_scenario
 
     with cli_errors(as_json):
         scenario = load_scenario(scenario_file)
-        warning = None
-        if controller_file is not None:
-            scenario = with_tuned_controller(scenario, controller_file,
-                                             allow_unverified=unverified,
-                                             allow_other_box=other_box)
-            if unverified or other_box:
-                warning = (f"controller {controller_file} used with "
-                           + " and ".join(w for w, on in (("--unverified", unverified),
-                                                          ("--other-box", other_box)) if on))
-                click.echo(f"warning: {warning}", err=True)
+        scenario, warning = tuned_scenario(scenario, controller_file, unverified, other_box)
         result = run_hil(scenario, port, baud, scenario_path=str(scenario_file),
                          lockstep=lockstep)
     shim = types.SimpleNamespace(n_samples=1, elapsed_s=result.elapsed_s, backend="hil",

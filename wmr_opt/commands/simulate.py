@@ -12,7 +12,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table as RichTable
 
-from wmr_opt.commands.common import cli_errors
+from wmr_opt.commands.common import cli_errors, tuned_scenario
 from wmr_opt.config import dump_toml, json_ready, write_text_atomic
 from wmr_opt.sim.metrics import METRIC_DESCRIPTIONS, METRIC_NAMES
 
@@ -76,21 +76,12 @@ def simulate_command(scenario_file: Path, as_json: bool, plot_dir: Path | None, 
                      controller_file: Path | None, unverified: bool, other_box: bool,
                      backend: str) -> None:
     """Simulate SCENARIO_FILE (TOML) and report per-sample metrics."""
-    from wmr_opt.sim.scenario import load_scenario, with_tuned_controller
+    from wmr_opt.sim.scenario import load_scenario
     from wmr_opt.sim.settings import Samples
 
     with cli_errors(as_json):
         scenario = load_scenario(scenario_file)
-        warning = None
-        if controller_file is not None:
-            scenario = with_tuned_controller(scenario, controller_file,
-                                             allow_unverified=unverified,
-                                             allow_other_box=other_box)
-            if unverified or other_box:
-                warning = (f"controller {controller_file} used with "
-                           + " and ".join(w for w, on in (("--unverified", unverified),
-                                                          ("--other-box", other_box)) if on))
-                click.echo(f"warning: {warning}", err=True)
+        scenario, warning = tuned_scenario(scenario, controller_file, unverified, other_box)
         record = plot_dir is not None or None
         if plot_dir is not None and scenario.sample_count > 1:
             record = None  # the figures show the first sample: record only when N is 1
