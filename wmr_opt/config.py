@@ -315,10 +315,11 @@ def check_fields(obj: object, path: str) -> None:
         value = getattr(obj, name)
         if value is None and spec.optional:
             continue
-        if spec.kind == "points" and value is not None and not isinstance(value, list):
-            value = [list(p) for p in value] if isinstance(value, (list, tuple)) else value
-        if spec.kind == "vector" and isinstance(value, Sequence) and \
-                not isinstance(value, str):
+        if hasattr(value, "tolist") and spec.kind in ("vector", "points"):
+            value = value.tolist()  # NumPy arrays
+        if spec.kind == "points" and isinstance(value, tuple):
+            value = [list(p) if isinstance(p, (list, tuple)) else p for p in value]
+        if spec.kind == "vector" and isinstance(value, tuple):
             value = list(value)
         checked = _read_key(Table({name: value}, path), name, spec, _MISSING)
         object.__setattr__(obj, name, checked)
