@@ -230,14 +230,14 @@ def _freeze_after_progress(proc, out, done_before, timeout_s=300):
     raise AssertionError(f"no progress beyond {done_before} done points in {timeout_s} s")
 
 
-def _default_sigint():
-    """Run in the child before exec: SIGINT as a terminal's Ctrl-C finds it.
+def _ignore_sigint():
+    """Run in the child before exec: SIGINT ignored, as a shell starts a background job.
 
-    A pytest started as a background job (``pytest &`` in a script) inherits SIGINT
-    *ignored* (POSIX, for asynchronous commands without job control), and Python then
-    installs no KeyboardInterrupt handler: the driver would never see the signal.
+    POSIX shells start asynchronous commands with SIGINT ignored, and Python then installs
+    no KeyboardInterrupt handler; ``study run`` takes SIGINT back, so Ctrl-C or
+    ``kill -INT`` still stops it cleanly.
     """
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _computing(pid):
@@ -286,7 +286,7 @@ def test_sigkill_and_sigint_of_the_driver_lose_nothing_and_resume_identically(tm
     # sent only once this run has committed a point and its workers are frozen (SIGSTOP),
     # so the run cannot finish before the signal arrives, however loaded the machine.
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=_default_sigint)
+                            preexec_fn=_ignore_sigint)
     frozen, before = _freeze_after_progress(proc, out, len(killed))
     assert len(killed) < before and before + len(frozen) < 161, (before, frozen)
     proc.send_signal(signal.SIGINT)

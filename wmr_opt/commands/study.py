@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import signal
 import sys
+import threading
 from pathlib import Path
 
 import click
@@ -71,13 +73,17 @@ def run_command(spec_file: Path, out_dir: Path, fresh: bool, workers: int | None
                 quiet: bool) -> None:
     """Run or resume SPEC_FILE into OUT; only points not yet done are computed.
 
-    Exit status: 0 done (or interrupted cleanly with 130), 1 some points failed (they are
-    retried on the next run), 2 bad input, 4 a tuning study whose verification did not
-    pass (its best gains are written as candidate.toml, never as tuned.toml).
+    Exit status: 0 done; 130 interrupted (finished points are kept); 1 some points failed
+    (they are retried on the next run); 2 bad input; 4 a tuning study whose verification
+    did not pass (its best gains are written as candidate.toml, never as tuned.toml).
     """
     from wmr_opt.study.runner import run_study
     from wmr_opt.study.spec import load_spec
 
+    # A shell starts a background job with SIGINT ignored; a study must still stop cleanly
+    # on Ctrl-C / kill -INT (finished points committed), so take SIGINT back.
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     with cli_errors():
         spec = load_spec(spec_file)
         outcome = run_study(spec, out_dir, fresh=fresh, workers=workers, scheduler=scheduler,
