@@ -31,7 +31,10 @@ from wmr_opt.planning.smoothing.pieces import (
     pieces_path,
 )
 from wmr_opt.planning.smoothing.spline import clean_polyline, cubic_spline
-from wmr_opt.planning.smoothing.tangent_circles import tangent_circle_path
+from wmr_opt.planning.smoothing.tangent_circles import (
+    replanned_lead_in_path,
+    tangent_circle_path,
+)
 from wmr_opt.planning.smoothing.verify import PathCheck, check_path, max_curvature
 from wmr_opt.trajectory import ArcLengthPath
 
@@ -179,20 +182,43 @@ class _Candidates:
 
 
 def _circle_repair(pts: np.ndarray, candidates: _Candidates, max_curvature_per_m: float,
-                   start_heading_rad: float | None) -> SmoothedPath | None:
-    """The first tangent-circle repair within the bounds, trying radii smallest first."""
+                   start_heading_rad: float | None, replan: Replan | None = None
+                   ) -> SmoothedPath | None:
+    """The first tangent-circle repair within the bounds, trying radii smallest first.
+
+    With a start heading and a ``replan``, when no radius passes with the polyline's
+    own corners, the corners are re-planned from the end of the lead-in turn
+    (:func:`~wmr_opt.planning.smoothing.tangent_circles.replanned_lead_in_path`) and
+    the radii are tried again.
+    """
     rate = candidates.max_curvature_rate_per_m2 / _RATE_FACTOR
-    for factor in _CIRCLE_RADIUS_FACTORS:
-        path = tangent_circle_path(pts, factor / max_curvature_per_m,
-                                   start_heading_rad=start_heading_rad,
+
+    def plain(radius: float) -> tuple[ArcLengthPath, np.ndarray] | None:
+        path = tangent_circle_path(pts, radius, start_heading_rad=start_heading_rad,
                                    max_curvature_rate_per_m2=rate)
-        if path is None:
-            continue
-        if factor != _CIRCLE_RADIUS_FACTORS[-1] and max_curvature(path) > max_curvature_per_m:
-            continue  # the fit overshoots the bound: a larger radius next (cheap test first)
-        done = candidates.consider(path, "circles", 0.0, pts)
-        if done:
-            return done
+        return None if path is None else (path, pts)
+
+    def replanned(radius: float) -> tuple[ArcLengthPath, np.ndarray] | None:
+        assert replan is not None and start_heading_rad is not None
+        return replanned_lead_in_path(pts, radius, start_heading_rad,
+                                      lambda p: replan(0.0, p),
+                                      max_curvature_rate_per_m2=rate)
+
+    builders = [plain]
+    if start_heading_rad is not None and replan is not None:
+        builders.append(replanned)
+    for build in builders:
+        for factor in _CIRCLE_RADIUS_FACTORS:
+            built = build(factor / max_curvature_per_m)
+            if built is None:
+                continue
+            path, poly = built
+            if factor != _CIRCLE_RADIUS_FACTORS[-1] \
+                    and max_curvature(path) > max_curvature_per_m:
+                continue  # the fit overshoots the bound: a larger radius next (cheap test)
+            done = candidates.consider(path, "circles", 0.0, poly)
+            if done:
+                return done
     return None
 
 
@@ -305,7 +331,7 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
         # is that line and failed only the sampled check (a line along an obstacle edge)
         return polyline_fallback(pts, free)
     # local repair first: each corner group is rounded from outside, nothing else moves
-    done = _circle_repair(pts, candidates, max_curvature_per_m, start_heading_rad)
+    done = _circle_repair(pts, candidates, max_curvature_per_m, start_heading_rad, replan)
     if done and done.check.length_m <= near_length:
         return done
     # within the targets but not near the polyline (or not found): try the re-plans too

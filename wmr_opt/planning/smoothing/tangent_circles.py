@@ -12,7 +12,9 @@ polyline's length.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -300,6 +302,22 @@ def tangent_circle_path(points: np.ndarray, radius_m: float, spacing_m: float = 
     pts = clean_polyline(points)
     if len(pts) < 2 or (len(pts) < 3 and start_heading_rad is None):
         return None
+    best = _circle_chain(pts, radius_m, inset_m, start_heading_rad,
+                         max_curvature_rate_per_m2)
+    if best is None:
+        return None
+    return pieces_path(best[1], pts[-1], spacing_m)
+
+
+def _circle_chain(pts: np.ndarray, radius_m: float, inset_m: float,
+                  start_heading_rad: float | None, rate_per_m2: float,
+                  origin: np.ndarray | None = None) -> _Chain | None:
+    """The shortest tangent chain of a cleaned polyline (see :func:`tangent_circle_path`).
+
+    With ``origin`` the path starts there (with its lead-in turn) instead of at
+    ``pts[0]``, which is then only where the lead-in ends (the corners' turns are those
+    of ``pts``).
+    """
     groups = _corner_groups(pts, radius_m) if len(pts) > 2 else []
     if not groups and start_heading_rad is None:
         return None
@@ -308,14 +326,83 @@ def tangent_circle_path(points: np.ndarray, radius_m: float, spacing_m: float = 
         # a corner whose circle would be travelled backwards is dropped and the rest
         # re-solved (the verification still checks the path against the obstacles)
         best, backward = _solve_circles(pts, groups, unit, turn, radius_m, inset_m,
-                                        start_heading_rad, max_curvature_rate_per_m2)
+                                        start_heading_rad, rate_per_m2, origin)
         if best is None and backward is not None and len(groups) > 1:
             del groups[backward]
             continue
-        break
-    if best is None:
+        return best
+
+
+def _lead_end(pieces: list[Piece]) -> np.ndarray | None:
+    """Where the first line of a chain starts (the end of its lead-in turn) [m]."""
+    for piece in pieces:
+        if piece.signed_curvature == 0.0 and piece.curvature_rate == 0.0:
+            return piece.start
+    return None
+
+
+def replanned_lead_in_path(points: np.ndarray, radius_m: float, start_heading_rad: float,
+                           replan_from: Callable[[tuple[float, float]], np.ndarray | None],
+                           spacing_m: float = 0.005, inset_m: float = 1e-4,
+                           max_curvature_rate_per_m2: float = DEFAULT_MAX_CURVATURE_RATE_PER_M2,
+                           iterations: int = 6) -> tuple[ArcLengthPath, np.ndarray] | None:
+    """A tangent-circle path whose corners are re-planned from the end of its lead-in.
+
+    The lead-in turn from the start heading ends off the polyline's first leg, so the
+    line after it sees the first obstacle from elsewhere and may cut a vertex the
+    polyline from the start did not touch. Here the shortest polyline is re-planned
+    from where the lead-in ends (``replan_from``), and the chain is rebuilt: the
+    lead-in from the start, then circles round the re-planned polyline's corners (its
+    turns measured from the lead-in's end); iterated until the re-planned corners no
+    longer change. The path is *not* verified here.
+
+    Parameters
+    ----------
+    points : numpy.ndarray
+        ``(k, 2)`` shortest polyline from the start [m].
+    radius_m : float
+        Radius of every arc [m].
+    start_heading_rad : float
+        Heading at the start [rad].
+    replan_from : callable
+        ``replan_from((x, y))``: shortest polyline from that point to the goal [m], or
+        ``None``.
+    spacing_m : float
+        Arc-length spacing of the samples fitted by the quintic spline [m].
+    inset_m : float
+        The vertices are kept at least this far inside the circles [m].
+    max_curvature_rate_per_m2 : float
+        ``|d kappa / ds|`` of the clothoids [1/m^2].
+    iterations : int
+        Most re-plans.
+
+    Returns
+    -------
+    tuple or None
+        The path and the polyline it rounds (the start, then the re-planned corners
+        and the goal) [m]; ``None`` when the corners do not settle or a chain does not
+        exist.
+    """
+    pts = clean_polyline(points)
+    if len(pts) < 2:
         return None
-    return pieces_path(best[1], pts[-1], spacing_m)
+    origin = pts[0]
+    rest = pts
+    for _ in range(iterations):
+        best = _circle_chain(rest, radius_m, inset_m, start_heading_rad,
+                             max_curvature_rate_per_m2, origin)
+        end = None if best is None else _lead_end(best[1])
+        if end is None:
+            return None
+        new = replan_from((float(end[0]), float(end[1])))
+        if new is None or len(new) < 2:
+            return None
+        new = clean_polyline(new)
+        if len(new) == len(rest) and np.allclose(new[1:], rest[1:], rtol=0.0, atol=1e-12):
+            path = pieces_path(best[1], pts[-1], spacing_m)
+            return path, clean_polyline(np.vstack([origin, rest[1:]]))
+        rest = new
+    return None
 
 
 def _initial_centres(pts: np.ndarray, groups: list[tuple[int, int, float]], unit: np.ndarray,
@@ -486,18 +573,21 @@ def _place_circles(layout: _CircleLayout, attach: _Attach, lead: _Lead
 
 def _solve_circles(pts: np.ndarray, groups: list[tuple[int, int, float]], unit: np.ndarray,
                    turn: np.ndarray, radius_m: float, inset_m: float,
-                   start_heading_rad: float | None, rate_per_m2: float = math.inf
-                   ) -> tuple[_Chain | None, int | None]:
+                   start_heading_rad: float | None, rate_per_m2: float = math.inf,
+                   origin: np.ndarray | None = None) -> tuple[_Chain | None, int | None]:
     """Place the circles of :func:`tangent_circle_path`; also the first backward arc.
 
     Without a start heading, a start or goal too close to its corner lies inside the
     circle; the modes that put it on the circle are tried only when the plain one
-    fails. With a heading, lead-in arcs turning left and right are both tried.
+    fails. With a heading, lead-in arcs turning left and right are both tried. With
+    ``origin`` the path starts there instead of at ``pts[0]``.
     """
     centres0 = _initial_centres(pts, groups, unit, radius_m, inset_m)
     if centres0 is None:
         return None, None
     layout = _CircleLayout.of(pts, groups, turn, radius_m, inset_m, centres0, rate_per_m2)
+    if origin is not None:
+        layout = dataclasses.replace(layout, start=np.asarray(origin, dtype=float))
     m = layout.m
     leads: list[_Lead] = [None]
     if start_heading_rad is not None:
