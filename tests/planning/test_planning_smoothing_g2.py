@@ -85,3 +85,56 @@ def test_cubic_spline_results_are_unchanged():
     assert out.method == "cubic"
     s = np.linspace(0.0, out.path.length_m, 101)
     assert np.array_equal(out.path.evaluate(s), cubic_spline(poly).evaluate(s))
+
+
+def _paper_map_query():
+    from pathlib import Path
+
+    from wmr_opt.planning.geometry import free_space_of, load_map
+    from wmr_opt.planning.pipeline import margin_replanner
+    from wmr_opt.planning.search import Planner
+
+    planning_map = load_map(Path(__file__).resolve().parents[2] / "studies" / "maps"
+                            / "paper_map.toml")
+    free = free_space_of(planning_map)
+    shortest = Planner(free).query(planning_map.start, planning_map.goal)
+    replan = margin_replanner(free, planning_map.start, planning_map.goal)
+    return planning_map, free, shortest, replan
+
+
+def test_lead_in_line_cuts_the_first_obstacle_unless_the_corners_are_replanned():
+    # paper_map with its start heading (0 deg): the line after the lead-in turn sees the
+    # grown triangle from off the first leg and cuts a vertex the polyline did not touch
+    from wmr_opt.planning.smoothing.tangent_circles import replanned_lead_in_path
+
+    planning_map, free, shortest, replan = _paper_map_query()
+    heading = planning_map.start_heading_rad
+    assert heading == 0.0
+    plain = tangent_circle_path(shortest.points, 0.101, start_heading_rad=heading,
+                                max_curvature_rate_per_m2=77.0)
+    assert not check_path(plain, free).collision_free
+    path, poly = replanned_lead_in_path(shortest.points, 0.101, heading,
+                                        lambda p: replan(0.0, p),
+                                        max_curvature_rate_per_m2=77.0)
+    assert np.array_equal(poly[0], shortest.points[0])
+    assert np.array_equal(poly[-1], shortest.points[-1])
+    assert len(poly) == len(shortest.points) + 1  # one more vertex of the triangle
+    check = check_path(path, free, check_spacing_m=0.0005)
+    assert check.collision_free and check.max_curvature_per_m <= 10.0
+    assert check.max_curvature_rate_per_m2 <= 100.0
+    assert check.max_curvature_jump_per_m <= 100.0 * 0.0005 / 4  # rate x sample step
+
+
+def test_paper_map_with_start_heading_gets_a_verified_g2_path():
+    planning_map, free, shortest, replan = _paper_map_query()
+    out = smooth(shortest.points, free, replan, planning_map.start_heading_rad,
+                 planning_map.max_curvature_per_m,
+                 max_curvature_rate_per_m2=planning_map.max_curvature_rate_per_m2)
+    assert out.method == "circles" and out.margin_m == 0.0
+    fine = check_path(out.path, free, check_spacing_m=0.0005)
+    assert fine.collision_free and fine.max_curvature_per_m <= 10.0
+    assert fine.max_curvature_rate_per_m2 <= 100.0
+    assert 1.0 <= fine.length_m / shortest.length_m <= 1.01
+    start = out.path.evaluate(np.array([0.0]))
+    assert np.allclose(start[0][0], shortest.points[0], atol=1e-12)
+    assert math.atan2(start[1][0][1], start[1][0][0]) == pytest.approx(0.0, abs=1e-9)

@@ -12,6 +12,11 @@ than the curvature bound) the path is *repaired*, locally first:
   the length (:func:`tangent_circle_path`). Only the corners that need room move the
   path, so it stays within a fraction of a percent of the polyline's length. The
   radius is raised in small steps until the fitted path passes the verification.
+  With a start heading the path begins with a lead-in turn on a circle tangent to it;
+  the line after that turn leaves from off the polyline's first leg and may cut an
+  obstacle vertex the polyline did not touch, so when no radius passes, the corners
+  are re-planned from the end of the lead-in (iterated until they settle) and the
+  radii are tried again (:func:`.tangent_circles.replanned_lead_in_path`).
 
 If that fails (another obstacle in the way of a shifted line, an S-bend too tight for
 two circles), the older global repair runs:

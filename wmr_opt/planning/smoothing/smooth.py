@@ -3,9 +3,11 @@
 The paper's cubic spline (:func:`~wmr_opt.planning.smoothing.cubic_spline`) is tried
 first and verified. When it leaves the free space or bends more than the bound, the
 local tangent-circle repair runs with radii slightly above ``1 / max_curvature``
-(:func:`~wmr_opt.planning.smoothing.tangent_circle_path`); if that is not close enough
-to the polyline's length, the polyline is re-planned with obstacles grown by small
-extra margins and filleted within them
+(:func:`~wmr_opt.planning.smoothing.tangent_circle_path`; with a start heading, when
+no radius passes, again with the corners re-planned from the end of the lead-in turn,
+:func:`~wmr_opt.planning.smoothing.tangent_circles.replanned_lead_in_path`); if that
+is not close enough to the polyline's length, the polyline is re-planned with
+obstacles grown by small extra margins and filleted within them
 (:func:`~wmr_opt.planning.smoothing.fillet_path`), an optional start heading being
 honoured by a lead-in arc the re-plan starts from (:func:`_aim_lead_in`).
 """
@@ -198,15 +200,11 @@ def _circle_repair(pts: np.ndarray, candidates: _Candidates, max_curvature_per_m
                                    max_curvature_rate_per_m2=rate)
         return None if path is None else (path, pts)
 
-    def replanned(radius: float) -> tuple[ArcLengthPath, np.ndarray] | None:
-        assert replan is not None and start_heading_rad is not None
-        return replanned_lead_in_path(pts, radius, start_heading_rad,
-                                      lambda p: replan(0.0, p),
-                                      max_curvature_rate_per_m2=rate)
-
-    builders = [plain]
+    builders: list[Callable[[float], tuple[ArcLengthPath, np.ndarray] | None]] = [plain]
     if start_heading_rad is not None and replan is not None:
-        builders.append(replanned)
+        heading, again = start_heading_rad, replan
+        builders.append(lambda radius: replanned_lead_in_path(
+            pts, radius, heading, lambda p: again(0.0, p), max_curvature_rate_per_m2=rate))
     for build in builders:
         for factor in _CIRCLE_RADIUS_FACTORS:
             built = build(factor / max_curvature_per_m)

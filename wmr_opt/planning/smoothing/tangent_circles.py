@@ -7,7 +7,8 @@ vertices (the path goes round the outside of the obstacle corner), the path bein
 chain of lines tangent to consecutive circles (:func:`_tangent_chain`); the centres
 are placed by SLSQP to minimise the length (:func:`_solve_circles`). Only the corners
 that need room move the path, so it stays within a fraction of a percent of the
-polyline's length.
+polyline's length. With a start heading, :func:`replanned_lead_in_path` re-plans the
+corners from where the lead-in turn ends.
 """
 
 from __future__ import annotations
