@@ -18,6 +18,7 @@ from wmr_opt.planning.geometry import load_map
 from wmr_opt.planning.pipeline import PlanResult, plan_path
 from wmr_opt.planning.timing import (
     TIMING_METHODS,
+    PlanTiming,
     TimingReport,
     sample_profile,
     sample_trajectory,
@@ -74,11 +75,14 @@ class TimingRequest:
     grid_points: int = 500
 
 
-def timing_request(method: str, flags: dict[str, float | None], nominal_only: bool,
-                   scenario_file: Path | None, grid_points: int) -> TimingRequest:
-    """Resolve the timing flags: defaults, then the scenario, then explicit flags.
+def timing_request(method: str | None, flags: dict[str, float | None], nominal_only: bool,
+                   scenario_file: Path | None, grid_points: int | None,
+                   map_timing: PlanTiming | None = None) -> TimingRequest:
+    """Resolve the timing flags: defaults, the map's ``[timing]``, the scenario, flags.
 
-    A scenario gives the nominal robot (``[nominal]``, else ``[robot]``), the box
+    ``map_timing`` (the map's ``[timing]`` table) gives the method, grid points, nominal
+    and limits where no flag does (``None`` for ``method`` and ``grid_points``: not
+    given). A scenario gives the nominal robot (``[nominal]``, else ``[robot]``), the box
     (``[uncertainty]``) and, when positive, ``controller.wheel_torque_limit_Nm``.
 
     Raises
@@ -87,7 +91,11 @@ def timing_request(method: str, flags: dict[str, float | None], nominal_only: bo
         Naming the flag (and key) of a bad limit.
     """
     robot, box = RobotParams(), UncertaintyBox()
-    values: dict[str, float] = {}
+    base = map_timing or PlanTiming()
+    method = base.method if method is None else method
+    grid_points = base.grid_points if grid_points is None else grid_points
+    nominal_only = nominal_only or base.nominal
+    values: dict[str, float] = dataclasses.asdict(base.limits)
     if scenario_file is not None:
         from wmr_opt.sim.scenario import load_scenario
 
@@ -231,9 +239,8 @@ def plot_plan(result: PlanResult, out: Path) -> None:
 @click.option("--sample-period-s", default=0.05, show_default=True, type=float,
               help="Sampling period of the trajectory in the JSON output [s].")
 @click.option("--timing", "timing_method", type=click.Choice(TIMING_METHODS),
-              default="cruise", show_default=True,
               help="cruise: the map's speed with ramps; optimal: minimum time under the "
-                   "limits below.")
+                   "limits below (default: the map's [timing] method, else cruise).")
 @click.option("--max-speed-mps", type=float, help="Path speed limit [m/s] (default 0.1).")
 @click.option("--max-accel-mps2", type=float,
               help="Tangential acceleration limit [m/s^2] (default 0.05).")
@@ -252,27 +259,30 @@ def plot_plan(result: PlanResult, out: Path) -> None:
                    "uncertainty box, disturbance included).")
 @click.option("--scenario", "scenario_file", type=click.Path(dir_okay=False, path_type=Path),
               help="Scenario whose robot, uncertainty box and wheel torque limit to use.")
-@click.option("--grid-points", default=500, show_default=True, type=int,
-              help="Nodes of the arc-length grid of the optimal timing.")
+@click.option("--grid-points", type=int,
+              help="Nodes of the arc-length grid of the optimal timing (default: the map's "
+                   "[timing] grid_points, else 500).")
 def plan_command(map_file: Path, as_json: bool, plot_file: Path | None,
-                 sample_period_s: float, timing_method: str, nominal_only: bool,
-                 scenario_file: Path | None, grid_points: int, **limit_flags: float | None
+                 sample_period_s: float, timing_method: str | None, nominal_only: bool,
+                 scenario_file: Path | None, grid_points: int | None, **limit_flags: float | None
                  ) -> None:
     """Plan the shortest collision-free path on MAP (TOML or JSON), smooth and time it.
 
     MAP has `bounds` = [xmin, ymin, xmax, ymax], `obstacles` = list of polygons ([x, y]
     in metres), `start`, `goal`, and optionally `robot_radius_m`, `clearance_m`,
     `speed_mps`, `start_heading_deg`, `max_curvature_per_m`, `max_accel_mps2`,
-    `max_curvature_rate_per_m2`.
+    `max_curvature_rate_per_m2` and a [timing] table (`method`, `grid_points`, `nominal`
+    and the limit keys, e.g. `wheel_torque_limit_Nm`), used where no flag is given.
     `--timing optimal` re-times the smoothed path in minimum time under the limits.
     """
     with cli_errors(as_json=as_json):
         if not (math.isfinite(sample_period_s) and sample_period_s > 0):
             raise ConfigError(f"--sample-period-s: expected a positive time in s, "
                               f"got {sample_period_s}")
+        planning_map = load_map(map_file)
         request = timing_request(timing_method, limit_flags, nominal_only, scenario_file,
-                                 grid_points)
-        result, report = retime(plan_path(load_map(map_file)), request)
+                                 grid_points, planning_map.timing)
+        result, report = retime(plan_path(planning_map), request)
         summary = plan_summary(result, sample_period_s, report, request.robot)
         if plot_file is not None:
             plot_plan(result, plot_file)

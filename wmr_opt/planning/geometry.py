@@ -25,8 +25,10 @@ import shapely
 from shapely.geometry import Point, Polygon, box
 from shapely.geometry.polygon import orient as orient_polygon
 
+from wmr_opt.config import Table
 from wmr_opt.errors import ConfigError, GeometryError
 from wmr_opt.planning.predicates import orient
+from wmr_opt.planning.timing import PlanTiming, read_plan_timing
 
 logger = logging.getLogger(__name__)
 
@@ -35,7 +37,7 @@ DEFAULT_DISK_SIDES = 16
 
 _MAP_KEYS = {"bounds", "obstacles", "start", "goal", "robot_radius_m", "clearance_m",
              "speed_mps", "start_heading_deg", "max_curvature_per_m", "max_accel_mps2",
-             "max_curvature_rate_per_m2", "name", "description"}
+             "max_curvature_rate_per_m2", "name", "description", "timing"}
 
 
 @dataclass(frozen=True)
@@ -64,6 +66,10 @@ class PlanningMap:
         Peak acceleration of the start and stop ramps [m/s^2].
     max_curvature_rate_per_m2 : float
         Bound on the smoothed path's ``|d kappa / ds|`` [1/m^2].
+    timing : PlanTiming or None
+        The map's ``[timing]`` table (method, grid points, nominal and the limits of
+        :class:`~wmr_opt.planning.topp.TimingLimits`), if given: the timing ``wmr-opt
+        plan`` and a scenario's plan reference use unless they give their own.
     """
 
     bounds: tuple[float, float, float, float]
@@ -78,6 +84,7 @@ class PlanningMap:
     max_accel_mps2: float = 0.05
     name: str = ""
     max_curvature_rate_per_m2: float = 100.0
+    timing: PlanTiming | None = None
 
     @property
     def growth_m(self) -> float:
@@ -114,7 +121,8 @@ def map_from_dict(data: dict[str, Any], source: str = "map") -> PlanningMap:
         Keys ``bounds``, ``obstacles``, ``start``, ``goal`` and optionally
         ``robot_radius_m``, ``clearance_m``, ``speed_mps``, ``start_heading_deg``,
         ``max_curvature_per_m``, ``max_accel_mps2``, ``max_curvature_rate_per_m2``,
-        ``name``, ``description``.
+        ``name``, ``description`` and a ``timing`` table (the keys of
+        :class:`~wmr_opt.planning.timing.PlanTiming`; errors name ``timing.<key>``).
     source : str
         Name used in error messages.
 
@@ -156,6 +164,7 @@ def map_from_dict(data: dict[str, Any], source: str = "map") -> PlanningMap:
                        dtype=float).reshape(-1, 2)
         obstacles.append(pts)
     heading = data.get("start_heading_deg")
+    timing = read_plan_timing(Table(data["timing"], "timing")) if "timing" in data else None
     return PlanningMap(
         bounds=bounds,  # type: ignore[arg-type]
         obstacles=tuple(obstacles),
@@ -173,6 +182,7 @@ def map_from_dict(data: dict[str, Any], source: str = "map") -> PlanningMap:
         name=str(data.get("name", "")),
         max_curvature_rate_per_m2=_number(data.get("max_curvature_rate_per_m2", 100.0),
                                           "max_curvature_rate_per_m2", positive=True),
+        timing=timing,
     )
 
 

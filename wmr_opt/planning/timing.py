@@ -18,12 +18,15 @@ second order, as the sliding-mode law needs.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
+from wmr_opt.config import Table, check_fields, key, key_fields, read_table, table_values
 from wmr_opt.errors import ConfigError
 from wmr_opt.model.params import PlantBatch, RobotParams, UncertaintyBox
 from wmr_opt.planning.topp import GridSolution, TimingLimits, solve_grid
@@ -47,6 +50,65 @@ REPAIRS = 3
 REPAIR_THRESHOLD = 0.005
 #: Relative margin of the speed caps of a repair.
 REPAIR_MARGIN = 0.01
+
+
+@dataclass(frozen=True)
+class PlanTiming:
+    """``[timing]`` of a map file or ``[reference.timing]`` of a plan reference: the timing.
+
+    Its other keys are those of :class:`~wmr_opt.planning.topp.TimingLimits` (the limits of
+    the ``"optimal"`` profile), held in :attr:`limits`.
+
+    Parameters
+    ----------
+    method : {"cruise", "optimal"}
+        The map's cruise speed with ramps, or the minimum-time profile under the limits.
+    grid_points : int
+        Nodes of the arc-length grid of the optimal profile.
+    nominal : bool
+        Bound only the nominal plant's wheel torques (else every vertex of the box, with
+        the disturbance bound).
+    limits : TimingLimits
+        Speed, acceleration, wheel-speed [rad/s], wheel-torque [N m] and jerk limits.
+    """
+
+    method: str = key("cruise", "string", choices=("cruise", "optimal"),
+                      help="cruise: the map's speed with ramps; optimal: minimum time under "
+                           "the limits")
+    grid_points: int = key(500, "integer", minimum=3,
+                           help="arc-length grid of the optimal profile")
+    nominal: bool = key(False, "boolean",
+                        help="bound the nominal plant's torques only (default: every vertex "
+                             "of the scenario's box, disturbance included)")
+    limits: TimingLimits = field(default_factory=TimingLimits)
+
+    def __post_init__(self) -> None:
+        check_fields(self, "reference.timing")
+
+    def values(self) -> dict[str, Any]:
+        """The resolved timing table (method, grid points, nominal and the limits)."""
+        return {**table_values(self), **table_values(self.limits)}
+
+
+def read_plan_timing(table: Table) -> PlanTiming:
+    """Read a timing table (its own keys, then the limits'; unknown keys are errors).
+
+    Parameters
+    ----------
+    table : Table
+        ``[timing]`` of a map file or ``[reference.timing]`` of a scenario; errors name
+        its path (``timing.<key>``, ``reference.timing.<key>``).
+
+    Returns
+    -------
+    PlanTiming
+    """
+    names = [name for name, _s, _d, _r in key_fields(PlanTiming)]
+    own = Table({name: table.raw(name) for name in names if table.has(name)}, table.path)
+    timing = read_table(PlanTiming, own)
+    for name in names:  # known keys here, for the message of an unknown one
+        table.raw(name, None)
+    return dataclasses.replace(timing, limits=read_table(TimingLimits, table))
 
 
 def timed_trajectory(path: ArcLengthPath, speed_mps: float = 0.1,

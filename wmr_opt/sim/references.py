@@ -23,13 +23,13 @@ from wmr_opt.config import (
     Table,
     check_fields,
     key,
-    key_fields,
     read_table,
     table_values,
 )
 from wmr_opt.errors import ConfigError
 from wmr_opt.model.params import RobotParams, UncertaintyBox
-from wmr_opt.planning.topp import TimingLimits
+from wmr_opt.planning.geometry import load_map
+from wmr_opt.planning.timing import PlanTiming, read_plan_timing
 from wmr_opt.trajectory import (
     ArcLengthPath,
     CircleTrajectory,
@@ -126,52 +126,6 @@ class WaypointsReference:
 
 
 @dataclass(frozen=True)
-class PlanTiming:
-    """``[reference.timing]`` of a plan reference: how the smoothed path is timed.
-
-    Its other keys are those of :class:`~wmr_opt.planning.topp.TimingLimits` (the limits of
-    the ``"optimal"`` profile), held in :attr:`limits`.
-
-    Parameters
-    ----------
-    method : {"cruise", "optimal"}
-        The map's cruise speed with ramps, or the minimum-time profile under the limits.
-    grid_points : int
-        Nodes of the arc-length grid of the optimal profile.
-    nominal : bool
-        Bound only the nominal plant's wheel torques (else every vertex of the box, with
-        the disturbance bound).
-    limits : TimingLimits
-        Speed, acceleration, wheel-speed [rad/s], wheel-torque [N m] and jerk limits.
-    """
-
-    method: str = key("cruise", "string", choices=("cruise", "optimal"),
-                      help="cruise: the map's speed with ramps; optimal: minimum time under "
-                           "the limits")
-    grid_points: int = key(500, "integer", minimum=3,
-                           help="arc-length grid of the optimal profile")
-    nominal: bool = key(False, "boolean",
-                        help="bound the nominal plant's torques only (default: every vertex "
-                             "of the scenario's box, disturbance included)")
-    limits: TimingLimits = field(default_factory=TimingLimits)
-
-    def __post_init__(self) -> None:
-        check_fields(self, "reference.timing")
-
-    def values(self) -> dict[str, Any]:
-        """The resolved ``[reference.timing]`` table."""
-        return {**table_values(self), **table_values(self.limits)}
-
-
-def read_plan_timing(table: Table) -> PlanTiming:
-    """Read ``[reference.timing]`` (its own keys, then the limits'; unknown keys are errors)."""
-    own = {name: table.raw(name) for name, _s, _d, _r in key_fields(PlanTiming)
-           if table.has(name)}
-    timing = PlanTiming(**own)
-    return dataclasses.replace(timing, limits=read_table(TimingLimits, table))
-
-
-@dataclass(frozen=True)
 class PlanReference:
     """``kind = "plan"``: the planned, smoothed and timed path of a map file."""
 
@@ -245,10 +199,12 @@ AnyReference = (CircleReference | LineReference | FigureEightReference | Waypoin
 def read_reference(table: Table, base_dir: Path) -> AnyReference:
     """Read ``[reference]``: ``kind`` (default ``"circle"``) and that kind's keys.
 
-    A ``plan`` reference's map path is resolved against ``base_dir``.
+    A ``plan`` reference's map path is resolved against ``base_dir``; without its own
+    ``[reference.timing]`` it takes the map's ``[timing]`` (else the cruise timing).
     """
     kind = table.string("kind", "circle", tuple(REFERENCE_KINDS))
-    timing = read_plan_timing(table.table("timing")) if kind == "plan" else None
+    timing = (read_plan_timing(table.table("timing"))
+              if kind == "plan" and table.has("timing") else None)
     spec = read_table(REFERENCE_KINDS[kind], table)
     if timing is not None:
         spec = dataclasses.replace(spec, timing=timing)
@@ -262,6 +218,8 @@ def read_reference(table: Table, base_dir: Path) -> AnyReference:
                               f"scenario was resolved (expected {spec.map_sha256[:12]}..., "
                               f"found {digest[:12]}...)")
         spec = dataclasses.replace(spec, map=str(path), map_sha256=digest)
+        if timing is None:
+            spec = dataclasses.replace(spec, timing=load_map(path).timing or PlanTiming())
     return spec
 
 
