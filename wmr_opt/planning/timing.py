@@ -74,7 +74,8 @@ class PlanTiming:
 
     method: str = key("cruise", "string", choices=("cruise", "optimal"),
                       help="cruise: the map's speed with ramps; optimal: minimum time under "
-                           "the limits")
+                           "the limits (a plan reference without [reference.timing] takes "
+                           "its map's [timing] table)")
     grid_points: int = key(500, "integer", minimum=3,
                            help="arc-length grid of the optimal profile")
     nominal: bool = key(False, "boolean",
