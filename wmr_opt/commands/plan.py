@@ -22,8 +22,10 @@ from wmr_opt.planning.timing import (
     TimingReport,
     sample_profile,
     sample_trajectory,
+    speed_bounds,
     time_path,
     timing_plants,
+    torque_envelope,
 )
 from wmr_opt.planning.topp import TimingLimits
 
@@ -231,11 +233,75 @@ def plot_plan(result: PlanResult, out: Path) -> None:
     tmp.replace(out)
 
 
+def speed_figure_path(plot_file: Path) -> Path:
+    """Where the speed-profile figure of ``--plot FILE`` goes: ``<stem>_speed<suffix>``."""
+    return plot_file.with_name(f"{plot_file.stem}_speed{plot_file.suffix or '.png'}")
+
+
+def plot_speed_profile(result: PlanResult, request: TimingRequest, out: Path) -> None:
+    """Draw the optimal speed profile with its bounds and the feed-forward wheel torques.
+
+    Top: speed against arc length [m/s] with the speed limit, the lateral-acceleration
+    bound ``sqrt(a_lat / |kappa|)`` and the wheel-speed bound (worst plant). Bottom: the
+    nominal robot's feed-forward torques [N m], their envelope over the timing's plants
+    (disturbance included) and the usable ``+-(1 - reserve)`` of the torque limit.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    traj, limits = result.trajectory, request.limits
+    plants = timing_plants(request.robot, request.box, request.nominal_only)
+    prof = sample_profile(traj, traj.duration_s / 2000.0, PlantBatch.single(request.robot))
+    s = np.asarray(prof["arc_length_m"])
+    bounds = speed_bounds(traj.path, s, limits, plants)
+    fig, (ax_v, ax_t) = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
+    ax_v.plot(s, bounds["speed_limit_mps"], "k--", lw=1, label="speed limit")
+    ax_v.plot(s, bounds["lateral_mps"], color="tab:orange", lw=1,
+              label=r"lateral bound $\sqrt{a_{lat}/|\kappa|}$")
+    ax_v.plot(s, bounds["wheel_speed_mps"], color="tab:purple", lw=1,
+              label="wheel-speed bound")
+    ax_v.plot(s, prof["speed_mps"], color="tab:blue", lw=1.8,
+              label=f"optimal profile ({traj.duration_s:.2f} s)")
+    top = 3.0 * max(limits.max_speed_mps, max(prof["speed_mps"]))
+    ax_v.set_ylim(0.0, top)  # the bounds are infinite on straights: clipped
+    ax_v.set_ylabel("speed v [m/s]")
+    ax_v.set_title("Time-optimal speed profile and its bounds")
+    ax_v.legend(loc="upper right", fontsize=8, ncol=2)
+    tau = np.asarray(prof["wheel_torque_Nm"])
+    low, high = torque_envelope(traj, np.append(np.arange(0.0, traj.duration_s,
+                                                          traj.duration_s / 2000.0),
+                                                traj.duration_s), plants)
+    usable = (1.0 - limits.torque_reserve) * limits.wheel_torque_limit_Nm
+    usable_label = (f"±(1 − {limits.torque_reserve:g}) × {limits.wheel_torque_limit_Nm:g} N m"
+                    " usable")
+    for k, (name, color) in enumerate((("right", "tab:red"), ("left", "tab:green"))):
+        ax_t.fill_between(s, low[:, k], high[:, k], color=color, alpha=0.2, lw=0,
+                          label=f"{name}: over {len(plants)} plant(s)")
+        ax_t.plot(s, tau[:, k], color=color, lw=1.2, label=f"{name}: nominal")
+    for sign in (1.0, -1.0):
+        ax_t.axhline(sign * usable, color="k", ls="--", lw=1,
+                     label=usable_label if sign > 0 else None)
+    ax_t.set_xlabel("arc length s [m]")
+    ax_t.set_ylabel("feed-forward wheel torque [N m]")
+    ax_t.set_title("Feed-forward wheel torques against the usable limit")
+    ax_t.set_ylim(-1.6 * usable, 1.6 * usable)
+    ax_t.legend(loc="upper center", fontsize=8, ncol=3)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".tmp" + out.suffix)
+    fig.savefig(tmp, dpi=150, format=out.suffix.lstrip(".") or "png")
+    plt.close(fig)
+    tmp.replace(out)
+
+
 @click.command("plan")
 @click.argument("map_file", metavar="MAP", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
 @click.option("--plot", "plot_file", type=click.Path(dir_okay=False, path_type=Path),
-              help="Draw the map, graph, path and trajectory to this PNG/SVG file.")
+              help="Draw the map, graph, path and trajectory to this PNG/SVG file (optimal "
+                   "timing: also the speed profile and torques to <stem>_speed<suffix>).")
 @click.option("--sample-period-s", default=0.05, show_default=True, type=float,
               help="Sampling period of the trajectory in the JSON output [s].")
 @click.option("--timing", "timing_method", type=click.Choice(TIMING_METHODS),
@@ -284,8 +350,12 @@ def plan_command(map_file: Path, as_json: bool, plot_file: Path | None,
                                  grid_points, planning_map.timing)
         result, report = retime(plan_path(planning_map), request)
         summary = plan_summary(result, sample_period_s, report, request.robot)
+        speed_file = None
         if plot_file is not None:
             plot_plan(result, plot_file)
+            if report.method == "optimal":
+                speed_file = speed_figure_path(plot_file)
+                plot_speed_profile(result, request, speed_file)
         if as_json:
             click.echo(json.dumps(summary))
         else:
@@ -307,3 +377,5 @@ def plan_command(map_file: Path, as_json: bool, plot_file: Path | None,
                        f"{g['build_s'] * 1000:.1f} ms; query {g['query_s'] * 1000:.2f} ms")
             if plot_file is not None:
                 click.echo(f"figure: {plot_file}")
+            if speed_file is not None:
+                click.echo(f"figure: {speed_file}")

@@ -419,3 +419,58 @@ def sample_profile(trajectory: PathTrajectory, period_s: float = 0.05,
     return {"arc_length_m": s[0].tolist(), "curvature_per_m": geom.curvature_per_m.tolist(),
             "speed_mps": speed.tolist(), "accel_mps2": accel.tolist(),
             "wheel_torque_Nm": tau.tolist()}
+
+
+def speed_bounds(path: ArcLengthPath, s_m: np.ndarray, limits: TimingLimits,
+                 plants: PlantBatch) -> dict[str, np.ndarray]:
+    """The pointwise speed bounds of the optimal profile, as robot speeds along ``path``.
+
+    Parameters
+    ----------
+    path : ArcLengthPath
+        Smooth path [m].
+    s_m : numpy.ndarray
+        Arc-length stations [m].
+    limits : TimingLimits
+        The limits.
+    plants : PlantBatch
+        The plants whose wheel speeds are bounded (the worst one binds).
+
+    Returns
+    -------
+    dict
+        ``speed_limit_mps`` (``max_speed_mps``), ``lateral_mps`` (``sqrt(a_lat / |kappa|)``,
+        ``inf`` where straight) and ``wheel_speed_mps`` (``omega_max r / (1 + b_h |kappa|)``
+        for the worst plant), each shaped like ``s_m`` [m/s].
+    """
+    geom = path_geometry(path, np.asarray(s_m, dtype=float))
+    curvature = np.abs(geom.curvature_per_m)
+    with np.errstate(divide="ignore"):
+        lateral = np.where(curvature > 0,
+                           np.sqrt(limits.max_lateral_accel_mps2 / curvature), np.inf)
+    wheel = geom.sigma * limits.wheel_speed_limit_radps / wheel_speed_factor(geom, plants)
+    return {"speed_limit_mps": np.full(np.shape(curvature), limits.max_speed_mps),
+            "lateral_mps": lateral, "wheel_speed_mps": wheel}
+
+
+def torque_envelope(trajectory: PathTrajectory, t_s: np.ndarray, plants: PlantBatch
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Smallest and largest feed-forward wheel torques over ``plants`` at times ``t_s``.
+
+    Parameters
+    ----------
+    trajectory : PathTrajectory
+        A timed path.
+    t_s : numpy.ndarray
+        Times [s], shape ``(n,)``.
+    plants : PlantBatch
+        The plants (with their constant disturbances).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``(low, high)``, each ``(n, 2)``: ``[tau_R, tau_L]`` [N m].
+    """
+    s = trajectory.profile.evaluate(np.asarray(t_s, dtype=float))
+    tau = wheel_torques(path_geometry(trajectory.path, s[0]), s[2], s[1] ** 2, plants)
+    return tau.min(axis=0), tau.max(axis=0)
