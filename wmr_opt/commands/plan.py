@@ -18,11 +18,14 @@ from wmr_opt.planning.geometry import load_map
 from wmr_opt.planning.pipeline import PlanResult, plan_path
 from wmr_opt.planning.timing import (
     TIMING_METHODS,
+    PlanTiming,
     TimingReport,
     sample_profile,
     sample_trajectory,
+    speed_bounds,
     time_path,
     timing_plants,
+    torque_envelope,
 )
 from wmr_opt.planning.topp import TimingLimits
 
@@ -74,11 +77,14 @@ class TimingRequest:
     grid_points: int = 500
 
 
-def timing_request(method: str, flags: dict[str, float | None], nominal_only: bool,
-                   scenario_file: Path | None, grid_points: int) -> TimingRequest:
-    """Resolve the timing flags: defaults, then the scenario, then explicit flags.
+def timing_request(method: str | None, flags: dict[str, float | None], nominal_only: bool,
+                   scenario_file: Path | None, grid_points: int | None,
+                   map_timing: PlanTiming | None = None) -> TimingRequest:
+    """Resolve the timing flags: defaults, the map's ``[timing]``, the scenario, flags.
 
-    A scenario gives the nominal robot (``[nominal]``, else ``[robot]``), the box
+    ``map_timing`` (the map's ``[timing]`` table) gives the method, grid points, nominal
+    and limits where no flag does (``None`` for ``method`` and ``grid_points``: not
+    given). A scenario gives the nominal robot (``[nominal]``, else ``[robot]``), the box
     (``[uncertainty]``) and, when positive, ``controller.wheel_torque_limit_Nm``.
 
     Raises
@@ -87,7 +93,11 @@ def timing_request(method: str, flags: dict[str, float | None], nominal_only: bo
         Naming the flag (and key) of a bad limit.
     """
     robot, box = RobotParams(), UncertaintyBox()
-    values: dict[str, float] = {}
+    base = map_timing or PlanTiming()
+    method = base.method if method is None else method
+    grid_points = base.grid_points if grid_points is None else grid_points
+    nominal_only = nominal_only or base.nominal
+    values: dict[str, float] = dataclasses.asdict(base.limits)
     if scenario_file is not None:
         from wmr_opt.sim.scenario import load_scenario
 
@@ -223,17 +233,80 @@ def plot_plan(result: PlanResult, out: Path) -> None:
     tmp.replace(out)
 
 
+def speed_figure_path(plot_file: Path) -> Path:
+    """Where the speed-profile figure of ``--plot FILE`` goes: ``<stem>_speed<suffix>``."""
+    return plot_file.with_name(f"{plot_file.stem}_speed{plot_file.suffix or '.png'}")
+
+
+def plot_speed_profile(result: PlanResult, request: TimingRequest, out: Path) -> None:
+    """Draw the optimal speed profile with its bounds and the feed-forward wheel torques.
+
+    Top: speed against arc length [m/s] with the speed limit, the lateral-acceleration
+    bound ``sqrt(a_lat / |kappa|)`` and the wheel-speed bound (worst plant). Bottom: the
+    nominal robot's feed-forward torques [N m], their envelope over the timing's plants
+    (disturbance included) and the usable ``+-(1 - reserve)`` of the torque limit.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    traj, limits = result.trajectory, request.limits
+    plants = timing_plants(request.robot, request.box, request.nominal_only)
+    prof = sample_profile(traj, traj.duration_s / 2000.0, PlantBatch.single(request.robot))
+    s = np.asarray(prof["arc_length_m"])
+    bounds = speed_bounds(traj.path, s, limits, plants)
+    fig, (ax_v, ax_t) = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
+    ax_v.plot(s, bounds["speed_limit_mps"], "k--", lw=1, label="speed limit")
+    ax_v.plot(s, bounds["lateral_mps"], color="tab:orange", lw=1,
+              label=r"lateral bound $\sqrt{a_{lat}/|\kappa|}$")
+    ax_v.plot(s, bounds["wheel_speed_mps"], color="tab:purple", lw=1,
+              label="wheel-speed bound")
+    ax_v.plot(s, prof["speed_mps"], color="tab:blue", lw=1.8,
+              label=f"optimal profile ({traj.duration_s:.2f} s)")
+    top = 3.0 * max(limits.max_speed_mps, max(prof["speed_mps"]))
+    ax_v.set_ylim(0.0, top)  # the bounds are infinite on straights: clipped
+    ax_v.set_ylabel("speed v [m/s]")
+    ax_v.set_title("Time-optimal speed profile and its bounds")
+    ax_v.legend(loc="upper right", fontsize=8, ncol=2)
+    tau = np.asarray(prof["wheel_torque_Nm"])
+    low, high = torque_envelope(traj, np.append(np.arange(0.0, traj.duration_s,
+                                                          traj.duration_s / 2000.0),
+                                                traj.duration_s), plants)
+    usable = (1.0 - limits.torque_reserve) * limits.wheel_torque_limit_Nm
+    usable_label = (f"±(1 − {limits.torque_reserve:g}) × {limits.wheel_torque_limit_Nm:g} N m"
+                    " usable")
+    for k, (name, color) in enumerate((("right", "tab:red"), ("left", "tab:green"))):
+        ax_t.fill_between(s, low[:, k], high[:, k], color=color, alpha=0.2, lw=0,
+                          label=f"{name}: over {len(plants)} plant(s)")
+        ax_t.plot(s, tau[:, k], color=color, lw=1.2, label=f"{name}: nominal")
+    for sign in (1.0, -1.0):
+        ax_t.axhline(sign * usable, color="k", ls="--", lw=1,
+                     label=usable_label if sign > 0 else None)
+    ax_t.set_xlabel("arc length s [m]")
+    ax_t.set_ylabel("feed-forward wheel torque [N m]")
+    ax_t.set_title("Feed-forward wheel torques against the usable limit")
+    ax_t.set_ylim(-1.6 * usable, 1.6 * usable)
+    ax_t.legend(loc="upper center", fontsize=8, ncol=3)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".tmp" + out.suffix)
+    fig.savefig(tmp, dpi=150, format=out.suffix.lstrip(".") or "png")
+    plt.close(fig)
+    tmp.replace(out)
+
+
 @click.command("plan")
 @click.argument("map_file", metavar="MAP", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
 @click.option("--plot", "plot_file", type=click.Path(dir_okay=False, path_type=Path),
-              help="Draw the map, graph, path and trajectory to this PNG/SVG file.")
+              help="Draw the map, graph, path and trajectory to this PNG/SVG file (optimal "
+                   "timing: also the speed profile and torques to <stem>_speed<suffix>).")
 @click.option("--sample-period-s", default=0.05, show_default=True, type=float,
               help="Sampling period of the trajectory in the JSON output [s].")
 @click.option("--timing", "timing_method", type=click.Choice(TIMING_METHODS),
-              default="cruise", show_default=True,
               help="cruise: the map's speed with ramps; optimal: minimum time under the "
-                   "limits below.")
+                   "limits below (default: the map's [timing] method, else cruise).")
 @click.option("--max-speed-mps", type=float, help="Path speed limit [m/s] (default 0.1).")
 @click.option("--max-accel-mps2", type=float,
               help="Tangential acceleration limit [m/s^2] (default 0.05).")
@@ -252,30 +325,37 @@ def plot_plan(result: PlanResult, out: Path) -> None:
                    "uncertainty box, disturbance included).")
 @click.option("--scenario", "scenario_file", type=click.Path(dir_okay=False, path_type=Path),
               help="Scenario whose robot, uncertainty box and wheel torque limit to use.")
-@click.option("--grid-points", default=500, show_default=True, type=int,
-              help="Nodes of the arc-length grid of the optimal timing.")
+@click.option("--grid-points", type=int,
+              help="Nodes of the arc-length grid of the optimal timing (default: the map's "
+                   "[timing] grid_points, else 500).")
 def plan_command(map_file: Path, as_json: bool, plot_file: Path | None,
-                 sample_period_s: float, timing_method: str, nominal_only: bool,
-                 scenario_file: Path | None, grid_points: int, **limit_flags: float | None
+                 sample_period_s: float, timing_method: str | None, nominal_only: bool,
+                 scenario_file: Path | None, grid_points: int | None, **limit_flags: float | None
                  ) -> None:
     """Plan the shortest collision-free path on MAP (TOML or JSON), smooth and time it.
 
     MAP has `bounds` = [xmin, ymin, xmax, ymax], `obstacles` = list of polygons ([x, y]
     in metres), `start`, `goal`, and optionally `robot_radius_m`, `clearance_m`,
     `speed_mps`, `start_heading_deg`, `max_curvature_per_m`, `max_accel_mps2`,
-    `max_curvature_rate_per_m2`.
+    `max_curvature_rate_per_m2` and a [timing] table (`method`, `grid_points`, `nominal`
+    and the limit keys, e.g. `wheel_torque_limit_Nm`), used where no flag is given.
     `--timing optimal` re-times the smoothed path in minimum time under the limits.
     """
     with cli_errors(as_json=as_json):
         if not (math.isfinite(sample_period_s) and sample_period_s > 0):
             raise ConfigError(f"--sample-period-s: expected a positive time in s, "
                               f"got {sample_period_s}")
+        planning_map = load_map(map_file)
         request = timing_request(timing_method, limit_flags, nominal_only, scenario_file,
-                                 grid_points)
-        result, report = retime(plan_path(load_map(map_file)), request)
+                                 grid_points, planning_map.timing)
+        result, report = retime(plan_path(planning_map), request)
         summary = plan_summary(result, sample_period_s, report, request.robot)
+        speed_file = None
         if plot_file is not None:
             plot_plan(result, plot_file)
+            if report.method == "optimal":
+                speed_file = speed_figure_path(plot_file)
+                plot_speed_profile(result, request, speed_file)
         if as_json:
             click.echo(json.dumps(summary))
         else:
@@ -297,3 +377,5 @@ def plan_command(map_file: Path, as_json: bool, plot_file: Path | None,
                        f"{g['build_s'] * 1000:.1f} ms; query {g['query_s'] * 1000:.2f} ms")
             if plot_file is not None:
                 click.echo(f"figure: {plot_file}")
+            if speed_file is not None:
+                click.echo(f"figure: {speed_file}")

@@ -18,12 +18,15 @@ second order, as the sliding-mode law needs.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
+from wmr_opt.config import Table, check_fields, key, key_fields, read_table, table_values
 from wmr_opt.errors import ConfigError
 from wmr_opt.model.params import PlantBatch, RobotParams, UncertaintyBox
 from wmr_opt.planning.topp import GridSolution, TimingLimits, solve_grid
@@ -47,6 +50,66 @@ REPAIRS = 3
 REPAIR_THRESHOLD = 0.005
 #: Relative margin of the speed caps of a repair.
 REPAIR_MARGIN = 0.01
+
+
+@dataclass(frozen=True)
+class PlanTiming:
+    """``[timing]`` of a map file or ``[reference.timing]`` of a plan reference: the timing.
+
+    Its other keys are those of :class:`~wmr_opt.planning.topp.TimingLimits` (the limits of
+    the ``"optimal"`` profile), held in :attr:`limits`.
+
+    Parameters
+    ----------
+    method : {"cruise", "optimal"}
+        The map's cruise speed with ramps, or the minimum-time profile under the limits.
+    grid_points : int
+        Nodes of the arc-length grid of the optimal profile.
+    nominal : bool
+        Bound only the nominal plant's wheel torques (else every vertex of the box, with
+        the disturbance bound).
+    limits : TimingLimits
+        Speed, acceleration, wheel-speed [rad/s], wheel-torque [N m] and jerk limits.
+    """
+
+    method: str = key("cruise", "string", choices=("cruise", "optimal"),
+                      help="cruise: the map's speed with ramps; optimal: minimum time under "
+                           "the limits (a plan reference without [reference.timing] takes "
+                           "its map's [timing] table)")
+    grid_points: int = key(500, "integer", minimum=3,
+                           help="arc-length grid of the optimal profile")
+    nominal: bool = key(False, "boolean",
+                        help="bound the nominal plant's torques only (default: every vertex "
+                             "of the scenario's box, disturbance included)")
+    limits: TimingLimits = field(default_factory=TimingLimits)
+
+    def __post_init__(self) -> None:
+        check_fields(self, "reference.timing")
+
+    def values(self) -> dict[str, Any]:
+        """The resolved timing table (method, grid points, nominal and the limits)."""
+        return {**table_values(self), **table_values(self.limits)}
+
+
+def read_plan_timing(table: Table) -> PlanTiming:
+    """Read a timing table (its own keys, then the limits'; unknown keys are errors).
+
+    Parameters
+    ----------
+    table : Table
+        ``[timing]`` of a map file or ``[reference.timing]`` of a scenario; errors name
+        its path (``timing.<key>``, ``reference.timing.<key>``).
+
+    Returns
+    -------
+    PlanTiming
+    """
+    names = [name for name, _s, _d, _r in key_fields(PlanTiming)]
+    own = Table({name: table.raw(name) for name in names if table.has(name)}, table.path)
+    timing = read_table(PlanTiming, own)
+    for name in names:  # known keys here, for the message of an unknown one
+        table.raw(name, None)
+    return dataclasses.replace(timing, limits=read_table(TimingLimits, table))
 
 
 def timed_trajectory(path: ArcLengthPath, speed_mps: float = 0.1,
@@ -356,3 +419,58 @@ def sample_profile(trajectory: PathTrajectory, period_s: float = 0.05,
     return {"arc_length_m": s[0].tolist(), "curvature_per_m": geom.curvature_per_m.tolist(),
             "speed_mps": speed.tolist(), "accel_mps2": accel.tolist(),
             "wheel_torque_Nm": tau.tolist()}
+
+
+def speed_bounds(path: ArcLengthPath, s_m: np.ndarray, limits: TimingLimits,
+                 plants: PlantBatch) -> dict[str, np.ndarray]:
+    """The pointwise speed bounds of the optimal profile, as robot speeds along ``path``.
+
+    Parameters
+    ----------
+    path : ArcLengthPath
+        Smooth path [m].
+    s_m : numpy.ndarray
+        Arc-length stations [m].
+    limits : TimingLimits
+        The limits.
+    plants : PlantBatch
+        The plants whose wheel speeds are bounded (the worst one binds).
+
+    Returns
+    -------
+    dict
+        ``speed_limit_mps`` (``max_speed_mps``), ``lateral_mps`` (``sqrt(a_lat / |kappa|)``,
+        ``inf`` where straight) and ``wheel_speed_mps`` (``omega_max r / (1 + b_h |kappa|)``
+        for the worst plant), each shaped like ``s_m`` [m/s].
+    """
+    geom = path_geometry(path, np.asarray(s_m, dtype=float))
+    curvature = np.abs(geom.curvature_per_m)
+    with np.errstate(divide="ignore"):
+        lateral = np.where(curvature > 0,
+                           np.sqrt(limits.max_lateral_accel_mps2 / curvature), np.inf)
+    wheel = geom.sigma * limits.wheel_speed_limit_radps / wheel_speed_factor(geom, plants)
+    return {"speed_limit_mps": np.full(np.shape(curvature), limits.max_speed_mps),
+            "lateral_mps": lateral, "wheel_speed_mps": wheel}
+
+
+def torque_envelope(trajectory: PathTrajectory, t_s: np.ndarray, plants: PlantBatch
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Smallest and largest feed-forward wheel torques over ``plants`` at times ``t_s``.
+
+    Parameters
+    ----------
+    trajectory : PathTrajectory
+        A timed path.
+    t_s : numpy.ndarray
+        Times [s], shape ``(n,)``.
+    plants : PlantBatch
+        The plants (with their constant disturbances).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``(low, high)``, each ``(n, 2)``: ``[tau_R, tau_L]`` [N m].
+    """
+    s = trajectory.profile.evaluate(np.asarray(t_s, dtype=float))
+    tau = wheel_torques(path_geometry(trajectory.path, s[0]), s[2], s[1] ** 2, plants)
+    return tau.min(axis=0), tau.max(axis=0)
