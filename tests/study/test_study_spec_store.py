@@ -16,7 +16,8 @@ from wmr_opt.study.sweep import pareto_front
 STUDIES = Path(__file__).resolve().parents[2] / "studies"
 
 
-SCENARIO_FILES = {"paper", "plan_tracking"}  # scenarios for `wmr-opt simulate`, not specs
+# scenarios for `wmr-opt simulate`, not specs
+SCENARIO_FILES = {"paper", "plan_tracking", "rest_to_rest"}
 
 
 def _matches(written, resolved):
