@@ -31,6 +31,7 @@ STUDIES = Path(__file__).resolve().parents[1] / "studies"
 def variants() -> dict[str, Scenario]:
     """The scenario before and after issue 10."""
     doc = load_toml(STUDIES / "plan_tracking.toml", "scenario")
+    doc.setdefault("controller", {})["wheel_torque_limit_Nm"] = 0.0  # what the law demands
     before = copy.deepcopy(doc)
     before["reference"]["timing"] = {"method": "cruise"}
     before.setdefault("controller", {}).update(heading_blend_speed_mps=0.0,
