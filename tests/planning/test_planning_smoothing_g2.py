@@ -9,7 +9,11 @@ from wmr_opt.planning.geometry import build_free_space
 from wmr_opt.planning.smoothing import check_path, cubic_spline, smooth
 from wmr_opt.planning.smoothing.fillet import fillet_path
 from wmr_opt.planning.smoothing.pieces import Piece, half_turn, turn_pieces
-from wmr_opt.planning.smoothing.tangent_circles import corner_geometry, tangent_circle_path
+from wmr_opt.planning.smoothing.tangent_circles import (
+    _short_lead_half,
+    corner_geometry,
+    tangent_circle_path,
+)
 
 CORNER = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
 #: A shallow corner (16.7 degrees): smaller than two full clothoids' turn.
@@ -87,7 +91,7 @@ def test_cubic_spline_results_are_unchanged():
     assert np.array_equal(out.path.evaluate(s), cubic_spline(poly).evaluate(s))
 
 
-def _paper_map_query():
+def _paper_map_query(name: str = "paper_map"):
     from pathlib import Path
 
     from wmr_opt.planning.geometry import free_space_of, load_map
@@ -95,7 +99,7 @@ def _paper_map_query():
     from wmr_opt.planning.search import Planner
 
     planning_map = load_map(Path(__file__).resolve().parents[2] / "studies" / "maps"
-                            / "paper_map.toml")
+                            / f"{name}.toml")
     free = free_space_of(planning_map)
     shortest = Planner(free).query(planning_map.start, planning_map.goal)
     replan = margin_replanner(free, planning_map.start, planning_map.goal)
@@ -138,3 +142,37 @@ def test_paper_map_with_start_heading_gets_a_verified_g2_path():
     start = out.path.evaluate(np.array([0.0]))
     assert np.allclose(start[0][0], shortest.points[0], atol=1e-12)
     assert math.atan2(start[1][0][1], start[1][0][0]) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_short_lead_in_turn_is_one_clothoid_from_a_lowered_start_curvature():
+    full = half_turn(0.101, 77.0)
+    assert _short_lead_half(full, 77.0, full.turn) is full
+    short = _short_lead_half(full, 77.0, 0.25 * full.turn)
+    assert short.radius > full.radius
+    assert short.turn == pytest.approx(0.25 * full.turn, rel=1e-12)
+    # a turn smaller than the full clothoid's still gets a chain (before: none)
+    heading = math.radians(90.0)
+    poly = np.array([[0.0, 0.0], [0.3, 1.0], [1.3, 1.0]])  # first leg 16.7 deg right
+    path = tangent_circle_path(poly, 0.101, start_heading_rad=heading,
+                               max_curvature_rate_per_m2=77.0)
+    assert path is not None
+    fine = check_path(path, ROOM, check_spacing_m=0.0005)
+    assert fine.max_curvature_per_m <= 10.0 and fine.max_curvature_rate_per_m2 <= 100.0
+    assert fine.max_curvature_jump_per_m < 0.1  # no curvature step along the path
+    # it turns right, not a loop to the left: within 1 % of the polyline's length
+    poly_length = float(np.sum(np.hypot(*np.diff(poly, axis=0).T)))
+    assert fine.length_m <= 1.01 * poly_length
+    start = path.evaluate(np.array([0.0]))
+    assert math.atan2(start[1][0][1], start[1][0][0]) == pytest.approx(heading, abs=1e-9)
+
+
+def test_sharp_corners_map_gets_a_verified_g2_path():
+    planning_map, free, shortest, replan = _paper_map_query("sharp_corners")
+    out = smooth(shortest.points, free, replan, planning_map.start_heading_rad,
+                 planning_map.max_curvature_per_m,
+                 max_curvature_rate_per_m2=planning_map.max_curvature_rate_per_m2)
+    assert out.method == "circles" and out.margin_m == 0.0
+    fine = check_path(out.path, free, check_spacing_m=0.0005)
+    assert fine.collision_free and fine.max_curvature_per_m <= 10.0
+    assert fine.max_curvature_rate_per_m2 <= 100.0
+    assert 1.0 <= fine.length_m / shortest.length_m <= 1.01

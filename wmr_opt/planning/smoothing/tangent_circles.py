@@ -135,6 +135,41 @@ def _tangent_chain(start: np.ndarray, goal: np.ndarray, centres: np.ndarray,
                    lead_out: tuple[float, float] | None = None,
                    rate_per_m2: float = math.inf, iterations: int = 30,
                    length_only: bool = False) -> tuple[float, list[Piece]] | None:
+    """The tangent chain of :func:`_fixed_chain`; a short lead-in turn if it has none.
+
+    When the chain with full lead-in clothoids does not exist (``None``; e.g. the lead-in
+    turn is smaller than its clothoid's turn), a lead-in whose curvature at the start
+    is lowered until its single clothoid makes the whole turn is tried
+    (:func:`_short_lead_half`); chains that exist with the full lead-in are unchanged.
+    """
+    chain = _fixed_chain(start, goal, centres, signs, turns, radius_m, lead_in, lead_out,
+                         rate_per_m2, iterations, length_only)
+    if chain is not None or lead_in is None or iterations == 0 \
+            or not math.isfinite(rate_per_m2):
+        return chain
+    return _fixed_chain(start, goal, centres, signs, turns, radius_m, lead_in, lead_out,
+                        rate_per_m2, iterations, length_only, adapt_lead=True)
+
+
+def _short_lead_half(full: HalfTurn, rate_per_m2: float, sweep_rad: float) -> HalfTurn:
+    """The lead-in clothoid of a turn by ``sweep_rad`` [rad] smaller than ``full.turn``.
+
+    The turn starts on an arc of radius ``1 / sqrt(2 rate sweep)`` (>= ``full.radius``)
+    at the start point and is the one clothoid from there to curvature 0, whose turn is
+    ``sweep_rad``; ``full`` for larger (or vanishing) turns.
+    """
+    if sweep_rad >= full.turn or sweep_rad <= 1e-9:
+        return full
+    return half_turn(1.0 / math.sqrt(2.0 * rate_per_m2 * sweep_rad), rate_per_m2)
+
+
+def _fixed_chain(start: np.ndarray, goal: np.ndarray, centres: np.ndarray,
+                 signs: np.ndarray, turns: np.ndarray, radius_m: float,
+                 lead_in: tuple[float, float] | None = None,
+                 lead_out: tuple[float, float] | None = None,
+                 rate_per_m2: float = math.inf, iterations: int = 30,
+                 length_only: bool = False, adapt_lead: bool = False
+                 ) -> tuple[float, list[Piece]] | None:
     """Lines tangent to consecutive circles and turns on them, from ``start`` to ``goal``.
 
     Circle ``j`` (centre ``centres[j]``, radius ``radius_m``) is travelled
@@ -163,16 +198,19 @@ def _tangent_chain(start: np.ndarray, goal: np.ndarray, centres: np.ndarray,
     last: list[tuple[np.ndarray, float]] = []
     if lead_in is not None:
         h_in = np.array([math.cos(lead_in[0]), math.sin(lead_in[0])])
-        first = [(start + lead_in[1] * radius_m * left_normal(h_in), lead_in[1] * full.y_centre)]
     if lead_out is not None:
         h_out = np.array([math.cos(lead_out[0]), math.sin(lead_out[0])])
         last = [(goal + lead_out[1] * radius_m * left_normal(h_out),
                  lead_out[1] * full.y_centre)]
     geo = [(full, full.y_centre, full.x_centre)] * m
+    lead_half = full
     for _ in range(max(iterations, 1)):
+        if lead_in is not None:
+            first = [(start + lead_in[1] * lead_half.radius * left_normal(h_in),
+                      lead_in[1] * lead_half.y_centre)]
         nodes = (first or [(start, 0.0)]) + [(centres[j], signs[j] * geo[j][1])
                                              for j in range(m)] + (last or [(goal, 0.0)])
-        offsets = ([full.x_centre] if first else [0.0]) + [g[2] for g in geo] \
+        offsets = ([lead_half.x_centre] if first else [0.0]) + [g[2] for g in geo] \
             + ([full.x_centre] if last else [0.0])
         lines = _chain_lines(nodes, offsets)
         if lines is None:
@@ -191,15 +229,21 @@ def _tangent_chain(start: np.ndarray, goal: np.ndarray, centres: np.ndarray,
                                                                           strict=True)],
                      default=0.0)
         geo = new
+        if adapt_lead and lead_in is not None:
+            lead_sweep = (lead_in[1] * (dirs[0] - lead_in[0])) % (2 * math.pi)
+            new_lead = _short_lead_half(full, rate_per_m2, lead_sweep)
+            change += abs(new_lead.x_centre - lead_half.x_centre) \
+                + abs(new_lead.y_centre - lead_half.y_centre)
+            lead_half = new_lead
         if change <= 1e-13:
             break
     else:
         return None
     if length_only:
-        total = _chain_length(lead_in, lead_out, dirs, lam, sweeps, geo, full)
+        total = _chain_length(lead_in, lead_out, dirs, lam, sweeps, geo, full, lead_half)
         return None if total is None else (total, [])
     return _chain_pieces(start, h_in if first else None, nodes, dirs, lam, sweeps, geo,
-                         signs, full, lead_out)
+                         signs, full, lead_out, lead_half)
 
 
 def _turn_length(half: HalfTurn, sweep: float, ends: int) -> float:
@@ -207,40 +251,59 @@ def _turn_length(half: HalfTurn, sweep: float, ends: int) -> float:
     return ends * half.length + half.radius * max(sweep - ends * half.turn, 0.0)
 
 
+def _lead_too_short(sweep_rad: float, half: HalfTurn, full: HalfTurn) -> bool:
+    """A lead turn of ``sweep_rad`` [rad] is smaller than its clothoid ``half``'s turn.
+
+    A short lead-in's clothoid (not ``full``) is made to turn by the sweep, which the
+    converged chain matches to rounding.
+    """
+    return sweep_rad < (full.turn if half is full else half.turn - 1e-9)
+
+
 def _chain_length(lead_in: tuple[float, float] | None, lead_out: tuple[float, float] | None,
                   dirs: list[float], lam: list[float], sweeps: list[float],
-                  geo: list[tuple[HalfTurn, float, float]], full: HalfTurn) -> float | None:
-    """Length of a converged tangent chain without building its pieces [m]."""
+                  geo: list[tuple[HalfTurn, float, float]], full: HalfTurn,
+                  lead_half: HalfTurn | None = None) -> float | None:
+    """Length of a converged tangent chain without building its pieces [m].
+
+    ``lead_half`` is the lead-in's clothoid (default ``full``).
+    """
     total = float(sum(lam)) + sum(_turn_length(g[0], sw, 2) for g, sw in zip(geo, sweeps,
                                                                               strict=True))
     leads = []
     if lead_in is not None:
-        leads.append((lead_in[1] * (dirs[0] - lead_in[0])) % (2 * math.pi))
+        leads.append((lead_in[1] * (dirs[0] - lead_in[0]) % (2 * math.pi),
+                      lead_half or full))
     if lead_out is not None:
-        leads.append((lead_out[1] * (lead_out[0] - dirs[-1])) % (2 * math.pi))
-    for sweep in leads:
-        if sweep < full.turn:
+        leads.append(((lead_out[1] * (lead_out[0] - dirs[-1])) % (2 * math.pi), full))
+    for sweep, half in leads:
+        if _lead_too_short(sweep, half, full):
             return None
-        total += _turn_length(full, sweep, 1)
+        total += _turn_length(half, sweep, 1)
     return total
 
 
 def _chain_pieces(start: np.ndarray, h_in: np.ndarray | None,
                   nodes: list[tuple[np.ndarray, float]], dirs: list[float], lam: list[float],
                   sweeps: list[float], geo: list[tuple[HalfTurn, float, float]],
-                  signs: np.ndarray, full: HalfTurn, lead_out: tuple[float, float] | None
-                  ) -> tuple[float, list[Piece]] | None:
-    """The pieces of a converged tangent chain (see :func:`_tangent_chain`)."""
+                  signs: np.ndarray, full: HalfTurn, lead_out: tuple[float, float] | None,
+                  lead_half: HalfTurn | None = None) -> tuple[float, list[Piece]] | None:
+    """The pieces of a converged tangent chain (see :func:`_tangent_chain`).
+
+    ``lead_half`` is the lead-in's clothoid (default ``full``).
+    """
+    lead_half = lead_half or full
     units = [np.array([math.cos(t), math.sin(t)]) for t in dirs]
     pieces: list[Piece] = []
     m = len(geo)
-    offsets = ([full.x_centre] if h_in is not None else [0.0]) + [g[2] for g in geo]
+    offsets = ([lead_half.x_centre] if h_in is not None else [0.0]) + [g[2] for g in geo]
     if h_in is not None:
         sign = math.copysign(1.0, nodes[0][1])
         sweep = (sign * (dirs[0] - math.atan2(h_in[1], h_in[0]))) % (2 * math.pi)
-        if sweep < full.turn:
+        if _lead_too_short(sweep, lead_half, full):
             return None
-        pieces += turn_pieces(start, h_in, sign, full, sweep, lead_in=False)
+        pieces += turn_pieces(start, h_in, sign, lead_half, max(sweep, lead_half.turn),
+                              lead_in=False)
     for j, ((ca, ra), d) in enumerate(zip(nodes[:-1], units, strict=True)):
         if 1 <= j <= m:  # node j is corner circle j - 1: its turn, then line j
             k = j - 1
