@@ -351,7 +351,8 @@ def tangent_circle_path(points: np.ndarray, radius_m: float, spacing_m: float = 
         quintic fit's small departures from the arcs.
     start_heading_rad : float, optional
         Heading at the start [rad]: the path begins with an arc of ``radius_m`` tangent
-        to it (turning left or right, whichever gives the shorter path).
+        to it (turning left or right, whichever gives the shorter path); a turn
+        smaller than its clothoid's is one clothoid from a lower start curvature.
     max_curvature_rate_per_m2 : float
         ``|d kappa / ds|`` of the clothoids [1/m^2]; ``inf`` joins lines and arcs
         directly (a curvature step).
