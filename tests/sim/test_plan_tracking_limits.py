@@ -1,4 +1,4 @@
-"""studies/plan_tracking.toml from rest to rest within +-20 N m (issue 10's done criteria)."""
+"""The shipped rest-to-rest scenarios stay within +-20 N m (issue 10's done criteria)."""
 
 import copy
 import tomllib
@@ -14,8 +14,9 @@ STUDIES = Path(__file__).resolve().parents[2] / "studies"
 
 
 @pytest.mark.slow
-def test_plan_tracking_stays_within_the_motors_at_every_vertex():
-    doc = tomllib.loads((STUDIES / "plan_tracking.toml").read_text())
+@pytest.mark.parametrize("name", ["plan_tracking", "rest_to_rest"])
+def test_planned_scenarios_stay_within_the_motors_at_every_vertex(name):
+    doc = tomllib.loads((STUDIES / f"{name}.toml").read_text())
     assert doc["controller"]["wheel_torque_limit_Nm"] == 20.0
     unlimited = copy.deepcopy(doc)
     unlimited["controller"]["wheel_torque_limit_Nm"] = 0.0  # the torque *demanded*
