@@ -1,6 +1,7 @@
 """The planner's edge cases: start = goal, a query along an obstacle edge, narrow gaps."""
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -87,6 +88,14 @@ def test_narrow_pre_grown_gap_is_reported_never_silent(tmp_path):
     assert "max_curvature_per_m" in doc["bounds_exceeded"]
     assert doc["max_curvature_per_m"] == check["max_curvature_per_m"]
     assert doc["max_curvature_rate_per_m2"] == check["max_curvature_rate_per_m2"]
+    # ... and slowed so that its yaw rate and yaw acceleration stay within what a path
+    # inside the bounds asks at the map's cruise speed (0.1 m/s unless the map says)
+    v, kappa = np.array(doc["samples"]["speed_mps"]), np.array(doc["samples"]["curvature_per_m"])
+    cruise = doc["cruise_speed_mps"]
+    assert cruise <= 0.1 * min(10.0 / check["max_curvature_per_m"],
+                               math.sqrt(100.0 / check["max_curvature_rate_per_m2"])) + 1e-12
+    # (5 %: the path's parameter departs from true arc length in these 0.01 m turns)
+    assert np.max(v) <= 1.05 * cruise and np.max(v * np.abs(kappa)) <= 1.05 * 0.1 * 10.0
     path = tmp_path / "map.toml"
     res = CliRunner().invoke(cli, ["plan", str(path)])
     assert res.exit_code == 0 and "warning: the smoothed path exceeds max_curvature_per_m" \

@@ -15,7 +15,7 @@ from wmr_opt.commands.common import cli_errors
 from wmr_opt.errors import ConfigError
 from wmr_opt.model.params import PlantBatch, RobotParams, UncertaintyBox
 from wmr_opt.planning.geometry import load_map
-from wmr_opt.planning.pipeline import PlanResult, plan_path
+from wmr_opt.planning.pipeline import PlanResult, cruise_speed_within_bounds, plan_path
 from wmr_opt.planning.timing import (
     TIMING_METHODS,
     PlanTiming,
@@ -179,6 +179,8 @@ def plan_summary(result: PlanResult, sample_period_s: float,
         "max_curvature_rate_per_m2": check.max_curvature_rate_per_m2,
         "smoothing_check": check.as_dict(),
         "bounds_exceeded": bounds_exceeded(result),
+        "cruise_speed_mps": cruise_speed_within_bounds(result.smoothed, result.map,
+                                                       result.map.speed_mps),
         "graph": {"vertices": graph.n_nodes, "edges": graph.n_edges,
                   "build_s": graph.build_s, "query_s": result.shortest.query_s,
                   "visited": result.shortest.visited},

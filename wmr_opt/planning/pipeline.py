@@ -174,6 +174,29 @@ def with_start_pose(planning_map: PlanningMap,
     return dataclasses.replace(planning_map, start=(x, y), start_heading_rad=phi)
 
 
+def cruise_speed_within_bounds(smoothed: SmoothedPath, planning_map: PlanningMap,
+                               speed_mps: float) -> float:
+    """The cruise speed [m/s], lowered where the smoothed path exceeds the map's bounds.
+
+    A path over the curvature bound ``kappa_max`` is followed at
+    ``speed * kappa_bound / kappa_max``, and one over the curvature-rate bound at
+    ``speed * sqrt(rate_bound / rate_max)``, so its yaw rate ``v kappa`` and yaw
+    acceleration ``v^2 dkappa/ds`` (and with them the wheel speeds and torques they take)
+    stay within what a path inside the bounds asks at the map's speed.
+    """
+    check = smoothed.check
+    factor = 1.0
+    if check.max_curvature_per_m > planning_map.max_curvature_per_m > 0:
+        factor = min(factor, planning_map.max_curvature_per_m / check.max_curvature_per_m)
+    rate_bound = planning_map.max_curvature_rate_per_m2
+    if math.isfinite(rate_bound) and check.max_curvature_rate_per_m2 > rate_bound > 0:
+        factor = min(factor, math.sqrt(rate_bound / check.max_curvature_rate_per_m2))
+    if factor < 1.0:
+        logger.warning("the smoothed path exceeds the map's curvature bounds: cruise speed "
+                       "lowered from %.4g to %.4g m/s", speed_mps, speed_mps * factor)
+    return speed_mps * factor
+
+
 def reference_of(smoothed: SmoothedPath, planning_map: PlanningMap, speed_mps: float,
                  max_accel_mps2: float) -> PathTrajectory:
     """The cruise-timed reference of a smoothed path.
@@ -182,7 +205,8 @@ def reference_of(smoothed: SmoothedPath, planning_map: PlanningMap, speed_mps: f
     leg by leg from rest to rest with turns on the spot at a peak yaw rate of
     ``speed_mps * max_curvature_per_m``
     (:class:`~wmr_opt.planning.smoothing.stop_and_turn.StopAndTurnTrajectory`); any
-    other path is followed at the cruise speed with ramps.
+    other path is followed at the cruise speed with ramps, lowered where the path exceeds
+    the map's curvature bounds (:func:`cruise_speed_within_bounds`).
     """
     if smoothed.method == "polyline" and (len(smoothed.polyline) > 2
                                           or planning_map.start_heading_rad is not None):
@@ -190,7 +214,9 @@ def reference_of(smoothed: SmoothedPath, planning_map: PlanningMap, speed_mps: f
                                      max_accel_mps2,
                                      speed_mps * planning_map.max_curvature_per_m,
                                      planning_map.start_heading_rad)
-    return timed_trajectory(smoothed.path, speed_mps, max_accel_mps2)
+    return timed_trajectory(smoothed.path,
+                            cruise_speed_within_bounds(smoothed, planning_map, speed_mps),
+                            max_accel_mps2)
 
 
 def trajectory_from_map(path: str | Path, speed_mps: float | None = None,
