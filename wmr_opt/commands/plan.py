@@ -6,12 +6,14 @@ import dataclasses
 import json
 import logging
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 import click
 import numpy as np
 
 from wmr_opt.commands.common import cli_errors
+from wmr_opt.config import key_fields
 from wmr_opt.errors import ConfigError
 from wmr_opt.model.params import PlantBatch, RobotParams, UncertaintyBox
 from wmr_opt.planning.geometry import load_map
@@ -32,11 +34,24 @@ from wmr_opt.planning.topp import TimingLimits
 logger = logging.getLogger(__name__)
 
 #: The limit keys of :class:`TimingLimits`, each a ``--key-with-dashes`` flag.
-LIMIT_KEYS = tuple(f.name for f in dataclasses.fields(TimingLimits))
+LIMIT_KEYS = tuple(name for name, _s, _d, _r in key_fields(TimingLimits))
 
 
 def _flag(key: str) -> str:
     return "--" + key.replace("_", "-")
+
+
+def _limit_options(command: Callable) -> Callable:
+    """Add one ``--key`` option per :class:`TimingLimits` key to ``command``.
+
+    Help, unit and default come from the key's declaration, written nowhere else.
+    """
+    for name, spec, default, _required in reversed(key_fields(TimingLimits)):
+        unit = f" [{spec.unit}]" if spec.unit else ""
+        command = click.option(_flag(name), name, type=float,
+                               help=f"{spec.help[0].upper()}{spec.help[1:]}{unit} "
+                                    f"(default {default:g}).")(command)
+    return command
 
 
 def _with_flag_names(err: ConfigError) -> ConfigError:
@@ -309,19 +324,7 @@ def plot_speed_profile(result: PlanResult, request: TimingRequest, out: Path) ->
 @click.option("--timing", "timing_method", type=click.Choice(TIMING_METHODS),
               help="cruise: the map's speed with ramps; optimal: minimum time under the "
                    "limits below (default: the map's [timing] method, else cruise).")
-@click.option("--max-speed-mps", type=float, help="Path speed limit [m/s] (default 0.1).")
-@click.option("--max-accel-mps2", type=float,
-              help="Tangential acceleration limit [m/s^2] (default 0.05).")
-@click.option("--max-lateral-accel-mps2", type=float,
-              help="Lateral acceleration limit [m/s^2] (default 0.1).")
-@click.option("--wheel-speed-limit-radps", type=float,
-              help="Wheel speed limit [rad/s] (default 5).")
-@click.option("--wheel-torque-limit-Nm", "wheel_torque_limit_Nm", type=float,
-              help="Wheel torque limit [N m] (default 20, or the scenario's).")
-@click.option("--torque-reserve", type=float,
-              help="Fraction of the torque limit left for the switching terms (default 0.3).")
-@click.option("--max-jerk-mps3", type=float,
-              help="Tangential jerk limit [m/s^3], 0 = none (default 0.1).")
+@_limit_options
 @click.option("--nominal", "nominal_only", is_flag=True,
               help="Bound the nominal plant's torques only (default: every vertex of the "
                    "uncertainty box, disturbance included).")
