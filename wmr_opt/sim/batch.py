@@ -301,6 +301,19 @@ def law_variant(controller_params: np.ndarray, table: np.ndarray) -> tuple[bool,
     return blend, arrival
 
 
+def precompile(trajectory: Trajectory, controller_params: np.ndarray,
+               settings: RunSettings) -> None:
+    """Build (or load) the kernel a batch of these inputs will run, ahead of the batch.
+
+    The law variant is chosen as :func:`simulate_batch` chooses it, so processes started
+    afterwards find the kernel in the cache instead of each compiling it.
+    """
+    n_periods = max(1, int(round(settings.duration_s / settings.control_period_s)))
+    table, _ = reference_table(trajectory, np.arange(n_periods) * settings.control_period_s)
+    kern.compiled_kernel(settings.accel_estimate, kern.ACCUMULATORS,
+                         *law_variant(controller_params, table))
+
+
 def available_memory_bytes() -> int:
     """Memory this process may still use [bytes]: the machine's available physical memory."""
     try:

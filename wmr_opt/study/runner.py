@@ -19,8 +19,8 @@ from typing import Any
 from rich.console import Console
 from rich.progress import Progress
 
-from wmr_opt.errors import StudyError
-from wmr_opt.sim.kernel import compiled_kernel
+from wmr_opt.errors import StudyError, WmrOptError
+from wmr_opt.sim.batch import precompile
 from wmr_opt.study import stages
 from wmr_opt.study.backends import Backend, make_backend
 from wmr_opt.study.progress import stage_progress
@@ -177,7 +177,11 @@ def run_study(spec: StudySpec, out_dir: str | Path, *, fresh: bool = False,
     outcome = RunOutcome(Path(out_dir), store.status())
     console = console or Console(stderr=True)
 
-    compiled_kernel(spec.scenario["controller"]["accel_estimate"])  # compile once, here
+    try:  # compile the batches' kernel once, here, not in every worker
+        scenario = spec.build_scenario()
+        precompile(scenario.reference, scenario.controller_parameters(), scenario.settings())
+    except WmrOptError as err:  # the workers record it per point
+        logger.warning("scenario cannot be built in the driver: %s", err)
     backend: Backend | None = None
     progress = stage_progress(console, show_progress)
     try:
