@@ -192,7 +192,7 @@ class Table:
 #: Marks a key without a default: it must be present.
 REQUIRED = _MISSING
 
-KINDS = ("number", "integer", "boolean", "string", "vector", "points")
+KINDS = ("number", "integer", "boolean", "string", "vector", "points", "number_or_choice")
 
 
 @dataclass(frozen=True)
@@ -218,7 +218,8 @@ class KeySpec:
     scalar_ok : bool
         A ``"vector"`` key may be given as one number (repeated).
     choices : tuple of str or None
-        Allowed values of a ``"string"`` key.
+        Allowed values of a ``"string"`` key, or the words a ``"number_or_choice"`` key
+        takes instead of a number.
     optional : bool
         The value may be absent (``None``; TOML has no null, so it is simply left out).
     min_count : int
@@ -281,6 +282,16 @@ def _read_key(table: Table, name: str, spec: KeySpec, default: object) -> object
         return table.boolean(name, default)
     if spec.kind == "string":
         return table.string(name, default, spec.choices)
+    if spec.kind == "number_or_choice":
+        if isinstance(table.raw(name, default), str):
+            return table.string(name, default, spec.choices)
+        if not _is_number(table.raw(name, default)):
+            words = " or ".join(f'"{c}"' for c in spec.choices or ())
+            raise ConfigError(f"{table._name(name)}: expected a number [{spec.unit}] or "
+                              f"{words}, got {table.raw(name, default)!r}")
+        return table.number(name, default, unit=spec.unit, minimum=spec.minimum,
+                            exclusive=spec.exclusive, maximum=spec.maximum,
+                            maximum_exclusive=spec.maximum_exclusive)
     if spec.kind == "vector":
         return table.vector(name, spec.length, default, unit=spec.unit, minimum=spec.minimum,
                             exclusive=spec.exclusive, scalar_ok=spec.scalar_ok)
@@ -351,7 +362,8 @@ def key_rows(cls: type, prefix: str) -> list[tuple[str, str, str, str]]:
     for name, spec, default, required in key_fields(cls):
         unit = spec.unit
         if spec.choices:
-            unit = " \\| ".join(f'"{c}"' for c in spec.choices)
+            words = " \\| ".join(f'"{c}"' for c in spec.choices)
+            unit = f"{unit} \\| {words}" if spec.kind == "number_or_choice" else words
         rows.append((f"{prefix}.{name}", _default_text(spec, default, required), unit,
                      spec.help))
     return rows

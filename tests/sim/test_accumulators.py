@@ -57,7 +57,7 @@ def test_metric_name_sets_are_derived_from_the_declaration():
     assert set(METRIC_DESCRIPTIONS) == set(METRIC_NAMES)
     assert LOWER_BOUND_METRICS == ("min_p_norm_mps",)
     assert CRITERIA_METRICS == tuple(n for n in METRIC_NAMES
-                                     if n not in ("diverged", "diverged_at_s"))
+                                     if n not in ("diverged", "diverged_at_s", "frames_dropped"))
     assert CHATTER_METRIC in CRITERIA_METRICS
     finals = finalize(kernel.initial_accumulators(2), 1e-3)
     assert tuple(finals) == METRIC_NAMES and finals["diverged"].dtype == bool
@@ -76,7 +76,9 @@ def test_a_toy_accumulator_appears_in_both_generated_back_ends():
     acc = [np.zeros(2) for _ in TOY]
     sig = dict(t=0.5, err=np.zeros(2), tau1=np.zeros(2), tau2=np.zeros(2),
                s1=np.array([-2.0, 3.0]), s2=np.zeros(2), pn=np.ones(2), sat=np.array([1.0, 0.0]),
-               live=np.array([1.0, 0.0]), after=np.zeros(2))
+               live=np.array([1.0, 0.0]), after=np.zeros(2), est_pos2=np.zeros(2),
+               est_head2=np.zeros(2), est_speed2=np.zeros(2), est_after=np.zeros(2),
+               dropped=np.zeros(2))
     new = dict(zip([TOY[j].name for j in rows],
                    update(acc, [sig[n] for n in SIGNAL_NAMES]), strict=True))
     assert list(new["sum_abs_s1"]) == [2.0, 0.0]
@@ -135,7 +137,9 @@ def test_generated_c_and_numpy_updates_agree(tmp_path):
                "s1": rng.normal(size=n) * (rng.random(n) > 0.1),  # exact zeros too
                "s2": rng.normal(size=n), "pn": np.abs(rng.normal(0.1, 0.01, n)),
                "sat": (rng.random(n) > 0.7).astype(float), "live": live,
-               "after": live * (k >= 50)}
+               "after": live * (k >= 50), "est_pos2": rng.random(n) * 1e-6,
+               "est_head2": rng.random(n) * 1e-4, "est_speed2": rng.random(n) * 1e-4,
+               "est_after": live * (k >= 60), "dropped": (rng.random(n) > 0.9) * 1.0}
         table = kernel.aligned_copy(np.stack([sig[name] for name in SIGNAL_NAMES]))
         c_update(n, kernel.as_pointer(table), kernel.as_pointer(acc_c))
         for j, value in zip(rows, np_update(acc_np, [sig[name] for name in SIGNAL_NAMES]),

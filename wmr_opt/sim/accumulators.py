@@ -28,7 +28,8 @@ import numpy as np
 from wmr_opt.sim.codegen import emit
 
 #: Signals of one control instant, as the accumulator updates see them.
-SIGNAL_NAMES = ("t", "err", "tau1", "tau2", "s1", "s2", "pn", "sat", "live", "after")
+SIGNAL_NAMES = ("t", "err", "tau1", "tau2", "s1", "s2", "pn", "sat", "live", "after",
+                "est_pos2", "est_head2", "est_speed2", "est_after", "dropped")
 SIGNAL_DESCRIPTIONS = {
     "t": "time of the control instant [s]",
     "err": "position error |(x, y) - (x_r, y_r)| [m]",
@@ -40,6 +41,11 @@ SIGNAL_DESCRIPTIONS = {
     "sat": "1 when a wheel torque is at its limit, else 0",
     "live": "1 while the sample runs, 0 from its divergence on",
     "after": "live, inside the RMS window (t >= rms_after_s), else 0",
+    "est_pos2": "squared position error of the law's state estimate [m^2]",
+    "est_head2": "squared (wrapped) heading error of the estimate [rad^2]",
+    "est_speed2": "squared forward-speed error of the estimate [m^2/s^2]",
+    "est_after": "after, while the law has an estimate (a frame has arrived), else 0",
+    "dropped": "1 at the exposure of a frame that is lost, else 0",
 }
 
 Update = Callable[[Mapping[str, ca.SX], Mapping[str, ca.SX]], ca.SX]
@@ -145,6 +151,20 @@ ACCUMULATORS: tuple[Accumulator, ...] = (
                 "(kernel-managed)"),
     Accumulator("has_prev", 0.0, _hold_while_live("has_prev", lambda a, s: 1.0),
                 "1 once a torque was applied (prev_tau* are valid)"),
+    Accumulator("sum_sq_est_pos", 0.0,
+                lambda a, s: a["sum_sq_est_pos"] + s["est_after"] * s["est_pos2"],
+                "sum of squared estimate position errors in the RMS window [m^2]"),
+    Accumulator("sum_sq_est_head", 0.0,
+                lambda a, s: a["sum_sq_est_head"] + s["est_after"] * s["est_head2"],
+                "sum of squared estimate heading errors in the RMS window [rad^2]"),
+    Accumulator("sum_sq_est_speed", 0.0,
+                lambda a, s: a["sum_sq_est_speed"] + s["est_after"] * s["est_speed2"],
+                "sum of squared estimate speed errors in the RMS window [m^2/s^2]"),
+    Accumulator("count_est_after", 0.0, lambda a, s: a["count_est_after"] + s["est_after"],
+                "control instants in the RMS window with an estimate"),
+    Accumulator("frames_dropped", 0.0,
+                lambda a, s: a["frames_dropped"] + s["live"] * s["dropped"],
+                "camera frames lost while live"),
 )
 
 

@@ -21,8 +21,10 @@ import numpy as np
 from wmr_opt.control.smc import CONTROLLER_PARAM_NAMES, REFERENCE_NAMES
 from wmr_opt.errors import SimulationError
 from wmr_opt.model.params import PlantBatch
+from wmr_opt.sim import camera_kernel as cam
 from wmr_opt.sim import kernel as kern
 from wmr_opt.sim.accumulators import SIGNAL_NAMES, updated
+from wmr_opt.sim.camera import CameraLoop, camera_options, frame_schedule
 from wmr_opt.sim.metrics import finalize
 from wmr_opt.trajectory import ReferenceSample, Trajectory
 
@@ -101,6 +103,9 @@ class RunSettings:
         Acceleration estimate inside ``Psi''`` (see :class:`~wmr_opt.control.SMCConfig`).
     disturbance_frequency_hz : float
         Frequency f of the sinusoidal disturbance [Hz].
+    camera : CameraLoop or None
+        The camera loop (:mod:`wmr_opt.sim.camera`); None, or a camera rate of 0, for the
+        ideal loop (the law sees the true state every control period).
     """
 
     duration_s: float = 20.0
@@ -110,6 +115,12 @@ class RunSettings:
     error_bound_m: float = 5.0
     accel_estimate: str = "nominal"
     disturbance_frequency_hz: float = 0.0
+    camera: CameraLoop | None = None
+
+    @property
+    def camera_loop(self) -> bool:
+        """True when the run simulates the camera loop."""
+        return self.camera is not None and self.camera.measurement.camera
 
 
 @dataclass(frozen=True)
@@ -129,12 +140,16 @@ class BatchInputs:
     disturbance_amplitude_Nm : numpy.ndarray or None
         Shape ``(N, 2)`` or ``(2,)``: amplitude of ``a sin(2 pi f t)`` added to the constant
         disturbance [N m]; None for none.
+    noise_seed : numpy.ndarray or None
+        Shape ``(N,)``: each sample's seed of the measurement noise (integers below 2^53),
+        combined with ``[measurement] seed``; None: the sample's index.
     """
 
     plants: PlantBatch
     controller_params: np.ndarray
     initial_state: np.ndarray
     disturbance_amplitude_Nm: np.ndarray | None = None
+    noise_seed: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -152,6 +167,17 @@ class _KernelArrays:
     cpar: np.ndarray
     q0: np.ndarray
     opts: np.ndarray
+    camera: _CameraArrays | None = None
+
+
+@dataclass(frozen=True)
+class _CameraArrays:
+    """What the camera kernel reads beyond the ideal loop's arrays."""
+
+    seeds: np.ndarray
+    schedule: np.ndarray
+    grid: np.ndarray
+    work_rows: int
 
 
 def _broadcast(name: str, value: np.ndarray | None, n: int, width: int,
@@ -230,7 +256,7 @@ def simulate_batch(
     settings : RunSettings
         Duration, steps, metric window and options shared by all samples.
     record : bool
-        Keep time histories (memory grows as ``K x N x 11`` doubles).
+        Keep time histories (memory grows as ``K x N x 16`` doubles).
     backend : {"auto", "c", "numpy"}
         ``"auto"`` uses the compiled C kernel where a C compiler exists.
     threads : int, optional
@@ -249,7 +275,15 @@ def simulate_batch(
     arrays, ref, t_ctrl = _prepare(trajectory, inputs, settings, record)
     variant = law_variant(arrays.cpar, arrays.table)
     kernel = None
-    if backend in ("auto", "c"):
+    if arrays.camera is not None:
+        if backend == "numpy":
+            raise SimulationError("the camera loop runs only in the C kernel: use "
+                                  "backend='auto' or 'c' (it needs a C compiler)")
+        kernel = cam.compiled_camera_kernel(settings.accel_estimate, *variant)
+        if kernel is None:
+            raise SimulationError("the camera loop needs the C kernel, but no C compiler "
+                                  "could build it (see the log); install gcc")
+    elif backend in ("auto", "c"):
         kernel = kern.compiled_kernel(settings.accel_estimate, kern.ACCUMULATORS, *variant)
         if kernel is None and backend == "c":
             raise SimulationError("backend 'c' asked for, but no C compiler could build the "
@@ -332,7 +366,7 @@ def work_size_bytes(n_periods: int, n_sub: int, n_samples: int, record: bool) ->
     """Memory a run allocates [bytes]: reference table, disturbance wave, state and trace."""
     per_step = 3 * 8 * n_periods * n_sub + 8 * kern.N_REF * n_periods
     per_sample = 8 * (5 + 2 + 2 + kern.N_CPAR + 5 + 2 + len(kern.ACC_NAMES)) * n_samples
-    trace = 8 * 11 * n_periods * n_samples if record else 0
+    trace = 8 * len(kern.TRACE_NAMES) * n_periods * n_samples if record else 0
     return per_step + per_sample + trace
 
 
@@ -376,8 +410,35 @@ def _prepare(trajectory: Trajectory, inputs: BatchInputs, settings: RunSettings,
                         len(CONTROLLER_PARAM_NAMES)),
         q0=_broadcast("initial_state", inputs.initial_state, n, 5),
         opts=np.array([settings.control_period_s, settings.rms_after_s,
-                       settings.error_bound_m, 0.0]))
+                       settings.error_bound_m, 0.0]),
+        camera=None)
+    if settings.camera_loop:
+        arrays = _with_camera(arrays, inputs, settings, n)
     return arrays, ref, t_ctrl
+
+
+def _with_camera(arrays: _KernelArrays, inputs: BatchInputs, settings: RunSettings,
+                 n: int) -> _KernelArrays:
+    """The kernel arrays with the camera loop's schedule, options, grid and seeds."""
+    import dataclasses
+
+    loop = settings.camera
+    schedule = frame_schedule(arrays.n_periods, settings.control_period_s,
+                              loop.measurement.camera_rate_hz, loop.measurement.latency_s)
+    if inputs.noise_seed is None:
+        seeds = np.arange(n, dtype=float)
+    else:
+        seeds = np.asarray(inputs.noise_seed, dtype=float).reshape(-1)
+        if seeds.shape != (n,) or not np.all((seeds >= 0) & (seeds < 2.0**53)
+                                             & (seeds == np.floor(seeds))):
+            raise SimulationError(f"noise_seed: expected {n} integers in [0, 2^53), got "
+                                  f"shape {np.shape(inputs.noise_seed)}")
+    extra = _CameraArrays(seeds=np.ascontiguousarray(seeds), schedule=schedule.table,
+                          grid=np.ascontiguousarray(loop.grid.factors_m, dtype=float),
+                          work_rows=cam.work_rows(schedule.frame_slots, schedule.tick_slots))
+    opts = camera_options(loop, schedule, settings.control_period_s, settings.rms_after_s,
+                          settings.error_bound_m)
+    return dataclasses.replace(arrays, opts=opts, camera=extra)
 
 
 def _run_c(kernel: kern.CompiledKernel, arrays: _KernelArrays, record: bool,
@@ -407,14 +468,20 @@ def _run_c(kernel: kern.CompiledKernel, arrays: _KernelArrays, record: bool,
         idx = np.minimum(np.arange(lo, lo + mp), hi - 1)
         soa = {name: kern.aligned_copy(arr[idx].T) for name, arr in
                (("pl", params), ("dc", dconst), ("da", damp), ("cp", cpar), ("q", q0))}
-        u = kern.aligned_copy(np.zeros((2, mp)))
+        u = kern.aligned_copy(np.zeros((len(kern.U_ROWS), mp)))
         acc = kern.aligned_copy(kern.initial_accumulators(mp))
         tr = kern.aligned_copy(np.empty((n_periods, len(kern.TRACE_NAMES), mp))) \
             if record else None
         ptr = kern.as_pointer
-        kernel(mp, n_periods, n_sub, step_s, ptr(table), ptr(wave), ptr(soa["pl"]),
-               ptr(soa["dc"]), ptr(soa["da"]), ptr(soa["cp"]), ptr(soa["q"]), ptr(u), ptr(acc),
-               ptr(opts), ptr(tr) if tr is not None else None)
+        args = [mp, n_periods, n_sub, step_s, ptr(table), ptr(wave), ptr(soa["pl"]),
+                ptr(soa["dc"]), ptr(soa["da"]), ptr(soa["cp"]), ptr(soa["q"]), ptr(u),
+                ptr(acc), ptr(opts), ptr(tr) if tr is not None else None]
+        if a.camera is not None:
+            c = a.camera
+            seeds = kern.aligned_copy(c.seeds[idx])
+            work = kern.aligned_copy(np.zeros((c.work_rows, mp)))
+            args += [ptr(seeds), ptr(c.schedule), ptr(c.grid), ptr(work)]
+        kernel(*args)
         acc_all[:, lo:hi] = acc[:, :m]
         q_all[lo:hi] = soa["q"][:, :m].T
         if trace_all is not None:
@@ -467,11 +534,12 @@ def _run_numpy(accel_estimate: str, arrays: _KernelArrays, record: bool,
         u1, u2, tau1, tau2 = lv * u1, lv * u2, lv * tau1, lv * tau2
         if tr is not None:
             for j, val in enumerate((q[0], q[1], q[2], q[3], q[4], tau1, tau2, s1, s2, pn,
-                                     err)):
+                                     err, q[0], q[1], q[2], q[3], q[4])):
                 tr[k, j] = val
         after = lv if t >= rms_after - 1e-12 else np.zeros(n)
         sig = dict(t=t, err=err, tau1=tau1, tau2=tau2, s1=s1, s2=s2, pn=pn, sat=sat, live=lv,
-                   after=after)
+                   after=after, est_pos2=0.0, est_head2=0.0, est_speed2=0.0, est_after=after,
+                   dropped=0.0)
         with np.errstate(all="ignore"):
             new = update(list(A.values()), [sig[name] for name in SIGNAL_NAMES])
         A.update(zip(rows, new, strict=True))  # a constant update stays a scalar

@@ -56,7 +56,8 @@ logger = logging.getLogger(__name__)
 ACC_NAMES = accumulator_names(ACCUMULATORS)
 #: Channels of the optional trace, recorded at every control instant.
 TRACE_NAMES = ("x_m", "y_m", "phi_rad", "v_mps", "w_radps", "tau1_Nm", "tau2_Nm",
-               "s1_mps", "s2_radps", "p_norm_mps", "error_m")
+               "s1_mps", "s2_radps", "p_norm_mps", "error_m", "xhat_m", "yhat_m",
+               "phihat_rad", "vhat_mps", "what_radps")
 
 N_CPAR = len(CONTROLLER_PARAM_NAMES)
 #: Columns of the reference table (:data:`wmr_opt.control.smc.REFERENCE_NAMES`).
@@ -93,6 +94,10 @@ static inline double finite_bits(double x)
     return ((b & 0x7ff0000000000000ULL) != 0x7ff0000000000000ULL) ? 1.0 : 0.0;
 }
 
+${law_function}
+
+${step_function}
+
 void wmr_simulate(int64_t n, int64_t n_periods, int64_t n_sub, double h,
                   const double *restrict ref, const double *restrict wave,
                   const double *restrict pl, const double *restrict dc,
@@ -105,13 +110,13 @@ void wmr_simulate(int64_t n, int64_t n_periods, int64_t n_sub, double h,
         const double t = t0 + (double)k * dt;
         const double *r = ref + ${n_ref} * k;
         const double *wv = wave + 3 * (k * n_sub);
+        wmr_law(n, q, r, wv, cp, pl, dc, da, u);
         #pragma omp simd
         for (int64_t i = 0; i < n; i++) {
-            double tau1, tau2, s1, s2, pn, sat, arr;
-            ${law_body}
+            ${law_outputs}
             const double alive = ${alive};
             const double ex = q[i] - r[0], ey = q[n + i] - r[4];
-            const double err = sqrt(ex * ex + ey * ey);
+            const double err = sqrt(fma(ex, ex, ey * ey));  /* explicit fma: same everywhere */
             /* Non-finite values are found from their bits: -ffast-math may assume that
                comparisons never see NaN. One sum carries any NaN or infinity. */
             const double sum = q[i] + q[n + i] + q[2 * n + i] + q[3 * n + i] + q[4 * n + i]
@@ -131,38 +136,88 @@ void wmr_simulate(int64_t n, int64_t n_periods, int64_t n_sub, double h,
                 ${tr_v_mps} = q[3 * n + i]; ${tr_w_radps} = q[4 * n + i];
                 ${tr_tau1_Nm} = tau1; ${tr_tau2_Nm} = tau2; ${tr_s1_mps} = s1;
                 ${tr_s2_radps} = s2; ${tr_p_norm_mps} = pn; ${tr_error_m} = err;
+                ${tr_xhat_m} = q[i]; ${tr_yhat_m} = q[n + i]; ${tr_phihat_rad} = q[2 * n + i];
+                ${tr_vhat_mps} = q[3 * n + i]; ${tr_what_radps} = q[4 * n + i];
             }
             const double after = (t >= rms_after - 1e-12) ? live : 0.0;
+            /* the ideal loop: the law's state is the true one; no frames */
+            const double est_pos2 = 0.0, est_head2 = 0.0, est_speed2 = 0.0, dropped = 0.0;
+            const double est_after = after;
             ${acc_body}
         }
         for (int64_t j = 0; j < n_sub; j++) {
-            const double *wv = wave + 3 * (k * n_sub + j);
-            #pragma omp simd
-            for (int64_t i = 0; i < n; i++) {
-                double qn0, qn1, qn2, qn3, qn4;
-                ${step_body}
-                const double live = ${alive};
-                q[i] = (live > 0.5) ? qn0 : q[i];
-                q[n + i] = (live > 0.5) ? qn1 : q[n + i];
-                q[2 * n + i] = (live > 0.5) ? qn2 : q[2 * n + i];
-                q[3 * n + i] = (live > 0.5) ? qn3 : q[3 * n + i];
-                q[4 * n + i] = (live > 0.5) ? qn4 : q[4 * n + i];
-            }
+            ${substep_call}
         }
     }
 }
 """)
 
 
-def _law_body(accel_estimate: str, blend: bool = True, arrival: bool = True) -> str:
-    """C statements of the control law for sample ``i``, from its CasADi function."""
+#: Rows of the kernel's ``u`` array: the plant input, then the law's other outputs (the
+#: law runs in a loop of its own, so it compiles the same way in every kernel).
+U_ROWS = ("u1", "u2", "tau1", "tau2", "s1", "s2", "pn", "sat", "arr")
+
+
+def law_function(accel_estimate: str, blend: bool, arrival: bool,
+                 name: str = "wmr_law", ref: list[str] | None = None) -> str:
+    """C: ``name(n, x, r, wv, cp, pl, dc, da, u)``, the law for every sample into ``u``.
+
+    ``x`` holds the law's state (5 rows of ``n``), ``r`` the reference row shared by all
+    samples (or, with ``ref`` given, the expressions of a per-sample reference), and the
+    outputs go to the rows :data:`U_ROWS` of ``u``. The law is one function, out of line,
+    compiled from the same text in every kernel: with ``-ffast-math`` code may be rounded
+    differently in different surroundings, and the ideal loop and the camera loop with a
+    perfect camera must agree bit for bit.
+    """
     dist_now = ["(dc[i] + da[i] * wv[0])", "(dc[n + i] + da[n + i] * wv[0])"]
-    law_in = [_soa("q", 5), [f"r[{j}]" for j in range(N_REF)], _soa("cp", N_CPAR),
-              _soa("pl", 5), dist_now]
-    law_out = [["u[i]"], ["u[n + i]"], ["tau1"], ["tau2"], ["s1"], ["s2"], ["pn"], ["sat"],
-               [""], ["arr"]]
+    ref = ref if ref is not None else [f"r[{j}]" for j in range(N_REF)]
+    law_in = [_soa("x", 5), ref, _soa("cp", N_CPAR), _soa("pl", 5), dist_now]
+    outs = [f"u[{j} * n + i]" for j in range(len(U_ROWS))]
+    law_out = [[o] for o in outs[:8]] + [[""], [outs[8]]]
     law = control_law(accel_estimate, blend, arrival)
-    return "\n            ".join(emit(law, law_in, law_out, "c", "a"))
+    body = "\n        ".join(emit(law, law_in, law_out, "c", "a"))
+    return (f"static void __attribute__((noinline)) {name}(\n"
+            "    int64_t n, const double *restrict x, const double *restrict r,\n"
+            "    const double *restrict wv, const double *restrict cp,\n"
+            "    const double *restrict pl, const double *restrict dc,\n"
+            "    const double *restrict da, double *restrict u)\n{\n"
+            "    #pragma omp simd\n    for (int64_t i = 0; i < n; i++) {\n"
+            f"        {body}\n    }}\n}}")
+
+
+#: C: the law's outputs for sample ``i`` as the tick's bookkeeping reads them.
+LAW_OUTPUTS = ("double tau1 = u[2 * n + i], tau2 = u[3 * n + i], s1 = u[4 * n + i], "
+               "s2 = u[5 * n + i], pn = u[6 * n + i], sat = u[7 * n + i], "
+               "arr = u[8 * n + i];")
+
+
+def step_function(alive: str) -> str:
+    """C: ``wmr_substep``, one RK4 substep of every sample, the same in every kernel.
+
+    Out of line, so that it compiles the same way in every kernel (see
+    :func:`law_loop`); ``alive`` is the accumulator row that stops a diverged sample.
+    """
+    return f"""static void __attribute__((noinline)) wmr_substep(
+    int64_t n, double h, const double *restrict wv, double *restrict q,
+    const double *restrict u, const double *restrict pl, const double *restrict dc,
+    const double *restrict da, const double *restrict acc)
+{{
+    #pragma omp simd
+    for (int64_t i = 0; i < n; i++) {{
+        double qn0, qn1, qn2, qn3, qn4;
+        {_step_body()}
+        const double live = {alive};
+        q[i] = (live > 0.5) ? qn0 : q[i];
+        q[n + i] = (live > 0.5) ? qn1 : q[n + i];
+        q[2 * n + i] = (live > 0.5) ? qn2 : q[2 * n + i];
+        q[3 * n + i] = (live > 0.5) ? qn3 : q[3 * n + i];
+        q[4 * n + i] = (live > 0.5) ? qn4 : q[4 * n + i];
+    }}
+}}"""
+
+
+#: C: substep ``j`` of control period ``k`` (calls :func:`step_function`'s ``wmr_substep``).
+SUBSTEP_CALL = "wmr_substep(n, h, wave + 3 * (k * n_sub + j), q, u, pl, dc, da, acc);"
 
 
 def _step_body() -> str:
@@ -189,8 +244,10 @@ def _c_source(accel_estimate: str,
              for j, name in enumerate(TRACE_NAMES)}
     return _KERNEL_TEMPLATE.substitute(
         accel_estimate=control_law(accel_estimate, blend, arrival).name(), n_ref=N_REF,
-        law_body=_law_body(accel_estimate, blend, arrival),
-        step_body=_step_body(), acc_body=acc_body, alive=acc["alive"],
+        law_function=law_function(accel_estimate, blend, arrival),
+        law_outputs=LAW_OUTPUTS,
+        step_function=step_function(acc["alive"]), substep_call=SUBSTEP_CALL,
+        acc_body=acc_body, alive=acc["alive"],
         diverged_at=acc["diverged_at_s"], last_not_arrived=acc["last_not_arrived_s"],
         arrived_last=acc["arrived_last"], **trace)
 
@@ -263,17 +320,43 @@ def compiled_kernel(accel_estimate: str,
     CompiledKernel or None
         The loaded kernel, or None when no C compiler exists or the build failed.
     """
+    source = _c_source(accel_estimate, accumulators, blend, arrival)
+    variant = control_law(accel_estimate, blend, arrival).name()
+    dp = ctypes.POINTER(ctypes.c_double)
+    argtypes = [ctypes.c_int64, ctypes.c_int64, ctypes.c_int64, ctypes.c_double,
+                dp, dp, dp, dp, dp, dp, dp, dp, dp, dp, dp]
+    return build_kernel(source, f"wmr_kernel_{variant}", "wmr_simulate", argtypes)
+
+
+def build_kernel(source: str, stem: str, symbol: str, argtypes: list
+                 ) -> CompiledKernel | None:
+    """Compile C ``source`` (or load it from the cache) and bind its function ``symbol``.
+
+    Parameters
+    ----------
+    source : str
+        The C source.
+    stem : str
+        Start of the cached shared object's file name.
+    symbol : str
+        The function to bind.
+    argtypes : list
+        Its ctypes argument types (it returns nothing).
+
+    Returns
+    -------
+    CompiledKernel or None
+        None when no C compiler exists or the build failed (logged).
+    """
     compiler = find_compiler()
     if compiler is None:
         logger.warning("no C compiler found; the simulator uses its NumPy path")
         return None
-    source = _c_source(accel_estimate, accumulators, blend, arrival)
     # -march=native code is only valid on this kind of CPU: the CPU is part of the key.
     key = hashlib.sha256((source + " ".join(CFLAGS + LDFLAGS) + compiler + _cpu_signature()
                           ).encode()
                          ).hexdigest()[:16]
-    variant = control_law(accel_estimate, blend, arrival).name()
-    target = cache_dir() / f"wmr_kernel_{variant}_{key}.so"
+    target = cache_dir() / f"{stem}_{key}.so"
     if not target.exists():
         with tempfile.TemporaryDirectory(dir=cache_dir()) as tmp:
             src = Path(tmp) / "kernel.c"
@@ -290,10 +373,8 @@ def compiled_kernel(accel_estimate: str,
                     return None
             os.replace(tmp_so, target)  # atomic: a crash never leaves a truncated .so
     lib = ctypes.CDLL(str(target))
-    fn = lib.wmr_simulate
-    dp = ctypes.POINTER(ctypes.c_double)
-    fn.argtypes = [ctypes.c_int64, ctypes.c_int64, ctypes.c_int64, ctypes.c_double,
-                   dp, dp, dp, dp, dp, dp, dp, dp, dp, dp, dp]
+    fn = getattr(lib, symbol)
+    fn.argtypes = argtypes
     fn.restype = None
     return CompiledKernel(target, fn)
 

@@ -77,6 +77,14 @@ def _arrived_at(a: Accs, dt: float) -> np.ndarray:
     return np.where(_diverged(a) | (a["arrived_last"] < 0.5), np.inf, t)
 
 
+def _estimate_rms(total: str) -> Callable[[Accs, float], np.ndarray]:
+    def compute(a: Accs, dt: float) -> np.ndarray:
+        rms = np.sqrt(a[total] / a["count_est_after"])
+        return np.where(a["count_est_after"] > 0, rms, np.inf)
+
+    return compute
+
+
 def _copy(name: str) -> Callable[[Accs, float], np.ndarray]:
     return lambda a, dt: a[name].copy()
 
@@ -119,6 +127,18 @@ METRICS: tuple[Metric, ...] = (
            "the arrival tolerances [s] (inf if never)", False, True, _arrived_at),
     Metric("final_error_m", "m", "position error at the last control instant [m]", False,
            True, _unless_diverged(lambda a: a["last_err_m"])),
+    Metric("estimate_position_rms_m", "m",
+           "RMS position error of the law's state estimate after rms_after_s [m] (0 in the "
+           "ideal loop; inf if no frame arrived)", False, True,
+           _estimate_rms("sum_sq_est_pos")),
+    Metric("estimate_heading_rms_rad", "rad",
+           "RMS heading error of the estimate after rms_after_s [rad]", False, True,
+           _estimate_rms("sum_sq_est_head")),
+    Metric("estimate_speed_rms_mps", "m/s",
+           "RMS forward-speed error of the estimate after rms_after_s [m/s]", False, True,
+           _estimate_rms("sum_sq_est_speed")),
+    Metric("frames_dropped", "", "camera frames lost while the sample ran", False, False,
+           _copy("frames_dropped")),
 )
 
 #: Metric names, in report order.

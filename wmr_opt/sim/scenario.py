@@ -11,6 +11,7 @@ key table (:func:`key_table_markdown`) all come from those declarations.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from wmr_opt.config import Table, load_toml, read_table, table_values
+from wmr_opt.control.estimator import EstimatorConfig
 from wmr_opt.control.smc import SMCConfig
 from wmr_opt.control.tuned import load_tuned
 from wmr_opt.errors import ConfigError, SimulationError
@@ -32,6 +34,8 @@ from wmr_opt.sim.batch import (
     simulate_batch,
     substeps,
 )
+from wmr_opt.sim.camera import CameraLoop
+from wmr_opt.sim.measurement import FROM_CALIBRATION, MeasurementModel, NoiseGrid, noise_grid
 from wmr_opt.sim.references import (
     REFERENCE_KINDS,
     AnyReference,
@@ -50,8 +54,27 @@ logger = logging.getLogger(__name__)
 TABLES: dict[str, type] = {
     "robot": RobotParams, "nominal": RobotParams, "uncertainty": UncertaintyBox,
     "controller": SMCConfig, "initial": InitialState, "disturbance": Disturbance,
-    "simulation": SimulationSettings, "samples": Samples,
+    "simulation": SimulationSettings, "samples": Samples, "measurement": MeasurementModel,
+    "estimator": EstimatorConfig,
 }
+
+#: Margin of the camera's noise map around the reference's bounding box [m].
+_NOISE_MAP_MARGIN_M = 0.5
+
+
+@functools.cache
+def _noise_grid(model: MeasurementModel, bounds_m: tuple[float, float, float, float]
+                ) -> NoiseGrid:
+    return noise_grid(model, bounds_m)
+
+
+def reference_bounds_m(trajectory: Trajectory, margin_m: float = _NOISE_MAP_MARGIN_M
+                       ) -> tuple[float, float, float, float]:
+    """``(x0, y0, x1, y1)`` [m]: the reference's bounding box grown by ``margin_m``."""
+    ref = trajectory.evaluate(np.linspace(0.0, trajectory.duration_s, 400))
+    x, y = ref.x[0], ref.y[0]
+    return (round(float(x.min()) - margin_m, 3), round(float(y.min()) - margin_m, 3),
+            round(float(x.max()) + margin_m, 3), round(float(y.max()) + margin_m, 3))
 
 
 @dataclass(frozen=True)
@@ -80,6 +103,10 @@ class Scenario:
         ``[simulation]``.
     samples : Samples
         ``[samples]``.
+    measurement : MeasurementModel
+        ``[measurement]``: camera, latency, noise, encoders (default: the ideal loop).
+    estimator : EstimatorConfig
+        ``[estimator]``: the state the law sees in the camera loop.
     """
 
     robot: RobotParams
@@ -92,6 +119,8 @@ class Scenario:
     disturbance: Disturbance
     simulation: SimulationSettings
     samples: Samples
+    measurement: MeasurementModel = MeasurementModel()
+    estimator: EstimatorConfig = EstimatorConfig()
 
     @property
     def resolved(self) -> dict[str, Any]:
@@ -103,7 +132,9 @@ class Scenario:
                 "initial": table_values(self.initial),
                 "disturbance": table_values(self.disturbance),
                 "simulation": table_values(self.simulation),
-                "samples": table_values(self.samples)}
+                "samples": table_values(self.samples),
+                "measurement": table_values(self.measurement),
+                "estimator": table_values(self.estimator)}
 
     @property
     def initial_state(self) -> np.ndarray:
@@ -124,7 +155,15 @@ class Scenario:
                            control_period_s=self.controller.control_period_s,
                            rms_after_s=sim.rms_after_s, error_bound_m=sim.error_bound_m,
                            accel_estimate=self.controller.accel_estimate,
-                           disturbance_frequency_hz=freq)
+                           disturbance_frequency_hz=freq, camera=self.camera_loop())
+
+    def camera_loop(self) -> CameraLoop | None:
+        """The camera loop of the run, or None for the ideal loop."""
+        if not self.measurement.camera:
+            return None
+        grid = _noise_grid(self.measurement, reference_bounds_m(self.reference))
+        return CameraLoop(self.measurement, self.estimator, grid,
+                          self.nominal.wheel_radius_m, self.nominal.half_track_m)
 
     def plants(self) -> PlantBatch:
         """The plants of the samples: the first is the scenario's robot and disturbance."""
@@ -206,12 +245,32 @@ def scenario_from_dict(data: dict[str, Any], base_dir: Path | None = None) -> Sc
     initial = read_table(InitialState, root.table("initial"))
     disturbance = read_table(Disturbance, root.table("disturbance"))
     samples = read_table(Samples, root.table("samples"))
+    measurement = _read_measurement(root.table("measurement"), base_dir, controller)
+    estimator = read_table(EstimatorConfig, root.table("estimator"))
     root.finish()
     return Scenario(robot=robot, nominal=nominal, uncertainty=box, controller=controller,
                     reference_spec=ref_spec,
                     reference=_reference(ref_spec, sim, initial, nominal, box),
                     initial=initial, disturbance=disturbance, simulation=sim,
-                    samples=samples)
+                    samples=samples, measurement=measurement, estimator=estimator)
+
+
+def _read_measurement(table: Table, base_dir: Path, controller: SMCConfig
+                      ) -> MeasurementModel:
+    """``[measurement]``, with the calibration path made absolute and the rate checked."""
+    model = read_table(MeasurementModel, table)
+    if model.calibration and not Path(model.calibration).is_absolute():
+        model = dataclasses.replace(model, calibration=str(base_dir / model.calibration))
+    if model.position_noise_mm == FROM_CALIBRATION and not Path(model.calibration).is_file():
+        raise ConfigError(f"measurement.calibration: expected a calibration file, "
+                          f"{model.calibration} does not exist")
+    period = controller.control_period_s
+    if model.camera and model.camera_rate_hz * period > 1.0 + 1e-9:
+        raise ConfigError(f"measurement.camera_rate_hz: expected at most one frame per "
+                          f"control period (<= {1.0 / period:g} Hz for "
+                          f"controller.control_period_s = {period:g} s), got "
+                          f"{model.camera_rate_hz:g}")
+    return model
 
 
 def with_tuned_controller(scenario: Scenario, path: str | Path, *,

@@ -1,0 +1,265 @@
+"""``[estimator]``: the state the law sees, from camera frames and wheel encoders.
+
+Three estimators (docs/equations.md §8):
+
+``"ideal"``
+    The true state at each frame's exposure, delayed by the latency: for analysis.
+``"differentiate"``
+    The camera pose, with speed and yaw rate from finite differences of the last two
+    received poses: the naive baseline.
+``"ekf"``
+    An extended Kalman filter on ``z = (x, y, phi, v, w)``: it predicts with the nominal
+    model and the torques sent, corrects with the wheel-encoder speeds every control
+    period and with each camera pose: the standard odometry + absolute-pose fusion.
+
+With ``predict = true`` the estimate is carried over the latency to the time the torque
+is applied: the frame's estimate is propagated with the nominal model and the torques
+already sent; the EKF fuses each frame at its exposure time and replays the buffered
+encoder increments and torques since. Without it the estimate describes the exposure time
+(``"ideal"``, ``"differentiate"``; the law then takes the reference at that time) or, for
+the EKF, a late frame is fused as if it were current.
+
+The filter's steps are CasADi functions here; the simulator's C kernel is generated from
+them (:mod:`wmr_opt.sim.kernel`). The covariance ``P`` is carried as its 15 upper-triangle
+entries, row by row (:data:`P_INDEX`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cache
+
+import casadi as ca
+
+from wmr_opt.config import check_fields, key
+from wmr_opt.model.angles import wrap_angle
+
+#: Estimator kinds.
+ESTIMATOR_KINDS = ("ideal", "differentiate", "ekf")
+#: ``(row, column)`` of each stored covariance entry (upper triangle, row by row).
+P_INDEX = tuple((i, j) for i in range(5) for j in range(i, 5))
+N_P = len(P_INDEX)
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """``[estimator]``: which estimator the law sees, and its noise parameters.
+
+    Parameters
+    ----------
+    kind : str
+        One of :data:`ESTIMATOR_KINDS`.
+    predict : bool
+        Carry the estimate over the latency to the time the torque is applied.
+    accel_noise_mps2 : float
+        EKF: process noise on the forward acceleration, spectral density sqrt [m/s^2/sqrt(Hz)].
+    yaw_accel_noise_radps2 : float
+        EKF: process noise on the yaw acceleration [rad/s^2/sqrt(Hz)].
+    camera_position_std_mm : float
+        EKF: the position noise it assumes [mm]; 0: the measurement model's (its RMS over
+        the workspace for a calibration noise map).
+    camera_heading_std_deg : float
+        EKF: the heading noise it assumes [deg]; 0: the measurement model's.
+    initial_speed_std_mps : float
+        EKF: prior standard deviation of v at the first frame [m/s].
+    initial_yaw_rate_std_radps : float
+        EKF: prior standard deviation of w at the first frame [rad/s].
+    """
+
+    kind: str = key("ideal", "string", choices=ESTIMATOR_KINDS,
+                    help="state the law sees: the true delayed state, finite differences "
+                         "of camera poses, or an EKF with wheel encoders")
+    predict: bool = key(False, "boolean",
+                        help="carry the estimate over the latency with the nominal model "
+                             "and the torques sent")
+    accel_noise_mps2: float = key(0.5, "number", unit="m/s^2/sqrt(Hz)", minimum=0,
+                                  exclusive=True, help="EKF process noise on dv/dt")
+    yaw_accel_noise_radps2: float = key(2.0, "number", unit="rad/s^2/sqrt(Hz)", minimum=0,
+                                        exclusive=True, help="EKF process noise on dw/dt")
+    camera_position_std_mm: float = key(0.0, "number", unit="mm", minimum=0,
+                                        help="EKF camera position noise; 0: the "
+                                             "measurement model's")
+    camera_heading_std_deg: float = key(0.0, "number", unit="deg", minimum=0,
+                                        help="EKF camera heading noise; 0: the "
+                                             "measurement model's")
+    initial_speed_std_mps: float = key(0.2, "number", unit="m/s", minimum=0, exclusive=True,
+                                       help="EKF prior std of v at the first frame")
+    initial_yaw_rate_std_radps: float = key(1.0, "number", unit="rad/s", minimum=0,
+                                            exclusive=True,
+                                            help="EKF prior std of w at the first frame")
+
+    def __post_init__(self) -> None:
+        check_fields(self, "estimator")
+
+    @property
+    def code(self) -> int:
+        """The kind's index in :data:`ESTIMATOR_KINDS` (as the kernel takes it)."""
+        return ESTIMATOR_KINDS.index(self.kind)
+
+
+def _full(p: ca.SX) -> ca.SX:
+    """The symmetric 5 x 5 matrix of the 15 stored entries."""
+    m = ca.SX.zeros(5, 5)
+    for k, (i, j) in enumerate(P_INDEX):
+        m[i, j] = p[k]
+        m[j, i] = p[k]
+    return m
+
+
+def _packed(m: ca.SX) -> ca.SX:
+    """The 15 stored entries of a symmetric matrix (averaged, so it stays symmetric)."""
+    return ca.vertcat(*[0.5 * (m[i, j] + m[j, i]) for i, j in P_INDEX])
+
+
+def nominal_rhs(z: ca.SX, u: ca.SX, beta_hat: ca.SX) -> ca.SX:
+    """The nominal model ``dz/dt`` (reduced dynamics, no disturbance) [SI].
+
+    ``beta_hat = (1/b1, 1/b2)`` of the nominal model, as the law's parameters carry them
+    (:meth:`wmr_opt.model.params.UncertaintyBox.controller_bounds`).
+    """
+    phi, v, w = z[2], z[3], z[4]
+    return ca.vertcat(v * ca.cos(phi), v * ca.sin(phi), w, u[0] / beta_hat[0],
+                      u[1] / beta_hat[1])
+
+
+def _rk4(z: ca.SX, u: ca.SX, beta_hat: ca.SX, h: ca.SX) -> ca.SX:
+    k1 = nominal_rhs(z, u, beta_hat)
+    k2 = nominal_rhs(z + 0.5 * h * k1, u, beta_hat)
+    k3 = nominal_rhs(z + 0.5 * h * k2, u, beta_hat)
+    k4 = nominal_rhs(z + h * k3, u, beta_hat)
+    return z + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+@cache
+def nominal_step() -> ca.Function:
+    """One RK4 step of the nominal model: ``z+ = S(z[5], u[2], beta_hat[2], h)``.
+
+    ``u = (u1, u2) = (tau1 + tau2, tau1 - tau2)`` [N m] held over the step ``h`` [s];
+    ``beta_hat = (1/b1, 1/b2)`` of the nominal model.
+    """
+    z, u, bh, h = ca.SX.sym("z", 5), ca.SX.sym("u", 2), ca.SX.sym("bh", 2), ca.SX.sym("h")
+    return ca.Function("nominal_step", [z, u, bh, h], [_rk4(z, u, bh, h)])
+
+
+@cache
+def ekf_predict() -> ca.Function:
+    """EKF time update over one control period.
+
+    ``(z+, P+) = F(z[5], P[15], u[2], beta_hat[2], noise[2], h)``: the mean by an RK4 step
+    of the nominal model, the covariance by ``A P A^T + Q`` with ``A = I + h df/dz`` and
+    ``Q = diag(0, 0, 0, qa^2 h, qw^2 h)``, ``noise = (qa, qw)``
+    (:attr:`EstimatorConfig.accel_noise_mps2`, ``yaw_accel_noise_radps2``).
+    """
+    z, p, u = ca.SX.sym("z", 5), ca.SX.sym("P", N_P), ca.SX.sym("u", 2)
+    bh, noise, h = ca.SX.sym("bh", 2), ca.SX.sym("noise", 2), ca.SX.sym("h")
+    a = ca.SX.eye(5) + h * ca.jacobian(nominal_rhs(z, u, bh), z)
+    q = ca.diag(ca.vertcat(0, 0, 0, noise[0] ** 2 * h, noise[1] ** 2 * h))
+    p_next = a @ _full(p) @ a.T + q
+    return ca.Function("ekf_predict", [z, p, u, bh, noise, h],
+                       [_rk4(z, u, bh, h), _packed(p_next)])
+
+
+def _update(z: ca.SX, p: ca.SX, rows: tuple[int, ...], innovation: ca.SX, r: ca.SX,
+            gate: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """Kalman measurement update of the states ``rows`` (measured directly)."""
+    pf = _full(p)
+    h = ca.SX.zeros(len(rows), 5)
+    for k, j in enumerate(rows):
+        h[k, j] = 1.0
+    s = h @ pf @ h.T + r
+    gain = pf @ h.T @ ca.inv(s)
+    z_new = z + gate * (gain @ innovation)
+    p_new = pf - gate * (gain @ h @ pf)
+    return z_new, _packed(p_new)
+
+
+@cache
+def ekf_encoder_update() -> ca.Function:
+    """EKF update with the wheel-encoder speeds of the last control period.
+
+    ``(z+, P+) = E(z[5], P[15], meas[2], var[2], gate)``: ``meas`` the measured ``v, w``
+    [m/s, rad/s], ``var`` their variances (quantisation), ``gate`` 1 to apply, 0 to skip.
+    """
+    z, p, meas = ca.SX.sym("z", 5), ca.SX.sym("P", N_P), ca.SX.sym("meas", 2)
+    var, gate = ca.SX.sym("var", 2), ca.SX.sym("gate")
+    innovation = meas - z[3:5]
+    z_new, p_new = _update(z, p, (3, 4), innovation, ca.diag(var), gate)
+    return ca.Function("ekf_encoder_update", [z, p, meas, var, gate], [z_new, p_new])
+
+
+@cache
+def ekf_camera_update() -> ca.Function:
+    """EKF update with one camera pose.
+
+    ``(z+, P+) = C(z[5], P[15], pose[3], rpos[3], rhead, gate)``: ``pose`` the measured
+    ``x, y, phi``; ``rpos`` the position covariance ``xx, xy, yy`` [m^2]; ``rhead`` the
+    heading variance [rad^2]; the heading innovation is wrapped to (-pi, pi].
+    """
+    z, p, pose = ca.SX.sym("z", 5), ca.SX.sym("P", N_P), ca.SX.sym("pose", 3)
+    rpos, rhead, gate = ca.SX.sym("rpos", 3), ca.SX.sym("rhead"), ca.SX.sym("gate")
+    innovation = ca.vertcat(pose[0] - z[0], pose[1] - z[1], wrap_angle(pose[2] - z[2]))
+    r = ca.SX.zeros(3, 3)
+    r[0, 0], r[0, 1], r[1, 0], r[1, 1], r[2, 2] = rpos[0], rpos[1], rpos[1], rpos[2], rhead
+    z_new, p_new = _update(z, p, (0, 1, 2), innovation, r, gate)
+    return ca.Function("ekf_camera_update", [z, p, pose, rpos, rhead, gate], [z_new, p_new])
+
+
+@cache
+def ekf_initial() -> ca.Function:
+    """The EKF's state and covariance at its first camera pose.
+
+    ``(z, P) = I(pose[3], rpos[3], rhead, prior[2])``: ``v = w = 0`` with standard
+    deviations ``prior`` [m/s, rad/s].
+    """
+    pose, rpos, rhead, prior = (ca.SX.sym("pose", 3), ca.SX.sym("rpos", 3),
+                                ca.SX.sym("rhead"), ca.SX.sym("prior", 2))
+    z = ca.vertcat(pose, 0.0, 0.0)
+    p = ca.SX.zeros(5, 5)
+    p[0, 0], p[0, 1], p[1, 0], p[1, 1], p[2, 2] = rpos[0], rpos[1], rpos[1], rpos[2], rhead
+    p[3, 3], p[4, 4] = prior[0] ** 2, prior[1] ** 2
+    return ca.Function("ekf_initial", [pose, rpos, rhead, prior], [z, _packed(p)])
+
+
+@cache
+def differentiated_state() -> ca.Function:
+    """The finite-difference estimate from two received camera poses.
+
+    ``z = D(pose[3], previous[3], dt, has_previous)``: position and heading of ``pose``;
+    ``v`` the displacement along the mean heading over ``dt`` [s], ``w`` the wrapped
+    heading change over ``dt``; both 0 without a previous pose.
+    """
+    pose, prev, dt, has = (ca.SX.sym("pose", 3), ca.SX.sym("prev", 3), ca.SX.sym("dt"),
+                           ca.SX.sym("has"))
+    dphi = wrap_angle(pose[2] - prev[2])
+    mid = prev[2] + 0.5 * dphi
+    inv = has / ca.fmax(dt, 1e-9)
+    v = ((pose[0] - prev[0]) * ca.cos(mid) + (pose[1] - prev[1]) * ca.sin(mid)) * inv
+    return ca.Function("differentiated_state", [pose, prev, dt, has],
+                       [ca.vertcat(pose, v, dphi * inv)])
+
+
+@cache
+def estimate_errors() -> ca.Function:
+    """Squared errors of an estimate: ``(e_pos^2, e_head^2, e_speed^2) = E(zhat[5], q[5])``.
+
+    Position [m^2], heading wrapped [rad^2], forward speed [m^2/s^2].
+    """
+    zhat, q = ca.SX.sym("zhat", 5), ca.SX.sym("q", 5)
+    dh = wrap_angle(zhat[2] - q[2])
+    return ca.Function("estimate_errors", [zhat, q],
+                       [(zhat[0] - q[0]) ** 2 + (zhat[1] - q[1]) ** 2, dh * dh,
+                        (zhat[3] - q[3]) ** 2])
+
+
+def encoder_speed_variances(counts_per_rev: int, r_hat_m: float, b_hat_m: float,
+                            period_s: float) -> tuple[float, float]:
+    """Variances of the encoder speeds over one period [m^2/s^2, rad^2/s^2].
+
+    Each wheel's increment over a period carries the difference of two rounding errors of
+    one count (variance 1/6 count^2); ``v = r pi (dR + dL) / (cpr T)`` and
+    ``w = r pi (dR - dL) / (cpr b T)``.
+    """
+    scale = r_hat_m * math.pi / (counts_per_rev * period_s)
+    var = 2.0 / 6.0 * scale ** 2
+    return var, var / b_hat_m ** 2

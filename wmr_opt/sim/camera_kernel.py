@@ -1,0 +1,512 @@
+"""The camera-loop kernel: the batch kernel with frames, latency, noise, encoders, estimator.
+
+Same structure as :mod:`wmr_opt.sim.kernel` (N samples in SIMD lanes, the law and the
+plant step generated from CasADi), with, at every control period (the kernel's tick):
+
+1. the wheel encoders read (counts of the true wheel angles) and the tick's inputs — the
+   torque applied over the last period and the encoder speeds — stored in a ring buffer;
+   the running estimate carried one tick (the EKF's predict and encoder update; the
+   nominal model for ``predict`` with the other estimators);
+2. at a frame's exposure, its pose measured with noise drawn from the sample's stream and
+   put in a ring of frames in flight (with the true state, and whether it is lost);
+3. at its arrival, the estimator takes it (docs/equations.md §8): ``"ideal"`` the true
+   state at the exposure, ``"differentiate"`` the pose with finite-difference speeds,
+   ``"ekf"`` a camera update; with ``predict``, at the exposure time, then replayed to now
+   over the buffered ticks;
+4. the law on the estimate (the reference at the estimate's time without ``predict``),
+   the torque zero until a first frame has arrived; metrics as in the ideal loop, plus the
+   estimate's errors against the truth at the time it describes;
+5. the plant's RK4 steps and the wheel angles (trapezoid on the wheel speeds).
+
+Frame times are shared by all samples (the schedule), so every loop over ticks is outside
+the SIMD loop over samples; only losses differ per sample, as masks.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import string
+from functools import cache
+
+import casadi as ca
+
+from wmr_opt.control.estimator import (
+    N_P,
+    differentiated_state,
+    ekf_camera_update,
+    ekf_encoder_update,
+    ekf_initial,
+    ekf_predict,
+    estimate_errors,
+    nominal_step,
+)
+from wmr_opt.control.smc import CONTROLLER_PARAM_NAMES, REFERENCE_NAMES, control_law
+from wmr_opt.sim.accumulators import ACCUMULATORS, SIGNAL_NAMES, accumulator_names, emit_update
+from wmr_opt.sim.accumulators import updated as updated_rows
+from wmr_opt.sim.codegen import emit
+from wmr_opt.sim.kernel import (
+    LAW_OUTPUTS,
+    SUBSTEP_CALL,
+    TRACE_NAMES,
+    CompiledKernel,
+    build_kernel,
+    law_function,
+    step_function,
+)
+
+N_REF = len(REFERENCE_NAMES)
+N_CPAR = len(CONTROLLER_PARAM_NAMES)
+
+#: Shared options of the camera kernel (``opt`` array), in order.
+OPTION_NAMES = (
+    "dt_s", "rms_after_s", "error_bound_m", "t0_s", "kind", "predict", "counts_per_rev",
+    "drop_probability", "heading_std_rad", "seed", "r_hat_m", "b_hat_m", "ekf_pos_var_m2",
+    "ekf_head_var_rad2", "accel_noise", "yaw_accel_noise", "prior_v_mps", "prior_w_radps",
+    "enc_var_v", "enc_var_w", "grid_x0_m", "grid_y0_m", "grid_dx_m", "grid_dy_m", "grid_nx",
+    "grid_ny", "frame_slots", "tick_slots")
+
+#: Per-sample rows of the work array before the two rings.
+STATE_ROWS = (*(f"z{j}" for j in range(5)), *(f"P{j}" for j in range(N_P)),
+              *(f"zl{j}" for j in range(5)), *(f"Pl{j}" for j in range(N_P)),
+              "lag_init", "has_est", "est_row", *(f"et{j}" for j in range(5)),
+              "pv0", "pv1", "pv2", "pv_tick", "has_prev", "thR", "thL", "cR", "cL",
+              "v_last", "w_last")
+#: Entries per frame slot: measured pose (3), true state (5), lost flag.
+FRAME_WIDTH = 9
+#: Entries per tick slot: u1, u2 applied over the tick, encoder v, w over it.
+TICK_WIDTH = 4
+
+
+def work_rows(frame_slots: int, tick_slots: int) -> int:
+    """Rows of the per-sample work array for the given ring sizes."""
+    return len(STATE_ROWS) + FRAME_WIDTH * frame_slots + TICK_WIDTH * tick_slots
+
+
+def _w(name: str) -> str:
+    return f"work[{STATE_ROWS.index(name)} * n + i]"
+
+
+def _ws(prefix: str, count: int) -> list[str]:
+    return [_w(f"{prefix}{j}") for j in range(count)]
+
+
+def _frame(c: int) -> str:
+    return f"work[(FR + slot_f * {FRAME_WIDTH} + {c}) * n + i]"
+
+
+def _tick(c: int, slot: str) -> str:
+    return f"work[(TR + ({slot}) * {TICK_WIDTH} + {c}) * n + i]"
+
+
+def _soa(name: str, rows: int) -> list[str]:
+    return [f"{name}[{j} * n + i]" for j in range(rows)]
+
+
+def _block(fn: ca.Function, inputs: list[list[str]], outputs: list[list[str]], prefix: str
+           ) -> str:
+    """One CasADi function as a braced C block (its temporaries stay local)."""
+    body = "\n".join(emit(fn, inputs, outputs, "c", prefix, ssa=True))
+    return "{\n" + body + "\n}"
+
+
+def _dense(fn: ca.Function) -> ca.Function:
+    """The function with dense outputs (the emitter maps one target per nonzero)."""
+    ins = [ca.SX.sym(fn.name_in(k), fn.sparsity_in(k)) for k in range(fn.n_in())]
+    outs = [ca.densify(o) for o in fn.call(ins)]
+    return ca.Function(fn.name(), ins, outs)
+
+
+def _propagate(z: str, p: str, slot: str, mask: str, prefix: str) -> str:
+    """C: carry the EKF state ``z``/``P`` rows one tick with the inputs of tick ``slot``."""
+    zin, pin = _ws(z, 5), _ws(p, N_P)
+    zt = [f"{prefix}z{j}" for j in range(5)]
+    pt = [f"{prefix}p{j}" for j in range(N_P)]
+    tmp = [f"{prefix}e{j}" for j in range(5)], [f"{prefix}f{j}" for j in range(N_P)]
+    u = [_tick(0, slot), _tick(1, slot)]
+    bh = ["cp[10 * n + i]", "cp[11 * n + i]"]
+    pred = _block(_dense(ekf_predict()), [zin, pin, u, bh, ["qa", "qw"], ["dt"]], [zt, pt],
+                  prefix + "a")
+    enc = _block(_dense(ekf_encoder_update()),
+                 [zt, pt, [_tick(2, slot), _tick(3, slot)], ["enc_var_v", "enc_var_w"],
+                  ["enc_gate"]], [tmp[0], tmp[1]], prefix + "b")
+    decl = "double " + ", ".join(zt + pt + tmp[0] + tmp[1]) + ";"
+    store = [f"{t} = ({mask}) ? {s} : {t};" for t, s in zip(zin + pin, tmp[0] + tmp[1],
+                                                         strict=True)]
+    return "\n".join([decl, pred, enc, *store])
+
+
+def _nominal(z: str, slot: str, mask: str, prefix: str) -> str:
+    """C: carry the estimate ``z`` one tick with the nominal model and tick ``slot``'s torque."""
+    zin = _ws(z, 5)
+    zt = [f"{prefix}z{j}" for j in range(5)]
+    step = _block(_dense(nominal_step()), [zin, [_tick(0, slot), _tick(1, slot)],
+                                           ["cp[10 * n + i]", "cp[11 * n + i]"], ["dt"]],
+                  [zt], prefix + "a")
+    store = [f"{t} = ({mask}) ? {s} : {t};" for t, s in zip(zin, zt, strict=True)]
+    return "\n".join(["double " + ", ".join(zt) + ";", step, *store])
+
+
+def _camera_fuse(z: str, p: str, init_flag: str, prefix: str) -> str:
+    """C: fuse frame ``slot_f`` into ``z``/``P`` (initialise where ``init_flag`` is 0)."""
+    zin, pin = _ws(z, 5), _ws(p, N_P)
+    pose = [_frame(0), _frame(1), _frame(2)]
+    rpos = ["ekf_pos_var", "0.0", "ekf_pos_var"]
+    zc = [f"{prefix}z{j}" for j in range(5)]
+    pc = [f"{prefix}p{j}" for j in range(N_P)]
+    zi = [f"{prefix}i{j}" for j in range(5)]
+    pi = [f"{prefix}q{j}" for j in range(N_P)]
+    upd = _block(_dense(ekf_camera_update()), [zin, pin, pose, rpos, ["ekf_head_var"], ["1.0"]],
+                 [zc, pc], prefix + "a")
+    ini = _block(_dense(ekf_initial()), [pose, rpos, ["ekf_head_var"], ["prior_v", "prior_w"]],
+                 [zi, pi], prefix + "b")
+    decl = "double " + ", ".join(zc + pc + zi + pi) + ";"
+    lost = _frame(8)
+    init = _w(init_flag)
+    store = [f"{t} = ({lost} > 0.5) ? {t} : (({init} > 0.5) ? {c} : {s});"
+             for t, c, s in zip(zin + pin, zc + pc, zi + pi, strict=True)]
+    store.append(f"{init} = ({lost} > 0.5) ? {init} : 1.0;")
+    return "\n".join([decl, upd, ini, *store])
+
+
+def _frame_estimate() -> str:
+    """C: the ideal / differentiate estimate of frame ``slot_f`` into ``z`` (not if lost)."""
+    pose = [_frame(0), _frame(1), _frame(2)]
+    zd = [f"fd{j}" for j in range(5)]
+    diff = _block(_dense(differentiated_state()),
+                  [pose, [_w("pv0"), _w("pv1"), _w("pv2")],
+                   [f"(e_tick - {_w('pv_tick')}) * dt"], [_w("has_prev")]], [zd], "fda")
+    truth = [_frame(3 + j) for j in range(5)]
+    lines = ["double " + ", ".join(zd) + ";", diff,
+             f"const double fresh = ({_frame(8)} > 0.5) ? 0.0 : 1.0;"]
+    for j in range(5):
+        lines.append(f"{_w(f'z{j}')} = (fresh > 0.5) ? ((kind > 0.5) ? {zd[j]} : {truth[j]}) "
+                     f": {_w(f'z{j}')};")
+        lines.append(f"{_w(f'et{j}')} = (fresh > 0.5) ? {truth[j]} : {_w(f'et{j}')};")
+    for j in range(3):
+        lines.append(f"{_w(f'pv{j}')} = (fresh > 0.5) ? {pose[j]} : {_w(f'pv{j}')};")
+    for name, value in (("pv_tick", "e_tick"), ("has_prev", "1.0"), ("has_est", "1.0"),
+                        ("est_row", "e_tick")):
+        lines.append(f"{_w(name)} = (fresh > 0.5) ? {value} : {_w(name)};")
+    lines.append(f"{_w('lag_init')} = fresh;  /* this frame's estimate is replayed */")
+    return "\n".join(lines)
+
+
+def _errors_body() -> str:
+    truth = [f"(old_est ? {_w(f'et{j}')} : q[{j} * n + i])" for j in range(5)]
+    return _block(_dense(estimate_errors()), [_ws("z", 5), truth],
+                  [["est_pos2"], ["est_head2"], ["est_speed2"]], "ee")
+
+
+_TEMPLATE = string.Template(
+    "/* Generated by wmr_opt.sim.camera_kernel (${variant}). Do not edit. */\n" r"""
+#include <math.h>
+#include <stdint.h>
+#include <string.h>
+
+static inline double finite_bits(double x)
+{
+    uint64_t b;
+    memcpy(&b, &x, sizeof b);
+    return ((b & 0x7ff0000000000000ULL) != 0x7ff0000000000000ULL) ? 1.0 : 0.0;
+}
+
+static inline uint64_t mix64(uint64_t z)
+{
+    z += 0x9E3779B97F4A7C15ULL;
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+    return z ^ (z >> 31);
+}
+
+/* uniform in (0, 1) from a sample's key and a counter (splitmix64 finaliser) */
+static inline double uniform01(uint64_t key, uint64_t counter)
+{
+    return ((double)(mix64(key ^ mix64(counter)) >> 11) + 0.5) * 0x1.0p-53;
+}
+
+${law_function}
+
+${law_rows_function}
+
+${step_function}
+
+void wmr_simulate_camera(int64_t n, int64_t n_periods, int64_t n_sub, double h,
+                         const double *restrict ref, const double *restrict wave,
+                         const double *restrict pl, const double *restrict dc,
+                         const double *restrict da, const double *restrict cp,
+                         double *restrict q, double *restrict u, double *restrict acc,
+                         const double *restrict opt, double *restrict trace,
+                         const double *restrict seeds, const double *restrict sched,
+                         const double *restrict grid, double *restrict work)
+{
+    const double dt = opt[0], rms_after = opt[1], bound = opt[2], t0 = opt[3];
+    const double kind = opt[4], predict = opt[5], cpr = opt[6], drop_p = opt[7];
+    const double head_std = opt[8];
+    const uint64_t seed = (uint64_t)opt[9];
+    const double r_hat = opt[10], b_hat = opt[11], ekf_pos_var = opt[12];
+    const double ekf_head_var = opt[13], qa = opt[14], qw = opt[15], prior_v = opt[16];
+    const double prior_w = opt[17], enc_var_v = opt[18], enc_var_w = opt[19];
+    const double gx0 = opt[20], gy0 = opt[21], gdx = opt[22], gdy = opt[23];
+    const double gnx = opt[24], gny = opt[25];
+    const int64_t n_frames_slots = (int64_t)opt[26], n_tick_slots = (int64_t)opt[27];
+    const int64_t FR = ${state_rows};
+    const int64_t TR = FR + ${frame_width} * n_frames_slots;
+    const double enc_gate = (cpr > 0.5) ? 1.0 : 0.0;
+    const double enc_scale = (cpr > 0.5) ? r_hat * 3.141592653589793 / (cpr * dt) : 0.0;
+    const double count_scale = cpr / 6.283185307179586;
+    const int ekf = kind > 1.5, pred = predict > 0.5;
+    /* without prediction the ideal/differentiate estimate describes its exposure time */
+    const int old_est = (!ekf && !pred);
+    int64_t lag_tick = -1, shared_row = 0;
+    for (int64_t i = 0; i < n; i++) {
+        ${v_last} = q[3 * n + i];
+        ${w_last} = q[4 * n + i];
+    }
+    for (int64_t k = 0; k < n_periods; k++) {
+        const double t = t0 + (double)k * dt;
+        const double *r = ref + ${n_ref} * k;
+        const double *wv = wave + 3 * (k * n_sub);
+        const int64_t f_exp = (int64_t)sched[3 * k], f_arr = (int64_t)sched[3 * k + 1];
+        const int64_t e_arr = (int64_t)sched[3 * k + 2];
+        const int64_t slot_k = k % n_tick_slots;
+        /* 1. encoders, the tick's inputs, the running estimate carried one tick */
+        #pragma omp simd
+        for (int64_t i = 0; i < n; i++) {
+            const double cr = floor(${thR} * count_scale), cl = floor(${thL} * count_scale);
+            const double d_r = cr - ${cR}, d_l = cl - ${cL};
+            ${cR} = cr;
+            ${cL} = cl;
+            ${tick_u1} = u[i];
+            ${tick_u2} = u[n + i];
+            ${tick_v} = enc_scale * (d_r + d_l);
+            ${tick_w} = enc_scale * (d_r - d_l) / b_hat;
+        }
+        if (k > 0 && ekf) {
+            #pragma omp simd
+            for (int64_t i = 0; i < n; i++) {
+                ${propagate_now}
+            }
+        } else if (k > 0 && pred) {
+            #pragma omp simd
+            for (int64_t i = 0; i < n; i++) {
+                ${nominal_now}
+            }
+        }
+        /* 2. a frame is exposed */
+        double dropped_now = 0.0;
+        if (f_exp >= 0) {
+            dropped_now = 1.0;
+            const int64_t slot_f = f_exp % n_frames_slots;
+            #pragma omp simd
+            for (int64_t i = 0; i < n; i++) {
+                const uint64_t key = mix64(seed * 0x632BE59BD9B4E019ULL ^ (uint64_t)seeds[i]);
+                const uint64_t c0 = (uint64_t)f_exp * 8;
+                const double u1 = uniform01(key, c0), u2 = uniform01(key, c0 + 1);
+                const double u3 = uniform01(key, c0 + 2), u4 = uniform01(key, c0 + 3);
+                const double u5 = uniform01(key, c0 + 4);
+                const double rad1 = sqrt(-2.0 * log(u1)), rad2 = sqrt(-2.0 * log(u3));
+                const double n1 = rad1 * sin(6.283185307179586 * u2 + 1.5707963267948966);
+                const double n2 = rad1 * sin(6.283185307179586 * u2);
+                const double n3 = rad2 * sin(6.283185307179586 * u4 + 1.5707963267948966);
+                /* the noise factor at the true position, bilinear on the grid, clamped */
+                const double gx = fmin(fmax((q[i] - gx0) / gdx, 0.0), gnx - 1.0);
+                const double gy = fmin(fmax((q[n + i] - gy0) / gdy, 0.0), gny - 1.0);
+                const double fx0 = fmin(floor(gx), fmax(gnx - 2.0, 0.0));
+                const double fy0 = fmin(floor(gy), fmax(gny - 2.0, 0.0));
+                const double fx = gx - fx0, fy = gy - fy0;
+                const int64_t ix = (int64_t)fx0, iy = (int64_t)fy0;
+                const int64_t jx = ix + (gnx > 1.5 ? 1 : 0), jy = iy + (gny > 1.5 ? 1 : 0);
+                const int64_t nx = (int64_t)gnx;
+                double lf[3];
+                for (int c = 0; c < 3; c++) {
+                    lf[c] = (1.0 - fy) * ((1.0 - fx) * grid[(iy * nx + ix) * 3 + c]
+                                          + fx * grid[(iy * nx + jx) * 3 + c])
+                            + fy * ((1.0 - fx) * grid[(jy * nx + ix) * 3 + c]
+                                    + fx * grid[(jy * nx + jx) * 3 + c]);
+                }
+                ${frame0} = q[i] + lf[0] * n1;
+                ${frame1} = q[n + i] + lf[1] * n1 + lf[2] * n2;
+                ${frame2} = q[2 * n + i] + head_std * n3;
+                ${frame3} = q[i];
+                ${frame4} = q[n + i];
+                ${frame5} = q[2 * n + i];
+                ${frame6} = q[3 * n + i];
+                ${frame7} = q[4 * n + i];
+                ${frame8} = (u5 < drop_p) ? 1.0 : 0.0;
+            }
+        }
+        /* 3. a frame arrives */
+        if (f_arr >= 0) {
+            const int64_t slot_f = f_arr % n_frames_slots;
+            const double e_tick = (double)e_arr;
+            shared_row = e_arr;
+            if (ekf && pred) {
+                for (int64_t j = lag_tick + 1; j <= e_arr && lag_tick >= 0; j++) {
+                    const int64_t slot_j = j % n_tick_slots;
+                    #pragma omp simd
+                    for (int64_t i = 0; i < n; i++) {
+                        ${propagate_lag}
+                    }
+                }
+                #pragma omp simd
+                for (int64_t i = 0; i < n; i++) {
+                    ${fuse_lag}
+                    ${copy_lag}
+                }
+                lag_tick = e_arr;
+                for (int64_t j = e_arr + 1; j <= k; j++) {
+                    const int64_t slot_j = j % n_tick_slots;
+                    #pragma omp simd
+                    for (int64_t i = 0; i < n; i++) {
+                        ${propagate_replay}
+                    }
+                }
+            } else if (ekf) {
+                #pragma omp simd
+                for (int64_t i = 0; i < n; i++) {
+                    ${fuse_now}
+                    ${has_est} = ${lag_init};
+                }
+            } else {
+                #pragma omp simd
+                for (int64_t i = 0; i < n; i++) {
+                    ${frame_estimate}
+                }
+                for (int64_t j = e_arr + 1; j <= k && pred; j++) {
+                    const int64_t slot_j = j % n_tick_slots;
+                    #pragma omp simd
+                    for (int64_t i = 0; i < n; i++) {
+                        ${nominal_replay}
+                    }
+                }
+            }
+        }
+        /* 4. the law on the estimate (the reference row shared by all samples unless
+           lost frames leave them on different frames), the checks and the metrics */
+        if (!old_est || drop_p <= 0.0) {
+            const double *rr = ref + ${n_ref} * (old_est ? shared_row : k);
+            wmr_law(n, work, rr, wv, cp, pl, dc, da, u);
+        } else {
+            wmr_law_rows(n, work, ref, wv, cp, pl, dc, da, u);
+        }
+        #pragma omp simd
+        for (int64_t i = 0; i < n; i++) {
+            ${law_outputs}
+            double est_pos2, est_head2, est_speed2;
+            ${errors_body}
+            /* no torque, and no law signals, until a first frame has arrived */
+            const double has = ${has_est};
+            u[i] = (has > 0.5) ? u[i] : 0.0;
+            u[n + i] = (has > 0.5) ? u[n + i] : 0.0;
+            tau1 = (has > 0.5) ? tau1 : 0.0;
+            tau2 = (has > 0.5) ? tau2 : 0.0;
+            s1 = (has > 0.5) ? s1 : 0.0;
+            s2 = (has > 0.5) ? s2 : 0.0;
+            pn = (has > 0.5) ? pn : 1e300;
+            sat = (has > 0.5) ? sat : 0.0;
+            arr = (has > 0.5) ? arr : 0.0;
+            est_pos2 = (has > 0.5) ? est_pos2 : 0.0;
+            est_head2 = (has > 0.5) ? est_head2 : 0.0;
+            est_speed2 = (has > 0.5) ? est_speed2 : 0.0;
+            const double alive = ${alive};
+            const double ex = q[i] - r[0], ey = q[n + i] - r[4];
+            const double err = sqrt(fma(ex, ex, ey * ey));  /* explicit fma: same everywhere */
+            const double sum = q[i] + q[n + i] + q[2 * n + i] + q[3 * n + i] + q[4 * n + i]
+                               + u[i] + u[n + i] + err;
+            const double ok = (finite_bits(sum) > 0.5 && err < bound) ? 1.0 : 0.0;
+            const double live = (alive > 0.5 && ok > 0.5) ? 1.0 : 0.0;
+            ${diverged_at} = (alive > 0.5 && ok < 0.5) ? t : ${diverged_at};
+            ${alive} = live;
+            ${last_not_arrived} = (live > 0.5 && arr < 0.5) ? t : ${last_not_arrived};
+            ${arrived_last} = (live > 0.5) ? arr : ${arrived_last};
+            u[i] = live * u[i];
+            u[n + i] = live * u[n + i];
+            tau1 = live * tau1;
+            tau2 = live * tau2;
+            if (trace) {
+                ${trace_body}
+            }
+            const double after = (t >= rms_after - 1e-12) ? live : 0.0;
+            const double est_after = after * has;
+            const double dropped = (dropped_now > 0.5 && f_exp >= 0)
+                ? work[(FR + (f_exp % n_frames_slots) * ${frame_width} + 8) * n + i] : 0.0;
+            ${acc_body}
+        }
+        /* 5. the plant, then the wheel angles (trapezoid on the wheel speeds) */
+        for (int64_t j = 0; j < n_sub; j++) {
+            ${substep_call}
+            #pragma omp simd
+            for (int64_t i = 0; i < n; i++) {
+                const double r_w = pl[2 * n + i], b_w = pl[3 * n + i];
+                const double wr = (${v_last} + q[3 * n + i]
+                                   + b_w * (${w_last} + q[4 * n + i])) / r_w;
+                const double wl = (${v_last} + q[3 * n + i]
+                                   - b_w * (${w_last} + q[4 * n + i])) / r_w;
+                ${thR} += 0.5 * h * wr;
+                ${thL} += 0.5 * h * wl;
+                ${v_last} = q[3 * n + i];
+                ${w_last} = q[4 * n + i];
+            }
+        }
+    }
+}
+""")
+
+
+def c_source(accel_estimate: str, blend: bool = True, arrival: bool = True) -> str:
+    """The camera kernel's C source for one law variant."""
+    acc_rows = [f"acc[{j} * n + i]" for j in range(len(ACCUMULATORS))]
+    acc = dict(zip(accumulator_names(ACCUMULATORS), acc_rows, strict=True))
+    acc_body = "\n".join(emit_update(
+        ACCUMULATORS, acc_rows, list(SIGNAL_NAMES),
+        [acc_rows[j] for j in updated_rows(ACCUMULATORS)], "c", "m"))
+    channels = ("q[i]", "q[n + i]", "q[2 * n + i]", "q[3 * n + i]", "q[4 * n + i]", "tau1",
+                "tau2", "s1", "s2", "pn", "err", *_ws("z", 5))
+    trace_body = "\n".join(f"trace[(k * {len(TRACE_NAMES)} + {j}) * n + i] = {value};"
+                           for j, value in enumerate(channels))
+    copy_lag = "\n".join(f"{t} = ({_w('lag_init')} > 0.5) ? {s} : {t};" for t, s in
+                         zip(_ws("z", 5) + _ws("P", N_P), _ws("zl", 5) + _ws("Pl", N_P),
+                             strict=True))
+    copy_lag += f"\n{_w('has_est')} = {_w('lag_init')};"
+    fields = {
+        "variant": control_law(accel_estimate, blend, arrival).name(),
+        "state_rows": len(STATE_ROWS), "frame_width": FRAME_WIDTH, "n_ref": N_REF,
+        "thR": _w("thR"), "thL": _w("thL"), "cR": _w("cR"), "cL": _w("cL"),
+        "tick_u1": _tick(0, "slot_k"), "tick_u2": _tick(1, "slot_k"),
+        "tick_v": _tick(2, "slot_k"), "tick_w": _tick(3, "slot_k"),
+        "propagate_now": _propagate("z", "P", "slot_k", f"{_w('has_est')} > 0.5", "pn_"),
+        "nominal_now": _nominal("z", "slot_k", f"{_w('has_est')} > 0.5", "nn_"),
+        "propagate_lag": _propagate("zl", "Pl", "slot_j", f"{_w('lag_init')} > 0.5", "pl_"),
+        "fuse_lag": _camera_fuse("zl", "Pl", "lag_init", "fl_"),
+        "copy_lag": copy_lag,
+        "propagate_replay": _propagate("z", "P", "slot_j", f"{_w('has_est')} > 0.5", "pr_"),
+        "fuse_now": _camera_fuse("z", "P", "lag_init", "fn_"),
+        "has_est": _w("has_est"), "lag_init": _w("lag_init"), "est_row": _w("est_row"),
+        "frame_estimate": _frame_estimate(),
+        "nominal_replay": _nominal("z", "slot_j", f"{_w('lag_init')} > 0.5", "nr_"),
+        "law_function": law_function(accel_estimate, blend, arrival),
+        "law_rows_function": law_function(
+            accel_estimate, blend, arrival, "wmr_law_rows",
+            [f"r[{N_REF} * (int64_t)x[{STATE_ROWS.index('est_row')} * n + i] + {j}]"
+             for j in range(N_REF)]),
+        "law_outputs": LAW_OUTPUTS, "errors_body": _errors_body(),
+        "step_function": step_function(acc["alive"]), "substep_call": SUBSTEP_CALL,
+        "v_last": _w("v_last"), "w_last": _w("w_last"),
+        "alive": acc["alive"], "diverged_at": acc["diverged_at_s"],
+        "last_not_arrived": acc["last_not_arrived_s"], "arrived_last": acc["arrived_last"],
+        "trace_body": trace_body, "acc_body": acc_body,
+        **{f"frame{c}": _frame(c) for c in range(FRAME_WIDTH)},
+    }
+    return _TEMPLATE.substitute(fields)
+
+
+@cache
+def compiled_camera_kernel(accel_estimate: str, blend: bool = True, arrival: bool = True
+                           ) -> CompiledKernel | None:
+    """Compile (or load from the cache) the camera kernel; None without a C compiler."""
+    source = c_source(accel_estimate, blend, arrival)
+    variant = control_law(accel_estimate, blend, arrival).name()
+    dp = ctypes.POINTER(ctypes.c_double)
+    argtypes = [ctypes.c_int64, ctypes.c_int64, ctypes.c_int64, ctypes.c_double,
+                *([dp] * 15)]
+    return build_kernel(source, f"wmr_camera_{variant}", "wmr_simulate_camera", argtypes)
