@@ -68,7 +68,8 @@ def ping_command(port: str, baud: int, as_json: bool) -> None:
               help="Accept a tuned config whose verification did not pass (said in the "
                    "output).")
 @click.option("--other-box", is_flag=True,
-              help="Accept a tuned config verified under another uncertainty box.")
+              help="Accept a tuned config verified under another uncertainty box, or in "
+                   "another loop (ideal / camera), than the scenario's.")
 @click.option("--lockstep", is_flag=True,
               help="Emulator only: simulated time, the board's clock advancing one control "
                    "period per torque command (reproducible on a loaded machine; the wire's "

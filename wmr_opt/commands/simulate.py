@@ -68,8 +68,8 @@ def _summary(result, console: Console) -> None:  # noqa: ANN001
               help="Accept a tuned config whose verification did not pass (said in every "
                    "output).")
 @click.option("--other-box", is_flag=True,
-              help="Accept a tuned config verified under another uncertainty box than the "
-                   "scenario's.")
+              help="Accept a tuned config verified under another uncertainty box, or in "
+                   "another loop (ideal / camera), than the scenario's.")
 @click.option("--backend", type=click.Choice(["auto", "c", "numpy"]), default="auto",
               show_default=True, help="Compiled C kernel or the pure NumPy path.")
 def simulate_command(scenario_file: Path, as_json: bool, plot_dir: Path | None, svg: bool,

@@ -54,7 +54,10 @@ def series_metrics(series: dict[str, np.ndarray], control_period_s: float,
     for t, err, tau1, tau2, s1, s2, pn, sat in values:
         after = one if t >= rms_after_s - 1e-12 else np.zeros(1)
         sig = dict(t=t, err=err * one, tau1=tau1 * one, tau2=tau2 * one, s1=s1 * one,
-                   s2=s2 * one, pn=pn * one, sat=sat * one, live=one, after=after)
+                   s2=s2 * one, pn=pn * one, sat=sat * one, live=one, after=after,
+                   # the HIL law sees the plant's state: no estimate error, no frames
+                   est_pos2=0.0 * one, est_head2=0.0 * one, est_speed2=0.0 * one,
+                   est_after=after, dropped=0.0 * one)
         with np.errstate(all="ignore"):
             new = update(list(acc.values()), [sig[name] for name in SIGNAL_NAMES])
         acc.update(zip(rows, new, strict=True))

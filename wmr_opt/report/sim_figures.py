@@ -124,5 +124,27 @@ def plot_run(trace: Trace, robot: RobotParams, folder: str | Path, sample: int =
     files.append(_series_figure(t, [(ch["tau1_Nm"], "tau1 (right)"),
                                     (ch["tau2_Nm"], "tau2 (left)")], "wheel torque [N m]",
                                 "Wheel torques", out, "wheel_torques", fmt, lw=0.6))
+    if any(np.any(np.isnan(ch[f"{name}hat_{unit}"])
+                  | (ch[f"{name}hat_{unit}"] != ch[f"{name}_{unit}"]))
+           for name, unit in (("x", "m"), ("y", "m"), ("v", "mps"))):
+        files.append(_estimate_figure(t, ch, out, fmt))
     logger.info("wrote %d figures to %s", len(files), out)
     return files
+
+
+def _estimate_figure(t: np.ndarray, ch: dict[str, np.ndarray], folder: Path, fmt: str
+                     ) -> Path:
+    """The law's state estimate against the truth: position [mm] and speed [mm/s] errors."""
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    ax1.plot(t, 1e3 * (ch["xhat_m"] - ch["x_m"]), lw=0.7, label="x estimate - x [mm]")
+    ax1.plot(t, 1e3 * (ch["yhat_m"] - ch["y_m"]), lw=0.7, label="y estimate - y [mm]")
+    ax1.set_ylabel("position [mm]")
+    ax1.set_title("State the law sees: estimate - truth (none before the first frame)",
+                  fontsize=10)
+    ax1.legend(loc="upper right")
+    ax1.grid(True, alpha=0.3)
+    ax2.plot(t, 1e3 * (ch["vhat_mps"] - ch["v_mps"]), lw=0.7, color="C2")
+    ax2.set_ylabel("speed [mm/s]")
+    ax2.set_xlabel("time [s]")
+    ax2.grid(True, alpha=0.3)
+    return save_figure(fig, folder, "estimate_errors", fmt)

@@ -461,7 +461,8 @@ def c_source(accel_estimate: str, blend: bool = True, arrival: bool = True) -> s
         ACCUMULATORS, acc_rows, list(SIGNAL_NAMES),
         [acc_rows[j] for j in updated_rows(ACCUMULATORS)], "c", "m"))
     channels = ("q[i]", "q[n + i]", "q[2 * n + i]", "q[3 * n + i]", "q[4 * n + i]", "tau1",
-                "tau2", "s1", "s2", "pn", "err", *_ws("z", 5))
+                "tau2", "s1", "s2", "pn", "err",
+                *(f"((has > 0.5) ? {z} : NAN)" for z in _ws("z", 5)))
     trace_body = "\n".join(f"trace[(k * {len(TRACE_NAMES)} + {j}) * n + i] = {value};"
                            for j, value in enumerate(channels))
     copy_lag = "\n".join(f"{t} = ({_w('lag_init')} > 0.5) ? {s} : {t};" for t, s in

@@ -58,6 +58,8 @@ ACC_NAMES = accumulator_names(ACCUMULATORS)
 TRACE_NAMES = ("x_m", "y_m", "phi_rad", "v_mps", "w_radps", "tau1_Nm", "tau2_Nm",
                "s1_mps", "s2_radps", "p_norm_mps", "error_m", "xhat_m", "yhat_m",
                "phihat_rad", "vhat_mps", "what_radps")
+#: The ``*hat*`` channels are the state the law sees: the true state in the ideal loop, the
+#: estimate in the camera loop (NaN before the first frame has arrived).
 
 N_CPAR = len(CONTROLLER_PARAM_NAMES)
 #: Columns of the reference table (:data:`wmr_opt.control.smc.REFERENCE_NAMES`).

@@ -157,6 +157,16 @@ class Scenario:
                            accel_estimate=self.controller.accel_estimate,
                            disturbance_frequency_hz=freq, camera=self.camera_loop())
 
+    def measurement_record(self) -> dict[str, Any]:
+        """The loop a run is in, as verification records hold it (JSON/TOML-ready)."""
+        loop = self.camera_loop()
+        if loop is None:
+            return {"model": "ideal",
+                    "note": "the law sees the true state every control period"}
+        return {"model": "camera", **loop.description(),
+                "tables": {"measurement": table_values(self.measurement),
+                           "estimator": table_values(self.estimator)}}
+
     def camera_loop(self) -> CameraLoop | None:
         """The camera loop of the run, or None for the ideal loop."""
         if not self.measurement.camera:
@@ -289,6 +299,18 @@ def with_tuned_controller(scenario: Scenario, path: str | Path, *,
     if box != verified_box and not allow_other_box:
         raise ConfigError(f"{path}: verified under uncertainty {verified_box}, but the "
                           f"scenario's is {box}; pass --other-box to use it anyway")
+    verified_loop = tuned.verified_under.get("measurement")
+    loop = scenario.measurement_record()
+    if verified_loop is not None and verified_loop.get("model") != loop["model"] or (
+            loop["model"] == "camera" and verified_loop is not None
+            and verified_loop.get("tables") != loop["tables"]):
+        if not allow_other_box:
+            raise ConfigError(
+                f"{path}: verified in the {verified_loop.get('model')} loop "
+                f"{verified_loop.get('tables', '')}, but the scenario runs the "
+                f"{loop['model']} loop {loop.get('tables', '')}; pass --other-box to use it "
+                f"anyway")
+        logger.warning("%s was verified in another loop than the scenario's", path)
     return dataclasses.replace(scenario, controller=tuned.controller, nominal=tuned.nominal,
                                uncertainty=tuned.uncertainty)
 

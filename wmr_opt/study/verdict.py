@@ -115,6 +115,5 @@ def verified_under(scenario: Scenario, criteria: dict[str, float]) -> dict[str, 
         "uncertainty": scenario.resolved["uncertainty"],
         "criteria": dict(criteria),
         "control_period_s": scenario.controller.control_period_s,
-        "measurement": {"model": "ideal",
-                        "note": "the law sees the true state every control period"},
+        "measurement": scenario.measurement_record(),
     }
