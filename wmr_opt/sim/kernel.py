@@ -254,8 +254,10 @@ def _c_source(accel_estimate: str,
         arrived_last=acc["arrived_last"], **trace)
 
 
-CFLAGS = ("-O3", "-march=native", "-mprefer-vector-width=512", "-ffast-math", "-fopenmp-simd",
-          "-fPIC", "-std=c99")
+#: ``-fno-tree-pre``: partial redundancy elimination turns the law's nested selects into
+#: boolean phis GCC cannot vectorise; without it the law's loop runs in SIMD (1.5x faster).
+CFLAGS = ("-O3", "-march=native", "-mprefer-vector-width=512", "-ffast-math", "-fno-tree-pre",
+          "-fopenmp-simd", "-fPIC", "-std=c99")
 #: Linked separately and *without* -ffast-math: linking with it adds crtfastmath.o, which
 #: switches the whole process to flush-to-zero / denormals-are-zero when the library loads.
 LDFLAGS = ("-shared",)
