@@ -70,7 +70,7 @@ STATE_ROWS = (*(f"z{j}" for j in range(5)), *(f"P{j}" for j in range(N_P)),
               *(f"zl{j}" for j in range(5)), *(f"Pl{j}" for j in range(N_P)),
               "lag_init", "has_est", "est_row", *(f"et{j}" for j in range(5)),
               "pv0", "pv1", "pv2", "pv_tick", "has_prev", "thR", "thL", "cR", "cL",
-              "v_last", "w_last")
+              "v_last", "w_last", "err", "has", "zero")
 #: Entries per frame slot: measured pose (3), true state (5), lost flag.
 FRAME_WIDTH = 9
 #: Entries per tick slot: u1, u2 applied over the tick, encoder v, w over it.
@@ -192,7 +192,7 @@ def _frame_estimate() -> str:
 
 
 def _errors_body() -> str:
-    truth = [f"(old_est ? {_w(f'et{j}')} : q[{j} * n + i])" for j in range(5)]
+    truth = [f"truth[{j} * n + i]" for j in range(5)]
     return _block(_dense(estimate_errors()), [_ws("z", 5), truth],
                   [["est_pos2"], ["est_head2"], ["est_speed2"]], "ee")
 
@@ -293,9 +293,7 @@ void wmr_simulate_camera(int64_t n, int64_t n_periods, int64_t n_sub, double h,
             }
         }
         /* 2. a frame is exposed */
-        double dropped_now = 0.0;
         if (f_exp >= 0) {
-            dropped_now = 1.0;
             const int64_t slot_f = f_exp % n_frames_slots;
             #pragma omp simd
             for (int64_t i = 0; i < n; i++) {
@@ -389,6 +387,11 @@ void wmr_simulate_camera(int64_t n, int64_t n_periods, int64_t n_sub, double h,
         } else {
             wmr_law_rows(n, work, ref, wv, cp, pl, dc, da, u);
         }
+        /* the truth at the time the estimate describes: its exposure, or now */
+        const double *truth = old_est ? work + ${et_row} * n : q;
+        /* the lost flag of a frame exposed now, else a row of zeros */
+        const double *lost = work + ((f_exp >= 0)
+            ? FR + (f_exp % n_frames_slots) * ${frame_width} + 8 : ${zero_row}) * n;
         #pragma omp simd
         for (int64_t i = 0; i < n; i++) {
             ${law_outputs}
@@ -423,14 +426,27 @@ void wmr_simulate_camera(int64_t n, int64_t n_periods, int64_t n_sub, double h,
             u[n + i] = live * u[n + i];
             tau1 = live * tau1;
             tau2 = live * tau2;
-            if (trace) {
-                ${trace_body}
-            }
+            /* kept for the trace, written in a loop of its own (no branch in this one) */
+            u[2 * n + i] = tau1;
+            u[3 * n + i] = tau2;
+            u[4 * n + i] = s1;
+            u[5 * n + i] = s2;
+            u[6 * n + i] = pn;
+            ${err_row} = err;
+            ${has_row} = has;
             const double after = (t >= rms_after - 1e-12) ? live : 0.0;
             const double est_after = after * has;
-            const double dropped = (dropped_now > 0.5 && f_exp >= 0)
-                ? work[(FR + (f_exp % n_frames_slots) * ${frame_width} + 8) * n + i] : 0.0;
+            const double dropped = lost[i];
             ${acc_body}
+        }
+        if (trace) {
+            #pragma omp simd
+            for (int64_t i = 0; i < n; i++) {
+                const double tau1 = u[2 * n + i], tau2 = u[3 * n + i], s1 = u[4 * n + i];
+                const double s2 = u[5 * n + i], pn = u[6 * n + i], err = ${err_row};
+                const double has = ${has_row};
+                ${trace_body}
+            }
         }
         /* 5. the plant, then the wheel angles (trapezoid on the wheel speeds) */
         for (int64_t j = 0; j < n_sub; j++) {
@@ -492,7 +508,9 @@ def c_source(accel_estimate: str, blend: bool = True, arrival: bool = True) -> s
              for j in range(N_REF)]),
         "law_outputs": LAW_OUTPUTS, "errors_body": _errors_body(),
         "step_function": step_function(acc["alive"]), "substep_call": SUBSTEP_CALL,
-        "v_last": _w("v_last"), "w_last": _w("w_last"),
+        "v_last": _w("v_last"), "w_last": _w("w_last"), "err_row": _w("err"),
+        "has_row": _w("has"), "zero_row": STATE_ROWS.index("zero"),
+        "et_row": STATE_ROWS.index("et0"),
         "alive": acc["alive"], "diverged_at": acc["diverged_at_s"],
         "last_not_arrived": acc["last_not_arrived_s"], "arrived_last": acc["arrived_last"],
         "trace_body": trace_body, "acc_body": acc_body,
