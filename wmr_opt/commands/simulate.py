@@ -26,13 +26,25 @@ def metrics_payload(result, scenario) -> dict:  # noqa: ANN001 - BatchResult, Sc
         "metrics": {name: json_ready(result.metrics[name]) for name in METRIC_NAMES},
         "units_note": "null marks a value that does not exist (e.g. never settled)",
         "scenario": scenario.resolved,
+        "loop": scenario.measurement_record(),
     }
 
 
-def _summary(result, console: Console) -> None:  # noqa: ANN001
+def loop_text(scenario) -> str:  # noqa: ANN001 - Scenario
+    """One line naming the loop the run is in (ideal, or the camera and estimator)."""
+    rec = scenario.measurement_record()
+    if rec["model"] == "ideal":
+        return "ideal loop (the law sees the true state every control period)"
+    return (f"camera loop: {rec['camera_rate_hz']:g} Hz, {1e3 * rec['latency_s']:g} ms "
+            f"latency, {rec['position_noise_rms_mm']:.3g} mm position noise (RMS), "
+            f"estimator {rec['estimator']}{' + predict' if rec['predict'] else ''}")
+
+
+def _summary(result, console: Console, scenario=None) -> None:  # noqa: ANN001
     n = result.n_samples
+    loop = f"; {loop_text(scenario)}" if scenario is not None else ""
     table = RichTable(title=f"{n} sample{'s' if n > 1 else ''}, {result.elapsed_s:.3f} s "
-                            f"of simulation ({result.backend})")
+                            f"of simulation ({result.backend}){loop}")
     table.add_column("metric")
     if n == 1:
         table.add_column("value", justify="right")
@@ -109,7 +121,7 @@ def simulate_command(scenario_file: Path, as_json: bool, plot_dir: Path | None, 
         if as_json:
             click.echo(json.dumps(payload))
         else:
-            _summary(result, Console())
+            _summary(result, Console(), scenario)
             if warning is not None:
                 click.echo(f"warning: {warning}")
             if plot_dir is not None:
