@@ -139,6 +139,18 @@ def _register_stage(spec: StudySpec, stage: str, store: StudyStore, version: str
     return ids, store.todo(ids)
 
 
+def _precompile(spec: StudySpec) -> None:
+    """Compile the batches' kernels once, here, not in every worker (one per condition)."""
+    overrides = [c["scenario"] for c in spec.conditions] or [None]
+    for override in overrides:
+        try:
+            scenario = stages.point_scenario(spec.scenario, override)
+            precompile(scenario.reference, scenario.controller_parameters(),
+                       scenario.settings())
+        except WmrOptError as err:  # the workers record it per point
+            logger.warning("scenario cannot be built in the driver: %s", err)
+
+
 def run_study(spec: StudySpec, out_dir: str | Path, *, fresh: bool = False,
               workers: int | None = None, scheduler: str | None = None,
               dask_local: int | None = None, show_progress: bool = True,
@@ -177,11 +189,7 @@ def run_study(spec: StudySpec, out_dir: str | Path, *, fresh: bool = False,
     outcome = RunOutcome(Path(out_dir), store.status())
     console = console or Console(stderr=True)
 
-    try:  # compile the batches' kernel once, here, not in every worker
-        scenario = spec.build_scenario()
-        precompile(scenario.reference, scenario.controller_parameters(), scenario.settings())
-    except WmrOptError as err:  # the workers record it per point
-        logger.warning("scenario cannot be built in the driver: %s", err)
+    _precompile(spec)
     backend: Backend | None = None
     progress = stage_progress(console, show_progress)
     try:

@@ -13,7 +13,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +21,7 @@ from wmr_opt.config import Table, load_toml
 from wmr_opt.errors import ConfigError
 from wmr_opt.sim.metrics import CRITERIA_METRICS
 from wmr_opt.sim.scenario import Scenario, scenario_from_dict
+from wmr_opt.study import axes as scenario_axes
 from wmr_opt.study.montecarlo import zero_failure_samples
 
 KINDS = ("sweep", "montecarlo", "worstcase", "region", "tune")
@@ -63,6 +64,10 @@ class StudySpec:
         Points evaluated together in one vectorised task (0 = automatic).
     resolved : dict
         Everything above, as stored and hashed.
+    conditions : list of dict
+        The sweep's scenario conditions (:func:`wmr_opt.study.axes.conditions`): each
+        ``conditions`` (axis -> label) and ``scenario`` (the tables it replaces); empty
+        when ``[sweep]`` has no scenario axis.
     """
 
     name: str
@@ -72,6 +77,7 @@ class StudySpec:
     params: dict[str, Any]
     points_per_task: int
     resolved: dict[str, Any]
+    conditions: list[dict[str, Any]] = field(default_factory=list)
 
     @property
     def hash(self) -> str:
@@ -213,13 +219,22 @@ def spec_from_dict(data: dict[str, Any], base_dir: Path | None = None,
         scen_path = (base_dir / scenario_file).resolve()
         scen_base = load_toml(scen_path)
         scen_dir = scen_path.parent
+    raw_scenario = _merge(scen_base, overrides)
     try:
-        scenario = scenario_from_dict(_merge(scen_base, overrides), base_dir=scen_dir)
+        scenario = scenario_from_dict(raw_scenario, base_dir=scen_dir)
     except ConfigError as err:
         raise ConfigError(f"scenario: {err}") from None
     criteria = _criteria(root.table("criteria"))
-    if kind == "tune":
-        params = _kind_params(kind, root.table("sweep"), root.table("tune"))
+    conditions: list[dict[str, Any]] = []
+    if kind in ("sweep", "tune"):
+        sweep_table = root.table("sweep")
+        axes = _read_scenario_axes(kind, sweep_table, raw_scenario, scen_dir)
+        tune_table = root.table("tune") if kind == "tune" else None
+        params = _kind_params(kind, sweep_table, tune_table)
+        if axes:
+            params["axes"] = scenario_axes.resolved_axes(axes)
+            conditions = scenario_axes.conditions(axes, _resolver(scen_dir), raw_scenario,
+                                                  scenario.resolved)
     else:
         params = _kind_params(kind, root.table(kind))
     root.finish()
@@ -227,4 +242,29 @@ def spec_from_dict(data: dict[str, Any], base_dir: Path | None = None,
                           "points_per_task": points_per_task},
                 "scenario": scenario.resolved, "criteria": criteria, kind: params}
     return StudySpec(name, kind, scenario.resolved, criteria, params, points_per_task,
-                     resolved)
+                     resolved, conditions)
+
+
+def _resolver(scen_dir: Path) -> scenario_axes.Resolver:
+    def resolve(data: dict[str, Any]) -> dict[str, Any]:
+        return scenario_from_dict(data, base_dir=scen_dir).resolved
+    return resolve
+
+
+def _read_scenario_axes(kind: str, table: Table, raw_scenario: dict[str, Any],
+                        scen_dir: Path) -> dict[str, dict[str, Any]]:
+    """The scenario axes of ``[sweep]`` (its keys that are not gains), marked as read.
+
+    A ``tune`` study takes none: its scenario is one fixed condition.
+    """
+    names = [k for k in table.data if k not in scenario_axes.GAIN_KEYS]
+    if not names:
+        return {}
+    if kind == "tune":
+        first = scenario_axes.AXES_TABLE if names[0] == scenario_axes.AXES_TABLE else \
+            f'"{names[0]}"'
+        raise ConfigError(f"sweep.{first}: a tune study takes no scenario axis (its "
+                          "tuned gains are verified under one scenario); set the key in "
+                          "[scenario.<table>], or run a sweep study over it")
+    data = {k: table.raw(k) for k in names}
+    return scenario_axes.read_axes(data, _resolver(scen_dir), raw_scenario)

@@ -12,6 +12,7 @@ criteria and kind parameters, and a list of points of one stage.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -23,7 +24,7 @@ from typing import Any
 
 from wmr_opt.sim.metrics import LOWER_BOUND_METRICS
 from wmr_opt.sim.scenario import Scenario, scenario_from_dict
-from wmr_opt.study import montecarlo, sweep
+from wmr_opt.study import axes, montecarlo, sweep
 from wmr_opt.study.evaluate import evaluate_montecarlo, evaluate_on_vertices, evaluate_region
 from wmr_opt.study.spec import StudySpec
 from wmr_opt.study.store import StudyStore
@@ -68,7 +69,7 @@ def _worst_index(metric: str, values: list[float]) -> int:
 
 
 def _plan_grid(spec: StudySpec, store: StudyStore) -> Points:
-    return sweep.grid_points(spec.params)
+    return sweep.grid_points(spec.params, spec.conditions)
 
 
 def _plan_vertices(spec: StudySpec, store: StudyStore) -> Points:
@@ -123,7 +124,7 @@ def _plan_verify_mc(spec: StudySpec, store: StudyStore) -> Points:
 def _eval_vertices(with_vertices: bool) -> Callable[..., Points]:
     def evaluate(scenario: Scenario, points: Points, criteria: dict[str, float],
                  kind_params: dict[str, Any]) -> Points:
-        gains = [p["params"].get("gains", p["params"]) for p in points]
+        gains = [sweep.gains_of(p["params"].get("gains", p["params"])) for p in points]
         return evaluate_on_vertices(scenario, gains, criteria, with_vertices=with_vertices)
     return evaluate
 
@@ -248,18 +249,47 @@ def points_per_task(spec: StudySpec, stage: str, n_points: int, workers: int) ->
     return max(1, min(by_size, by_balance))
 
 
+@functools.lru_cache(maxsize=8)
+def _scenario_from_text(text: str) -> Scenario:
+    """A scenario from its canonical JSON, built once per worker (a plan may be slow)."""
+    return scenario_from_dict(json.loads(text))
+
+
+def point_scenario(resolved: dict[str, Any], override: dict[str, Any] | None) -> Scenario:
+    """The scenario of a point: the study's, with its condition's tables (cached)."""
+    data = axes.condition_scenario(resolved, override)
+    return _scenario_from_text(json.dumps(data, sort_keys=True, separators=(",", ":")))
+
+
+def _evaluate_grouped(task: dict[str, Any]) -> Points:
+    """Evaluate the task's points, those of one scenario condition together, in order."""
+    points = task["points"]
+    groups: dict[str, list[int]] = {}
+    for j, p in enumerate(points):
+        groups.setdefault(axes.condition_key(p["params"].get("scenario")), []).append(j)
+    results: list[Any] = [None] * len(points)
+    for members in groups.values():
+        scenario = point_scenario(task["scenario"],
+                                  points[members[0]]["params"].get("scenario"))
+        out = STAGES[task["stage"]].evaluate(scenario, [points[j] for j in members],
+                                             task["criteria"], task["kind_params"])
+        for j, r in zip(members, out, strict=True):
+            results[j] = r
+    return results
+
+
 def run_task(task: dict[str, Any]) -> list[dict[str, Any]]:
     """Evaluate a task's points; one outcome dict per point (``ok``, ``result`` or ``error``).
 
-    An exception fails every point of the task (recorded, retried on the next run); a
-    diverged simulation is a result, not an error.
+    Points with a scenario condition (``params["scenario"]``) are simulated in the
+    study's scenario with that condition's tables. An exception fails every point of the
+    task (recorded, retried on the next run); a diverged simulation is a result, not an
+    error.
     """
     start = time.perf_counter()
     points = task["points"]
     try:
-        scenario = scenario_from_dict(task["scenario"])
-        results = STAGES[task["stage"]].evaluate(scenario, points, task["criteria"],
-                                                 task["kind_params"])
+        results = _evaluate_grouped(task)
     except Exception as err:  # noqa: BLE001 - recorded in the store and retried
         text = f"{type(err).__name__}: {err}\n{traceback.format_exc(limit=8)}"
         return [{"id": p["id"], "ok": False, "error": text} for p in points]

@@ -13,15 +13,34 @@ from wmr_opt.sim.metrics import CHATTER_METRIC
 PARETO_AXES = ("max_error_m", "peak_wheel_torque_Nm", CHATTER_METRIC)
 
 
-def grid_points(params: dict[str, Any]) -> list[dict[str, Any]]:
-    """The Cartesian product of the candidate gains, in a fixed order."""
-    out = []
+#: Keys of a grid point's parameters that are not gains: its scenario condition.
+CONDITION_KEYS = ("conditions", "scenario")
+
+
+def grid_points(params: dict[str, Any], conditions: list[dict[str, Any]] | None = None
+                ) -> list[dict[str, Any]]:
+    """The Cartesian product of the candidate gains, in a fixed order.
+
+    With scenario ``conditions`` (:func:`wmr_opt.study.axes.conditions`), every gain point
+    under every condition, the conditions outermost (so that a task's points mostly share
+    one scenario); each point then also carries ``conditions`` (axis -> label) and
+    ``scenario`` (the tables its condition replaces).
+    """
+    gains = []
     for gamma, rho, eta, phi, lim in itertools.product(
             params["gamma"], params["rho"], params["eta"], params["boundary_layer"],
             params["wheel_torque_limit_Nm"]):
-        out.append({"gamma": list(gamma), "rho": rho, "eta": list(eta),
-                    "boundary_layer": list(phi), "wheel_torque_limit_Nm": lim})
-    return out
+        gains.append({"gamma": list(gamma), "rho": rho, "eta": list(eta),
+                      "boundary_layer": list(phi), "wheel_torque_limit_Nm": lim})
+    if not conditions:
+        return gains
+    return [{**g, "conditions": dict(c["conditions"]), "scenario": c["scenario"]}
+            for c in conditions for g in gains]
+
+
+def gains_of(params: dict[str, Any]) -> dict[str, Any]:
+    """A grid point's gains: its parameters without its scenario condition."""
+    return {k: v for k, v in params.items() if k not in CONDITION_KEYS}
 
 
 def pareto_front(values: np.ndarray) -> np.ndarray:
