@@ -6,6 +6,7 @@ Each function writes one PNG into the report folder and returns its file name (t
 
 from __future__ import annotations
 
+import itertools
 import logging
 import re
 from pathlib import Path
@@ -217,3 +218,186 @@ def tune_figure(history: list[float], objective: str | None, folder: Path) -> st
     ax.set_title("Nelder–Mead refinement from the best grid point")
     ax.legend()
     return _png(fig, folder, "tune_history")
+
+
+#: Most axis pairs drawn as heat maps, and most panels (combinations of the other axes)
+#: per heat map.
+MAX_HEATMAPS = 3
+MAX_PANELS = 6
+#: Most gain points drawn as rows of a one-axis heat map.
+MAX_GAIN_ROWS = 30
+
+
+def axis_label(name: str, axis: dict[str, Any]) -> str:
+    """An axis label for a scenario axis: its name and the unit of its key.
+
+    Parameters
+    ----------
+    name : str
+        The axis's name (its dotted scenario key, or a combined axis's name).
+    axis : dict
+        The analysis's axis (``unit``, ``keys``).
+
+    Returns
+    -------
+    str
+        E.g. ``"measurement.latency_s [s]"``; ``"NAME [setting]"`` for a combined axis
+        (its settings are listed in the report's spec).
+    """
+    if axis["keys"] != [name]:
+        return f"{name} [setting]"
+    return f"{name} [{axis['unit'] or '-'}]"
+
+
+def gains_label(gains: dict[str, Any]) -> str:
+    """A short text of a gain point (gamma, rho, eta [1/s], Phi, limit [N m]).
+
+    Parameters
+    ----------
+    gains : dict
+        The point's gains.
+
+    Returns
+    -------
+    str
+        E.g. ``"γ=5 ρ=7.5 η=7.5 Φ=0,0 lim=0"``.
+    """
+    def txt(v: Any) -> str:
+        return ",".join(f"{x:g}" for x in v) if isinstance(v, list) and len(set(v)) > 1 \
+            else f"{(v[0] if isinstance(v, list) else v):g}"
+    return (f"γ={txt(gains['gamma'])} ρ={txt(gains['rho'])} η={txt(gains['eta'])} "
+            f"Φ={txt(gains['boundary_layer'])} lim={txt(gains['wheel_torque_limit_Nm'])}")
+
+
+def _cell_grid(cells: dict[tuple[str, str], tuple[float, str]], xs: list[str],
+               ys: list[str]) -> tuple[np.ndarray, list[list[str]]]:
+    grid = np.full((len(ys), len(xs)), np.nan)
+    text = [["" for _ in xs] for _ in ys]
+    for (x, y), (value, note) in cells.items():
+        grid[ys.index(y), xs.index(x)] = value
+        text[ys.index(y)][xs.index(x)] = note
+    return grid, text
+
+
+def _draw_heat(ax: plt.Axes, grid: np.ndarray, text: list[list[str]], xs: list[str],
+               ys: list[str], vmin: float, vmax: float) -> Any:
+    im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis_r", vmin=vmin,
+                   vmax=vmax)
+    ax.set_xticks(range(len(xs)), xs, rotation=30 if max(map(len, xs)) > 6 else 0,
+                  ha="right" if max(map(len, xs)) > 6 else "center")
+    ax.set_yticks(range(len(ys)), ys, fontsize=7 if len(ys) > 12 else 9)
+    for i, row in enumerate(text):
+        for j, note in enumerate(row):
+            if note:
+                ax.text(j, i, note, ha="center", va="center", fontsize=7, color="w",
+                        bbox={"facecolor": "k", "alpha": 0.35, "lw": 0, "pad": 1})
+    return im
+
+
+def _range(values: list[float]) -> tuple[float, float]:
+    v = np.array([x for x in values if np.isfinite(x)])
+    if not v.size:
+        return 0.0, 1.0
+    lo, hi = float(v.min()), float(v.max())
+    return lo, hi if hi > lo else lo + 1e-9
+
+
+def _mm(value: float | None) -> float:
+    return np.nan if value is None or not np.isfinite(value) else value * 1e3
+
+
+def _stem(*names: str) -> str:
+    return "conditions_" + "_".join(re.sub(r"[^A-Za-z0-9]+", "_", n).strip("_")
+                                    for n in names)
+
+
+def _pair_heatmap(a: dict[str, Any], x: str, y: str, folder: Path) -> str:
+    """Best gain point's worst max error over the conditions (x, y), a panel per other."""
+    axes, rows, table = a["axes"], a["points"], a["conditions"]["table"]
+    others = [n for n in axes if n not in (x, y)]
+    panels = list(itertools.product(*(axes[n]["labels"] for n in others)))[:MAX_PANELS]
+    cells: list[dict[tuple[str, str], tuple[float, str]]] = [{} for _ in panels]
+    values = []
+    for entry in table:
+        cond = entry["conditions"]
+        key = tuple(cond[n] for n in others)
+        if key not in panels or entry["best"] is None:
+            continue
+        v = _mm(rows[entry["best"]]["worst"]["max_error_m"])
+        values.append(v)
+        cells[panels.index(key)][(cond[x], cond[y])] = (
+            v, f"{v:.3g}\n{entry['passed']}/{entry['points']} pass")
+    vmin, vmax = _range(values)
+    ncols = min(3, len(panels))
+    nrows = -(-len(panels) // ncols)
+    fig, grid_axes = plt.subplots(nrows, ncols, figsize=(4.6 * ncols + 1.2, 3.6 * nrows),
+                                  squeeze=False)
+    xs, ys = axes[x]["labels"], axes[y]["labels"]
+    for k, panel in enumerate(panels):
+        ax = grid_axes[k // ncols][k % ncols]
+        grid, text = _cell_grid(cells[k], xs, ys)
+        im = _draw_heat(ax, grid, text, xs, ys, vmin, vmax)
+        ax.set_xlabel(axis_label(x, axes[x]))
+        ax.set_ylabel(axis_label(y, axes[y]))
+        ax.set_title(", ".join(f"{n} = {v}" for n, v in zip(others, panel, strict=True))
+                     or "all conditions", fontsize=9)
+        fig.colorbar(im, ax=ax, label="best worst-case max error [mm]")
+    for k in range(len(panels), nrows * ncols):
+        grid_axes[k // ncols][k % ncols].set_visible(False)
+    fig.suptitle("Best gain point per condition: worst-case max position error [mm]\n"
+                 "(cell: error, gain points passing every criterion / gain points)")
+    return _png(fig, folder, _stem(x, y))
+
+
+def _gains_heatmap(a: dict[str, Any], x: str, folder: Path) -> str:
+    """Each gain point's worst max error under each setting of the one axis ``x``."""
+    axis, rows = a["axes"][x], a["points"]
+    ys: list[str] = []
+    cells: dict[tuple[str, str], tuple[float, str]] = {}
+    for r in rows:
+        label = gains_label(r["gains"])
+        if label not in ys:
+            if len(ys) == MAX_GAIN_ROWS:
+                continue
+            ys.append(label)
+        v = _mm(r["worst"]["max_error_m"])
+        cells[(r["conditions"][x], label)] = (v, f"{v:.3g} {'pass' if r['passed'] else 'fail'}")
+    vmin, vmax = _range([v for v, _ in cells.values()])
+    xs = axis["labels"]
+    fig, ax = plt.subplots(figsize=(2.0 * len(xs) + 4.5, 0.32 * len(ys) + 2.4))
+    grid, text = _cell_grid(cells, xs, ys)
+    im = _draw_heat(ax, grid, text, xs, ys, vmin, vmax)
+    ax.set_xlabel(axis_label(x, axis))
+    ax.set_ylabel("gain point (γ, ρ [1/s], η, Φ [m/s, rad/s], limit [N m])")
+    ax.set_title("Worst-case max position error [mm] of each gain point per condition")
+    fig.colorbar(im, ax=ax, label="worst-case max position error [mm]")
+    return _png(fig, folder, _stem(x, "gains"))
+
+
+def conditions_figures(analysis: dict[str, Any], folder: Path) -> list[str]:
+    """Heat maps of a sweep over scenario axes.
+
+    Over every pair of axes (at most :data:`MAX_HEATMAPS`), the best gain point's
+    worst-case max error per condition, one panel per combination of the other axes (at
+    most :data:`MAX_PANELS`); with a single axis, every gain point against its settings.
+
+    Parameters
+    ----------
+    analysis : dict
+        The sweep analysis (:func:`wmr_opt.study.sweep.analyse`) with ``axes`` and
+        ``conditions``.
+    folder : Path
+        Report folder.
+
+    Returns
+    -------
+    list of str
+        File names of the figures.
+    """
+    names = list(analysis["axes"])
+    if not analysis["points"]:
+        return []
+    if len(names) == 1:
+        return [_gains_heatmap(analysis, names[0], folder)]
+    pairs = list(itertools.combinations(names, 2))[:MAX_HEATMAPS]
+    return [_pair_heatmap(analysis, x, y, folder) for x, y in pairs]

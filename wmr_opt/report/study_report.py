@@ -16,6 +16,7 @@ from typing import Any
 from wmr_opt.config import dump_toml, write_text_atomic
 from wmr_opt.report import study_figures
 from wmr_opt.report.html import render
+from wmr_opt.sim.metrics import LOWER_BOUND_METRICS
 from wmr_opt.study.montecarlo import concat_metrics
 from wmr_opt.study.store import StudyStore
 
@@ -37,21 +38,48 @@ def _sweep_section(a: dict[str, Any], folder: Path) -> dict[str, Any]:
         return section
     order = sorted(range(len(pts)), key=lambda j: (not pts[j]["passed"],
                                                    pts[j]["worst"]["max_error_m"]))
+    axes = list(a.get("axes", {}))
     rows = []
     for j in order[:SWEEP_ROWS]:
         p, w = pts[j], pts[j]["worst"]
         g = p["gains"]
-        rows.append([g["gamma"], g["rho"], g["eta"], g["boundary_layer"],
-                     g["wheel_torque_limit_Nm"], w["max_error_m"] * 1e3,
-                     w["rms_error_m"] * 1e3, w["peak_wheel_torque_Nm"],
-                     w["torque_variation_Nm_per_s"], w["t_settle_1mm_s"],
-                     p["failed_vertices"], p["passed"], p["pareto"]])
-    table = _table(["gamma [1/s]", "rho [1/s]", "eta", "Phi [m/s, rad/s]", "limit [N m]",
-                    "worst max err [mm]", "worst RMS [mm]", "worst peak torque [N m]",
-                    "worst torque variation [N m/s]", "worst t_1mm [s]",
-                    "failing vertices", "pass", "Pareto"], rows)
+        rows.append([p["conditions"][n] for n in axes]
+                    + [g["gamma"], g["rho"], g["eta"], g["boundary_layer"],
+                       g["wheel_torque_limit_Nm"], w["max_error_m"] * 1e3,
+                       w["rms_error_m"] * 1e3, w["peak_wheel_torque_Nm"],
+                       w["torque_variation_Nm_per_s"], w["t_settle_1mm_s"],
+                       p["failed_vertices"], p["passed"], p["pareto"]])
+    headers = [study_figures.axis_label(n, a["axes"][n]) for n in axes]
+    table = _table(headers + [
+        "gamma [1/s]", "rho [1/s]", "eta", "Phi [m/s, rad/s]", "limit [N m]",
+        "worst max err [mm]", "worst RMS [mm]", "worst peak torque [N m]",
+        "worst torque variation [N m/s]", "worst t_1mm [s]", "failing vertices", "pass",
+        "Pareto" + (" (within its condition)" if axes else "")], rows)
     return {**section, "passed": a["passed"], "total": a["total"], "table": table,
             "figure": study_figures.sweep_figure(pts, a["pareto"], folder)}
+
+
+def _conditions_section(a: dict[str, Any], criteria: dict[str, float], folder: Path
+                        ) -> dict[str, Any]:
+    """Per scenario condition: the gain points meeting each criterion at every vertex."""
+    c, pts, axes = a["conditions"], a["points"], list(a["axes"])
+    rows = []
+    for entry in c["table"]:
+        best = pts[entry["best"]] if entry["best"] is not None else None
+        rows.append([entry["conditions"][n] for n in axes]
+                    + [f"{entry['criteria'][k]} / {entry['points']}" for k in criteria]
+                    + [f"{entry['passed']} / {entry['points']}",
+                       best["worst"]["max_error_m"] * 1e3 if best else math.nan,
+                       study_figures.gains_label(best["gains"]) if best else ""])
+    headers = ([study_figures.axis_label(n, a["axes"][n]) for n in axes]
+               + [f"{k} <= {v:g} at every vertex" if k not in LOWER_BOUND_METRICS
+                  else f"{k} >= {v:g} at every vertex" for k, v in criteria.items()]
+               + ["every criterion", "best worst max err [mm]", "best gain point"])
+    return {"title": "Scenario conditions", "template": "conditions.html",
+            "table": _table(headers, rows), "robust": c["robust"],
+            "robust_labels": [study_figures.gains_label(g) for g in c["robust"]],
+            "gain_points": c["gain_points"], "conditions": len(c["table"]),
+            "figures": study_figures.conditions_figures(a, folder) if pts else []}
 
 
 def _mc_section(a: dict[str, Any], vertices: dict[str, Any] | None, folder: Path,
@@ -114,6 +142,9 @@ def _sections(out_dir: Path, analysis: dict[str, Any], store: StudyStore, spec: 
     sections = []
     if kind in ("sweep", "tune"):
         sections.append(_sweep_section(analysis["sweep"], folder))
+        if analysis["sweep"].get("axes"):
+            sections.append(_conditions_section(analysis["sweep"], spec.get("criteria", {}),
+                                                folder))
     if kind in ("montecarlo", "worstcase"):
         results = [r.result for r in store.points(stage="mc") if r.status == "done"]
         sections.append(_mc_section(analysis["montecarlo"], analysis.get("vertices"), folder,

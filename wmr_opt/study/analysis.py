@@ -21,7 +21,7 @@ def analyse(spec: dict[str, Any], store: StudyStore) -> dict[str, Any]:
     out: dict[str, Any] = {"kind": kind, "status": store.status()}
     if kind in ("sweep", "tune"):
         grid = _done_results(store, "grid")
-        out["sweep"] = sweep.analyse(grid)
+        out["sweep"] = sweep.analyse(grid, params.get("axes"), criteria)
     if kind in ("montecarlo", "worstcase"):
         vert = _done_results(store, "vertices")
         mc = [r["result"] for r in _done_results(store, "mc")]
