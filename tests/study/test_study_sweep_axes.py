@@ -1,5 +1,6 @@
 """Scenario keys as sweep axes: syntax, up-front validation, resume, analysis and report."""
 
+import json
 import tomllib
 from pathlib import Path
 
@@ -7,6 +8,7 @@ import pytest
 
 from wmr_opt.errors import ConfigError
 from wmr_opt.report.study_report import write_report
+from wmr_opt.study.export import rows
 from wmr_opt.study.finish import finish
 from wmr_opt.study.runner import run_study
 from wmr_opt.study.spec import load_spec, spec_from_dict
@@ -222,3 +224,16 @@ def test_the_shipped_example_resolves_its_axes():
     for axis in spec.params["axes"].values():
         n_conditions *= len(axis["labels"])
     assert len(spec.conditions) == n_conditions and n_gains * n_conditions <= 64
+
+
+def test_results_and_export_carry_the_conditions(tmp_path):
+    run_study(_spec(PERIOD), tmp_path, workers=0, show_progress=False)
+    for r in _done(tmp_path).values():
+        assert r.result["conditions"] == r.params["conditions"]
+    with StudyStore(tmp_path) as st:
+        exported = rows(st)
+    assert len(exported) == 4 * 64  # a row per (point, vertex)
+    params = [json.loads(r["params"]) for r in exported]
+    assert all("scenario" not in p for p in params)
+    assert {p["conditions"]["controller.control_period_s"] for p in params} == {"0.001",
+                                                                               "0.004"}

@@ -17,11 +17,16 @@ FORMATS = ("csv", "json", "parquet")
 
 
 def rows(store: StudyStore) -> list[dict[str, Any]]:
-    """Flat rows: point id, stage, status, parameters (JSON), sample index, metrics."""
+    """Flat rows: point id, stage, status, parameters (JSON), sample index, metrics.
+
+    A sweep point's scenario condition is given by its ``conditions`` (axis -> setting);
+    the scenario tables it replaces are left out of the rows (they are in the store).
+    """
     out = []
     for rec in store.points():
-        base = {"point_id": rec.id, "stage": rec.stage, "seq": rec.seq, "status": rec.status,
-                "params": json.dumps(rec.params, sort_keys=True)}
+        params = {k: v for k, v in rec.params.items() if k != "scenario"}
+        base = {"point_id": rec.id, "stage": rec.stage, "seq": rec.seq,
+                "status": rec.status, "params": json.dumps(params, sort_keys=True)}
         metrics = (rec.result or {}).get("metrics")
         if not metrics:
             out.append({**base, "sample": None, **{m: None for m in METRIC_NAMES},

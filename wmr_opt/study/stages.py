@@ -274,7 +274,8 @@ def _evaluate_grouped(task: dict[str, Any]) -> Points:
         out = STAGES[task["stage"]].evaluate(scenario, [points[j] for j in members],
                                              task["criteria"], task["kind_params"])
         for j, r in zip(members, out, strict=True):
-            results[j] = r
+            cond = points[j]["params"].get("conditions")
+            results[j] = r if cond is None else {**r, "conditions": cond}
     return results
 
 
