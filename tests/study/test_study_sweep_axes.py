@@ -134,7 +134,8 @@ def test_unquoted_dotted_keys_are_the_same_axis():
     ({"simulation.step_s": [0.001, 0.001]}, r'sweep\."simulation\.step_s"\[1\]: 0\.001 is '
                                             r"already value \[0\]"),
     ({"axes": {"loop": {"values": [{"simulation.step_s": -1.0}]}}},
-     r"sweep\.axes\.loop\.values\[0\]: expected a finite number \[s\] > 0, got -1\.0"),
+     r'sweep\.axes\.loop\.values\[0\]\."simulation\.step_s": expected a finite number \[s\] '
+     r"> 0, got -1\.0"),
     ({"axes": {"loop": {"values": [{"nope.key": 1}]}}},
      r'sweep\.axes\.loop\.values\[0\]\."nope\.key": unknown scenario table'),
     ({"axes": {"loop": {"values": [{"simulation.step_s": 0.001}], "labels": ["a", "b"]}}},

@@ -123,8 +123,12 @@ def _label(value: object) -> str:
 
 
 def _validated(resolve: Resolver, base: dict[str, Any], setting: dict[str, Any],
-               where: str) -> dict[str, Any]:
-    """The resolved scenario with ``setting`` applied; errors name ``where``."""
+               where: str, name_key: bool = False) -> dict[str, Any]:
+    """The resolved scenario with ``setting`` applied; errors name ``where``.
+
+    An error about one of the setting's keys drops that key's name from the scenario's
+    message (``where`` names it), or quotes it after ``where`` when ``name_key``.
+    """
     try:
         return resolve(merge(base, setting_override(setting)))
     except ConfigError as err:
@@ -132,6 +136,8 @@ def _validated(resolve: Resolver, base: dict[str, Any], setting: dict[str, Any],
         for dotted in setting:  # "measurement.latency_s: expected ..." -> "expected ..."
             if text.startswith(f"{dotted}: "):
                 text = text[len(dotted) + 2:]
+                if name_key:
+                    where = f'{where}."{dotted}"'
                 break
         raise ConfigError(f"{where}: {text}") from None
 
@@ -179,7 +185,7 @@ def _combined_axis(name: str, raw: object, resolve: Resolver, base: dict[str, An
             _check_key(dotted, f"{where}.values[{j}].\"{dotted}\"")
             if dotted not in keys:
                 keys.append(dotted)
-        _validated(resolve, base, setting, f"{where}.values[{j}]")
+        _validated(resolve, base, setting, f"{where}.values[{j}]", name_key=True)
         settings.append(setting)
     labels = raw.get("labels", [", ".join(f"{k}={_label(v)}" for k, v in s.items())
                                 for s in settings])
