@@ -256,7 +256,14 @@ def _scenario_from_text(text: str) -> Scenario:
 
 
 def point_scenario(resolved: dict[str, Any], override: dict[str, Any] | None) -> Scenario:
-    """The scenario of a point: the study's, with its condition's tables (cached)."""
+    """The scenario of a point: the study's, with its condition's tables.
+
+    A condition's scenario is built once per worker (a few kept); the study's own is
+    built afresh for every task, as without conditions (so a worker handed a resolved
+    scenario whose map file changed refuses it).
+    """
+    if not override:
+        return scenario_from_dict(resolved)
     data = axes.condition_scenario(resolved, override)
     return _scenario_from_text(json.dumps(data, sort_keys=True, separators=(",", ":")))
 
