@@ -238,3 +238,18 @@ def test_results_and_export_carry_the_conditions(tmp_path):
     assert all("scenario" not in p for p in params)
     assert {p["conditions"]["controller.control_period_s"] for p in params} == {"0.001",
                                                                                "0.004"}
+
+
+def test_a_gain_only_sweep_is_as_before(tmp_path):
+    spec = _spec({"gamma": [5.0]})
+    assert "axes" not in spec.params and spec.conditions == []
+    run_study(spec, tmp_path, workers=0, show_progress=False)
+    (rec,) = _done(tmp_path).values()
+    assert set(rec.params) == {"gamma", "rho", "eta", "boundary_layer",
+                               "wheel_torque_limit_Nm"}
+    assert "conditions" not in rec.result
+    with StudyStore(tmp_path) as st:
+        a = finish(tmp_path, st)
+        page = write_report(tmp_path, a, st).read_text()
+    assert "axes" not in a["sweep"] and "conditions" not in a["sweep"]
+    assert "Scenario conditions" not in page and "1 of 1 gain points pass" in page

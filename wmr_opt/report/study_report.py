@@ -56,6 +56,7 @@ def _sweep_section(a: dict[str, Any], folder: Path) -> dict[str, Any]:
         "worst torque variation [N m/s]", "worst t_1mm [s]", "failing vertices", "pass",
         "Pareto" + (" (within its condition)" if axes else "")], rows)
     return {**section, "passed": a["passed"], "total": a["total"], "table": table,
+            "conditions": bool(axes),
             "figure": study_figures.sweep_figure(pts, a["pareto"], folder)}
 
 
