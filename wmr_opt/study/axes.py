@@ -28,6 +28,8 @@ from typing import Any
 
 from wmr_opt.config import key_fields, toml_value
 from wmr_opt.errors import ConfigError
+from wmr_opt.planning.timing import PlanTiming
+from wmr_opt.planning.topp import TimingLimits
 from wmr_opt.sim.references import REFERENCE_KINDS
 from wmr_opt.sim.scenario import TABLES
 
@@ -57,6 +59,8 @@ def key_unit(dotted: str) -> str:
     """
     table, _, name = dotted.partition(".")
     classes = [TABLES[table]] if table in TABLES else list(REFERENCE_KINDS.values())
+    if table == "reference" and name.startswith("timing."):
+        classes, name = [PlanTiming, TimingLimits], name[len("timing."):]
     for cls in classes:
         for field_name, spec, _d, _r in key_fields(cls):
             if field_name == name:
@@ -153,15 +157,15 @@ def _single_axis(dotted: str, raw: object, resolve: Resolver, base: dict[str, An
     if not isinstance(raw, list) or not raw:
         raise ConfigError(f"{where}: expected a non-empty list of values of scenario key "
                           f"{dotted}, got {raw!r}")
-    labels = []
+    labels, built = [], []
     for j, value in enumerate(raw):
-        _validated(resolve, base, {dotted: value}, f"{where}[{j}]")
+        built.append(_validated(resolve, base, {dotted: value}, f"{where}[{j}]"))
         labels.append(_label(value))
         if labels[-1] in labels[:-1]:
             raise ConfigError(f"{where}[{j}]: {labels[-1]} is already value "
                               f"[{labels.index(labels[-1])}]")
     return {"keys": [dotted], "unit": key_unit(dotted), "values": list(raw),
-            "labels": labels, "settings": [{dotted: v} for v in raw]}
+            "labels": labels, "settings": [{dotted: v} for v in raw], "built": built}
 
 
 def _combined_axis(name: str, raw: object, resolve: Resolver, base: dict[str, Any]
@@ -178,14 +182,15 @@ def _combined_axis(name: str, raw: object, resolve: Resolver, base: dict[str, An
             isinstance(v, dict) and v for v in values):
         raise ConfigError(f"{where}.values: expected a non-empty list of tables of scenario "
                           f"keys (e.g. {{\"estimator.kind\" = \"ekf\"}}), got {values!r}")
-    settings, keys = [], []
+    settings, keys, built = [], [], []
     for j, value in enumerate(values):
         setting = _flatten(value)
         for dotted in setting:
             _check_key(dotted, f"{where}.values[{j}].\"{dotted}\"")
             if dotted not in keys:
                 keys.append(dotted)
-        _validated(resolve, base, setting, f"{where}.values[{j}]", name_key=True)
+        built.append(_validated(resolve, base, setting, f"{where}.values[{j}]",
+                                name_key=True))
         settings.append(setting)
     labels = raw.get("labels", [", ".join(f"{k}={_label(v)}" for k, v in s.items())
                                 for s in settings])
@@ -193,7 +198,8 @@ def _combined_axis(name: str, raw: object, resolve: Resolver, base: dict[str, An
             isinstance(s, str) for s in labels) or len(set(labels)) != len(labels):
         raise ConfigError(f"{where}.labels: expected {len(settings)} distinct strings (one "
                           f"per value), got {labels!r}")
-    return {"keys": keys, "unit": "", "labels": list(labels), "settings": settings}
+    return {"keys": keys, "unit": "", "labels": list(labels), "settings": settings,
+            "built": built}
 
 
 def resolved_axes(axes: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
@@ -230,8 +236,9 @@ def read_axes(sweep: dict[str, Any], resolve: Resolver, base: dict[str, Any]
     -------
     dict
         Axis name (the dotted key, or the combined axis's name) -> ``keys``, ``unit``,
-        ``labels`` (one per setting, in order), ``settings`` (dotted key -> value each) and,
-        for a single axis, ``values``.
+        ``labels`` (one per setting, in order), ``settings`` (dotted key -> value each),
+        ``built`` (the resolved scenario of each setting) and, for a single axis,
+        ``values``.
     """
     axes: dict[str, dict[str, Any]] = {}
     scenario_keys = {k: v for k, v in sweep.items() if k not in GAIN_KEYS and k != AXES_TABLE}
@@ -277,7 +284,8 @@ def conditions(axes: dict[str, dict[str, Any]], resolve: Resolver, base: dict[st
     Each condition is ``{"conditions": {axis: label}, "scenario": {table: resolved
     table}}`` where ``scenario`` holds every table whose resolved value differs from the
     study's scenario (``base_resolved``). With more than one axis each combination is
-    built once here (a combination can be invalid where each setting alone is not).
+    built once here (a combination can be invalid where each setting alone is not); a
+    single axis's settings were built when it was read (``built``).
     """
     if not axes:
         return []
@@ -289,7 +297,8 @@ def conditions(axes: dict[str, dict[str, Any]], resolve: Resolver, base: dict[st
             setting.update(axes[n]["settings"][j])
         labels = {n: axes[n]["labels"][j] for n, j in zip(names, combo, strict=True)}
         where = "sweep: conditions " + ", ".join(f"{n} = {v}" for n, v in labels.items())
-        resolved = _validated(resolve, base, setting, where)
+        resolved = axes[names[0]]["built"][combo[0]] if len(names) == 1 else \
+            _validated(resolve, base, setting, where)
         diff = {t: v for t, v in resolved.items() if base_resolved.get(t) != v}
         out.append({"conditions": labels, "scenario": diff})
     return out
