@@ -253,3 +253,37 @@ def test_a_gain_only_sweep_is_as_before(tmp_path):
         page = write_report(tmp_path, a, st).read_text()
     assert "axes" not in a["sweep"] and "conditions" not in a["sweep"]
     assert "Scenario conditions" not in page and "1 of 1 gain points pass" in page
+
+
+ESTIMATORS = {"values": [{"estimator.kind": "differentiate"}, {"estimator.kind": "ekf"},
+                         {"estimator": {"kind": "ekf", "predict": True}}],
+              "labels": ["differentiate", "ekf", "ekf + predict"]}
+
+
+def test_camera_latency_and_a_combined_estimator_axis(tmp_path):
+    """The issue's study: a 25 Hz camera, latency x {differentiate, ekf, ekf + predict}."""
+    spec = _spec({"gamma": [5.0], "boundary_layer": [[0.1, 0.3]],
+                  "measurement.latency_s": [0.0, 0.04], "axes": {"estimator": ESTIMATORS}},
+                 scenario={"simulation": {"duration_s": 3.0, "rms_after_s": 2.0},
+                           "measurement": {"camera_rate_hz": 25.0}})
+    assert len(spec.conditions) == 6  # 2 latencies x 3 settings, not x 2 x 2
+    out = run_study(spec, tmp_path, workers=0, show_progress=False)
+    assert out.complete and out.computed == 6
+    err = {(r.params["conditions"]["measurement.latency_s"],
+            r.params["conditions"]["estimator"]): r.result["summary"]["worst"]["max_error_m"]
+           for r in _done(tmp_path).values()}
+    for est in ESTIMATORS["labels"]:  # latency costs accuracy whatever the estimator
+        assert err[("0.04", est)] > err[("0.0", est)]
+    assert err[("0.0", "ekf")] < err[("0.0", "differentiate")]
+    assert err[("0.04", "ekf + predict")] < err[("0.04", "ekf")]  # prediction recovers
+    assert err[("0.0", "ekf + predict")] == err[("0.0", "ekf")]  # nothing to predict over
+
+
+def test_a_bad_measurement_value_names_the_sweep_key():
+    with pytest.raises(ConfigError, match=r'sweep\."measurement\.latency_s"\[2\]: expected a '
+                                          r"finite number \[s\] >= 0, got 'x'"):
+        _spec({"measurement.latency_s": [0.0, 0.02, "x"]})
+    with pytest.raises(ConfigError, match=r'sweep\.axes\.estimator\.values\[1\]\."estimator'
+                                          r'\.kind": expected one of'):
+        _spec({"axes": {"estimator": {"values": [{"estimator.kind": "ekf"},
+                                                 {"estimator.kind": "kalman"}]}}})

@@ -17,6 +17,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.colors import LogNorm, Normalize  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from wmr_opt.report.figures import save_figure  # noqa: E402
@@ -281,8 +282,9 @@ def _cell_grid(cells: dict[tuple[str, str], tuple[float, str]], xs: list[str],
 
 def _draw_heat(ax: plt.Axes, grid: np.ndarray, text: list[list[str]], xs: list[str],
                ys: list[str], vmin: float, vmax: float) -> Any:
-    im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis_r", vmin=vmin,
-                   vmax=vmax)
+    log = vmin > 0 and vmax / vmin > 20  # diverged conditions next to mm-level ones
+    norm = LogNorm(vmin, vmax) if log else Normalize(vmin, vmax)
+    im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis_r", norm=norm)
     ax.set_xticks(range(len(xs)), xs, rotation=30 if max(map(len, xs)) > 6 else 0,
                   ha="right" if max(map(len, xs)) > 6 else "center")
     ax.set_yticks(range(len(ys)), ys, fontsize=7 if len(ys) > 12 else 9)
