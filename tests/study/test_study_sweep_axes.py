@@ -57,9 +57,13 @@ def test_a_single_axis_multiplies_the_gain_grid_and_reaches_the_simulation(tmp_p
             assert r.params["scenario"]["controller"]["control_period_s"] == period
 
 
-def test_resume_recomputes_nothing_done(tmp_path):
+def test_resume_recomputes_nothing_done(tmp_path, monkeypatch):
     spec = _spec(PERIOD)
     ref = run_study(spec, tmp_path / "ref", workers=0, show_progress=False)
+    writes = []
+    commit = StudyStore.commit_result
+    monkeypatch.setattr(StudyStore, "commit_result",
+                        lambda self, pid, *a: (writes.append(pid), commit(self, pid, *a)))
 
     def stop_after_1(count):
         if count == 1:
@@ -68,10 +72,13 @@ def test_resume_recomputes_nothing_done(tmp_path):
     part = run_study(spec, tmp_path / "cut", workers=0, show_progress=False,
                      on_commit=stop_after_1)
     assert part.interrupted and part.status["done"] == 1
+    first = list(writes)
     rest = run_study(spec, tmp_path / "cut", workers=0, show_progress=False)
     assert rest.complete and rest.computed == ref.computed - 1
+    assert len(writes) == ref.computed and len(set(writes)) == len(writes)  # each once
     again = run_study(spec, tmp_path / "cut", workers=0, show_progress=False)
-    assert again.computed == 0 and again.complete
+    assert again.computed == 0 and again.complete and len(writes) == ref.computed
+    assert first == writes[:1]
     assert {i: r.result for i, r in _done(tmp_path / "cut").items()} == \
         {i: r.result for i, r in _done(tmp_path / "ref").items()}
 
