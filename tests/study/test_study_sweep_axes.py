@@ -294,3 +294,14 @@ def test_a_bad_measurement_value_names_the_sweep_key():
                                           r'\.kind": expected one of'):
         _spec({"axes": {"estimator": {"values": [{"estimator.kind": "ekf"},
                                                  {"estimator.kind": "kalman"}]}}})
+
+
+def test_a_setting_acts_as_if_written_in_the_scenario():
+    # [nominal] defaults to [robot] where the scenario does not set it: it moves too
+    spec = _spec({"robot.mass_kg": [20.6, 25.0]})
+    assert spec.conditions[0]["scenario"] == {}
+    moved = spec.conditions[1]["scenario"]
+    assert set(moved) == {"robot", "nominal"}
+    assert moved["robot"]["mass_kg"] == moved["nominal"]["mass_kg"] == 25.0
+    kept = _spec({"robot.mass_kg": [25.0]}, scenario={"nominal": {"mass_kg": 20.6}})
+    assert set(kept.conditions[0]["scenario"]) == {"robot"}
