@@ -100,3 +100,15 @@ def test_json_ready_is_strict_json():
              "c": np.array([True, False]), "d": np.int64(3)}
     assert json_ready(value) == {"a": [1.0, None], "b": [None, 2], "c": [True, False],
                                  "d": 3}
+
+
+def test_dump_toml_quotes_dotted_keys_and_writes_inline_tables():
+    import tomllib
+
+    from wmr_opt.config import dump_toml
+
+    doc = {"sweep": {"measurement.latency_s": [0.0, 0.02],
+                     "axes": {"estimator": {"values": [{"estimator.kind": "ekf",
+                                                        "estimator.predict": True}]}}},
+           "a b": {"x": 1}}
+    assert tomllib.loads(dump_toml(doc)) == doc

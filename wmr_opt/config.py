@@ -389,7 +389,16 @@ def toml_value(value: object) -> str:
         return f'"{escaped}"'
     if isinstance(value, (list, tuple, np.ndarray)):
         return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):  # an inline table (e.g. inside a list)
+        return "{" + ", ".join(f"{_toml_key(k)} = {toml_value(v)}" for k, v in value.items()
+                               if v is not None) + "}"
     raise TypeError(f"cannot write {type(value).__name__} to TOML")
+
+
+def _toml_key(key: str) -> str:
+    """A TOML key: bare when it is only ``A-Za-z0-9_-``, else quoted."""
+    plain = key and key.isascii() and all(c.isalnum() or c in "_-" for c in key)
+    return key if plain else toml_value(key)
 
 
 def dump_toml(data: dict[str, Any], header: str = "") -> str:
@@ -402,10 +411,10 @@ def dump_toml(data: dict[str, Any], header: str = "") -> str:
     def emit(table: dict[str, Any], prefix: str) -> None:
         for key, value in table.items():
             if not isinstance(value, dict) and value is not None:
-                lines.append(f"{key} = {toml_value(value)}")
+                lines.append(f"{_toml_key(key)} = {toml_value(value)}")
         for key, value in table.items():
             if isinstance(value, dict):
-                name = f"{prefix}.{key}" if prefix else key
+                name = f"{prefix}.{_toml_key(key)}" if prefix else _toml_key(key)
                 lines.append("")
                 lines.append(f"[{name}]")
                 emit(value, name)

@@ -39,15 +39,18 @@ def controller_vector(scenario: Scenario, gains: dict[str, Any] | None) -> np.nd
 def simulate(scenario: Scenario, plants: PlantBatch, cpar: np.ndarray,
              initial_state: np.ndarray | None = None,
              amplitude_Nm: np.ndarray | None = None,
-             frequency_hz: float | None = None) -> BatchResult:
+             frequency_hz: float | None = None,
+             noise_seed: np.ndarray | None = None) -> BatchResult:
     """One batch run with the scenario's settings (one thread: workers are processes).
 
     ``initial_state``, ``amplitude_Nm`` [N m] and ``frequency_hz`` [Hz] default to the
-    scenario's.
+    scenario's; ``noise_seed`` (per sample, the camera loop's measurement noise) to the
+    sample's index in the batch.
     """
     inputs = BatchInputs(
         plants, cpar, scenario.initial_state if initial_state is None else initial_state,
-        np.array(scenario.disturbance.amplitude_Nm) if amplitude_Nm is None else amplitude_Nm)
+        np.array(scenario.disturbance.amplitude_Nm) if amplitude_Nm is None else amplitude_Nm,
+        noise_seed)
     return simulate_batch(scenario.reference, inputs, scenario.settings(frequency_hz),
                           threads=1)
 
@@ -128,6 +131,15 @@ def evaluate_on_vertices(scenario: Scenario, gains_list: list[dict[str, Any]],
     return out
 
 
+def noise_seeds(point_id: str, n: int) -> np.ndarray:
+    """Per-sample measurement-noise seeds of a point's ``n`` samples, from its id.
+
+    Distinct points draw distinct noise (a Monte Carlo's chunks never repeat a stream);
+    integers below 2^53, as the kernel takes them.
+    """
+    return float(seed_of(point_id) % 2**32) * 2.0**20 + np.arange(n, dtype=float)
+
+
 def draw_samples(scenario: Scenario, n: int, seed: int, amplitude_max: list[float]
                  ) -> tuple[PlantBatch, np.ndarray]:
     """``n`` plants uniform in the box; sinusoid amplitudes uniform in [0, a_max].
@@ -148,8 +160,9 @@ def evaluate_montecarlo(scenario: Scenario, points: list[dict[str, Any]],
                         criteria: dict[str, float], kind_params: dict[str, Any]
                         ) -> list[dict[str, Any]]:
     """Monte Carlo chunks: each point draws its own samples from its seed."""
-    plants_all, amps, sizes, gains_all = [], [], [], []
+    plants_all, amps, sizes, gains_all, seeds = [], [], [], [], []
     for pt in points:
+        seeds.append(noise_seeds(pt["id"], pt["params"]["size"]))
         pl, amp = draw_samples(scenario, pt["params"]["size"], seed_of(pt["id"]),
                                kind_params["sinusoid_amplitude_Nm"])
         plants_all.append(pl)
@@ -160,7 +173,8 @@ def evaluate_montecarlo(scenario: Scenario, points: list[dict[str, Any]],
     batch = PlantBatch(np.vstack([p.params for p in plants_all]),
                        np.vstack([p.disturbance_Nm for p in plants_all]))
     res = simulate(scenario, batch, np.vstack(gains_all), amplitude_Nm=np.vstack(amps),
-                   frequency_hz=kind_params["sinusoid_frequency_hz"])
+                   frequency_hz=kind_params["sinusoid_frequency_hz"],
+                   noise_seed=np.concatenate(seeds))
     out, lo = [], 0
     for pl, amp, size in zip(plants_all, amps, sizes, strict=True):
         m = metrics_lists(res, lo, lo + size)
