@@ -17,12 +17,20 @@ equal threads (wmr_opt at 1 thread):
 
 Also the peak resident memory of a child process that runs N = 10 000 (target < 2 GiB).
 
-Run: ``python benchmarks/bench_sim.py [--samples 1000] [--quick]``.
+The camera loop (issue 12): the same N samples x 20 s seen through a 30 Hz camera with
+40 ms latency (1 mm / 0.5 deg noise, 5 % frames lost, 2000-count encoders) by the EKF with
+``predict = true`` (target <= 3 s at all threads on the 2-core machine), its ratio to the
+ideal loop on the same samples and threads, and a small table of the other estimators. Both
+loops use the boundary layer Phi = (0.1, 0.3) there: with sign() switching the delayed loop
+loses the robot, and a diverged sample stops early (it would flatter the time).
+
+Run: ``python benchmarks/bench_sim.py [--samples 1000] [--quick] [--camera-only]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import resource
@@ -34,10 +42,13 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from wmr_opt.control.estimator import EstimatorConfig
 from wmr_opt.control.smc import SMCConfig
 from wmr_opt.model.params import PlantBatch, RobotParams, UncertaintyBox, b1_of, b2_of
 from wmr_opt.sim import kernel
 from wmr_opt.sim.batch import BatchInputs, BatchResult, RunSettings, reference_table, simulate_batch
+from wmr_opt.sim.camera import CameraLoop
+from wmr_opt.sim.measurement import MeasurementModel, NoiseGrid
 from wmr_opt.trajectory import CircleTrajectory
 
 RP, BOX = RobotParams(), UncertaintyBox()
@@ -47,6 +58,14 @@ DT = 1e-3
 STEPS = 20000
 RMS_AFTER_S = 5.0
 IVP_RTOL, IVP_ATOL = 1e-6, 1e-9
+#: The camera-loop row's measurement model (issue 12) and its boundary layer [m/s, rad/s].
+CAMERA = MeasurementModel(camera_rate_hz=30.0, latency_s=0.04, position_noise_mm=1.0,
+                          heading_noise_deg=0.5, frame_drop_probability=0.05,
+                          encoder_counts_per_rev=2000, seed=1)
+CAMERA_PHI = (0.1, 0.3)
+#: The estimator variants of the table: (kind, predict).
+VARIANTS = (("ideal", False), ("ideal", True), ("differentiate", False),
+            ("differentiate", True), ("ekf", False), ("ekf", True))
 
 
 def numpy_rival(params: np.ndarray, dist: np.ndarray, steps: int) -> np.ndarray:
@@ -311,18 +330,88 @@ def report_numpy_path(plants: PlantBatch, cp: np.ndarray, ours: Ours) -> None:
           f"{times(t_gen / ours.tall_s)} slower than it at {plural_threads(ours.threads)}")
 
 
+def camera_settings(kind: str, predict: bool, duration_s: float = STEPS * DT) -> RunSettings:
+    """Run settings of the camera row with the estimator ``kind`` (1 kHz)."""
+    loop = CameraLoop(CAMERA, EstimatorConfig(kind=kind, predict=predict),
+                      NoiseGrid.constant(CAMERA.position_noise_mm * 1e-3),
+                      RP.wheel_radius_m, RP.half_track_m)
+    return RunSettings(duration_s=duration_s, camera=loop)
+
+
+def time_settings(plants: PlantBatch, cp: np.ndarray, settings: RunSettings, repeats: int
+                  ) -> tuple[float, BatchResult]:
+    """Best wall-clock simulation time [s] over ``repeats`` at all threads, and a result."""
+    best, res = math.inf, None
+    for _ in range(repeats):
+        res = simulate_batch(TRAJ, BatchInputs(plants, cp, Q0), settings)
+        best = min(best, res.elapsed_s)
+    return best, res
+
+
+def outcome(res: BatchResult, camera: bool = True) -> str:
+    """Tracking (and, for the camera loop, estimate) figures of a run (sample medians)."""
+    m = res.metrics
+    text = (f"diverged {int(m['diverged'].sum())}, median RMS error "
+            f"{np.median(m['rms_error_m']) * 1e3:.2f} mm")
+    if camera:
+        text += (f", estimate {np.median(m['estimate_position_rms_m']) * 1e3:.2f} mm, "
+                 f"{np.median(m['frames_dropped']):.0f} frames lost")
+    return text
+
+
+def report_camera(plants: PlantBatch, repeats: int, table: bool) -> None:
+    """Time the camera loop (EKF + predict) against the ideal loop; the estimator table."""
+    n = len(plants)
+    cp = dataclasses.replace(SMCConfig(), boundary_layer=CAMERA_PHI).parameter_vector(RP, BOX)
+    cores = os.cpu_count() or 1
+    n_threads = max(1, min(cores, n // 64 if n >= 128 else 1))
+    t0 = time.perf_counter()
+    simulate_batch(TRAJ, BatchInputs(plants, cp, Q0), camera_settings("ekf", True, 0.1))
+    simulate_batch(TRAJ, BatchInputs(plants, cp, Q0), RunSettings(duration_s=0.01))
+    print(f"camera kernel build/compile/load: {time.perf_counter() - t0:.2f} s (cached after "
+          "the first run)")
+    m = CAMERA
+    print(f"camera loop (issue 12): {n} samples x 20 s, {m.camera_rate_hz:g} Hz camera, "
+          f"{m.latency_s * 1e3:g} ms latency, {m.position_noise_mm:g} mm / "
+          f"{m.heading_noise_deg:g} deg noise, {m.frame_drop_probability:.0%} frames lost, "
+          f"{m.encoder_counts_per_rev} counts/rev, boundary layer {CAMERA_PHI}, "
+          f"{plural_threads(n_threads)} (the default on {cores} cores), best of {repeats}:")
+    t_ideal, r_ideal = time_settings(plants, cp, RunSettings(), repeats)
+    t_cam, r_cam = time_settings(plants, cp, camera_settings("ekf", True), repeats)
+    print(f"  ideal loop:        {t_ideal:.3f} s  ->  {rate(t_ideal, n * STEPS)}; "
+          f"{outcome(r_ideal, camera=False)}")
+    print(f"  EKF, predict=true: {t_cam:.3f} s  ->  {rate(t_cam, n * STEPS)}; "
+          f"{outcome(r_cam)}")
+    verdict = "met" if t_cam <= 3.0 else "NOT met"
+    print(f"  camera loop / ideal loop: {t_cam / t_ideal:.2f}x   (target <= 3 s: {verdict})")
+    if not table:
+        return
+    print(f"  estimators at N = {n} ({plural_threads(n_threads)}, best of 2 runs each):")
+    print("    kind           predict   time [s]   x ideal   outcome")
+    for kind, predict in VARIANTS:
+        t, res = time_settings(plants, cp, camera_settings(kind, predict), 2)
+        print(f"    {kind:<14} {str(predict).lower():<8} {t:9.3f}   {t / t_ideal:7.2f}   "
+              f"{outcome(res)}")
+
+
 def main() -> None:
     """Run the benchmark and print every figure with its unit."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=1000)
     ap.add_argument("--quick", action="store_true",
                     help="shorter rival runs (NumPy loop 2000 steps, solve_ivp 2 samples)")
+    ap.add_argument("--camera-only", action="store_true",
+                    help="only the camera-loop rows (issue 12)")
     args = ap.parse_args()
     n = args.samples
     plants = BOX.sample(n, np.random.default_rng(0), RP)
     cp = SMCConfig().parameter_vector(RP, BOX)
     print(f"benchmark: {n} samples x {STEPS} steps (20 s at 1 kHz), sign switching, "
           f"paper gains, +-20 % box; {load()}")
+    if args.camera_only:
+        report_camera(plants, 3, table=True)
+        print(f"at the end: {load()}")
+        return
     if kernel.find_compiler() is None:
         print("no C compiler: wmr_opt runs its NumPy path")
     t0 = time.perf_counter()
@@ -338,6 +427,7 @@ def main() -> None:
     rss, el = peak_memory_child(10000)
     print(f"N = 10 000 (all threads): {el:.2f} s of simulation, peak memory {rss:.0f} MiB "
           "(target < 2048 MiB)")
+    report_camera(plants, 3, table=not args.quick)
     print(f"this process peak memory: "
           f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB")
     print(f"at the end: {load()}")
