@@ -34,3 +34,38 @@ def test_camera_loop_smoke_shows_which_settings_keep_the_paper_gains_within_1_cm
     again = CliRunner().invoke(cli, ["study", "run", str(STUDIES / "camera_loop_smoke.toml"),
                                      "--out", str(out)])
     assert again.exit_code == 0 and "0 computed this run" in again.output
+
+
+def test_a_config_tuned_in_the_camera_loop_records_it_and_is_refused_elsewhere(tmp_path):
+    import tomllib
+
+    from wmr_opt.config import dump_toml
+
+    doc = tomllib.loads((STUDIES / "tune_camera.toml").read_text())
+    doc["study"]["scenario"] = str(STUDIES / "paper.toml")
+    doc["scenario"]["measurement"]["calibration"] = str(
+        STUDIES / doc["scenario"]["measurement"]["calibration"])
+    doc["scenario"]["simulation"] = {"duration_s": 4.0, "rms_after_s": 3.0}
+    doc["sweep"].update(gamma=[5.0], rho=[7.5], eta=[3.0], boundary_layer=[[0.02, 0.05]])
+    doc["tune"].update(refine_evaluations=2, max_failure_probability=0.1)
+    doc["tune"].pop("max_torque_variation_Nm_per_s")
+    spec = tmp_path / "tune.toml"
+    spec.write_text(dump_toml(doc))
+    out = tmp_path / "out"
+    res = CliRunner().invoke(cli, ["study", "run", str(spec), "--out", str(out), "--quiet",
+                                   "--no-report"])
+    assert res.exit_code == 0, res.output
+    tuned = tomllib.loads((out / "tuned.toml").read_text())
+    loop = tuned["verification"]["verified_under"]["measurement"]
+    assert loop["model"] == "camera" and loop["camera_rate_hz"] == 30.0
+    assert loop["latency_s"] == 0.06 and loop["estimator"] == "ekf" and loop["predict"]
+    assert loop["tables"]["measurement"]["position_noise_mm"] == "calibration"
+    assert tuned["verification"]["montecarlo"]["samples"] >= 29
+    # the ideal-loop scenario is another loop: refused without --other-box
+    ideal = CliRunner().invoke(cli, ["simulate", str(STUDIES / "paper.toml"), "--controller",
+                                     str(out / "tuned.toml"), "--json"])
+    assert ideal.exit_code == 2 and "camera loop" in ideal.output and "--other-box" in \
+        ideal.output
+    forced = CliRunner().invoke(cli, ["simulate", str(STUDIES / "paper.toml"), "--controller",
+                                      str(out / "tuned.toml"), "--other-box", "--json"])
+    assert forced.exit_code == 0, forced.output
