@@ -146,3 +146,14 @@ def test_the_numpy_backend_refuses_the_camera_loop():
     sc = _scenario(duration_s=1.0, measurement=NOISY)
     with pytest.raises(SimulationError, match="C kernel"):
         sc.run(backend="numpy")
+
+
+def test_a_noise_map_beyond_the_cameras_view_is_said(caplog):
+    cal = PAPER.parent / "cameras" / "paper_calibration.toml"
+    sc = scenario_from_dict({"measurement": {"camera_rate_hz": 30.0,
+                                             "position_noise_mm": "calibration",
+                                             "calibration": str(cal)}})
+    with caplog.at_level("WARNING"):
+        loop = sc.camera_loop()
+    assert 0.0 < loop.grid.in_view < 0.2  # the paper camera sees 0.26 m x 0.21 m of 1.9 m
+    assert "images only" in caplog.text and loop.description()["noise_map_in_view"] < 0.2

@@ -43,8 +43,6 @@ def test_a_config_tuned_in_the_camera_loop_records_it_and_is_refused_elsewhere(t
 
     doc = tomllib.loads((STUDIES / "tune_camera.toml").read_text())
     doc["study"]["scenario"] = str(STUDIES / "paper.toml")
-    doc["scenario"]["measurement"]["calibration"] = str(
-        STUDIES / doc["scenario"]["measurement"]["calibration"])
     doc["scenario"]["simulation"] = {"duration_s": 4.0, "rms_after_s": 3.0}
     doc["sweep"].update(gamma=[5.0], rho=[7.5], eta=[3.0], boundary_layer=[[0.02, 0.05]])
     doc["tune"].update(refine_evaluations=2, max_failure_probability=0.1)
@@ -59,7 +57,8 @@ def test_a_config_tuned_in_the_camera_loop_records_it_and_is_refused_elsewhere(t
     loop = tuned["verification"]["verified_under"]["measurement"]
     assert loop["model"] == "camera" and loop["camera_rate_hz"] == 30.0
     assert loop["latency_s"] == 0.06 and loop["estimator"] == "ekf" and loop["predict"]
-    assert loop["tables"]["measurement"]["position_noise_mm"] == "calibration"
+    assert loop["tables"]["measurement"]["position_noise_mm"] == 1.45
+    assert loop["position_noise_rms_mm"] == 1.45 and loop["noise_map_in_view"] == 1.0
     assert tuned["verification"]["montecarlo"]["samples"] >= 29
     # the ideal-loop scenario is another loop: refused without --other-box
     ideal = CliRunner().invoke(cli, ["simulate", str(STUDIES / "paper.toml"), "--controller",

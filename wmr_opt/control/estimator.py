@@ -1,6 +1,6 @@
 """``[estimator]``: the state the law sees, from camera frames and wheel encoders.
 
-Three estimators (docs/equations.md §8):
+Three estimators (docs/camera_loop.md):
 
 ``"ideal"``
     The true state at each frame's exposure, delayed by the latency: for analysis.

@@ -344,8 +344,11 @@ def precompile(trajectory: Trajectory, controller_params: np.ndarray,
     """
     n_periods = max(1, int(round(settings.duration_s / settings.control_period_s)))
     table, _ = reference_table(trajectory, np.arange(n_periods) * settings.control_period_s)
-    kern.compiled_kernel(settings.accel_estimate, kern.ACCUMULATORS,
-                         *law_variant(controller_params, table))
+    variant = law_variant(controller_params, table)
+    if settings.camera_loop:
+        cam.compiled_camera_kernel(settings.accel_estimate, *variant)
+    else:
+        kern.compiled_kernel(settings.accel_estimate, kern.ACCUMULATORS, *variant)
 
 
 def available_memory_bytes() -> int:

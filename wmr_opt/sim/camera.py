@@ -52,6 +52,7 @@ class CameraLoop:
         return {"camera_rate_hz": m.camera_rate_hz, "latency_s": m.latency_s,
                 "position_noise_mm": m.position_noise_mm,
                 "position_noise_rms_mm": self.grid.typical_std_m() * 1e3,
+                "noise_map_in_view": self.grid.in_view,
                 "heading_noise_deg": m.heading_noise_deg,
                 "frame_drop_probability": m.frame_drop_probability,
                 "encoder_counts_per_rev": m.encoder_counts_per_rev,

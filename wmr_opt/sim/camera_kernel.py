@@ -9,7 +9,7 @@ plant step generated from CasADi), with, at every control period (the kernel's t
    nominal model for ``predict`` with the other estimators);
 2. at a frame's exposure, its pose measured with noise drawn from the sample's stream and
    put in a ring of frames in flight (with the true state, and whether it is lost);
-3. at its arrival, the estimator takes it (docs/equations.md §8): ``"ideal"`` the true
+3. at its arrival, the estimator takes it (docs/camera_loop.md): ``"ideal"`` the true
    state at the exposure, ``"differentiate"`` the pose with finite-difference speeds,
    ``"ekf"`` a camera update; with ``predict``, at the exposure time, then replayed to now
    over the buffered ticks;

@@ -197,7 +197,7 @@ def step_function(alive: str) -> str:
     """C: ``wmr_substep``, one RK4 substep of every sample, the same in every kernel.
 
     Out of line, so that it compiles the same way in every kernel (see
-    :func:`law_loop`); ``alive`` is the accumulator row that stops a diverged sample.
+    :func:`law_function`); ``alive`` is the accumulator row that stops a diverged sample.
     """
     return f"""static void __attribute__((noinline)) wmr_substep(
     int64_t n, double h, const double *restrict wv, double *restrict q,

@@ -4,7 +4,7 @@ The ideal loop (``camera_rate_hz = 0``, the default) gives the law the true stat
 control instant. With a camera, frame ``k`` is exposed at ``t_k = k / camera_rate_hz`` and
 reaches the estimator at ``t_k + latency_s``; both times are rounded to the control period
 (the kernel's tick), so a latency that is not a multiple of it is rounded to the nearest
-one (docs/equations.md §8). Each frame measures the pose ``(x, y, phi)`` with Gaussian
+one (docs/camera_loop.md). Each frame measures the pose ``(x, y, phi)`` with Gaussian
 noise — a constant position standard deviation, or one that varies over the floor as the
 calibration predicts for a given pixel noise — and is lost with ``frame_drop_probability``.
 Wheel encoders count ``encoder_counts_per_rev`` per wheel revolution, read every control
@@ -15,6 +15,7 @@ count or the order of samples.
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,6 +24,8 @@ import numpy as np
 
 from wmr_opt.config import check_fields, key
 from wmr_opt.errors import ConfigError
+
+logger = logging.getLogger(__name__)
 
 #: The word ``position_noise_mm`` takes instead of a number.
 FROM_CALIBRATION = "calibration"
@@ -111,11 +114,15 @@ class NoiseGrid:
         Node spacing in x and y [m].
     factors_m : numpy.ndarray
         Shape ``(ny, nx, 3)``: ``l11, l21, l22`` at each node [m].
+    in_view : float
+        Fraction of the nodes inside the calibrated image (1 for a constant noise);
+        outside it the map extrapolates the lens model.
     """
 
     origin_m: tuple[float, float]
     spacing_m: tuple[float, float]
     factors_m: np.ndarray
+    in_view: float = 1.0
 
     @classmethod
     def constant(cls, std_m: float) -> NoiseGrid:
@@ -145,7 +152,7 @@ def noise_grid(model: MeasurementModel, bounds_m: tuple[float, float, float, flo
     """
     if model.position_noise_mm != FROM_CALIBRATION:
         return NoiseGrid.constant(float(model.position_noise_mm) * 1e-3)
-    from wmr_opt.vision.floor_noise import floor_noise_factors_mm
+    from wmr_opt.vision.floor_noise import floor_noise_factors_mm, in_view_fraction
 
     path = Path(model.calibration)
     if not path.is_absolute() and base_dir is not None:
@@ -154,4 +161,9 @@ def noise_grid(model: MeasurementModel, bounds_m: tuple[float, float, float, flo
     xs = np.linspace(x0, x1, cells + 1)
     ys = np.linspace(y0, y1, cells + 1)
     factors = floor_noise_factors_mm(path, xs * 1e3, ys * 1e3, model.pixel_noise_px) * 1e-3
-    return NoiseGrid((x0, y0), (xs[1] - xs[0], ys[1] - ys[0]), factors)
+    seen = in_view_fraction(path, xs * 1e3, ys * 1e3)
+    if seen < 1.0:
+        logger.warning("measurement.calibration: the camera of %s images only %.0f %% of the "
+                       "workspace (%.2f..%.2f m x %.2f..%.2f m); elsewhere the noise map "
+                       "extrapolates its lens model", path, 100 * seen, x0, x1, y0, y1)
+    return NoiseGrid((x0, y0), (xs[1] - xs[0], ys[1] - ys[0]), factors, seen)

@@ -111,6 +111,10 @@ def evaluate_on_vertices(scenario: Scenario, gains_list: list[dict[str, Any]],
                          ) -> list[dict[str, Any]]:
     """Each gain point against every vertex of the box, all in one batch.
 
+    In the camera loop vertex ``j`` draws the measurement noise of seed ``j`` under every
+    gain point (common random numbers): gain points are compared on the same frames, and
+    a sweep's differences are the gains', not the noise's.
+
     ``with_vertices`` adds the vertices' parameters to each result (needed where a later
     stage starts from the worst vertex; left out of sweeps to keep results small).
     """

@@ -48,6 +48,24 @@ def pixel_noise_covariance_mm2(calibration: object, floor_mm: np.ndarray,
     return pixel_std_px ** 2 * np.einsum("nik,njk->nij", jac, jac)
 
 
+def in_view_fraction(path: str | Path, x_mm: np.ndarray, y_mm: np.ndarray) -> float:
+    """Fraction of the floor grid ``x_mm`` x ``y_mm`` that the calibrated camera images.
+
+    1.0 when the camera file gives no image size. Outside the image the noise map
+    extrapolates the lens model: a number below 1 says how much of a map is such
+    extrapolation.
+    """
+    calibration = load_calibration(path)
+    camera = getattr(calibration, "camera", None)
+    width, height = getattr(camera, "width_px", None), getattr(camera, "height_px", None)
+    if not width or not height:
+        return 1.0
+    gx, gy = np.meshgrid(np.asarray(x_mm, float), np.asarray(y_mm, float))
+    px = floor_to_pixel(calibration, np.column_stack([gx.ravel(), gy.ravel()]))
+    inside = (px[:, 0] >= 0) & (px[:, 0] <= width) & (px[:, 1] >= 0) & (px[:, 1] <= height)
+    return float(np.mean(inside))
+
+
 def floor_noise_factors_mm(path: str | Path, x_mm: np.ndarray, y_mm: np.ndarray,
                            pixel_std_px: float) -> np.ndarray:
     """Cholesky factors ``l11, l21, l22`` of the floor noise on a grid [mm].
