@@ -56,6 +56,16 @@ def test_shipped_specs_resolve_to_what_they_say(name):
         if table in ("study", "scenario"):
             continue
         target = "criteria" if table == "criteria" else kind
+        if table == "sweep":  # scenario axes: resolved under "axes", by name
+            axes = res[target].get("axes", {})
+            for key, val in list(values.items()):
+                if "." in key:
+                    assert axes[key]["values"] == val, key
+                    values.pop(key)
+            for name_, axis in values.pop("axes", {}).items():
+                assert axes[name_]["labels"] == axis["labels"], name_
+                assert [axes[name_]["settings"][lab] for lab in axis["labels"]] == \
+                    axis["values"], name_
         assert _matches(values, res[target]), (table, values, res[target])
         assert _matches(values, spec.params if target == kind else spec.criteria)
     # the scenario is the referenced file, resolved, with the spec's overrides on top
