@@ -32,6 +32,9 @@ PATH_STATE_NAMES = ("e_t_m", "e_n_m", "dphi_rad", "v_mps", "w_radps")
 #: RK4 sub-steps per piece of the predictor (each piece is at most one period long).
 PREDICTOR_SUBSTEPS = 8
 
+#: Step of the central differences of the law at the steady state [SI unit of each input].
+_FD_STEP = 1e-7
+
 #: Newton iterations allowed for the steady state.
 _NEWTON_ITERATIONS = 50
 
@@ -161,6 +164,9 @@ class LinearLoop:
         The law's outputs (LAW_OUTPUT_NAMES) at the steady state.
     timing : LoopTiming
         The timing the law was built for (it matters only with prediction).
+    kink_relative : float
+        How much the law's one-sided slopes differ at the steady state (the kinks of
+        ``|fp|`` and ``|h|``), relative to the slopes; the analysis uses their mean.
     """
 
     A: np.ndarray
@@ -171,6 +177,7 @@ class LinearLoop:
     steady_input_Nm: np.ndarray
     law_outputs: dict[str, float]
     timing: LoopTiming
+    kink_relative: float = 0.0
 
 
 def check_analysable(cpar: np.ndarray, motion: SteadyMotion) -> None:
@@ -263,7 +270,8 @@ def linearize_loop(cpar: np.ndarray, motion: SteadyMotion, timing: LoopTiming,
     -------
     LinearLoop
         Jacobians at the steady state (where ``u* = -d`` and the robot turns with the
-        reference at ``Omega``).
+        reference at ``Omega``): the plant's exact (CasADi), the law's the mean of its
+        one-sided slopes (:func:`_law_slopes`).
 
     Raises
     ------
@@ -282,15 +290,60 @@ def linearize_loop(cpar: np.ndarray, motion: SteadyMotion, timing: LoopTiming,
             "tau": timing.fraction_s}
     xi = _steady_state(fun, args, motion, d_count + 1)
     d = args["d"]
-    out = fun(xi=xi, u=-d, hist=np.tile(-d[:, None], (1, d_count + 1)), **args)
+    hist = np.tile(-d[:, None], (1, d_count + 1))
+    out = fun(xi=xi, u=-d, hist=hist, **args)
     from wmr_opt.control.smc import LAW_OUTPUT_NAMES
 
     law = dict(zip(LAW_OUTPUT_NAMES, np.array(out["law_out"]).ravel().tolist(), strict=True))
     _check_smooth(law, dict(zip(CONTROLLER_PARAM_NAMES, args["cpar"], strict=True)))
-    kh = np.array(out["Kh"]) if timing.predict else np.zeros((2, 2 * (d_count + 1)))
-    return LinearLoop(A=np.array(out["A"]), B=np.array(out["B"]), K_state=np.array(out["Kx"]),
-                      K_history=kh, steady_state=xi, steady_input_Nm=-d, law_outputs=law,
-                      timing=timing)
+    kx, kh, kink = _law_slopes(fun, xi, hist, args)
+    if not timing.predict:
+        kh = np.zeros((2, 2 * (d_count + 1)))
+    return LinearLoop(A=np.array(out["A"]), B=np.array(out["B"]), K_state=kx, K_history=kh,
+                      steady_state=xi, steady_input_Nm=-d, law_outputs=law, timing=timing,
+                      kink_relative=kink)
+
+
+def _law_slopes(fun: ca.Function, xi: np.ndarray, hist: np.ndarray, args: dict
+                ) -> tuple[np.ndarray, np.ndarray, float]:
+    """The law's slopes at the steady state: the mean of the one-sided derivatives.
+
+    The terms ``beta_max |fp|`` and ``beta_max |h|`` have a kink at the steady state
+    (``fp = h = 0`` there), so the law has two one-sided derivatives along some directions.
+    Their mean, from central differences, is the describing-function gain (the first
+    harmonic of ``|x|`` is zero); elsewhere it equals the exact Jacobian to O(step^2).
+
+    Returns
+    -------
+    K_state, K_history : numpy.ndarray
+        (2, 5) and (2, hist.size) [N m per unit].
+    kink_relative : float
+        Largest difference of the one-sided slopes relative to the slope's row norm.
+    """
+    u0 = np.array(fun(xi=xi, u=-args["d"], hist=hist, **args)["u_law"]).ravel()
+
+    def law_at(x: np.ndarray, h: np.ndarray) -> np.ndarray:
+        return np.array(fun(xi=x, u=-args["d"], hist=h, **args)["u_law"]).ravel()
+
+    plus, minus = [], []
+    for i in range(xi.size + hist.size):
+        step = _FD_STEP
+        if i < xi.size:
+            e = np.zeros(xi.size)
+            e[i] = step
+            up, down = law_at(xi + e, hist), law_at(xi - e, hist)
+        else:
+            e = np.zeros(hist.size)
+            e[i - xi.size] = step
+            eh = e.reshape(hist.shape, order="F")
+            up, down = law_at(xi, hist + eh), law_at(xi, hist - eh)
+        plus.append((up - u0) / step)
+        minus.append((u0 - down) / step)
+    plus_a, minus_a = np.array(plus).T, np.array(minus).T
+    slopes = 0.5 * (plus_a + minus_a)
+    scale = np.maximum(np.linalg.norm(slopes, axis=1, keepdims=True), 1e-300)
+    kink = float(np.max(np.abs(plus_a - minus_a) / scale))
+    return slopes[:, :xi.size], slopes[:, xi.size:], kink
 
 
 def _check_smooth(law: dict[str, float], c: dict[str, float]) -> None:

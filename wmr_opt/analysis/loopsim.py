@@ -33,6 +33,9 @@ class LoopSimResult:
         Frame instants (K,) [s].
     error_m : numpy.ndarray
         (K, N) position error ``|p - p_r|`` at the frame instants [m] (NaN after divergence).
+    path_error_m : numpy.ndarray
+        (K, N, 2) the position error along and across the reference heading
+        (``e_t, e_n``) [m] (NaN after divergence).
     diverged : numpy.ndarray
         (N,) whether the error exceeded the bound or became non-finite.
     final_state : numpy.ndarray
@@ -41,6 +44,7 @@ class LoopSimResult:
 
     t_s: np.ndarray
     error_m: np.ndarray
+    path_error_m: np.ndarray
     diverged: np.ndarray
     final_state: np.ndarray
 
@@ -48,6 +52,11 @@ class LoopSimResult:
         """(N,) largest error at or after ``after_s`` [s] (inf for a diverged sample)."""
         err = np.where(np.isfinite(self.error_m), self.error_m, np.inf)
         return np.max(err[self.t_s >= after_s], axis=0)
+
+    def deviation_m(self, steady_path_error_m: np.ndarray) -> np.ndarray:
+        """(K, N) distance of ``(e_t, e_n)`` from a steady offset (N, 2) [m] (inf: diverged)."""
+        dev = np.linalg.norm(self.path_error_m - steady_path_error_m[None, :, :], axis=2)
+        return np.where(np.isfinite(dev), dev, np.inf)
 
 
 def reference_matrix(reference: Trajectory, t_s: float, n: int) -> np.ndarray:
@@ -147,6 +156,7 @@ def simulate_sampled_loop(reference: Trajectory, inputs: LoopSimInputs, timing: 
     samples: list[np.ndarray] = []
     applied: list[np.ndarray] = []  # applied[j] = torque of frame j
     errors = np.full((frames, n), np.nan)
+    path_errors = np.full((frames, n, 2), np.nan)
     diverged = np.zeros(n, bool)
 
     def torque_of(j: int) -> np.ndarray:
@@ -169,6 +179,10 @@ def simulate_sampled_loop(reference: Trajectory, inputs: LoopSimInputs, timing: 
         err = np.hypot(q[:, 0] - r.x[0, 0], q[:, 1] - r.y[0, 0])
         diverged |= ~np.isfinite(err) | (err > error_bound_m)
         errors[k] = np.where(diverged, np.nan, err)
+        c, s = math.cos(r.phi[0, 0]), math.sin(r.phi[0, 0])
+        dx, dy = q[:, 0] - r.x[0, 0], q[:, 1] - r.y[0, 0]
+        along = np.stack([c * dx + s * dy, -s * dx + c * dy], axis=1)
+        path_errors[k] = np.where(diverged[:, None], np.nan, along)
         samples.append(q.copy())
         if k == frames - 1:
             break
@@ -178,8 +192,8 @@ def simulate_sampled_loop(reference: Trajectory, inputs: LoopSimInputs, timing: 
             u = applied[-1]
         q_next = _rk4(q_next, u, dist, inputs.plants, T - tau, max_step_s)
         q = np.where(diverged[:, None], q, q_next)
-    return LoopSimResult(t_s=np.arange(frames) * T, error_m=errors, diverged=diverged,
-                         final_state=q)
+    return LoopSimResult(t_s=np.arange(frames) * T, error_m=errors, path_error_m=path_errors,
+                         diverged=diverged, final_state=q)
 
 
 def state_from_path_frame(xi: np.ndarray, reference: Trajectory, t_s: float) -> np.ndarray:
