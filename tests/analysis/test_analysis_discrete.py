@@ -64,7 +64,10 @@ def test_prediction_cancels_the_latency_for_the_nominal_plant(latency, nominal, 
     plain = paper_problem(0.04, 0.0).linearize(nominal.as_vector(), zero)
     pred = paper_problem(0.04, latency, predict=True).linearize(nominal.as_vector(), zero)
     np.testing.assert_allclose(pred.steady_state, plain.steady_state, atol=1e-9)
-    np.testing.assert_allclose(_closed_poles(pred), _closed_poles(plain), atol=1e-6)
+    # the predictor is RK4 with T/8 steps, the plant exact: fast poles agree to ~1e-5
+    a, b = _closed_poles(pred), _closed_poles(plain)
+    np.testing.assert_allclose(a, b, atol=1e-5)
+    np.testing.assert_allclose(np.max(np.abs(a)), np.max(np.abs(b)), atol=1e-7)
 
 
 def test_prediction_does_not_cancel_for_another_plant(paper_problem, nominal):
