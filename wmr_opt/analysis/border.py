@@ -52,7 +52,7 @@ def _cached_loop(problem: LoopProblem, index: int) -> LinearLoop:
     return problem.linearize(plants.params[index], plants.disturbance_Nm[index])
 
 
-def _loop_at(problem: LoopProblem, index: int) -> LinearLoop:
+def loop_at(problem: LoopProblem, index: int) -> LinearLoop:
     """The linearised loop at corner ``index`` (without prediction, one per timing-free key)."""
     if problem.timing.predict:
         return _cached_loop(problem, index)
@@ -73,7 +73,7 @@ def rank_vertices(problem: LoopProblem) -> list[VertexRank]:
 
     ranks = []
     for i in range(len(vertex_plants(problem))):
-        loop = _loop_at(problem, i)
+        loop = loop_at(problem, i)
         plant = delayed_plant(loop.A, loop.B, loop.timing)
         Az, Bz, K = np.asarray(plant.A), np.asarray(plant.B), law_gain(loop)
         loops = [_channel_loop(Az, Bz, K, j) for j in range(2)] + [(Az, Bz, K)]
@@ -84,7 +84,7 @@ def rank_vertices(problem: LoopProblem) -> list[VertexRank]:
 
 def _meets(problem: LoopProblem, index: int, required: float) -> bool:
     try:
-        return meets_gain_margin(_loop_at(problem, index), required)
+        return meets_gain_margin(loop_at(problem, index), required)
     except ConfigError:  # no steady state in the layer there: treat as failing
         return False
 
@@ -99,32 +99,44 @@ def _bisect(passes: Callable[[float], bool], good: float, bad: float, tol: float
 
 
 def _crossing(passes: Callable[[float], bool], start: float, bolder: np.ndarray,
-              safer: np.ndarray, tol: float, geometric: bool) -> tuple[float, bool]:
+              safer: np.ndarray, tol: float, geometric: bool
+              ) -> tuple[float, bool, float]:
     """The border along a parameter, searched from ``start``.
 
     If ``start`` passes, the first failure along ``bolder`` (values moving away from
-    ``start`` towards less margin) is bracketed and bisected; otherwise the first pass
-    along ``safer``.
+    ``start`` towards less margin) is bracketed and bisected. Otherwise the first pass
+    along ``safer`` is; with ``safer`` empty, the first pass along ``bolder`` is the lower
+    end of a passing window whose upper end is then searched as from a passing start.
 
     Returns
     -------
-    value, bracketed : float, bool
+    value, bracketed, window_start : float, bool, float
         The last passing value; ``bracketed`` False when nothing fails along ``bolder``
-        (value = its end) or nothing passes along ``safer`` (value NaN).
+        (value = its end) or nothing passes (value NaN); ``window_start`` the first passing
+        value of a window that does not contain ``start`` (else ``start``).
     """
     if passes(start):
         good = start
         for x in bolder:
             if not passes(float(x)):
-                return _bisect(passes, good, float(x), tol, geometric), True
+                return _bisect(passes, good, float(x), tol, geometric), True, start
             good = float(x)
-        return good, False
+        return good, False, start
     bad = start
-    for x in safer:
+    if len(safer):
+        for x in safer:
+            if passes(float(x)):
+                return _bisect(passes, float(x), bad, tol, geometric), True, start
+            bad = float(x)
+        return math.nan, False, start
+    for i, x in enumerate(bolder):
         if passes(float(x)):
-            return _bisect(passes, float(x), bad, tol, geometric), True
+            low = _bisect(passes, float(x), bad, tol, geometric)
+            value, bracketed, _ = _crossing(passes, float(x), bolder[i + 1:], safer, tol,
+                                            geometric)
+            return value, bracketed, low
         bad = float(x)
-    return math.nan, False
+    return math.nan, False, start
 
 
 @dataclass(frozen=True)
@@ -140,11 +152,16 @@ class Border:
         The corner that limits it.
     bracketed : bool
         False when the search range did not contain the border.
+    window_start : float
+        Where the passing range starts when it does not contain the search's start (a
+        latency window: too little latency can also fail, the sampled loop's flip mode),
+        else the start itself.
     """
 
     value: float
     vertex: int
     bracketed: bool
+    window_start: float = 0.0
 
 
 def _border(make: Callable[[float], LoopProblem], start: float,
@@ -156,13 +173,13 @@ def _border(make: Callable[[float], LoopProblem], start: float,
     fails, the search is repeated with the criterion "every corner meets it" (exact, slower;
     the corner that failed last is tried first).
     """
-    value, bracketed = _crossing(lambda x: _meets(make(x), start_vertex, required), start,
-                                 grids[0], grids[1], tol, geometric)
+    value, bracketed, low = _crossing(lambda x: _meets(make(x), start_vertex, required),
+                                      start, grids[0], grids[1], tol, geometric)
     if math.isnan(value):
-        return Border(value, start_vertex, False)
+        return Border(value, start_vertex, False, math.nan)
     failing = [i for i in range(corners) if not _meets(make(value), i, required)]
     if not failing:
-        return Border(value, start_vertex, bracketed)
+        return Border(value, start_vertex, bracketed, low)
     order = [failing[0], start_vertex] + [i for i in range(corners)
                                           if i not in (failing[0], start_vertex)]
 
@@ -174,8 +191,8 @@ def _border(make: Callable[[float], LoopProblem], start: float,
                 return False
         return True
 
-    value, bracketed = _crossing(every_corner, start, grids[0], grids[1], tol, geometric)
-    return Border(value, order[0], bracketed)
+    value, bracketed, low = _crossing(every_corner, start, grids[0], grids[1], tol, geometric)
+    return Border(value, order[0], bracketed, low)
 
 
 def largest_latency(problem: LoopProblem, required: float = 2.0, max_latency_s: float = 0.5,
