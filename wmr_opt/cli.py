@@ -13,6 +13,7 @@ import sys
 import click
 
 from wmr_opt import __version__
+from wmr_opt.commands.analyze import analyze_command
 from wmr_opt.commands.calibrate import calibrate_command
 from wmr_opt.commands.deploy import deploy_group
 from wmr_opt.commands.localize import localize_command
@@ -38,6 +39,7 @@ cli.add_command(study_group)
 cli.add_command(calibrate_command)
 cli.add_command(localize_command)
 cli.add_command(deploy_group)
+cli.add_command(analyze_command)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -4,9 +4,10 @@ Each point (latency, boundary-layer scale) is linearised (predicted stable or no
 simulated from its steady state with a small perturbation of the lateral error, small
 enough that the law stays inside its boundary layers (the region the linearisation
 describes). The simulated verdict is the growth of the deviation from the steady offset:
-decayed below half the start (stable), grown beyond five times it or diverged (unstable),
-else undecided. The simulator is :func:`~wmr_opt.analysis.loopsim.simulate_sampled_loop`
-unless another with its signature is passed in (e.g. from the command layer).
+over the last quarter of the run below half that over the first quarter (stable); else
+diverged or above five times the initial perturbation (unstable); else undecided. The simulator is
+:func:`~wmr_opt.analysis.loopsim.simulate_sampled_loop` unless another with its signature
+is passed in (e.g. from the command layer).
 """
 
 from __future__ import annotations
@@ -49,6 +50,12 @@ def simulated_verdict(result: LoopSimResult, steady_path_error_m: np.ndarray,
                       start_deviation_m: float) -> list[str]:
     """``"stable"``, ``"unstable"`` or ``"undecided"`` per sample (see the module docstring).
 
+    Stable: the deviation from the steady offset over the last quarter of the run is below
+    half that over the first quarter (at least the initial perturbation), so that a
+    start-up transient of the simulator (e.g. no torque before the first frame) does not
+    count. Otherwise unstable: diverged, or still more than five times the initial
+    perturbation at the end.
+
     Parameters
     ----------
     result : LoopSimResult
@@ -59,14 +66,15 @@ def simulated_verdict(result: LoopSimResult, steady_path_error_m: np.ndarray,
         The size of the initial perturbation [m].
     """
     dev = result.deviation_m(steady_path_error_m)
-    tail = dev[int(0.75 * dev.shape[0]):]
-    worst_tail, worst = np.max(tail, axis=0), np.max(dev, axis=0)
+    quarter = max(1, dev.shape[0] // 4)
+    head = np.maximum(np.max(dev[:quarter], axis=0), start_deviation_m)
+    tail = np.max(dev[-quarter:], axis=0)
     out = []
     for i in range(dev.shape[1]):
-        if result.diverged[i] or worst[i] > GROWN * start_deviation_m:
-            out.append("unstable")
-        elif worst_tail[i] < DECAYED * start_deviation_m:
+        if tail[i] < DECAYED * head[i] and not result.diverged[i]:
             out.append("stable")
+        elif result.diverged[i] or tail[i] > GROWN * start_deviation_m:
+            out.append("unstable")
         else:
             out.append("undecided")
     return out

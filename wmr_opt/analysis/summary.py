@@ -70,7 +70,8 @@ def loop_report(loop: LinearLoop, poles: int = 4) -> dict[str, Any]:
 
 
 def _border_dict(border: Border, name: str, plants: Any) -> dict[str, Any]:
-    return {name: border.value, "vertex": border.vertex, "bracketed": border.bracketed,
+    window = {"window_start_s": border.window_start} if name == "latency_s" else {}
+    return {name: border.value, **window, "vertex": border.vertex, "bracketed": border.bracketed,
             "vertex_params": dict(zip(PARAMETER_NAMES, plants.params[border.vertex].tolist(),
                                       strict=True)),
             "vertex_disturbance_Nm": plants.disturbance_Nm[border.vertex].tolist()}
