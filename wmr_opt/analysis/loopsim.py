@@ -172,7 +172,7 @@ def simulate_sampled_loop(reference: Trajectory, inputs: LoopSimInputs, timing: 
             t_ref = j * T + L
         out = law(q_seen.T, reference_matrix(reference, t_ref, n), inputs.cpar.T,
                   inputs.plants.T, dist.T)
-        return np.array(np.hstack([out[0].T, out[1].T]))
+        return np.hstack([np.array(out[0]).T, np.array(out[1]).T])
 
     for k in range(frames):
         r = reference.evaluate(np.array([k * T]))
