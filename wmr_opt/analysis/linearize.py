@@ -192,7 +192,7 @@ def check_analysable(cpar: np.ndarray, motion: SteadyMotion) -> None:
         frame).
     """
     c = dict(zip(CONTROLLER_PARAM_NAMES, np.asarray(cpar, float), strict=True))
-    layers = (c["boundary_layer1"], c["boundary_layer2"])
+    layers = (float(c["boundary_layer1"]), float(c["boundary_layer2"]))
     if min(layers) <= 0:
         raise ConfigError(f"controller.boundary_layer: expected both > 0 for the linear "
                           f"analysis, got {list(layers)} (sign() switching is discontinuous "
@@ -200,7 +200,7 @@ def check_analysable(cpar: np.ndarray, motion: SteadyMotion) -> None:
     if motion.curvature_1pm != 0 and c["gamma1"] != c["gamma2"]:
         raise ConfigError(f"controller.gamma: expected gamma1 = gamma2 on a circle (else the "
                           f"error dynamics are periodic in the path frame), got "
-                          f"{[c['gamma1'], c['gamma2']]}")
+                          f"{[float(c['gamma1']), float(c['gamma2'])]}")
 
 
 def _steady_state(fun: ca.Function, args: dict, motion: SteadyMotion, width: int

@@ -23,7 +23,7 @@ from wmr_opt.analysis.border import (
     smallest_layer_scale,
     vertex_plants,
 )
-from wmr_opt.analysis.linearize import PATH_STATE_NAMES, LinearLoop
+from wmr_opt.analysis.linearize import PATH_STATE_NAMES, LinearLoop, check_analysable
 from wmr_opt.analysis.margins import loop_margins
 from wmr_opt.analysis.problem import LoopProblem
 from wmr_opt.config import json_ready
@@ -126,6 +126,7 @@ def analyze(problem: LoopProblem, plant: np.ndarray, disturbance_Nm: np.ndarray,
         ``borders`` (if asked), ``elapsed_s``; non-finite numbers as None.
     """
     start = time.perf_counter()
+    check_analysable(problem.cpar, problem.motion)
     t = problem.timing
     out: dict[str, Any] = {
         "timing": {"period_s": t.period_s, "latency_s": t.latency_s, "predict": t.predict,
