@@ -7,5 +7,5 @@ latency as a pure delay (:mod:`~wmr_opt.analysis.discrete`), and its poles and m
 (:mod:`~wmr_opt.analysis.margins`) give the stability borders over latency, boundary layer
 and gains at the worst vertex of the uncertainty box (:mod:`~wmr_opt.analysis.border`).
 :mod:`~wmr_opt.analysis.loopsim` is a plain nonlinear simulation to check the prediction.
-See docs/equations.md §7.
+See docs/equations.md §9.
 """

@@ -1,7 +1,7 @@
 """The linearised plant sampled at the update period, with the latency as a pure delay.
 
 With ``L = d T + tau`` (``0 <= tau < T``), the torque applied over ``[t_k, t_{k+1})`` is
-``u_{k-d-1}`` until ``t_k + tau`` and ``u_{k-d}`` after it, so (docs/equations.md §7.2)
+``u_{k-d-1}`` until ``t_k + tau`` and ``u_{k-d}`` after it, so (docs/equations.md §9.2)
 
     xi_{k+1} = Phi xi_k + Gamma_1 u_{k-d-1} + Gamma_0 u_{k-d}
     Phi = e^{A T},  Gamma_0 = int_0^{T - tau} e^{A s} ds B,

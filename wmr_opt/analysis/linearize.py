@@ -3,7 +3,7 @@
 On a circle or a line the law and the plant are equivariant under rotations and
 translations of the plane (for ``gamma1 = gamma2`` on a circle), so the tracking error
 written in the reference's path frame obeys time-invariant dynamics (docs/equations.md
-§7.1). Its state is ``xi = (e_t, e_n, dphi, v, w)``: the position error along and across
+§9.1). Its state is ``xi = (e_t, e_n, dphi, v, w)``: the position error along and across
 the reference heading [m], the heading error [rad], the speed [m/s] and the yaw rate
 [rad/s]. Everything here is a CasADi expression: the path-frame right-hand side, the law
 seen from the path frame, the nominal-model predictor over the latency, and their
@@ -65,7 +65,7 @@ def world_state_expr(xi: ca.SX, ref: ca.SX) -> ca.SX:
 
 def path_rhs_expr(xi: ca.SX, u: ca.SX, plant: ca.SX, d: ca.SX, ref: ca.SX, omega: ca.SX
                   ) -> ca.SX:
-    """``d xi / dt`` of the path-frame state (docs/equations.md §7.1).
+    """``d xi / dt`` of the path-frame state (docs/equations.md §9.1).
 
     ``e' = R(-phi_r) (v (cos phi, sin phi) - r_ref') - Omega J e``, ``dphi' = w - Omega``,
     ``v' = b1 (u1 + d1)``, ``w' = b2 (u2 + d2)``, with ``J`` the rotation by +90 deg.

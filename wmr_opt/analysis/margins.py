@@ -3,7 +3,7 @@
 The loop transfer at the torque input is ``G(z) = -K (zI - A_z)^{-1} B_z`` (the
 negative-feedback convention of python-control). Each torque channel ``u1``, ``u2`` is
 broken with the other channel closed (loop-at-a-time margins), and ``both`` scales the two
-channels together (docs/equations.md §7.3). Gain margins come from the closed-loop
+channels together (docs/equations.md §9.3). Gain margins come from the closed-loop
 eigenvalues (the loop has integrators, so python-control's polynomial crossing search is
 ill-conditioned at fast sampling); phase margins from python-control's frequency
 response on a dense grid up to the Nyquist frequency.

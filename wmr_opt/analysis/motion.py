@@ -1,7 +1,7 @@
 """Steady motion on a circle or a line, and the loop's timing: what the analysis linearises about.
 
 For uniform motion on a circle (or a line, curvature 0) the tracking-error dynamics are
-time-invariant in the frame that moves with the reference (docs/equations.md §7.1): the
+time-invariant in the frame that moves with the reference (docs/equations.md §9.1): the
 analysis works at one instant of a canonical reference, at the origin heading along +x.
 """
 
@@ -62,7 +62,7 @@ class SteadyMotion:
 
 @dataclass(frozen=True)
 class LoopTiming:
-    """Timing of the sampled, delayed loop (docs/equations.md §7.2).
+    """Timing of the sampled, delayed loop (docs/equations.md §9.2).
 
     Frame k is exposed at ``t_k = k T``; its torque is applied from ``t_k + L`` until the
     next update.
