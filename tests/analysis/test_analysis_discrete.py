@@ -79,3 +79,23 @@ def test_prediction_does_not_cancel_for_another_plant(paper_problem, nominal):
     a, b = _closed_poles(pred), _closed_poles(plain)
     assert a.shape != b.shape or np.max(np.abs(a - b)) > 1e-4
     assert isinstance(box_corner, PlantBatch)
+
+
+def test_multirate_loop_of_the_nominal_plant_is_the_ideal_tick_loop(nominal, paper_problem):
+    """The estimate carried with the nominal model is exact for the nominal plant (d = 0):
+    the monodromy has the poles of the ideal loop at the tick, over one frame period."""
+    import dataclasses
+
+    from wmr_opt.analysis.discrete import _zoh
+    from wmr_opt.analysis.multirate import frame_poles
+
+    problem = paper_problem(0.04, 0.053, predict=True)
+    problem = dataclasses.replace(problem, timing=dataclasses.replace(problem.timing,
+                                                                      law_period_s=0.001))
+    loop = problem.linearize(nominal.as_vector(), np.zeros(2))
+    A_h, B_h = _zoh(loop.A, loop.B, 0.001)
+    ideal = np.linalg.eigvals(np.linalg.matrix_power(A_h + B_h @ loop.K_state, 40))
+    poles = frame_poles(loop, loop.B_nominal, 0.001)
+    big = poles[np.abs(poles) > 1e-3]
+    np.testing.assert_allclose(np.sort(np.abs(big))[::-1], np.sort(np.abs(ideal))[::-1],
+                               rtol=1e-8)

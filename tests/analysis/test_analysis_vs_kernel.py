@@ -63,3 +63,21 @@ def test_issue_example_in_the_kernel():
     assert loop_margins(loop).min_gain_margin > 2.0
     metrics = faster.run(record=False).metrics
     assert not metrics["diverged"][0] and metrics["rms_error_m"][0] < 3e-3
+
+
+def test_kernel_prediction_is_the_multirate_loop(nominal, paper_problem):
+    """With predict the kernel runs the law every tick on the carried estimate: the
+    multi-rate linearisation (analysis.multirate) predicts its border."""
+    zero = np.zeros(2)
+    problem = paper_problem(0.04, 0.0, predict=True)
+    problem = dataclasses.replace(problem, timing=dataclasses.replace(problem.timing,
+                                                                      law_period_s=0.001))
+    plant = problem.box.vertices(nominal).params[5]  # lighter than the model
+    problem = problem.with_plants(PlantBatch(plant[None], zero[None]))
+    border = largest_latency(problem.with_layer_scale(0.5), 1.0, max_latency_s=0.4)
+    assert border.bracketed and 0.12 < border.value < 0.2
+    points = [(round(0.6 * border.value, 3), 0.5), (round(1.4 * border.value, 3), 0.5)]
+    results = check_points(problem, plant, zero, points, perturbation_m=1e-5,
+                           duration_s=10.0, simulator=kernel_simulator)
+    assert [r["predicted_stable"] for r in results] == [True, False]
+    assert [r["simulated"] for r in results] == ["stable", "unstable"]

@@ -54,9 +54,9 @@ def _cached_loop(problem: LoopProblem, index: int) -> LinearLoop:
 
 def loop_at(problem: LoopProblem, index: int) -> LinearLoop:
     """The linearised loop at corner ``index`` (without prediction, one per timing-free key)."""
-    if problem.timing.predict:
+    if problem.timing.uses_predictor:
         return _cached_loop(problem, index)
-    key = dataclasses.replace(problem, timing=LoopTiming(1.0))
+    key = dataclasses.replace(problem, timing=LoopTiming(1.0))  # the law ignores the timing
     return dataclasses.replace(_cached_loop(key, index), timing=problem.timing)
 
 
@@ -74,6 +74,14 @@ def rank_vertices(problem: LoopProblem) -> list[VertexRank]:
     ranks = []
     for i in range(len(vertex_plants(problem))):
         loop = loop_at(problem, i)
+        if loop.timing.multirate:
+            from wmr_opt.analysis import multirate
+
+            tick = loop.timing.law_period_s
+            gm = min(multirate.gain_margin(loop, loop.B_nominal, tick, ch)
+                     for ch in (0, 1, None))
+            ranks.append(VertexRank(i, gm, multirate.radius(loop, loop.B_nominal, tick)))
+            continue
         plant = delayed_plant(loop.A, loop.B, loop.timing)
         Az, Bz, K = np.asarray(plant.A), np.asarray(plant.B), law_gain(loop)
         loops = [_channel_loop(Az, Bz, K, j) for j in range(2)] + [(Az, Bz, K)]

@@ -143,6 +143,11 @@ def loop_margins_radius(loop: Any) -> float:
     """The spectral radius of a linearised loop (its largest closed-loop pole modulus)."""
     from wmr_opt.analysis.discrete import delayed_plant, law_gain
 
+    if loop.timing.multirate:
+        from wmr_opt.analysis.multirate import radius
+
+        return radius(loop, loop.B_nominal, loop.timing.law_period_s)
+
     plant = delayed_plant(loop.A, loop.B, loop.timing)
     closed = np.asarray(plant.A) + np.asarray(plant.B) @ law_gain(loop)
     return float(np.max(np.abs(np.linalg.eigvals(closed))))

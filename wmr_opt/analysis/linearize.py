@@ -23,6 +23,7 @@ from wmr_opt.analysis.motion import LoopTiming, SteadyMotion
 from wmr_opt.control.smc import CONTROLLER_PARAM_NAMES, REFERENCE_NAMES, control_law
 from wmr_opt.errors import ConfigError
 from wmr_opt.model.dynamics import reduced_rhs_expr
+from wmr_opt.model.params import b1_of, b2_of
 
 logger = logging.getLogger(__name__)
 
@@ -167,6 +168,8 @@ class LinearLoop:
     kink_relative : float
         How much the law's one-sided slopes differ at the steady state (the kinks of
         ``|fp|`` and ``|h|``), relative to the slopes; the analysis uses their mean.
+    B_nominal : numpy.ndarray or None
+        (5, 2) the nominal model's input Jacobian (the estimate carried between frames).
     """
 
     A: np.ndarray
@@ -178,6 +181,7 @@ class LinearLoop:
     law_outputs: dict[str, float]
     timing: LoopTiming
     kink_relative: float = 0.0
+    B_nominal: np.ndarray | None = None
 
 
 def check_analysable(cpar: np.ndarray, motion: SteadyMotion) -> None:
@@ -280,8 +284,8 @@ def linearize_loop(cpar: np.ndarray, motion: SteadyMotion, timing: LoopTiming,
         that does not exist, or one where the torque limit or the ``|p|`` guard is active.
     """
     check_analysable(cpar, motion)
-    d_count = timing.whole_periods if timing.predict else 0
-    fun = loop_functions(accel_estimate, d_count, timing.predict)
+    d_count = timing.whole_periods if timing.uses_predictor else 0
+    fun = loop_functions(accel_estimate, d_count, timing.uses_predictor)
     d_pred = np.zeros(2) if predictor_disturbance_Nm is None else predictor_disturbance_Nm
     args = {"plant": np.asarray(plant, float), "d": np.asarray(disturbance_Nm, float),
             "ref": motion.reference_vector(), "omega": motion.yaw_rate_radps,
@@ -297,11 +301,14 @@ def linearize_loop(cpar: np.ndarray, motion: SteadyMotion, timing: LoopTiming,
     law = dict(zip(LAW_OUTPUT_NAMES, np.array(out["law_out"]).ravel().tolist(), strict=True))
     _check_smooth(law, dict(zip(CONTROLLER_PARAM_NAMES, args["cpar"], strict=True)))
     kx, kh, kink = _law_slopes(fun, xi, hist, args)
-    if not timing.predict:
+    if not timing.uses_predictor:
         kh = np.zeros((2, 2 * (d_count + 1)))
+    nom = args["nominal"]
+    b_nominal = np.zeros((5, 2))
+    b_nominal[3, 0], b_nominal[4, 1] = b1_of(*nom), b2_of(*nom)
     return LinearLoop(A=np.array(out["A"]), B=np.array(out["B"]), K_state=kx, K_history=kh,
                       steady_state=xi, steady_input_Nm=-d, law_outputs=law, timing=timing,
-                      kink_relative=kink)
+                      kink_relative=kink, B_nominal=b_nominal)
 
 
 def _law_slopes(fun: ca.Function, xi: np.ndarray, hist: np.ndarray, args: dict

@@ -187,6 +187,8 @@ def loop_margins(loop: LinearLoop) -> LoopMargins:
     LoopMargins
         Poles (python-control ``poles`` of the ``feedback`` closed loop) and margins.
     """
+    if loop.timing.multirate:
+        return _multirate_margins(loop)
     plant = delayed_plant(loop.A, loop.B, loop.timing)
     Az, Bz = np.asarray(plant.A), np.asarray(plant.B)
     K = law_gain(loop)
@@ -204,6 +206,24 @@ def loop_margins(loop: LinearLoop) -> LoopMargins:
                        lower_gain_margin=lower, phase_margin_deg=pm, crossover_radps=wc)
 
 
+def _multirate_margins(loop: LinearLoop) -> LoopMargins:
+    """Poles (per frame period) and gain margins of the kernel's multi-rate loop.
+
+    Phase margins and lower gain margins are not computed for it (NaN).
+    """
+    from wmr_opt.analysis import multirate
+
+    tick = loop.timing.law_period_s
+    poles = multirate.frame_poles(loop, loop.B_nominal, tick)
+    upper = {name: multirate.gain_margin(loop, loop.B_nominal, tick, ch)
+             for name, ch in (("u1", 0), ("u2", 1), ("both", None))}
+    nan = {name: math.nan for name in LOOP_NAMES}
+    return LoopMargins(poles_z=poles, spectral_radius=float(np.max(np.abs(poles))),
+                       gain_margin=upper, lower_gain_margin=dict(nan),
+                       phase_margin_deg={"u1": math.nan, "u2": math.nan},
+                       crossover_radps={"u1": math.nan, "u2": math.nan})
+
+
 def meets_gain_margin(loop: LinearLoop, required: float, checks: int = 6) -> bool:
     """Whether the loop is stable for every gain factor in ``[1, required]`` on each loop.
 
@@ -219,6 +239,14 @@ def meets_gain_margin(loop: LinearLoop, required: float, checks: int = 6) -> boo
     checks : int
         Grid points per loop.
     """
+    if loop.timing.multirate:
+        from wmr_opt.analysis import multirate
+
+        tick = loop.timing.law_period_s
+        grid = np.geomspace(1.0, max(required, 1.0), checks)
+        gains = [np.array([k, 1.0]) for k in grid[1:]] + [np.array([1.0, k]) for k in grid[1:]]
+        gains += [np.array([k, k]) for k in grid]
+        return all(multirate.radius(loop, loop.B_nominal, tick, g) < 1.0 for g in gains)
     plant = delayed_plant(loop.A, loop.B, loop.timing)
     Az, Bz = np.asarray(plant.A), np.asarray(plant.B)
     K = law_gain(loop)

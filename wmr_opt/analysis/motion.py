@@ -76,11 +76,17 @@ class LoopTiming:
     predict : bool
         Whether the law sees the state predicted over L with the nominal model (and the
         reference at ``t_k + L``) instead of the state at ``t_k``.
+    law_period_s : float
+        0: the torque is held from each frame's arrival to the next (the law runs once per
+        frame). > 0 (with ``predict``): the law runs every ``law_period_s`` on the estimate
+        carried between frames with the nominal model, as the simulator's kernel does
+        (:mod:`wmr_opt.analysis.multirate`) [s].
     """
 
     period_s: float
     latency_s: float = 0.0
     predict: bool = False
+    law_period_s: float = 0.0
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.period_s) and self.period_s > 0):
@@ -89,6 +95,19 @@ class LoopTiming:
         if not (math.isfinite(self.latency_s) and self.latency_s >= 0):
             raise ConfigError(f"measurement.latency_s: expected a latency >= 0 s, got "
                               f"{self.latency_s}")
+        if self.law_period_s < 0 or (self.law_period_s > 0 and not self.predict):
+            raise ConfigError(f"analysis: a law period ({self.law_period_s} s) needs "
+                              f"prediction (the estimate carried between frames)")
+
+    @property
+    def multirate(self) -> bool:
+        """Whether the law runs between frames on the carried estimate (the kernel's way)."""
+        return self.law_period_s > 0
+
+    @property
+    def uses_predictor(self) -> bool:
+        """Whether the law's linearisation includes the predictor over the latency."""
+        return self.predict and not self.multirate
 
     @property
     def whole_periods(self) -> int:

@@ -47,7 +47,9 @@ def problem_of(scenario: Any) -> tuple[Any, list[str]]:
     """The analysis problem of a scenario, and notes on what it assumes.
 
     The update period is the camera's (``1 / camera_rate_hz``) with its latency, or, for
-    the ideal loop (``camera_rate_hz = 0``), the control period with no latency.
+    the ideal loop (``camera_rate_hz = 0``), the control period with no latency. With
+    ``predict`` the law runs every control period on the estimate carried between frames,
+    as the simulator's kernel runs it.
     """
     from wmr_opt.analysis.motion import LoopTiming
     from wmr_opt.analysis.problem import LoopProblem
@@ -55,7 +57,11 @@ def problem_of(scenario: Any) -> tuple[Any, list[str]]:
     notes = []
     meas, est = scenario.measurement, scenario.estimator
     if meas.camera:
-        timing = LoopTiming(1.0 / meas.camera_rate_hz, meas.latency_s, est.predict)
+        # with predict the kernel re-runs the law every control period on the carried
+        # estimate: that multi-rate loop is what is analysed (analysis.multirate)
+        law_period = scenario.controller.control_period_s if est.predict else 0.0
+        timing = LoopTiming(1.0 / meas.camera_rate_hz, meas.latency_s, est.predict,
+                            law_period)
         if est.kind != "ideal":
             notes.append(f'estimator.kind = "{est.kind}" is analysed as "ideal" (the exact '
                          f"state of each frame, delayed)")
