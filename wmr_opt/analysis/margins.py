@@ -242,11 +242,11 @@ def meets_gain_margin(loop: LinearLoop, required: float, checks: int = 6) -> boo
     if loop.timing.multirate:
         from wmr_opt.analysis import multirate
 
-        tick = loop.timing.law_period_s
+        tl = multirate.tick_loop(loop, loop.B_nominal, loop.timing.law_period_s)
         grid = np.geomspace(1.0, max(required, 1.0), checks)
-        gains = [np.array([k, 1.0]) for k in grid[1:]] + [np.array([1.0, k]) for k in grid[1:]]
-        gains += [np.array([k, k]) for k in grid]
-        return all(multirate.radius(loop, loop.B_nominal, tick, g) < 1.0 for g in gains)
+        gains = [np.array([k, k]) for k in grid]
+        gains += [np.array([k, 1.0]) for k in grid[1:]] + [np.array([1.0, k]) for k in grid[1:]]
+        return all(multirate.radius(tl, gain=g) < 1.0 for g in gains)
     plant = delayed_plant(loop.A, loop.B, loop.timing)
     Az, Bz = np.asarray(plant.A), np.asarray(plant.B)
     K = law_gain(loop)

@@ -24,6 +24,7 @@ The steady state is the held loop's (``u* = -d``); the nominal model's drift bet
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -31,70 +32,115 @@ from wmr_opt.analysis.discrete import _zoh
 from wmr_opt.analysis.linearize import LinearLoop
 
 
+@dataclass(frozen=True)
+class TickLoop:
+    """The per-tick matrices of one multi-rate loop (built once, reused for every gain).
+
+    Attributes
+    ----------
+    A_h, B_h : numpy.ndarray
+        The plant sampled at the tick (5, 5), (5, 2).
+    A_n, B_n : numpy.ndarray
+        The nominal model sampled at the tick.
+    K : numpy.ndarray
+        (2, 5) the law's slope.
+    period_ticks, latency_ticks : int
+        M and D.
+    """
+
+    A_h: np.ndarray
+    B_h: np.ndarray
+    A_n: np.ndarray
+    B_n: np.ndarray
+    K: np.ndarray
+    period_ticks: int
+    latency_ticks: int
+
+
+def tick_loop(loop: LinearLoop, B_nominal: np.ndarray, tick_s: float) -> TickLoop:
+    """The :class:`TickLoop` of a linearised loop at the tick ``tick_s`` [s]."""
+    M, D = ticks(loop.timing.period_s, loop.timing.latency_s, tick_s)
+    A_h, B_h = _zoh(loop.A, loop.B, tick_s)
+    A_n, B_n = _zoh(loop.A, B_nominal, tick_s)
+    return TickLoop(A_h, B_h, A_n, B_n, loop.K_state, M, D)
+
+
 def ticks(timing_period_s: float, latency_s: float, tick_s: float) -> tuple[int, int]:
     """``(M, D)``: the frame period and the latency in ticks (rounded, as the kernel does)."""
     return max(1, int(round(timing_period_s / tick_s))), int(round(latency_s / tick_s))
 
 
-def monodromy(loop: LinearLoop, B_nominal: np.ndarray, tick_s: float,
-              gain: float | np.ndarray = 1.0) -> np.ndarray:
+def monodromy(loop: LinearLoop | TickLoop, B_nominal: np.ndarray | None = None,
+              tick_s: float = 0.0, gain: float | np.ndarray = 1.0) -> np.ndarray:
     """The closed-loop map over one frame period, from the start of a frame's exposure tick.
 
     Parameters
     ----------
-    loop : LinearLoop
-        The linearised loop (its ``K_state`` is the law's slope; ``timing`` the camera's).
+    loop : LinearLoop or TickLoop
+        The linearised loop (its ``K_state`` is the law's slope; ``timing`` the camera's),
+        or its prepared tick matrices.
     B_nominal : numpy.ndarray
-        (5, 2) the nominal model's input Jacobian.
+        (5, 2) the nominal model's input Jacobian (with a LinearLoop).
     tick_s : float
-        The control period h [s].
+        The control period h [s] (with a LinearLoop).
     gain : float or numpy.ndarray
         Factor on the law's gain: a scalar, or (2,) one per torque channel.
 
     Returns
     -------
     numpy.ndarray
-        Square, of size ``12 + 5 F`` (``xi``, ``z``, ``u_prev``, F frame shadows).
+        Square, of size ``12 + 5 F`` (``xi``, ``z``, ``u_prev``, F frame shadows). The ticks
+        without an exposure or an arrival all have the same map, so the product is taken
+        with matrix powers.
     """
-    M, D = ticks(loop.timing.period_s, loop.timing.latency_s, tick_s)
+    tl = loop if isinstance(loop, TickLoop) else tick_loop(loop, B_nominal, tick_s)
+    M, D = tl.period_ticks, tl.latency_ticks
     frames = D // M + 1
-    A_h, B_h = _zoh(loop.A, loop.B, tick_s)
-    A_n, B_n = _zoh(loop.A, B_nominal, tick_s)
-    K = np.diag(np.broadcast_to(np.asarray(gain, float), (2,))) @ loop.K_state
-    size = 12 + 5 * frames
-    xi, z, up = slice(0, 5), slice(5, 10), slice(10, 12)
-
-    def shadow(f: int) -> slice:
-        return slice(12 + 5 * f, 17 + 5 * f)
-
-    total = np.eye(size)
-    for j in range(M):
-        step = np.zeros((size, size))  # carry z and the shadows one tick
-        step[xi, xi] = np.eye(5)
-        step[up, up] = np.eye(2)
-        for s in [z] + [shadow(f) for f in range(frames)]:
-            step[s, s] = A_n
-            step[s, up] = B_n
-        if j == 0:  # this period's frame is exposed (shadow slot 0 after the shift)
-            step = _assign(size, shadow(0), xi) @ step
-        # arrivals: the frame exposed D ticks ago, i.e. (j - D) % M == 0, in slot (D - j) / M
-        if (j - D) % M == 0:
-            step = _assign(size, z, shadow((D - j) // M)) @ step
-        law = np.eye(size)  # u = K z, then xi <- A_h xi + B_h u, u_prev <- u
-        law[xi, xi] = A_h
-        law[xi, z] = B_h @ K
-        law[up, :] = 0.0
-        law[up, z] = K
-        total = law @ step @ total
+    arrival_tick, arrival_slot = D % M, D // M
+    carry, law, size = _tick_maps(tl, gain, frames)
+    plain = law @ carry
+    expose = _assign(size, _shadow(0), slice(0, 5))
+    arrive = _assign(size, slice(5, 10), _shadow(arrival_slot))
+    if arrival_tick == 0:
+        total = law @ arrive @ expose @ carry
+        total = np.linalg.matrix_power(plain, M - 1) @ total
+    else:
+        total = law @ expose @ carry
+        total = np.linalg.matrix_power(plain, arrival_tick - 1) @ total
+        total = law @ arrive @ carry @ total
+        total = np.linalg.matrix_power(plain, M - 1 - arrival_tick) @ total
     # at the end of the period every shadow moves one slot older
     shift = np.eye(size)
     for f in range(frames - 1, 0, -1):
-        shift[shadow(f), :] = 0.0
-        shift[shadow(f), shadow(f - 1)] = np.eye(5)
-    if frames > 1:
-        shift[shadow(0), :] = 0.0
-        shift[shadow(0), shadow(0)] = np.eye(5)  # overwritten at the next exposure
+        shift[_shadow(f), :] = 0.0
+        shift[_shadow(f), _shadow(f - 1)] = np.eye(5)
     return shift @ total
+
+
+def _shadow(f: int) -> slice:
+    """The rows of frame shadow ``f`` (``f`` frame periods old) in the loop's state."""
+    return slice(12 + 5 * f, 17 + 5 * f)
+
+
+def _tick_maps(tl: TickLoop, gain: float | np.ndarray, frames: int
+               ) -> tuple[np.ndarray, np.ndarray, int]:
+    """``(carry, law, size)``: the estimate and shadows carried one tick; the law and plant."""
+    A_h, B_h, A_n, B_n = tl.A_h, tl.B_h, tl.A_n, tl.B_n
+    K = np.diag(np.broadcast_to(np.asarray(gain, float), (2,))) @ tl.K
+    size = 12 + 5 * frames
+    xi, z, up = slice(0, 5), slice(5, 10), slice(10, 12)
+    carry = np.zeros((size, size))
+    carry[xi, xi] = np.eye(5)
+    carry[up, up] = np.eye(2)
+    for s in [z] + [_shadow(f) for f in range(frames)]:
+        carry[s, s] = A_n
+        carry[s, up] = B_n
+    law = np.eye(size)  # u = K z, then xi <- A_h xi + B_h u, u_prev <- u
+    law[xi, xi] = A_h
+    law[xi, z] = B_h @ K
+    law[up, :] = 0.0
+    law[up, z] = K
+    return carry, law, size
 
 
 def _assign(size: int, target: slice, source: slice) -> np.ndarray:
@@ -105,8 +151,8 @@ def _assign(size: int, target: slice, source: slice) -> np.ndarray:
     return m
 
 
-def radius(loop: LinearLoop, B_nominal: np.ndarray, tick_s: float,
-           gain: float | np.ndarray = 1.0) -> float:
+def radius(loop: LinearLoop | TickLoop, B_nominal: np.ndarray | None = None,
+           tick_s: float = 0.0, gain: float | np.ndarray = 1.0) -> float:
     """Largest modulus of the monodromy's eigenvalues (< 1: stable)."""
     return float(np.max(np.abs(np.linalg.eigvals(monodromy(loop, B_nominal, tick_s, gain)))))
 
@@ -124,8 +170,10 @@ def gain_margin(loop: LinearLoop, B_nominal: np.ndarray, tick_s: float,
     Returns
     -------
     float
-        0 if unstable, inf if none up to ``limit``; scanned then bisected to 1e-4 relative.
+        0 if unstable, inf if none up to ``limit``; scanned then bisected to 1e-3 relative.
     """
+    tl = tick_loop(loop, B_nominal, tick_s)
+
     def factor(k: float) -> np.ndarray:
         g = np.ones(2)
         if channel is None:
@@ -134,16 +182,15 @@ def gain_margin(loop: LinearLoop, B_nominal: np.ndarray, tick_s: float,
             g[channel] = k
         return g
 
-    if radius(loop, B_nominal, tick_s) >= 1.0:
+    if radius(tl) >= 1.0:
         return 0.0
     lo = 1.0
-    for k in np.geomspace(1.0, limit, 61)[1:]:
-        if radius(loop, B_nominal, tick_s, factor(float(k))) >= 1.0:
+    for k in np.geomspace(1.0, limit, 41)[1:]:
+        if radius(tl, gain=factor(float(k))) >= 1.0:
             hi = float(k)
-            while abs(math.log(hi / lo)) > 1e-4:
+            while abs(math.log(hi / lo)) > 1e-3:
                 mid = math.sqrt(lo * hi)
-                lo, hi = (mid, hi) if radius(loop, B_nominal, tick_s,
-                                             factor(mid)) < 1.0 else (lo, mid)
+                lo, hi = (mid, hi) if radius(tl, gain=factor(mid)) < 1.0 else (lo, mid)
             return lo
         lo = float(k)
     return math.inf
