@@ -79,3 +79,15 @@ def test_a_thin_layer_fails_at_too_little_latency_in_both(nominal, paper_problem
                            [(0.0, 1.0), (0.01, 1.0), (0.02, 1.0)], perturbation_m=1e-5)
     assert [r["predicted_stable"] for r in results] == [False, True, False]
     assert [r["simulated"] for r in results] == ["unstable", "stable", "unstable"]
+
+
+def test_plain_simulation_refuses_the_multirate_prediction(nominal, paper_problem, paper_d):
+    import dataclasses
+
+    from wmr_opt.errors import ConfigError
+
+    problem = paper_problem(0.04, 0.04, predict=True)
+    problem = dataclasses.replace(problem, timing=dataclasses.replace(problem.timing,
+                                                                      law_period_s=0.001))
+    with pytest.raises(ConfigError, match="kernel"):
+        check_points(problem, nominal.as_vector(), paper_d, [(0.04, 1.0)])

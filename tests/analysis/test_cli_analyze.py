@@ -94,3 +94,14 @@ def test_bad_gain_margin_is_refused(tmp_path):
     res = CliRunner().invoke(cli, ["analyze", str(_scenario(tmp_path)), "--gain-margin",
                                    "0.5"])
     assert res.exit_code == 2 and "--gain-margin" in res.output
+
+
+def test_analyze_with_prediction_uses_the_kernels_multirate_loop(tmp_path):
+    path = _scenario(tmp_path, camera="camera_rate_hz = 25.0\nlatency_s = 0.04\n\n"
+                                      "[estimator]\npredict = true")
+    out = json.loads(_run(["analyze", str(path), "--json"]).output)
+    a = out["analysis"]
+    assert a["timing"]["predict"] is True
+    assert a["scenario_plant"]["stable"] and a["worst_vertex"]["stable"]
+    assert a["scenario_plant"]["gain_margin"]["both"] > 10  # the law runs at 1 kHz
+    assert a["borders"]["largest_latency"]["latency_s"] > 0.1

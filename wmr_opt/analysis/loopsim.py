@@ -19,6 +19,7 @@ import numpy as np
 
 from wmr_opt.analysis.motion import LoopTiming
 from wmr_opt.control.smc import REFERENCE_NAMES, control_law
+from wmr_opt.errors import ConfigError
 from wmr_opt.model.dynamics import rk4_step_expr
 from wmr_opt.trajectory import Trajectory
 
@@ -145,6 +146,10 @@ def simulate_sampled_loop(reference: Trajectory, inputs: LoopSimInputs, timing: 
     LoopSimResult
         Errors at the frame instants and divergence flags.
     """
+    if timing.multirate:
+        raise ConfigError("analysis.loopsim: simulates the law once per frame (the torque "
+                          "held); the multi-rate prediction (law_period_s > 0) runs only in "
+                          "the simulator's kernel")
     n = inputs.plants.shape[0]
     law = control_law(accel_estimate, True, True).map(n)
     T, L, d, tau = timing.period_s, timing.latency_s, timing.whole_periods, timing.fraction_s
