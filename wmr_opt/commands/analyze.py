@@ -62,6 +62,15 @@ def problem_of(scenario: Any) -> tuple[Any, list[str]]:
         law_period = scenario.controller.control_period_s if est.predict else 0.0
         timing = LoopTiming(1.0 / meas.camera_rate_hz, meas.latency_s, est.predict,
                             law_period)
+        h = scenario.controller.control_period_s
+        if abs(meas.latency_s / h - round(meas.latency_s / h)) > 1e-6:
+            notes.append(f"measurement.latency_s: the simulator rounds {meas.latency_s:g} s "
+                         f"to the control period ({round(meas.latency_s / h) * h:g} s); the "
+                         f"analysis uses {meas.latency_s:g} s")
+        if abs(1.0 / (meas.camera_rate_hz * h) - round(1.0 / (meas.camera_rate_hz * h))) > 1e-6:
+            notes.append("measurement.camera_rate_hz: the simulator rounds each frame's "
+                         "exposure to the control period (a jitter of up to half a period); "
+                         "the analysis uses the exact frame period")
         if est.kind != "ideal":
             notes.append(f'estimator.kind = "{est.kind}" is analysed as "ideal" (the exact '
                          f"state of each frame, delayed)")
@@ -95,6 +104,7 @@ def kernel_simulator(reference: Any, inputs: Any, timing: Any, duration_s: float
     from wmr_opt.sim.camera import CameraLoop
     from wmr_opt.sim.measurement import MeasurementModel, NoiseGrid
 
+    max_step_s = timing.law_period_s or max_step_s
     camera = CameraLoop(MeasurementModel(camera_rate_hz=1.0 / timing.period_s,
                                          latency_s=timing.latency_s),
                         EstimatorConfig(kind="ideal", predict=timing.predict),
