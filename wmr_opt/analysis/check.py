@@ -3,9 +3,9 @@
 Each point (latency, boundary-layer scale) is linearised (predicted stable or not) and
 simulated from its steady state with a small perturbation of the lateral error, small
 enough that the law stays inside its boundary layers (the region the linearisation
-describes). The simulated verdict is the growth of the deviation from the steady offset:
-over the last quarter of the run below half that over the first quarter (stable); else
-diverged or above five times the initial perturbation (unstable); else undecided. The simulator is
+describes). The simulated verdict (:func:`simulated_verdict`): the motion from frame to
+frame has died down by the end (stable); else diverged or far from the steady offset
+(unstable); else undecided. The simulator is
 :func:`~wmr_opt.analysis.loopsim.simulate_sampled_loop` unless another with its signature
 is passed in (e.g. from the command layer).
 """
@@ -26,9 +26,9 @@ from wmr_opt.analysis.loopsim import (
 from wmr_opt.analysis.problem import LoopProblem
 from wmr_opt.trajectory import CircleTrajectory, LineTrajectory, Trajectory
 
-#: The simulated verdict: deviation below this fraction of the start is "stable".
+#: The simulated verdict: frame-to-frame motion below this fraction of the start's is "stable".
 DECAYED = 0.5
-#: The simulated verdict: deviation above this multiple of the start is "unstable".
+#: The simulated verdict: a deviation above this multiple of the perturbation is "unstable".
 GROWN = 5.0
 
 Simulator = Callable[..., LoopSimResult]
@@ -50,11 +50,13 @@ def simulated_verdict(result: LoopSimResult, steady_path_error_m: np.ndarray,
                       start_deviation_m: float) -> list[str]:
     """``"stable"``, ``"unstable"`` or ``"undecided"`` per sample (see the module docstring).
 
-    Stable: the deviation from the steady offset over the last quarter of the run is below
-    half that over the first quarter (at least the initial perturbation), so that a
-    start-up transient of the simulator (e.g. no torque before the first frame) does not
-    count. Otherwise unstable: diverged, or still more than five times the initial
-    perturbation at the end.
+    Stable: the change of ``(e_t, e_n)`` from frame to frame over the last quarter of the
+    run is below half of what it was over the first quarter: the loop settles, on the
+    predicted steady offset or (where the estimate drifts between frames, as the kernel's
+    prediction does without a disturbance model) on a frame-periodic orbit near it; a
+    start-up transient of the simulator does not count against it. Otherwise unstable:
+    diverged, or more than five times the initial perturbation from the predicted steady
+    offset at the end.
 
     Parameters
     ----------
@@ -66,14 +68,17 @@ def simulated_verdict(result: LoopSimResult, steady_path_error_m: np.ndarray,
         The size of the initial perturbation [m].
     """
     dev = result.deviation_m(steady_path_error_m)
-    quarter = max(1, dev.shape[0] // 4)
-    head = np.maximum(np.max(dev[:quarter], axis=0), start_deviation_m)
-    tail = np.max(dev[-quarter:], axis=0)
+    steps = np.linalg.norm(np.diff(result.path_error_m, axis=0), axis=2)
+    steps = np.where(np.isfinite(steps), steps, np.inf)
+    quarter = max(1, steps.shape[0] // 4)
+    head = np.maximum(np.max(steps[:quarter], axis=0), 1e-15)
+    tail_steps = np.max(steps[-quarter:], axis=0)
+    tail_dev = np.max(dev[-quarter:], axis=0)
     out = []
     for i in range(dev.shape[1]):
-        if tail[i] < DECAYED * head[i] and not result.diverged[i]:
+        if tail_steps[i] < DECAYED * head[i] and not result.diverged[i]:
             out.append("stable")
-        elif result.diverged[i] or tail[i] > GROWN * start_deviation_m:
+        elif result.diverged[i] or tail_dev[i] > GROWN * start_deviation_m:
             out.append("unstable")
         else:
             out.append("undecided")
