@@ -190,7 +190,7 @@ def write_plot(problem: Any, scenario: Any, plot_dir: Path, required: float) -> 
 
     d = np.asarray(scenario.disturbance.constant_Nm, float)
     own = problem.with_plants(PlantBatch.single(scenario.robot, tuple(d)))
-    top = max(0.08, 2.0 * problem.timing.latency_s)
+    top = max(0.25 if problem.timing.predict else 0.08, 2.0 * problem.timing.latency_s)
     grid = stability_map(own, np.linspace(0.0, top, 41), np.geomspace(0.2, 5.0, 25), required)
     lat = np.round(np.linspace(0.0, top, 9), 3)  # the kernel rounds to 1 ms
     pts = [(float(x), float(s)) for x in lat for s in np.geomspace(0.25, 4.0, 5)]
