@@ -123,41 +123,48 @@ def nominal_rhs(z: ca.SX, u: ca.SX, beta_hat: ca.SX) -> ca.SX:
                       u[1] / beta_hat[1])
 
 
-def _rk4(z: ca.SX, u: ca.SX, beta_hat: ca.SX, h: ca.SX) -> ca.SX:
-    k1 = nominal_rhs(z, u, beta_hat)
-    k2 = nominal_rhs(z + 0.5 * h * k1, u, beta_hat)
-    k3 = nominal_rhs(z + 0.5 * h * k2, u, beta_hat)
-    k4 = nominal_rhs(z + h * k3, u, beta_hat)
-    return z + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+def _midpoint(z: ca.SX, u: ca.SX, beta_hat: ca.SX, h: ca.SX) -> ca.SX:
+    """One midpoint (RK2) step of the nominal model with the torque held.
+
+    The accelerations are constant over the step, so ``v`` and ``w`` are exact and the
+    position moves along the midpoint heading: the local error is O(h^3) (about 1e-12 m
+    at 1 ms and 0.1 m/s), with one sine and one cosine where RK4 takes four of each.
+    """
+    f = nominal_rhs(z, u, beta_hat)
+    v_mid, w_mid = z[3] + 0.5 * h * f[3], z[4] + 0.5 * h * f[4]
+    phi_mid = z[2] + 0.5 * h * w_mid
+    return ca.vertcat(z[0] + h * v_mid * ca.cos(phi_mid), z[1] + h * v_mid * ca.sin(phi_mid),
+                      z[2] + h * w_mid, z[3] + h * f[3], z[4] + h * f[4])
 
 
 @cache
 def nominal_step() -> ca.Function:
-    """One RK4 step of the nominal model: ``z+ = S(z[5], u[2], beta_hat[2], h)``.
+    """One midpoint step of the nominal model: ``z+ = S(z[5], u[2], beta_hat[2], h)``.
 
     ``u = (u1, u2) = (tau1 + tau2, tau1 - tau2)`` [N m] held over the step ``h`` [s];
     ``beta_hat = (1/b1, 1/b2)`` of the nominal model.
     """
     z, u, bh, h = ca.SX.sym("z", 5), ca.SX.sym("u", 2), ca.SX.sym("bh", 2), ca.SX.sym("h")
-    return ca.Function("nominal_step", [z, u, bh, h], [_rk4(z, u, bh, h)])
+    return ca.Function("nominal_step", [z, u, bh, h], [_midpoint(z, u, bh, h)])
 
 
 @cache
 def ekf_predict() -> ca.Function:
     """EKF time update over one control period.
 
-    ``(z+, P+) = F(z[5], P[15], u[2], beta_hat[2], noise[2], h)``: the mean by an RK4 step
-    of the nominal model, the covariance by ``A P A^T + Q`` with ``A = I + h df/dz`` and
+    ``(z+, P+) = F(z[5], P[15], u[2], beta_hat[2], noise[2], h)``: the mean by a midpoint
+    step of the nominal model, the covariance by ``A P A^T + Q`` with ``A`` the step's
+    Jacobian and
     ``Q = diag(0, 0, 0, qa^2 h, qw^2 h)``, ``noise = (qa, qw)``
     (:attr:`EstimatorConfig.accel_noise_mps2`, ``yaw_accel_noise_radps2``).
     """
     z, p, u = ca.SX.sym("z", 5), ca.SX.sym("P", N_P), ca.SX.sym("u", 2)
     bh, noise, h = ca.SX.sym("bh", 2), ca.SX.sym("noise", 2), ca.SX.sym("h")
-    a = ca.SX.eye(5) + h * ca.jacobian(nominal_rhs(z, u, bh), z)
+    z_next = _midpoint(z, u, bh, h)
+    a = ca.jacobian(z_next, z)  # of the step itself: it shares the step's sine and cosine
     q = ca.diag(ca.vertcat(0, 0, 0, noise[0] ** 2 * h, noise[1] ** 2 * h))
     p_next = a @ _full(p) @ a.T + q
-    return ca.Function("ekf_predict", [z, p, u, bh, noise, h],
-                       [_rk4(z, u, bh, h), _packed(p_next)])
+    return ca.Function("ekf_predict", [z, p, u, bh, noise, h], [z_next, _packed(p_next)])
 
 
 def _update(z: ca.SX, p: ca.SX, rows: tuple[int, ...], innovation: ca.SX, r: ca.SX,

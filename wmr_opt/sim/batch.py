@@ -243,6 +243,7 @@ def simulate_batch(
     backend: str = "auto",
     threads: int | None = None,
     progress: Callable[[int, int], None] | None = None,
+    block: int | None = None,
 ) -> BatchResult:
     """Simulate N closed loops in one vectorised run.
 
@@ -262,8 +263,11 @@ def simulate_batch(
     threads : int, optional
         Threads for the C backend (default: CPU count, at most one per 64 samples).
     progress : callable, optional
-        Called as ``progress(done_periods, total_periods)`` (NumPy backend only; the C
-        backend reports once at the end).
+        Called as ``progress(done, total)`` in control periods (the C backend reports
+        each finished block, as the share of the samples done).
+    block : int, optional
+        Samples per block of the C kernel (a multiple of 8; default
+        :func:`block_samples`). Results do not depend on it, nor on ``threads``.
 
     Returns
     -------
@@ -291,9 +295,7 @@ def simulate_batch(
     start = time.perf_counter()
     if kernel is not None:
         used = "c"
-        acc, q_end, trace_arr = _run_c(kernel, arrays, record, threads)
-        if progress is not None:
-            progress(arrays.n_periods, arrays.n_periods)
+        acc, q_end, trace_arr = _run_c(kernel, arrays, record, threads, block, progress)
     else:
         used = "numpy"
         acc, q_end, trace_arr = _run_numpy(settings.accel_estimate, arrays, record, progress,
@@ -444,58 +446,96 @@ def _with_camera(arrays: _KernelArrays, inputs: BatchInputs, settings: RunSettin
     return dataclasses.replace(arrays, opts=opts, camera=extra)
 
 
+#: Working set of one block of the C kernel [bytes]: about half the L2 cache of a core, so
+#: a block's state stays in cache over its whole time loop.
+BLOCK_BYTES = 1 << 20
+#: Largest block [samples].
+MAX_BLOCK = 4096
+
+
+def block_samples(arrays: _KernelArrays) -> int:
+    """Samples per block of the C kernel: a multiple of the SIMD width in ``BLOCK_BYTES``.
+
+    The kernel runs each block's whole time loop before the next block, so the cost per
+    sample does not grow with the batch (the state of all samples no longer streams
+    through memory at every step).
+    """
+    rows = (5 + len(kern.U_ROWS) + len(kern.ACC_NAMES) + arrays.cpar.shape[1] + 5 + 2 + 2)
+    if arrays.camera is not None:
+        rows += arrays.camera.work_rows + 1
+    block = (BLOCK_BYTES // (8 * rows)) // kern.LANES * kern.LANES
+    return int(min(MAX_BLOCK, max(kern.LANES, block)))
+
+
 def _run_c(kernel: kern.CompiledKernel, arrays: _KernelArrays, record: bool,
-           threads: int | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+           threads: int | None, block: int | None = None,
+           progress: Callable[[int, int], None] | None = None
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     import os
+    import threading
 
     a = arrays
-    n_periods, n_sub, step_s, table, wave = a.n_periods, a.n_sub, a.step_s, a.table, a.wave
-    params, dconst, damp, cpar, q0, opts = a.params, a.dconst, a.damp, a.cpar, a.q0, a.opts
-    n = q0.shape[0]
+    n = a.q0.shape[0]
+    if block is None:
+        block = block_samples(a)
+    if block < 1 or block % kern.LANES:
+        raise SimulationError(f"block: expected a positive multiple of {kern.LANES} samples, "
+                              f"got {block}")
+    # blocks on whole vectors, so a sample's lane does not depend on block or thread count
+    edges = [(lo, min(lo + block, n)) for lo in range(0, n, block)]
     if threads is None:
         threads = os.cpu_count() or 1
-    threads = max(1, min(threads, n // 64 if n >= 128 else 1))
-    # chunk edges on whole vectors, so a sample's lane does not depend on the thread count
-    bounds = (np.linspace(0, n / kern.LANES, threads + 1).round() * kern.LANES).astype(int)
-    bounds[-1] = n
-    bounds = np.unique(np.minimum(bounds, n))
+    threads = max(1, min(threads, len(edges)))
     acc_all = np.empty((len(kern.ACC_NAMES), n))
     q_all = np.empty((n, 5))
-    trace_all = np.empty((n_periods, len(kern.TRACE_NAMES), n)) if record else None
+    trace_all = np.empty((a.n_periods, len(kern.TRACE_NAMES), n)) if record else None
+    done = [0]
+    lock = threading.Lock()
 
-    def chunk(lo: int, hi: int) -> None:
-        m = hi - lo
-        # Pad to whole SIMD vectors and align: every sample then runs through the same
-        # vector code, so its result does not depend on its position in the batch.
-        mp = -(-m // kern.LANES) * kern.LANES
-        idx = np.minimum(np.arange(lo, lo + mp), hi - 1)
-        soa = {name: kern.aligned_copy(arr[idx].T) for name, arr in
-               (("pl", params), ("dc", dconst), ("da", damp), ("cp", cpar), ("q", q0))}
-        u = kern.aligned_copy(np.zeros((len(kern.U_ROWS), mp)))
-        acc = kern.aligned_copy(kern.initial_accumulators(mp))
-        tr = kern.aligned_copy(np.empty((n_periods, len(kern.TRACE_NAMES), mp))) \
-            if record else None
-        ptr = kern.as_pointer
-        args = [mp, n_periods, n_sub, step_s, ptr(table), ptr(wave), ptr(soa["pl"]),
-                ptr(soa["dc"]), ptr(soa["da"]), ptr(soa["cp"]), ptr(soa["q"]), ptr(u),
-                ptr(acc), ptr(opts), ptr(tr) if tr is not None else None]
-        if a.camera is not None:
-            c = a.camera
-            seeds = kern.aligned_copy(c.seeds[idx])
-            work = kern.aligned_copy(np.zeros((c.work_rows, mp)))
-            args += [ptr(seeds), ptr(c.schedule), ptr(c.grid), ptr(work)]
-        kernel(*args)
-        acc_all[:, lo:hi] = acc[:, :m]
-        q_all[lo:hi] = soa["q"][:, :m].T
-        if trace_all is not None:
-            trace_all[:, :, lo:hi] = tr[:, :, :m]
+    def run_block(lo: int, hi: int) -> None:
+        _run_block(kernel, a, lo, hi, acc_all, q_all, trace_all)
+        if progress is not None:
+            with lock:
+                done[0] += hi - lo
+                progress(a.n_periods * done[0] // n, a.n_periods)
 
     if threads == 1:
-        chunk(0, n)
+        for lo, hi in edges:
+            run_block(lo, hi)
     else:
         with ThreadPoolExecutor(max_workers=threads) as pool:  # ctypes releases the GIL
-            list(pool.map(chunk, bounds[:-1], bounds[1:]))
+            list(pool.map(lambda e: run_block(*e), edges))
     return acc_all, q_all, trace_all
+
+
+def _run_block(kernel: kern.CompiledKernel, a: _KernelArrays, lo: int, hi: int,
+               acc_all: np.ndarray, q_all: np.ndarray, trace_all: np.ndarray | None) -> None:
+    """Run samples ``lo:hi`` through the whole time loop; write their results in place."""
+    m = hi - lo
+    # Pad to whole SIMD vectors and align: every sample then runs through the same vector
+    # code, so its result does not depend on its position in the batch.
+    mp = -(-m // kern.LANES) * kern.LANES
+    idx = np.minimum(np.arange(lo, lo + mp), hi - 1)
+    soa = {name: kern.aligned_copy(arr[idx].T) for name, arr in
+           (("pl", a.params), ("dc", a.dconst), ("da", a.damp), ("cp", a.cpar), ("q", a.q0))}
+    u = kern.aligned_copy(np.zeros((len(kern.U_ROWS), mp)))
+    acc = kern.aligned_copy(kern.initial_accumulators(mp))
+    tr = kern.aligned_copy(np.empty((a.n_periods, len(kern.TRACE_NAMES), mp))) \
+        if trace_all is not None else None
+    ptr = kern.as_pointer
+    args = [mp, a.n_periods, a.n_sub, a.step_s, ptr(a.table), ptr(a.wave), ptr(soa["pl"]),
+            ptr(soa["dc"]), ptr(soa["da"]), ptr(soa["cp"]), ptr(soa["q"]), ptr(u),
+            ptr(acc), ptr(a.opts), ptr(tr) if tr is not None else None]
+    if a.camera is not None:
+        c = a.camera
+        seeds = kern.aligned_copy(c.seeds[idx])
+        work = kern.aligned_copy(np.zeros((c.work_rows, mp)))
+        args += [ptr(seeds), ptr(c.schedule), ptr(c.grid), ptr(work)]
+    kernel(*args)
+    acc_all[:, lo:hi] = acc[:, :m]
+    q_all[lo:hi] = soa["q"][:, :m].T
+    if trace_all is not None:
+        trace_all[:, :, lo:hi] = tr[:, :, :m]
 
 
 def _run_numpy(accel_estimate: str, arrays: _KernelArrays, record: bool,

@@ -67,12 +67,15 @@ OPTION_NAMES = (
 
 #: Per-sample rows of the work array before the two rings.
 STATE_ROWS = (*(f"z{j}" for j in range(5)), *(f"P{j}" for j in range(N_P)),
-              *(f"zl{j}" for j in range(5)), *(f"Pl{j}" for j in range(N_P)),
+              *(f"zr{j}" for j in range(5)), *(f"Pr{j}" for j in range(N_P)), "rinit",
               "lag_init", "has_est", "est_row", *(f"et{j}" for j in range(5)),
               "pv0", "pv1", "pv2", "pv_tick", "has_prev", "thR", "thL", "cR", "cL",
               "v_last", "w_last", "err", "has", "zero")
-#: Entries per frame slot: measured pose (3), true state (5), lost flag.
-FRAME_WIDTH = 9
+#: Entries per frame slot: measured pose (3), true state (5), lost flag, then the EKF's
+#: state (5), covariance (15) and initialised flag at the frame's exposure (the snapshot a
+#: late frame is fused into, with ``predict``).
+FRAME_WIDTH = 9 + 5 + N_P + 1
+_SNAP = 9
 #: Entries per tick slot: u1, u2 applied over the tick, encoder v, w over it.
 TICK_WIDTH = 4
 
@@ -168,6 +171,40 @@ def _camera_fuse(z: str, p: str, init_flag: str, prefix: str) -> str:
     return "\n".join([decl, upd, ini, *store])
 
 
+def _snapshot_rows() -> list[str]:
+    return [_frame(_SNAP + j) for j in range(5 + N_P + 1)]
+
+
+def _take_snapshot() -> str:
+    """C: the current EKF state, covariance and flag into frame ``slot_f``'s snapshot."""
+    src = _ws("z", 5) + _ws("P", N_P) + [_w("has_est")]
+    return "\n".join(f"{t} = {v};" for t, v in zip(_snapshot_rows(), src, strict=True))
+
+
+def _refresh_snapshot() -> str:
+    """C: the replayed state into snapshot ``slot_s`` (lanes whose arriving frame counts)."""
+    dst = [r.replace("slot_f", "slot_s") for r in _snapshot_rows()]
+    src = _ws("zr", 5) + _ws("Pr", N_P) + [_w("rinit")]
+    return "\n".join(f"{t} = (lost_now[i] > 0.5) ? {t} : {v};"
+                      for t, v in zip(dst, src, strict=True))
+
+
+def _restore_and_fuse() -> str:
+    """C: the replay buffer = frame ``slot_f``'s snapshot with the frame fused into it."""
+    snap = _snapshot_rows()
+    rows = _ws("zr", 5) + _ws("Pr", N_P) + [_w("rinit")]
+    lines = [f"{t} = {v};" for t, v in zip(rows, snap, strict=True)]
+    return "\n".join(lines) + "\n" + _camera_fuse("zr", "Pr", "rinit", "rf_")
+
+
+def _adopt_replay() -> str:
+    """C: the current EKF state = the replayed one, where the arriving frame counts."""
+    src = _ws("zr", 5) + _ws("Pr", N_P) + [_w("rinit")]
+    dst = _ws("z", 5) + _ws("P", N_P) + [_w("has_est")]
+    return "\n".join(f"{t} = ({_frame(8)} > 0.5) ? {t} : {v};"
+                      for t, v in zip(dst, src, strict=True))
+
+
 def _frame_estimate() -> str:
     """C: the ideal / differentiate estimate of frame ``slot_f`` into ``z`` (not if lost)."""
     pose = [_frame(0), _frame(1), _frame(2)]
@@ -257,7 +294,7 @@ void wmr_simulate_camera(int64_t n, int64_t n_periods, int64_t n_sub, double h,
     const int ekf = kind > 1.5, pred = predict > 0.5;
     /* without prediction the ideal/differentiate estimate describes its exposure time */
     const int old_est = (!ekf && !pred);
-    int64_t lag_tick = -1, shared_row = 0;
+    int64_t shared_row = 0;
     for (int64_t i = 0; i < n; i++) {
         ${v_last} = q[3 * n + i];
         ${w_last} = q[4 * n + i];
@@ -332,6 +369,12 @@ void wmr_simulate_camera(int64_t n, int64_t n_periods, int64_t n_sub, double h,
                 ${frame7} = q[4 * n + i];
                 ${frame8} = (u5 < drop_p) ? 1.0 : 0.0;
             }
+            if (ekf && pred) {
+                #pragma omp simd
+                for (int64_t i = 0; i < n; i++) {
+                    ${take_snapshot}
+                }
+            }
         }
         /* 3. a frame arrives */
         if (f_arr >= 0) {
@@ -339,25 +382,31 @@ void wmr_simulate_camera(int64_t n, int64_t n_periods, int64_t n_sub, double h,
             const double e_tick = (double)e_arr;
             shared_row = e_arr;
             if (ekf && pred) {
-                for (int64_t j = lag_tick + 1; j <= e_arr && lag_tick >= 0; j++) {
-                    const int64_t slot_j = j % n_tick_slots;
-                    #pragma omp simd
-                    for (int64_t i = 0; i < n; i++) {
-                        ${propagate_lag}
-                    }
-                }
+                /* fuse the frame into the state at its exposure, then replay to now,
+                   refreshing the snapshots of later frames on the way */
                 #pragma omp simd
                 for (int64_t i = 0; i < n; i++) {
-                    ${fuse_lag}
-                    ${copy_lag}
+                    ${restore_and_fuse}
                 }
-                lag_tick = e_arr;
+                const double *lost_now = work + (FR + slot_f * ${frame_width} + 8) * n;
                 for (int64_t j = e_arr + 1; j <= k; j++) {
                     const int64_t slot_j = j % n_tick_slots;
                     #pragma omp simd
                     for (int64_t i = 0; i < n; i++) {
                         ${propagate_replay}
                     }
+                    const int64_t f_j = (int64_t)sched[3 * j];
+                    if (f_j >= 0) {
+                        const int64_t slot_s = f_j % n_frames_slots;
+                        #pragma omp simd
+                        for (int64_t i = 0; i < n; i++) {
+                            ${refresh_snapshot}
+                        }
+                    }
+                }
+                #pragma omp simd
+                for (int64_t i = 0; i < n; i++) {
+                    ${adopt_replay}
                 }
             } else if (ekf) {
                 #pragma omp simd
@@ -481,10 +530,6 @@ def c_source(accel_estimate: str, blend: bool = True, arrival: bool = True) -> s
                 *(f"((has > 0.5) ? {z} : NAN)" for z in _ws("z", 5)))
     trace_body = "\n".join(f"trace[(k * {len(TRACE_NAMES)} + {j}) * n + i] = {value};"
                            for j, value in enumerate(channels))
-    copy_lag = "\n".join(f"{t} = ({_w('lag_init')} > 0.5) ? {s} : {t};" for t, s in
-                         zip(_ws("z", 5) + _ws("P", N_P), _ws("zl", 5) + _ws("Pl", N_P),
-                             strict=True))
-    copy_lag += f"\n{_w('has_est')} = {_w('lag_init')};"
     fields = {
         "variant": control_law(accel_estimate, blend, arrival).name(),
         "state_rows": len(STATE_ROWS), "frame_width": FRAME_WIDTH, "n_ref": N_REF,
@@ -493,10 +538,9 @@ def c_source(accel_estimate: str, blend: bool = True, arrival: bool = True) -> s
         "tick_v": _tick(2, "slot_k"), "tick_w": _tick(3, "slot_k"),
         "propagate_now": _propagate("z", "P", "slot_k", f"{_w('has_est')} > 0.5", "pn_"),
         "nominal_now": _nominal("z", "slot_k", f"{_w('has_est')} > 0.5", "nn_"),
-        "propagate_lag": _propagate("zl", "Pl", "slot_j", f"{_w('lag_init')} > 0.5", "pl_"),
-        "fuse_lag": _camera_fuse("zl", "Pl", "lag_init", "fl_"),
-        "copy_lag": copy_lag,
-        "propagate_replay": _propagate("z", "P", "slot_j", f"{_w('has_est')} > 0.5", "pr_"),
+        "restore_and_fuse": _restore_and_fuse(), "take_snapshot": _take_snapshot(),
+        "refresh_snapshot": _refresh_snapshot(), "adopt_replay": _adopt_replay(),
+        "propagate_replay": _propagate("zr", "Pr", "slot_j", f"{_w('rinit')} > 0.5", "pr_"),
         "fuse_now": _camera_fuse("z", "P", "lag_init", "fn_"),
         "has_est": _w("has_est"), "lag_init": _w("lag_init"), "est_row": _w("est_row"),
         "frame_estimate": _frame_estimate(),
