@@ -8,9 +8,10 @@ Three estimators (docs/camera_loop.md):
     The camera pose, with speed and yaw rate from finite differences of the last two
     received poses: the naive baseline.
 ``"ekf"``
-    An extended Kalman filter on ``z = (x, y, phi, v, w)``: it predicts with the nominal
-    model and the torques sent, corrects with the wheel-encoder speeds every control
-    period and with each camera pose: the standard odometry + absolute-pose fusion.
+    An extended Kalman filter on ``z = (x, y, phi, v, w)``: its mean moves with the
+    nominal model and the torques sent every control period; every ``ekf_period_s`` its
+    covariance is propagated and it corrects with the wheel-encoder speeds over that period;
+    and with each camera pose: the standard odometry + absolute-pose fusion.
 
 With ``predict = true`` the estimate is carried over the latency to the time the torque
 is applied: the frame's estimate is propagated with the nominal model and the torques
@@ -65,6 +66,10 @@ class EstimatorConfig:
         EKF: prior standard deviation of v at the first frame [m/s].
     initial_yaw_rate_std_radps : float
         EKF: prior standard deviation of w at the first frame [rad/s].
+    ekf_period_s : float
+        EKF: period of its covariance step and encoder update [s], rounded to a whole
+        number of control periods; the mean moves with the nominal model every control
+        period. Speeds from counts over a longer period are less quantised.
     """
 
     kind: str = key("ideal", "string", choices=ESTIMATOR_KINDS,
@@ -88,6 +93,9 @@ class EstimatorConfig:
     initial_yaw_rate_std_radps: float = key(1.0, "number", unit="rad/s", minimum=0,
                                             exclusive=True,
                                             help="EKF prior std of w at the first frame")
+    ekf_period_s: float = key(0.005, "number", unit="s", minimum=0, exclusive=True,
+                              help="EKF covariance and encoder update period (rounded to "
+                                   "the control period; the mean moves every period)")
 
     def __post_init__(self) -> None:
         check_fields(self, "estimator")
@@ -149,22 +157,23 @@ def nominal_step() -> ca.Function:
 
 
 @cache
-def ekf_predict() -> ca.Function:
-    """EKF time update over one control period.
+def ekf_covariance_step() -> ca.Function:
+    """EKF covariance time update over one filter period ``h``.
 
-    ``(z+, P+) = F(z[5], P[15], u[2], beta_hat[2], noise[2], h)``: the mean by a midpoint
-    step of the nominal model, the covariance by ``A P A^T + Q`` with ``A`` the step's
-    Jacobian and
+    ``P+ = F(z[5], P[15], noise[2], h) = A P A^T + Q`` with ``A = I + h df/dz`` at ``z``
+    (the nominal model; its Jacobian does not depend on the torques) and
     ``Q = diag(0, 0, 0, qa^2 h, qw^2 h)``, ``noise = (qa, qw)``
-    (:attr:`EstimatorConfig.accel_noise_mps2`, ``yaw_accel_noise_radps2``).
+    (:attr:`EstimatorConfig.accel_noise_mps2`, ``yaw_accel_noise_radps2``). The mean moves
+    every control period by :func:`nominal_step`; the covariance and the encoder update
+    every :attr:`EstimatorConfig.ekf_period_s`.
     """
-    z, p, u = ca.SX.sym("z", 5), ca.SX.sym("P", N_P), ca.SX.sym("u", 2)
-    bh, noise, h = ca.SX.sym("bh", 2), ca.SX.sym("noise", 2), ca.SX.sym("h")
-    z_next = _midpoint(z, u, bh, h)
-    a = ca.jacobian(z_next, z)  # of the step itself: it shares the step's sine and cosine
+    z, p = ca.SX.sym("z", 5), ca.SX.sym("P", N_P)
+    noise, h = ca.SX.sym("noise", 2), ca.SX.sym("h")
+    u0 = ca.SX.zeros(2)
+    a = ca.SX.eye(5) + h * ca.jacobian(nominal_rhs(z, u0, ca.DM.ones(2)), z)
     q = ca.diag(ca.vertcat(0, 0, 0, noise[0] ** 2 * h, noise[1] ** 2 * h))
-    p_next = a @ _full(p) @ a.T + q
-    return ca.Function("ekf_predict", [z, p, u, bh, noise, h], [z_next, _packed(p_next)])
+    return ca.Function("ekf_covariance_step", [z, p, noise, h],
+                       [_packed(a @ _full(p) @ a.T + q)])
 
 
 def _update(z: ca.SX, p: ca.SX, rows: tuple[int, ...], innovation: ca.SX, r: ca.SX,
@@ -183,10 +192,11 @@ def _update(z: ca.SX, p: ca.SX, rows: tuple[int, ...], innovation: ca.SX, r: ca.
 
 @cache
 def ekf_encoder_update() -> ca.Function:
-    """EKF update with the wheel-encoder speeds of the last control period.
+    """EKF update with the wheel-encoder speeds of the last filter period.
 
     ``(z+, P+) = E(z[5], P[15], meas[2], var[2], gate)``: ``meas`` the measured ``v, w``
-    [m/s, rad/s], ``var`` their variances (quantisation), ``gate`` 1 to apply, 0 to skip.
+    [m/s, rad/s] (count increments over the period), ``var`` their variances
+    (quantisation, :func:`encoder_speed_variances`), ``gate`` 1 to apply, 0 to skip.
     """
     z, p, meas = ca.SX.sym("z", 5), ca.SX.sym("P", N_P), ca.SX.sym("meas", 2)
     var, gate = ca.SX.sym("var", 2), ca.SX.sym("gate")

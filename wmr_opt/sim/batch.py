@@ -24,7 +24,7 @@ from wmr_opt.model.params import PlantBatch
 from wmr_opt.sim import camera_kernel as cam
 from wmr_opt.sim import kernel as kern
 from wmr_opt.sim.accumulators import SIGNAL_NAMES, updated
-from wmr_opt.sim.camera import CameraLoop, camera_options, frame_schedule
+from wmr_opt.sim.camera import CameraLoop, camera_options, filter_ticks, frame_schedule
 from wmr_opt.sim.metrics import finalize
 from wmr_opt.trajectory import ReferenceSample, Trajectory
 
@@ -429,7 +429,8 @@ def _with_camera(arrays: _KernelArrays, inputs: BatchInputs, settings: RunSettin
 
     loop = settings.camera
     schedule = frame_schedule(arrays.n_periods, settings.control_period_s,
-                              loop.measurement.camera_rate_hz, loop.measurement.latency_s)
+                              loop.measurement.camera_rate_hz, loop.measurement.latency_s,
+                              filter_ticks(loop.estimator, settings.control_period_s))
     if inputs.noise_seed is None:
         seeds = np.arange(n, dtype=float)
     else:

@@ -83,7 +83,7 @@ class FrameSchedule:
 
 
 def frame_schedule(n_periods: int, control_period_s: float, camera_rate_hz: float,
-                   latency_s: float) -> FrameSchedule:
+                   latency_s: float, filter_ticks: int = 1) -> FrameSchedule:
     """Exposure and arrival ticks of the frames of a run.
 
     Parameters
@@ -96,6 +96,8 @@ def frame_schedule(n_periods: int, control_period_s: float, camera_rate_hz: floa
         Frames per second (at most one per tick).
     latency_s : float
         Exposure to torque [s], rounded to the tick.
+    filter_ticks : int
+        The EKF's filter period in ticks (its encoder update reaches that far back).
     """
     ticks_per_frame = 1.0 / (camera_rate_hz * control_period_s)
     if ticks_per_frame < 1.0 - 1e-9:
@@ -116,7 +118,12 @@ def frame_schedule(n_periods: int, control_period_s: float, camera_rate_hz: floa
     in_flight = np.searchsorted(exposure, arrival, side="right") - np.arange(len(exposure))
     gaps = np.diff(exposure) if len(exposure) > 1 else np.array([1])
     return FrameSchedule(np.ascontiguousarray(table), int(in_flight.max()) + 1,
-                         int(gaps.max()) + lat + 2, lat)
+                         int(gaps.max()) + lat + 2 + filter_ticks, lat)
+
+
+def filter_ticks(estimator: EstimatorConfig, control_period_s: float) -> int:
+    """The EKF's filter period in control periods (at least 1)."""
+    return max(1, int(round(estimator.ekf_period_s / control_period_s)))
 
 
 def camera_options(loop: CameraLoop, schedule: FrameSchedule, control_period_s: float,
@@ -128,9 +135,10 @@ def camera_options(loop: CameraLoop, schedule: FrameSchedule, control_period_s: 
     head_std = (math.radians(e.camera_heading_std_deg) if e.camera_heading_std_deg > 0
                 else m.heading_noise_rad)
     pos_std, head_std = max(pos_std, _MIN_POSITION_STD_M), max(head_std, _MIN_HEADING_STD_RAD)
+    ticks = filter_ticks(e, control_period_s)
     if m.encoder_counts_per_rev > 0:
         enc_v, enc_w = encoder_speed_variances(m.encoder_counts_per_rev, loop.r_hat_m,
-                                               loop.b_hat_m, control_period_s)
+                                               loop.b_hat_m, ticks * control_period_s)
     else:
         enc_v = enc_w = 1.0
     values = {
@@ -146,5 +154,6 @@ def camera_options(loop: CameraLoop, schedule: FrameSchedule, control_period_s: 
         **dict(zip(("grid_x0_m", "grid_y0_m", "grid_dx_m", "grid_dy_m", "grid_nx", "grid_ny"),
                    loop.grid.header(), strict=True)),
         "frame_slots": float(schedule.frame_slots), "tick_slots": float(schedule.tick_slots),
+        "filter_period": float(ticks),
     }
     return np.array([values[name] for name in OPTION_NAMES], dtype=float)

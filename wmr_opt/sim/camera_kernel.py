@@ -34,9 +34,9 @@ from wmr_opt.control.estimator import (
     N_P,
     differentiated_state,
     ekf_camera_update,
+    ekf_covariance_step,
     ekf_encoder_update,
     ekf_initial,
-    ekf_predict,
     estimate_errors,
     nominal_step,
 )
@@ -63,20 +63,20 @@ OPTION_NAMES = (
     "drop_probability", "heading_std_rad", "seed", "r_hat_m", "b_hat_m", "ekf_pos_var_m2",
     "ekf_head_var_rad2", "accel_noise", "yaw_accel_noise", "prior_v_mps", "prior_w_radps",
     "enc_var_v", "enc_var_w", "grid_x0_m", "grid_y0_m", "grid_dx_m", "grid_dy_m", "grid_nx",
-    "grid_ny", "frame_slots", "tick_slots")
+    "grid_ny", "frame_slots", "tick_slots", "filter_period")
 
 #: Per-sample rows of the work array before the two rings.
 STATE_ROWS = (*(f"z{j}" for j in range(5)), *(f"P{j}" for j in range(N_P)),
               *(f"zr{j}" for j in range(5)), *(f"Pr{j}" for j in range(N_P)), "rinit",
               "lag_init", "has_est", "est_row", *(f"et{j}" for j in range(5)),
-              "pv0", "pv1", "pv2", "pv_tick", "has_prev", "thR", "thL", "cR", "cL",
+              "pv0", "pv1", "pv2", "pv_tick", "has_prev", "thR", "thL",
               "v_last", "w_last", "err", "has", "zero")
 #: Entries per frame slot: measured pose (3), true state (5), lost flag, then the EKF's
 #: state (5), covariance (15) and initialised flag at the frame's exposure (the snapshot a
 #: late frame is fused into, with ``predict``).
 FRAME_WIDTH = 9 + 5 + N_P + 1
 _SNAP = 9
-#: Entries per tick slot: u1, u2 applied over the tick, encoder v, w over it.
+#: Entries per tick slot: u1, u2 applied over the tick, the encoders' counts at its end.
 TICK_WIDTH = 4
 
 
@@ -119,23 +119,35 @@ def _dense(fn: ca.Function) -> ca.Function:
     return ca.Function(fn.name(), ins, outs)
 
 
-def _propagate(z: str, p: str, slot: str, mask: str, prefix: str) -> str:
-    """C: carry the EKF state ``z``/``P`` rows one tick with the inputs of tick ``slot``."""
+def _propagate(z: str, p: str, slot: str, mask: str, prefix: str, full: bool) -> str:
+    """C: carry the EKF ``z``/``P`` rows one tick with the inputs of tick ``slot``.
+
+    The mean by the nominal model every tick; with ``full`` (a filter tick) also the
+    covariance over the filter period and the encoder update with the count increments
+    over it (from ``filter_period`` ticks before tick ``slot``).
+    """
     zin, pin = _ws(z, 5), _ws(p, N_P)
     zt = [f"{prefix}z{j}" for j in range(5)]
-    pt = [f"{prefix}p{j}" for j in range(N_P)]
-    tmp = [f"{prefix}e{j}" for j in range(5)], [f"{prefix}f{j}" for j in range(N_P)]
     u = [_tick(0, slot), _tick(1, slot)]
     bh = ["cp[10 * n + i]", "cp[11 * n + i]"]
-    pred = _block(_dense(ekf_predict()), [zin, pin, u, bh, ["qa", "qw"], ["dt"]], [zt, pt],
-                  prefix + "a")
+    mean = _block(_dense(nominal_step()), [zin, u, bh, ["dt"]], [zt], prefix + "m")
+    if not full:
+        store = [f"{t} = ({mask}) ? {m} : {t};" for t, m in zip(zin, zt, strict=True)]
+        return "\n".join(["double " + ", ".join(zt) + ";", mean, *store])
+    pt = [f"{prefix}p{j}" for j in range(N_P)]
+    tmp = [f"{prefix}e{j}" for j in range(5)], [f"{prefix}f{j}" for j in range(N_P)]
+    old = f"(({slot}) + n_tick_slots - filter_period) % n_tick_slots"
+    d_r, d_l = f"({_tick(2, slot)} - {_tick(2, old)})", f"({_tick(3, slot)} - {_tick(3, old)})"
+    meas = [f"enc_scale * ({d_r} + {d_l})", f"enc_scale * ({d_r} - {d_l}) / b_hat"]
+    cov = _block(_dense(ekf_covariance_step()), [zt, pin, ["qa", "qw"], ["filter_h"]], [pt],
+                 prefix + "c")
     enc = _block(_dense(ekf_encoder_update()),
-                 [zt, pt, [_tick(2, slot), _tick(3, slot)], ["enc_var_v", "enc_var_w"],
-                  ["enc_gate"]], [tmp[0], tmp[1]], prefix + "b")
+                 [zt, pt, meas, ["enc_var_v", "enc_var_w"], ["enc_gate"]],
+                 [tmp[0], tmp[1]], prefix + "b")
     decl = "double " + ", ".join(zt + pt + tmp[0] + tmp[1]) + ";"
-    store = [f"{t} = ({mask}) ? {s} : {t};" for t, s in zip(zin + pin, tmp[0] + tmp[1],
+    store = [f"{t} = ({mask}) ? {v} : {t};" for t, v in zip(zin + pin, tmp[0] + tmp[1],
                                                          strict=True)]
-    return "\n".join([decl, pred, enc, *store])
+    return "\n".join([decl, mean, cov, enc, *store])
 
 
 def _nominal(z: str, slot: str, mask: str, prefix: str) -> str:
@@ -289,7 +301,9 @@ void wmr_simulate_camera(int64_t n, int64_t n_periods, int64_t n_sub, double h,
     const int64_t FR = ${state_rows};
     const int64_t TR = FR + ${frame_width} * n_frames_slots;
     const double enc_gate = (cpr > 0.5) ? 1.0 : 0.0;
-    const double enc_scale = (cpr > 0.5) ? r_hat * 3.141592653589793 / (cpr * dt) : 0.0;
+    const int64_t filter_period = (int64_t)opt[28];
+    const double filter_h = (double)filter_period * dt;
+    const double enc_scale = (cpr > 0.5) ? r_hat * 3.141592653589793 / (cpr * filter_h) : 0.0;
     const double count_scale = cpr / 6.283185307179586;
     const int ekf = kind > 1.5, pred = predict > 0.5;
     /* without prediction the ideal/differentiate estimate describes its exposure time */
@@ -310,18 +324,20 @@ void wmr_simulate_camera(int64_t n, int64_t n_periods, int64_t n_sub, double h,
         #pragma omp simd
         for (int64_t i = 0; i < n; i++) {
             const double cr = floor(${thR} * count_scale), cl = floor(${thL} * count_scale);
-            const double d_r = cr - ${cR}, d_l = cl - ${cL};
-            ${cR} = cr;
-            ${cL} = cl;
             ${tick_u1} = u[i];
             ${tick_u2} = u[n + i];
-            ${tick_v} = enc_scale * (d_r + d_l);
-            ${tick_w} = enc_scale * (d_r - d_l) / b_hat;
+            ${tick_v} = cr;  /* cumulative counts: increments over any period */
+            ${tick_w} = cl;
         }
-        if (k > 0 && ekf) {
+        if (k > 0 && ekf && k % filter_period == 0) {
             #pragma omp simd
             for (int64_t i = 0; i < n; i++) {
                 ${propagate_now}
+            }
+        } else if (k > 0 && ekf) {
+            #pragma omp simd
+            for (int64_t i = 0; i < n; i++) {
+                ${propagate_now_mean}
             }
         } else if (k > 0 && pred) {
             #pragma omp simd
@@ -391,9 +407,16 @@ void wmr_simulate_camera(int64_t n, int64_t n_periods, int64_t n_sub, double h,
                 const double *lost_now = work + (FR + slot_f * ${frame_width} + 8) * n;
                 for (int64_t j = e_arr + 1; j <= k; j++) {
                     const int64_t slot_j = j % n_tick_slots;
-                    #pragma omp simd
-                    for (int64_t i = 0; i < n; i++) {
-                        ${propagate_replay}
+                    if (j % filter_period == 0) {
+                        #pragma omp simd
+                        for (int64_t i = 0; i < n; i++) {
+                            ${propagate_replay}
+                        }
+                    } else {
+                        #pragma omp simd
+                        for (int64_t i = 0; i < n; i++) {
+                            ${propagate_replay_mean}
+                        }
                     }
                     const int64_t f_j = (int64_t)sched[3 * j];
                     if (f_j >= 0) {
@@ -533,14 +556,19 @@ def c_source(accel_estimate: str, blend: bool = True, arrival: bool = True) -> s
     fields = {
         "variant": control_law(accel_estimate, blend, arrival).name(),
         "state_rows": len(STATE_ROWS), "frame_width": FRAME_WIDTH, "n_ref": N_REF,
-        "thR": _w("thR"), "thL": _w("thL"), "cR": _w("cR"), "cL": _w("cL"),
+        "thR": _w("thR"), "thL": _w("thL"),
         "tick_u1": _tick(0, "slot_k"), "tick_u2": _tick(1, "slot_k"),
         "tick_v": _tick(2, "slot_k"), "tick_w": _tick(3, "slot_k"),
-        "propagate_now": _propagate("z", "P", "slot_k", f"{_w('has_est')} > 0.5", "pn_"),
+        "propagate_now": _propagate("z", "P", "slot_k", f"{_w('has_est')} > 0.5", "pn_", True),
+        "propagate_now_mean": _propagate("z", "P", "slot_k", f"{_w('has_est')} > 0.5", "pm_",
+                                         False),
         "nominal_now": _nominal("z", "slot_k", f"{_w('has_est')} > 0.5", "nn_"),
         "restore_and_fuse": _restore_and_fuse(), "take_snapshot": _take_snapshot(),
         "refresh_snapshot": _refresh_snapshot(), "adopt_replay": _adopt_replay(),
-        "propagate_replay": _propagate("zr", "Pr", "slot_j", f"{_w('rinit')} > 0.5", "pr_"),
+        "propagate_replay": _propagate("zr", "Pr", "slot_j", f"{_w('rinit')} > 0.5", "pr_",
+                                       True),
+        "propagate_replay_mean": _propagate("zr", "Pr", "slot_j", f"{_w('rinit')} > 0.5",
+                                            "qm_", False),
         "fuse_now": _camera_fuse("z", "P", "lag_init", "fn_"),
         "has_est": _w("has_est"), "lag_init": _w("lag_init"), "est_row": _w("est_row"),
         "frame_estimate": _frame_estimate(),
