@@ -183,16 +183,17 @@ class _CameraArrays:
 def _broadcast(name: str, value: np.ndarray | None, n: int, width: int,
                default: float = 0.0) -> np.ndarray:
     if value is None:
-        return np.full((n, width), default)
+        return np.broadcast_to(np.full(width, default), (n, width))
     arr = np.asarray(value, dtype=float)
-    if arr.ndim == 1:
-        arr = np.broadcast_to(arr, (n, arr.shape[0]))
+    shared = arr.ndim == 1
+    if shared:  # one row for every sample: a read-only view of a copy, no N x width array
+        arr = np.broadcast_to(np.array(arr, copy=True), (n, arr.shape[0]))
     if arr.shape != (n, width):
         raise SimulationError(f"{name}: expected shape ({n}, {width}) or ({width},), "
                               f"got {np.shape(value)}")
-    if not np.all(np.isfinite(arr)):
+    if not np.all(np.isfinite(arr[:1] if shared else arr)):
         raise SimulationError(f"{name}: expected finite values")
-    return np.array(arr, order="C", copy=True)  # never alias the caller's arrays
+    return arr if shared else np.array(arr, order="C", copy=True)  # never alias the caller
 
 
 def substeps(control_period_s: float, step_s: float) -> int:
@@ -295,13 +296,14 @@ def simulate_batch(
     start = time.perf_counter()
     if kernel is not None:
         used = "c"
-        acc, q_end, trace_arr = _run_c(kernel, arrays, record, threads, block, progress)
+        metrics, q_end, trace_arr = _run_c(kernel, arrays, record, threads, block, progress,
+                                           settings.control_period_s)
     else:
         used = "numpy"
         acc, q_end, trace_arr = _run_numpy(settings.accel_estimate, arrays, record, progress,
                                            variant)
+        metrics = finalize(acc, settings.control_period_s)
     elapsed = time.perf_counter() - start
-    metrics = finalize(acc, settings.control_period_s)
     trace = None
     if record:
         channels = {name: trace_arr[:, j, :] for j, name in enumerate(kern.TRACE_NAMES)}
@@ -470,8 +472,10 @@ def block_samples(arrays: _KernelArrays) -> int:
 
 def _run_c(kernel: kern.CompiledKernel, arrays: _KernelArrays, record: bool,
            threads: int | None, block: int | None = None,
-           progress: Callable[[int, int], None] | None = None
-           ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+           progress: Callable[[int, int], None] | None = None,
+           control_period_s: float = 1e-3
+           ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray | None]:
+    """Run every block; the metrics are finalised per block (memory O(block) beyond them)."""
     import os
     import threading
 
@@ -487,14 +491,19 @@ def _run_c(kernel: kern.CompiledKernel, arrays: _KernelArrays, record: bool,
     if threads is None:
         threads = os.cpu_count() or 1
     threads = max(1, min(threads, len(edges)))
-    acc_all = np.empty((len(kern.ACC_NAMES), n))
+    metrics_all: dict[str, np.ndarray] = {}
     q_all = np.empty((n, 5))
     trace_all = np.empty((a.n_periods, len(kern.TRACE_NAMES), n)) if record else None
     done = [0]
     lock = threading.Lock()
 
     def run_block(lo: int, hi: int) -> None:
-        _run_block(kernel, a, lo, hi, acc_all, q_all, trace_all)
+        acc = _run_block(kernel, a, lo, hi, q_all, trace_all)
+        for name, values in finalize(acc, control_period_s).items():
+            with lock:
+                if name not in metrics_all:
+                    metrics_all[name] = np.empty(n, dtype=values.dtype)
+            metrics_all[name][lo:hi] = values
         if progress is not None:
             with lock:
                 done[0] += hi - lo
@@ -506,12 +515,15 @@ def _run_c(kernel: kern.CompiledKernel, arrays: _KernelArrays, record: bool,
     else:
         with ThreadPoolExecutor(max_workers=threads) as pool:  # ctypes releases the GIL
             list(pool.map(lambda e: run_block(*e), edges))
-    return acc_all, q_all, trace_all
+    return metrics_all, q_all, trace_all
 
 
 def _run_block(kernel: kern.CompiledKernel, a: _KernelArrays, lo: int, hi: int,
-               acc_all: np.ndarray, q_all: np.ndarray, trace_all: np.ndarray | None) -> None:
-    """Run samples ``lo:hi`` through the whole time loop; write their results in place."""
+               q_all: np.ndarray, trace_all: np.ndarray | None) -> np.ndarray:
+    """Run samples ``lo:hi`` through the whole time loop; their accumulators.
+
+    Final states and the trace are written in place.
+    """
     m = hi - lo
     # Pad to whole SIMD vectors and align: every sample then runs through the same vector
     # code, so its result does not depend on its position in the batch.
@@ -533,10 +545,10 @@ def _run_block(kernel: kern.CompiledKernel, a: _KernelArrays, lo: int, hi: int,
         work = kern.aligned_copy(np.zeros((c.work_rows, mp)))
         args += [ptr(seeds), ptr(c.schedule), ptr(c.grid), ptr(work)]
     kernel(*args)
-    acc_all[:, lo:hi] = acc[:, :m]
     q_all[lo:hi] = soa["q"][:, :m].T
     if trace_all is not None:
         trace_all[:, :, lo:hi] = tr[:, :, :m]
+    return acc[:, :m]
 
 
 def _run_numpy(accel_estimate: str, arrays: _KernelArrays, record: bool,
