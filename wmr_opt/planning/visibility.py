@@ -6,9 +6,17 @@ tangent there (both boundary neighbours on one side). The graph keeps exactly th
 vertices and the bitangent segments that lie in the closed free space.
 
 Every decision is made with the exact orientation predicate of
-:mod:`wmr_opt.planning.predicates`; the only float shortcut is a conservative raster
-(cells whose closure lies outside the free space) that rejects segments early and can
-never reject a valid one.
+:mod:`wmr_opt.planning.predicates`. Two builds give the same edges:
+
+* ``method="pairs"`` (NumPy): a float pre-filter of the tangent conditions over all
+  node pairs, then a conservative raster (cells whose closure lies outside the free
+  space, which can never reject a valid segment) and exact segment-edge tests on the
+  survivors.
+* ``method="grid"`` (compiled, :mod:`wmr_opt.planning.visibility_kernel`): the same
+  pre-filter in C, and each segment walked through a uniform grid of the boundary
+  edges from its start, stopping at the first certain crossing. Signs the float filter
+  cannot certify, and passages through boundary vertices, go to the exact NumPy tests.
+  ``method="auto"`` (the default) takes it when a C compiler is available.
 
 A boundary vertex that appears more than once (obstacles touching at a point) is kept
 once per occurrence, each with its own free wedge, so a path cannot slip through a
@@ -25,13 +33,23 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
+from wmr_opt.errors import ConfigError
 from wmr_opt.planning.geometry import FreeSpace
 from wmr_opt.planning.predicates import in_closed_wedge, orient, orient_points
+from wmr_opt.planning.visibility_kernel import (
+    GridWalker,
+    build_edge_grid,
+    load_kernel,
+    tangent_prefilter,
+)
 
 logger = logging.getLogger(__name__)
 
 #: Target number of (segment x edge) pairs per vectorised chunk.
 _CHUNK_PAIRS = 2_000_000
+
+#: Builds of :class:`VisibilityGraph`.
+METHODS = ("auto", "grid", "pairs")
 
 
 @dataclass(frozen=True)
@@ -155,15 +173,21 @@ class SegmentTester:
         Its boundary vertices.
     raster_cells : int, optional
         Cells along the longer side of the conservative rejection raster; by default
-        about ``4 sqrt(n)`` for ``n`` boundary vertices, between 32 and 1024.
+        about ``8 sqrt(n)`` for ``n`` boundary vertices, between 64 and 2048.
+    walker : GridWalker, optional
+        The compiled grid walk over the boundary edges; with it, segments are walked
+        and only those it leaves undecided go to the exact NumPy tests (the raster is
+        then never built).
     """
 
     def __init__(self, free: FreeSpace, verts: BoundaryVertices,
-                 raster_cells: int | None = None) -> None:
+                 raster_cells: int | None = None, walker: GridWalker | None = None) -> None:
         self.verts = verts
-        n = len(verts.edge_start)
-        self._tree = shapely.STRtree(shapely.linestrings(
-            np.stack([verts.edge_start, verts.edge_end], axis=1))) if n else None
+        self._free = free
+        self._walker = walker
+        self._n_edges = len(verts.edge_start)
+        self._tree_built: shapely.STRtree | None = None
+        self._blocked: np.ndarray | None = None
         # The raster covers the obstacles (walls far away would only dilute it).
         xmin, ymin, xmax, ymax = free.bounds
         if not free.blocked.is_empty:
@@ -171,17 +195,33 @@ class SegmentTester:
             xmin, ymin = max(xmin, bx0), max(ymin, by0)
             xmax, ymax = max(min(xmax, bx1), xmin + 1e-9), max(min(ymax, by1), ymin + 1e-9)
         span = max(xmax - xmin, ymax - ymin)
-        cells = raster_cells or int(np.clip(8.0 * math.sqrt(max(n, 1)), 64, 2048))
+        cells = raster_cells or int(np.clip(8.0 * math.sqrt(max(self._n_edges, 1)), 64, 2048))
         self._h = span / cells
         self._origin = np.array([xmin, ymin])
-        nx = int(math.ceil((xmax - xmin) / self._h))
-        ny = int(math.ceil((ymax - ymin) / self._h))
-        self._nx, self._ny = nx, ny
-        core = self._blocked_cells(free, verts, nx, ny)[:nx, :ny]
-        blocked = np.zeros((nx + 3, ny + 3), dtype=bool)  # False border all round
-        blocked[1:nx + 1, 1:ny + 1] = core
-        self._stride = ny + 3
-        self._blocked_flat = blocked.ravel()
+        self._nx = int(math.ceil((xmax - xmin) / self._h))
+        self._ny = int(math.ceil((ymax - ymin) / self._h))
+        self._stride = self._ny + 3
+        if walker is None:
+            self._raster()
+
+    @property
+    def _tree(self) -> shapely.STRtree:
+        """R-tree on the boundary edges (built on first use)."""
+        if self._tree_built is None:
+            v = self.verts
+            self._tree_built = shapely.STRtree(shapely.linestrings(
+                np.stack([v.edge_start, v.edge_end], axis=1)))
+        return self._tree_built
+
+    def _raster(self) -> np.ndarray:
+        """The flat blocked-cell raster with its False border (built on first use)."""
+        if self._blocked is None:
+            nx, ny = self._nx, self._ny
+            core = self._blocked_cells(self._free, self.verts, nx, ny)[:nx, :ny]
+            blocked = np.zeros((nx + 3, ny + 3), dtype=bool)  # False border all round
+            blocked[1:nx + 1, 1:ny + 1] = core
+            self._blocked = blocked.ravel()
+        return self._blocked
 
     def _blocked_cells(self, free: FreeSpace, verts: BoundaryVertices, nx: int,
                        ny: int) -> np.ndarray:
@@ -248,7 +288,7 @@ class SegmentTester:
         t = (np.arange(len(seg)) - np.repeat(np.cumsum(m) - m, m) + 0.5) / m[seg]
         fx = np.clip(ps[seg, 0] + t * ds[seg, 0], 0.0, self._nx + 1.5)
         fy = np.clip(ps[seg, 1] + t * ds[seg, 1], 0.0, self._ny + 1.5)
-        hit = self._blocked_flat[fx.astype(np.int64) * self._stride + fy.astype(np.int64)]
+        hit = self._raster()[fx.astype(np.int64) * self._stride + fy.astype(np.int64)]
         out = np.zeros(len(ps), dtype=bool)
         out[seg[hit]] = True
         return out
@@ -270,6 +310,7 @@ class SegmentTester:
         bounds = np.searchsorted(bucket[order], np.unique(bucket), side="left")
         bounds = np.append(bounds, len(order))
         xmax, ymax = self._nx + 1.5, self._ny + 1.5
+        raster = self._raster()
         for lo, hi in zip(bounds[:-1], bounds[1:], strict=True):
             sel = order[lo:hi]
             count = int(np.ceil(1.25 ** bucket[sel[0]]))
@@ -282,7 +323,7 @@ class SegmentTester:
             idx = fx.astype(np.int64)
             idx *= self._stride
             idx += fy.astype(np.int64)
-            out[sel] = self._blocked_flat[idx].any(axis=1)
+            out[sel] = raster[idx].any(axis=1)
         return out
 
     def clear(self, P: np.ndarray, Q: np.ndarray) -> np.ndarray:
@@ -303,7 +344,16 @@ class SegmentTester:
         P = np.asarray(P, dtype=float).reshape(-1, 2)
         Q = np.asarray(Q, dtype=float).reshape(-1, 2)
         ok = np.ones(len(P), dtype=bool)
-        if len(P) == 0 or self._tree is None:
+        if len(P) == 0 or self._n_edges == 0:
+            return ok
+        if self._walker is not None:
+            verdict = self._walker.classify(P, Q)
+            ok = verdict == 0
+            undecided = np.nonzero(verdict == 2)[0]
+            if len(undecided):
+                pu, qu = P[undecided], Q[undecided]
+                si, ei = self._edge_candidates(pu, qu)
+                ok[undecided] = ~self._exact_blocked(pu, qu, si, ei)
             return ok
         live = np.arange(len(P))
         # coarse first: most blocked segments go early (little work: fewer passes)
@@ -432,6 +482,10 @@ class VisibilityGraph:
         The free space (grown obstacles, walls).
     raster_cells : int, optional
         Resolution of the conservative rejection raster (see :class:`SegmentTester`).
+    method : {"auto", "grid", "pairs"}
+        The build (see the module docstring): ``"grid"`` needs a C compiler, ``"auto"``
+        takes it when one is available and ``"pairs"`` otherwise. All give the same
+        edges.
 
     Attributes
     ----------
@@ -443,15 +497,36 @@ class VisibilityGraph:
         ``(m,)`` Euclidean lengths [m].
     build_s : float
         Wall-clock build time [s].
+    method : str
+        The build used (``"grid"`` or ``"pairs"``).
+
+    Raises
+    ------
+    ConfigError
+        On an unknown ``method``, or ``"grid"`` without a usable C compiler.
     """
 
-    def __init__(self, free: FreeSpace, raster_cells: int | None = None) -> None:
+    def __init__(self, free: FreeSpace, raster_cells: int | None = None,
+                 method: str = "auto") -> None:
         t0 = time.perf_counter()
+        if method not in METHODS:
+            raise ConfigError(f"visibility method: expected one of {', '.join(METHODS)}, "
+                              f"got {method!r}")
+        lib = load_kernel() if method != "pairs" else None
+        if method == "grid" and lib is None:
+            raise ConfigError("visibility method 'grid': needs a C compiler ($CC, cc or gcc) "
+                              "and none built the kernel (see the log); use 'pairs'")
+        self.method = "grid" if lib is not None else "pairs"
         self.free = free
         self.boundary = boundary_vertices(free)
         self._boundary_geom = free.region.boundary
         shapely.prepare(self._boundary_geom)
-        self.tester = SegmentTester(free, self.boundary, raster_cells)
+        self._lib = lib
+        walker = None
+        if lib is not None and len(self.boundary.edge_start):
+            walker = GridWalker(lib, build_edge_grid(lib, self.boundary.edge_start,
+                                                     self.boundary.edge_end))
+        self.tester = SegmentTester(free, self.boundary, raster_cells, walker)
         b = self.boundary
         sel = np.nonzero(b.reflex)[0]
         self.nodes = b.pos[sel]
@@ -462,8 +537,8 @@ class VisibilityGraph:
         d = self.nodes[self.edge_j] - self.nodes[self.edge_i]
         self.edge_length_m = np.hypot(d[:, 0], d[:, 1])
         self.build_s = time.perf_counter() - t0
-        logger.info("visibility graph: %d nodes, %d edges, %.3f s", len(self.nodes),
-                    len(self.edge_i), self.build_s)
+        logger.info("visibility graph (%s): %d nodes, %d edges, %.3f s", self.method,
+                    len(self.nodes), len(self.edge_i), self.build_s)
 
     @property
     def n_nodes(self) -> int:
@@ -483,6 +558,20 @@ class VisibilityGraph:
             return np.zeros(0, int), np.zeros(0, int)
         span = float(np.max(np.ptp(X, axis=0))) or 1.0
         tol = 1e-9 * span * span  # only loosens this float pre-filter
+        if self._lib is not None:
+            ci, cj = tangent_prefilter(self._lib, X, A, B, C, tol)
+        else:
+            ci, cj = self._prefilter_numpy(tol)
+        distinct = np.any(X[ci] != X[cj], axis=1)
+        ci, cj = ci[distinct], cj[distinct]
+        exact = (_tangent_ok(X[ci], A[ci], B[ci], X[cj])
+                 & _tangent_ok(X[cj], A[cj], B[cj], X[ci]))
+        return ci[exact], cj[exact]
+
+    def _prefilter_numpy(self, tol: float) -> tuple[np.ndarray, np.ndarray]:
+        """Pairs i < j of one component passing the loosened float tangent test (NumPy)."""
+        X, A, B, C = self.nodes, self.node_prev, self.node_next, self.node_component
+        n = len(X)
         ea, eb = A - X, B - X
         out_i, out_j = [], []
         # row blocks small enough that only the upper triangle j > i is mostly computed
@@ -505,12 +594,7 @@ class VisibilityGraph:
             ii, jj = np.nonzero(mask)
             out_i.append(ii + lo)
             out_j.append(jj + c0)
-        ci, cj = np.concatenate(out_i), np.concatenate(out_j)
-        distinct = np.any(X[ci] != X[cj], axis=1)
-        ci, cj = ci[distinct], cj[distinct]
-        exact = (_tangent_ok(X[ci], A[ci], B[ci], X[cj])
-                 & _tangent_ok(X[cj], A[cj], B[cj], X[ci]))
-        return ci[exact], cj[exact]
+        return np.concatenate(out_i), np.concatenate(out_j)
 
     def _bitangent_edges(self) -> tuple[np.ndarray, np.ndarray]:
         ci, cj = self._candidate_pairs()
