@@ -11,7 +11,13 @@ continuity of the G2 repairs: largest |d kappa / ds| (bound ``--max-curvature-ra
 ``inf`` for the former arc repairs with curvature steps) and curvature jump between
 samples 0.5 mm apart, and the smoothing time.
 
-Run:  python benchmarks/bench_planner.py [--sizes 50 200 500] [--queries 20]
+The visibility build is measured before and after in the same run: today's NumPy build
+(``method="pairs"``, the planner as it is without a C compiler) and the compiled grid
+walk (``method="grid"``), with the edge sets and every query's length compared, next to
+the rivals' builds; a table of all sizes and the target check at 500 obstacles
+(graph build <= 1 s) close the run.
+
+Run:  python benchmarks/bench_planner.py [--sizes 50 200 500 1000] [--queries 20]
       [--smooth-queries 100] [--cap-s 60] [--max-curvature-rate-per-m2 100]
       (needs the ``bench`` extra for the rivals)
 """
@@ -22,11 +28,13 @@ import argparse
 import multiprocessing as mp
 import statistics
 import time
+from unittest import mock
 
 import numpy as np
 import shapely
 from shapely.geometry import LineString
 
+from wmr_opt.planning import visibility
 from wmr_opt.planning.geometry import build_free_space
 from wmr_opt.planning.maps import random_free_points, random_obstacles
 from wmr_opt.planning.pipeline import MarginPlanners
@@ -36,6 +44,15 @@ from wmr_opt.planning.smoothing import check_path, cubic_spline, smooth
 ROBOT_RADIUS_M = 0.05
 DISK_SIDES = 8
 FAR_M = 50.0  # walls this far outside the obstacle field
+TARGET_N, TARGET_BUILD_S = 500, 1.0  # issue 14: graph build at 500 obstacles
+
+
+def planner_before(free) -> Planner:
+    """The planner as today's code builds it: no compiled kernel, the NumPy pairs build."""
+    with mock.patch.object(visibility, "load_kernel", lambda: None):
+        planner = Planner(free)
+    assert planner.graph.method == "pairs"
+    return planner
 
 
 def make_map(n: int, seed: int):
@@ -138,6 +155,25 @@ def compare(name, ours, rival, region, cap_s):
     return build, med
 
 
+def print_table(rows) -> None:
+    """The before/after table of the visibility build and the target check."""
+    print("\nvisibility graph build, before (pairs, NumPy) and after (grid, compiled), one run:")
+    print(f"  {'obstacles':>9s} {'grown v.':>8s} {'nodes':>6s} {'edges':>7s} {'before s':>9s} "
+          f"{'after s':>8s} {'speed-up':>8s} {'same edges':>10s} {'same lengths':>12s} "
+          f"{'pyvisgraph s':>12s} {'extremity s':>11s}")
+    for r in rows:
+        riv = [("cap" if v is None else f"{v:.3f}") if v != "-" else "-" for v in r["rivals"]]
+        print(f"  {r['n']:9d} {r['grown']:8d} {r['nodes']:6d} {r['edges']:7d} "
+              f"{r['before']:9.3f} {r['after']:8.3f} {r['before'] / r['after']:7.1f}x "
+              f"{str(r['same_edges']):>10s} {r['same_len']:>12s} {riv[0]:>12s} {riv[1]:>11s}")
+    hit = [r for r in rows if r["n"] == TARGET_N]
+    if hit:
+        r = hit[0]
+        verdict = "MET" if r["after"] <= TARGET_BUILD_S and r["same_edges"] else "MISSED"
+        print(f"  target at {TARGET_N} obstacles: graph build {r['after']:.3f} s <= "
+              f"{TARGET_BUILD_S:g} s with the same edges: {verdict} (before {r['before']:.3f} s)")
+
+
 def smoothing_stats(free, planner, pts, n_queries, rate=100.0):
     cubic_bad = 0
     rows = []
@@ -229,7 +265,7 @@ def degenerate_cases(cap_s: float) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[50, 200, 500])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[50, 200, 500, 1000])
     ap.add_argument("--queries", type=int, default=20)
     ap.add_argument("--smooth-queries", type=int, default=100)
     ap.add_argument("--cap-s", type=float, default=60.0)
@@ -240,47 +276,63 @@ def main() -> None:
     args = ap.parse_args()
     if not args.no_rivals:
         degenerate_cases(min(args.cap_s, 30.0))
-    targets = {50: (0.090, 0.002), 200: (0.85, 0.007), 500: (7.5, 0.020)}
+    targets = {50: (0.090, 0.002), 200: (0.85, 0.007), 500: (TARGET_BUILD_S, 0.020)}
+    rows = []
     for n in args.sizes:
         bounds, far, obstacles = make_map(n, args.seed + n)
         t0 = time.perf_counter()
         free = build_free_space(far, obstacles, ROBOT_RADIUS_M, DISK_SIDES)
         t_grow = time.perf_counter() - t0
+        _ = free.region  # shared by both builds: not part of either's time
+        before = planner_before(free)
+        t0 = time.perf_counter()
         planner = Planner(free)
-        t_build = time.perf_counter() - t0
-        g = planner.graph
+        t_build = t_grow + time.perf_counter() - t0
+        g, g0 = planner.graph, before.graph
+        same_edges = bool(np.array_equal(g.edge_i, g0.edge_i)
+                          and np.array_equal(g.edge_j, g0.edge_j))
         rng = np.random.default_rng(args.seed + n)
         region = free.region
         shapely.prepare(region)
         pts = random_free_points(region, bounds, 2 * max(args.queries, args.smooth_queries), rng)
         queries = [(tuple(pts[2 * k]), tuple(pts[2 * k + 1])) for k in range(args.queries)]
-        ours, qtimes = [], []
+        ours, qtimes, same_len = [], [], 0
         for s, goal in queries:
             res = planner.query(s, goal)
             ours.append((res.length_m, res.points))
             qtimes.append(res.query_s)
+            same_len += before.query(s, goal).length_m == res.length_m
         tb, tq = targets.get(n, (float("nan"), float("nan")))
         print(f"{n} obstacles: {len(g.boundary.edge_start)} grown vertices, {g.n_nodes} "
               f"reflex, {g.n_edges} edges")
-        print(f"  {'wmr_opt':22s} build {t_build:9.3f} s (growth {t_grow:.3f} s, graph "
-              f"{g.build_s:.3f} s; target {tb} s)  query median "
+        print(f"  {'wmr_opt before (pairs)':22s} graph {g0.build_s:9.3f} s, {g0.n_edges} edges")
+        print(f"  {'wmr_opt (' + g.method + ')':22s} build {t_build:9.3f} s (growth "
+              f"{t_grow:.3f} s, graph {g.build_s:.3f} s; graph target {tb} s)  query median "
               f"{statistics.median(qtimes) * 1e3:7.2f} ms, max {max(qtimes) * 1e3:.2f} ms "
-              f"(target {tq * 1e3:.0f} ms)")
+              f"(target {tq * 1e3:.0f} ms); same edges as before: {same_edges}, same "
+              f"lengths {same_len}/{len(queries)}")
+        row = {"n": n, "grown": len(g.boundary.edge_start), "nodes": g.n_nodes,
+               "edges": g.n_edges, "before": g0.build_s, "after": g.build_s,
+               "same_edges": same_edges, "same_len": f"{same_len}/{len(queries)}",
+               "rivals": ["-", "-"]}
         if not args.no_rivals:
             comp = free.components[0]
             holes = [np.asarray(r.coords)[:-1] for r in comp.interiors]
             boundary = np.asarray(comp.exterior.coords)[:-1]
-            for name, target, rargs in (
+            for k, (name, target, rargs) in enumerate((
                     ("pyvisgraph 0.2.1", rival_pyvisgraph, (holes, queries)),
-                    ("extremitypathfinder", rival_extremity, (boundary, holes, queries))):
+                    ("extremitypathfinder", rival_extremity, (boundary, holes, queries)))):
                 res = compare(name, ours, run_rival(target, rargs, args.cap_s), region,
                               args.cap_s)
+                row["rivals"][k] = None if res is None else res[0]
                 if res is not None:
                     print(f"  {'':22s} ratio rival/ours: build {res[0] / t_build:8.1f}x, "
                           f"query {res[1] / statistics.median(qtimes):8.1f}x")
+        rows.append(row)
         if args.smooth_queries:
             smoothing_stats(free, planner, pts, args.smooth_queries,
                             args.max_curvature_rate_per_m2)
+    print_table(rows)
 
 
 if __name__ == "__main__":
