@@ -40,7 +40,7 @@ from wmr_opt.planning.visibility_kernel import (
     GridWalker,
     build_edge_grid,
     load_kernel,
-    tangent_prefilter,
+    tangent_pairs,
 )
 
 logger = logging.getLogger(__name__)
@@ -557,11 +557,17 @@ class VisibilityGraph:
         if n < 2:
             return np.zeros(0, int), np.zeros(0, int)
         span = float(np.max(np.ptp(X, axis=0))) or 1.0
-        tol = 1e-9 * span * span  # only loosens this float pre-filter
+        tol = 1e-9 * span * span  # only loosens the float pre-filter
         if self._lib is not None:
-            ci, cj = tangent_prefilter(self._lib, X, A, B, C, tol)
-        else:
-            ci, cj = self._prefilter_numpy(tol)
+            ci, cj, unsure = tangent_pairs(self._lib, X, A, B, C, tol)
+            k = np.nonzero(unsure)[0]
+            if len(k) == 0:
+                return ci, cj
+            keep = np.ones(len(ci), dtype=bool)
+            keep[k] = (_tangent_ok(X[ci[k]], A[ci[k]], B[ci[k]], X[cj[k]])
+                       & _tangent_ok(X[cj[k]], A[cj[k]], B[cj[k]], X[ci[k]]))
+            return ci[keep], cj[keep]
+        ci, cj = self._prefilter_numpy(tol)
         distinct = np.any(X[ci] != X[cj], axis=1)
         ci, cj = ci[distinct], cj[distinct]
         exact = (_tangent_ok(X[ci], A[ci], B[ci], X[cj])

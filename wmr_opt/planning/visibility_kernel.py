@@ -3,9 +3,10 @@
 Two C functions, compiled once with the system's C compiler and cached (as the
 simulator's kernel is, in ``$WMR_OPT_CACHE`` or ``~/.cache/wmr_opt``):
 
-* ``vis_candidates`` runs today's loosened float pre-filter of the tangent conditions
-  over all node pairs (a superset of the exact bitangent pairs; the caller decides them
-  exactly afterwards).
+* ``vis_candidates`` decides the tangent conditions of all node pairs with the same
+  certified float filter (cyclic forms of the orientations, whose rounded differences
+  are the ones the error bound covers); the few pairs with an uncertain sign are
+  flagged for the exact test.
 * ``vis_clear`` tests segments against the boundary edges stored in a uniform grid. A
   segment is walked cell by cell from its start, so a blocked segment stops at its
   first crossing. Each orientation is the float determinant of
@@ -65,9 +66,30 @@ static int orient_f(double ax, double ay, double bx, double by, double cx, doubl
     return 2;
 }
 
+/* sign of l1 * l2 - r1 * r2 with the differences already rounded, as orient_f */
+static int sign_f(double l1, double l2, double r1, double r2) {
+    double dl = l1 * l2, dr = r1 * r2;
+    double det = dl - dr;
+    if ((l1 == 0.0 || l2 == 0.0) && (r1 == 0.0 || r2 == 0.0)) return 0;
+    double bound = ERRB * (fabs(dl) + fabs(dr));
+    if (fabs(det) > bound && bound >= TINY) return det > 0.0 ? 1 : -1;
+    return 2;
+}
+
+/* tangent test at one end from two certified signs: 1 yes, 0 no, 2 uncertain */
+static int tangent_f(int s1, int s2) {
+    if (s1 == 2 || s2 == 2) return 2;
+    return s1 * s2 >= 0;
+}
+
+/* Pairs i < j of one component, at distinct points, tangent at both ends. The signs
+   are cyclic forms of orient(u, nxt_u, v) and orient(u, prev_u, v): with EB = nxt - X,
+   EA = prev - X and d = X[j] - X[i], orient(nxt_i, X[j], X[i]) = EB_i x d. flag 1:
+   some sign uncertain (decide exactly elsewhere). Returns the count (may exceed cap:
+   then only cap pairs are written). */
 int64_t vis_candidates(int64_t n, const double *X, const double *EA, const double *EB,
-                       const int64_t *comp, double tol, int64_t cap,
-                       int64_t *oi, int64_t *oj) {
+                       const int64_t *comp, double tol, int64_t cap, int64_t *oi,
+                       int64_t *oj, int8_t *flag) {
     int64_t k = 0;
     for (int64_t i = 0; i + 1 < n; i++) {
         double xi = X[2 * i], yi = X[2 * i + 1];
@@ -76,12 +98,21 @@ int64_t vis_candidates(int64_t n, const double *X, const double *EA, const doubl
         for (int64_t j = i + 1; j < n; j++) {
             if (comp[j] != ci) continue;
             double dx = X[2 * j] - xi, dy = X[2 * j + 1] - yi;
+            /* today's loosened float test first (tol far above the rounding): it
+               rejects only pairs whose signs certainly differ at an end */
             double f1 = ebx * dy - eby * dx, f2 = eax * dy - eay * dx;
             if (!((f1 > -tol && f2 > -tol) || (f1 < tol && f2 < tol))) continue;
             double g1 = EB[2 * j + 1] * dx - EB[2 * j] * dy;
             double g2 = EA[2 * j + 1] * dx - EA[2 * j] * dy;
             if (!((g1 > -tol && g2 > -tol) || (g1 < tol && g2 < tol))) continue;
-            if (k < cap) { oi[k] = i; oj[k] = j; }
+            if (dx == 0.0 && dy == 0.0) continue;
+            int tu = tangent_f(sign_f(ebx, dy, eby, dx), sign_f(eax, dy, eay, dx));
+            if (tu == 0) continue;
+            /* at j: orient(nxt_j, X[i], X[j]) = EB_j x (-d) */
+            int tv = tangent_f(sign_f(EB[2 * j], -dy, EB[2 * j + 1], -dx),
+                               sign_f(EA[2 * j], -dy, EA[2 * j + 1], -dx));
+            if (tv == 0) continue;
+            if (k < cap) { oi[k] = i; oj[k] = j; flag[k] = (int8_t)(tu == 2 || tv == 2); }
             k++;
         }
     }
@@ -263,7 +294,8 @@ def load_kernel() -> ctypes.CDLL | None:
     except OSError as err:
         logger.warning("visibility kernel unavailable (%s); using the NumPy path", err)
         return None
-    lib.vis_candidates.argtypes = [_I64, _PTR, _PTR, _PTR, _PTR, _F64, _I64, _PTR, _PTR]
+    lib.vis_candidates.argtypes = [_I64, _PTR, _PTR, _PTR, _PTR, _F64, _I64, _PTR, _PTR,
+                                   _PTR]
     lib.vis_candidates.restype = _I64
     lib.vis_register.argtypes = [_I64, _PTR, _PTR, _F64, _F64, _F64, _I64, _I64, _F64,
                                  ctypes.c_int, _PTR, _PTR, _PTR, _PTR]
@@ -278,9 +310,10 @@ def _ptr(a: np.ndarray) -> int:
     return a.ctypes.data
 
 
-def tangent_prefilter(lib: ctypes.CDLL, X: np.ndarray, A: np.ndarray, B: np.ndarray,
-                      component: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
-    """Pairs ``i < j`` passing the loosened float tangent test at both ends.
+def tangent_pairs(lib: ctypes.CDLL, X: np.ndarray, A: np.ndarray, B: np.ndarray,
+                  component: np.ndarray, tol: float
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pairs ``i < j`` of one component, at distinct points, tangent at both ends.
 
     Parameters
     ----------
@@ -291,25 +324,30 @@ def tangent_prefilter(lib: ctypes.CDLL, X: np.ndarray, A: np.ndarray, B: np.ndar
     component : numpy.ndarray
         ``(n,)`` free-space component of each node.
     tol : float
-        Slack of the float test [m^2]; only loosens it.
+        Slack [m^2] of the loosened first test (far above the rounding of ``1e-16``
+        times the squared extent of the nodes), which only rejects certain failures.
 
     Returns
     -------
     i, j : numpy.ndarray
-        ``(k,)`` int64 node indices (a superset of the exact bitangent pairs).
+        ``(k,)`` int64 node indices, in row-major order.
+    uncertain : numpy.ndarray of bool
+        ``(k,)``: a sign was beyond the float filter; the pair is tangent at both ends
+        unless the exact test says otherwise. The other pairs are certainly tangent.
     """
     X = np.ascontiguousarray(X, dtype=float)
-    ea = np.ascontiguousarray(A - X)
+    ea = np.ascontiguousarray(A - X)  # one rounded subtraction, as the kernel assumes
     eb = np.ascontiguousarray(B - X)
     comp = np.ascontiguousarray(component, dtype=np.int64)
     n = len(X)
     cap = max(1024, 16 * n)
     while True:
         oi, oj = np.empty(cap, np.int64), np.empty(cap, np.int64)
+        flag = np.empty(cap, np.int8)
         k = lib.vis_candidates(n, _ptr(X), _ptr(ea), _ptr(eb), _ptr(comp), tol, cap,
-                               _ptr(oi), _ptr(oj))
+                               _ptr(oi), _ptr(oj), _ptr(flag))
         if k <= cap:
-            return oi[:k], oj[:k]
+            return oi[:k], oj[:k], flag[:k].astype(bool)
         cap = int(k)
 
 
