@@ -13,7 +13,12 @@ from wmr_opt.planning.maps import random_free_points, random_obstacles
 from wmr_opt.planning.predicates import orient_points
 from wmr_opt.planning.search import Planner
 from wmr_opt.planning.visibility import VisibilityGraph
-from wmr_opt.planning.visibility_kernel import GridWalker, build_edge_grid, load_kernel
+from wmr_opt.planning.visibility_kernel import (
+    GridWalker,
+    build_edge_grid,
+    load_kernel,
+    tangent_pairs,
+)
 
 SQUARE = np.array([[1.0, 1.0], [2.0, 1.0], [2.0, 2.0], [1.0, 2.0]])
 
@@ -87,6 +92,11 @@ DEGENERATE = {
                                       np.array([[1, 1], [1.2, 1], [1.2, 4], [1, 4]], float),
                                       np.array([[3.8, 1], [4, 1], [4, 4], [3.8, 4]], float),
                                       SQUARE + 1.0], 0.0),
+    # corners on y = x at decimals: orientations 0 exactly, but beyond the float filter
+    "diagonal corners": ((0, 0, 2, 2), [np.array([[a, a], [a + 0.2, a + 0.2], [a, a + 0.2]])
+                                        for a in (0.1, 0.9)]
+                         + [np.array([[a, a], [a + 0.2, a], [a + 0.2, a + 0.2]])
+                            for a in (0.5, 1.3)], 0.0),
     "on the walls": ((0, 0, 3, 3), [SQUARE - 1.0, SQUARE + [1.0, -1.0]], 0.0),
 }
 
@@ -110,6 +120,19 @@ def test_lattice_exercises_the_exact_fallback():
     verdict = grid.tester._walker.classify(X[i], X[j])
     assert np.count_nonzero(verdict == 2) > 0  # passes through vertices: deferred
     assert np.count_nonzero(verdict == 1) > 0 and np.count_nonzero(verdict == 0) > 0
+
+
+@needs_kernel
+def test_diagonal_corners_exercise_the_exact_tangent_test():
+    bounds, obstacles, growth = DEGENERATE["diagonal corners"]
+    grid, _ = _assert_same_graph(build_free_space(bounds, obstacles, growth))
+    _, _, uncertain = tangent_pairs(load_kernel(), grid.nodes, grid.node_prev,
+                                    grid.node_next, grid.node_component, 1e-9)
+    assert np.count_nonzero(uncertain) > 0
+    X = grid.nodes
+    i, j = np.triu_indices(len(X), 1)
+    assert np.count_nonzero(grid.tester._walker.classify(X[i], X[j]) == 2) > 0
+    assert grid.n_edges > 0
 
 
 @needs_kernel
