@@ -61,7 +61,21 @@ def make_map(n: int, seed: int):
     return bounds, far, obstacles
 
 
+def _stub_tqdm() -> None:
+    """pyvisgraph 0.2.1 imports tqdm without declaring it; it only draws progress bars."""
+    try:
+        import tqdm  # noqa: F401
+    except ImportError:
+        import sys
+        import types
+
+        stub = types.ModuleType("tqdm")
+        stub.tqdm = lambda iterable, *args, **kwargs: iterable
+        sys.modules["tqdm"] = stub
+
+
 def rival_pyvisgraph(holes, queries, out):
+    _stub_tqdm()  # in the rival's child process only
     import pyvisgraph as vg
 
     polys = [[vg.Point(float(x), float(y)) for x, y in h] for h in holes]
