@@ -3,10 +3,11 @@
 Two C functions, compiled once with the system's C compiler and cached (as the
 simulator's kernel is, in ``$WMR_OPT_CACHE`` or ``~/.cache/wmr_opt``):
 
-* ``vis_candidates`` decides the tangent conditions of all node pairs with the same
-  certified float filter (cyclic forms of the orientations, whose rounded differences
-  are the ones the error bound covers); the few pairs with an uncertain sign are
-  flagged for the exact test.
+* ``vis_candidates`` decides the tangent conditions of all node pairs: today's
+  loosened float test rejects the pairs that certainly fail, then the survivors' signs
+  are certified with the same error bound (the test's products are cyclic forms of the
+  orientations, with the rounded differences the bound covers); the few pairs with an
+  uncertain sign are flagged for the exact test.
 * ``vis_clear`` tests segments against the boundary edges stored in a uniform grid. A
   segment is walked cell by cell from its start, so a blocked segment stops at its
   first crossing. Each orientation is the float determinant of
