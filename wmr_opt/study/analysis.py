@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from wmr_opt.study import montecarlo, sweep
+from wmr_opt.study import certify, montecarlo, sweep
 from wmr_opt.study.stages import done_results as _done_results
 from wmr_opt.study.store import StudyStore
 from wmr_opt.study.tune import objective_value
@@ -28,6 +28,11 @@ def analyse(spec: dict[str, Any], store: StudyStore) -> dict[str, Any]:
         out["vertices"] = vert[0]["result"]["summary"] if vert else None
         out["montecarlo"] = montecarlo.analyse(mc, criteria,
                                                vert[0]["result"] if vert else None)
+    if certify.target_of(kind, params) is not None:
+        mc_out = out["montecarlo"]
+        out["certification"] = certify.certification(
+            params, mc_out["failures"], mc_out["samples"],
+            store.stop_record(certify.STAGE) is not None)
     if kind == "worstcase":
         found = _done_results(store, "search")
         out["search"] = found[0]["result"] if found else None

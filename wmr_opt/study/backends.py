@@ -46,6 +46,13 @@ class Backend(ABC):
         """The outcomes of a finished task."""
         return fut.result()
 
+    def discard(self, pending: set) -> set:
+        """Drop the tasks of ``pending`` not started yet; returns those dropped.
+
+        By default none is dropped (each is waited for).
+        """
+        return set()
+
     def abort(self, pending: set) -> None:  # noqa: B027 - nothing to stop by default
         """Stop everything at once (Ctrl-C)."""
 
@@ -73,6 +80,10 @@ class InlineBackend(Backend):
     def result(self, fut: _InlineFuture) -> list[dict[str, Any]]:
         """The outcomes of a finished task."""
         return stages.run_task(fut.task)
+
+    def discard(self, pending: set) -> set:
+        """Drop every pending task (none has started: they run when collected)."""
+        return set(pending)
 
 
 @dataclass
@@ -182,6 +193,12 @@ class LocalPoolBackend(Backend):
             raise out
         return out
 
+    def discard(self, pending: set) -> set:
+        """Drop the pending tasks no worker has taken yet; returns their keys."""
+        dropped = {key for key, _ in self.backlog if key in pending}
+        self.backlog = [(key, task) for key, task in self.backlog if key not in dropped]
+        return dropped
+
     def abort(self, pending: set) -> None:
         """Stop everything at once (Ctrl-C)."""
         for w in self.pool:
@@ -255,6 +272,13 @@ class DaskBackend(Backend):
 
         res = dwait(list(pending), return_when="FIRST_COMPLETED")
         return set(res.done), set(res.not_done)
+
+    def discard(self, pending: set) -> set:
+        """Cancel the pending tasks not finished yet; returns them."""
+        dropped = {f for f in pending if not f.done()}
+        if dropped:
+            self.client.cancel(list(dropped))
+        return dropped
 
     def abort(self, pending: set) -> None:
         """Stop everything at once (Ctrl-C)."""

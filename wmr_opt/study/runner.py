@@ -21,7 +21,7 @@ from rich.progress import Progress
 
 from wmr_opt.errors import StudyError, WmrOptError
 from wmr_opt.sim.batch import precompile
-from wmr_opt.study import stages
+from wmr_opt.study import certify, stages
 from wmr_opt.study.backends import Backend, make_backend
 from wmr_opt.study.progress import stage_progress
 from wmr_opt.study.spec import StudySpec
@@ -45,6 +45,7 @@ class RunOutcome:
     wall_seconds: float = 0.0
     backend: str = ""
     stages: list[str] = field(default_factory=list)
+    stopped_early: str = ""
 
 
 class _StageRun:
@@ -56,14 +57,16 @@ class _StageRun:
 
     def __init__(self, backend: Backend, store: StudyStore, outcome: RunOutcome,
                  on_commit: Callable[[int], None] | None,
-                 tasks: Iterator[dict[str, Any]]) -> None:
+                 tasks: Iterator[dict[str, Any]],
+                 stop: certify.StopRule | None = None) -> None:
         self.backend, self.store, self.outcome = backend, store, outcome
-        self.on_commit, self.tasks = on_commit, tasks
+        self.on_commit, self.tasks, self.stop = on_commit, tasks, stop
         self.pending: set = set()
         self.submitted: dict[Any, dict[str, Any]] = {}
         self.done = 0
         self.failed = 0
         self.broken = False
+        self.stopped = False
         self.start = time.perf_counter()
 
     def rate(self) -> float:
@@ -71,7 +74,7 @@ class _StageRun:
         return self.done / max(1e-9, time.perf_counter() - self.start)
 
     def _submit_next(self) -> None:
-        task = None if self.broken else next(self.tasks, None)
+        task = None if (self.broken or self.stopped) else next(self.tasks, None)
         if task is None:
             return
         try:
@@ -90,6 +93,8 @@ class _StageRun:
                 self.store.commit_result(item["id"], item["result"], item["elapsed_s"])
                 self.outcome.sim_seconds += item["elapsed_s"]
                 self.done += 1
+                if self.stop is not None and self.stop.add(item["result"]):
+                    self.stopped = True
             else:
                 self.store.commit_failure(item["id"], item["error"])
                 self.failed += 1
@@ -114,6 +119,11 @@ class _StageRun:
                     items = [{"id": p["id"], "ok": False, "error": msg}
                              for p in task["points"]]
                 self._record(items)
+                if self.stopped:  # the rest cannot change the verdict: run none of it
+                    dropped = self.backend.discard(self.pending)
+                    self.pending -= dropped
+                    for fut in dropped:
+                        self.submitted.pop(fut, None)
                 self._submit_next()
             progress.update(bar, completed=already_done + self.done,
                             rate=f"{self.rate():.1f} pts/s")
@@ -151,12 +161,77 @@ def _precompile(spec: StudySpec) -> None:
             logger.warning("scenario cannot be built in the driver: %s", err)
 
 
+@dataclass
+class _RunContext:
+    """What the stages of one run share: the back end (started on first need), the bars."""
+
+    outcome: RunOutcome
+    progress: Progress
+    on_commit: Callable[[int], None] | None
+    make: Callable[[], Backend]
+    backend: Backend | None = None
+
+    def backend_for(self) -> Backend:
+        """The run's back end, started now if no stage needed one yet."""
+        if self.backend is None:
+            self.backend = self.make()
+            self.outcome.backend = self.backend.name
+        return self.backend
+
+
+def _stop_early(spec: StudySpec, stage: str, store: StudyStore,
+                rule: certify.StopRule | None, outcome: RunOutcome) -> None:
+    """Keep a certification's stop in the store (its unrun points dropped)."""
+    if rule is None or not rule.fired():
+        return
+    record = rule.record(store)
+    store.stop_stage(stage, record)
+    outcome.stopped_early = record["verdict"]
+    logger.info("%s: stopped early: %s", spec.name, record["verdict"])
+
+
+def _run_stage(spec: StudySpec, stage: str, store: StudyStore, version: str,
+               ctx: _RunContext) -> bool:
+    """Plan, register and run one stage; False when later stages must wait (failures)."""
+    ids, todo = _register_stage(spec, stage, store, version)
+    rule = certify.stop_rule(spec.kind, spec.params, stage, store)
+    if todo and rule is not None and rule.fired():  # a resumed run that had to stop
+        _stop_early(spec, stage, store, rule, ctx.outcome)
+        ids, todo = _register_stage(spec, stage, store, version)
+    ctx.outcome.stages.append(stage)
+    bar = ctx.progress.add_task(f"{spec.name}: {stage}", total=len(ids),
+                                completed=len(ids) - len(todo), rate="")
+    if not todo:
+        return True
+    backend = ctx.backend_for()
+    per_task = stages.points_per_task(spec, stage, len(todo), backend.workers)
+    run = _StageRun(backend, store, ctx.outcome, ctx.on_commit,
+                    _tasks(spec, stage, store, todo, per_task), rule)
+    try:
+        run.execute(ctx.progress, bar, len(ids) - len(todo))
+    except KeyboardInterrupt:
+        ctx.outcome.interrupted = True
+        backend.abort(run.pending)
+        ctx.backend = None
+        return False
+    ctx.outcome.failed += run.failed
+    if run.failed:
+        return False  # later stages need this one complete; failed points retry
+    if run.stopped:
+        _stop_early(spec, stage, store, rule, ctx.outcome)
+    return True
+
+
 def run_study(spec: StudySpec, out_dir: str | Path, *, fresh: bool = False,
               workers: int | None = None, scheduler: str | None = None,
               dask_local: int | None = None, show_progress: bool = True,
               console: Console | None = None,
               on_commit: Callable[[int], None] | None = None) -> RunOutcome:
     """Run (or resume) a study into ``out_dir``.
+
+    A certification (``[montecarlo] target_failure_probability``) stops once its
+    failures make the target unreachable: the chunks not run are dropped from the
+    store, and ``RunOutcome.stopped_early`` holds the verdict.
 
     Parameters
     ----------
@@ -190,37 +265,16 @@ def run_study(spec: StudySpec, out_dir: str | Path, *, fresh: bool = False,
     console = console or Console(stderr=True)
 
     _precompile(spec)
-    backend: Backend | None = None
-    progress = stage_progress(console, show_progress)
+    ctx = _RunContext(outcome, stage_progress(console, show_progress), on_commit,
+                      lambda: make_backend(workers, scheduler, dask_local))
     try:
-        with progress:
+        with ctx.progress:
             for stage in stages.KIND_STAGES[spec.kind]:
-                ids, todo = _register_stage(spec, stage, store, version)
-                outcome.stages.append(stage)
-                bar = progress.add_task(f"{spec.name}: {stage}", total=len(ids),
-                                        completed=len(ids) - len(todo), rate="")
-                if not todo:
-                    continue
-                if backend is None:
-                    backend = make_backend(workers, scheduler, dask_local)
-                    outcome.backend = backend.name
-                per_task = stages.points_per_task(spec, stage, len(todo), backend.workers)
-                run = _StageRun(backend, store, outcome, on_commit,
-                                _tasks(spec, stage, store, todo, per_task))
-                try:
-                    run.execute(progress, bar, len(ids) - len(todo))
-                except KeyboardInterrupt:
-                    outcome.interrupted = True
-                    backend.abort(run.pending)
-                    backend = None
+                if not _run_stage(spec, stage, store, version, ctx):
                     break
-                failed_here = run.failed
-                outcome.failed += failed_here
-                if failed_here:
-                    break  # later stages need this one complete; failed points retry
     finally:
-        if backend is not None:
-            backend.close()
+        if ctx.backend is not None:
+            ctx.backend.close()
         outcome.status = store.status()
         outcome.complete = (not outcome.interrupted and outcome.failed == 0
                             and len(outcome.stages) == len(stages.KIND_STAGES[spec.kind])

@@ -119,6 +119,37 @@ def _grid(table: Table, key: str, default: list, *, pairs: bool = False, unit: s
     return out
 
 
+def _certification(table: Table) -> dict[str, Any]:
+    """``samples`` of a Monte Carlo, sized from ``target_failure_probability`` if given.
+
+    With a target, the default sample count is the fewest that bound the failure
+    probability by it at ``confidence`` (default 0.95) with no failure; a smaller
+    ``samples`` is an error naming both keys. ``confidence`` alone sets the confidence of
+    the reported bound. Neither key is resolved when absent (older specs keep their hash).
+    """
+    p: dict[str, Any] = {}
+    if table.has("target_failure_probability"):
+        p["target_failure_probability"] = table.number(
+            "target_failure_probability", minimum=0, exclusive=True, maximum=1,
+            maximum_exclusive=True)
+    if table.has("confidence") or p:
+        p["confidence"] = table.number("confidence", 0.95, minimum=0, exclusive=True,
+                                       maximum=1, maximum_exclusive=True)
+    if "target_failure_probability" not in p:
+        p["samples"] = table.integer("samples", 1000, minimum=1)
+        return p
+    target, confidence = p["target_failure_probability"], p["confidence"]
+    needed = zero_failure_samples(target, confidence)
+    p["samples"] = table.integer("samples", needed, minimum=1)
+    if p["samples"] < needed:
+        raise ConfigError(
+            f"montecarlo.samples: expected at least {needed} (the samples that bound the "
+            f"failure probability by montecarlo.target_failure_probability = {target:g} at "
+            f"montecarlo.confidence = {confidence:g} with no failure), got {p['samples']}; "
+            "leave montecarlo.samples out to use that count")
+    return p
+
+
 def _kind_params(kind: str, table: Table, tune_table: Table | None = None) -> dict[str, Any]:
     """The kind's parameters.
 
@@ -167,9 +198,11 @@ def _kind_params(kind: str, table: Table, tune_table: Table | None = None) -> di
                 f"{p['max_failure_probability']:g} at confidence {p['confidence']:g} with no "
                 f"failure), got {p['verify_samples']}")
         p["tune_boundary_layer"] = table.boolean("tune_boundary_layer", True)
+    if kind == "montecarlo":
+        p.update(_certification(table))
+    if kind == "worstcase":
+        p["samples"] = table.integer("samples", 256, minimum=1)
     if kind in ("montecarlo", "worstcase"):
-        p["samples"] = table.integer("samples", 1000 if kind == "montecarlo" else 256,
-                                     minimum=1)
         p["batch"] = table.integer("batch", 256, minimum=1)
         p["sinusoid_amplitude_Nm"] = list(table.vector("sinusoid_amplitude_Nm", 2, (0.0, 0.0),
                                                        unit="N m", minimum=0.0))

@@ -24,7 +24,7 @@ from typing import Any
 
 from wmr_opt.sim.metrics import LOWER_BOUND_METRICS
 from wmr_opt.sim.scenario import Scenario, scenario_from_dict
-from wmr_opt.study import axes, montecarlo, sweep
+from wmr_opt.study import axes, certify, montecarlo, sweep
 from wmr_opt.study.evaluate import evaluate_montecarlo, evaluate_on_vertices, evaluate_region
 from wmr_opt.study.spec import StudySpec
 from wmr_opt.study.store import StudyStore
@@ -77,7 +77,11 @@ def _plan_vertices(spec: StudySpec, store: StudyStore) -> Points:
 
 
 def _plan_mc(spec: StudySpec, store: StudyStore) -> Points:
-    return _chunks(spec.params["samples"], spec.params["batch"])
+    """The chunks of the samples; a certification stopped early keeps those it ran."""
+    chunks = _chunks(spec.params["samples"], spec.params["batch"])
+    if certify.target_of(spec.kind, spec.params) is None:
+        return chunks
+    return certify.kept_chunks(chunks, store)
 
 
 def _plan_region(spec: StudySpec, store: StudyStore) -> Points:

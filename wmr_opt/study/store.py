@@ -201,6 +201,42 @@ class StudyStore:
         done = {r[0] for r in self.db.execute("SELECT id FROM points WHERE status='done'")}
         return [i for i in ids if i not in done]
 
+    def sample_counts(self, stage: str) -> tuple[int, int]:
+        """``(samples, failed samples)`` over the finished points of ``stage``.
+
+        Read from each result's ``summary`` (``samples``, ``failed_samples``) inside
+        SQLite, without loading the results.
+        """
+        row = self.db.execute(
+            "SELECT COALESCE(SUM(json_extract(result, '$.summary.samples')), 0), "
+            "COALESCE(SUM(json_extract(result, '$.summary.failed_samples')), 0) "
+            "FROM points WHERE stage = ? AND status = 'done'", (stage,)).fetchone()
+        return int(row[0]), int(row[1])
+
+    def done_params(self, stage: str) -> list[dict[str, Any]]:
+        """The parameters of the finished points of ``stage``, in plan order (no results)."""
+        cur = self.db.execute("SELECT params FROM points WHERE stage = ? AND status = 'done' "
+                              "ORDER BY seq", (stage,))
+        return [json.loads(row[0]) for row in cur]
+
+    def stop_stage(self, stage: str, record: dict[str, Any]) -> int:
+        """Stop ``stage`` early: keep ``record`` and drop its points not done (one transaction).
+
+        Returns the number of points dropped; :meth:`stop_record` gives ``record`` back.
+        """
+        with self._transaction():
+            self.db.execute("INSERT OR REPLACE INTO meta(key, value) VALUES (?, ?)",
+                            (f"stopped:{stage}", _json(record)))
+            before = self.db.total_changes
+            self.db.execute("DELETE FROM points WHERE stage = ? AND status != 'done'",
+                            (stage,))
+            return self.db.total_changes - before
+
+    def stop_record(self, stage: str) -> dict[str, Any] | None:
+        """What :meth:`stop_stage` kept for ``stage``, or None if it was not stopped."""
+        text = self.meta().get(f"stopped:{stage}")
+        return None if text is None else json.loads(text)
+
     def stage_counts(self) -> dict[str, dict[str, int]]:
         """Per registered stage: point counts by status (``done``, ``failed``, ``pending``)."""
         out: dict[str, dict[str, int]] = {}
