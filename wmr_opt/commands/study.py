@@ -27,7 +27,8 @@ def _finish(out_dir: Path, write_html: bool = True) -> dict:
     return analysis
 
 
-#: Exit status of a tuning study whose verification did not pass.
+#: Exit status of a tuning study whose verification did not pass, or of a certification
+#: that did not certify.
 EXIT_UNVERIFIED = 4
 
 
@@ -45,6 +46,16 @@ def _say_tuned(analysis: dict, exit_on_failure: bool) -> None:
     for reason in record["reasons"]:
         click.echo(f"  - {reason}", err=True)
     if exit_on_failure:
+        sys.exit(EXIT_UNVERIFIED)
+
+
+def _say_certified(analysis: dict, exit_on_failure: bool) -> None:
+    """A certification's verdict as the last line; exit 4 if not certified and asked."""
+    record = analysis.get("certification")
+    if record is None:
+        return
+    click.echo(record["verdict"])
+    if not record["certified"] and exit_on_failure:
         sys.exit(EXIT_UNVERIFIED)
 
 
@@ -75,7 +86,9 @@ def run_command(spec_file: Path, out_dir: Path, fresh: bool, workers: int | None
 
     Exit status: 0 done; 130 interrupted (finished points are kept); 1 some points failed
     (they are retried on the next run); 2 bad input; 4 a tuning study whose verification
-    did not pass (its best gains are written as candidate.toml, never as tuned.toml).
+    did not pass (its best gains are written as candidate.toml, never as tuned.toml), or
+    a certification (``[montecarlo] target_failure_probability``) that did not certify;
+    its verdict is the last line.
     """
     from wmr_opt.study.runner import run_study
     from wmr_opt.study.spec import load_spec
@@ -101,11 +114,15 @@ def run_command(spec_file: Path, out_dir: Path, fresh: bool, workers: int | None
             click.echo(f"{outcome.failed} point(s) failed (see 'wmr-opt study export'); "
                        "they are retried on the next run", err=True)
             sys.exit(1)
+        if outcome.stopped_early:
+            click.echo("stopped early: no outcome of the samples not run could certify "
+                       "the target")
         if outcome.complete:
             analysis = _finish(out_dir, write_html=not no_report)
             if "report" in analysis:
                 click.echo(f"report: {analysis['report']}")
             _say_tuned(analysis, exit_on_failure=True)
+            _say_certified(analysis, exit_on_failure=True)
 
 
 @study_group.command("status")
@@ -159,3 +176,4 @@ def report_command(out_dir: Path) -> None:
         analysis = _finish(out_dir)
         click.echo(f"report: {analysis['report']}")
         _say_tuned(analysis, exit_on_failure=False)
+        _say_certified(analysis, exit_on_failure=False)

@@ -84,9 +84,11 @@ def _conditions_section(a: dict[str, Any], criteria: dict[str, float], folder: P
 
 
 def _mc_section(a: dict[str, Any], vertices: dict[str, Any] | None, folder: Path,
-                results: list[dict[str, Any]], title: str) -> dict[str, Any]:
+                results: list[dict[str, Any]], title: str,
+                certification: dict[str, Any] | None = None) -> dict[str, Any]:
     section: dict[str, Any] = {"title": title, "template": "montecarlo.html", "mc": None,
-                               "has_vertices": vertices is not None}
+                               "has_vertices": vertices is not None,
+                               "certification": certification}
     if not a or not a["samples"]:
         return section
     worst_vertex = (vertices or {}).get("worst", {})
@@ -148,8 +150,10 @@ def _sections(out_dir: Path, analysis: dict[str, Any], store: StudyStore, spec: 
                                                 folder))
     if kind in ("montecarlo", "worstcase"):
         results = [r.result for r in store.points(stage="mc") if r.status == "done"]
+        cert = analysis.get("certification")
         sections.append(_mc_section(analysis["montecarlo"], analysis.get("vertices"), folder,
-                                    results, "Monte Carlo"))
+                                    results, "Certification" if cert else "Monte Carlo",
+                                    cert))
     if kind == "worstcase":
         sections.append(_search_section(analysis.get("search"), folder))
     if kind == "region":

@@ -205,11 +205,13 @@ class StudyStore:
         """``(samples, failed samples)`` over the finished points of ``stage``.
 
         Read from each result's ``summary`` (``samples``, ``failed_samples``) inside
-        SQLite, without loading the results.
+        SQLite, without loading the results into Python (their ``NaN`` and ``Infinity``,
+        which SQLite's JSON does not take, read as null).
         """
+        clean = "replace(replace(result, 'NaN', 'null'), 'Infinity', 'null')"
         row = self.db.execute(
-            "SELECT COALESCE(SUM(json_extract(result, '$.summary.samples')), 0), "
-            "COALESCE(SUM(json_extract(result, '$.summary.failed_samples')), 0) "
+            f"SELECT COALESCE(SUM(json_extract({clean}, '$.summary.samples')), 0), "
+            f"COALESCE(SUM(json_extract({clean}, '$.summary.failed_samples')), 0) "
             "FROM points WHERE stage = ? AND status = 'done'", (stage,)).fetchone()
         return int(row[0]), int(row[1])
 
