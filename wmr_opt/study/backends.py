@@ -61,20 +61,25 @@ class Backend(ABC):
 
 
 class _InlineFuture:
-    def __init__(self, task: dict[str, Any]) -> None:
+    def __init__(self, task: dict[str, Any], seq: int) -> None:
         self.task = task
+        self.seq = seq
 
 
 class InlineBackend(Backend):
     """Evaluate in the driver process, one task at a time (debugging, tiny studies)."""
 
+    def __init__(self) -> None:
+        self._submitted = 0
+
     def submit(self, task: dict[str, Any]) -> _InlineFuture:
         """Start evaluating a task; returns a future."""
-        return _InlineFuture(task)
+        self._submitted += 1
+        return _InlineFuture(task, self._submitted)
 
     def wait_any(self, pending: set) -> tuple[set, set]:
-        """Block until at least one future is done: (done, still pending)."""
-        fut = next(iter(pending))
+        """The earliest submitted future (tasks run in plan order): (done, still pending)."""
+        fut = min(pending, key=lambda f: f.seq)
         return {fut}, pending - {fut}
 
     def result(self, fut: _InlineFuture) -> list[dict[str, Any]]:
