@@ -20,11 +20,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from wmr_opt.planning.smoothing.chain_length import chain_length
+from wmr_opt.planning.smoothing.corners import (
+    _BackwardArcError,
+    _chain_length,
+    _lead_too_short,
+    _short_lead_half,
+    corner_geometry,
+    full_turn,
+    sequential_sum,
+)
 from wmr_opt.planning.smoothing.pieces import (
     DEFAULT_MAX_CURVATURE_RATE_PER_M2,
     HalfTurn,
     Piece,
-    half_turn,
     left_normal,
     pieces_path,
     turn_pieces,
@@ -61,53 +70,6 @@ def _corner_groups(pts: np.ndarray, radius_m: float) -> list[tuple[int, int, flo
                 continue
         groups.append([i, i, sign, turn[i]])
     return [(g[0], g[1], g[2]) for g in groups]
-
-
-class _BackwardArcError(Exception):
-    """A corner circle would be travelled backwards: the neighbouring arcs clear it."""
-
-    def __init__(self, index: int) -> None:
-        super().__init__(index)
-        self.index = index
-
-
-def corner_geometry(radius_m: float, rate_per_m2: float, sweep_rad: float,
-                    full: HalfTurn | None = None) -> tuple[HalfTurn, float, float]:
-    """The clothoids of a corner turn by ``sweep_rad`` that stays outside a disk.
-
-    The turn stays outside the disk of ``radius_m`` about a centre. A turn of at least
-    the two full clothoids' turn is clothoid, arc on the circle, clothoid; a smaller
-    one is two clothoids of the same rate meeting at a peak curvature
-    ``sqrt(rate sweep) < 1 / radius``, the peak touching the circle from outside (the
-    curve stays outside its peak's osculating disk, which contains the circle's).
-
-    Parameters
-    ----------
-    radius_m : float
-        Circle radius [m].
-    rate_per_m2 : float
-        ``|d kappa / ds|`` [1/m^2] (``inf``: an arc on the circle, no clothoids).
-    sweep_rad : float
-        The turn [rad], >= 0.
-    full : HalfTurn, optional
-        ``half_turn(radius_m, rate_per_m2)`` if already computed.
-
-    Returns
-    -------
-    half, tangency, offset
-        The clothoid of each end; the distance from the centre to the lines [m]; and
-        how far before the centre's foot on a line the turn starts [m].
-    """
-    full = full if full is not None else half_turn(radius_m, rate_per_m2)
-    if sweep_rad >= 2.0 * full.turn or full.length == 0.0:
-        return full, full.y_centre, full.x_centre
-    if sweep_rad <= 0.0:
-        return half_turn(radius_m, math.inf), radius_m, 0.0
-    peak_radius = 1.0 / math.sqrt(rate_per_m2 * sweep_rad)
-    half = half_turn(peak_radius, rate_per_m2)
-    shift = peak_radius - radius_m  # the peak's centre lies this far beyond the circle's
-    return (half, half.y_centre - shift * math.cos(sweep_rad / 2),
-            half.x_centre + shift * math.sin(sweep_rad / 2))
 
 
 def _chain_lines(nodes: list[tuple[np.ndarray, float]], offsets: list[float]
@@ -151,18 +113,6 @@ def _tangent_chain(start: np.ndarray, goal: np.ndarray, centres: np.ndarray,
                         rate_per_m2, iterations, length_only, adapt_lead=True)
 
 
-def _short_lead_half(full: HalfTurn, rate_per_m2: float, sweep_rad: float) -> HalfTurn:
-    """The lead-in clothoid of a turn by ``sweep_rad`` [rad] smaller than ``full.turn``.
-
-    The turn starts on an arc of radius ``1 / sqrt(2 rate sweep)`` (>= ``full.radius``)
-    at the start point and is the one clothoid from there to curvature 0, whose turn is
-    ``sweep_rad``; ``full`` for larger (or vanishing) turns.
-    """
-    if sweep_rad >= full.turn or sweep_rad <= 1e-9:
-        return full
-    return half_turn(1.0 / math.sqrt(2.0 * rate_per_m2 * sweep_rad), rate_per_m2)
-
-
 def _fixed_chain(start: np.ndarray, goal: np.ndarray, centres: np.ndarray,
                  signs: np.ndarray, turns: np.ndarray, radius_m: float,
                  lead_in: tuple[float, float] | None = None,
@@ -191,7 +141,7 @@ def _fixed_chain(start: np.ndarray, goal: np.ndarray, centres: np.ndarray,
     ``iterations=0`` as well, every turn has full clothoids (a small turn's arc length
     counted as 0): the smooth proxy of the length the optimiser minimises.
     """
-    full = half_turn(radius_m, rate_per_m2)
+    full = full_turn(radius_m, rate_per_m2)
     m = len(centres)
     # nodes: (centre, signed tangency radius); a point is a circle of radius 0
     first: list[tuple[np.ndarray, float]] = []
@@ -246,43 +196,6 @@ def _fixed_chain(start: np.ndarray, goal: np.ndarray, centres: np.ndarray,
                          signs, full, lead_out, lead_half)
 
 
-def _turn_length(half: HalfTurn, sweep: float, ends: int) -> float:
-    """Length of a turn of ``sweep`` [rad] with clothoids at ``ends`` (1 or 2) ends [m]."""
-    return ends * half.length + half.radius * max(sweep - ends * half.turn, 0.0)
-
-
-def _lead_too_short(sweep_rad: float, half: HalfTurn, full: HalfTurn) -> bool:
-    """A lead turn of ``sweep_rad`` [rad] is smaller than its clothoid ``half``'s turn.
-
-    A short lead-in's clothoid (not ``full``) is made to turn by the sweep, which the
-    converged chain matches to rounding.
-    """
-    return sweep_rad < (full.turn if half is full else half.turn - 1e-9)
-
-
-def _chain_length(lead_in: tuple[float, float] | None, lead_out: tuple[float, float] | None,
-                  dirs: list[float], lam: list[float], sweeps: list[float],
-                  geo: list[tuple[HalfTurn, float, float]], full: HalfTurn,
-                  lead_half: HalfTurn | None = None) -> float | None:
-    """Length of a converged tangent chain without building its pieces [m].
-
-    ``lead_half`` is the lead-in's clothoid (default ``full``).
-    """
-    total = float(sum(lam)) + sum(_turn_length(g[0], sw, 2) for g, sw in zip(geo, sweeps,
-                                                                              strict=True))
-    leads = []
-    if lead_in is not None:
-        leads.append((lead_in[1] * (dirs[0] - lead_in[0]) % (2 * math.pi),
-                      lead_half or full))
-    if lead_out is not None:
-        leads.append(((lead_out[1] * (lead_out[0] - dirs[-1])) % (2 * math.pi), full))
-    for sweep, half in leads:
-        if _lead_too_short(sweep, half, full):
-            return None
-        total += _turn_length(half, sweep, 1)
-    return total
-
-
 def _chain_pieces(start: np.ndarray, h_in: np.ndarray | None,
                   nodes: list[tuple[np.ndarray, float]], dirs: list[float], lam: list[float],
                   sweeps: list[float], geo: list[tuple[HalfTurn, float, float]],
@@ -318,7 +231,7 @@ def _chain_pieces(start: np.ndarray, h_in: np.ndarray | None,
             return None
         q = cb - rb * left_normal(units[-1]) - full.x_centre * units[-1]
         pieces += turn_pieces(q, units[-1], lead_out[1], full, sweep, lead_out=False)
-    return float(sum(p.length for p in pieces)), pieces
+    return sequential_sum([p.length for p in pieces]), pieces
 
 
 def tangent_circle_path(points: np.ndarray, radius_m: float, spacing_m: float = 0.005,
@@ -595,10 +508,37 @@ class _CircleLayout:
         With ``proxy`` the length of the proxy chain (see :meth:`chain`).
         """
         try:
-            res = self.chain(x, attach, lead, proxy=proxy)
+            res = self.scalar_length(x, attach, lead, proxy=proxy)
         except _BackwardArcError:
             return 1e6
-        return 1e6 if res is None else res[0]
+        return 1e6 if res is None else res
+
+    def scalar_length(self, x: np.ndarray, attach: _Attach, lead: _Lead,
+                      proxy: bool = False) -> float | None:
+        """``chain(x, attach, lead, proxy)[0]`` bit for bit, without building pieces [m].
+
+        The variables are decoded by the same operations as :meth:`decode` and the
+        length is :func:`~wmr_opt.planning.smoothing.chain_length.chain_length`;
+        ``None`` where :meth:`chain` is ``None`` (and it raises where :meth:`chain`
+        raises, the index not shifted).
+        """
+        xs = x.tolist()
+        r = self.radius_m
+        signs, turns = self.signs.tolist(), self.turns.tolist()
+        start = (float(self.start[0]), float(self.start[1]))
+        goal = (float(self.goal[0]), float(self.goal[1]))
+        lo = 1 if attach[0] else 0
+        hi = len(xs) - (1 if attach[1] else 0)
+        centres = list(zip(xs[lo:hi:2], xs[lo + 1:hi:2], strict=True))
+        lead_in, lead_out = lead, None
+        if attach[0]:
+            lead_in = (xs[0] + signs[0] * math.pi / 2, signs[0])
+        if attach[1]:
+            lead_out = (xs[-1] + signs[-1] * math.pi / 2, signs[-1])
+        m = self.m
+        first, last = (1 if attach[0] else 0), m - (1 if attach[1] else 0)
+        return chain_length(start, goal, centres, signs[first:last], turns[first:last], r,
+                            lead_in, lead_out, self.rate_per_m2, proxy)
 
 
 def _place_circles(layout: _CircleLayout, attach: _Attach, lead: _Lead

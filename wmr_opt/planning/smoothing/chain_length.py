@@ -1,0 +1,200 @@
+"""The length of a tangent chain from scalars: the objective of the circle placement.
+
+:func:`~wmr_opt.planning.smoothing.tangent_circles._fixed_chain` builds the lines
+and turns of a chain from small numpy arrays and then its :class:`Piece` objects;
+SLSQP evaluates its length thousands of times per placement (finite-difference
+gradients). :func:`chain_length` computes the same number by the same floating-point
+operations in the same order on Python floats, without building pieces: the squared
+line lengths by :func:`numpy.vecdot` (the kernel of ``v @ v``, which fuses a
+multiply-add), the sums left to right (:func:`~.corners.sequential_sum`). The value is
+therefore bit-identical, so the optimiser takes the same steps and places the same
+circles (checked by ``tests/planning/test_planning_smoothing_fast.py``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from wmr_opt.planning.smoothing.corners import (
+    _BackwardArcError,
+    _chain_length,
+    _lead_too_short,
+    _short_lead_half,
+    corner_geometry,
+    full_turn,
+    sequential_sum,
+)
+from wmr_opt.planning.smoothing.pieces import HalfTurn
+
+_Node = tuple[float, float, float]  # centre x, y [m] and signed tangency radius [m]
+_TWO_PI = 2 * math.pi
+
+
+def chain_length(start: tuple[float, float], goal: tuple[float, float],
+                 centres: list[tuple[float, float]], signs: list[float], turns: list[float],
+                 radius_m: float, lead_in: tuple[float, float] | None = None,
+                 lead_out: tuple[float, float] | None = None,
+                 rate_per_m2: float = math.inf, proxy: bool = False) -> float | None:
+    """Length of the tangent chain of :func:`~.tangent_circles._tangent_chain` [m].
+
+    Parameters
+    ----------
+    start, goal : tuple of float
+        End points [m].
+    centres : list of tuple of float
+        Circle centres [m].
+    signs : list of float
+        +1 for a circle travelled counter-clockwise, -1 clockwise.
+    turns : list of float
+        The polyline's turn at each circle [rad].
+    radius_m : float
+        Circle radius [m].
+    lead_in, lead_out : tuple of float, optional
+        ``(heading_rad, sign)`` of a lead-in (lead-out) turn.
+    rate_per_m2 : float
+        ``|d kappa / ds|`` of the clothoids [1/m^2].
+    proxy : bool
+        The proxy length (full clothoids everywhere, no fixed-point iteration) instead
+        of the exact one.
+
+    Returns
+    -------
+    float or None
+        The length, equal bit for bit to ``_tangent_chain(...)[0]`` (with
+        ``iterations=0, length_only=True`` for the proxy); ``None`` where that is
+        ``None``.
+
+    Raises
+    ------
+    _BackwardArcError
+        Where :func:`~.tangent_circles._tangent_chain` raises it.
+    """
+    iterations = 0 if proxy else 30
+    total = _fixed_length(start, goal, centres, signs, turns, radius_m, lead_in, lead_out,
+                          rate_per_m2, iterations, False)
+    if total is not None or lead_in is None or iterations == 0 \
+            or not math.isfinite(rate_per_m2):
+        return total
+    return _fixed_length(start, goal, centres, signs, turns, radius_m, lead_in, lead_out,
+                         rate_per_m2, iterations, True)
+
+
+def _lines(nodes: list[_Node], offsets: list[float]) -> tuple[list[float], list[float]] | None:
+    """Directions [rad] and lengths [m] of the lines between nodes (``_chain_lines``)."""
+    vx = [b[0] - a[0] for a, b in zip(nodes[:-1], nodes[1:], strict=True)]
+    vy = [b[1] - a[1] for a, b in zip(nodes[:-1], nodes[1:], strict=True)]
+    v = np.empty((len(vx), 2))  # C-contiguous rows: the kernel of a single ``v @ v``
+    v[:, 0] = vx
+    v[:, 1] = vy
+    sq = np.vecdot(v, v).tolist()
+    dirs: list[float] = []
+    lam: list[float] = []
+    for j in range(len(vx)):
+        off = nodes[j + 1][2] - nodes[j][2]
+        d2 = sq[j] - off * off
+        if d2 <= 0.0:
+            return None
+        ln = math.sqrt(d2) - offsets[j] - offsets[j + 1]
+        if ln < 0.0:
+            return None
+        dirs.append(math.atan2(vy[j], vx[j]) - math.atan2(off, math.sqrt(d2)))
+        lam.append(ln)
+    return dirs, lam
+
+
+def _fixed_length(start: tuple[float, float], goal: tuple[float, float],
+                  centres: list[tuple[float, float]], signs: list[float], turns: list[float],
+                  radius_m: float, lead_in: tuple[float, float] | None,
+                  lead_out: tuple[float, float] | None, rate_per_m2: float,
+                  iterations: int, adapt_lead: bool) -> float | None:
+    """``_fixed_chain(..., length_only=...)[0]`` by the same operations on floats [m]."""
+    full = full_turn(radius_m, rate_per_m2)
+    m = len(centres)
+    first: _Node | None = None
+    last: _Node | None = None
+    hx = hy = 0.0
+    if lead_in is not None:
+        hx, hy = math.cos(lead_in[0]), math.sin(lead_in[0])
+    if lead_out is not None:
+        ox, oy = math.cos(lead_out[0]), math.sin(lead_out[0])
+        c = lead_out[1] * radius_m
+        last = (goal[0] + c * -oy, goal[1] + c * ox, lead_out[1] * full.y_centre)
+    geo = [(full, full.y_centre, full.x_centre)] * m
+    lead_half = full
+    for _ in range(max(iterations, 1)):
+        if lead_in is not None:
+            c = lead_in[1] * lead_half.radius
+            first = (start[0] + c * -hy, start[1] + c * hx, lead_in[1] * lead_half.y_centre)
+        nodes = [first or (start[0], start[1], 0.0)] \
+            + [(centres[j][0], centres[j][1], signs[j] * geo[j][1]) for j in range(m)] \
+            + [last or (goal[0], goal[1], 0.0)]
+        offsets = [lead_half.x_centre if first else 0.0] + [g[2] for g in geo] \
+            + [full.x_centre if last else 0.0]
+        lines = _lines(nodes, offsets)
+        if lines is None:
+            return None
+        dirs, lam = lines
+        sweeps = [(signs[k] * (dirs[k + 1] - dirs[k])) % _TWO_PI for k in range(m)]
+        for k in range(m):
+            if abs(sweeps[k] - abs(turns[k])) > math.pi / 2:
+                if sweeps[k] > 1.5 * math.pi:
+                    raise _BackwardArcError(k)
+                return None
+        if iterations == 0:
+            break
+        new = [corner_geometry(radius_m, rate_per_m2, sw, full) for sw in sweeps]
+        change = max([abs(a[1] - b[1]) + abs(a[2] - b[2]) for a, b in zip(new, geo,
+                                                                          strict=True)],
+                     default=0.0)
+        geo = new
+        if adapt_lead and lead_in is not None:
+            lead_sweep = (lead_in[1] * (dirs[0] - lead_in[0])) % _TWO_PI
+            new_lead = _short_lead_half(full, rate_per_m2, lead_sweep)
+            change += abs(new_lead.x_centre - lead_half.x_centre) \
+                + abs(new_lead.y_centre - lead_half.y_centre)
+            lead_half = new_lead
+        if change <= 1e-13:
+            break
+    else:
+        return None
+    if iterations == 0:
+        return _chain_length(lead_in, lead_out, dirs, lam, sweeps, geo, full, lead_half)
+    return _pieces_length(first is not None, (hx, hy), nodes, dirs, lam, sweeps, geo, full,
+                          lead_out, lead_half)
+
+
+def _turn_lengths(out: list[float], half: HalfTurn, sweep_rad: float, lead_in: bool,
+                  lead_out: bool) -> None:
+    """Append the lengths of ``turn_pieces(...)``'s pieces (those of positive length)."""
+    arc = sweep_rad - half.turn * (int(lead_in) + int(lead_out))
+    parts = ([half.length] if lead_in else []) + [half.radius * arc] \
+        + ([half.length] if lead_out else [])
+    out.extend(length for length in parts if length > 0.0)
+
+
+def _pieces_length(has_lead: bool, h_in: tuple[float, float], nodes: list[_Node],
+                   dirs: list[float], lam: list[float], sweeps: list[float],
+                   geo: list[tuple[HalfTurn, float, float]], full: HalfTurn,
+                   lead_out: tuple[float, float] | None, lead_half: HalfTurn
+                   ) -> float | None:
+    """The length ``_chain_pieces`` returns, summing its pieces' lengths in order [m]."""
+    lengths: list[float] = []
+    if has_lead:
+        sign = math.copysign(1.0, nodes[0][2])
+        sweep = (sign * (dirs[0] - math.atan2(h_in[1], h_in[0]))) % _TWO_PI
+        if _lead_too_short(sweep, lead_half, full):
+            return None
+        _turn_lengths(lengths, lead_half, max(sweep, lead_half.turn), False, True)
+    m = len(geo)
+    for j in range(len(nodes) - 1):
+        if 1 <= j <= m:
+            _turn_lengths(lengths, geo[j - 1][0], sweeps[j - 1], True, True)
+        lengths.append(lam[j])
+    if lead_out is not None:
+        sweep = (lead_out[1] * (lead_out[0] - dirs[-1])) % _TWO_PI
+        if sweep < full.turn:
+            return None
+        _turn_lengths(lengths, full, sweep, True, False)
+    return sequential_sum(lengths)
