@@ -16,19 +16,22 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.special import fresnel
 
 from wmr_opt.planning.smoothing.corners import (
     _BackwardArcError,
     _chain_length,
     _lead_too_short,
     _short_lead_half,
-    corner_geometry,
     full_turn,
     sequential_sum,
 )
 from wmr_opt.planning.smoothing.pieces import HalfTurn
 
 _Node = tuple[float, float, float]  # centre x, y [m] and signed tangency radius [m]
+#: A corner turn: clothoid radius, length [m] and turn [rad], then the tangency distance
+#: and offset of :func:`~.corners.corner_geometry` [m].
+_Geo = tuple[float, float, float, float, float]
 _TWO_PI = 2 * math.pi
 
 
@@ -121,16 +124,16 @@ def _fixed_length(start: tuple[float, float], goal: tuple[float, float],
         ox, oy = math.cos(lead_out[0]), math.sin(lead_out[0])
         c = lead_out[1] * radius_m
         last = (goal[0] + c * -oy, goal[1] + c * ox, lead_out[1] * full.y_centre)
-    geo = [(full, full.y_centre, full.x_centre)] * m
+    geo = [(full.radius, full.length, full.turn, full.y_centre, full.x_centre)] * m
     lead_half = full
     for _ in range(max(iterations, 1)):
         if lead_in is not None:
             c = lead_in[1] * lead_half.radius
             first = (start[0] + c * -hy, start[1] + c * hx, lead_in[1] * lead_half.y_centre)
         nodes = [first or (start[0], start[1], 0.0)] \
-            + [(centres[j][0], centres[j][1], signs[j] * geo[j][1]) for j in range(m)] \
+            + [(centres[j][0], centres[j][1], signs[j] * geo[j][3]) for j in range(m)] \
             + [last or (goal[0], goal[1], 0.0)]
-        offsets = [lead_half.x_centre if first else 0.0] + [g[2] for g in geo] \
+        offsets = [lead_half.x_centre if first else 0.0] + [g[4] for g in geo] \
             + [full.x_centre if last else 0.0]
         lines = _lines(nodes, offsets)
         if lines is None:
@@ -144,8 +147,8 @@ def _fixed_length(start: tuple[float, float], goal: tuple[float, float],
                 return None
         if iterations == 0:
             break
-        new = [corner_geometry(radius_m, rate_per_m2, sw, full) for sw in sweeps]
-        change = max([abs(a[1] - b[1]) + abs(a[2] - b[2]) for a, b in zip(new, geo,
+        new = _corner_geometries(radius_m, rate_per_m2, sweeps, full)
+        change = max([abs(a[3] - b[3]) + abs(a[4] - b[4]) for a, b in zip(new, geo,
                                                                           strict=True)],
                      default=0.0)
         geo = new
@@ -159,24 +162,64 @@ def _fixed_length(start: tuple[float, float], goal: tuple[float, float],
             break
     else:
         return None
-    if iterations == 0:
-        return _chain_length(lead_in, lead_out, dirs, lam, sweeps, geo, full, lead_half)
+    if iterations == 0:  # geo is still the full turns'
+        return _chain_length(lead_in, lead_out, dirs, lam, sweeps,
+                             [(full, full.y_centre, full.x_centre)] * m, full, lead_half)
     return _pieces_length(first is not None, (hx, hy), nodes, dirs, lam, sweeps, geo, full,
                           lead_out, lead_half)
 
 
-def _turn_lengths(out: list[float], half: HalfTurn, sweep_rad: float, lead_in: bool,
-                  lead_out: bool) -> None:
-    """Append the lengths of ``turn_pieces(...)``'s pieces (those of positive length)."""
-    arc = sweep_rad - half.turn * (int(lead_in) + int(lead_out))
-    parts = ([half.length] if lead_in else []) + [half.radius * arc] \
-        + ([half.length] if lead_out else [])
+def _corner_geometries(radius_m: float, rate_per_m2: float, sweeps: list[float],
+                       full: HalfTurn) -> list[_Geo]:
+    """``corner_geometry(radius_m, rate_per_m2, sweep, full)`` of every corner, by its operations.
+
+    The half turns of the small sweeps take one :func:`scipy.special.fresnel` call on
+    an array (the same scalar kernel per element) instead of one call each.
+    """
+    out: list[_Geo] = []
+    small: list[tuple[int, float, float, float]] = []
+    args: list[float] = []
+    for k, sw in enumerate(sweeps):
+        if sw >= 2.0 * full.turn or full.length == 0.0:
+            out.append((full.radius, full.length, full.turn, full.y_centre, full.x_centre))
+        elif sw <= 0.0:  # half_turn(radius_m, inf): no clothoid
+            out.append((radius_m, 0.0, 0.0, radius_m, 0.0))
+        else:
+            peak = 1.0 / math.sqrt(rate_per_m2 * sw)
+            length = 1.0 / (peak * rate_per_m2)  # half_turn(peak, rate_per_m2)
+            scale = math.sqrt(math.pi / (1.0 / (peak * length)))
+            small.append((k, peak, length, scale))
+            args.append(length / scale)
+            out.append((0.0, 0.0, 0.0, 0.0, 0.0))  # filled in below
+    if small:
+        s_end, c_end = fresnel(np.array(args))
+        for (k, peak, length, scale), s, c in zip(small, s_end.tolist(), c_end.tolist(),
+                                                  strict=True):
+            tau = length / (2.0 * peak)
+            x_centre = scale * c - peak * math.sin(tau)
+            y_centre = scale * s + peak * math.cos(tau)
+            shift = peak - radius_m
+            sw = sweeps[k]
+            out[k] = (peak, length, tau, y_centre - shift * math.cos(sw / 2),
+                      x_centre + shift * math.sin(sw / 2))
+    return out
+
+
+def _turn_lengths(out: list[float], half: tuple[float, float, float], sweep_rad: float,
+                  lead_in: bool, lead_out: bool) -> None:
+    """Append the lengths of ``turn_pieces(...)``'s pieces (those of positive length).
+
+    ``half`` is the clothoid's radius, length [m] and turn [rad].
+    """
+    radius, length, turn = half
+    arc = sweep_rad - turn * (int(lead_in) + int(lead_out))
+    parts = ([length] if lead_in else []) + [radius * arc] + ([length] if lead_out else [])
     out.extend(length for length in parts if length > 0.0)
 
 
 def _pieces_length(has_lead: bool, h_in: tuple[float, float], nodes: list[_Node],
                    dirs: list[float], lam: list[float], sweeps: list[float],
-                   geo: list[tuple[HalfTurn, float, float]], full: HalfTurn,
+                   geo: list[_Geo], full: HalfTurn,
                    lead_out: tuple[float, float] | None, lead_half: HalfTurn
                    ) -> float | None:
     """The length ``_chain_pieces`` returns, summing its pieces' lengths in order [m]."""
@@ -186,15 +229,16 @@ def _pieces_length(has_lead: bool, h_in: tuple[float, float], nodes: list[_Node]
         sweep = (sign * (dirs[0] - math.atan2(h_in[1], h_in[0]))) % _TWO_PI
         if _lead_too_short(sweep, lead_half, full):
             return None
-        _turn_lengths(lengths, lead_half, max(sweep, lead_half.turn), False, True)
+        _turn_lengths(lengths, (lead_half.radius, lead_half.length, lead_half.turn),
+                      max(sweep, lead_half.turn), False, True)
     m = len(geo)
     for j in range(len(nodes) - 1):
         if 1 <= j <= m:
-            _turn_lengths(lengths, geo[j - 1][0], sweeps[j - 1], True, True)
+            _turn_lengths(lengths, geo[j - 1][:3], sweeps[j - 1], True, True)
         lengths.append(lam[j])
     if lead_out is not None:
         sweep = (lead_out[1] * (lead_out[0] - dirs[-1])) % _TWO_PI
         if sweep < full.turn:
             return None
-        _turn_lengths(lengths, full, sweep, True, False)
+        _turn_lengths(lengths, (full.radius, full.length, full.turn), sweep, True, False)
     return sequential_sum(lengths)

@@ -21,6 +21,7 @@ import shapely
 from shapely.geometry import LineString
 
 from wmr_opt.planning.geometry import FreeSpace
+from wmr_opt.planning.smoothing.clearance import min_signed_clearance
 from wmr_opt.trajectory import ArcLengthPath
 
 #: Sampled curvature maxima above this fraction of the largest are refined.
@@ -67,9 +68,25 @@ class PathCheck:
 
 
 
+def _derivatives(path: ArcLengthPath, s: np.ndarray, orders: tuple[int, ...]
+                 ) -> list[np.ndarray]:
+    """``path.evaluate(s)[k]`` for ``k`` in ``orders``, evaluating only those derivatives.
+
+    :meth:`ArcLengthPath.evaluate` evaluates all five derivative splines; the checks
+    need two or three of them on tens of thousands of stations (and on single ones
+    in the peak search). The values are the same (the same splines at the same
+    clipped stations); a path without the splines falls back to ``evaluate``.
+    """
+    splines = getattr(path, "_derivs", None)
+    if splines is None:
+        d = path.evaluate(s)
+        return [d[k] for k in orders]
+    t = np.clip(np.asarray(s, dtype=float), 0.0, path.length_m)
+    return [splines[k](t) for k in orders]
+
+
 def _curvature(path: ArcLengthPath, s: np.ndarray) -> np.ndarray:
-    d = path.evaluate(s)
-    d1, d2 = d[1], d[2]
+    d1, d2 = _derivatives(path, s, (1, 2))
     speed = np.hypot(d1[..., 0], d1[..., 1])
     return np.abs(d1[..., 0] * d2[..., 1] - d1[..., 1] * d2[..., 0]) \
         / np.maximum(speed, 1e-12) ** 3
@@ -91,8 +108,7 @@ def curvature_profile(path: ArcLengthPath, s: np.ndarray) -> tuple[np.ndarray, n
         Signed curvature [1/m] and ``d kappa / ds`` [1/m^2] (exact for the spline's
         own parameter, which is arc length to sampling accuracy).
     """
-    d = path.evaluate(s)
-    v, a, j = d[1], d[2], d[3]
+    v, a, j = _derivatives(path, s, (1, 2, 3))
     speed = np.maximum(np.hypot(v[..., 0], v[..., 1]), 1e-12)
     num = v[..., 0] * a[..., 1] - v[..., 1] * a[..., 0]
     num_rate = v[..., 0] * j[..., 1] - v[..., 1] * j[..., 0]
@@ -168,16 +184,15 @@ def check_path(path: ArcLengthPath, free: FreeSpace, check_spacing_m: float = 0.
     """
     n = max(16, int(math.ceil(path.length_m / check_spacing_m)) + 1)
     s = np.linspace(0.0, path.length_m, n)
-    pts = path.evaluate(s)[0]
+    pts = _derivatives(path, s, (0,))[0]
     region = free.region  # computed and prepared once per free space
     shapely.prepare(region)
     line = LineString(pts) if path.length_m > 0 else shapely.points(pts[0])
     inside = bool(region.covers(line))
-    points = shapely.points(pts)
+    # a point intersects the region exactly when the region covers it (closed set)
+    covered = shapely.intersects_xy(region, pts[:, 0], pts[:, 1])
     # signed: negative for samples outside the free space (depth of the violation)
-    signed = free.distance_to_boundary(pts) * np.where(shapely.covers(region, points),
-                                                       1.0, -1.0)
-    clearance = float(np.min(signed))
+    clearance = min_signed_clearance(free, pts, covered)
     if not inside:
         clearance = min(clearance, 0.0)
     kappa = max_curvature(path, check_spacing_m / 4)
