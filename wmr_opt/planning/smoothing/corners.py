@@ -13,9 +13,9 @@ from functools import lru_cache
 from wmr_opt.planning.smoothing.pieces import HalfTurn, half_turn
 
 
-@lru_cache(maxsize=4096)
+@lru_cache(maxsize=64)
 def full_turn(radius_m: float, rate_per_m2: float) -> HalfTurn:
-    """:func:`~wmr_opt.planning.smoothing.pieces.half_turn`, cached (the same few radii recur).
+    """:func:`~wmr_opt.planning.smoothing.pieces.half_turn` of a chain's radius, cached.
 
     Parameters
     ----------
@@ -92,7 +92,7 @@ def corner_geometry(radius_m: float, rate_per_m2: float, sweep_rad: float,
     if sweep_rad <= 0.0:
         return half_turn(radius_m, math.inf), radius_m, 0.0
     peak_radius = 1.0 / math.sqrt(rate_per_m2 * sweep_rad)
-    half = full_turn(peak_radius, rate_per_m2)
+    half = half_turn(peak_radius, rate_per_m2)
     shift = peak_radius - radius_m  # the peak's centre lies this far beyond the circle's
     return (half, half.y_centre - shift * math.cos(sweep_rad / 2),
             half.x_centre + shift * math.sin(sweep_rad / 2))

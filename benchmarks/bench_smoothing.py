@@ -1,0 +1,179 @@
+"""Benchmark the smoothing per query, before and after, in one run (issue 14).
+
+The queries are those of ``bench_planner.py``'s smoothing section: its seeded random
+maps of 50 / 200 / 500 obstacles (its ``make_map``), the same random free points and
+the same margin planners shared by all queries of a map. Each query is smoothed twice:
+*cold* (the first time, the re-plans may build the visibility graph of a new margin,
+once per map) and *warm* (the margins' graphs exist; this is the smoother's own cost
+per query). The code *before* is exported from git (``--before-rev``, by default the
+commit this work started from) and both run in child processes, one after the other,
+on the same queries; every result is compared (method, margin, length, the path
+sampled at 2000 stations: same to 1e-9 m).
+
+Run:  python benchmarks/bench_smoothing.py [--sizes 50 200 500] [--queries 100]
+      [--before-rev REV] [--target-s 0.5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+BEFORE_REV = "4678ae4"  # main when the smoothing work started
+POINTS = 200  # bench_planner draws 2 * max(queries, smooth-queries) = 200 points by default
+
+
+def run_worker(sizes: list[int], queries: int, seed: int, rate: float, out: str) -> None:
+    sys.path.insert(0, str(HERE))
+    import shapely
+    from bench_planner import DISK_SIDES, ROBOT_RADIUS_M, make_map
+
+    from wmr_opt.planning.geometry import build_free_space
+    from wmr_opt.planning.maps import random_free_points
+    from wmr_opt.planning.pipeline import MarginPlanners
+    from wmr_opt.planning.search import Planner
+    from wmr_opt.planning.smoothing import smooth
+
+    rows = []
+    for n in sizes:
+        bounds, far, obstacles = make_map(n, seed + n)
+        free = build_free_space(far, obstacles, ROBOT_RADIUS_M, DISK_SIDES)
+        planner = Planner(free)
+        rng = np.random.default_rng(seed + n)
+        region = free.region
+        shapely.prepare(region)
+        pts = random_free_points(region, bounds, max(POINTS, 2 * queries), rng)
+        margins = MarginPlanners(free, DISK_SIDES)
+        for k in range(queries):
+            s, g = tuple(pts[2 * k]), tuple(pts[2 * k + 1])
+            shortest = planner.query(s, g)
+            if shortest.length_m == 0:
+                continue
+            replan_s = [0.0]
+            inner = margins.replanner(g)
+
+            def replan(margin, start, inner=inner, acc=replan_s):
+                t0 = time.perf_counter()
+                try:
+                    return inner(margin, start)
+                finally:
+                    acc[0] += time.perf_counter() - t0
+
+            times, replans = [], []
+            for _ in range(2):  # cold, then warm
+                replan_s[0] = 0.0
+                t0 = time.perf_counter()
+                res = smooth(shortest.points, free, replan, max_curvature_rate_per_m2=rate)
+                times.append(time.perf_counter() - t0)
+                replans.append(replan_s[0])
+            st = np.linspace(0.0, res.path.length_m, 2000)
+            rows.append({"n": n, "k": k, "cold_s": times[0], "warm_s": times[1],
+                         "replan_cold_s": replans[0], "replan_warm_s": replans[1],
+                         "method": res.method, "margin": res.margin_m,
+                         "length": res.check.length_m, "clearance": res.check.min_clearance_m,
+                         "kappa": res.check.max_curvature_per_m,
+                         "samples": res.path.evaluate(st)[0].tolist()})
+            print(f"  n={n} q{k}: {res.method} warm {times[1] * 1e3:.0f} ms", file=sys.stderr,
+                  flush=True)
+    Path(out).write_text(json.dumps(rows))
+
+
+def export(rev: str, dest: Path) -> None:
+    repo = subprocess.run(["git", "-C", str(HERE), "rev-parse", "--show-toplevel"],
+                          check=True, capture_output=True, text=True).stdout.strip()
+    tar = subprocess.run(["git", "-C", repo, "archive", rev, "wmr_opt"], check=True,
+                         capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(dest)], input=tar, check=True)
+
+
+def run_side(code_dir: Path, args, out: Path) -> list[dict]:
+    env = dict(os.environ, PYTHONPATH=str(code_dir))
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", str(out), "--sizes",
+           *map(str, args.sizes), "--queries", str(args.queries), "--seed", str(args.seed),
+           "--rate", str(args.rate)]
+    subprocess.run(cmd, check=True, env=env, stderr=None if args.verbose else
+                   subprocess.DEVNULL)
+    return json.loads(out.read_text())
+
+
+def stats(values) -> str:
+    v = np.asarray(values) * 1e3
+    return (f"median {np.median(v):7.1f}  p95 {np.percentile(v, 95):7.1f}  "
+            f"worst {v.max():8.1f} ms")
+
+
+def compare(before: list[dict], after: list[dict]) -> tuple[int, int, float]:
+    same_method = 0
+    worst = 0.0
+    for b, a in zip(before, after, strict=True):
+        same_method += b["method"] == a["method"] and b["margin"] == a["margin"]
+        dev = float(np.max(np.abs(np.array(b["samples"]) - np.array(a["samples"])))) \
+            if len(b["samples"]) == len(a["samples"]) else float("inf")
+        worst = max(worst, dev, abs(b["length"] - a["length"]),
+                    abs(b["clearance"] - a["clearance"]))
+    return same_method, len(before), worst
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[50, 200, 500])
+    ap.add_argument("--queries", type=int, default=100)
+    ap.add_argument("--seed", type=int, default=2024)
+    ap.add_argument("--rate", type=float, default=100.0,
+                    help="max_curvature_rate_per_m2 of the smoother (bench_planner's default)")
+    ap.add_argument("--before-rev", default=BEFORE_REV)
+    ap.add_argument("--target-s", type=float, default=0.5)
+    ap.add_argument("--verbose", action="store_true")
+    ap.add_argument("--worker", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.worker:
+        run_worker(args.sizes, args.queries, args.seed, args.rate, args.worker)
+        return
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp_path = Path(tmp)
+        (tmp_path / "before").mkdir()
+        export(args.before_rev, tmp_path / "before")
+        t0 = time.perf_counter()
+        before = run_side(tmp_path / "before", args, tmp_path / "before.json")
+        t1 = time.perf_counter()
+        after = run_side(HERE.parent, args, tmp_path / "after.json")
+        t2 = time.perf_counter()
+    print(f"smoothing per query, {args.queries} queries per map (bench_planner's maps and "
+          f"points); before = {args.before_rev} ({t1 - t0:.0f} s), after = this tree "
+          f"({t2 - t1:.0f} s)")
+    for n in args.sizes:
+        b = [r for r in before if r["n"] == n]
+        a = [r for r in after if r["n"] == n]
+        print(f"{n} obstacles, {len(a)} queries:")
+        for name, rows in (("before", b), ("after", a)):
+            warm = [r["warm_s"] for r in rows]
+            cold = [r["cold_s"] for r in rows]
+            own = [r["warm_s"] - r["replan_warm_s"] for r in rows]
+            print(f"  {name:6s} warm {stats(warm)} | smoother alone (warm minus re-plans) "
+                  f"worst {max(own) * 1e3:7.1f} ms | cold {stats(cold)}")
+        same, total, dev = compare(b, a)
+        worst_after = max(r["warm_s"] for r in a)
+        slow = [(r["k"], round(r["warm_s"], 2), r["method"]) for r in a
+                if r["warm_s"] > args.target_s]
+        print(f"  speed-up of the median {np.median([r['warm_s'] for r in b]) / np.median([r['warm_s'] for r in a]):.1f}x, "  # noqa: E501
+              f"of the worst {max(r['warm_s'] for r in b) / worst_after:.1f}x; "
+              f"same method and margin {same}/{total}; largest difference (path, length, "
+              f"clearance) {dev:.2e} m ({'ok' if dev <= 1e-9 and same == total else 'CHANGED'})")
+        print(f"  target worst warm <= {args.target_s:g} s: "
+              f"{'met' if not slow else f'NOT met on {len(slow)} queries {slow}'}")
+        cold_build = max(r["replan_cold_s"] - r["replan_warm_s"] for r in a)
+        print(f"  cold extra: margin graphs built on first use, up to {cold_build:.2f} s in "
+              f"one query (once per map and margin, pipeline.MarginPlanners)")
+
+
+if __name__ == "__main__":
+    main()
