@@ -16,6 +16,7 @@ from wmr_opt.planning.geometry import build_free_space
 from wmr_opt.planning.maps import random_free_points, random_obstacles
 from wmr_opt.planning.search import Planner
 from wmr_opt.planning.smoothing import check_path, cubic_spline, smooth
+from wmr_opt.planning.smoothing.chain_batch import BatchLengths
 from wmr_opt.planning.smoothing.clearance import (
     brute_force_min_signed_clearance,
     min_signed_clearance,
@@ -96,6 +97,34 @@ def test_scalar_chain_length_is_bit_identical_to_the_built_chain(seed):
     assert kinds["value"] > 100 and kinds["none"] > 0  # the cases are exercised
 
 
+@pytest.mark.parametrize("seed", [0, 1])
+def test_batched_lengths_equal_the_scalar_ones(seed):
+    rng = np.random.default_rng(seed + 10)
+    failed = exists = 0
+    for _ in range(5):
+        pts = zigzag(rng, int(rng.integers(1, 7)))
+        radius = float(rng.choice([0.101, 0.125]))
+        groups = tc._corner_groups(pts, radius)
+        _lengths, unit, turn = polyline_turns(pts)
+        centres0 = tc._initial_centres(pts, groups, unit, radius, 1e-4)
+        if centres0 is None or not groups:
+            continue
+        for rate in (100.0 / 1.3, math.inf):
+            layout = tc._CircleLayout.of(pts, groups, turn, radius, 1e-4, centres0, rate)
+            for attach in ATTACH:
+                for lead in (None, (float(rng.uniform(-3, 3)), -1.0)):
+                    x0 = layout.initial(attach)
+                    for proxy in (True, False):
+                        xs = x0 + rng.normal(size=(12, len(x0))) \
+                            * rng.choice([0.0, 1e-8, 1e-3, 3e-2], size=(12, 1))
+                        want = [layout.length(x, attach, lead, proxy) for x in xs]
+                        got = BatchLengths(layout, attach, lead, proxy)(None, list(xs))
+                        assert [float(g[0]) for g in got] == want, (attach, lead, proxy)
+                        failed += sum(w == 1e6 for w in want)
+                        exists += sum(w != 1e6 for w in want)
+    assert failed > 0 and exists > 100
+
+
 @pytest.mark.parametrize("seed", [4, 5])
 def test_pruned_clearance_equals_measuring_every_sample(seed):
     bounds, free = random_map(40, seed)
@@ -143,7 +172,7 @@ def test_selected_derivatives_equal_evaluate():
 
 
 def _reference_check(monkeypatch):
-    """Patch the brute-force clearance and the piece-built objective back in."""
+    """Patch the brute-force clearance and the piece-built objective (unbatched) back in."""
     monkeypatch.setattr(verify, "min_signed_clearance",
                         lambda free, pts, covered: brute_force_min_signed_clearance(
                             free, pts, covered))
@@ -153,6 +182,7 @@ def _reference_check(monkeypatch):
         return 1e6 if res is None or res == "backward" else res
 
     monkeypatch.setattr(tc._CircleLayout, "length", built_length)
+    monkeypatch.setattr(tc, "BatchLengths", lambda *args: map)  # gradients point by point
 
 
 def test_smoothing_is_unchanged_by_the_fast_paths(monkeypatch):

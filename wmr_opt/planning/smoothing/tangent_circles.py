@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from wmr_opt.planning.smoothing.chain_batch import BatchLengths
 from wmr_opt.planning.smoothing.chain_length import chain_length
 from wmr_opt.planning.smoothing.corners import (
     _BackwardArcError,
@@ -559,10 +560,12 @@ def _place_circles(layout: _CircleLayout, attach: _Attach, lead: _Lead
         if not len(x0):
             break
         try:
+            # the gradient's difference points are evaluated together (same values)
             res = minimize(layout.length, x, args=(attach, lead, proxy), method="SLSQP",
                            constraints=[{"type": "ineq", "fun": layout.containment,
                                          "args": (attach,)}],
-                           options={"maxiter": 200, "ftol": 1e-12})
+                           options={"maxiter": 200, "ftol": 1e-12,
+                                    "workers": BatchLengths(layout, attach, lead, proxy)})
             if layout.length(res.x, attach, lead) < layout.length(x, attach, lead) \
                     and np.all(layout.containment(res.x, attach) >= -1e-12):
                 x = res.x
