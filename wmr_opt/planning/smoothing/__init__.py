@@ -51,10 +51,20 @@ When no smooth candidate is collision-free, the shortest polyline itself is the 
 on the spot (:mod:`.stop_and_turn`). A query whose start is its goal is a path of
 length 0 that holds the pose (:mod:`.hold`).
 
-Modules: :mod:`.verify` (the verification), :mod:`.spline` (polylines and the cubic
-spline), :mod:`.pieces` (lines, arcs and clothoids, sampled into the quintic path),
-:mod:`.fillet`, :mod:`.tangent_circles` (the two repairs), :mod:`.smooth` (the driver),
-:mod:`.hold` and :mod:`.stop_and_turn` (the zero-length and polyline references).
+Speed without changing a result: the verification measures the clearance exactly on a
+few samples and only where the distance's Lipschitz bound leaves the minimum open
+(:mod:`.clearance`); the circle placement's objective is computed from scalars
+(:mod:`.chain_length`) and its finite-difference gradient in one batch
+(:mod:`.chain_batch`), both by the same floating-point operations as the chain built
+from pieces, so SLSQP takes the same steps (``tests/planning/test_planning_smoothing_fast.py``
+checks them bit for bit; ``benchmarks/bench_smoothing.py`` times before and after).
+
+Modules: :mod:`.verify` (the verification), :mod:`.clearance` (its clearance),
+:mod:`.spline` (polylines and the cubic spline), :mod:`.pieces` (lines, arcs and
+clothoids, sampled into the quintic path), :mod:`.fillet`, :mod:`.tangent_circles` (the
+two repairs), :mod:`.corners`, :mod:`.chain_length` and :mod:`.chain_batch` (the
+circles' turns and lengths), :mod:`.smooth` (the driver), :mod:`.hold` and
+:mod:`.stop_and_turn` (the zero-length and polyline references).
 """
 
 from wmr_opt.planning.smoothing.fillet import fillet_path

@@ -125,29 +125,8 @@ def _batch_fixed(start: np.ndarray, goal: np.ndarray, cx: np.ndarray, cy: np.nda
     b, m = cx.shape
     sgn = np.array(signs, dtype=float)
     iterations = 0 if proxy else 30
-    xs = [np.full(b, float(start[0]))]
-    ys = [np.full(b, float(start[1]))]
-    r0 = np.zeros(b)
-    off0 = 0.0
-    if lead_in is not None:
-        hx, hy = _elementwise(math.cos, lead_in[0]), _elementwise(math.sin, lead_in[0])
-        c = lead_in[1] * full.radius
-        xs, ys = [start[0] + c * -hy], [start[1] + c * hx]
-        r0 = np.full(b, lead_in[1] * full.y_centre)
-        off0 = full.x_centre
-    xl, yl, rl, offl = np.full(b, float(goal[0])), np.full(b, float(goal[1])), np.zeros(b), 0.0
-    if lead_out is not None:
-        ox, oy = _elementwise(math.cos, lead_out[0]), _elementwise(math.sin, lead_out[0])
-        c = lead_out[1] * radius_m
-        xl, yl = goal[0] + c * -oy, goal[1] + c * ox
-        rl, offl = np.full(b, lead_out[1] * full.y_centre), full.x_centre
-    nx = np.column_stack(xs + [cx[:, j] for j in range(m)] + [xl])
-    ny = np.column_stack(ys + [cy[:, j] for j in range(m)] + [yl])
-    vx, vy = np.diff(nx, axis=1), np.diff(ny, axis=1)
-    v = np.empty((b, m + 1, 2))
-    v[..., 0], v[..., 1] = vx, vy
-    sq_len = np.vecdot(v, v)
-    heading = _elementwise(math.atan2, vy, vx)
+    r0, off0, rl, offl, sq_len, heading = _lines_fixed(start, goal, cx, cy, full, radius_m,
+                                                       lead_in, lead_out)
     # per row and corner: clothoid radius, length, turn; tangency distance, offset
     geo = [np.full((b, m), g) for g in (full.radius, full.length, full.turn, full.y_centre,
                                         full.x_centre)]
@@ -196,6 +175,43 @@ def _batch_fixed(start: np.ndarray, goal: np.ndarray, cx: np.ndarray, cy: np.nda
     out = np.where(done & ok, total, _FAILED)
     retry |= done & ~ok & (lead_in is not None) & math.isfinite(rate_per_m2) & (not proxy)
     return out.tolist(), retry
+
+
+def _lines_fixed(start: np.ndarray, goal: np.ndarray, cx: np.ndarray, cy: np.ndarray,
+                 full: Any, radius_m: float, lead_in: tuple[np.ndarray, float] | None,
+                 lead_out: tuple[np.ndarray, float] | None
+                 ) -> tuple[np.ndarray, float, np.ndarray, float, np.ndarray, np.ndarray]:
+    """What the iterations do not change: the end nodes, the lines' squared lengths, headings.
+
+    Returns the signed tangency radius and offset of the first and of the last node
+    (0 for a point), the squared centre distances [m^2] and the directions [rad] between
+    consecutive nodes, per row.
+    """
+    b, m = cx.shape
+    xs = [np.full(b, float(start[0]))]
+    ys = [np.full(b, float(start[1]))]
+    r0 = np.zeros(b)
+    off0 = 0.0
+    if lead_in is not None:
+        hx, hy = _elementwise(math.cos, lead_in[0]), _elementwise(math.sin, lead_in[0])
+        c = lead_in[1] * full.radius
+        xs, ys = [start[0] + c * -hy], [start[1] + c * hx]
+        r0 = np.full(b, lead_in[1] * full.y_centre)
+        off0 = full.x_centre
+    xl, yl, rl, offl = np.full(b, float(goal[0])), np.full(b, float(goal[1])), np.zeros(b), 0.0
+    if lead_out is not None:
+        ox, oy = _elementwise(math.cos, lead_out[0]), _elementwise(math.sin, lead_out[0])
+        c = lead_out[1] * radius_m
+        xl, yl = goal[0] + c * -oy, goal[1] + c * ox
+        rl, offl = np.full(b, lead_out[1] * full.y_centre), full.x_centre
+    nx = np.column_stack(xs + [cx[:, j] for j in range(m)] + [xl])
+    ny = np.column_stack(ys + [cy[:, j] for j in range(m)] + [yl])
+    vx, vy = np.diff(nx, axis=1), np.diff(ny, axis=1)
+    v = np.empty((b, m + 1, 2))
+    v[..., 0], v[..., 1] = vx, vy
+    sq_len = np.vecdot(v, v)
+    heading = _elementwise(math.atan2, vy, vx)
+    return r0, off0, rl, offl, sq_len, heading
 
 
 def _turn_checks(sweeps: np.ndarray, turns: list[float], bad: np.ndarray
