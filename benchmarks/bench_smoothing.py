@@ -10,8 +10,11 @@ commit this work started from) and both run in child processes, one after the ot
 on the same queries; every result is compared (method, margin, length, the path
 sampled at 2000 stations: same to 1e-9 m).
 
+``--blas-threads 1`` runs both sides with ``OPENBLAS_NUM_THREADS=1`` (and OMP): SLSQP's
+small LAPACK calls are much slower with a thread pool on a loaded machine.
+
 Run:  python benchmarks/bench_smoothing.py [--sizes 50 200 500] [--queries 100]
-      [--before-rev REV] [--target-s 0.5]
+      [--before-rev REV] [--target-s 0.5] [--blas-threads N] [--keep DIR]
 """
 
 from __future__ import annotations
@@ -97,6 +100,9 @@ def export(rev: str, dest: Path) -> None:
 
 def run_side(code_dir: Path, args, out: Path) -> list[dict]:
     env = dict(os.environ, PYTHONPATH=str(code_dir))
+    if args.blas_threads:
+        env.update(OPENBLAS_NUM_THREADS=str(args.blas_threads),
+                   OMP_NUM_THREADS=str(args.blas_threads))
     cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", str(out), "--sizes",
            *map(str, args.sizes), "--queries", str(args.queries), "--seed", str(args.seed),
            "--rate", str(args.rate)]
@@ -133,6 +139,9 @@ def main() -> None:
     ap.add_argument("--before-rev", default=BEFORE_REV)
     ap.add_argument("--target-s", type=float, default=0.5)
     ap.add_argument("--verbose", action="store_true")
+    ap.add_argument("--blas-threads", type=int, default=0,
+                    help="OPENBLAS_NUM_THREADS of both sides (0: as inherited)")
+    ap.add_argument("--keep", help="directory to copy the per-query results (JSON) to")
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker:
@@ -147,9 +156,14 @@ def main() -> None:
         t1 = time.perf_counter()
         after = run_side(HERE.parent, args, tmp_path / "after.json")
         t2 = time.perf_counter()
+        if args.keep:
+            Path(args.keep).mkdir(parents=True, exist_ok=True)
+            for name in ("before.json", "after.json"):
+                (Path(args.keep) / name).write_text((tmp_path / name).read_text())
     print(f"smoothing per query, {args.queries} queries per map (bench_planner's maps and "
           f"points); before = {args.before_rev} ({t1 - t0:.0f} s), after = this tree "
-          f"({t2 - t1:.0f} s)")
+          f"({t2 - t1:.0f} s); OPENBLAS_NUM_THREADS "
+          f"{args.blas_threads or os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}")
     for n in args.sizes:
         b = [r for r in before if r["n"] == n]
         a = [r for r in after if r["n"] == n]
