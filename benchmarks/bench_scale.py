@@ -51,8 +51,9 @@ _SIMULATE = textwrap.dedent("""
 
 def _run(tree: Path, code: str, *args: str) -> dict:
     env = dict(os.environ, PYTHONPATH=str(tree))
+    # cwd = the tree: ``python -c`` puts the working directory first on sys.path
     out = subprocess.run([sys.executable, "-c", code, *args], env=env, capture_output=True,
-                         text=True, check=True, cwd=str(ROOT))
+                         text=True, check=True, cwd=str(tree))
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -64,7 +65,7 @@ def _study_seconds(tree: Path, spec: Path, out: Path, workers: int) -> float:
     done = subprocess.run([sys.executable, "-c", code, "study", "run", str(spec), "--out",
                            str(out), "--fresh", "--quiet", "--no-report", "--workers",
                            str(workers)], env=env, capture_output=True, text=True,
-                          cwd=str(ROOT))
+                          cwd=str(tree))
     lines = [ln for ln in done.stdout.splitlines() if ln.startswith("SECONDS")]
     if not lines:
         raise RuntimeError(done.stdout + done.stderr)
@@ -95,7 +96,7 @@ def _mc_spec(folder: Path, samples: int, camera: bool) -> Path:
         {camera_tables}
         [montecarlo]
         samples = {samples}
-        batch = 4096
+        batch = 1024
 
         [criteria]
         max_error_m = 0.01
@@ -127,6 +128,7 @@ def main() -> None:
             r = _run(tree, _SIMULATE, str(n), str(duration), scenario)
             cells.append(f"{label} {r['ms_per_sample']:.3f} ms ({r['maxrss_mb']:.0f} MB)")
         print(f"  N = {n:>7}: " + " | ".join(cells), flush=True)
+    print("  (per sample, incl. a fixed ~0.1 s of set-up; at 1 M samples use --full)")
     mc = 100000 if args.full else 10000
     tmp = Path(os.environ.get("TMPDIR", "/tmp")) / "wmr_bench_scale"
     tmp.mkdir(parents=True, exist_ok=True)

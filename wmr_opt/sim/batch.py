@@ -481,16 +481,20 @@ def _run_c(kernel: kern.CompiledKernel, arrays: _KernelArrays, record: bool,
 
     a = arrays
     n = a.q0.shape[0]
-    if block is None:
+    auto_block = block is None
+    if auto_block:
         block = block_samples(a)
     if block < 1 or block % kern.LANES:
         raise SimulationError(f"block: expected a positive multiple of {kern.LANES} samples, "
                               f"got {block}")
-    # blocks on whole vectors, so a sample's lane does not depend on block or thread count
-    edges = [(lo, min(lo + block, n)) for lo in range(0, n, block)]
     if threads is None:
         threads = os.cpu_count() or 1
-    threads = max(1, min(threads, len(edges)))
+    threads = max(1, min(threads, -(-n // kern.LANES)))
+    if auto_block:  # at least one block per thread
+        block = min(block, -(-n // (threads * kern.LANES)) * kern.LANES)
+    # blocks on whole vectors, so a sample's lane does not depend on block or thread count
+    edges = [(lo, min(lo + block, n)) for lo in range(0, n, block)]
+    threads = min(threads, len(edges))
     metrics_all: dict[str, np.ndarray] = {}
     q_all = np.empty((n, 5))
     trace_all = np.empty((a.n_periods, len(kern.TRACE_NAMES), n)) if record else None
