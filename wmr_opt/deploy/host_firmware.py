@@ -16,8 +16,8 @@ import tempfile
 from functools import cache
 from pathlib import Path
 
+from wmr_opt.cbuild import cache_dir, find_compiler
 from wmr_opt.errors import LinkError
-from wmr_opt.sim.kernel import cache_dir, find_compiler
 
 #: The firmware directory (sources shipped with the package).
 FIRMWARE_DIR = Path(__file__).resolve().parent / "firmware"

@@ -27,17 +27,13 @@ caller keeps the NumPy path.
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import logging
-import os
-import shutil
-import subprocess
-import tempfile
 from dataclasses import dataclass
 from functools import cache
-from pathlib import Path
 
 import numpy as np
+
+from wmr_opt import cbuild
 
 logger = logging.getLogger(__name__)
 
@@ -247,21 +243,6 @@ _F64 = ctypes.c_double
 _PTR = ctypes.c_void_p
 
 
-def _cache_dir() -> Path:
-    """Folder of compiled kernels: ``$WMR_OPT_CACHE`` or ``~/.cache/wmr_opt``."""
-    root = os.environ.get("WMR_OPT_CACHE")
-    path = Path(root) if root else Path.home() / ".cache" / "wmr_opt"
-    path.mkdir(parents=True, exist_ok=True)
-    return path
-
-
-def _compiler() -> str | None:
-    for name in (os.environ.get("CC"), "cc", "gcc"):
-        if name and shutil.which(name):
-            return shutil.which(name)
-    return None
-
-
 @cache
 def load_kernel() -> ctypes.CDLL | None:
     """Compile (or load from the cache) the visibility kernel.
@@ -272,25 +253,12 @@ def load_kernel() -> ctypes.CDLL | None:
         The library with ``vis_candidates``, ``vis_register`` and ``vis_clear`` bound;
         None when no C compiler exists or the build failed (logged).
     """
-    compiler = _compiler()
-    if compiler is None:
-        logger.warning("no C compiler found; the visibility graph uses its NumPy path")
+    target = cbuild.build_shared(_SOURCE, "wmr_visibility", CFLAGS, ("-shared",),
+                                 "the visibility kernel")
+    if target is None:
+        logger.warning("the visibility graph uses its NumPy path")
         return None
-    key = hashlib.sha256((_SOURCE + " ".join(CFLAGS) + compiler).encode()).hexdigest()[:16]
     try:
-        target = _cache_dir() / f"wmr_visibility_{key}.so"
-        if not target.exists():
-            with tempfile.TemporaryDirectory(dir=_cache_dir()) as tmp:
-                src, so = Path(tmp) / "visibility.c", Path(tmp) / "visibility.so"
-                src.write_text(_SOURCE)
-                cmd = [compiler, *CFLAGS, "-shared", str(src), "-o", str(so), "-lm"]
-                logger.info("building the visibility kernel: %s", " ".join(cmd))
-                done = subprocess.run(cmd, capture_output=True, text=True)
-                if done.returncode != 0:
-                    logger.warning("visibility kernel build failed (%s); using the NumPy path",
-                                   done.stderr.strip()[:500])
-                    return None
-                os.replace(so, target)  # atomic: a crash never leaves a truncated .so
         lib = ctypes.CDLL(str(target))
     except OSError as err:
         logger.warning("visibility kernel unavailable (%s); using the NumPy path", err)
