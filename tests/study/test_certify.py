@@ -140,6 +140,9 @@ def test_an_impossible_criterion_stops_after_the_first_chunk_and_resumes_as_is(t
     assert json.loads((out / "summary.json").read_text())["certification"] == cert
     status = CliRunner().invoke(cli, ["study", "status", str(out), "--json"])
     assert json.loads(status.output)["complete"] is True
+    assert json.loads(status.output)["certification"] == cert
+    text = CliRunner().invoke(cli, ["study", "status", str(out)])
+    assert text.output.strip().splitlines()[-1] == cert["verdict"]
 
 
 def test_a_run_interrupted_before_its_stop_was_kept_stops_on_resume(tmp_path):

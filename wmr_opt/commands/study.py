@@ -138,6 +138,11 @@ def status_command(out_dir: Path, as_json: bool) -> None:
             study = store.spec().get("study", {})
             st = study_status(study.get("kind", ""), store)
             name = study.get("name", "?")
+        summary = out_dir / "summary.json"
+        if summary.is_file():  # a certification's verdict, from the last analysis
+            cert = json.loads(summary.read_text()).get("certification")
+            if cert:
+                st["certification"] = cert
         if as_json:
             click.echo(json.dumps(st))
         else:
@@ -148,6 +153,8 @@ def status_command(out_dir: Path, as_json: bool) -> None:
                 + (f" + {len(later)} stage(s) not reached ({', '.join(later)})" if later
                    else "")
                 + ("" if st["complete"] else ": not complete"))
+            if "certification" in st:
+                click.echo(st["certification"]["verdict"])
 
 
 @study_group.command("export")
