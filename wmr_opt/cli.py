@@ -18,6 +18,7 @@ from wmr_opt.commands.calibrate import calibrate_command
 from wmr_opt.commands.deploy import deploy_group
 from wmr_opt.commands.localize import localize_command
 from wmr_opt.commands.plan import plan_command
+from wmr_opt.commands.run import report_command, run_command
 from wmr_opt.commands.simulate import simulate_command
 from wmr_opt.commands.study import study_group
 
@@ -33,6 +34,8 @@ def cli(verbose: int) -> None:
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
 
 
+cli.add_command(run_command)
+cli.add_command(report_command)
 cli.add_command(simulate_command)
 cli.add_command(plan_command)
 cli.add_command(study_group)

@@ -257,6 +257,7 @@ def scenario_from_dict(data: dict[str, Any], base_dir: Path | None = None) -> Sc
     samples = read_table(Samples, root.table("samples"))
     measurement = _read_measurement(root.table("measurement"), base_dir, controller)
     estimator = read_table(EstimatorConfig, root.table("estimator"))
+    root.raw("run", None)  # the pipeline's settings (``wmr-opt run``), not the scenario's
     root.finish()
     return Scenario(robot=robot, nominal=nominal, uncertainty=box, controller=controller,
                     reference_spec=ref_spec,

@@ -1,0 +1,65 @@
+"""``wmr-opt run SPEC`` (the whole job) and ``wmr-opt report OUT`` (its page, from OUT)."""
+
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+from pathlib import Path
+
+import click
+
+from wmr_opt.commands.common import cli_errors
+
+
+@click.command("run")
+@click.argument("spec_file", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
+              default=None, help="Output folder (default: reports/<run name>).")
+@click.option("--scale", type=click.Choice(["smoke", "default", "full"]), default=None,
+              help="Sizes of the studies: smoke (about 2 min), default (about 5 min on "
+                   "2 cores), full (larger; the spec's [run.full.*] tables).")
+@click.option("--fresh", is_flag=True, help="Discard what OUT holds and compute everything.")
+@click.option("--workers", type=click.IntRange(min=0), default=None,
+              help="Worker processes of the studies (default: one per core; 0: this one).")
+@click.option("--quiet", is_flag=True, help="No progress bars.")
+def run_command(spec_file: Path, out_dir: Path | None, scale: str | None, fresh: bool,
+                workers: int | None, quiet: bool) -> None:
+    """Plan, simulate, verify, tune, calibrate and deploy as SPEC_FILE says; write the report.
+
+    Every stage that finished before with the same inputs is not computed again, and a
+    study stage killed half-way resumes from its store. Prints the report's path last.
+    Exit status: 0 done; 2 bad input; 130 interrupted (finished work is kept).
+    """
+    from wmr_opt.pipeline.runner import run_pipeline
+    from wmr_opt.pipeline.spec import load_run_spec
+    from wmr_opt.report.run_report import write_run_report
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    with cli_errors():
+        spec = load_run_spec(spec_file, scale)
+        out = out_dir if out_dir is not None else Path("reports") / spec.name
+        click.echo(f"run {spec.name} (scale {spec.scale}) into {out}")
+        try:
+            outcome = run_pipeline(spec, out, fresh=fresh, workers=workers,
+                                   show_progress=not quiet, echo=click.echo)
+        except KeyboardInterrupt:
+            click.echo("interrupted: finished stages and study points are kept; run again "
+                       "to resume", err=True)
+            sys.exit(130)
+        page = write_run_report(out)
+        ran = sum(1 for _, status, _ in outcome.stages if status == "ran")
+        click.echo(f"{ran} stage(s) computed in {outcome.seconds:.1f} s")
+        click.echo(f"summary: {out / 'summary.md'}")
+        click.echo(f"report: {page}")
+
+
+@click.command("report")
+@click.argument("out_dir", type=click.Path(file_okay=False, path_type=Path))
+def report_command(out_dir: Path) -> None:
+    """Write OUT_DIR/index.html and summary.md from what OUT_DIR holds (never recomputes)."""
+    from wmr_opt.report.run_report import write_run_report
+
+    with cli_errors():
+        click.echo(f"report: {write_run_report(out_dir)}")

@@ -1,0 +1,209 @@
+"""Run a pipeline: every stage in order, each skipped when its inputs did not change.
+
+A stage's key hashes its settings, the scenario file's content, the code version and the
+keys of the stages it reads. A stage whose ``OUT/<stage>/result.json`` holds the same key
+is not run again; a study stage that was killed half-way resumes point by point from its
+store. ``OUT/run.json`` records the resolved spec, the code version, when the run started
+and how long each stage took.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+from wmr_opt.config import write_text_atomic
+from wmr_opt.pipeline.context import StageContext, StageSkippedError
+from wmr_opt.pipeline.spec import STUDY_STAGES, RunSpec
+from wmr_opt.report.run_layout import (
+    RUN_FILE,
+    STAGES,
+    read_json,
+    read_result,
+    stage_dir,
+    write_result,
+)
+from wmr_opt.study.version import code_version
+
+logger = logging.getLogger(__name__)
+
+#: The earlier stages whose data each stage reads (their keys are part of its key).
+DEPENDS: dict[str, tuple[str, ...]] = {"vision": ("simulate",), "deploy": ("tune",)}
+
+
+@dataclass
+class PipelineOutcome:
+    """What :func:`run_pipeline` did.
+
+    Attributes
+    ----------
+    out : pathlib.Path
+        The output folder.
+    stages : list of tuple
+        (stage, ``"ran"`` | ``"cached"`` | ``"skipped"``, seconds) in order.
+    seconds : float
+        Wall time of this call [s].
+    """
+
+    out: Path
+    stages: list[tuple[str, str, float]] = field(default_factory=list)
+    seconds: float = 0.0
+
+
+def stage_module(stage: str) -> ModuleType:
+    """The module whose ``run(ctx)`` computes ``stage``.
+
+    Parameters
+    ----------
+    stage : str
+        One of :data:`wmr_opt.report.run_layout.STAGES`.
+
+    Returns
+    -------
+    module
+    """
+    if stage in STUDY_STAGES:
+        from wmr_opt.pipeline.stages import studies
+
+        return studies
+    if stage == "plan":
+        from wmr_opt.pipeline.stages import plan
+
+        return plan
+    if stage == "simulate":
+        from wmr_opt.pipeline.stages import simulate
+
+        return simulate
+    if stage == "vision":
+        from wmr_opt.pipeline.stages import vision
+
+        return vision
+    if stage == "deploy":
+        from wmr_opt.pipeline.stages import deploy
+
+        return deploy
+    raise ValueError(f"unknown stage {stage!r}")
+
+
+def _file_digest(path: str | Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def stage_key(spec: RunSpec, stage: str, upstream: dict[str, str]) -> str:
+    """The hash a finished stage is recorded under.
+
+    Parameters
+    ----------
+    spec : RunSpec
+        The run spec.
+    stage : str
+        The stage.
+    upstream : dict
+        Keys of the stages run before (those in :data:`DEPENDS` are included).
+
+    Returns
+    -------
+    str
+        Hex SHA-256 of the settings, the content of every file they name, the scenario
+        file's content, the code version and the upstream keys.
+    """
+    settings = spec.stages[stage]
+    files = {k: _file_digest(v) for k, v in settings.items()
+             if isinstance(v, str) and k in ("study", "map", "camera") and Path(v).is_file()}
+    text = json.dumps({"stage": stage, "settings": settings, "files": files,
+                       "scenario": _file_digest(spec.scenario_file), "code": code_version(),
+                       "upstream": {d: upstream.get(d) for d in DEPENDS.get(stage, ())}},
+                      sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _run_stage(ctx: StageContext, key: str) -> tuple[str, dict[str, Any]]:
+    """Run one stage and record it; returns (status, record)."""
+    ctx.folder.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    status = "ran"
+    try:
+        data = stage_module(ctx.stage).run(ctx)
+    except StageSkippedError as why:
+        status, data = "skipped", {"skipped": str(why)}
+        ctx.say(f"skipped: {why}")
+    record = {"stage": ctx.stage, "key": key, "status": status,
+              "seconds": time.perf_counter() - t0,
+              "finished_utc": datetime.now(UTC).isoformat(timespec="seconds"), "data": data}
+    write_result(ctx.out, ctx.stage, record)
+    return status, record
+
+
+def run_pipeline(spec: RunSpec, out: str | Path, *, fresh: bool = False,
+                 workers: int | None = None, show_progress: bool = True,
+                 only: tuple[str, ...] = (),
+                 echo: Callable[[str], None] = logger.info) -> PipelineOutcome:
+    """Run (or resume) every stage of ``spec`` into ``out``.
+
+    Parameters
+    ----------
+    spec : RunSpec
+        The resolved run spec.
+    out : path
+        Output folder (created).
+    fresh : bool
+        Delete every stage's folder first and compute everything again.
+    workers : int, optional
+        Worker processes for the studies (default: one per core; 0: in this process).
+    show_progress : bool
+        Draw progress bars.
+    only : tuple of str
+        Run only these stages (and use the recorded data of the others); empty: all.
+    echo : callable
+        Prints one line of progress.
+
+    Returns
+    -------
+    PipelineOutcome
+    """
+    t0 = time.perf_counter()
+    out = Path(out)
+    if fresh:
+        for stage in STAGES:
+            shutil.rmtree(stage_dir(out, stage), ignore_errors=True)
+    out.mkdir(parents=True, exist_ok=True)
+    previous = read_json(out / RUN_FILE) or {}
+    run_record = {"spec": spec.resolved(), "code_version": code_version(),
+                  "started_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+                  "first_started_utc": previous.get("first_started_utc")
+                  or datetime.now(UTC).isoformat(timespec="seconds"), "stages": {}}
+    outcome = PipelineOutcome(out)
+    keys: dict[str, str] = {}
+    results: dict[str, dict[str, Any]] = {}
+    for i, stage in enumerate(STAGES, 1):
+        key = stage_key(spec, stage, keys)
+        keys[stage] = key
+        done = read_result(out, stage)
+        if (done is not None and done.get("key") == key) or (only and stage not in only):
+            status = "cached" if done is not None and done.get("key") == key else "not run"
+            results[stage] = (done or {}).get("data", {})
+            seconds = (done or {}).get("seconds", 0.0)
+            echo(f"[{i}/{len(STAGES)}] {stage}: {status}")
+        else:
+            echo(f"[{i}/{len(STAGES)}] {stage} ...")
+            ctx = StageContext(spec, stage, spec.stages[stage], out, stage_dir(out, stage),
+                               dict(results), workers, show_progress, echo)
+            status, record = _run_stage(ctx, key)
+            results[stage], seconds = record["data"], record["seconds"]
+            echo(f"[{i}/{len(STAGES)}] {stage}: {status} in {seconds:.1f} s")
+        outcome.stages.append((stage, status, seconds))
+        run_record["stages"][stage] = {"status": status, "seconds": seconds}
+    outcome.seconds = time.perf_counter() - t0
+    run_record["seconds"] = outcome.seconds
+    run_record["compute_seconds"] = sum(s for _, _, s in outcome.stages)
+    write_text_atomic(out / RUN_FILE, json.dumps(run_record, indent=1))
+    return outcome

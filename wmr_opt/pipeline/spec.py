@@ -1,0 +1,218 @@
+"""The run spec: a scenario file with a ``[run]`` table (``studies/paper.toml``).
+
+The ``[run]`` table names the run and has one sub-table per stage of
+:data:`wmr_opt.report.run_layout.STAGES`; the keys each stage takes are :data:`STAGE_KEYS`.
+A study stage's table names a study spec file (``study = "gain_sweep.toml"``) and may
+override its keys with dotted names (``"montecarlo.samples" = 8192``). Sizes for other
+scales sit in ``[run.smoke.<stage>]`` and ``[run.full.<stage>]`` and are merged over the
+stage's table when the run uses that scale (``--scale``, or ``[run] scale``).
+
+A spec may extend another (``[run] extends = "paper.toml"``): the scenario is then the
+base file's, and the ``[run]`` tables are merged over the base's key by key. Paths are
+relative to the file that writes them.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from wmr_opt.config import Table, load_toml
+from wmr_opt.errors import ConfigError
+from wmr_opt.report.run_layout import STAGES
+
+logger = logging.getLogger(__name__)
+
+#: The run's scales: ``smoke`` (CI, under 2 min), ``default`` (at most 5 min on 2 cores),
+#: ``full`` (the larger sizes).
+SCALES = ("smoke", "default", "full")
+
+#: Stages that run a study spec.
+STUDY_STAGES = ("sweep", "montecarlo", "worstcase", "camera_sweep", "tune")
+
+#: Keys that are file paths, resolved against the file that writes them.
+PATH_KEYS = ("study", "map", "camera")
+
+#: The keys of each stage's table: name -> (expected type, default, help with unit).
+STAGE_KEYS: dict[str, dict[str, tuple[type | tuple[type, ...], object, str]]] = {
+    "plan": {
+        "map": (str, None, "map file for the planner (polygon obstacles, start, goal)"),
+        "timing": (str, "optimal", '"optimal" (minimum time in the limits) or "cruise"'),
+    },
+    "simulate": {
+        "camera": (dict, {}, "scenario tables of the camera loop ([measurement], "
+                   "[estimator]), merged over the scenario's"),
+    },
+    "vision": {
+        "camera": (str, None, "camera file (intrinsics and pose) that renders the views"),
+        "pixel_noise_px": ((int, float), 0.5, "std of the pixel noise of the rendered "
+                           "calibration view [px]"),
+        "frames": (int, 40, "frames rendered along the nominal run to localise the robot"),
+        "seed": (int, 1, "seed of the pixel noise"),
+    },
+    "deploy": {
+        "hil_duration_s": ((int, float), 5.0, "length of the hardware-in-the-loop run [s]"),
+        "baud": (int, 115200, "serial rate of the emulated link [bit/s]"),
+    },
+    **{s: {"study": (str, None, "study spec file; dotted keys override its keys")}
+       for s in STUDY_STAGES},
+}
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """A resolved run spec.
+
+    Attributes
+    ----------
+    name : str
+        The run's name (``[run] name``, default: the file's stem).
+    path : pathlib.Path
+        The spec file.
+    scenario_file : pathlib.Path
+        The file whose scenario tables the run uses (the spec itself, or its base).
+    scale : str
+        One of :data:`SCALES`.
+    stages : dict
+        Stage name -> its settings, with the scale's overrides merged and paths absolute.
+    """
+
+    name: str
+    path: Path
+    scenario_file: Path
+    scale: str
+    stages: dict[str, dict[str, Any]]
+
+    def resolved(self) -> dict[str, Any]:
+        """The resolved run table, as written to ``run.json`` (paths as text)."""
+        return {"name": self.name, "spec": str(self.path),
+                "scenario": str(self.scenario_file), "scale": self.scale,
+                "stages": {k: _plain(v) for k, v in self.stages.items()}}
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict) and "." not in k:
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def _resolve_paths(run: dict[str, Any], base_dir: Path) -> dict[str, Any]:
+    """Make the path keys of every stage table (and of the scale tables) absolute."""
+    out = copy.deepcopy(run)
+    tables = [out.get(s) for s in STAGES]
+    tables += [t.get(s) for scale in ("smoke", "full") if isinstance(t := out.get(scale), dict)
+               for s in STAGES]
+    for table in tables:
+        if not isinstance(table, dict):
+            continue
+        for key in PATH_KEYS:
+            if isinstance(table.get(key), str):
+                table[key] = str((base_dir / table[key]).resolve())
+    return out
+
+
+def _read_run_table(path: Path, seen: tuple[Path, ...] = ()) -> tuple[dict[str, Any], Path]:
+    """The file's ``[run]`` table merged over its base's, and the scenario's file."""
+    data = load_toml(path, "run spec")
+    run = data.get("run")
+    if not isinstance(run, dict):
+        raise ConfigError(f"{path}: expected a [run] table (the pipeline's stages); a "
+                          f"scenario without one runs with 'wmr-opt simulate'")
+    run = _resolve_paths(run, path.parent)
+    base = run.pop("extends", None)
+    if base is None:
+        return run, path
+    if not isinstance(base, str):
+        raise ConfigError(f"run.extends: expected the path of a run spec, got {base!r}")
+    scenario_tables = sorted(k for k in data if k != "run")
+    if scenario_tables:
+        raise ConfigError(f"{path}: a spec with run.extends takes its scenario from "
+                          f"{base}; remove the table(s) {', '.join(scenario_tables)}")
+    base_path = (path.parent / base).resolve()
+    if base_path in seen or base_path == path.resolve():
+        raise ConfigError(f"run.extends: {base} extends itself (circle of run specs)")
+    base_run, scenario_file = _read_run_table(base_path, (*seen, path.resolve()))
+    base_run.pop("name", None)
+    return _merge(base_run, run), scenario_file
+
+
+def _stage_settings(stage: str, table: Table) -> dict[str, Any]:
+    """One stage's settings: declared keys with their defaults, and (studies) dotted keys."""
+    settings: dict[str, Any] = {}
+    for key, (kind, default, help_text) in STAGE_KEYS[stage].items():
+        value = table.raw(key, default)
+        if value is None:
+            raise ConfigError(f"run.{stage}.{key}: required ({help_text})")
+        ok = isinstance(value, kind) and not (isinstance(value, bool) and kind is not bool)
+        if not ok:
+            names = " or ".join(k.__name__ for k in (kind if isinstance(kind, tuple)
+                                                     else (kind,)))
+            raise ConfigError(f"run.{stage}.{key}: expected {names} ({help_text}), got "
+                              f"{value!r}")
+        settings[key] = value
+    if stage in STUDY_STAGES:
+        for key in [k for k in table.data if "." in k]:
+            settings[key] = table.raw(key)
+    table.finish()
+    return settings
+
+
+def load_run_spec(path: str | Path, scale: str | None = None) -> RunSpec:
+    """Read and validate a run spec file.
+
+    Parameters
+    ----------
+    path : path
+        The spec (a scenario file with a ``[run]`` table).
+    scale : str, optional
+        One of :data:`SCALES`; default ``[run] scale``, else ``"default"``.
+
+    Returns
+    -------
+    RunSpec
+
+    Raises
+    ------
+    ConfigError
+        Naming the key and what was expected.
+    """
+    path = Path(path).resolve()
+    run, scenario_file = _read_run_table(path)
+    root = Table(run, "run")
+    name = root.string("name", path.stem)
+    chosen = scale if scale is not None else root.string("scale", "default", choices=SCALES)
+    if chosen not in SCALES:
+        raise ConfigError(f"scale: expected one of {', '.join(SCALES)}, got {chosen!r}")
+    if scale is not None:
+        root.raw("scale", None)
+    overrides: dict[str, Any] = {}
+    for other in ("smoke", "full"):
+        table = root.raw(other, {})
+        if not isinstance(table, dict) or any(k not in STAGES for k in table):
+            bad = [k for k in (table if isinstance(table, dict) else {}) if k not in STAGES]
+            raise ConfigError(f"run.{other}: expected tables named after stages "
+                              f"({', '.join(STAGES)}), got {bad or table!r}")
+        if other == chosen:
+            overrides = table
+    stages = {}
+    for stage in STAGES:
+        merged = _merge(root.raw(stage, {}), overrides.get(stage, {}))
+        stages[stage] = _stage_settings(stage, Table(merged, f"run.{stage}"))
+    root.finish()
+    logger.info("run spec %s: scale %s, scenario %s", path, chosen, scenario_file)
+    return RunSpec(name, path, scenario_file, chosen, stages)

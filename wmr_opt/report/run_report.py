@@ -1,0 +1,87 @@
+"""The page of a pipeline run: ``OUT/index.html`` and ``OUT/summary.md``.
+
+Written by ``wmr-opt run`` and ``wmr-opt report OUT`` from what OUT holds, never
+recomputed.
+
+Each stage's section comes from its module in :mod:`wmr_opt.report.run_sections`; the
+page is the template ``templates/run/page.html`` (Jinja2, autoescaped, inline CSS), its
+figures are PNG files inside OUT, linked by relative paths, so the folder can be zipped
+and sent.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from wmr_opt.config import dump_toml, load_toml, write_text_atomic
+from wmr_opt.errors import StudyError
+from wmr_opt.report.html import render
+from wmr_opt.report.run_layout import PAGE_FILE, RUN_FILE, SUMMARY_FILE, read_json
+from wmr_opt.report.run_sections import claims, deploy, plan, simulate, studies, vision
+from wmr_opt.report.run_sections.common import RunView
+
+logger = logging.getLogger(__name__)
+
+#: The page's sections in order: builders taking the run's view.
+SECTIONS: tuple[Callable[[RunView], dict[str, Any]], ...] = (
+    plan.section, simulate.section, claims.section, studies.sweep_section,
+    studies.montecarlo_section, studies.camera_section, vision.section,
+    studies.tune_section, deploy.section)
+
+
+def _spec_text(run: dict[str, Any]) -> str:
+    """The scenario file's text as TOML (resolved spec for the page's last section)."""
+    path = Path(run["spec"]["scenario"])
+    try:
+        return dump_toml(load_toml(path, "scenario file"), header=f"{path}")
+    except Exception as err:  # noqa: BLE001 - the page still renders without it
+        return f"(the scenario file {path} cannot be read: {err})"
+
+
+def _summary_md(run: dict[str, Any], sections: list[dict[str, Any]]) -> str:
+    """``summary.md``: the key numbers of every section, for people who read text."""
+    lines = [f"# wmr_opt run {run['spec']['name']}", "",
+             f"- spec: `{run['spec']['spec']}` (scale {run['spec']['scale']})",
+             f"- code version {run['code_version']}, started {run['started_utc']}, "
+             f"run time {run.get('seconds', float('nan')):.1f} s "
+             f"(stages computed this run: {run.get('compute_seconds', 0.0):.1f} s)", ""]
+    for s in sections:
+        lines += [f"## {s['title']}", "", *s.get("summary", []), ""]
+    return "\n".join(lines)
+
+
+def write_run_report(out: str | Path) -> Path:
+    """Write ``OUT/index.html`` and ``OUT/summary.md`` from what OUT holds.
+
+    Parameters
+    ----------
+    out : path
+        A pipeline run's output folder (with ``run.json``).
+
+    Returns
+    -------
+    pathlib.Path
+        The page's path.
+
+    Raises
+    ------
+    StudyError
+        When OUT holds no run (no ``run.json``).
+    """
+    out = Path(out)
+    run = read_json(out / RUN_FILE)
+    if run is None:
+        raise StudyError(f"{out}: no {RUN_FILE}; expected the folder of 'wmr-opt run'")
+    view = RunView(out, run)
+    sections = [build(view) for build in SECTIONS]
+    stages = [{"stage": k, **v} for k, v in run.get("stages", {}).items()]
+    page = render("run/page.html", run=run, sections=sections, stages=stages,
+                  spec_text=_spec_text(run))
+    path = out / PAGE_FILE
+    write_text_atomic(path, page)
+    write_text_atomic(out / SUMMARY_FILE, _summary_md(run, sections))
+    logger.info("run report written to %s", path)
+    return path
