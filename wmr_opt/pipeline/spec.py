@@ -60,6 +60,17 @@ STAGE_KEYS: dict[str, dict[str, tuple[type | tuple[type, ...], object, str]]] = 
     **{s: {"study": (str, None, "study spec file; dotted keys override its keys")}
        for s in STUDY_STAGES},
 }
+STAGE_KEYS["montecarlo"] = {
+    **STAGE_KEYS["montecarlo"],
+    "envelope_samples": (int, 256, "stored samples re-simulated for the error envelope over "
+                         "time"),
+}
+STAGE_KEYS["camera_sweep"] = {
+    **STAGE_KEYS["camera_sweep"],
+    "border_latency_max_s": ((int, float), 0.1, "end of the latency grid of the predicted "
+                             "stability border [s]"),
+    "border_points": (int, 21, "latencies on the grid of the predicted border"),
+}
 
 
 @dataclass(frozen=True)

@@ -42,7 +42,8 @@ def save_figure(fig: plt.Figure, folder: str | Path, name: str, fmt: str = "png"
         raise ValueError(f"figure {name!r}: format {fmt!r} is not one of {FIGURE_FORMATS}")
     path = Path(folder) / f"{name}.{fmt}"
     try:
-        fig.tight_layout()
+        if fig.get_layout_engine() is None:  # a constrained layout is kept as it is
+            fig.tight_layout()
         fig.savefig(path, dpi=dpi)
     finally:
         plt.close(fig)

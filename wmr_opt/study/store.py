@@ -113,7 +113,25 @@ class StudyStore:
                     f"{stored[:12]}; this spec is {spec_hash[:12]}); use --fresh to start "
                     "anew or choose another --out")
             else:
+                self._discard_other_version(meta.get("code_version", ""), code_version)
                 self._set_meta({"code_version": code_version or meta.get("code_version", "")})
+
+    def _discard_other_version(self, stored: str, current: str | None) -> None:
+        """Drop the points of another code version: their ids can never be planned again.
+
+        A point's id includes the code version, so after a code change every point is
+        planned anew; the old ones would otherwise be counted beside the new (a Monte
+        Carlo would count its samples twice).
+        """
+        if not current or not stored or stored == current:
+            return
+        n = self.db.execute("SELECT COUNT(*) FROM points").fetchone()[0]
+        if n:
+            logger.warning("%s: the code changed since this store was written (%s, now %s): "
+                           "its %d point(s) are discarded and computed again", self.path,
+                           stored, current, n)
+            self.db.execute("DELETE FROM points")
+        self.db.execute("DELETE FROM meta WHERE key LIKE 'stopped:%'")
 
     def close(self) -> None:
         """Close the database."""

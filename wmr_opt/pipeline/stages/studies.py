@@ -16,13 +16,19 @@ import logging
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from wmr_opt.config import dump_toml, load_toml, write_text_atomic
 from wmr_opt.errors import ConfigError, StudyError
 from wmr_opt.pipeline.context import StageContext
+from wmr_opt.pipeline.stages.camera_border import predicted_border
+from wmr_opt.pipeline.stages.envelope import error_envelope
+from wmr_opt.report.run_figures import camera_map_figure, envelope_figure
 from wmr_opt.report.study_report import write_report
 from wmr_opt.study.finish import finish
 from wmr_opt.study.runner import require_store, run_study
-from wmr_opt.study.spec import load_spec
+from wmr_opt.study.spec import StudySpec, load_spec
+from wmr_opt.study.store import StudyStore
 
 logger = logging.getLogger(__name__)
 
@@ -72,6 +78,56 @@ def study_document(ctx: StageContext) -> dict[str, Any]:
     return doc
 
 
+def _envelope(ctx: StageContext, spec: StudySpec, store: StudyStore,
+              analysis: dict[str, Any]) -> dict[str, Any]:
+    """The Monte Carlo error over time: envelope data (npz) and its figure."""
+    ctx.say(f"error envelope over time of {ctx.settings['envelope_samples']} samples ...")
+    env = error_envelope(spec.build_scenario(), store, analysis, spec.params,
+                         ctx.settings["envelope_samples"])
+    npz = ctx.folder / "envelope.npz"
+    np.savez_compressed(npz, t_s=env["t_s"], **{f"q_{k}": v for k, v in
+                                                 env["quantiles"].items()})
+    fig = envelope_figure(env["t_s"], env["quantiles"], env["curves"], env["samples"],
+                          ctx.folder)
+    late = env["t_s"] >= spec.build_scenario().simulation.rms_after_s
+    return {"envelope": {
+        "figure": ctx.rel(fig), "data": ctx.rel(npz), "samples": env["samples"],
+        "after_s": spec.build_scenario().simulation.rms_after_s,
+        "max_error_after_m": {k: float(np.max(v[late])) if late.any() else None
+                              for k, v in env["quantiles"].items()},
+        "curves_max_error_after_m": {k: float(np.max(v[late])) if late.any() else None
+                                     for k, v in env["curves"].items()}}}
+
+
+def _border(ctx: StageContext, doc: dict[str, Any], spec: StudySpec,
+            analysis: dict[str, Any]) -> dict[str, Any]:
+    """The camera sweep's predicted stability border and the map figure."""
+    sweep = doc.get("sweep", {})
+    scenario = spec.build_scenario()
+    rates = [float(r) for r in sweep.get("measurement.camera_rate_hz",
+                                         [scenario.measurement.camera_rate_hz])]
+    layers = [list(b) for b in sweep.get("boundary_layer", [])
+              if all(float(x) > 0 for x in b)]
+    grid = np.linspace(0.0, float(ctx.settings["border_latency_max_s"]),
+                       int(ctx.settings["border_points"]))
+    ctx.say(f"predicted stability border: {len(layers)} layer(s) x {len(rates)} rate(s) x "
+            f"{len(grid)} latencies ...")
+    borders = predicted_border(scenario, rates, layers, grid) if rates and all(rates) else []
+    sw = analysis.get("sweep", {})
+    fig = camera_map_figure(sw.get("points", []), sw.get("axes", {}), borders, ctx.folder)
+    return {"border": borders, "map_figure": None if fig is None else ctx.rel(fig)}
+
+
+def _extra(ctx: StageContext, spec: StudySpec, store: StudyStore,
+           analysis: dict[str, Any]) -> dict[str, Any]:
+    """What the run's page shows beyond the study's own report."""
+    if ctx.stage == "montecarlo":
+        return _envelope(ctx, spec, store, analysis)
+    if ctx.stage == "camera_sweep":
+        return _border(ctx, study_document(ctx), spec, analysis)
+    return {}
+
+
 def run(ctx: StageContext) -> dict[str, Any]:
     """Run the stage's study and write its summary, its own report and (tune) tuned.toml.
 
@@ -105,10 +161,11 @@ def run(ctx: StageContext) -> dict[str, Any]:
     with require_store(study_dir) as store:
         analysis = finish(study_dir, store)
         report = write_report(study_dir, analysis, store)
+        extra = _extra(ctx, spec, store, analysis)
     data: dict[str, Any] = {"kind": spec.kind, "name": spec.name,
                             "spec_file": ctx.rel(spec_file), "study_dir": ctx.rel(study_dir),
                             "report": ctx.rel(report), "points": st["total"],
-                            "computed": outcome.computed}
+                            "computed": outcome.computed, **extra}
     if spec.kind == "tune":
         tuned = study_dir / "tuned.toml"
         data["tuned"] = ctx.rel(tuned) if tuned.is_file() else None

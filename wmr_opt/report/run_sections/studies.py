@@ -16,7 +16,9 @@ from pathlib import Path
 from typing import Any
 
 from wmr_opt.report import study_report
-from wmr_opt.report.run_sections.common import RunView, missing_section
+from wmr_opt.report.run_figures import gain_heatmaps_figure
+from wmr_opt.report.run_sections.common import RunView, missing_section, table
+from wmr_opt.report.study_figures import gains_label
 from wmr_opt.study import analysis as study_analysis
 from wmr_opt.study.runner import require_store
 
@@ -89,6 +91,28 @@ def _group(view: RunView, stage: str, title: str, intro: str,
             "spec_file": data.get("spec_file"), "summary": summary}
 
 
+def chosen_point(points: list[dict[str, Any]]) -> int | None:
+    """The sweep's chosen point: the passing point with the smallest worst max error.
+
+    Ties go to the smaller worst torque variation.
+
+    Parameters
+    ----------
+    points : list of dict
+        The sweep's points.
+
+    Returns
+    -------
+    int or None
+        None when no point passes.
+    """
+    passing = [k for k, p in enumerate(points) if p["passed"]]
+    if not passing:
+        return None
+    return min(passing, key=lambda k: (points[k]["worst"]["max_error_m"],
+                                       points[k]["worst"]["torque_variation_Nm_per_s"]))
+
+
 def sweep_section(view: RunView) -> dict[str, Any]:
     """The gain sweep against the vertices of the uncertainty box.
 
@@ -102,18 +126,50 @@ def sweep_section(view: RunView) -> dict[str, Any]:
     dict
     """
     got = study_analysis_of(view, "sweep")
-    summary = []
-    if got is not None:
-        sw = got[0]["sweep"]
-        summary = [f"- {sw['passed']} of {sw['total']} gain points pass every criterion at "
-                   f"every vertex"]
-    return _group(view, "sweep", "Gain sweep", "Every gain point of the grid is simulated "
-                  "at every vertex of the uncertainty box; a point passes when every vertex "
-                  "meets every criterion.", summary)
+    section = _group(view, "sweep", "Gain sweep", "Every gain point of the grid is "
+                     "simulated at every vertex of the uncertainty box; a point passes when "
+                     "every vertex meets every criterion.", [])
+    if got is None:
+        return section
+    sw = got[0]["sweep"]
+    pts = sw["points"]
+    k = chosen_point(pts)
+    fig = gain_heatmaps_figure(pts, sw["pareto"], k, view.figure_dir("sweep"))
+    section["heatmap"] = None if fig is None else view.rel(fig)
+    section["chosen"] = None if k is None else {
+        "gains": gains_label(pts[k]["gains"]),
+        "max_error_mm": 1e3 * pts[k]["worst"]["max_error_m"],
+        "peak_torque_Nm": pts[k]["worst"]["peak_wheel_torque_Nm"],
+        "torque_variation_Nm_per_s": pts[k]["worst"]["torque_variation_Nm_per_s"]}
+    section["summary"] = [f"- {sw['passed']} of {sw['total']} gain points pass every "
+                          f"criterion at every vertex"]
+    if k is not None:
+        c = section["chosen"]
+        section["summary"].append(f"- chosen: {c['gains']}, worst max error "
+                                  f"{c['max_error_mm']:.3g} mm, worst peak torque "
+                                  f"{c['peak_torque_Nm']:.3g} N m")
+    return section
+
+
+def _search_vs_vertex(view: RunView) -> dict[str, Any] | None:
+    """The worst point the search found against the worst vertex and Monte Carlo sample."""
+    got = study_analysis_of(view, "worstcase")
+    if got is None or not got[0].get("search"):
+        return None
+    a = got[0]
+    s = a["search"]
+    metric = s["metric"]
+    vert = (a.get("vertices") or {}).get("worst", {}).get(metric)
+    mc = (a.get("montecarlo") or {}).get("worst", {}).get(metric)
+    rows = [["worst vertex", vert], ["worst Monte Carlo sample", mc],
+            ["worst point found by the search", s["value"]]]
+    ratio = s["value"] / vert if vert not in (None, 0) else None
+    return {"metric": metric, "table": table(["where", f"{metric}"], rows),
+            "ratio_to_vertex": ratio, "x": s["x"], "evaluations": s["evaluations"]}
 
 
 def montecarlo_section(view: RunView) -> dict[str, Any]:
-    """Monte Carlo over the box and the worst-case search.
+    """Monte Carlo over the box, its error envelope over time, and the worst-case search.
 
     Parameters
     ----------
@@ -124,17 +180,37 @@ def montecarlo_section(view: RunView) -> dict[str, Any]:
     -------
     dict
     """
-    section = _group(view, "montecarlo", "Monte Carlo", "Plants and disturbances drawn "
-                     "uniformly from the box.", [])
+    section = _group(view, "montecarlo", "Monte Carlo and the worst case", "Plants and "
+                     "disturbances drawn uniformly from the box.", [])
     search = _builder_sections(view, "worstcase")
     if section.get("subsections") is not None and search is not None:
         section["subsections"] = section["subsections"] + search
+    data = view.data("montecarlo") or {}
+    section["envelope"] = data.get("envelope")
+    section["search_vs_vertex"] = _search_vs_vertex(view)
     got = study_analysis_of(view, "montecarlo")
     if got is not None:
         mc = got[0]["montecarlo"]
         section["summary"] = [f"- {mc['samples']} samples, {mc['failures']} failures; "
                               f"95 % upper bound on P_fail {mc['failure_upper_95']:.3g}"]
+    sv = section["search_vs_vertex"]
+    if sv is not None and sv["ratio_to_vertex"] is not None:
+        section["summary"].append(f"- worst-case search: {sv['metric']} "
+                                  f"{sv['ratio_to_vertex']:.3g} x the worst vertex's")
     return section
+
+
+def _border_table(borders: list[dict[str, Any]]) -> dict[str, list]:
+    """Per boundary layer and rate: the predicted largest stable latency [ms]."""
+    rows = []
+    for b in borders:
+        for rate, lat in zip(b["rates_hz"], b["border_latency_s"], strict=True):
+            text = (f"> {1e3 * b['latency_s'][-1]:g}" if lat is None or lat != lat
+                    else "unstable at 0" if lat == 0 else f"{1e3 * lat:.1f}")
+            rows.append([f"({b['boundary_layer'][0]:g}, {b['boundary_layer'][1]:g})", rate,
+                         text])
+    return table(["boundary layer Phi [m/s, rad/s]", "camera rate [Hz]",
+                  "predicted largest stable latency [ms]"], rows)
 
 
 def camera_section(view: RunView) -> dict[str, Any]:
@@ -149,8 +225,25 @@ def camera_section(view: RunView) -> dict[str, Any]:
     -------
     dict
     """
-    return _group(view, "camera_sweep", "The camera loop", "The paper's gains with the "
-                  "camera in the loop: frame rate, latency and estimator.", [])
+    section = _group(view, "camera_sweep", "The camera loop", "The paper's gains with the "
+                     "camera in the loop: frame rate, latency and estimator, each at every "
+                     "vertex of the box.", [])
+    data = view.data("camera_sweep")
+    if data is None:
+        return section
+    section["map_figure"] = data.get("map_figure")
+    section["border_table"] = _border_table(data.get("border", []))
+    got = study_analysis_of(view, "camera_sweep")
+    pts = got[0]["sweep"]["points"] if got else []
+    keep = {"1 mm": 1e-3, "1 cm": 1e-2}
+    summary = []
+    for label, bound in keep.items():
+        ok = [p for p in pts if p["worst"].get("max_error_m") is not None
+              and p["worst"]["max_error_m"] <= bound]
+        summary.append(f"- {len(ok)} of {len(pts)} (rate, latency, estimator, layer) "
+                       f"conditions keep {label} at every vertex")
+    section["summary"] = summary
+    return section
 
 
 def tune_section(view: RunView) -> dict[str, Any]:
