@@ -10,7 +10,6 @@ from collections.abc import Callable
 from pathlib import Path
 
 import click
-import numpy as np
 
 from wmr_opt.commands.common import cli_errors
 from wmr_opt.config import key_fields
@@ -24,12 +23,11 @@ from wmr_opt.planning.timing import (
     TimingReport,
     sample_profile,
     sample_trajectory,
-    speed_bounds,
     time_path,
     timing_plants,
-    torque_envelope,
 )
 from wmr_opt.planning.topp import TimingLimits
+from wmr_opt.report.plan_figures import plot_plan, plot_speed_profile
 
 logger = logging.getLogger(__name__)
 
@@ -204,113 +202,9 @@ def plan_summary(result: PlanResult, sample_period_s: float,
     }
 
 
-def plot_plan(result: PlanResult, out: Path) -> None:
-    """Draw the map, grown obstacles, visibility graph, shortest path and trajectory."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import shapely
-
-    fig, ax = plt.subplots(figsize=(8, 6))
-    xmin, ymin, xmax, ymax = result.map.bounds
-    ax.plot([xmin, xmax, xmax, xmin, xmin], [ymin, ymin, ymax, ymax, ymin], "k-", lw=1)
-    for k, grown in enumerate(result.free.grown):
-        for part in shapely.get_parts(grown):
-            gx, gy = part.exterior.xy
-            ax.fill(gx, gy, color="0.85", zorder=1, label="grown obstacle" if k == 0 else None)
-    for k, raw in enumerate(result.free.raw):
-        rx, ry = raw.exterior.xy
-        ax.fill(rx, ry, color="0.45", zorder=2, label="obstacle" if k == 0 else None)
-    g = result.planner.graph
-    if g.n_edges:
-        seg = np.stack([g.nodes[g.edge_i], g.nodes[g.edge_j]], axis=1)
-        from matplotlib.collections import LineCollection
-
-        ax.add_collection(LineCollection(seg, colors="tab:blue", linewidths=0.3, alpha=0.4,
-                                         zorder=3, label="visibility graph"))
-    pts = result.shortest.points
-    ax.plot(pts[:, 0], pts[:, 1], "o-", color="tab:red", lw=1.2, ms=3, zorder=4,
-            label=f"shortest path ({result.shortest.length_m:.3f} m)")
-    t = np.linspace(0.0, result.trajectory.duration_s, 800)
-    ref = result.trajectory.evaluate(t)
-    ax.plot(ref.x[0], ref.y[0], "-", color="tab:green", lw=1.5, zorder=5,
-            label=f"smoothed ({result.smoothed.method}, {result.smoothed.check.length_m:.3f} m)")
-    ax.plot(*result.map.start, "ks", zorder=6)
-    ax.plot(*result.map.goal, "k*", ms=10, zorder=6)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_title("Visibility graph, Dijkstra shortest path and smoothed trajectory")
-    ax.legend(loc="best", fontsize=8)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp" + out.suffix)
-    fig.savefig(tmp, dpi=150, format=out.suffix.lstrip(".") or "png")
-    plt.close(fig)
-    tmp.replace(out)
-
-
 def speed_figure_path(plot_file: Path) -> Path:
     """Where the speed-profile figure of ``--plot FILE`` goes: ``<stem>_speed<suffix>``."""
     return plot_file.with_name(f"{plot_file.stem}_speed{plot_file.suffix or '.png'}")
-
-
-def plot_speed_profile(result: PlanResult, request: TimingRequest, out: Path) -> None:
-    """Draw the optimal speed profile with its bounds and the feed-forward wheel torques.
-
-    Top: speed against arc length [m/s] with the speed limit, the lateral-acceleration
-    bound ``sqrt(a_lat / |kappa|)`` and the wheel-speed bound (worst plant). Bottom: the
-    nominal robot's feed-forward torques [N m], their envelope over the timing's plants
-    (disturbance included) and the usable ``+-(1 - reserve)`` of the torque limit.
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    traj, limits = result.trajectory, request.limits
-    plants = timing_plants(request.robot, request.box, request.nominal_only)
-    prof = sample_profile(traj, traj.duration_s / 2000.0, PlantBatch.single(request.robot))
-    s = np.asarray(prof["arc_length_m"])
-    bounds = speed_bounds(traj.path, s, limits, plants)
-    fig, (ax_v, ax_t) = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
-    ax_v.plot(s, bounds["speed_limit_mps"], "k--", lw=1, label="speed limit")
-    ax_v.plot(s, bounds["lateral_mps"], color="tab:orange", lw=1,
-              label=r"lateral bound $\sqrt{a_{lat}/|\kappa|}$")
-    ax_v.plot(s, bounds["wheel_speed_mps"], color="tab:purple", lw=1,
-              label="wheel-speed bound")
-    ax_v.plot(s, prof["speed_mps"], color="tab:blue", lw=1.8,
-              label=f"optimal profile ({traj.duration_s:.2f} s)")
-    top = 3.0 * max(limits.max_speed_mps, max(prof["speed_mps"]))
-    ax_v.set_ylim(0.0, top)  # the bounds are infinite on straights: clipped
-    ax_v.set_ylabel("speed v [m/s]")
-    ax_v.set_title("Time-optimal speed profile and its bounds")
-    ax_v.legend(loc="upper right", fontsize=8, ncol=2)
-    tau = np.asarray(prof["wheel_torque_Nm"])
-    low, high = torque_envelope(traj, np.append(np.arange(0.0, traj.duration_s,
-                                                          traj.duration_s / 2000.0),
-                                                traj.duration_s), plants)
-    usable = (1.0 - limits.torque_reserve) * limits.wheel_torque_limit_Nm
-    usable_label = (f"±(1 − {limits.torque_reserve:g}) × {limits.wheel_torque_limit_Nm:g} N m"
-                    " usable")
-    for k, (name, color) in enumerate((("right", "tab:red"), ("left", "tab:green"))):
-        ax_t.fill_between(s, low[:, k], high[:, k], color=color, alpha=0.2, lw=0,
-                          label=f"{name}: over {len(plants)} plant(s)")
-        ax_t.plot(s, tau[:, k], color=color, lw=1.2, label=f"{name}: nominal")
-    for sign in (1.0, -1.0):
-        ax_t.axhline(sign * usable, color="k", ls="--", lw=1,
-                     label=usable_label if sign > 0 else None)
-    ax_t.set_xlabel("arc length s [m]")
-    ax_t.set_ylabel("feed-forward wheel torque [N m]")
-    ax_t.set_title("Feed-forward wheel torques against the usable limit")
-    ax_t.set_ylim(-1.6 * usable, 1.6 * usable)
-    ax_t.legend(loc="upper center", fontsize=8, ncol=3)
-    fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp" + out.suffix)
-    fig.savefig(tmp, dpi=150, format=out.suffix.lstrip(".") or "png")
-    plt.close(fig)
-    tmp.replace(out)
 
 
 @click.command("plan")
@@ -360,7 +254,10 @@ def plan_command(map_file: Path, as_json: bool, plot_file: Path | None,
             plot_plan(result, plot_file)
             if report.method == "optimal":
                 speed_file = speed_figure_path(plot_file)
-                plot_speed_profile(result, request, speed_file)
+                plot_speed_profile(result, request.limits,
+                                   timing_plants(request.robot, request.box,
+                                                 request.nominal_only),
+                                   request.robot, speed_file)
         if as_json:
             click.echo(json.dumps(summary))
         else:
