@@ -41,6 +41,15 @@ STAGE_KEYS: dict[str, dict[str, tuple[type | tuple[type, ...], object, str]]] = 
     "plan": {
         "map": (str, None, "map file for the planner (polygon obstacles, start, goal)"),
         "timing": (str, "optimal", '"optimal" (minimum time in the limits) or "cruise"'),
+        "wheel_torque_limit_Nm": ((int, float), 20.0, "wheel-torque limit of the optimal "
+                                  "timing (over the scenario's box) and of the controller "
+                                  "in the rest-to-rest run [N m]"),
+        "boundary_layer": (list, [0.005, 0.01], "controller boundary layer Phi1 [m/s], "
+                           "Phi2 [rad/s] of the rest-to-rest run"),
+        "grid_points": (int, 0, "nodes of the optimal timing's arc-length grid; 0: the "
+                        "map's [timing] grid_points (else 500)"),
+        "settle_s": ((int, float), 3.0, "simulated time of the rest-to-rest run after the "
+                     "reference stops [s]"),
     },
     "simulate": {
         "camera": (dict, {}, "scenario tables of the camera loop ([measurement], "
