@@ -119,7 +119,8 @@ def section(view: RunView) -> dict[str, Any]:
     dict
         ``title``, ``anchor``, ``template``, ``summary``, the tables ``plan_table``,
         ``limits_table``, ``rest_table``, the ``figures`` and what the text says
-        (``map_name``, ``growth_mm``, ``timing``, ``collision_free``, ``rest``).
+        (``map_name``, ``growth_mm``, ``smoothing``, ``curvature_bound``, ``timing``,
+        ``collision_free``, ``rest``).
     """
     data = view.data("plan")
     if data is None:
@@ -129,6 +130,7 @@ def section(view: RunView) -> dict[str, Any]:
             "map_name": data["map_name"], "map_file": data["map"],
             "growth_mm": 1e3 * data["growth_m"], "smoothing": data["smoothing"],
             "collision_free": data["collision_free"], "timing": timing,
+            "curvature_bound": data["max_curvature_bound_per_m"],
             "timing_report": data["timing"],
             "binding": [k for k, v in data["timing"].get("binding", {}).items() if v],
             "plan_table": plan_table(data), "limits_table": limits_table(data),
