@@ -65,6 +65,9 @@ def test_section_numbers_equal_the_stage_data(run_out):
     limits = {r[0]: r[1:] for r in sec["limits_table"]["rows"]}
     torque = limits[plan_section.LIMIT_ROWS["wheel_torque_Nm"]]
     assert torque[:2] == [data["limits"]["wheel_torque_Nm"]["peak"], 20.0]
+    usable = sec["limits_table"]["rows"][-1]
+    assert usable[2] == data["limits"]["wheel_torque_Nm"]["usable"] == 14.0
+    assert usable[3] == 100.0 * usable[1] / 14.0
     assert f"{data['shortest_length_m']:.3f} m" in sec["summary"][0]
     assert f"{data['graph_vertices']} vertices / {data['graph_edges']} edges" in sec["summary"][0]
     assert f"{1e3 * rest['max_error_m']:.3g} mm" in sec["summary"][1]

@@ -58,12 +58,16 @@ def limits_table(data: dict[str, Any]) -> dict[str, list]:
     Returns
     -------
     dict
-        Rows: quantity, peak, limit, peak / limit [%].
+        Rows: quantity, peak, limit, peak / limit [%]; the torque also against the usable
+        part of its limit (what the timing bounds: the rest is kept for the switching terms).
     """
     rows = []
     for key, label in LIMIT_ROWS.items():
         entry = data["limits"][key]
         rows.append([label, entry["peak"], entry["limit"], 100.0 * entry["peak"] / entry["limit"]])
+    torque = data["limits"]["wheel_torque_Nm"]
+    rows.append(["the same against the usable part of the torque limit [N m]", torque["peak"],
+                 torque["usable"], 100.0 * torque["peak"] / torque["usable"]])
     return table(["quantity", "peak", "limit", "peak / limit [%]"], rows)
 
 
