@@ -9,9 +9,6 @@ folder.
 
 from __future__ import annotations
 
-import re
-import shutil
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -23,43 +20,6 @@ from wmr_opt.cli import cli
 
 STUDIES = Path(__file__).resolve().parents[2] / "studies"
 
-_CHECK = """<script>
-window.addEventListener("load", () => {
-  let bad = 0;
-  for (const im of document.images) {
-    if (!(im.complete && im.naturalWidth > 0)) {
-      bad += 1;
-      console.error("MISSING IMAGE " + im.getAttribute("src"));
-    }
-  }
-  console.log("CHECKED " + document.images.length + " images, " + bad + " missing");
-});
-</script>
-"""
-
-
-def _chromium() -> str:
-    for name in ("chromium", "chromium-browser", "google-chrome"):
-        path = shutil.which(name)
-        if path:
-            return path
-    raise AssertionError("the browser test needs Chromium: apt-get install chromium "
-                         "(.ci/run installs it)")
-
-
-def _render(page: Path, shot: Path) -> list[str]:
-    """Open ``page`` (with the check appended) headless; the page's console messages."""
-    probe = page.with_name(f"_probe_{page.name}")
-    probe.write_text(page.read_text().replace("</body>", _CHECK + "</body>"))
-    done = subprocess.run(
-        [_chromium(), "--headless=new", "--no-sandbox", "--disable-gpu",
-         "--enable-logging=stderr", "--v=0", "--allow-file-access-from-files",
-         "--virtual-time-budget=10000", f"--screenshot={shot}", "--window-size=1280,2400",
-         probe.resolve().as_uri()],
-        capture_output=True, text=True, timeout=120)
-    probe.unlink()
-    return [m.group(1) for m in re.finditer(r':CONSOLE[^\]]*\] "(.*?)", source', done.stderr)]
-
 
 @pytest.fixture(scope="module")
 def study_page(tmp_path_factory) -> Path:
@@ -70,10 +30,10 @@ def study_page(tmp_path_factory) -> Path:
     return out / "report" / "index.html"
 
 
-def test_the_study_report_renders_with_every_image_and_no_console_message(study_page,
-                                                                          tmp_path):
+def test_the_study_report_renders_with_every_image_and_no_console_message(study_page, tmp_path,
+                                                                          render_page):
     shot = tmp_path / "report.png"
-    messages = _render(study_page, shot)
+    messages = render_page(study_page, shot)
     checked = [m for m in messages if m.startswith("CHECKED")]
     assert checked, messages  # the check ran after the load event
     n_images = int(checked[0].split()[1])
@@ -83,9 +43,9 @@ def test_the_study_report_renders_with_every_image_and_no_console_message(study_
     assert pixels.shape[1] == 1280 and pixels.std() > 10  # drawn, not a blank page
 
 
-def test_the_check_sees_a_missing_image_and_a_console_error(tmp_path):
+def test_the_check_sees_a_missing_image_and_a_console_error(tmp_path, render_page):
     page = tmp_path / "bad.html"
     page.write_text('<!DOCTYPE html><html><body><img src="nowhere.png">'
                     '<script>console.error("boom")</script></body></html>')
-    messages = _render(page, tmp_path / "bad.png")
+    messages = render_page(page, tmp_path / "bad.png")
     assert "MISSING IMAGE nowhere.png" in messages and "boom" in messages

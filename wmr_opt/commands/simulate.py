@@ -32,12 +32,9 @@ def metrics_payload(result, scenario) -> dict:  # noqa: ANN001 - BatchResult, Sc
 
 def loop_text(scenario) -> str:  # noqa: ANN001 - Scenario
     """One line naming the loop the run is in (ideal, or the camera and estimator)."""
-    rec = scenario.measurement_record()
-    if rec["model"] == "ideal":
-        return "ideal loop (the law sees the true state every control period)"
-    return (f"camera loop: {rec['camera_rate_hz']:g} Hz, {1e3 * rec['latency_s']:g} ms "
-            f"latency, {rec['position_noise_rms_mm']:.3g} mm position noise (RMS), "
-            f"estimator {rec['estimator']}{' + predict' if rec['predict'] else ''}")
+    from wmr_opt.sim.measurement import describe_loop
+
+    return describe_loop(scenario.measurement_record())
 
 
 def _summary(result, console: Console, scenario=None) -> None:  # noqa: ANN001

@@ -167,3 +167,23 @@ def noise_grid(model: MeasurementModel, bounds_m: tuple[float, float, float, flo
                        "workspace (%.2f..%.2f m x %.2f..%.2f m); elsewhere the noise map "
                        "extrapolates its lens model", path, 100 * seen, x0, x1, y0, y1)
     return NoiseGrid((x0, y0), (xs[1] - xs[0], ys[1] - ys[0]), factors, seen)
+
+
+def describe_loop(record: dict) -> str:
+    """One line naming a run's loop, from :meth:`Scenario.measurement_record`.
+
+    Parameters
+    ----------
+    record : dict
+        ``model`` (``"ideal"`` or ``"camera"``) and, for the camera, ``camera_rate_hz``,
+        ``latency_s``, ``position_noise_rms_mm``, ``estimator`` and ``predict``.
+
+    Returns
+    -------
+    str
+    """
+    if record["model"] == "ideal":
+        return "ideal loop (the law sees the true state every control period)"
+    return (f"camera loop: {record['camera_rate_hz']:g} Hz, {1e3 * record['latency_s']:g} ms "
+            f"latency, {record['position_noise_rms_mm']:.3g} mm position noise (RMS), "
+            f"estimator {record['estimator']}{' + predict' if record['predict'] else ''}")

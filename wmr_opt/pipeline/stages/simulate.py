@@ -113,4 +113,32 @@ def run(ctx: StageContext) -> dict[str, Any]:
                 f"{1e3 * metrics['max_error_m']:.3f} mm, peak torque "
                 f"{metrics['peak_wheel_torque_Nm']:.2f} N m")
         data[loop] = entry
+    data["speed_after_settling_mps"] = _speed_stats(data["ideal"], ctx)
+    data["printed_law"] = _printed_law(ctx)
     return data
+
+
+def _speed_stats(entry: dict[str, Any], ctx: StageContext) -> dict[str, float]:
+    """Mean, smallest and largest forward speed [m/s] after ``rms_after_s`` (ideal loop)."""
+    with np.load(ctx.out / entry["trace"]) as tr:
+        after = entry["scenario"]["simulation"]["rms_after_s"]
+        keep = tr["t_s"] >= after
+        v = tr["ch_v_mps"][keep]
+    return {"after_s": float(after), "mean": float(np.mean(v)), "min": float(np.min(v)),
+            "max": float(np.max(v))}
+
+
+def _printed_law(ctx: StageContext) -> dict[str, Any]:
+    """The paper's printed law (the minus sign of its Eq. 18) on the same scenario."""
+    path = ctx.spec.scenario_file
+    raw = load_toml(path, "scenario file")
+    raw.pop("samples", None)
+    raw.setdefault("controller", {})["heading_switch"] = "paper"
+    scenario = scenario_from_dict(raw, base_dir=path.parent)
+    result = scenario.run()
+    m = {name: float(result.metrics[name][0]) for name in METRIC_NAMES}
+    ctx.say(f"printed law (heading_switch = \"paper\"): diverged = {bool(m['diverged'])}"
+            + (f" at {m['diverged_at_s']:.2f} s" if m["diverged"] else ""))
+    return {"diverged": bool(m["diverged"]), "diverged_at_s": m["diverged_at_s"],
+            "max_error_m": m["max_error_m"],
+            "error_bound_m": scenario.simulation.error_bound_m}

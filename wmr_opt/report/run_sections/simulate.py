@@ -10,6 +10,7 @@ import math
 from typing import Any
 
 from wmr_opt.report.run_sections.common import RunView, missing_section, table
+from wmr_opt.sim.measurement import describe_loop
 from wmr_opt.sim.metrics import METRIC_DESCRIPTIONS, METRIC_NAMES
 
 logger = logging.getLogger(__name__)
@@ -41,8 +42,8 @@ def _metric_cell(name: str, value: float | None) -> float:
 
 
 def _unit(name: str) -> str:
-    for suffix, unit in (("_m", "mm"), ("_mps", "mm/s"), ("_rad", "rad"), ("_s", "s"),
-                         ("_Nm", "N m"), ("_Nm_per_s", "N m/s")):
+    for suffix, unit in (("_Nm_per_s", "N m/s"), ("_per_s", "1/s"), ("_m", "mm"),
+                         ("_mps", "mm/s"), ("_rad", "rad"), ("_s", "s"), ("_Nm", "N m")):
         if name.endswith(suffix):
             return unit
     return ""
@@ -80,7 +81,7 @@ def section(view: RunView) -> dict[str, Any]:
                        f"{1e3 * camera['rms_error_m']:.3g} mm")
     return {"title": TITLE, "anchor": "simulate", "template": "run/simulate.html",
             "loops": [data[k]["title"] for k in loops],
-            "loop_records": [data[k]["loop"] for k in loops],
+            "loop_texts": [describe_loop(data[k]["loop"]) for k in loops],
             "table": table(["metric", "unit", *[data[k]["title"] for k in loops],
                             "meaning"], rows),
             "pairs": pairs, "summary": summary}

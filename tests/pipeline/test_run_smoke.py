@@ -1,0 +1,133 @@
+"""``wmr-opt run studies/paper_smoke.toml`` end to end, its report, its resume.
+
+One run of the whole pipeline at the smoke sizes (the CI budget is two minutes), shared by
+the tests of this module: the page holds every section with the numbers the stores and
+the stages' records hold; a second run computes nothing; ``wmr-opt report`` rewrites the
+page from OUT alone; the page renders in headless Chromium.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from PIL import Image
+
+from wmr_opt.cli import cli
+from wmr_opt.report.html import format_value
+from wmr_opt.report.run_layout import STAGES, read_result
+from wmr_opt.study import analysis as study_analysis
+from wmr_opt.study.runner import require_store
+
+STUDIES = Path(__file__).resolve().parents[2] / "studies"
+
+pytestmark = [pytest.mark.slow, pytest.mark.integration]
+
+
+@pytest.fixture(scope="module")
+def run_out(tmp_path_factory) -> tuple[Path, str]:
+    out = tmp_path_factory.mktemp("run") / "paper_smoke"
+    res = CliRunner().invoke(cli, ["run", str(STUDIES / "paper_smoke.toml"), "--out", str(out),
+                                   "--quiet"])
+    assert res.exit_code == 0, res.output
+    return out, res.output
+
+
+def _page(out: Path) -> str:
+    return html.unescape((out / "index.html").read_text())
+
+
+def test_every_stage_ran_and_the_report_path_is_printed_last(run_out):
+    out, output = run_out
+    assert output.strip().splitlines()[-1] == f"report: {out / 'index.html'}"
+    for stage in STAGES:
+        rec = read_result(out, stage)
+        assert rec is not None and rec["status"] == "ran", (stage, rec and rec["data"])
+    run = json.loads((out / "run.json").read_text())
+    assert run["spec"]["scale"] == "smoke" and run["seconds"] > 0
+
+
+def test_the_page_has_every_section_and_none_is_missing(run_out):
+    out, _ = run_out
+    page = (out / "index.html").read_text()
+    for anchor in ("plan", "simulate", "claims", "sweep", "montecarlo", "camera_sweep",
+                   "vision", "tune", "deploy", "spec"):
+        assert f'id="{anchor}"' in page, anchor
+    assert 'class="missing"' not in page
+    for src in __import__("re").findall(r'<img src="([^"]+)"', page):
+        assert (out / src).is_file(), src
+
+
+def _analysis(out: Path, stage: str) -> dict:
+    with require_store(out / stage / "study") as store:
+        return study_analysis.analyse(store.spec(), store)
+
+
+def test_the_page_shows_the_numbers_the_stores_hold(run_out):
+    out, _ = run_out
+    page = _page(out)
+    mc = _analysis(out, "montecarlo")["montecarlo"]
+    assert f"{mc['samples']} samples, {mc['failures']} failures" in page
+    assert format_value(mc["failure_upper_95"]) in page
+    sw = _analysis(out, "sweep")["sweep"]
+    assert f"{sw['passed']} of {sw['total']} gain points pass" in page
+    ideal = json.loads((out / "simulate" / "ideal" / "metrics.json").read_text())["metrics"]
+    assert format_value(1e3 * ideal["max_error_m"]) in page
+    tuned = read_result(out, "tune")["data"]["tuned"]
+    assert (out / tuned).read_text().strip().splitlines()[-1] in page
+    summary = (out / "summary.md").read_text()
+    assert f"{mc['samples']} samples, {mc['failures']} failures" in summary
+    printed = read_result(out, "simulate")["data"]["printed_law"]
+    assert printed["diverged"] and f"at {printed['diverged_at_s']:.2f} s" in page
+
+
+def test_a_second_run_computes_nothing(run_out):
+    out, _ = run_out
+    before = {s: read_result(out, s)["finished_utc"] for s in STAGES}
+    res = CliRunner().invoke(cli, ["run", str(STUDIES / "paper_smoke.toml"), "--out",
+                                   str(out), "--quiet"])
+    assert res.exit_code == 0, res.output
+    assert "0 stage(s) computed" in res.output
+    assert all(f"{s}: cached" in res.output for s in STAGES)
+    assert {s: read_result(out, s)["finished_utc"] for s in STAGES} == before
+
+
+def test_a_lost_stage_record_reruns_the_stage_but_no_finished_point(run_out):
+    out, _ = run_out
+    (out / "sweep" / "result.json").unlink()
+    res = CliRunner().invoke(cli, ["run", str(STUDIES / "paper_smoke.toml"), "--out",
+                                   str(out), "--quiet", "--only", "sweep"])
+    assert res.exit_code == 0, res.output
+    assert "(0 computed" in res.output  # the study's store kept every finished point
+    assert read_result(out, "sweep")["data"]["computed"] == 0
+
+
+def test_report_rewrites_the_page_from_out_alone(run_out, tmp_path):
+    out, _ = run_out
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    (copy / "index.html").unlink()
+    (copy / "summary.md").unlink()
+    res = CliRunner().invoke(cli, ["report", str(copy)])
+    assert res.exit_code == 0, res.output
+    assert 'id="deploy"' in (copy / "index.html").read_text()
+    assert (copy / "summary.md").read_text().startswith("# wmr_opt run paper_smoke")
+    res = CliRunner().invoke(cli, ["report", str(tmp_path / "nothing")])
+    assert res.exit_code == 2 and "no run.json" in res.output
+
+
+def test_the_run_page_renders_in_a_browser(run_out, tmp_path, render_page):
+    out, _ = run_out
+    shot = tmp_path / "run.png"
+    messages = render_page(out / "index.html", shot)
+    checked = [m for m in messages if m.startswith("CHECKED")]
+    assert checked and checked[0].endswith(" 0 missing"), messages
+    assert int(checked[0].split()[1]) >= 20
+    assert [m for m in messages if not m.startswith("CHECKED")] == []
+    pixels = np.asarray(Image.open(shot).convert("L"))
+    assert pixels.std() > 10
