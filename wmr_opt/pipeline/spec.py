@@ -56,6 +56,15 @@ STAGE_KEYS: dict[str, dict[str, tuple[type | tuple[type, ...], object, str]]] = 
     "deploy": {
         "hil_duration_s": ((int, float), 5.0, "length of the hardware-in-the-loop run [s]"),
         "baud": (int, 115200, "serial rate of the emulated link [bit/s]"),
+        "hil_control_period_s": ((int, float), 0.0, "control period of the HIL run [s], "
+                                 "whole ms; 0: the tuned config's, or the shortest the link "
+                                 "carries at the baud rate when that is shorter"),
+        "slew_Nm_per_ms": ((int, float), 1.0, "torque slew limit written to wmr_gains.h "
+                           "[N m/ms]"),
+        "corrupted_frames": (int, 2, "corrupted frames sent to the disarmed board before "
+                             "the run, to show they are dropped and counted"),
+        "tolerance_mm": ((int, float), 1.0, "largest HIL-vs-simulation position difference "
+                         "the check passes [mm]"),
     },
     **{s: {"study": (str, None, "study spec file; dotted keys override its keys")}
        for s in STUDY_STAGES},
