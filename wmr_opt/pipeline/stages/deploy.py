@@ -232,8 +232,8 @@ def run(ctx: StageContext) -> dict[str, Any]:
     """
     settings = _settings(ctx)
     tuned, tuned_rel = tuned_config(ctx)
-    header = export_header(ctx, tuned, tuned_rel)
     period, cycle = hil_period(ctx, tuned.controller.control_period_s)
+    header = export_header(ctx, tuned, tuned_rel)
     path, notes = write_hil_scenario(ctx, tuned, period)
     scenario = load_scenario(path)
     runs_hash = gain_set_hash(scenario.controller_parameters())
