@@ -11,6 +11,7 @@ import pytest
 
 from wmr_opt.control.tuned import load_tuned
 from wmr_opt.deploy.emulator import gain_set_hash
+from wmr_opt.deploy.hil import run_hil
 from wmr_opt.errors import ConfigError
 from wmr_opt.pipeline.context import StageContext
 from wmr_opt.pipeline.runner import run_pipeline
@@ -84,8 +85,14 @@ def test_hil_tracks_the_simulation(run_out):
     series = np.load(out / data["series"])
     diff = np.hypot(series["hil_x_m"] - series["sim_x_m"], series["hil_y_m"] - series["sim_y_m"])
     assert 1e3 * diff.max() == pytest.approx(tr["max_position_difference_mm"], rel=1e-12)
-    sim = load_scenario(out / data["scenario_file"]).run(record=True)
+    scenario = load_scenario(out / data["scenario_file"])
+    sim = scenario.run(record=True)
     np.testing.assert_allclose(series["sim_x_m"], sim.trace.channels["x_m"][:, 0], rtol=1e-12)
+    # lockstep: the stage's HIL run is what 'wmr-opt deploy hil SCENARIO --lockstep' gives
+    again = run_hil(scenario, None, scenario_path=str(out / data["scenario_file"]),
+                    lockstep=True)
+    np.testing.assert_array_equal(again.series["x_m"], series["hil_x_m"])
+    assert 1e3 * float(again.metrics["rms_error_m"][0]) == tr["hil"]["rms_error_mm"]
     # the link: nothing lost, the corrupted frames dropped and counted by the board
     assert link["lost"] == link["watchdog_trips"] == link["pc_bad_crc"] == 0
     assert link["handshake_ok"] and link["corrupted_sent"] == 2
@@ -103,6 +110,8 @@ def test_section_shows_the_stage_numbers(run_out):
     hil, sim = data["tracking"]["hil"], data["tracking"]["sim"]
     assert cells["peak wheel torque"] == [hil["peak_torque_Nm"], sim["peak_torque_Nm"],
                                           hil["peak_torque_Nm"] - sim["peak_torque_Nm"]]
+    assert section["checks"]["rows"][0] == [deploy_section.CHECK_LABELS[
+        "gain_hash_of_header_is_tuned"], True]
     assert cells["max |position HIL - simulation|"][0] == \
         data["tracking"]["max_position_difference_mm"]
     link_cells = {r[0]: r[2] for r in section["link"]["rows"]}

@@ -7,9 +7,10 @@ the run is reproducible on a loaded machine), plus what the report's link table 
 length errors (from its STATS reply), the round-trip times' median, p99 and maximum, and
 whether the HELLO handshake matched the gain-set hash the board was built with.
 
-Before arming, it sends the board a few corrupted frames (alternately a wrong CRC and a
-frame too short to hold one) so the check shows the firmware dropping and counting them;
-the board is disarmed then, so they can do nothing else.
+After the run, once the board is disarmed, it sends it a few corrupted frames (alternately
+a wrong CRC and a frame too short to hold one) so the check shows the firmware dropping and
+counting them; disarmed, they can do nothing else, and sent after the run they do not
+advance the lockstep clock (the plant creeps under a constant disturbance) before it.
 """
 
 from __future__ import annotations
@@ -140,7 +141,7 @@ def lockstep_check(scenario: Scenario, scenario_path: str, board_gain_hash: int,
     baud : int
         Baud rate of the link [bit/s] (lockstep does not model the wire's timing).
     corrupted : int
-        Corrupted frames sent to the disarmed board before the run.
+        Corrupted frames sent to the board once it is disarmed after the run.
 
     Returns
     -------
@@ -162,8 +163,6 @@ def lockstep_check(scenario: Scenario, scenario_path: str, board_gain_hash: int,
     with emulator_process(scenario_path, baud, gain_hash=board_gain_hash,
                           lockstep_ms=round(period_ms)) as port, \
             _CheckLink(port, baud, expected_gain_hash=expected) as link:
-        for frame in corrupted_frames(corrupted):
-            link.send_raw(frame)
         limit_Nm = _prepare(link, scenario)
         started = time.perf_counter()
         try:
@@ -172,6 +171,8 @@ def lockstep_check(scenario: Scenario, scenario_path: str, board_gain_hash: int,
         finally:
             link.disarm()
         elapsed = time.perf_counter() - started
+        for frame in corrupted_frames(corrupted):  # disarmed: after the run, not before it
+            link.send_raw(frame)
         board = _board_stats(link)
         account = _link_account(link, corrupted, board, trips, board_gain_hash)
     metrics = series_metrics(series, period, scenario.simulation.rms_after_s, diverged_at)

@@ -61,8 +61,8 @@ STAGE_KEYS: dict[str, dict[str, tuple[type | tuple[type, ...], object, str]]] = 
                                  "carries at the baud rate when that is shorter"),
         "slew_Nm_per_ms": ((int, float), 1.0, "torque slew limit written to wmr_gains.h "
                            "[N m/ms]"),
-        "corrupted_frames": (int, 2, "corrupted frames sent to the disarmed board before "
-                             "the run, to show they are dropped and counted"),
+        "corrupted_frames": (int, 2, "corrupted frames sent to the board once it is "
+                             "disarmed after the run, to show they are dropped and counted"),
         "tolerance_mm": ((int, float), 1.0, "largest HIL-vs-simulation position difference "
                          "the check passes [mm]"),
     },

@@ -25,6 +25,19 @@ TRACKING_ROWS = (("max_error_run_mm", "max error over the run", "mm"),
                  ("final_error_mm", "final error", "mm"),
                  ("peak_torque_Nm", "peak wheel torque", "N m"))
 
+#: What each of the stage's checks says, in the page's words.
+CHECK_LABELS = {
+    "gain_hash_of_header_is_tuned": "wmr_gains.h carries the tuned gains' hash",
+    "gain_hash_of_hil_run_is_header": "the HIL run's gains have the header's hash",
+    "header_compiles_with_firmware": "wmr_gains.h compiles with the firmware (strict C99)",
+    "handshake_ok": "HELLO handshake matched (protocol version, gain hash)",
+    "no_watchdog_trip": "no watchdog trip",
+    "no_frame_lost": "no torque command or request lost",
+    "corrupted_frames_counted": "every corrupted frame dropped and counted by the board",
+    "not_diverged": "the HIL run did not diverge",
+    "within_tolerance": "HIL-vs-simulation position difference within the tolerance",
+}
+
 
 def _excerpt(view: RunView, rel: str) -> str:
     """The header's first lines, as the file in OUT holds them."""
@@ -137,7 +150,7 @@ def section(view: RunView) -> dict[str, Any]:
     if data is None:
         return missing_section(view, "deploy", TITLE)
     header = data["header"]
-    checks = table(["check", "passed"], [[k.replace("_", " "), v]
+    checks = table(["check", "passed"], [[CHECK_LABELS.get(k, k.replace("_", " ")), v]
                                          for k, v in data["checks"].items()])
     return {"title": TITLE, "anchor": "deploy", "template": "run/deploy.html",
             "data": data, "excerpt": _excerpt(view, header["file"]),
