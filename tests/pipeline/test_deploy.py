@@ -81,6 +81,10 @@ def test_hil_tracks_the_simulation(run_out):
     for key in ("max_error_run_mm", "final_error_mm"):
         assert abs(tr["hil"][key] - tr["sim"][key]) <= tr["max_position_difference_mm"] + 1e-9
     assert tr["hil"]["peak_torque_Nm"] == pytest.approx(tr["sim"]["peak_torque_Nm"], abs=0.05)
+    assert tr["max_position_difference_settled_mm"] <= tr["max_position_difference_mm"]
+    # the reference column: the same loop simulated at the tuned 1 ms period
+    assert tr["tuned_period_s"] == 0.001 and not tr["sim_tuned_period"]["diverged"]
+    assert tr["sim_tuned_period"]["max_error_run_mm"] != tr["sim"]["max_error_run_mm"]
     # the stored series are the stage's numbers, and the simulation is the HIL scenario's
     series = np.load(out / data["series"])
     diff = np.hypot(series["hil_x_m"] - series["sim_x_m"], series["hil_y_m"] - series["sim_y_m"])
@@ -108,12 +112,16 @@ def test_section_shows_the_stage_numbers(run_out):
     assert section["template"] == "run/deploy.html" and section["data"] == data
     cells = {r[0]: r[2:] for r in section["tracking"]["rows"]}
     hil, sim = data["tracking"]["hil"], data["tracking"]["sim"]
+    tuned = data["tracking"]["sim_tuned_period"]
     assert cells["peak wheel torque"] == [hil["peak_torque_Nm"], sim["peak_torque_Nm"],
-                                          hil["peak_torque_Nm"] - sim["peak_torque_Nm"]]
+                                          hil["peak_torque_Nm"] - sim["peak_torque_Nm"],
+                                          tuned["peak_torque_Nm"]]
     assert section["checks"]["rows"][0] == [deploy_section.CHECK_LABELS[
         "gain_hash_of_header_is_tuned"], True]
-    assert cells["max |position HIL - simulation|"][0] == \
+    assert cells["max |position HIL - simulation|"][2] == \
         data["tracking"]["max_position_difference_mm"]
+    assert cells["max |position HIL - simulation| after settling"][2] == \
+        data["tracking"]["max_position_difference_settled_mm"]
     link_cells = {r[0]: r[2] for r in section["link"]["rows"]}
     assert link_cells["round-trip time, p99"] == data["link"]["rtt_p99_ms"]
     assert link_cells["board: CRC errors (dropped, counted)"] == data["link"]["board_bad_crc"]

@@ -19,6 +19,7 @@ for a tuned 1 ms). Both choices are recorded and said in the report.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import logging
 import math
 from pathlib import Path
@@ -178,9 +179,8 @@ def write_hil_scenario(ctx: StageContext, tuned: TunedConfig, period_s: float
     return path, {"rms_after_s": sim["rms_after_s"], "dropped": dropped}
 
 
-def _tracking(hil: HilCheck, scenario: Scenario, folder: Path) -> tuple[dict, dict]:
-    """Simulate the same run; the tracking comparison and the series of the figure."""
-    sim = scenario.run(record=True)
+def _series(hil: HilCheck, sim: Any) -> dict[str, np.ndarray]:
+    """Both runs per control period, and the distance between their poses."""
     ch = sim.trace.channels
     n = min(len(hil.series["t_s"]), sim.trace.t_s.size)
     if not np.allclose(hil.series["t_s"][:n], sim.trace.t_s[:n], atol=1e-9):
@@ -193,22 +193,55 @@ def _tracking(hil: HilCheck, scenario: Scenario, folder: Path) -> tuple[dict, di
                  (("hil", hil.series[f"tau{w}_Nm"]), ("sim", ch[f"tau{w}_Nm"][:, 0]))}}
     series["position_difference_m"] = np.hypot(series["hil_x_m"] - series["sim_x_m"],
                                                series["hil_y_m"] - series["sim_y_m"])
+    return series
 
-    def run_numbers(who: str, metrics: dict) -> dict[str, Any]:
-        err = series[f"{who}_error_m"]
-        return {"max_error_mm": 1e3 * float(metrics["max_error_m"][0]),
-                "rms_error_mm": 1e3 * float(metrics["rms_error_m"][0]),
-                "max_error_run_mm": 1e3 * float(err.max()),
-                "final_error_mm": 1e3 * float(err[-1]),
-                "peak_torque_Nm": float(metrics["peak_wheel_torque_Nm"][0]),
-                "diverged": bool(metrics["diverged"][0])}
 
+def _run_numbers(metrics: dict, error_m: np.ndarray, tau: tuple[np.ndarray, np.ndarray],
+                 slew_step_Nm: float) -> dict[str, Any]:
+    """One run's row of the tracking table (lengths in mm, torques in N m)."""
+    steps = np.max([np.abs(np.diff(t)) for t in tau], axis=0) if tau[0].size > 1 \
+        else np.zeros(0)
+    return {"max_error_mm": 1e3 * float(metrics["max_error_m"][0]),
+            "rms_error_mm": 1e3 * float(metrics["rms_error_m"][0]),
+            "max_error_run_mm": 1e3 * float(error_m.max()),
+            "final_error_mm": 1e3 * float(error_m[-1]),
+            "peak_torque_Nm": float(metrics["peak_wheel_torque_Nm"][0]),
+            "slew_limited_periods": int(np.sum(steps > slew_step_Nm + 1e-9)),
+            "diverged": bool(metrics["diverged"][0])}
+
+
+def _tracking(hil: HilCheck, scenario: Scenario, tuned_period_s: float, slew_Nm_per_ms: float,
+              folder: Path) -> tuple[dict, dict]:
+    """Simulate the same run; the tracking comparison and the series of the figure.
+
+    Also simulates the run at the tuned (verified) control period, to show what the HIL
+    period alone changes; a period's command step beyond ``slew * period`` is one the
+    board's slew limit spreads over more than one period.
+    """
+    sim = scenario.run(record=True)
+    series = _series(hil, sim)
+    period = scenario.controller.control_period_s
+    slew_step = slew_Nm_per_ms * 1e3 * period
     diff = series["position_difference_m"]
+    settled = series["t_s"] >= scenario.simulation.rms_after_s - 1e-12
+    at_tuned = dataclasses.replace(scenario, controller=dataclasses.replace(
+        scenario.controller, control_period_s=tuned_period_s)).run(record=True)
+    ch = at_tuned.trace.channels
     tracking = {"max_position_difference_mm": 1e3 * float(diff.max()),
                 "max_position_difference_at_s": float(series["t_s"][int(diff.argmax())]),
+                "max_position_difference_settled_mm": 1e3 * float(diff[settled].max())
+                if settled.any() else math.nan,
                 "final_position_difference_mm": 1e3 * float(diff[-1]),
-                "periods": int(n), "hil": run_numbers("hil", hil.metrics),
-                "sim": run_numbers("sim", sim.metrics)}
+                "periods": int(diff.size),
+                "hil": _run_numbers(hil.metrics, series["hil_error_m"],
+                                    (series["hil_tau1_Nm"], series["hil_tau2_Nm"]), slew_step),
+                "sim": _run_numbers(sim.metrics, series["sim_error_m"],
+                                    (series["sim_tau1_Nm"], series["sim_tau2_Nm"]), slew_step),
+                "sim_tuned_period": _run_numbers(
+                    at_tuned.metrics, ch["error_m"][:, 0],
+                    (ch["tau1_Nm"][:, 0], ch["tau2_Nm"][:, 0]),
+                    slew_Nm_per_ms * 1e3 * tuned_period_s),
+                "tuned_period_s": tuned_period_s}
     np.savez_compressed(folder / "hil_vs_sim.npz", **series)
     return tracking, series
 
@@ -242,7 +275,8 @@ def run(ctx: StageContext) -> dict[str, Any]:
             f"{period * 1e3:g} ms, ideal loop with encoder feedback")
     hil = lockstep_check(scenario, str(path), board_hash, settings["baud"],
                          settings["corrupted_frames"])
-    tracking, series = _tracking(hil, scenario, ctx.folder)
+    tracking, series = _tracking(hil, scenario, tuned.controller.control_period_s,
+                                 float(settings["slew_Nm_per_ms"]), ctx.folder)
     figure = plot_hil_vs_sim(series, settings["tolerance_mm"], ctx.folder)
     link = hil.link
     checks = {"gain_hash_of_header_is_tuned": header["hash_matches"],
@@ -266,6 +300,10 @@ def run(ctx: StageContext) -> dict[str, Any]:
             "hil_duration_s": float(settings["hil_duration_s"]),
             "rms_after_s": notes["rms_after_s"], "dropped_tables": notes["dropped"],
             "encoder_counts_per_rev": ENCODER_COUNTS_PER_REV, "lockstep": True,
+            "encoder_speed_step_mmps": 1e3 * 2 * math.pi * tuned.nominal.wheel_radius_m
+            / ENCODER_COUNTS_PER_REV / period,
+            "boundary_layer": list(tuned.controller.boundary_layer),
+            "slew_Nm_per_ms": float(settings["slew_Nm_per_ms"]),
             "baud": settings["baud"], "cycle_wire_ms": 1e3 * cycle,
             "hil_wall_s": hil.elapsed_s}
     failed = [k for k, ok in checks.items() if not ok]

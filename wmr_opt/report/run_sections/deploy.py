@@ -71,15 +71,22 @@ def _limits_table(header: dict[str, Any]) -> dict[str, list]:
     return table(["macro", "unit", "value"], rows)
 
 
-def _tracking_table(tracking: dict[str, Any]) -> dict[str, list]:
-    hil, sim = tracking["hil"], tracking["sim"]
-    rows = [[label, unit, hil[key], sim[key], hil[key] - sim[key]]
+def _tracking_table(tracking: dict[str, Any], hil_period_s: float) -> dict[str, list]:
+    hil, sim, tuned = tracking["hil"], tracking["sim"], tracking["sim_tuned_period"]
+    rows = [[label, unit, hil[key], sim[key], hil[key] - sim[key], tuned[key]]
             for key, label, unit in TRACKING_ROWS]
-    rows.append(["max |position HIL - simulation|", "mm",
-                 tracking["max_position_difference_mm"], "", ""])
-    rows.append(["final |position HIL - simulation|", "mm",
-                 tracking["final_position_difference_mm"], "", ""])
-    return table(["quantity", "unit", "HIL", "simulation", "HIL - simulation"], rows)
+    rows.append(["commands stepping beyond the slew limit", "periods",
+                 hil["slew_limited_periods"], sim["slew_limited_periods"],
+                 hil["slew_limited_periods"] - sim["slew_limited_periods"],
+                 tuned["slew_limited_periods"]])
+    for key, label in (("max_position_difference_mm", "max |position HIL - simulation|"),
+                       ("max_position_difference_settled_mm",
+                        "max |position HIL - simulation| after settling"),
+                       ("final_position_difference_mm", "final |position HIL - simulation|")):
+        rows.append([label, "mm", "", "", tracking[key], ""])
+    return table(["quantity", "unit", f"HIL ({1e3 * hil_period_s:g} ms)",
+                  f"simulation ({1e3 * hil_period_s:g} ms)", "HIL - simulation",
+                  f"simulation at the tuned {1e3 * tracking['tuned_period_s']:g} ms"], rows)
 
 
 def _link_table(link: dict[str, Any]) -> dict[str, list]:
@@ -116,18 +123,23 @@ def _summary(data: dict[str, Any]) -> list[str]:
         f"- HIL (lockstep emulator, ideal loop with encoder feedback, "
         f"{1e3 * loop['hil_control_period_s']:g} ms, {loop['hil_duration_s']:g} s) vs "
         f"simulation: max position difference {tr['max_position_difference_mm']:.3g} mm "
-        f"(tolerance {data['tolerance_mm']:g} mm); max error after {loop['rms_after_s']:g} s: "
+        f"(tolerance {data['tolerance_mm']:g} mm; "
+        f"{tr['max_position_difference_settled_mm']:.3g} mm after settling); "
+        f"max error after {loop['rms_after_s']:g} s: "
         f"HIL {tr['hil']['max_error_mm']:.3g} mm, simulation {tr['sim']['max_error_mm']:.3g} "
         f"mm; peak torque: HIL {tr['hil']['peak_torque_Nm']:.3g} N m, simulation "
-        f"{tr['sim']['peak_torque_Nm']:.3g} N m",
+        f"{tr['sim']['peak_torque_Nm']:.3g} N m (simulated at the tuned "
+        f"{1e3 * tr['tuned_period_s']:g} ms: {tr['sim_tuned_period']['peak_torque_Nm']:.3g} "
+        f"N m)",
         f"- link: {link['frames_sent']} frames sent, {link['frames_received_good']} "
         f"received, {link['lost']} lost; {link['corrupted_sent']} corrupted frames dropped "
         f"and counted by the board ({link['board_bad_crc']} CRC, {link['board_bad_length']} "
         f"length); RTT median {link['rtt_median_ms']:.3g} ms, p99 {link['rtt_p99_ms']:.3g} "
         f"ms, max {link['rtt_max_ms']:.3g} ms; watchdog trips {link['watchdog_trips']}; "
         f"handshake {'OK' if link['handshake_ok'] else 'FAILED'}",
-        "- deployment check: " + ("all checks passed" if not failed
-                                  else f"FAILED ({', '.join(failed)})"),
+        "- deployment check: " + ("all checks passed" if not failed else
+                                  "FAILED: " + "; ".join(CHECK_LABELS.get(k, k)
+                                                         for k in failed)),
     ]
 
 
@@ -155,5 +167,6 @@ def section(view: RunView) -> dict[str, Any]:
     return {"title": TITLE, "anchor": "deploy", "template": "run/deploy.html",
             "data": data, "excerpt": _excerpt(view, header["file"]),
             "gains": _gain_table(header), "limits": _limits_table(header),
-            "tracking": _tracking_table(data["tracking"]), "link": _link_table(data["link"]),
+            "tracking": _tracking_table(data["tracking"], data["loop"]["hil_control_period_s"]),
+            "link": _link_table(data["link"]),
             "checks": checks, "summary": _summary(data)}
