@@ -49,6 +49,10 @@ def _argv(command: str) -> list[str]:
     assert words[0] == "wmr-opt", (
         f"README command {command!r} is not a wmr-opt command; teach tests/test_readme.py "
         "how to run it")
+    if words[1] == "run" and "--scale" not in words:
+        # the main job as written takes minutes (its time is in the README, measured by
+        # benchmarks/bench_run.py); here it runs the same stages at the smoke sizes
+        words += ["--scale", "smoke", "--quiet"]
     # wmr_opt/__main__.py makes `python -m wmr_opt` the `wmr-opt` console script.
     return [sys.executable, "-m", "wmr_opt", *words[1:]]
 
@@ -73,7 +77,8 @@ def test_extraction_finds_the_readme_commands():
     blocks = readme_blocks(README.read_text())
     commands = [c for block in blocks for c in block]
     assert all(c.startswith("wmr-opt ") for c in commands), commands
-    assert "wmr-opt simulate studies/paper.toml --plot reports/paper" in commands
+    assert "wmr-opt run studies/paper.toml" in commands
+    assert "wmr-opt simulate studies/paper.toml --plot reports/paper_figures" in commands
     assert any(c.startswith("wmr-opt calibrate --points tests/data/") for c in commands)
     assert any(c.startswith("wmr-opt localize ") for c in commands)
     assert not any("pytest" in c or "pip " in c or "venv" in c for c in commands)

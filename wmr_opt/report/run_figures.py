@@ -129,10 +129,12 @@ def camera_map_figure(points: list[dict[str, Any]], axes: dict[str, Any],
                     continue
                 i, j = rates.index(cond[rate_key]), lats.index(cond[lat_key])
                 text, values[i, j] = _cell_class(p["worst"].get("max_error_m"))
-                ax.text(j, i, text, ha="center", va="center", fontsize=6.5)
+                dark = not np.isfinite(values[i, j]) or values[i, j] > 100.0
+                ax.text(j, i, text, ha="center", va="center", fontsize=6.5,
+                        color="w" if dark else "k")
             image = ax.imshow(np.where(np.isnan(values), 1000.0, values), origin="lower",
                               cmap="RdYlGn_r", norm=norm, aspect="auto")
-            if border is not None and "predict" not in est:
+            if border is not None and "predict" not in est and "ekf" not in est:
                 lat_ms = [1e3 * float(x) for x in lats]
                 xs = [np.interp(1e3 * b, lat_ms, range(len(lats))) if math.isfinite(b)
                       and b <= float(lats[-1]) else np.nan
@@ -200,8 +202,10 @@ def gain_heatmaps_figure(points: list[dict[str, Any]], pareto: list[int], chosen
                 vals[i, j] = 1e3 * err if err is not None else np.nan
                 mark = ("*" if k == chosen else "") + ("P" if k in pareto else "") + \
                     ("+" if p["passed"] else "")
+                dark = not np.isfinite(vals[i, j]) or vals[i, j] > 3.0
                 ax.text(j, i, f"{vals[i, j]:.2g}\n{mark}" if np.isfinite(vals[i, j])
-                        else "div.", ha="center", va="center", fontsize=6.5)
+                        else "div.", ha="center", va="center", fontsize=6.5,
+                        color="w" if dark else "k")
             image = ax.imshow(np.where(np.isnan(vals), 1e2, np.clip(vals, 1e-3, 1e2)),
                               origin="lower", cmap="viridis_r", norm=norm, aspect="auto")
             ax.set_xticks(range(len(gam)), [f"{x:g}" for x in gam])

@@ -26,7 +26,10 @@ def objective_value(metrics: dict[str, list], params: dict[str, Any]) -> dict[st
     """The tuning objective and the constraint excesses for one gain point's vertex results."""
     v = np.asarray(metrics[params["objective"]], dtype=float)
     v = np.where(np.isnan(v), np.inf, v)
-    obj = float(np.quantile(v, params["quantile"])) if v.size else math.inf
+    with np.errstate(invalid="ignore"):  # between two inf, linear interpolation gives NaN
+        obj = float(np.quantile(v, params["quantile"])) if v.size else math.inf
+    if math.isnan(obj):
+        obj = math.inf  # the quantile lies among vertices that never settled / diverged
     peak = float(np.max(metrics["peak_wheel_torque_Nm"]))
     chat = float(np.max(metrics[CHATTER_METRIC]))
     diverged = bool(np.any(metrics["diverged"]))
