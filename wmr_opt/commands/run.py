@@ -55,8 +55,29 @@ def run_command(spec_file: Path, out_dir: Path | None, scale: str | None, fresh:
         page = write_run_report(out)
         ran = sum(1 for _, status, _ in outcome.stages if status == "ran")
         click.echo(f"{ran} stage(s) computed in {outcome.seconds:.1f} s")
+        for line in _verdicts(out):
+            click.echo(line)
         click.echo(f"summary: {out / 'summary.md'}")
         click.echo(f"report: {page}")
+
+
+def _verdicts(out: Path) -> list[str]:
+    """One line per verdict of the run: the tuned config, the deployment check."""
+    from wmr_opt.report.run_layout import read_result
+
+    lines = []
+    tune = (read_result(out, "tune") or {}).get("data", {})
+    if "verified" in tune:
+        lines.append(f"tuning: verified, {tune['tuned']}" if tune["verified"] else
+                     f"tuning: NOT verified (unverified candidate {tune.get('candidate')})")
+    deploy = (read_result(out, "deploy") or {}).get("data", {})
+    if "passed" in deploy:
+        failed = [k for k, ok in deploy.get("checks", {}).items() if not ok]
+        lines.append("deployment check: passed" if deploy["passed"] else
+                     f"deployment check: FAILED ({', '.join(failed)}; see the report)")
+    elif "skipped" in deploy:
+        lines.append(f"deployment check: skipped ({deploy['skipped']})")
+    return lines
 
 
 @click.command("report")
