@@ -47,11 +47,23 @@ STAGE_KEYS: dict[str, dict[str, tuple[type | tuple[type, ...], object, str]]] = 
                    "[estimator]), merged over the scenario's"),
     },
     "vision": {
-        "camera": (str, None, "camera file (intrinsics and pose) that renders the views"),
-        "pixel_noise_px": ((int, float), 0.5, "std of the pixel noise of the rendered "
-                           "calibration view [px]"),
+        "camera": (str, None, "camera constants file (sensor, pixel pitch, image size) of "
+                   "the camera that renders the views"),
+        "f_mm": ((int, float), 7.96, "focal length of the true camera [mm] (paper Table 1)"),
+        "kappa1_per_mm2": ((int, float), 0.003946, "radial distortion of the true camera "
+                           "[1/mm^2] (paper Table 1)"),
+        "T_mm": (list, [1.49, 2.84, 429.38], "translation (Tx, Ty, Tz) of the true camera "
+                 "[mm], camera = R floor + T (paper Table 1)"),
+        "R_deg": (list, [5.98, 8.73, -0.02], "rotation angles (Rx, Ry, Rz) of the true "
+                  "camera [deg] (paper Table 1)"),
+        "pixel_noise_px": ((int, float), 0.5, "std of the noise added to each coordinate of "
+                           "the detected corners of the calibration view [px]"),
+        "method": (str, "basic", '"basic" (Tsai Stage 1 linear, Stage 2 for f, Tz, kappa1, as '
+                   'the paper) or "full" (then maximum likelihood over R, T, f, kappa1)'),
         "frames": (int, 40, "frames rendered along the nominal run to localise the robot"),
-        "seed": (int, 1, "seed of the pixel noise"),
+        "marker_side_mm": ((int, float), 40.0, "side of the robot's ArUco marker [mm]"),
+        "marker_height_mm": ((int, float), 0.0, "height of the marker above the floor [mm]"),
+        "seed": (int, 1, "seed of the pixel and grey-level noise"),
     },
     "deploy": {
         "hil_duration_s": ((int, float), 5.0, "length of the hardware-in-the-loop run [s]"),
