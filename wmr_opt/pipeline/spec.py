@@ -58,8 +58,11 @@ STAGE_KEYS: dict[str, dict[str, tuple[type | tuple[type, ...], object, str]]] = 
                   "camera [deg] (paper Table 1)"),
         "pixel_noise_px": ((int, float), 0.5, "std of the noise added to each coordinate of "
                            "the detected corners of the calibration view [px]"),
-        "method": (str, "basic", '"basic" (Tsai Stage 1 linear, Stage 2 for f, Tz, kappa1, as '
-                   'the paper) or "full" (then maximum likelihood over R, T, f, kappa1)'),
+        "method": (str, "full", '"full" (Tsai Stage 1 linear, Stage 2 for f, Tz, kappa1, then '
+                   'maximum likelihood over R, T, f, kappa1) or "basic" (without the last '
+                   'step, as the paper)'),
+        "repeats": (int, 20, "calibrations repeated with fresh pixel noise, by both methods, "
+                    "to check the stated uncertainty (0: none)"),
         "frames": (int, 40, "frames rendered along the nominal run to localise the robot"),
         "marker_side_mm": ((int, float), 40.0, "side of the robot's ArUco marker [mm]"),
         "marker_height_mm": ((int, float), 0.0, "height of the marker above the floor [mm]"),

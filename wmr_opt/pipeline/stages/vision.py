@@ -5,7 +5,9 @@
    squares centred on the floor origin; OpenCV finds its 96 inner corners, noise of
    ``pixel_noise_px`` is added to each coordinate (the detection error of a real camera,
    which the clean rendering does not have), and Tsai's method (Stage 1 linear, Stage 2 as
-   a CasADi NLP) calibrates with the covariance of the parameters. The paper's pose tilts
+   a CasADi NLP, by default then the maximum-likelihood refinement) calibrates with the
+   covariance of the parameters; repeated calibrations with fresh noise check that
+   covariance (:mod:`.vision_check`). The paper's pose tilts
    the target only about 10.6 deg from the image plane, below the 15 deg at which f and Tz
    separate well: the stage keeps Tsai's f and Tz (no homography fallback) and shows how
    wide their uncertainty is.
@@ -29,6 +31,7 @@ import numpy as np
 from wmr_opt.errors import ConfigError, WmrOptError
 from wmr_opt.pipeline.context import StageContext, StageSkippedError
 from wmr_opt.pipeline.stages import vision_figures
+from wmr_opt.pipeline.stages.vision_check import check_covariance
 from wmr_opt.pipeline.stages.vision_localise import localise_run
 from wmr_opt.vision.figures import PAPER_TABLE1
 from wmr_opt.vision.localize import position_std_mm
@@ -48,7 +51,7 @@ logger = logging.getLogger(__name__)
 BOARD_SQUARES = (13, 9)
 BOARD_SQUARE_MM = 16.0
 #: Methods of ``run.vision.method``.
-METHODS = ("basic", "full")
+METHODS = ("full", "basic")
 #: Per-coordinate pixel std [px] implied by the paper's mean error 2.1565 px (Table 1)
 #: for isotropic Gaussian errors: mean = sigma sqrt(pi / 2).
 PAPER_PIXEL_STD_PX = PAPER_TABLE1["distorted error mean"][0] / math.sqrt(math.pi / 2)
@@ -71,7 +74,9 @@ class VisionSettings:
     pixel_noise_px : float
         Noise added to each corner coordinate [px].
     method : str
-        ``"basic"`` or ``"full"``.
+        ``"full"`` or ``"basic"``.
+    repeats : int
+        Repeated calibrations of the covariance check.
     frames : int
         Frames along the run.
     marker_side_mm, marker_height_mm : float
@@ -84,6 +89,7 @@ class VisionSettings:
     truth: Calibration
     pixel_noise_px: float
     method: str
+    repeats: int
     frames: int
     marker_side_mm: float
     marker_height_mm: float
@@ -135,6 +141,9 @@ def read_settings(settings: dict[str, Any]) -> VisionSettings:
     if settings["method"] not in METHODS:
         raise ConfigError(f"run.vision.method: expected one of {', '.join(METHODS)}, got "
                           f"{settings['method']!r}")
+    if not 0 <= settings["repeats"] <= 1000:
+        raise ConfigError(f"run.vision.repeats: expected 0 to 1000 calibrations, got "
+                          f"{settings['repeats']!r}")
     if not 1 <= settings["frames"] <= 1000:
         raise ConfigError(f"run.vision.frames: expected 1 to 1000 frames, got "
                           f"{settings['frames']!r}")
@@ -144,7 +153,7 @@ def read_settings(settings: dict[str, Any]) -> VisionSettings:
         raise ConfigError(f"run.vision.T_mm: the floor origin must lie in front of the "
                           f"camera (expected Tz > 0), got {T!r}")
     return VisionSettings(camera, truth, _positive(settings, "pixel_noise_px", zero_ok=True),
-                          settings["method"], settings["frames"],
+                          settings["method"], settings["repeats"], settings["frames"],
                           _positive(settings, "marker_side_mm"),
                           _positive(settings, "marker_height_mm", zero_ok=True),
                           settings["seed"])
@@ -182,7 +191,7 @@ def _table1(rows: list[dict[str, Any]], errors: dict[str, dict[str, float]]
 
 
 def calibrate_view(s: VisionSettings, folder: Path
-                   ) -> tuple[Calibration, np.ndarray, np.ndarray, np.ndarray, float]:
+                   ) -> tuple[Calibration, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Render the calibration view, detect its corners, add the pixel noise, calibrate.
 
     Parameters
@@ -194,23 +203,21 @@ def calibrate_view(s: VisionSettings, folder: Path
 
     Returns
     -------
-    (calibration, world_mm, pixels_px, image, detection_rms_px)
+    (calibration, world_mm, pixels_px, image, detected_px)
         Our calibration (with diagnostics), the corners' board points [mm], their measured
-        pixels (detected plus noise) [px], the view, and the RMS distance of the detected
-        corners (before the noise) from their true images [px].
+        pixels (detected plus noise) [px], the view, and the detected pixels before the
+        noise [px].
     """
     image = render_chessboard_view(s.truth, BOARD_SQUARES, BOARD_SQUARE_MM, seed=s.seed)
     cv2.imwrite(str(folder / "calibration_view.png"), image)
     world, detected = view_corners(image, s.truth, BOARD_SQUARES, BOARD_SQUARE_MM)
-    true_px = s.truth.world_to_pixel(world)
-    detection_rms = float(np.sqrt(np.mean(np.sum((detected - true_px) ** 2, axis=1))))
     rng = np.random.default_rng(s.seed)
     pixels = detected + rng.normal(0.0, s.pixel_noise_px, detected.shape)
     calib = calibrate(world, pixels, s.camera, full=s.method == "full", free_centre=False,
                       fallback=False)
     if not isinstance(calib, Calibration) or calib.diagnostics is None:
         raise WmrOptError("the Tsai calibration returned no covariance")
-    return calib, world, pixels, image, detection_rms
+    return calib, world, pixels, image, detected
 
 
 def _floor_std(calib: Calibration, s: VisionSettings) -> dict[str, Any]:
@@ -231,13 +238,20 @@ def _floor_std(calib: Calibration, s: VisionSettings) -> dict[str, Any]:
 
 
 def _calibration_record(calib: Calibration, world: np.ndarray, pixels: np.ndarray,
-                        s: VisionSettings, detection_rms: float) -> dict[str, Any]:
-    """The calibration's numbers: parameters, image errors, Table 1, floor std."""
+                        s: VisionSettings, detected: np.ndarray) -> dict[str, Any]:
+    """The calibration's numbers: parameters, image errors, Table 1, floor std, check."""
+    true_px = s.truth.world_to_pixel(world)
+    detection_rms = float(np.sqrt(np.mean(np.sum((detected - true_px) ** 2, axis=1))))
     dist, und = calib.error_stats(world, pixels)
     errors = {"distorted": dist.as_dict(), "undistorted": und.as_dict()}
     d = calib.diagnostics
     rows = _parameter_rows(calib, s.truth)
+    # the covariance is s^2 (J^T J)^-1: its sigmas scale with the per-coordinate residual s
+    sigma = math.sqrt(dist.sse_px2 / (2 * len(world) - len(d.parameter_names)))
+    at_paper = {f"{r['name']}_std_at_paper_error_{r['unit']}":
+                r["std"] * PAPER_PIXEL_STD_PX / sigma for r in rows if r["name"] in ("f", "Tz")}
     return {"calibration": {"method": d.method, "corners": int(len(world)),
+                            "residual_std_px": sigma, **at_paper,
                             "pixel_noise_px": s.pixel_noise_px,
                             "view_detection_rms_px": detection_rms, "tilt_deg": d.tilt_deg,
                             "corr_f_Tz": d.corr_f_Tz, "condition_number": d.condition_number,
@@ -245,7 +259,10 @@ def _calibration_record(calib: Calibration, world: np.ndarray, pixels: np.ndarra
                             "board": {"squares": list(BOARD_SQUARES),
                                       "square_mm": BOARD_SQUARE_MM}},
             "parameters": rows, "calibration_error_px": errors,
-            "table1": _table1(rows, errors), "floor_std_mm": _floor_std(calib, s)}
+            "table1": _table1(rows, errors), "floor_std_mm": _floor_std(calib, s),
+            "covariance_check": check_covariance(world, detected, s.camera, s.truth,
+                                                 s.pixel_noise_px, s.repeats, s.seed)
+            if s.repeats > 0 else {}}
 
 
 def run(ctx: StageContext) -> dict[str, Any]:
@@ -269,12 +286,12 @@ def run(ctx: StageContext) -> dict[str, Any]:
     if not trace_rel or not (ctx.out / trace_rel).is_file():
         raise StageSkippedError("no nominal run to localise along (the simulate stage has "
                                 "no ideal-loop trace)")
-    calib, world, pixels, view, detection_rms = calibrate_view(s, ctx.folder)
+    calib, world, pixels, view, detected = calibrate_view(s, ctx.folder)
     calib.save(ctx.folder / "calibration.toml")
     data = {"truth": {"f_mm": s.truth.f_mm, "kappa1_per_mm2": s.truth.kappa1_per_mm2,
                       "T_mm": s.truth.T_mm.tolist(),
                       "R_deg": [math.degrees(a) for a in s.truth.rpy_rad]},
-            **_calibration_record(calib, world, pixels, s, detection_rms)}
+            **_calibration_record(calib, world, pixels, s, detected)}
     p = {r["name"]: r for r in data["parameters"]}
     ctx.say(f"calibrated from {len(world)} corners: f {p['f']['ours']:.3f} +- "
             f"{p['f']['std']:.3f} mm (true {p['f']['truth']:g}), Tz {p['Tz']['ours']:.1f} +- "
