@@ -103,7 +103,12 @@ def test_localisation_is_accurate_and_consistent_with_the_prediction(data):
     loc = data["localisation"]
     frames = loc["frames"]
     assert len(frames) == 8
-    assert 0 < loc["mapping"]["scale"] < 1
+    mapping = loc["mapping"]
+    assert 0 < mapping["scale"] < 1
+    # the camera sees ~0.28 m x 0.21 m; the 1 m circle is wholly outside it until mapped
+    assert mapping["view_size_mm"] == pytest.approx([278.0, 211.5], abs=5.0)
+    assert mapping["unmapped_in_view_fraction"] == 0.0
+    assert mapping["path_size_mm"] == pytest.approx([1000.0, 1000.0], abs=1.0)
     errors = np.array([f["position_error_mm"] for f in frames])
     assert loc["position_error_rms_mm"] == pytest.approx(math.sqrt(np.mean(errors ** 2)))
     assert loc["position_error_rms_mm"] < 0.5

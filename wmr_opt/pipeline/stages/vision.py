@@ -231,8 +231,8 @@ def _floor_std(calib: Calibration, s: VisionSettings) -> dict[str, Any]:
     for name, sigma in (("calibration_only", 0.0), ("with_pixel_noise", s.pixel_noise_px),
                         ("with_paper_error", PAPER_PIXEL_STD_PX)):
         std = position_std_mm(calib, pixels, s.marker_height_mm, sigma)
-        out[name] = {"centre_mm": float(position_std_mm(calib, centre, s.marker_height_mm,
-                                                        sigma)[0]),
+        at_centre = float(position_std_mm(calib, centre, s.marker_height_mm, sigma)[0])
+        out[name] = {"centre_mm": at_centre, "centre_per_coordinate_mm": at_centre / math.sqrt(2),
                      "median_mm": float(np.median(std)), "max_mm": float(std.max())}
     return out
 
@@ -288,7 +288,8 @@ def run(ctx: StageContext) -> dict[str, Any]:
                                 "no ideal-loop trace)")
     calib, world, pixels, view, detected = calibrate_view(s, ctx.folder)
     calib.save(ctx.folder / "calibration.toml")
-    data = {"truth": {"f_mm": s.truth.f_mm, "kappa1_per_mm2": s.truth.kappa1_per_mm2,
+    data = {"truth": {"camera_file": Path(ctx.settings["camera"]).name,
+                      "f_mm": s.truth.f_mm, "kappa1_per_mm2": s.truth.kappa1_per_mm2,
                       "T_mm": s.truth.T_mm.tolist(),
                       "R_deg": [math.degrees(a) for a in s.truth.rpy_rad]},
             **_calibration_record(calib, world, pixels, s, detected)}

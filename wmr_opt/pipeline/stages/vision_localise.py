@@ -188,13 +188,25 @@ def localise_run(truth: Calibration, calibration: Calibration, trace: Path, *, f
     Returns
     -------
     (record, image, corners_px)
-        ``record``: the mapping, one row per frame (with ``t_s``), RMS and max of the
-        errors; the middle frame and its detected corners (for the report's figure).
+        ``record``: the mapping (with the sizes of the path and of the floor the image
+        spans [mm], and the fraction of the run's positions the camera sees unmapped),
+        one row per frame (with ``t_s``), RMS and max of the errors; the middle frame
+        and its detected corners (for the report's figure).
     """
     with np.load(trace) as z:
         t_s, xy = z["t_s"], 1e3 * np.column_stack([z["ch_x_m"], z["ch_y_m"]])
         phi = z["ch_phi_rad"]
     mapping = view_mapping(truth, xy, side_mm, height_mm)
+    width, height = frame_size(truth.camera)
+    px = floor_to_pixel(truth, xy, height_mm)
+    in_view = float(np.mean((px[:, 0] >= 0) & (px[:, 0] <= width - 1) & (px[:, 1] >= 0)
+                            & (px[:, 1] <= height - 1)))
+    edge = np.linspace(0.0, 1.0, 17)
+    border = np.concatenate([np.column_stack([edge * (width - 1), np.zeros(17)]),
+                             np.column_stack([edge * (width - 1), np.full(17, height - 1)]),
+                             np.column_stack([np.zeros(17), edge * (height - 1)]),
+                             np.column_stack([np.full(17, width - 1), edge * (height - 1)])])
+    view_size = np.ptp(pixel_to_floor(truth, border, height_mm), axis=0)
     rows, shown = [], (None, None)
     index = frame_instants(t_s, frames)
     for k, i in enumerate(index):
@@ -204,7 +216,9 @@ def localise_run(truth: Calibration, calibration: Calibration, trace: Path, *, f
         rows.append({"t_s": float(t_s[i]), **row})
         if k == len(index) // 2:
             shown = (image, corners)
-    record = {"mapping": mapping.record(), "marker_side_mm": side_mm,
+    record = {"mapping": {**mapping.record(), "path_size_mm": np.ptp(xy, axis=0).tolist(),
+                          "view_size_mm": view_size.tolist(),
+                          "unmapped_in_view_fraction": in_view}, "marker_side_mm": side_mm,
               "marker_height_mm": height_mm, "frames": rows, **error_summary(rows)}
     return record, shown[0], shown[1]
 

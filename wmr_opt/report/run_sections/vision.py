@@ -9,6 +9,7 @@ localisation errors of the frames along the run. Everything comes from
 from __future__ import annotations
 
 import logging
+import math
 from typing import Any
 
 from wmr_opt.report.run_sections.common import RunView, missing_section, table
@@ -40,8 +41,9 @@ FRAME_COLUMNS = (("t [s]", "t_s"), ("x true [mm]", "x_true_mm"), ("y true [mm]",
 
 
 def _parameter_table(data: dict[str, Any]) -> dict[str, list]:
-    rows = [[r["name"], r["unit"], r["truth"], r["ours"], r["std"], r["error_sigma"],
-             r["paper"]] for r in data["parameters"]]
+    rows = [[r["name"], r["unit"], r["truth"], r["ours"], r["std"],
+             math.nan if r["error_sigma"] is None else r["error_sigma"], r["paper"]]
+            for r in data["parameters"]]  # error_sigma is null for a parameter held fixed
     return table(["parameter", "unit", "true camera", "our calibration", "± 1σ",
                   "(ours − true) / σ", "paper (Table 1)"], rows)
 
@@ -64,11 +66,11 @@ def _floor_table(floor: dict[str, Any]) -> dict[str, list]:
              ("calibration + detection noise", floor["pixel_noise_px"], "with_pixel_noise"),
              ("calibration + the paper's image error", floor["paper_pixel_std_px"],
               "with_paper_error"))
-    rows = [[label, sigma, floor[key]["centre_mm"], floor[key]["median_mm"],
-             floor[key]["max_mm"]] for label, sigma, key in cases]
+    rows = [[label, sigma, floor[key]["centre_mm"], floor[key]["centre_per_coordinate_mm"],
+             floor[key]["median_mm"], floor[key]["max_mm"]] for label, sigma, key in cases]
     return table(["floor point located with", "pixel std per coordinate [px]",
-                  "std at the image centre [mm]", "median over the image [mm]",
-                  "max over the image [mm]"], rows)
+                  "std at the image centre [mm]", "per coordinate at the centre [mm]",
+                  "median over the image [mm]", "max over the image [mm]"], rows)
 
 
 def _check_table(check: dict[str, Any]) -> dict[str, list]:
@@ -78,6 +80,12 @@ def _check_table(check: dict[str, Any]) -> dict[str, list]:
     return table(["method", "calibrations", "RMS (f − true) / σ", "RMS (Tz − true) / σ",
                   "RMS (κ1 − true) / σ", "spread of f [mm]", "mean stated σ of f [mm]",
                   "RMS floor error / predicted"], rows)
+
+
+def _check_precision(check: dict[str, Any]) -> float:
+    """Relative scatter of an RMS of ``n`` standard normal z-scores, ``1 / sqrt(2 n)``."""
+    n = max((c["repeats"] for c in check.values()), default=0)
+    return 1 / math.sqrt(2 * n) if n > 0 else math.nan
 
 
 def _localisation_table(loc: dict[str, Any]) -> dict[str, list]:
@@ -151,5 +159,6 @@ def section(view: RunView) -> dict[str, Any]:
             "parameters": _parameter_table(data), "errors": _error_table(data),
             "floor": _floor_table(data["floor_std_mm"]),
             "check": _check_table(data["covariance_check"]),
+            "check_precision": _check_precision(data["covariance_check"]),
             "localisation_table": _localisation_table(loc), "frames": frames,
             "figures": data["figures"], "files": data["files"], "summary": _summary(data)}
