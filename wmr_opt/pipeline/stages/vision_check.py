@@ -52,9 +52,10 @@ def check_covariance(world_mm: np.ndarray, detected_px: np.ndarray, camera: Came
     -------
     dict
         Method (``basic``, ``full``) -> ``repeats``, ``<p>_z_rms`` (RMS of (estimate - true)
-        / sigma for f, Tz, kappa1), ``f_spread_mm`` (std of f over the repeats),
-        ``f_sigma_mean_mm`` (mean stated sigma of f) and ``floor_error_ratio_rms`` (RMS over
-        the repeats of the RMS floor error over the image / the predicted RMS std).
+        / sigma for f, Tz, kappa1; NaN for one held fixed), ``f_spread_mm`` (std of f over
+        the repeats), ``f_sigma_mean_mm`` (mean stated sigma of f) and
+        ``floor_error_ratio_rms`` (RMS over the repeats of the RMS floor error over the
+        image / the predicted RMS std).
     """
     width, height = frame_size(camera)
     u, v = np.meshgrid(np.linspace(0, width - 1, 9), np.linspace(0, height - 1, 7))
@@ -74,14 +75,16 @@ def check_covariance(world_mm: np.ndarray, detected_px: np.ndarray, camera: Came
             d = calib.diagnostics
             x = calib.parameter_vector
             for name, index, cov_name in CHECKED:
-                z[name].append((x[index] - x_true[index]) / d.std(cov_name))
+                if d.std(cov_name) > 0:  # 0: held fixed (a camera file with f_mm)
+                    z[name].append((x[index] - x_true[index]) / d.std(cov_name))
             f_values.append(calib.f_mm)
             f_sigmas.append(d.std("f_mm"))
             err = np.hypot(*(pixel_to_floor(calib, pixels) - true_floor).T)
             pred = position_std_mm(calib, pixels)
             ratios.append(math.sqrt(np.mean(err ** 2) / np.mean(pred ** 2)))
         out[method] = {"repeats": repeats,
-                       **{f"{n}_z_rms": float(np.sqrt(np.mean(np.square(z[n])))) for n in z},
+                       **{f"{n}_z_rms": float(np.sqrt(np.mean(np.square(z[n]))))
+                          if z[n] else math.nan for n in z},
                        "f_spread_mm": float(np.std(f_values, ddof=1)) if repeats > 1 else 0.0,
                        "f_sigma_mean_mm": float(np.mean(f_sigmas)),
                        "floor_error_ratio_rms": float(np.sqrt(np.mean(np.square(ratios))))}

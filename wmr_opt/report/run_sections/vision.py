@@ -40,10 +40,14 @@ FRAME_COLUMNS = (("t [s]", "t_s"), ("x true [mm]", "x_true_mm"), ("y true [mm]",
                  ("predicted heading std [deg]", "predicted_heading_std_deg"))
 
 
+def _num(value: float | None) -> float:
+    """A stored number; the store writes NaN (e.g. the z-score of a fixed f) as null."""
+    return math.nan if value is None else value
+
+
 def _parameter_table(data: dict[str, Any]) -> dict[str, list]:
-    rows = [[r["name"], r["unit"], r["truth"], r["ours"], r["std"],
-             math.nan if r["error_sigma"] is None else r["error_sigma"], r["paper"]]
-            for r in data["parameters"]]  # error_sigma is null for a parameter held fixed
+    rows = [[r["name"], r["unit"], r["truth"], r["ours"], r["std"], _num(r["error_sigma"]),
+             r["paper"]] for r in data["parameters"]]
     return table(["parameter", "unit", "true camera", "our calibration", "± 1σ",
                   "(ours − true) / σ", "paper (Table 1)"], rows)
 
@@ -74,9 +78,9 @@ def _floor_table(floor: dict[str, Any]) -> dict[str, list]:
 
 
 def _check_table(check: dict[str, Any]) -> dict[str, list]:
-    rows = [[method, c["repeats"], c["f_z_rms"], c["Tz_z_rms"], c["kappa1_z_rms"],
-             c["f_spread_mm"], c["f_sigma_mean_mm"], c["floor_error_ratio_rms"]]
-            for method, c in check.items()]
+    rows = [[method, c["repeats"], _num(c["f_z_rms"]), _num(c["Tz_z_rms"]),
+             _num(c["kappa1_z_rms"]), c["f_spread_mm"], c["f_sigma_mean_mm"],
+             _num(c["floor_error_ratio_rms"])] for method, c in check.items()]
     return table(["method", "calibrations", "RMS (f − true) / σ", "RMS (Tz − true) / σ",
                   "RMS (κ1 − true) / σ", "spread of f [mm]", "mean stated σ of f [mm]",
                   "RMS floor error / predicted"], rows)
@@ -106,8 +110,9 @@ def _summary(data: dict[str, Any]) -> list[str]:
         f"{p['f']['std']:.3f} mm (true {p['f']['truth']:g}), kappa1 = "
         f"{p['kappa1']['ours']:.3g} ± {p['kappa1']['std']:.2g} 1/mm² (true "
         f"{p['kappa1']['truth']:g}), T = ({p['Tx']['ours']:.2f}, {p['Ty']['ours']:.2f}, "
-        f"{p['Tz']['ours']:.1f} ± {p['Tz']['std']:.1f}) mm; corr(f, Tz) = "
-        f"{cal['corr_f_Tz']:.4f} at a target tilt of {cal['tilt_deg']:.1f} deg",
+        f"{p['Tz']['ours']:.1f} ± {p['Tz']['std']:.1f}) mm; "
+        + (f"corr(f, Tz) = {cal['corr_f_Tz']:.4f}" if cal["corr_f_Tz"] is not None
+           else "f held fixed") + f" at a target tilt of {cal['tilt_deg']:.1f} deg",
         f"- image residual: mean {err['mean_px']:.3f} px, RMS {err['rms_px']:.3f} px "
         f"(paper's Table 1: mean {_paper(data, 'distorted error mean'):.4g} px)",
         f"- floor error (predicted std of a floor point at the image centre): "
