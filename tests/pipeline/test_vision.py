@@ -213,3 +213,24 @@ def test_result_is_plain_json(run_out):
     text = (run_out / "vision" / "result.json").read_text()
     assert "NaN" not in text and "Infinity" not in text
     assert json.loads(text)["data"]["files"]["calibration"] == "vision/calibration.toml"
+
+
+def test_a_camera_file_with_f_holds_f_and_the_section_still_renders(tmp_path):
+    camera = tmp_path / "camera_f.toml"
+    camera.write_text((ROOT / "studies" / "cameras" / "paper_usb.toml").read_text()
+                      + "f_mm = 7.96\n")
+    spec = load_run_spec(_spec_with(tmp_path, f'camera = "{camera}"\nrepeats = 2\n'
+                                              'frames = 2'), scale="default")
+    out = tmp_path / "out"
+    _write_nominal_run(out)
+    run_pipeline(spec, out, only=("vision",), show_progress=False)
+    data = read_result(out, "vision")["data"]
+    f = next(p for p in data["parameters"] if p["name"] == "f")
+    assert data["calibration"]["method"] == "fixed-f"
+    assert (f["ours"], f["std"], f["error_sigma"]) == (7.96, 0.0, None)
+    assert data["covariance_check"]["full"]["f_z_rms"] is None
+    run = json.loads((out / RUN_FILE).read_text())
+    s = vision_section.section(RunView(out, run))
+    assert "f held fixed" in s["summary"][0]
+    page = render("run/page.html", run=run, sections=[s], stages=[], spec_text="")
+    assert "The camera file gives f" in page and "None" not in page
