@@ -78,7 +78,8 @@ def test_the_residual_is_the_added_noise(data):
     cal = data["calibration"]
     assert cal["corners"] == 96
     assert cal["view_detection_rms_px"] < 0.2
-    rms = data["calibration_error_px"]["distorted"]["rms_px"]
+    rms = data["image_errors"]["distorted"]["rms_px"]
+    assert data["calibration_error_px"]["rms"] == rms
     assert 0.5 < rms < 0.8
     assert cal["residual_std_px"] == pytest.approx(0.5, rel=0.2)
 
@@ -94,8 +95,9 @@ def test_table1_rows_for_the_claims_table(data):
     table1 = {r["quantity"]: r for r in data["table1"]}
     assert table1["f"]["paper"] == 7.96 and table1["kappa1"]["paper"] == 0.003946
     assert table1["distorted error mean"]["paper"] == pytest.approx(2.1565)
-    assert table1["distorted error mean"]["ours"] == data["calibration_error_px"][
-        "distorted"]["mean_px"]
+    assert table1["distorted error mean"]["ours"] == data["calibration_error_px"]["mean"]
+    assert table1["undistorted error max"]["ours"] == data["image_errors"]["undistorted"][
+        "max_px"]
     assert all(set(r) == {"quantity", "paper", "ours", "unit"} for r in data["table1"])
 
 

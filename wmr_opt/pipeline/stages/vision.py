@@ -258,7 +258,9 @@ def _calibration_record(calib: Calibration, world: np.ndarray, pixels: np.ndarra
                             "degenerate": bool(d.degenerate), "warnings": list(d.warnings),
                             "board": {"squares": list(BOARD_SQUARES),
                                       "square_mm": BOARD_SQUARE_MM}},
-            "parameters": rows, "calibration_error_px": errors,
+            "parameters": rows, "image_errors": errors,
+            "calibration_error_px": {k: dist.as_dict()[f"{k}_px"]
+                                     for k in ("mean", "std", "max", "rms")},
             "table1": _table1(rows, errors), "floor_std_mm": _floor_std(calib, s),
             "covariance_check": check_covariance(world, detected, s.camera, s.truth,
                                                  s.pixel_noise_px, s.repeats, s.seed)
@@ -277,7 +279,10 @@ def run(ctx: StageContext) -> dict[str, Any]:
     -------
     dict
         ``truth``, ``calibration``, ``parameters`` (name, unit, truth, ours, std,
-        error_sigma, paper), ``calibration_error_px``, ``table1``, ``floor_std_mm``,
+        error_sigma, paper), ``image_errors`` (distorted and undistorted image plane:
+        ``mean_px``, ``std_px``, ``max_px``, ``sse_px2``, ``rms_px``),
+        ``calibration_error_px`` (the distorted plane's ``mean``, ``std``, ``max``, ``rms``
+        [px], as Table 1's first block), ``table1``, ``floor_std_mm``,
         ``localisation`` (mapping, frames, RMS and max errors), ``figures`` and ``files``
         (paths relative to OUT).
     """
@@ -297,7 +302,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
     ctx.say(f"calibrated from {len(world)} corners: f {p['f']['ours']:.3f} +- "
             f"{p['f']['std']:.3f} mm (true {p['f']['truth']:g}), Tz {p['Tz']['ours']:.1f} +- "
             f"{p['Tz']['std']:.1f} mm, residual RMS "
-            f"{data['calibration_error_px']['distorted']['rms_px']:.3f} px")
+            f"{data['calibration_error_px']['rms']:.3f} px")
     loc, frame, corners = localise_run(s.truth, calib, ctx.out / trace_rel, frames=s.frames,
                                        side_mm=s.marker_side_mm,
                                        height_mm=s.marker_height_mm, seed=s.seed)

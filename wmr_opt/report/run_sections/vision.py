@@ -54,7 +54,7 @@ def _parameter_table(data: dict[str, Any]) -> dict[str, list]:
 
 def _error_table(data: dict[str, Any]) -> dict[str, list]:
     paper = {r["quantity"]: r["paper"] for r in data["table1"]}
-    errors = data["calibration_error_px"]
+    errors = data["image_errors"]
     rows = []
     for stat in ("mean", "std", "max", "rms"):
         rows.append([stat, paper.get(f"distorted error {stat}", float("nan")),
@@ -100,7 +100,7 @@ def _localisation_table(loc: dict[str, Any]) -> dict[str, list]:
 
 def _summary(data: dict[str, Any]) -> list[str]:
     p = {r["name"]: r for r in data["parameters"]}
-    err = data["calibration_error_px"]["distorted"]
+    err = data["image_errors"]["distorted"]
     cal = data["calibration"]
     floor = data["floor_std_mm"]
     loc = data["localisation"]
