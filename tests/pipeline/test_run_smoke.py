@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import html
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -39,7 +40,9 @@ def run_out(tmp_path_factory) -> tuple[Path, str]:
 
 
 def _page(out: Path) -> str:
-    return html.unescape((out / "index.html").read_text())
+    """The page's text: tags removed, entities decoded, whitespace runs as one space."""
+    text = re.sub(r"<[^>]+>", "", (out / "index.html").read_text())
+    return re.sub(r"\s+", " ", html.unescape(text))
 
 
 def test_every_stage_ran_and_the_report_path_is_printed_last(run_out):
@@ -59,7 +62,7 @@ def test_the_page_has_every_section_and_none_is_missing(run_out):
                    "vision", "tune", "deploy", "spec"):
         assert f'id="{anchor}"' in page, anchor
     assert 'class="missing"' not in page
-    for src in __import__("re").findall(r'<img src="([^"]+)"', page):
+    for src in re.findall(r'<img src="([^"]+)"', page):
         assert (out / src).is_file(), src
 
 
@@ -79,7 +82,7 @@ def test_the_page_shows_the_numbers_the_stores_hold(run_out):
     ideal = json.loads((out / "simulate" / "ideal" / "metrics.json").read_text())["metrics"]
     assert format_value(1e3 * ideal["max_error_m"]) in page
     tuned = read_result(out, "tune")["data"]["tuned"]
-    assert (out / tuned).read_text().strip().splitlines()[-1] in page
+    assert re.sub(r"\s+", " ", (out / tuned).read_text().strip().splitlines()[-1]) in page
     summary = (out / "summary.md").read_text()
     assert f"{mc['samples']} samples, {mc['failures']} failures" in summary
     printed = read_result(out, "simulate")["data"]["printed_law"]

@@ -18,6 +18,7 @@ STUDIES = Path(__file__).resolve().parents[2] / "studies"
 
 # scenarios for `wmr-opt simulate`, not specs
 SCENARIO_FILES = {"paper", "plan_tracking", "rest_to_rest"}
+RUN_SPECS = {"paper_smoke"}  # a run spec ([run] extends paper.toml): tests/pipeline
 
 
 def _matches(written, resolved):
@@ -43,7 +44,7 @@ def _merged(base, over):
 
 
 @pytest.mark.parametrize("name", sorted(p.stem for p in STUDIES.glob("*.toml")
-                                        if p.stem not in SCENARIO_FILES))
+                                        if p.stem not in SCENARIO_FILES | RUN_SPECS))
 def test_shipped_specs_resolve_to_what_they_say(name):
     written = tomllib.loads((STUDIES / f"{name}.toml").read_text())
     spec = load_spec(STUDIES / f"{name}.toml")

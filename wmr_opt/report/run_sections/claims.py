@@ -87,7 +87,6 @@ def _simulation_rows(sim: dict[str, Any]) -> list[list[object]]:
 def _calibration_rows(vis: dict[str, Any]) -> list[list[object]]:
     rows = []
     err = vis.get("calibration_error_px")
-    paper = {r["quantity"]: r for r in vis.get("table1", [])}
     if err is not None:
         mean = err.get("mean") if isinstance(err, dict) else err
         rows.append(["Table 1: distorted image plane error, mean", "2.1565 px",
@@ -96,12 +95,17 @@ def _calibration_rows(vis: dict[str, Any]) -> list[list[object]]:
                      "Gaussian pixel noise of known size, and detected to sub-pixel "
                      "accuracy; the paper's error also holds its detector's and lens's "
                      "errors, which are not known."])
-    for name in ("f", "Tz", "kappa1"):
-        r = next((v for k, v in paper.items() if k.lower().startswith(name.lower())), None)
-        if r is not None and r.get("paper") is not None:
-            rows.append([f"Table 1: {r['quantity']}", f"{r['paper']:g} {r['unit']}",
-                         f"{r['ours']:.4g} {r['unit']}",
-                         "Recovered from the rendered view whose truth is Table 1."])
+    params = {r["name"]: r for r in vis.get("parameters", [])}
+    for name in ("f", "kappa1", "Tz"):
+        r = params.get(name)
+        if r is None or r.get("paper") is None:
+            continue
+        rows.append([f"Table 1: {name}", f"{r['paper']:g} {r['unit']}",
+                     f"{r['ours']:.4g} ± {r['std']:.2g} {r['unit']} (1 sigma; "
+                     f"{r['error_sigma']:+.1f} sigma from the truth)",
+                     "Recovered from one rendered view whose truth is Table 1. f and Tz are "
+                     "nearly collinear at this tilt, so the paper's three digits of f are "
+                     "not supported by one view."])
     return rows
 
 
