@@ -82,6 +82,7 @@ def test_the_page_shows_the_numbers_the_stores_hold(run_out):
     ideal = json.loads((out / "simulate" / "ideal" / "metrics.json").read_text())["metrics"]
     assert format_value(1e3 * ideal["max_error_m"]) in page
     tuned = read_result(out, "tune")["data"]["tuned"]
+    assert (out / "tuned.toml").read_text() == (out / tuned).read_text()
     assert re.sub(r"\s+", " ", (out / tuned).read_text().strip().splitlines()[-1]) in page
     summary = (out / "summary.md").read_text()
     assert f"{mc['samples']} samples, {mc['failures']} failures" in summary

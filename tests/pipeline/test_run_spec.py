@@ -81,3 +81,57 @@ def test_every_stage_declares_help_with_its_keys():
         assert stage in STAGES
         for key, (_kind, _default, help_text) in keys.items():
             assert help_text, (stage, key)
+
+
+def test_stage_keys_follow_the_settings_and_scenario_not_other_stages_or_comments(tmp_path):
+    from wmr_opt.pipeline.runner import stage_key
+
+    text = (STUDIES / "paper.toml").read_text().replace('"maps/', f'"{STUDIES}/maps/') \
+        .replace('"cameras/', f'"{STUDIES}/cameras/')
+    for study in ("gain_sweep", "monte_carlo", "worst_case", "camera_loop", "tune_camera"):
+        text = text.replace(f'"{study}', f'"{STUDIES}/{study}')
+    path = _spec(tmp_path, text, "paper.toml")
+    base = load_run_spec(path)
+    keys = {s: stage_key(base, s, {}) for s in STAGES}
+    path.write_text(text.replace("hil_duration_s = 5.0", "hil_duration_s = 4.0  # shorter"))
+    changed = load_run_spec(path)
+    after = {s: stage_key(changed, s, {}) for s in STAGES}
+    assert [s for s in STAGES if keys[s] != after[s]] == ["deploy"]
+    path.write_text(text.replace("[robot]", "# a comment\n[robot]"))
+    assert {s: stage_key(load_run_spec(path), s, {}) for s in STAGES} == keys
+    path.write_text(text.replace("mass_kg = 20.6", "mass_kg = 21.0"))
+    assert all(stage_key(load_run_spec(path), s, {}) != keys[s] for s in STAGES)
+
+
+def test_a_bad_study_override_names_the_run_table(tmp_path):
+    from wmr_opt.pipeline.context import StageContext
+    from wmr_opt.pipeline.stages import studies
+
+    text = (f'[run]\nextends = "{STUDIES / "paper.toml"}"\n'
+            '[run.montecarlo]\n"montecarlo.bogus_key" = 3\n')
+    spec = load_run_spec(_spec(tmp_path, text))
+    ctx = StageContext(spec, "montecarlo", spec.stages["montecarlo"], tmp_path,
+                       tmp_path / "montecarlo", workers=0, show_progress=False)
+    ctx.folder.mkdir()
+    with pytest.raises(ConfigError, match=r"run\.montecarlo .*montecarlo\.bogus_key: unknown"):
+        studies.run(ctx)
+    assert not (tmp_path / "montecarlo" / "study").exists()  # nothing ran
+
+
+def test_the_docs_key_table_is_the_generated_one():
+    """Regenerate with WMR_OPT_UPDATE_README=1 python -m pytest tests/pipeline/test_run_spec.py."""
+    import os
+    import re
+
+    from wmr_opt.pipeline.spec import stage_key_table_markdown
+
+    doc = STUDIES.parent / "docs" / "pipeline.md"
+    block = re.compile(r"(<!-- run-keys:begin -->\n)(.*?)(<!-- run-keys:end -->)", re.S)
+    text = doc.read_text()
+    match = block.search(text)
+    assert match, "docs/pipeline.md has no run-keys block"
+    generated = stage_key_table_markdown()
+    if os.environ.get("WMR_OPT_UPDATE_README") and match.group(2) != generated:
+        doc.write_text(text[:match.start(2)] + generated + text[match.end(2):])
+        match = block.search(doc.read_text())
+    assert match.group(2) == generated, "docs/pipeline.md's key table is out of date"

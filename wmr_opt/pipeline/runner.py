@@ -21,7 +21,7 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-from wmr_opt.config import write_text_atomic
+from wmr_opt.config import load_toml, write_text_atomic
 from wmr_opt.pipeline.context import StageContext, StageSkippedError
 from wmr_opt.pipeline.spec import STUDY_STAGES, RunSpec
 from wmr_opt.report.run_layout import (
@@ -98,6 +98,13 @@ def _file_digest(path: str | Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def _scenario_digest(path: Path) -> str:
+    """Hash of the scenario tables (parsed; the ``[run]`` table and comments left out)."""
+    data = load_toml(path, "scenario file")
+    data.pop("run", None)
+    return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
+
+
 def stage_key(spec: RunSpec, stage: str, upstream: dict[str, str]) -> str:
     """The hash a finished stage is recorded under.
 
@@ -114,13 +121,15 @@ def stage_key(spec: RunSpec, stage: str, upstream: dict[str, str]) -> str:
     -------
     str
         Hex SHA-256 of the settings, the content of every file they name, the scenario
-        file's content, the code version and the upstream keys.
+        file's tables (not its ``[run]`` table, which the settings already hold), the code
+        version and the upstream keys.
     """
     settings = spec.stages[stage]
     files = {k: _file_digest(v) for k, v in settings.items()
              if isinstance(v, str) and k in ("study", "map", "camera") and Path(v).is_file()}
     text = json.dumps({"stage": stage, "settings": settings, "files": files,
-                       "scenario": _file_digest(spec.scenario_file), "code": code_version(),
+                       "scenario": _scenario_digest(spec.scenario_file),
+                       "code": code_version(),
                        "upstream": {d: upstream.get(d) for d in DEPENDS.get(stage, ())}},
                       sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()

@@ -260,3 +260,26 @@ def load_run_spec(path: str | Path, scale: str | None = None) -> RunSpec:
     root.finish()
     logger.info("run spec %s: scale %s, scenario %s", path, chosen, scenario_file)
     return RunSpec(name, path, scenario_file, chosen, stages)
+
+
+def stage_key_table_markdown() -> str:
+    """The table of every stage's keys (docs/pipeline.md), generated from :data:`STAGE_KEYS`.
+
+    Returns
+    -------
+    str
+        Markdown table rows, one per key.
+    """
+    lines = ["| key | type | default | meaning |", "| --- | --- | --- | --- |"]
+    for stage in STAGES:
+        for key, (kind, default, help_text) in STAGE_KEYS[stage].items():
+            kinds = kind if isinstance(kind, tuple) else (kind,)
+            names = {"int": "integer", "float": "number", "str": "string", "dict": "table"}
+            type_text = "number" if set(kinds) == {int, float} else " or ".join(
+                names.get(k.__name__, k.__name__) for k in kinds)
+            shown = "required" if default is None else f"`{default!r}`".replace("'", '"')
+            lines.append(f"| `run.{stage}.{key}` | {type_text} | {shown} | "
+                         f"{help_text.replace('|', chr(92) + '|')} |")
+    lines.append('| `run.<study stage>."table.key"` | any | | a key of the stage\'s study '
+                 "spec, overridden (`\"scenario.table.key\"` for its scenario tables) |")
+    return "\n".join(lines) + "\n"

@@ -146,7 +146,10 @@ def run(ctx: StageContext) -> dict[str, Any]:
     spec_file = ctx.folder / "spec.toml"
     write_text_atomic(spec_file, dump_toml(doc, header=f"Study of stage {ctx.stage} of "
                                                       f"{ctx.spec.path}"))
-    spec = load_spec(spec_file)
+    try:
+        spec = load_spec(spec_file)
+    except ConfigError as err:  # name the run's table that made this study
+        raise ConfigError(f"run.{ctx.stage} (its study {spec_file}): {err}") from None
     study_dir = ctx.folder / "study"
     outcome = run_study(spec, study_dir, workers=ctx.workers,
                         show_progress=ctx.show_progress)
@@ -172,6 +175,11 @@ def run(ctx: StageContext) -> dict[str, Any]:
         data["candidate"] = ctx.rel(study_dir / "candidate.toml") \
             if (study_dir / "candidate.toml").is_file() else None
         data["verified"] = bool(analysis.get("verification", {}).get("passed"))
+        copy = ctx.out / "tuned.toml"  # the run's tuned config, beside its report
+        if tuned.is_file():
+            write_text_atomic(copy, tuned.read_text())
+        else:
+            copy.unlink(missing_ok=True)  # never leave a stale verified config
         ctx.say("tuned config verified" if data["verified"] else
                 "tuning found no verified config (candidate.toml only)")
     return data
