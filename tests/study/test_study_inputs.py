@@ -27,7 +27,8 @@ def test_code_version_covers_every_package_that_computes_results():
                    "wmr_opt/study/stages.py"):
         assert needed in names
     assert any(n.startswith("wmr_opt/planning/smoothing") for n in names)
-    assert not any(n.startswith(("wmr_opt/commands/", "wmr_opt/report/")) for n in names)
+    assert not any(n.startswith(("wmr_opt/commands/", "wmr_opt/report/", "wmr_opt/pipeline/"))
+                   for n in names)  # the pipeline keys its stages with pipeline_version()
 
 
 def _plan_study(folder: Path) -> Path:

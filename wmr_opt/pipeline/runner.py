@@ -32,7 +32,7 @@ from wmr_opt.report.run_layout import (
     stage_dir,
     write_result,
 )
-from wmr_opt.study.version import code_version
+from wmr_opt.study.version import code_version, pipeline_version
 
 logger = logging.getLogger(__name__)
 
@@ -129,7 +129,7 @@ def stage_key(spec: RunSpec, stage: str, upstream: dict[str, str]) -> str:
              if isinstance(v, str) and k in ("study", "map", "camera") and Path(v).is_file()}
     text = json.dumps({"stage": stage, "settings": settings, "files": files,
                        "scenario": _scenario_digest(spec.scenario_file),
-                       "code": code_version(),
+                       "code": code_version(), "pipeline": pipeline_version(),
                        "upstream": {d: upstream.get(d) for d in DEPENDS.get(stage, ())}},
                       sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()

@@ -9,7 +9,9 @@ from pathlib import Path
 import wmr_opt
 
 #: Parts of the package that cannot change a study's results (drawing, printing).
-_PRESENTATION = ("commands", "report", "cli.py", "__main__.py")
+#: The pipeline runs studies but computes none of their points: its own stages are keyed by
+#: :func:`pipeline_version` as well.
+_PRESENTATION = ("commands", "report", "pipeline", "cli.py", "__main__.py")
 
 
 def result_sources() -> list[Path]:
@@ -38,3 +40,14 @@ def code_version() -> str:
         digest.update(f.relative_to(root).as_posix().encode())
         digest.update(f.read_bytes())
     return f"{wmr_opt.__version__}+{digest.hexdigest()[:12]}"
+
+
+@cache
+def pipeline_version() -> str:
+    """12 hex digits over the pipeline's sources (``wmr_opt/pipeline``): part of its stage keys."""
+    root = Path(wmr_opt.__file__).parent
+    digest = hashlib.sha256()
+    for f in sorted((root / "pipeline").rglob("*.py")):
+        digest.update(f.relative_to(root).as_posix().encode())
+        digest.update(f.read_bytes())
+    return digest.hexdigest()[:12]
