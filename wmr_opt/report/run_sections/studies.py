@@ -68,7 +68,8 @@ def study_analysis_of(view: RunView, stage: str) -> tuple[dict[str, Any], dict[s
     return analysis, spec, study_dir
 
 
-def _builder_sections(view: RunView, stage: str) -> list[dict[str, Any]] | None:
+def _builder_sections(view: RunView, stage: str, label: str = ""
+                      ) -> list[dict[str, Any]] | None:
     """The study report's sections of a stage, figures drawn into the report's folder."""
     got = study_analysis_of(view, stage)
     if got is None:
@@ -77,7 +78,8 @@ def _builder_sections(view: RunView, stage: str) -> list[dict[str, Any]] | None:
     folder = view.figure_dir(stage)
     with require_store(study_dir) as store:
         sections = study_report._sections(study_dir, analysis, store, spec, folder)  # noqa: SLF001
-    return [_prefixed(s, view.rel(folder)) for s in sections]
+    return [{**_prefixed(s, view.rel(folder)), "title": f"{label}{s['title']}"}
+            for s in sections]
 
 
 def _group(view: RunView, stage: str, title: str, intro: str,
@@ -182,7 +184,7 @@ def montecarlo_section(view: RunView) -> dict[str, Any]:
     """
     section = _group(view, "montecarlo", "Monte Carlo and the worst case", "Plants and "
                      "disturbances drawn uniformly from the box.", [])
-    search = _builder_sections(view, "worstcase")
+    search = _builder_sections(view, "worstcase", "Worst-case study: ")
     if section.get("subsections") is not None and search is not None:
         section["subsections"] = section["subsections"] + search
     data = view.data("montecarlo") or {}
