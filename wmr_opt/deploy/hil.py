@@ -78,11 +78,23 @@ def check_period(scenario: Scenario, baud: int) -> float:
     return period
 
 
-def _prepare(link: Link, scenario: Scenario) -> float:
+def prepare_link(link: Link, scenario: Scenario) -> float:
     """Handshake, the scenario's torque limit (if it has one), ARM; the board's limit [N m].
 
     The board's own limit and slew stay in force otherwise: HIL never widens what the
     firmware was built or configured to allow.
+
+    Parameters
+    ----------
+    link : Link
+        The open link to the board.
+    scenario : Scenario
+        Its ``controller.wheel_torque_limit_Nm`` (0: keep the board's) [N m].
+
+    Returns
+    -------
+    float
+        The torque limit the board enforces [N m].
     """
     link.handshake()
     limit = scenario.controller.wheel_torque_limit_Nm
@@ -103,13 +115,29 @@ def _wait_until(deadline: float) -> None:
         pass
 
 
-def _loop(link: Link, scenario: Scenario, period: float, limit_Nm: float,
+def control_loop(link: Link, scenario: Scenario, period: float, limit_Nm: float,
           realtime: bool = True) -> tuple[dict, float, int]:
     """The control loop; returns the series, the divergence time and the trip count.
 
-    ``realtime``: commands leave at the control instants by the wall clock; otherwise (a
-    lockstep emulator, simulated time) each waits for the previous reply and the
-    intervals are the nominal period.
+    Parameters
+    ----------
+    link : Link
+        The armed link (:func:`prepare_link`).
+    scenario : Scenario
+        The law's gains and model, the reference and the run's duration.
+    period : float
+        Control period [s] (:func:`check_period`).
+    limit_Nm : float
+        The board's torque limit [N m].
+    realtime : bool
+        Commands leave at the control instants by the wall clock; otherwise (a lockstep
+        emulator, simulated time) each waits for the previous reply and the intervals are
+        the nominal period.
+
+    Returns
+    -------
+    tuple
+        (series dict of arrays, divergence time [s] or inf, watchdog trips).
     """
     law, _ = numpy_functions(scenario.controller.accel_estimate)
     n = int(round(scenario.simulation.duration_s / period))
@@ -174,10 +202,10 @@ def run_hil_on_port(scenario: Scenario, port: str, baud: int = DEFAULT_BAUD,
     period = check_period(scenario, baud)
     expected = gain_set_hash(scenario.controller_parameters())
     with Link(port, baud, expected_gain_hash=expected) as link:
-        limit_Nm = _prepare(link, scenario)
+        limit_Nm = prepare_link(link, scenario)
         started = time.perf_counter()
         try:
-            series, diverged_at, trips = _loop(link, scenario, period, limit_Nm, realtime)
+            series, diverged_at, trips = control_loop(link, scenario, period, limit_Nm, realtime)
         finally:
             try:
                 link.disarm()

@@ -25,7 +25,7 @@ import numpy as np
 from wmr_opt.deploy import protocol as p
 from wmr_opt.deploy.emulator import DEFAULT_BAUD, emulator_process, gain_set_hash
 from wmr_opt.deploy.framing import cobs_encode, crc16_ccitt_false
-from wmr_opt.deploy.hil import _loop, _prepare, check_period
+from wmr_opt.deploy.hil import check_period, control_loop, prepare_link
 from wmr_opt.deploy.hil_metrics import series_metrics
 from wmr_opt.deploy.link import Link
 from wmr_opt.errors import ConfigError, LinkError
@@ -163,10 +163,10 @@ def lockstep_check(scenario: Scenario, scenario_path: str, board_gain_hash: int,
     with emulator_process(scenario_path, baud, gain_hash=board_gain_hash,
                           lockstep_ms=round(period_ms)) as port, \
             _CheckLink(port, baud, expected_gain_hash=expected) as link:
-        limit_Nm = _prepare(link, scenario)
+        limit_Nm = prepare_link(link, scenario)
         started = time.perf_counter()
         try:
-            series, diverged_at, trips = _loop(link, scenario, period, limit_Nm,
+            series, diverged_at, trips = control_loop(link, scenario, period, limit_Nm,
                                                realtime=False)
         finally:
             link.disarm()
