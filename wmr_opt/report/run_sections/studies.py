@@ -263,10 +263,23 @@ def tune_section(view: RunView) -> dict[str, Any]:
     section = _group(view, "tune", "Tuned controller", "Gains tuned in the camera loop "
                      "within the wheel-torque limit, then verified.", [])
     data = view.data("tune")
+    got = study_analysis_of(view, "tune")
+    if got is not None and got[0].get("refine") and got[0].get("verification"):
+        best, ver = got[0]["refine"]["best"], got[0]["verification"]
+        vv, mc = ver.get("vertices", {}), ver.get("montecarlo", {})
+        section["summary"] = [
+            f"- tuned gains: {gains_label(best)}",
+            f"- verification {'passed' if ver['passed'] else 'FAILED'}: worst max error "
+            f"{1e3 * vv.get('worst_max_error_m', float('nan')):.3g} mm and peak torque "
+            f"{vv.get('worst_peak_wheel_torque_Nm', float('nan')):.3g} N m at the "
+            f"{vv.get('samples', 0)} vertices; {mc.get('failures', 0)} failures in "
+            f"{mc.get('samples', 0)} samples, P_fail <= {mc.get('failure_upper', 1.0):.3g} "
+            f"at {100 * mc.get('confidence', 0.95):g} %"]
     if data and data.get("tuned"):
         section["tuned_text"] = (view.out / data["tuned"]).read_text()
-        section["summary"] = [f"- tuned config `{data['tuned']}` (verified)"]
+        section["summary"].append(f"- tuned config `{data['tuned']}` (verified; a copy is "
+                                  f"`tuned.toml` beside this page)")
     elif data:
         section["tuned_text"] = None
-        section["summary"] = ["- no verified tuned config (candidate only)"]
+        section["summary"].append("- no verified tuned config (candidate only)")
     return section
