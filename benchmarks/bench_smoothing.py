@@ -8,7 +8,13 @@ once per map) and *warm* (the margins' graphs exist; this is the smoother's own 
 per query). The code *before* is exported from git (``--before-rev``, by default the
 commit this work started from) and both run in child processes, one after the other,
 on the same queries; every result is compared (method, margin, length, the path
-sampled at 2000 stations: same to 1e-9 m).
+sampled at 2000 stations). Since 7781ca5 the results are not bit-identical: the
+smoother runs BLAS on one thread (paths moved by up to 2.5e-8 m), SLSQP stops at
+looser tolerances and within a work budget per query, and the circle placement
+uses the exact Jacobian of its containment constraints, so a few queries take
+another method or margin; the comparison reports how many and the largest path
+change among those that kept theirs, and every result's verification (collision
+free, curvature within the bound).
 
 ``--blas-threads 1`` runs both sides with ``OPENBLAS_NUM_THREADS=1`` (and OMP): SLSQP's
 small LAPACK calls are much slower with a thread pool on a loaded machine.
@@ -31,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
-BEFORE_REV = "4678ae4"  # main when the smoothing work started
+BEFORE_REV = "7781ca5"  # main when the smoothing speed-up (issue 14) started
 POINTS = 200  # bench_planner draws 2 * max(queries, smooth-queries) = 200 points by default
 
 
@@ -84,6 +90,7 @@ def run_worker(sizes: list[int], queries: int, seed: int, rate: float, out: str)
                          "method": res.method, "margin": res.margin_m,
                          "length": res.check.length_m, "clearance": res.check.min_clearance_m,
                          "kappa": res.check.max_curvature_per_m,
+                         "free": res.check.collision_free,
                          "samples": res.path.evaluate(st)[0].tolist()})
             print(f"  n={n} q{k}: {res.method} warm {times[1] * 1e3:.0f} ms", file=sys.stderr,
                   flush=True)
@@ -117,16 +124,21 @@ def stats(values) -> str:
             f"worst {v.max():8.1f} ms")
 
 
-def compare(before: list[dict], after: list[dict]) -> tuple[int, int, float]:
+def compare(before: list[dict], after: list[dict]) -> tuple[int, int, float, float]:
+    """Queries with the same method and margin, all queries, the largest path change
+    among the former [m] and the largest length change over all [m]."""
     same_method = 0
     worst = 0.0
+    worst_length = 0.0
     for b, a in zip(before, after, strict=True):
-        same_method += b["method"] == a["method"] and b["margin"] == a["margin"]
-        dev = float(np.max(np.abs(np.array(b["samples"]) - np.array(a["samples"])))) \
-            if len(b["samples"]) == len(a["samples"]) else float("inf")
+        worst_length = max(worst_length, abs(b["length"] - a["length"]))
+        if b["method"] != a["method"] or b["margin"] != a["margin"]:
+            continue
+        same_method += 1
+        dev = float(np.max(np.abs(np.array(b["samples"]) - np.array(a["samples"]))))
         worst = max(worst, dev, abs(b["length"] - a["length"]),
                     abs(b["clearance"] - a["clearance"]))
-    return same_method, len(before), worst
+    return same_method, len(before), worst, worst_length
 
 
 def main() -> None:
@@ -174,14 +186,19 @@ def main() -> None:
             own = [r["warm_s"] - r["replan_warm_s"] for r in rows]
             print(f"  {name:6s} warm {stats(warm)} | smoother alone (warm minus re-plans) "
                   f"worst {max(own) * 1e3:7.1f} ms | cold {stats(cold)}")
-        same, total, dev = compare(b, a)
+        same, total, dev, dlen = compare(b, a)
         worst_after = max(r["warm_s"] for r in a)
         slow = [(r["k"], round(r["warm_s"], 2), r["method"]) for r in a
                 if r["warm_s"] > args.target_s]
         print(f"  speed-up of the median {np.median([r['warm_s'] for r in b]) / np.median([r['warm_s'] for r in a]):.1f}x, "  # noqa: E501
               f"of the worst {max(r['warm_s'] for r in b) / worst_after:.1f}x; "
-              f"same method and margin {same}/{total}; largest difference (path, length, "
-              f"clearance) {dev:.2e} m ({'ok' if dev <= 1e-9 and same == total else 'CHANGED'})")
+              f"same method and margin {same}/{total} (largest path, length or clearance "
+              f"change among them {dev:.2e} m); largest length change {dlen:.2e} m")
+        bad = [r["k"] for r in a if not r.get("free", True) and r["method"] != "polyline"]
+        over = [r["k"] for r in a if r["kappa"] > 10.0 and r["method"] != "polyline"]
+        methods = {m: sum(r["method"] == m for r in a) for m in sorted({r["method"] for r in a})}
+        print(f"  after: verified collision-free {len(a) - len(bad)}/{len(a)}, curvature "
+              f"over 10 1/m on {len(over)}; methods {methods}")
         print(f"  target worst warm <= {args.target_s:g} s: "
               f"{'met' if not slow else f'NOT met on {len(slow)} queries {slow}'}")
         cold_build = max(r["replan_cold_s"] - r["replan_warm_s"] for r in a)

@@ -78,9 +78,10 @@ def test_margin_repair_tries_the_margins_in_order_until_one_fits():
     assert _margin_repair(cands, replan, (0.01, 0.02, 0.1, 0.2), (0.5, 0.5), 0.125, None,
                           math.inf)
     assert calls == [(0.01, (0.5, 0.5)), (0.02, (0.5, 0.5)), (0.1, (0.5, 0.5))]
-    # 0.02 m allows only a fillet of 0.043 m radius: too bent, kept, the next one tried
-    assert [(c.method, c.margin_m) for c in cands.found] == [("fillet", 0.02)] * 2 \
-        + [("fillet", 0.1)]
+    # 0.02 m allows only a fillet of 0.043 m radius: too bent, kept, the next one tried;
+    # with and without merged chains it is the same path, verified and kept once
+    assert [(c.method, c.margin_m) for c in cands.found] == [("fillet", 0.02),
+                                                            ("fillet", 0.1)]
     assert cands.found[0].check.max_curvature_per_m > 10.0
     assert cands.found[-1].check.max_curvature_per_m <= 10.0
     assert not _margin_repair(_Candidates(FREE, 10.0, 3.03), lambda m, s: None,

@@ -23,9 +23,11 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 from shapely.geometry import LineString
+from threadpoolctl import threadpool_limits
 
 from wmr_opt.errors import GeometryError
 from wmr_opt.planning.geometry import FreeSpace
+from wmr_opt.planning.smoothing.budget import WorkBudget
 from wmr_opt.planning.smoothing.fillet import DEVIATION_USE, fillet_path, lead_in_arc
 from wmr_opt.planning.smoothing.pieces import (
     DEFAULT_MAX_CURVATURE_RATE_PER_M2,
@@ -56,6 +58,13 @@ _RATE_FACTOR = 1.3
 #: A tangent-circle repair within this fraction of the allowed excess length is taken
 #: at once; a longer one is compared with the margin re-plans (the shortest wins).
 _NEAR_FRACTION = 0.1
+#: Objective evaluations the tangent-circle repair's SLSQP runs may take in one query
+#: (over all radii and attachments, see :class:`~.budget.WorkBudget`): 3000 is the
+#: 93rd percentile at 500 obstacles and about 0.2 s. With a start heading, both lead-in
+#: turns and the re-plans from the lead-in's end take many placements each: 20000
+#: (the paper's maps take up to 12000).
+_CIRCLE_BUDGET_EVALUATIONS = 3000
+_HEADING_BUDGET_EVALUATIONS = 20000
 
 #: ``replan(margin_m, start)``: shortest polyline with obstacles grown by the margin.
 Replan = Callable[[float, tuple[float, float]], np.ndarray | None]
@@ -129,6 +138,12 @@ def _default_margins(pts: np.ndarray, min_radius_m: float) -> tuple[float, ...]:
     return (base, 2 * base, 4 * base, base / 4, base / 16, 8 * base, 16 * base)
 
 
+def _fingerprint(path: ArcLengthPath, stations: int = 257) -> bytes:
+    """The path's length and points at evenly spaced stations, as bytes (equal paths)."""
+    s = np.linspace(0.0, path.length_m, stations)
+    return np.float64(path.length_m).tobytes() + path.evaluate(s)[0].tobytes()
+
+
 class _Candidates:
     """The collision-free candidates of one :func:`smooth` call, ranked by the bounds.
 
@@ -151,6 +166,7 @@ class _Candidates:
         self.max_length_m = max_length_m
         self.max_curvature_rate_per_m2 = max_curvature_rate_per_m2
         self.found: list[SmoothedPath] = []
+        self._seen: set[tuple[str, float, bytes]] = set()
 
     def score(self, c: SmoothedPath) -> tuple[bool, bool, bool, float]:
         """Sort key: all bounds met, then the curvature bound, then the rate bound, then length."""
@@ -164,9 +180,21 @@ class _Candidates:
         """Verify a path and keep it if collision-free; returned if also within the bounds.
 
         With ``rate_bound=False`` (the paper's cubic spline, accepted as before) the
-        ``|d kappa / ds|`` bound does not decide whether it is returned.
+        ``|d kappa / ds|`` bound does not decide whether it is returned. A path equal to
+        one considered before (e.g. a fillet whose corner chains needed no merging) is
+        not verified again: it was not returned then, so ``None``; nor is one no shorter
+        than a candidate within all bounds (it cannot be the best).
         """
-        cand = SmoothedPath(path, method, check_path(path, self.free), margin, poly)
+        if any(not self.score(c)[0] and c.check.length_m <= path.length_m
+               for c in self.found):
+            return None
+        key = (method, margin, _fingerprint(path))
+        if key in self._seen:
+            return None
+        self._seen.add(key)
+        # a path leaving the free space is rejected: its curvature is not measured
+        cand = SmoothedPath(path, method, check_path(path, self.free,
+                                                     curvature_outside=False), margin, poly)
         logger.debug("smoothing %s margin %.4g: free=%s kappa=%.3g length=%.4f", method,
                      margin, cand.check.collision_free, cand.check.max_curvature_per_m,
                      cand.check.length_m)
@@ -194,19 +222,26 @@ def _circle_repair(pts: np.ndarray, candidates: _Candidates, max_curvature_per_m
     the radii are tried again.
     """
     rate = candidates.max_curvature_rate_per_m2 / _RATE_FACTOR
+    budget = WorkBudget(_CIRCLE_BUDGET_EVALUATIONS if start_heading_rad is None
+                        else _HEADING_BUDGET_EVALUATIONS)
 
     def plain(radius: float) -> tuple[ArcLengthPath, np.ndarray] | None:
         path = tangent_circle_path(pts, radius, start_heading_rad=start_heading_rad,
-                                   max_curvature_rate_per_m2=rate)
+                                   max_curvature_rate_per_m2=rate, budget=budget)
         return None if path is None else (path, pts)
 
     builders: list[Callable[[float], tuple[ArcLengthPath, np.ndarray] | None]] = [plain]
     if start_heading_rad is not None and replan is not None:
         heading, again = start_heading_rad, replan
         builders.append(lambda radius: replanned_lead_in_path(
-            pts, radius, heading, lambda p: again(0.0, p), max_curvature_rate_per_m2=rate))
+            pts, radius, heading, lambda p: again(0.0, p), max_curvature_rate_per_m2=rate,
+            budget=budget))
     for build in builders:
         for factor in _CIRCLE_RADIUS_FACTORS:
+            if budget.exhausted:
+                logger.info("smoothing: the tangent-circle repair's optimiser budget (%d "
+                            "evaluations) is spent; the margin re-plans next", budget.spent)
+                return None
             built = build(factor / max_curvature_per_m)
             if built is None:
                 continue
@@ -309,7 +344,22 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
     ------
     GeometryError
         If the polyline has fewer than 2 distinct points.
+
+    Notes
+    -----
+    BLAS runs on one thread during the call: SLSQP's LAPACK calls are tiny, and a
+    thread pool on a busy machine made them up to 100x slower.
     """
+    with threadpool_limits(1, user_api="blas"):
+        return _smooth(polyline, free, replan, start_heading_rad, max_curvature_per_m,
+                       margins_m, max_length_ratio, max_curvature_rate_per_m2)
+
+
+def _smooth(polyline: np.ndarray, free: FreeSpace, replan: Replan | None,
+            start_heading_rad: float | None, max_curvature_per_m: float,
+            margins_m: tuple[float, ...] | None, max_length_ratio: float,
+            max_curvature_rate_per_m2: float) -> SmoothedPath:
+    """The body of :func:`smooth` (same parameters and result)."""
     pts = clean_polyline(polyline)
     if len(pts) < 2:
         raise GeometryError("smoothing: the path has fewer than 2 distinct points")

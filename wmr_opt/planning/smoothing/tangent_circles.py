@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from wmr_opt.planning.smoothing.budget import WorkBudget
 from wmr_opt.planning.smoothing.chain_batch import BatchLengths
 from wmr_opt.planning.smoothing.chain_length import chain_length
 from wmr_opt.planning.smoothing.corners import (
@@ -237,8 +238,8 @@ def _chain_pieces(start: np.ndarray, h_in: np.ndarray | None,
 
 def tangent_circle_path(points: np.ndarray, radius_m: float, spacing_m: float = 0.005,
                         inset_m: float = 1e-4, start_heading_rad: float | None = None,
-                        max_curvature_rate_per_m2: float = DEFAULT_MAX_CURVATURE_RATE_PER_M2
-                        ) -> ArcLengthPath | None:
+                        max_curvature_rate_per_m2: float = DEFAULT_MAX_CURVATURE_RATE_PER_M2,
+                        budget: WorkBudget | None = None) -> ArcLengthPath | None:
     """Round each corner group with a circle that *contains* its corners.
 
     A fillet tangent to both legs of a corner cuts inside it; on a shortest path every
@@ -270,6 +271,9 @@ def tangent_circle_path(points: np.ndarray, radius_m: float, spacing_m: float = 
     max_curvature_rate_per_m2 : float
         ``|d kappa / ds|`` of the clothoids [1/m^2]; ``inf`` joins lines and arcs
         directly (a curvature step).
+    budget : WorkBudget, optional
+        The optimiser's work left in this query, shared with other calls (none: the
+        iteration limits alone).
 
     Returns
     -------
@@ -282,7 +286,7 @@ def tangent_circle_path(points: np.ndarray, radius_m: float, spacing_m: float = 
     if len(pts) < 2 or (len(pts) < 3 and start_heading_rad is None):
         return None
     best = _circle_chain(pts, radius_m, inset_m, start_heading_rad,
-                         max_curvature_rate_per_m2)
+                         max_curvature_rate_per_m2, budget=budget)
     if best is None:
         return None
     return pieces_path(best[1], pts[-1], spacing_m)
@@ -290,7 +294,8 @@ def tangent_circle_path(points: np.ndarray, radius_m: float, spacing_m: float = 
 
 def _circle_chain(pts: np.ndarray, radius_m: float, inset_m: float,
                   start_heading_rad: float | None, rate_per_m2: float,
-                  origin: np.ndarray | None = None) -> _Chain | None:
+                  origin: np.ndarray | None = None, budget: WorkBudget | None = None
+                  ) -> _Chain | None:
     """The shortest tangent chain of a cleaned polyline (see :func:`tangent_circle_path`).
 
     With ``origin`` the path starts there (with its lead-in turn) instead of at
@@ -305,7 +310,7 @@ def _circle_chain(pts: np.ndarray, radius_m: float, inset_m: float,
         # a corner whose circle would be travelled backwards is dropped and the rest
         # re-solved (the verification still checks the path against the obstacles)
         best, backward = _solve_circles(pts, groups, unit, turn, radius_m, inset_m,
-                                        start_heading_rad, rate_per_m2, origin)
+                                        start_heading_rad, rate_per_m2, origin, budget)
         if best is None and backward is not None and len(groups) > 1:
             del groups[backward]
             continue
@@ -324,7 +329,8 @@ def replanned_lead_in_path(points: np.ndarray, radius_m: float, start_heading_ra
                            replan_from: Callable[[tuple[float, float]], np.ndarray | None],
                            spacing_m: float = 0.005, inset_m: float = 1e-4,
                            max_curvature_rate_per_m2: float = DEFAULT_MAX_CURVATURE_RATE_PER_M2,
-                           iterations: int = 6) -> tuple[ArcLengthPath, np.ndarray] | None:
+                           iterations: int = 6, budget: WorkBudget | None = None
+                           ) -> tuple[ArcLengthPath, np.ndarray] | None:
     """A tangent-circle path whose corners are re-planned from the end of its lead-in.
 
     The lead-in turn from the start heading ends off the polyline's first leg, so the
@@ -354,6 +360,8 @@ def replanned_lead_in_path(points: np.ndarray, radius_m: float, start_heading_ra
         ``|d kappa / ds|`` of the clothoids [1/m^2].
     iterations : int
         Most re-plans.
+    budget : WorkBudget, optional
+        The optimiser's work left in this query (see :func:`tangent_circle_path`).
 
     Returns
     -------
@@ -369,7 +377,7 @@ def replanned_lead_in_path(points: np.ndarray, radius_m: float, start_heading_ra
     rest = pts
     for _ in range(iterations):
         best = _circle_chain(rest, radius_m, inset_m, start_heading_rad,
-                             max_curvature_rate_per_m2, origin)
+                             max_curvature_rate_per_m2, origin, budget)
         end = None if best is None else _lead_end(best[1])
         if end is None:
             return None
@@ -405,6 +413,13 @@ def _initial_centres(pts: np.ndarray, groups: list[tuple[int, int, float]], unit
         centres0.append(mid + (radius_m - inset_m - spread) * bis)
     return centres0
 
+
+#: SLSQP ``(maxiter, ftol)`` of the proxy length and of the exact length [m]. The
+#: proxy's optimum is only the exact run's starting point: at 1e-12 it ran to 200
+#: iterations or a failed line search for no change of the result; the exact run
+#: keeps 1e-12 (at 1e-10 it stopped centimetres short of the optimum on a few maps).
+_SLSQP_PROXY = (60, 1e-8)
+_SLSQP_EXACT = (200, 1e-12)
 
 _Attach = tuple[bool, bool]
 _Lead = tuple[float, float] | None
@@ -493,6 +508,26 @@ class _CircleLayout:
         c = self.decode(x, attach)[self.owner]
         return (self.radius_m - self.inset_m) ** 2 - np.sum((c - self.stacked) ** 2, axis=1)
 
+    def containment_jacobian(self, x: np.ndarray, attach: _Attach) -> np.ndarray:
+        """Exact Jacobian of :meth:`containment`, ``(vertices, variables)`` [m, m^2/rad]."""
+        c = self.decode(x, attach)
+        diff = -2.0 * (c[self.owner] - self.stacked)  # d/d(centre) per vertex
+        jac = np.zeros((len(self.stacked), len(x)))
+        rows = np.arange(len(self.stacked))
+        lo = 1 if attach[0] else 0
+        free = np.ones(len(rows), dtype=bool)
+        ends = [(attach[0], 0, 0), (attach[1], self.m - 1, len(x) - 1)]
+        for attached, circle, var in ends:
+            if attached:  # centre = end - r (cos t, sin t): d centre / dt = r (sin t, -cos t)
+                mine = self.owner == circle
+                dc = self.radius_m * np.array([math.sin(x[var]), -math.cos(x[var])])
+                jac[rows[mine], var] = diff[mine] @ dc
+                free &= ~mine
+        col = lo + 2 * (self.owner[free] - lo)
+        jac[rows[free], col] = diff[free, 0]
+        jac[rows[free], col + 1] = diff[free, 1]
+        return jac
+
     def initial(self, attach: _Attach) -> np.ndarray:
         """The variables of the starting centres."""
         x = [np.asarray(c) for c in self.centres0]
@@ -542,12 +577,19 @@ class _CircleLayout:
                             lead_in, lead_out, self.rate_per_m2, proxy)
 
 
-def _place_circles(layout: _CircleLayout, attach: _Attach, lead: _Lead
-                   ) -> tuple[_Chain | None, int | None]:
-    """Optimise the centres for one attachment and lead-in; also a backward arc's index."""
+def _place_circles(layout: _CircleLayout, attach: _Attach, lead: _Lead,
+                   budget: WorkBudget | None = None) -> tuple[_Chain | None, int | None]:
+    """Optimise the centres for one attachment and lead-in; also a backward arc's index.
+
+    SLSQP minimises the proxy length (:data:`_SLSQP_PROXY`), then the exact one from
+    there (:data:`_SLSQP_EXACT`), each within what is left of ``budget`` (none once it
+    is spent; the exact run cut short keeps its best feasible centres).
+    """
     from scipy.optimize import minimize
 
     x0 = layout.initial(attach)
+    if budget is not None and budget.exhausted:
+        return None, None  # not the unoptimised starting centres
     try:
         if layout.chain(x0, attach, lead) is None:
             return None, None
@@ -559,13 +601,21 @@ def _place_circles(layout: _CircleLayout, attach: _Attach, lead: _Lead
     for proxy in objectives:
         if not len(x0):
             break
+        maxiter, ftol = _SLSQP_PROXY if proxy else _SLSQP_EXACT
+        if budget is not None:
+            maxiter = budget.iterations(maxiter, len(x0))
+            if maxiter == 0:
+                break  # the query's optimiser budget is spent: the best centres so far
         try:
             # the gradient's difference points are evaluated together (same values)
             res = minimize(layout.length, x, args=(attach, lead, proxy), method="SLSQP",
                            constraints=[{"type": "ineq", "fun": layout.containment,
+                                         "jac": layout.containment_jacobian,
                                          "args": (attach,)}],
-                           options={"maxiter": 200, "ftol": 1e-12,
+                           options={"maxiter": maxiter, "ftol": ftol,
                                     "workers": BatchLengths(layout, attach, lead, proxy)})
+            if budget is not None:
+                budget.spend(int(res.nfev))
             if layout.length(res.x, attach, lead) < layout.length(x, attach, lead) \
                     and np.all(layout.containment(res.x, attach) >= -1e-12):
                 x = res.x
@@ -582,7 +632,8 @@ def _place_circles(layout: _CircleLayout, attach: _Attach, lead: _Lead
 def _solve_circles(pts: np.ndarray, groups: list[tuple[int, int, float]], unit: np.ndarray,
                    turn: np.ndarray, radius_m: float, inset_m: float,
                    start_heading_rad: float | None, rate_per_m2: float = math.inf,
-                   origin: np.ndarray | None = None) -> tuple[_Chain | None, int | None]:
+                   origin: np.ndarray | None = None, budget: WorkBudget | None = None
+                   ) -> tuple[_Chain | None, int | None]:
     """Place the circles of :func:`tangent_circle_path`; also the first backward arc.
 
     Without a start heading, a start or goal too close to its corner lies inside the
@@ -607,7 +658,7 @@ def _solve_circles(pts: np.ndarray, groups: list[tuple[int, int, float]], unit: 
     backward: int | None = None
     for attach in modes:
         for lead in leads:
-            found, back = _place_circles(layout, attach, lead)
+            found, back = _place_circles(layout, attach, lead, budget)
             if backward is None:
                 backward = back
             if found is not None and (best is None or found[0] < best[0]):

@@ -160,8 +160,8 @@ def max_curvature(path: ArcLengthPath, spacing_m: float = 0.0005, refine: int = 
     return best
 
 
-def check_path(path: ArcLengthPath, free: FreeSpace, check_spacing_m: float = 0.002
-               ) -> PathCheck:
+def check_path(path: ArcLengthPath, free: FreeSpace, check_spacing_m: float = 0.002,
+               curvature_outside: bool = True) -> PathCheck:
     """Verify a smooth path: containment in the free space, clearance and curvature.
 
     Containment and clearance are checked on samples every ``check_spacing_m``; the
@@ -175,6 +175,10 @@ def check_path(path: ArcLengthPath, free: FreeSpace, check_spacing_m: float = 0.
         The free space it must stay in.
     check_spacing_m : float
         Arc-length step of the containment samples [m].
+    curvature_outside : bool
+        Also measure the curvature of a path that leaves the free space; with
+        ``False`` (a candidate that is rejected anyway) its curvature, rate and jump
+        are NaN.
 
     Returns
     -------
@@ -195,6 +199,9 @@ def check_path(path: ArcLengthPath, free: FreeSpace, check_spacing_m: float = 0.
     clearance = min_signed_clearance(free, pts, covered)
     if not inside:
         clearance = min(clearance, 0.0)
+        if not curvature_outside:
+            return PathCheck(False, clearance, math.nan, float(path.length_m), math.nan,
+                             math.nan)
     kappa = max_curvature(path, check_spacing_m / 4)
     fine = np.linspace(0.0, path.length_m, max(16, 4 * (n - 1) + 1))
     signed, rate = curvature_profile(path, fine)
