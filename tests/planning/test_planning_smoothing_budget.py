@@ -1,0 +1,142 @@
+"""The smoother's speed-ups that change its work, not its checks (issue 14).
+
+The containment Jacobian against finite differences, the optimiser's work budget, the
+early exit of the verification for a path that leaves the free space, and a query cut
+short by its budget still returning a verified path.
+"""
+
+import importlib
+import math
+
+import numpy as np
+import pytest
+import shapely
+from scipy.optimize._numdiff import approx_derivative
+from threadpoolctl import threadpool_info
+
+from wmr_opt.planning.geometry import build_free_space
+from wmr_opt.planning.maps import random_free_points, random_obstacles
+from wmr_opt.planning.pipeline import MarginPlanners
+from wmr_opt.planning.search import Planner
+from wmr_opt.planning.smoothing import check_path, cubic_spline, smooth
+from wmr_opt.planning.smoothing.budget import WorkBudget
+from wmr_opt.planning.smoothing.spline import polyline_turns
+from wmr_opt.planning.smoothing.tangent_circles import (
+    _CircleLayout,
+    _corner_groups,
+    _initial_centres,
+    _place_circles,
+)
+
+smooth_module = importlib.import_module("wmr_opt.planning.smoothing.smooth")
+
+#: Four corners turning either way, each its own circle at 0.101 m.
+ZIGZAG = np.array([[0.0, 0.0], [1.0, 0.05], [1.05, 0.1], [2.0, 0.5], [2.5, 1.5],
+                   [3.0, 1.4]])
+ATTACH = [(False, False), (True, False), (False, True), (True, True)]
+
+
+def _layout(pts: np.ndarray, radius: float = 0.101) -> _CircleLayout:
+    _seg, unit, turn = polyline_turns(pts)
+    groups = _corner_groups(pts, radius)
+    centres0 = _initial_centres(pts, groups, unit, radius, 1e-4)
+    return _CircleLayout.of(pts, groups, turn, radius, 1e-4, centres0, 77.0)
+
+
+@pytest.mark.parametrize("attach", ATTACH)
+def test_containment_jacobian_matches_central_differences(attach):
+    layout = _layout(ZIGZAG)
+    assert layout.m == 4
+    rng = np.random.default_rng(3)
+    x = layout.initial(attach) + rng.normal(scale=1e-3, size=len(layout.initial(attach)))
+    exact = layout.containment_jacobian(x, attach)
+    numeric = approx_derivative(lambda y: layout.containment(y, attach), x,
+                                method="3-point")
+    assert exact.shape == (len(layout.stacked), len(x))
+    assert np.max(np.abs(exact - numeric)) < 1e-9
+
+
+def test_work_budget_pays_for_iterations_and_is_spent():
+    budget = WorkBudget(100)
+    assert budget.iterations(200, 8) == 10  # 100 // (8 + 2)
+    assert budget.iterations(5, 8) == 5
+    budget.spend(95)
+    assert budget.spent == 95 and not budget.exhausted
+    assert budget.iterations(200, 8) == 0
+    budget.spend(10)
+    assert budget.exhausted and budget.iterations(200, 8) == 0
+
+
+def test_placement_stops_within_the_budget():
+    layout = _layout(np.array([[0.0, 0.0], [1.0, 0.0], [1.6, 0.6], [2.6, 0.5], [3.2, 1.4]]))
+    assert layout.m == 3
+    unlimited = WorkBudget(10**9)
+    free_run = _place_circles(layout, (False, False), None, unlimited)
+    assert free_run[0] is not None
+    assert _place_circles(layout, (False, False), None, WorkBudget(0)) == (None, None)
+    small = WorkBudget(60)
+    found, _back = _place_circles(layout, (False, False), None, small)
+    assert 0 < small.spent < unlimited.spent
+    # cut short: a chain all the same, not shorter than the full run's
+    assert found is not None and found[0] >= free_run[0][0] - 1e-12
+
+
+def _free(n: int, seed: int):
+    bounds, obstacles = random_obstacles(n, seed)
+    far = (bounds[0] - 5.0, bounds[1] - 5.0, bounds[2] + 5.0, bounds[3] + 5.0)
+    return bounds, build_free_space(far, obstacles, 0.05, 8)
+
+
+def _query(n: int, seed: int, k: int):
+    bounds, free = _free(n, seed)
+    region = free.region
+    shapely.prepare(region)
+    pts = random_free_points(region, bounds, 2 * k + 2, np.random.default_rng(seed))
+    start, goal = tuple(pts[2 * k]), tuple(pts[2 * k + 1])
+    return free, Planner(free).query(start, goal).points, MarginPlanners(free, 8), goal
+
+
+def test_a_query_without_optimiser_budget_still_returns_a_verified_path(monkeypatch):
+    free, shortest, margins, goal = _query(30, 11, 0)
+    monkeypatch.setattr(smooth_module, "_CIRCLE_BUDGET_EVALUATIONS", 0)
+    out = smooth(shortest, free, margins.replanner(goal), max_curvature_rate_per_m2=100.0)
+    assert out.method != "circles"  # no placement ran
+    fine = check_path(out.path, free, check_spacing_m=0.0005)
+    assert fine.collision_free or out.method == "polyline"
+    assert out.check.collision_free
+    # on a path in the free space the quick check is the full one
+    assert check_path(out.path, free, curvature_outside=False) == check_path(out.path, free)
+
+
+def _blas_threads() -> set[int]:
+    return {i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"}
+
+
+def test_smoothing_runs_blas_on_one_thread(monkeypatch):
+    free, shortest, margins, goal = _query(30, 11, 1)
+    seen = []
+    inner = smooth_module.check_path
+
+    def recording(*args, **kwargs):
+        seen.append(_blas_threads())
+        return inner(*args, **kwargs)
+
+    monkeypatch.setattr(smooth_module, "check_path", recording)
+    before = _blas_threads()
+    out = smooth(shortest, free, margins.replanner(goal), max_curvature_rate_per_m2=100.0)
+    assert out.check.collision_free or out.method == "polyline"
+    assert seen and all(s == {1} for s in seen)
+    assert _blas_threads() == before
+
+
+def test_check_outside_skips_only_the_curvature():
+    _bounds, free = _free(20, 2)
+    a = np.asarray(free.raw[0].centroid.coords[0]) - [1.0, 0.0]
+    through = cubic_spline(np.array([a, a + [2.0, 0.0]]))  # through obstacle 0
+    full = check_path(through, free)
+    quick = check_path(through, free, curvature_outside=False)
+    assert not full.collision_free and not quick.collision_free
+    assert quick.min_clearance_m == full.min_clearance_m < 0.0
+    assert quick.length_m == full.length_m
+    assert math.isnan(quick.max_curvature_per_m) and not math.isnan(full.max_curvature_per_m)
+    assert math.isnan(quick.max_curvature_rate_per_m2)
