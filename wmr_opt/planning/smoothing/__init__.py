@@ -59,12 +59,24 @@ few samples and only where the distance's Lipschitz bound leaves the minimum ope
 from pieces, so SLSQP takes the same steps (``tests/planning/test_planning_smoothing_fast.py``
 checks them bit for bit; ``benchmarks/bench_smoothing.py`` times before and after).
 
+Speed that changes a result slightly, every check kept (issue 14): :func:`smooth` runs
+BLAS on one thread (SLSQP's tiny LAPACK calls were up to 100x slower with a thread
+pool on a busy machine; paths moved by up to 2.5e-8 m); the containment constraints
+have their exact Jacobian; the proxy length is minimised to ``ftol`` 1e-8 in at most
+60 iterations (it only starts the exact run, which keeps 1e-12); all placements of one
+query share a work budget (:mod:`.budget`: 3000 objective evaluations, 20000 with a
+start heading), after which the margin re-plans and at last the polyline take over;
+a candidate equal to one verified before, or no shorter than one within all bounds, is
+not verified again; and a path that leaves the free space is not measured for
+curvature. Every returned path is still verified by :func:`check_path`.
+
 Modules: :mod:`.verify` (the verification), :mod:`.clearance` (its clearance),
 :mod:`.spline` (polylines and the cubic spline), :mod:`.pieces` (lines, arcs and
 clothoids, sampled into the quintic path), :mod:`.fillet`, :mod:`.tangent_circles` (the
 two repairs), :mod:`.corners`, :mod:`.chain_length` and :mod:`.chain_batch` (the
-circles' turns and lengths), :mod:`.smooth` (the driver), :mod:`.hold` and
-:mod:`.stop_and_turn` (the zero-length and polyline references).
+circles' turns and lengths), :mod:`.budget` (the optimiser's work cap), :mod:`.smooth`
+(the driver), :mod:`.hold` and :mod:`.stop_and_turn` (the zero-length and polyline
+references).
 """
 
 from wmr_opt.planning.smoothing.fillet import fillet_path
