@@ -19,7 +19,7 @@ from wmr_opt.planning.maps import random_free_points, random_obstacles
 from wmr_opt.planning.pipeline import MarginPlanners
 from wmr_opt.planning.search import Planner
 from wmr_opt.planning.smoothing import check_path, cubic_spline, smooth
-from wmr_opt.planning.smoothing.budget import WorkBudget
+from wmr_opt.planning.smoothing.budget import MeteredRun, WorkBudget, batch_cost
 from wmr_opt.planning.smoothing.spline import polyline_turns
 from wmr_opt.planning.smoothing.tangent_circles import (
     _CircleLayout,
@@ -56,15 +56,21 @@ def test_containment_jacobian_matches_central_differences(attach):
     assert np.max(np.abs(exact - numeric)) < 1e-9
 
 
-def test_work_budget_pays_for_iterations_and_is_spent():
-    budget = WorkBudget(100)
-    assert budget.iterations(200, 8) == 10  # 100 // (8 + 2)
-    assert budget.iterations(5, 8) == 5
-    budget.spend(95)
-    assert budget.spent == 95 and not budget.exhausted
-    assert budget.iterations(200, 8) == 0
-    budget.spend(10)
-    assert budget.exhausted and budget.iterations(200, 8) == 0
+def test_metered_run_charges_every_evaluation_and_stops_when_spent():
+    budget = WorkBudget(10.0)
+    run = MeteredRun(lambda x, k: k * float(x @ x), map, budget)
+    assert run.fun(np.array([1.0, 2.0]), 2.0) == 10.0
+    assert budget.spent == 1.0 and budget.evaluations == 9.0
+    assert list(run.workers(lambda x: float(x), [1.0, 2.0, 3.0])) == [1.0, 2.0, 3.0]
+    assert budget.spent == 1.0 + batch_cost(3) and not budget.exhausted
+    run.callback(None)  # budget left: the run goes on
+    budget.spend(budget.evaluations)
+    assert budget.exhausted
+    with pytest.raises(StopIteration):
+        run.callback(None)
+    free = MeteredRun(lambda x: 1.0, map, None)  # no budget: nothing charged or stopped
+    assert free.fun(0.0) == 1.0
+    free.callback(None)
 
 
 def test_placement_stops_within_the_budget():
@@ -74,7 +80,7 @@ def test_placement_stops_within_the_budget():
     free_run = _place_circles(layout, (False, False), None, unlimited)
     assert free_run[0] is not None
     assert _place_circles(layout, (False, False), None, WorkBudget(0)) == (None, None)
-    small = WorkBudget(60)
+    small = WorkBudget(20.0)
     found, _back = _place_circles(layout, (False, False), None, small)
     assert 0 < small.spent < unlimited.spent
     # cut short: a chain all the same, not shorter than the full run's

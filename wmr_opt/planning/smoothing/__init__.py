@@ -64,7 +64,7 @@ BLAS on one thread (SLSQP's tiny LAPACK calls were up to 100x slower with a thre
 pool on a busy machine; paths moved by up to 2.5e-8 m); the containment constraints
 have their exact Jacobian; the proxy length is minimised to ``ftol`` 1e-8 in at most
 60 iterations (it only starts the exact run, which keeps 1e-12); all placements of one
-query share a work budget (:mod:`.budget`: 3000 objective evaluations, 20000 with a
+query share a work budget (:mod:`.budget`: 1500 objective evaluations, 8000 with a
 start heading), after which the margin re-plans and at last the polyline take over;
 a candidate equal to one verified before, or no shorter than one within all bounds, is
 not verified again; and a path that leaves the free space is not measured for

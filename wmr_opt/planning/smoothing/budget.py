@@ -1,18 +1,32 @@
-"""A cap on the optimiser's work in one smoothing query, counted in objective evaluations.
+"""A cap on the optimiser's work in one smoothing query, in objective evaluations.
 
 The tangent-circle repair runs SLSQP for each radius, attachment and lead-in it tries;
-on a crowded map some placements run many iterations each. A :class:`WorkBudget`
-shared by all of them bounds the total deterministically (the same query does the
-same work on any machine and load): each SLSQP run is given at most the iterations
-the evaluations left pay for, and none starts once the budget is spent. A run cut
-short still returns its best feasible centres, which are verified like any other;
-when the repair finds nothing in its budget the margin re-plans (no SLSQP) and at
-last the polyline fallback take over.
+on a crowded map some placements run many iterations each, and a line search on the
+exact length may evaluate it a dozen times per iteration. A :class:`WorkBudget` shared
+by all of them bounds the total deterministically (the same query does the same work
+on any machine and load): :class:`MeteredRun` charges every evaluation of a run to it,
+one unit per scalar evaluation and :func:`batch_cost` per batched finite-difference
+gradient (about what they take in time), and stops the run at its next iteration once
+the budget is spent (SLSQP's callback raises :class:`StopIteration`; the run returns
+its last iterate). No placement starts on a spent budget. Whatever centres a run
+ends with are verified like any other; when the repair finds nothing in its budget,
+the margin re-plans (no SLSQP) and at last the polyline fallback take over.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from typing import Any
+
+
+def batch_cost(points: int) -> float:
+    """Cost of one batched evaluation of ``points`` objective values, in scalar evaluations.
+
+    Measured: a batch of 21 points takes about 4 scalar evaluations' time (numpy's
+    fixed cost per array operation dominates).
+    """
+    return 2.0 + points / 8.0
 
 
 @dataclass
@@ -21,39 +35,62 @@ class WorkBudget:
 
     Attributes
     ----------
-    evaluations : int
-        Evaluations left (an SLSQP iteration on ``n`` variables costs about ``n + 1``:
-        the point and its forward-difference gradient).
-    spent : int
-        Evaluations used so far.
+    evaluations : float
+        Scalar-evaluation equivalents left.
+    spent : float
+        Used so far.
     """
 
-    evaluations: int
-    spent: int = 0
+    evaluations: float
+    spent: float = 0.0
 
     @property
     def exhausted(self) -> bool:
-        """No evaluation is left."""
+        """Nothing is left."""
         return self.evaluations <= 0
 
-    def iterations(self, wanted: int, variables: int) -> int:
-        """The SLSQP iteration limit the evaluations left pay for (at most ``wanted``).
-
-        Parameters
-        ----------
-        wanted : int
-            The run's own iteration limit.
-        variables : int
-            Number of variables.
-
-        Returns
-        -------
-        int
-            ``min(wanted, evaluations // (variables + 2))``; 0 when spent.
-        """
-        return max(0, min(wanted, self.evaluations // (variables + 2)))
-
-    def spend(self, evaluations: int) -> None:
-        """Take ``evaluations`` (an SLSQP result's ``nfev``) off the budget."""
+    def spend(self, evaluations: float) -> None:
+        """Take ``evaluations`` (scalar-evaluation equivalents) off the budget."""
         self.evaluations -= evaluations
         self.spent += evaluations
+
+
+class MeteredRun:
+    """The objective, the gradient's batch map and the callback of one SLSQP run.
+
+    Parameters
+    ----------
+    fun : callable
+        ``fun(x, *args)``: the objective [m].
+    workers : callable
+        The batch map scipy evaluates finite-difference points with
+        (``workers(func, points)``).
+    budget : WorkBudget or None
+        Charged for every evaluation; ``None``: nothing is charged or stopped.
+    """
+
+    def __init__(self, fun: Callable[..., float],
+                 workers: Callable[[Callable, Iterable], list], budget: WorkBudget | None
+                 ) -> None:
+        self._fun = fun
+        self._workers = workers
+        self.budget = budget
+
+    def fun(self, x: Any, *args: Any) -> float:
+        """The objective at ``x``, charged one evaluation [m]."""
+        if self.budget is not None:
+            self.budget.spend(1.0)
+        return self._fun(x, *args)
+
+    def workers(self, func: Callable, points: Iterable) -> list:
+        """The batch map, charged :func:`batch_cost` of the points."""
+        pts = list(points)
+        if self.budget is not None:
+            self.budget.spend(batch_cost(len(pts)))
+        return self._workers(func, pts)
+
+    def callback(self, xk: Any) -> None:
+        """Stop the run (:class:`StopIteration`) once the budget is spent."""
+        del xk
+        if self.budget is not None and self.budget.exhausted:
+            raise StopIteration

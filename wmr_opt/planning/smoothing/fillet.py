@@ -136,6 +136,26 @@ def _merge_chains(pts: np.ndarray, min_radius_m: float,
     return pts, slack
 
 
+def merges_chains(points: np.ndarray, min_radius_m: float) -> bool:
+    """Whether :func:`fillet_path` (without a start heading) merges corner chains.
+
+    Parameters
+    ----------
+    points : numpy.ndarray
+        ``(k, 2)`` polyline [m].
+    min_radius_m : float
+        The wanted fillet radius [m] (``min_radius_m`` of :func:`fillet_path`).
+
+    Returns
+    -------
+    bool
+        ``False`` when no run of corners is merged: the fillet is then the same as
+        with ``min_radius_m=0``.
+    """
+    pts = clean_polyline(points)
+    return len(pts) >= 2 and len(_merge_chains(pts, min_radius_m)[0]) != len(pts)
+
+
 def fillet_path(points: np.ndarray, max_deviation_m: float,
                 start_heading_rad: float | None = None, lead_in_radius_m: float = 0.1,
                 spacing_m: float = 0.005, reverse_turn: bool = False,

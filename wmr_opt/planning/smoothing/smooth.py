@@ -28,7 +28,12 @@ from threadpoolctl import threadpool_limits
 from wmr_opt.errors import GeometryError
 from wmr_opt.planning.geometry import FreeSpace
 from wmr_opt.planning.smoothing.budget import WorkBudget
-from wmr_opt.planning.smoothing.fillet import DEVIATION_USE, fillet_path, lead_in_arc
+from wmr_opt.planning.smoothing.fillet import (
+    DEVIATION_USE,
+    fillet_path,
+    lead_in_arc,
+    merges_chains,
+)
 from wmr_opt.planning.smoothing.pieces import (
     DEFAULT_MAX_CURVATURE_RATE_PER_M2,
     Piece,
@@ -58,13 +63,12 @@ _RATE_FACTOR = 1.3
 #: A tangent-circle repair within this fraction of the allowed excess length is taken
 #: at once; a longer one is compared with the margin re-plans (the shortest wins).
 _NEAR_FRACTION = 0.1
-#: Objective evaluations the tangent-circle repair's SLSQP runs may take in one query
-#: (over all radii and attachments, see :class:`~.budget.WorkBudget`): 3000 is the
-#: 93rd percentile at 500 obstacles and about 0.2 s. With a start heading, both lead-in
-#: turns and the re-plans from the lead-in's end take many placements each: 20000
-#: (the paper's maps take up to 12000).
-_CIRCLE_BUDGET_EVALUATIONS = 3000
-_HEADING_BUDGET_EVALUATIONS = 20000
+#: Objective evaluations (scalar equivalents, :mod:`.budget`) the tangent-circle
+#: repair's SLSQP runs may take in one query, over all radii and attachments: 1500 is
+#: about the 94th percentile at 500 obstacles and 0.2-0.4 s. With a start heading, both
+#: lead-in turns and the re-plans from the lead-in's end take many placements each.
+_CIRCLE_BUDGET_EVALUATIONS = 1500.0
+_HEADING_BUDGET_EVALUATIONS = 8000.0
 
 #: ``replan(margin_m, start)``: shortest polyline with obstacles grown by the margin.
 Replan = Callable[[float, tuple[float, float]], np.ndarray | None]
@@ -239,7 +243,7 @@ def _circle_repair(pts: np.ndarray, candidates: _Candidates, max_curvature_per_m
     for build in builders:
         for factor in _CIRCLE_RADIUS_FACTORS:
             if budget.exhausted:
-                logger.info("smoothing: the tangent-circle repair's optimiser budget (%d "
+                logger.info("smoothing: the tangent-circle repair's optimiser budget (%.0f "
                             "evaluations) is spent; the margin re-plans next", budget.spent)
                 return None
             built = build(factor / max_curvature_per_m)
@@ -278,7 +282,9 @@ def _margin_repair(candidates: _Candidates, replan: Replan, margins_m: tuple[flo
             if start_heading_rad is not None:
                 poly = _aim_lead_in(first, start_heading_rad, lead,
                                     lambda p, m=margin: replan(m, p), reverse, rate=rate)
-            for merge_radius in (min_radius_m, 0.0):  # with and without merged chains
+            merges = start_heading_rad is not None or merges_chains(poly, min_radius_m)
+            # with and without merged chains (the same fillet when nothing merges)
+            for merge_radius in (min_radius_m, 0.0) if merges else (min_radius_m,):
                 try:
                     path = fillet_path(poly, margin, start_heading_rad, lead,
                                        reverse_turn=reverse, min_radius_m=merge_radius,

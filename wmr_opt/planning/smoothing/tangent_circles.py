@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wmr_opt.planning.smoothing.budget import WorkBudget
+from wmr_opt.planning.smoothing.budget import MeteredRun, WorkBudget
 from wmr_opt.planning.smoothing.chain_batch import BatchLengths
 from wmr_opt.planning.smoothing.chain_length import chain_length
 from wmr_opt.planning.smoothing.corners import (
@@ -601,21 +601,18 @@ def _place_circles(layout: _CircleLayout, attach: _Attach, lead: _Lead,
     for proxy in objectives:
         if not len(x0):
             break
+        if budget is not None and budget.exhausted:
+            break  # the query's optimiser budget is spent: the best centres so far
         maxiter, ftol = _SLSQP_PROXY if proxy else _SLSQP_EXACT
-        if budget is not None:
-            maxiter = budget.iterations(maxiter, len(x0))
-            if maxiter == 0:
-                break  # the query's optimiser budget is spent: the best centres so far
+        # the gradient's difference points are evaluated together (same values)
+        run = MeteredRun(layout.length, BatchLengths(layout, attach, lead, proxy), budget)
         try:
-            # the gradient's difference points are evaluated together (same values)
-            res = minimize(layout.length, x, args=(attach, lead, proxy), method="SLSQP",
+            res = minimize(run.fun, x, args=(attach, lead, proxy), method="SLSQP",
                            constraints=[{"type": "ineq", "fun": layout.containment,
                                          "jac": layout.containment_jacobian,
                                          "args": (attach,)}],
-                           options={"maxiter": maxiter, "ftol": ftol,
-                                    "workers": BatchLengths(layout, attach, lead, proxy)})
-            if budget is not None:
-                budget.spend(int(res.nfev))
+                           callback=run.callback,
+                           options={"maxiter": maxiter, "ftol": ftol, "workers": run.workers})
             if layout.length(res.x, attach, lead) < layout.length(x, attach, lead) \
                     and np.all(layout.containment(res.x, attach) >= -1e-12):
                 x = res.x
