@@ -118,6 +118,30 @@ def _blas_threads() -> set[int]:
     return {i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"}
 
 
+def test_margin_repair_stops_on_a_spent_budget_once_something_is_free():
+    room = build_free_space((0.0, 0.0, 3.0, 2.0), [], 0.1)  # an empty room
+    corner = np.array([[0.5, 0.5], [2.5, 0.5], [2.5, 1.5]])
+    calls = []
+
+    def replan(margin, start):
+        calls.append(margin)
+        return None if margin == 0.01 else corner
+
+    margins = (0.01, 0.02, 0.1, 0.2)
+    spent = smooth_module._Candidates(room, 10.0, 3.03, work=WorkBudget(0.0))
+    # nothing free after 0.01 m (no re-plan): go on; 0.02 m gives a fillet too bent for
+    # the bound, free: kept, and the spent budget stops the loop before 0.1 m
+    assert not smooth_module._margin_repair(spent, replan, margins, (0.5, 0.5), 0.125,
+                                            None, math.inf)
+    assert calls == [0.01, 0.02] and len(spent.found) == 1
+    calls.clear()
+    unbounded = smooth_module._Candidates(room, 10.0, 3.03)
+    assert unbounded.work.evaluations == math.inf
+    assert smooth_module._margin_repair(unbounded, replan, margins, (0.5, 0.5), 0.125, None,
+                                        math.inf)
+    assert calls == [0.01, 0.02, 0.1]
+
+
 def test_smoothing_runs_blas_on_one_thread(monkeypatch):
     free, shortest, margins, goal = _query(30, 11, 1)
     seen = []

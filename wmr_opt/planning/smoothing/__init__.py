@@ -66,6 +66,8 @@ have their exact Jacobian; the proxy length is minimised to ``ftol`` 1e-8 in at 
 60 iterations (it only starts the exact run, which keeps 1e-12); all placements of one
 query share a work budget (:mod:`.budget`: 1500 objective evaluations, 8000 with a
 start heading), after which the margin re-plans and at last the polyline take over;
+the margin re-plans stop once 500 more are spent (verifications and fillets charged
+per metre) and a collision-free candidate exists;
 a candidate equal to one verified before, or no shorter than one within all bounds, is
 not verified again; and a path that leaves the free space is not measured for
 curvature. Every returned path is still verified by :func:`check_path`.

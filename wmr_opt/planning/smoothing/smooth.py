@@ -69,6 +69,13 @@ _NEAR_FRACTION = 0.1
 #: lead-in turns and the re-plans from the lead-in's end take many placements each.
 _CIRCLE_BUDGET_EVALUATIONS = 1500.0
 _HEADING_BUDGET_EVALUATIONS = 8000.0
+#: What the margin re-plans may add to the query's work once the circles' is counted:
+#: they stop at the next margin when it is spent and a collision-free candidate exists.
+#: Verifying and building a fillet are charged per metre of path (measured against one
+#: scalar evaluation of the circles' objective).
+_MARGIN_BUDGET_EVALUATIONS = 500.0
+_VERIFY_EVALUATIONS_PER_M = 3.0
+_FILLET_EVALUATIONS_PER_M = 1.5
 
 #: ``replan(margin_m, start)``: shortest polyline with obstacles grown by the margin.
 Replan = Callable[[float, tuple[float, float]], np.ndarray | None]
@@ -161,11 +168,15 @@ class _Candidates:
         Length bound [m].
     max_curvature_rate_per_m2 : float
         Bound on ``|d kappa / ds|`` [1/m^2].
+    work : WorkBudget, optional
+        The query's work left (unbounded by default); each verification is charged.
     """
 
     def __init__(self, free: FreeSpace, max_curvature_per_m: float,
-                 max_length_m: float, max_curvature_rate_per_m2: float = math.inf) -> None:
+                 max_length_m: float, max_curvature_rate_per_m2: float = math.inf,
+                 work: WorkBudget | None = None) -> None:
         self.free = free
+        self.work = work if work is not None else WorkBudget(math.inf)
         self.max_curvature_per_m = max_curvature_per_m
         self.max_length_m = max_length_m
         self.max_curvature_rate_per_m2 = max_curvature_rate_per_m2
@@ -196,6 +207,7 @@ class _Candidates:
         if key in self._seen:
             return None
         self._seen.add(key)
+        self.work.spend(_VERIFY_EVALUATIONS_PER_M * path.length_m)
         # a path leaving the free space is rejected: its curvature is not measured
         cand = SmoothedPath(path, method, check_path(path, self.free,
                                                      curvature_outside=False), margin, poly)
@@ -226,8 +238,20 @@ def _circle_repair(pts: np.ndarray, candidates: _Candidates, max_curvature_per_m
     the radii are tried again.
     """
     rate = candidates.max_curvature_rate_per_m2 / _RATE_FACTOR
-    budget = WorkBudget(_CIRCLE_BUDGET_EVALUATIONS if start_heading_rad is None
-                        else _HEADING_BUDGET_EVALUATIONS)
+    budget = WorkBudget(min(candidates.work.evaluations,
+                            _CIRCLE_BUDGET_EVALUATIONS if start_heading_rad is None
+                            else _HEADING_BUDGET_EVALUATIONS))
+    try:
+        return _radii(pts, candidates, max_curvature_per_m, start_heading_rad, replan,
+                      budget, rate)
+    finally:
+        candidates.work.spend(budget.spent)
+
+
+def _radii(pts: np.ndarray, candidates: _Candidates, max_curvature_per_m: float,
+           start_heading_rad: float | None, replan: Replan | None, budget: WorkBudget,
+           rate: float) -> SmoothedPath | None:
+    """The radius loop of :func:`_circle_repair` within ``budget``."""
 
     def plain(radius: float) -> tuple[ArcLengthPath, np.ndarray] | None:
         path = tangent_circle_path(pts, radius, start_heading_rad=start_heading_rad,
@@ -270,6 +294,10 @@ def _margin_repair(candidates: _Candidates, replan: Replan, margins_m: tuple[flo
     ``|d kappa / ds|`` [1/m^2] (``inf``: arcs, curvature steps).
     """
     for margin in margins_m:
+        if candidates.work.exhausted and candidates.found:
+            logger.info("smoothing: the query's work budget is spent; margins from %.4g m "
+                        "not tried", margin)
+            return False
         first = replan(margin, start)
         if first is None:
             continue
@@ -291,6 +319,7 @@ def _margin_repair(candidates: _Candidates, replan: Replan, margins_m: tuple[flo
                                        max_curvature_rate_per_m2=rate)
                 except GeometryError:
                     continue
+                candidates.work.spend(_FILLET_EVALUATIONS_PER_M * path.length_m)
                 if candidates.consider(path, "fillet", margin, clean_polyline(poly)):
                     return True
     return False
@@ -374,8 +403,11 @@ def _smooth(polyline: np.ndarray, free: FreeSpace, replan: Replan | None,
     poly_length = float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
     # a local repair this close to the polyline is taken without trying the re-plans
     near_length = (1.0 + _NEAR_FRACTION * (max_length_ratio - 1.0)) * poly_length
+    work = WorkBudget(_MARGIN_BUDGET_EVALUATIONS + (_CIRCLE_BUDGET_EVALUATIONS
+                                                    if start_heading_rad is None
+                                                    else _HEADING_BUDGET_EVALUATIONS))
     candidates = _Candidates(free, max_curvature_per_m, max_length_ratio * poly_length,
-                             max_curvature_rate_per_m2)
+                             max_curvature_rate_per_m2, work)
     done = candidates.consider(cubic_spline(pts, start_heading_rad), "cubic", 0.0, pts,
                                rate_bound=False)
     if done:
