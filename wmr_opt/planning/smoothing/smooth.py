@@ -23,10 +23,17 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 from shapely.geometry import LineString
+from threadpoolctl import threadpool_limits
 
 from wmr_opt.errors import GeometryError
 from wmr_opt.planning.geometry import FreeSpace
-from wmr_opt.planning.smoothing.fillet import DEVIATION_USE, fillet_path, lead_in_arc
+from wmr_opt.planning.smoothing.budget import WorkBudget
+from wmr_opt.planning.smoothing.fillet import (
+    DEVIATION_USE,
+    fillet_path,
+    lead_in_arc,
+    merges_chains,
+)
 from wmr_opt.planning.smoothing.pieces import (
     DEFAULT_MAX_CURVATURE_RATE_PER_M2,
     Piece,
@@ -56,6 +63,19 @@ _RATE_FACTOR = 1.3
 #: A tangent-circle repair within this fraction of the allowed excess length is taken
 #: at once; a longer one is compared with the margin re-plans (the shortest wins).
 _NEAR_FRACTION = 0.1
+#: Objective evaluations (scalar equivalents, :mod:`.budget`) the tangent-circle
+#: repair's SLSQP runs may take in one query, over all radii and attachments: 1500 is
+#: about the 94th percentile at 500 obstacles and 0.2-0.4 s. With a start heading, both
+#: lead-in turns and the re-plans from the lead-in's end take many placements each.
+_CIRCLE_BUDGET_EVALUATIONS = 1500.0
+_HEADING_BUDGET_EVALUATIONS = 8000.0
+#: What the margin re-plans may add to the query's work once the circles' is counted:
+#: they stop at the next margin when it is spent and a collision-free candidate exists.
+#: Verifying and building a fillet are charged per metre of path (measured against one
+#: scalar evaluation of the circles' objective).
+_MARGIN_BUDGET_EVALUATIONS = 500.0
+_VERIFY_EVALUATIONS_PER_M = 3.0
+_FILLET_EVALUATIONS_PER_M = 1.5
 
 #: ``replan(margin_m, start)``: shortest polyline with obstacles grown by the margin.
 Replan = Callable[[float, tuple[float, float]], np.ndarray | None]
@@ -129,6 +149,12 @@ def _default_margins(pts: np.ndarray, min_radius_m: float) -> tuple[float, ...]:
     return (base, 2 * base, 4 * base, base / 4, base / 16, 8 * base, 16 * base)
 
 
+def _fingerprint(path: ArcLengthPath, stations: int = 257) -> bytes:
+    """The path's length and points at evenly spaced stations, as bytes (equal paths)."""
+    s = np.linspace(0.0, path.length_m, stations)
+    return np.float64(path.length_m).tobytes() + path.evaluate(s)[0].tobytes()
+
+
 class _Candidates:
     """The collision-free candidates of one :func:`smooth` call, ranked by the bounds.
 
@@ -142,15 +168,20 @@ class _Candidates:
         Length bound [m].
     max_curvature_rate_per_m2 : float
         Bound on ``|d kappa / ds|`` [1/m^2].
+    work : WorkBudget, optional
+        The query's work left (unbounded by default); each verification is charged.
     """
 
     def __init__(self, free: FreeSpace, max_curvature_per_m: float,
-                 max_length_m: float, max_curvature_rate_per_m2: float = math.inf) -> None:
+                 max_length_m: float, max_curvature_rate_per_m2: float = math.inf,
+                 work: WorkBudget | None = None) -> None:
         self.free = free
+        self.work = work if work is not None else WorkBudget(math.inf)
         self.max_curvature_per_m = max_curvature_per_m
         self.max_length_m = max_length_m
         self.max_curvature_rate_per_m2 = max_curvature_rate_per_m2
         self.found: list[SmoothedPath] = []
+        self._seen: set[tuple[str, float, bytes]] = set()
 
     def score(self, c: SmoothedPath) -> tuple[bool, bool, bool, float]:
         """Sort key: all bounds met, then the curvature bound, then the rate bound, then length."""
@@ -164,9 +195,22 @@ class _Candidates:
         """Verify a path and keep it if collision-free; returned if also within the bounds.
 
         With ``rate_bound=False`` (the paper's cubic spline, accepted as before) the
-        ``|d kappa / ds|`` bound does not decide whether it is returned.
+        ``|d kappa / ds|`` bound does not decide whether it is returned. A path equal to
+        one considered before (e.g. a fillet whose corner chains needed no merging) is
+        not verified again: it was not returned then, so ``None``; nor is one no shorter
+        than a candidate within all bounds (it cannot be the best).
         """
-        cand = SmoothedPath(path, method, check_path(path, self.free), margin, poly)
+        if any(not self.score(c)[0] and c.check.length_m <= path.length_m
+               for c in self.found):
+            return None
+        key = (method, margin, _fingerprint(path))
+        if key in self._seen:
+            return None
+        self._seen.add(key)
+        self.work.spend(_VERIFY_EVALUATIONS_PER_M * path.length_m)
+        # a path leaving the free space is rejected: its curvature is not measured
+        cand = SmoothedPath(path, method, check_path(path, self.free,
+                                                     curvature_outside=False), margin, poly)
         logger.debug("smoothing %s margin %.4g: free=%s kappa=%.3g length=%.4f", method,
                      margin, cand.check.collision_free, cand.check.max_curvature_per_m,
                      cand.check.length_m)
@@ -194,19 +238,38 @@ def _circle_repair(pts: np.ndarray, candidates: _Candidates, max_curvature_per_m
     the radii are tried again.
     """
     rate = candidates.max_curvature_rate_per_m2 / _RATE_FACTOR
+    budget = WorkBudget(min(candidates.work.evaluations,
+                            _CIRCLE_BUDGET_EVALUATIONS if start_heading_rad is None
+                            else _HEADING_BUDGET_EVALUATIONS))
+    try:
+        return _radii(pts, candidates, max_curvature_per_m, start_heading_rad, replan,
+                      budget, rate)
+    finally:
+        candidates.work.spend(budget.spent)
+
+
+def _radii(pts: np.ndarray, candidates: _Candidates, max_curvature_per_m: float,
+           start_heading_rad: float | None, replan: Replan | None, budget: WorkBudget,
+           rate: float) -> SmoothedPath | None:
+    """The radius loop of :func:`_circle_repair` within ``budget``."""
 
     def plain(radius: float) -> tuple[ArcLengthPath, np.ndarray] | None:
         path = tangent_circle_path(pts, radius, start_heading_rad=start_heading_rad,
-                                   max_curvature_rate_per_m2=rate)
+                                   max_curvature_rate_per_m2=rate, budget=budget)
         return None if path is None else (path, pts)
 
     builders: list[Callable[[float], tuple[ArcLengthPath, np.ndarray] | None]] = [plain]
     if start_heading_rad is not None and replan is not None:
         heading, again = start_heading_rad, replan
         builders.append(lambda radius: replanned_lead_in_path(
-            pts, radius, heading, lambda p: again(0.0, p), max_curvature_rate_per_m2=rate))
+            pts, radius, heading, lambda p: again(0.0, p), max_curvature_rate_per_m2=rate,
+            budget=budget))
     for build in builders:
         for factor in _CIRCLE_RADIUS_FACTORS:
+            if budget.exhausted:
+                logger.info("smoothing: the tangent-circle repair's optimiser budget (%.0f "
+                            "evaluations) is spent; the margin re-plans next", budget.spent)
+                return None
             built = build(factor / max_curvature_per_m)
             if built is None:
                 continue
@@ -231,6 +294,10 @@ def _margin_repair(candidates: _Candidates, replan: Replan, margins_m: tuple[flo
     ``|d kappa / ds|`` [1/m^2] (``inf``: arcs, curvature steps).
     """
     for margin in margins_m:
+        if candidates.work.exhausted and candidates.found:
+            logger.info("smoothing: the query's work budget is spent; margins from %.4g m "
+                        "not tried", margin)
+            return False
         first = replan(margin, start)
         if first is None:
             continue
@@ -243,13 +310,16 @@ def _margin_repair(candidates: _Candidates, replan: Replan, margins_m: tuple[flo
             if start_heading_rad is not None:
                 poly = _aim_lead_in(first, start_heading_rad, lead,
                                     lambda p, m=margin: replan(m, p), reverse, rate=rate)
-            for merge_radius in (min_radius_m, 0.0):  # with and without merged chains
+            merges = start_heading_rad is not None or merges_chains(poly, min_radius_m)
+            # with and without merged chains (the same fillet when nothing merges)
+            for merge_radius in (min_radius_m, 0.0) if merges else (min_radius_m,):
                 try:
                     path = fillet_path(poly, margin, start_heading_rad, lead,
                                        reverse_turn=reverse, min_radius_m=merge_radius,
                                        max_curvature_rate_per_m2=rate)
                 except GeometryError:
                     continue
+                candidates.work.spend(_FILLET_EVALUATIONS_PER_M * path.length_m)
                 if candidates.consider(path, "fillet", margin, clean_polyline(poly)):
                     return True
     return False
@@ -309,7 +379,22 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
     ------
     GeometryError
         If the polyline has fewer than 2 distinct points.
+
+    Notes
+    -----
+    BLAS runs on one thread during the call: SLSQP's LAPACK calls are tiny, and a
+    thread pool on a busy machine made them up to 100x slower.
     """
+    with threadpool_limits(1, user_api="blas"):
+        return _smooth(polyline, free, replan, start_heading_rad, max_curvature_per_m,
+                       margins_m, max_length_ratio, max_curvature_rate_per_m2)
+
+
+def _smooth(polyline: np.ndarray, free: FreeSpace, replan: Replan | None,
+            start_heading_rad: float | None, max_curvature_per_m: float,
+            margins_m: tuple[float, ...] | None, max_length_ratio: float,
+            max_curvature_rate_per_m2: float) -> SmoothedPath:
+    """The body of :func:`smooth` (same parameters and result)."""
     pts = clean_polyline(polyline)
     if len(pts) < 2:
         raise GeometryError("smoothing: the path has fewer than 2 distinct points")
@@ -318,8 +403,11 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
     poly_length = float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
     # a local repair this close to the polyline is taken without trying the re-plans
     near_length = (1.0 + _NEAR_FRACTION * (max_length_ratio - 1.0)) * poly_length
+    work = WorkBudget(_MARGIN_BUDGET_EVALUATIONS + (_CIRCLE_BUDGET_EVALUATIONS
+                                                    if start_heading_rad is None
+                                                    else _HEADING_BUDGET_EVALUATIONS))
     candidates = _Candidates(free, max_curvature_per_m, max_length_ratio * poly_length,
-                             max_curvature_rate_per_m2)
+                             max_curvature_rate_per_m2, work)
     done = candidates.consider(cubic_spline(pts, start_heading_rad), "cubic", 0.0, pts,
                                rate_bound=False)
     if done:
