@@ -64,6 +64,9 @@ def test_the_page_has_every_section_and_none_is_missing(run_out):
     assert 'class="missing"' not in page
     for src in re.findall(r'<img src="([^"]+)"', page):
         assert (out / src).is_file(), src
+        assert src.endswith(".png") and not src.startswith(("/", "http"))  # local, relative
+    assert not re.search(r'(src|href)="(https?:)?//', page)  # no network resource
+    assert "<style>" in page and "<link" not in page  # inline CSS
 
 
 def _analysis(out: Path, stage: str) -> dict:
