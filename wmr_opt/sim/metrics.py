@@ -69,7 +69,11 @@ def _unless_diverged(value: Callable[[Accs], np.ndarray]) -> Callable[[Accs, flo
 
 
 def _per_live_second(count: str) -> Callable[[Accs, float], np.ndarray]:
-    return lambda a, dt: a[count] / (a["count_all"] * dt)
+    def rate(a: Accs, dt: float) -> np.ndarray:
+        with np.errstate(over="ignore", divide="ignore"):  # inf is the honest rate there
+            return a[count] / (a["count_all"] * dt)
+
+    return rate
 
 
 def _arrived_at(a: Accs, dt: float) -> np.ndarray:
