@@ -222,6 +222,147 @@ def ekf_camera_update() -> ca.Function:
     return ca.Function("ekf_camera_update", [z, p, pose, rpos, rhead, gate], [z_new, p_new])
 
 
+# Stochastic cloning (docs/camera_loop.md, "Prediction over the latency"): a frame in
+# flight keeps a clone ``c = (x, y, phi)`` of the filter's pose at its exposure, the clone's
+# covariance ``Pe`` (3 x 3, 6 stored entries, :data:`P3_INDEX`), its cross-covariance with
+# the running state ``C = Cov(z, c)`` (5 x 3, row-major) and, with every later frame in
+# flight, ``D = Cov(c_f, c_g)`` (3 x 3, row-major). Every filter period the clones follow
+# the running filter's covariance step and encoder update; at the frame's arrival the
+# running state is corrected with the clone's innovation and the later clones with it.
+
+#: ``(row, column)`` of each stored entry of a clone's 3 x 3 covariance.
+P3_INDEX = tuple((i, j) for i in range(3) for j in range(i, 3))
+
+
+def _sym(p: ca.SX, n: int) -> ca.SX:
+    m = ca.SX.zeros(n, n)
+    entries = [(r, c) for r in range(n) for c in range(r, n)]
+    for k, (i, j) in enumerate(entries):
+        m[i, j] = p[k]
+        m[j, i] = p[k]
+    return m
+
+
+def _pack(m: ca.SX, n: int) -> ca.SX:
+    return ca.vertcat(*[0.5 * (m[i, j] + m[j, i]) for i in range(n) for j in range(i, n)])
+
+
+def _rows(v: ca.SX, rows: int, cols: int) -> ca.SX:
+    """A row-major ``rows x cols`` matrix of a vector."""
+    return ca.reshape(v, cols, rows).T
+
+
+def _flat(m: ca.SX) -> ca.SX:
+    return ca.reshape(m.T, m.numel(), 1)
+
+
+@cache
+def ekf_encoder_terms() -> ca.Function:
+    """What the clones take from one encoder update of the running filter.
+
+    ``(a[5], K[10], Sinv[3], nu[2]) = T(z[5], P[15], meas[2], var[2], gate, h)`` at the
+    filter's mean ``z`` and covariance ``P`` after its covariance step over ``h`` [s]:
+    ``a`` the non-trivial entries ``A02, A03, A12, A13, A24`` of ``A - I``
+    (:func:`ekf_covariance_step`), ``K`` the encoder gain (5 x 2, row-major, times
+    ``gate``), ``Sinv`` the inverse innovation covariance (2 x 2 packed, times ``gate``),
+    ``nu`` the innovation ``meas - (v, w)``.
+    """
+    z, p, meas = ca.SX.sym("z", 5), ca.SX.sym("P", N_P), ca.SX.sym("meas", 2)
+    var, gate, h = ca.SX.sym("var", 2), ca.SX.sym("gate"), ca.SX.sym("h")
+    jac = ca.jacobian(nominal_rhs(z, ca.SX.zeros(2), ca.DM.ones(2)), z)
+    a = h * ca.vertcat(jac[0, 2], jac[0, 3], jac[1, 2], jac[1, 3], jac[2, 4])
+    pf = _full(p)
+    s = pf[3:5, 3:5] + ca.diag(var)
+    sinv = ca.inv(s)
+    gain = pf[:, 3:5] @ sinv
+    return ca.Function("ekf_encoder_terms", [z, p, meas, var, gate, h],
+                       [a, gate * _flat(gain), gate * _pack(sinv, 2), meas - z[3:5]])
+
+
+@cache
+def clone_encoder_step() -> ca.Function:
+    """A clone through the running filter's covariance step and encoder update.
+
+    ``(C+[15], c+[3], Pe+[6]) = S(C[15], c[3], Pe[6], a[5], K[10], Sinv[3], nu[2])``
+    (:func:`ekf_encoder_terms`): ``C+ = (I - K H_e) A C``, and with ``E = H_e C``
+    (rows v, w of ``C``), ``c+ = c + E^T Sinv nu``, ``Pe+ = Pe - E^T Sinv E``.
+    """
+    cc, c, pe = ca.SX.sym("C", 15), ca.SX.sym("c", 3), ca.SX.sym("Pe", 6)
+    a, k, sinv, nu = (ca.SX.sym("a", 5), ca.SX.sym("K", 10), ca.SX.sym("Sinv", 3),
+                      ca.SX.sym("nu", 2))
+    cm = _rows(cc, 5, 3)
+    am = ca.SX.eye(5)
+    for (i, j), v in zip(((0, 2), (0, 3), (1, 2), (1, 3), (2, 4)), ca.vertsplit(a),
+                         strict=True):
+        am[i, j] = v
+    e = cm[3:5, :]
+    si = _sym(sinv, 2)
+    c_new = (am @ cm) - _rows(k, 5, 2) @ e
+    return ca.Function("clone_encoder_step", [cc, c, pe, a, k, sinv, nu],
+                       [_flat(c_new), c + e.T @ (si @ nu), _pack(_sym(pe, 3) - e.T @ si @ e, 3)])
+
+
+@cache
+def clone_encoder_pair() -> ca.Function:
+    """``D+ = D - E_f^T Sinv E_g``: two clones' covariance through an encoder update.
+
+    ``D+[9] = P(D[9], C_f[15], C_g[15], Sinv[3])``, ``E = H_e C`` before the update.
+    """
+    d, cf, cg, sinv = (ca.SX.sym("D", 9), ca.SX.sym("Cf", 15), ca.SX.sym("Cg", 15),
+                       ca.SX.sym("Sinv", 3))
+    ef, eg = _rows(cf, 5, 3)[3:5, :], _rows(cg, 5, 3)[3:5, :]
+    return ca.Function("clone_encoder_pair", [d, cf, cg, sinv],
+                       [_flat(_rows(d, 3, 3) - ef.T @ _sym(sinv, 2) @ eg)])
+
+
+@cache
+def clone_camera_update() -> ca.Function:
+    """The running filter corrected with a frame fused at its exposure, through its clone.
+
+    ``(z+[5], P+[15], Kz[15], Sinv[6], nu[3]) = U(z, P, C, c, Pe, pose[3], rpos[3], rhead)``:
+    ``nu = pose - c`` (heading wrapped to (-pi, pi]), ``S = Pe + R``, ``Kz = C S^-1``,
+    ``z+ = z + Kz nu``, ``P+ = P - Kz C^T``; ``Kz``, ``S^-1`` (packed) and ``nu`` are
+    what the later clones take (:func:`clone_camera_later`).
+    """
+    z, p, cc = ca.SX.sym("z", 5), ca.SX.sym("P", N_P), ca.SX.sym("C", 15)
+    c, pe, pose = ca.SX.sym("c", 3), ca.SX.sym("Pe", 6), ca.SX.sym("pose", 3)
+    rpos, rhead = ca.SX.sym("rpos", 3), ca.SX.sym("rhead")
+    nu = ca.vertcat(pose[0] - c[0], pose[1] - c[1], wrap_angle(pose[2] - c[2]))
+    r = ca.SX.zeros(3, 3)
+    r[0, 0], r[0, 1], r[1, 0], r[1, 1], r[2, 2] = rpos[0], rpos[1], rpos[1], rpos[2], rhead
+    sinv = ca.inv(_sym(pe, 3) + r)
+    cm = _rows(cc, 5, 3)
+    kz = cm @ sinv
+    return ca.Function("clone_camera_update", [z, p, cc, c, pe, pose, rpos, rhead],
+                       [z + kz @ nu, _packed(_full(p) - kz @ cm.T), _flat(kz),
+                        _pack(sinv, 3), nu])
+
+
+@cache
+def clone_camera_later() -> ca.Function:
+    """A later clone corrected with an arriving frame.
+
+    ``(c+, Pe+, C+) = L(c, Pe, C, D, Kz, Sinv, nu)``, ``D = Cov(c_f, c_g)``:
+    ``c+ = c + D^T Sinv nu``, ``Pe+ = Pe - D^T Sinv D``, ``C+ = C - Kz D``.
+    """
+    c, pe, cc, d = ca.SX.sym("c", 3), ca.SX.sym("Pe", 6), ca.SX.sym("C", 15), ca.SX.sym("D", 9)
+    kz, sinv, nu = ca.SX.sym("Kz", 15), ca.SX.sym("Sinv", 6), ca.SX.sym("nu", 3)
+    dm, si = _rows(d, 3, 3), _sym(sinv, 3)
+    return ca.Function("clone_camera_later", [c, pe, cc, d, kz, sinv, nu],
+                       [c + dm.T @ (si @ nu), _pack(_sym(pe, 3) - dm.T @ si @ dm, 3),
+                        _flat(_rows(cc, 5, 3) - _rows(kz, 5, 3) @ dm)])
+
+
+@cache
+def clone_camera_pair() -> ca.Function:
+    """Two later clones' covariance after a frame: ``D_gh+ = D_gh - D_fg^T Sinv D_fh``."""
+    dgh, dfg, dfh, sinv = (ca.SX.sym("Dgh", 9), ca.SX.sym("Dfg", 9), ca.SX.sym("Dfh", 9),
+                           ca.SX.sym("Sinv", 6))
+    return ca.Function("clone_camera_pair", [dgh, dfg, dfh, sinv],
+                       [_flat(_rows(dgh, 3, 3)
+                              - _rows(dfg, 3, 3).T @ _sym(sinv, 3) @ _rows(dfh, 3, 3))])
+
+
 @cache
 def ekf_initial() -> ca.Function:
     """The EKF's state and covariance at its first camera pose.

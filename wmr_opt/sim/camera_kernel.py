@@ -27,22 +27,22 @@ from __future__ import annotations
 import ctypes
 from functools import cache
 
-import casadi as ca
-
 from wmr_opt.control.estimator import (
     N_P,
     differentiated_state,
     ekf_camera_update,
     ekf_covariance_step,
+    ekf_encoder_terms,
     ekf_encoder_update,
     ekf_initial,
     estimate_errors,
     nominal_step,
 )
 from wmr_opt.control.smc import CONTROLLER_PARAM_NAMES, REFERENCE_NAMES, control_law
+from wmr_opt.sim import camera_clones as clones
+from wmr_opt.sim import camera_layout as layout
 from wmr_opt.sim.accumulators import ACCUMULATORS, SIGNAL_NAMES, accumulator_names, emit_update
 from wmr_opt.sim.accumulators import updated as updated_rows
-from wmr_opt.sim.codegen import emit
 from wmr_opt.sim.kernel import (
     LAW_OUTPUTS,
     SUBSTEP_CALL,
@@ -65,66 +65,25 @@ OPTION_NAMES = (
     "enc_var_v", "enc_var_w", "grid_x0_m", "grid_y0_m", "grid_dx_m", "grid_dy_m", "grid_nx",
     "grid_ny", "frame_slots", "tick_slots", "filter_period")
 
-#: Per-sample rows of the work array before the two rings.
-STATE_ROWS = (*(f"z{j}" for j in range(5)), *(f"P{j}" for j in range(N_P)),
-              *(f"zr{j}" for j in range(5)), *(f"Pr{j}" for j in range(N_P)), "rinit",
-              "lag_init", "has_est", "est_row", *(f"et{j}" for j in range(5)),
-              "pv0", "pv1", "pv2", "pv_tick", "has_prev", "thR", "thL",
-              "v_last", "w_last", "err", "has", "zero")
-#: Entries per frame slot: measured pose (3), true state (5), lost flag, then the EKF's
-#: state (5), covariance (15) and initialised flag at the frame's exposure (the snapshot a
-#: late frame is fused into, with ``predict``).
-FRAME_WIDTH = 9 + 5 + N_P + 1
-_SNAP = 9
+#: Per-sample rows of the work array before the rings (:mod:`.camera_layout`).
+STATE_ROWS = layout.STATE_ROWS
+#: Entries per frame slot (:mod:`.camera_layout`).
+FRAME_WIDTH = layout.FRAME_WIDTH
 #: Entries per tick slot: u1, u2 applied over the tick, the encoders' counts at its end.
-TICK_WIDTH = 4
+TICK_WIDTH = layout.TICK_WIDTH
+work_rows = layout.work_rows
+_w, _ws, _frame, _tick = layout.w, layout.ws, layout.frame, layout.tick
+_block, _dense = layout.block, layout.dense
 
 
-def work_rows(frame_slots: int, tick_slots: int) -> int:
-    """Rows of the per-sample work array for the given ring sizes."""
-    return len(STATE_ROWS) + FRAME_WIDTH * frame_slots + TICK_WIDTH * tick_slots
-
-
-def _w(name: str) -> str:
-    return f"work[{STATE_ROWS.index(name)} * n + i]"
-
-
-def _ws(prefix: str, count: int) -> list[str]:
-    return [_w(f"{prefix}{j}") for j in range(count)]
-
-
-def _frame(c: int) -> str:
-    return f"work[(FR + slot_f * {FRAME_WIDTH} + {c}) * n + i]"
-
-
-def _tick(c: int, slot: str) -> str:
-    return f"work[(TR + ({slot}) * {TICK_WIDTH} + {c}) * n + i]"
-
-
-def _soa(name: str, rows: int) -> list[str]:
-    return [f"{name}[{j} * n + i]" for j in range(rows)]
-
-
-def _block(fn: ca.Function, inputs: list[list[str]], outputs: list[list[str]], prefix: str
-           ) -> str:
-    """One CasADi function as a braced C block (its temporaries stay local)."""
-    body = "\n".join(emit(fn, inputs, outputs, "c", prefix, ssa=True))
-    return "{\n" + body + "\n}"
-
-
-def _dense(fn: ca.Function) -> ca.Function:
-    """The function with dense outputs (the emitter maps one target per nonzero)."""
-    ins = [ca.SX.sym(fn.name_in(k), fn.sparsity_in(k)) for k in range(fn.n_in())]
-    outs = [ca.densify(o) for o in fn.call(ins)]
-    return ca.Function(fn.name(), ins, outs)
-
-
-def _propagate(z: str, p: str, slot: str, mask: str, prefix: str, full: bool) -> str:
+def _propagate(z: str, p: str, slot: str, mask: str, prefix: str, full: bool,
+               terms: bool = False) -> str:
     """C: carry the EKF ``z``/``P`` rows one tick with the inputs of tick ``slot``.
 
     The mean by the nominal model every tick; with ``full`` (a filter tick) also the
     covariance over the filter period and the encoder update with the count increments
-    over it (from ``filter_period`` ticks before tick ``slot``).
+    over it (from ``filter_period`` ticks before tick ``slot``); with ``terms`` also what
+    the clones of the frames in flight take from that update (rows ``ga`` .. ``gn``).
     """
     zin, pin = _ws(z, 5), _ws(p, N_P)
     zt = [f"{prefix}z{j}" for j in range(5)]
@@ -147,7 +106,11 @@ def _propagate(z: str, p: str, slot: str, mask: str, prefix: str, full: bool) ->
     decl = "double " + ", ".join(zt + pt + tmp[0] + tmp[1]) + ";"
     store = [f"{t} = ({mask}) ? {v} : {t};" for t, v in zip(zin + pin, tmp[0] + tmp[1],
                                                          strict=True)]
-    return "\n".join([decl, mean, cov, enc, *store])
+    gains = [_block(_dense(ekf_encoder_terms()),
+                    [zt, pt, meas, ["enc_var_v", "enc_var_w"], ["enc_gate"], ["filter_h"]],
+                    [_ws("ga", 5), _ws("gk", 10), _ws("gs", 3), _ws("gn", 2)], prefix + "g")
+             ] if terms else []
+    return "\n".join([decl, mean, cov, enc, *gains, *store])
 
 
 def _nominal(z: str, slot: str, mask: str, prefix: str) -> str:
@@ -183,37 +146,30 @@ def _camera_fuse(z: str, p: str, init_flag: str, prefix: str) -> str:
     return "\n".join([decl, upd, ini, *store])
 
 
-def _snapshot_rows() -> list[str]:
-    return [_frame(_SNAP + j) for j in range(5 + N_P + 1)]
+def _init_first() -> str:
+    """C: the replay buffer = the filter's start at frame ``slot_f`` where it starts now.
+
+    Where the frame is not lost and the filter has not started (``rinit``); ``any_init``
+    tells the kernel whether any lane replays.
+    """
+    pose = [_frame(0), _frame(1), _frame(2)]
+    zi, pi = [f"fi_z{j}" for j in range(5)], [f"fi_p{j}" for j in range(N_P)]
+    ini = _block(_dense(ekf_initial()),
+                 [pose, ["ekf_pos_var", "0.0", "ekf_pos_var"], ["ekf_head_var"],
+                  ["prior_v", "prior_w"]], [zi, pi], "fia")
+    rows = _ws("zr", 5) + _ws("Pr", N_P)
+    return "\n".join([
+        "double " + ", ".join(zi + pi) + ";", ini,
+        *(f"{t} = {v};" for t, v in zip(rows, zi + pi, strict=True)),
+        f"{_w('rinit')} = ({_frame(8)} < 0.5 && {_w('has_est')} < 0.5) ? 1.0 : 0.0;",
+        f"any_init = fmax(any_init, {_w('rinit')});"])
 
 
-def _take_snapshot() -> str:
-    """C: the current EKF state, covariance and flag into frame ``slot_f``'s snapshot."""
-    src = _ws("z", 5) + _ws("P", N_P) + [_w("has_est")]
-    return "\n".join(f"{t} = {v};" for t, v in zip(_snapshot_rows(), src, strict=True))
-
-
-def _refresh_snapshot() -> str:
-    """C: the replayed state into snapshot ``slot_s`` (lanes whose arriving frame counts)."""
-    dst = [r.replace("slot_f", "slot_s") for r in _snapshot_rows()]
-    src = _ws("zr", 5) + _ws("Pr", N_P) + [_w("rinit")]
-    return "\n".join(f"{t} = (lost_now[i] > 0.5) ? {t} : {v};"
-                      for t, v in zip(dst, src, strict=True))
-
-
-def _restore_and_fuse() -> str:
-    """C: the replay buffer = frame ``slot_f``'s snapshot with the frame fused into it."""
-    snap = _snapshot_rows()
-    rows = _ws("zr", 5) + _ws("Pr", N_P) + [_w("rinit")]
-    lines = [f"{t} = {v};" for t, v in zip(rows, snap, strict=True)]
-    return "\n".join(lines) + "\n" + _camera_fuse("zr", "Pr", "rinit", "rf_")
-
-
-def _adopt_replay() -> str:
-    """C: the current EKF state = the replayed one, where the arriving frame counts."""
-    src = _ws("zr", 5) + _ws("Pr", N_P) + [_w("rinit")]
+def _adopt_first() -> str:
+    """C: the running filter = the replayed start, where the filter started now."""
+    src = _ws("zr", 5) + _ws("Pr", N_P) + ["1.0"]
     dst = _ws("z", 5) + _ws("P", N_P) + [_w("has_est")]
-    return "\n".join(f"{t} = ({_frame(8)} > 0.5) ? {t} : {v};"
+    return "\n".join(f"{t} = ({_w('rinit')} > 0.5) ? {v} : {t};"
                       for t, v in zip(dst, src, strict=True))
 
 
@@ -300,6 +256,7 @@ void wmr_simulate_camera(int64_t n, int64_t n_periods, int64_t n_sub, double h,
     const int64_t n_frames_slots = (int64_t)opt[26], n_tick_slots = (int64_t)opt[27];
     const int64_t FR = ${state_rows};
     const int64_t TR = FR + ${frame_width} * n_frames_slots;
+    const int64_t DR = TR + ${tick_width} * n_tick_slots;
     const double enc_gate = (cpr > 0.5) ? 1.0 : 0.0;
     const int64_t filter_period = (int64_t)opt[28];
     const double filter_h = (double)filter_period * dt;
@@ -309,6 +266,8 @@ void wmr_simulate_camera(int64_t n, int64_t n_periods, int64_t n_sub, double h,
     /* without prediction the ideal/differentiate estimate describes its exposure time */
     const int old_est = (!ekf && !pred);
     int64_t shared_row = 0;
+    /* the frames in flight (exposed, not yet arrived): next_arr .. last_exp */
+    int64_t next_arr = 0, last_exp = -1;
     for (int64_t i = 0; i < n; i++) {
         ${v_last} = q[3 * n + i];
         ${w_last} = q[4 * n + i];
@@ -329,7 +288,30 @@ void wmr_simulate_camera(int64_t n, int64_t n_periods, int64_t n_sub, double h,
             ${tick_v} = cr;  /* cumulative counts: increments over any period */
             ${tick_w} = cl;
         }
-        if (k > 0 && ekf && k % filter_period == 0) {
+        if (k > 0 && ekf && pred && k % filter_period == 0) {
+            #pragma omp simd
+            for (int64_t i = 0; i < n; i++) {
+                ${propagate_now_terms}
+            }
+            /* the clones of the frames in flight follow the update: pairs first (they
+               read the clones' cross-covariances before their own update) */
+            for (int64_t fa = next_arr; fa <= last_exp; fa++) {
+                for (int64_t fb = fa + 1; fb <= last_exp; fb++) {
+                    const int64_t sa = fa % n_frames_slots, sb = fb % n_frames_slots;
+                    #pragma omp simd
+                    for (int64_t i = 0; i < n; i++) {
+                        ${encoder_pair}
+                    }
+                }
+            }
+            for (int64_t fa = next_arr; fa <= last_exp; fa++) {
+                const int64_t sa = fa % n_frames_slots;
+                #pragma omp simd
+                for (int64_t i = 0; i < n; i++) {
+                    ${encoder_step}
+                }
+            }
+        } else if (k > 0 && ekf && k % filter_period == 0) {
             #pragma omp simd
             for (int64_t i = 0; i < n; i++) {
                 ${propagate_now}
@@ -388,9 +370,17 @@ void wmr_simulate_camera(int64_t n, int64_t n_periods, int64_t n_sub, double h,
             if (ekf && pred) {
                 #pragma omp simd
                 for (int64_t i = 0; i < n; i++) {
-                    ${take_snapshot}
+                    ${take_clone}
+                }
+                for (int64_t fa = next_arr; fa < f_exp; fa++) {
+                    const int64_t sa = fa % n_frames_slots;
+                    #pragma omp simd
+                    for (int64_t i = 0; i < n; i++) {
+                        ${take_pair}
+                    }
                 }
             }
+            last_exp = f_exp;
         }
         /* 3. a frame arrives */
         if (f_arr >= 0) {
@@ -398,14 +388,36 @@ void wmr_simulate_camera(int64_t n, int64_t n_periods, int64_t n_sub, double h,
             const double e_tick = (double)e_arr;
             shared_row = e_arr;
             if (ekf && pred) {
-                /* fuse the frame into the state at its exposure, then replay to now,
-                   refreshing the snapshots of later frames on the way */
+                /* fuse the frame at its exposure through its clone, then correct the
+                   clones of the later frames in flight with it */
                 #pragma omp simd
                 for (int64_t i = 0; i < n; i++) {
-                    ${restore_and_fuse}
+                    ${camera_update}
                 }
-                const double *lost_now = work + (FR + slot_f * ${frame_width} + 8) * n;
-                for (int64_t j = e_arr + 1; j <= k; j++) {
+                for (int64_t fa = f_arr + 1; fa <= last_exp; fa++) {
+                    for (int64_t fb = fa + 1; fb <= last_exp; fb++) {
+                        const int64_t sa = fa % n_frames_slots, sb = fb % n_frames_slots;
+                        #pragma omp simd
+                        for (int64_t i = 0; i < n; i++) {
+                            ${camera_pair}
+                        }
+                    }
+                }
+                for (int64_t fa = f_arr + 1; fa <= last_exp; fa++) {
+                    const int64_t sa = fa % n_frames_slots;
+                    #pragma omp simd
+                    for (int64_t i = 0; i < n; i++) {
+                        ${camera_later}
+                    }
+                }
+                /* a lane whose filter starts with this frame: started at the exposure and
+                   replayed to now (once per run; skipped when no lane starts) */
+                double any_init = 0.0;
+                #pragma omp simd reduction(max:any_init)
+                for (int64_t i = 0; i < n; i++) {
+                    ${init_first}
+                }
+                for (int64_t j = e_arr + 1; j <= k && any_init > 0.5; j++) {
                     const int64_t slot_j = j % n_tick_slots;
                     if (j % filter_period == 0) {
                         #pragma omp simd
@@ -418,19 +430,14 @@ void wmr_simulate_camera(int64_t n, int64_t n_periods, int64_t n_sub, double h,
                             ${propagate_replay_mean}
                         }
                     }
-                    const int64_t f_j = (int64_t)sched[3 * j];
-                    if (f_j >= 0) {
-                        const int64_t slot_s = f_j % n_frames_slots;
-                        #pragma omp simd
-                        for (int64_t i = 0; i < n; i++) {
-                            ${refresh_snapshot}
-                        }
+                }
+                if (any_init > 0.5) {
+                    #pragma omp simd
+                    for (int64_t i = 0; i < n; i++) {
+                        ${adopt_first}
                     }
                 }
-                #pragma omp simd
-                for (int64_t i = 0; i < n; i++) {
-                    ${adopt_replay}
-                }
+                next_arr = f_arr + 1;
             } else if (ekf) {
                 #pragma omp simd
                 for (int64_t i = 0; i < n; i++) {
@@ -549,8 +556,15 @@ def c_source(accel_estimate: str, blend: bool = True, arrival: bool = True) -> s
         "propagate_now_mean": _propagate("z", "P", "slot_k", f"{_w('has_est')} > 0.5", "pm_",
                                          False),
         "nominal_now": _nominal("z", "slot_k", f"{_w('has_est')} > 0.5", "nn_"),
-        "restore_and_fuse": _restore_and_fuse(), "take_snapshot": _take_snapshot(),
-        "refresh_snapshot": _refresh_snapshot(), "adopt_replay": _adopt_replay(),
+        "propagate_now_terms": _propagate("z", "P", "slot_k", f"{_w('has_est')} > 0.5", "pt_",
+                                          True, True),
+        "encoder_pair": clones.encoder_pair(), "encoder_step": clones.encoder_step(),
+        "take_clone": clones.take_clone(), "take_pair": clones.take_pair(),
+        "camera_update": clones.camera_update(["ekf_pos_var", "0.0", "ekf_pos_var"],
+                                              "ekf_head_var"),
+        "camera_pair": clones.camera_pair(), "camera_later": clones.camera_later(),
+        "init_first": _init_first(), "adopt_first": _adopt_first(),
+        "tick_width": TICK_WIDTH,
         "propagate_replay": _propagate("zr", "Pr", "slot_j", f"{_w('rinit')} > 0.5", "pr_",
                                        True),
         "propagate_replay_mean": _propagate("zr", "Pr", "slot_j", f"{_w('rinit')} > 0.5",
