@@ -157,3 +157,32 @@ def test_a_noise_map_beyond_the_cameras_view_is_said(caplog):
         loop = sc.camera_loop()
     assert 0.0 < loop.grid.in_view < 0.2  # the paper camera sees 0.26 m x 0.21 m of 1.9 m
     assert "images only" in caplog.text and loop.description()["noise_map_in_view"] < 0.2
+
+
+#: The EKF with prediction of the fixed-lag replay it replaced (commit 7781ca5), on the
+#: loop below: mean over its 64 samples of the estimate's position RMS [mm], heading RMS
+#: [mrad] and speed RMS [mm/s], by (frame drop probability, latency [s]).
+_REPLAY_ESTIMATE = {(0.0, 0.06): (0.6351, 3.6282, 13.830), (0.0, 0.1): (0.6715, 3.7088, 13.879),
+                    (0.2, 0.06): (0.6918, 3.8461, 13.859), (0.2, 0.1): (0.7300, 3.9289, 13.851)}
+
+
+@pytest.mark.parametrize("drop, latency_s", sorted(_REPLAY_ESTIMATE))
+def test_the_clones_estimate_within_one_percent_of_the_replay(drop, latency_s):
+    """The certification's loop (30 Hz, 1.45 mm, 1 deg, 2000 counts, boundary layer): two
+    frames in flight at 60 ms, three at 100 ms; lost frames drop their clones."""
+    sc = _scenario(duration_s=10.0, count=64, layer=(0.02, 0.05))
+    sc = dataclasses.replace(
+        sc, simulation=dataclasses.replace(sc.simulation, rms_after_s=2.0),
+        controller=dataclasses.replace(sc.controller, wheel_torque_limit_Nm=20.0),
+        measurement=MeasurementModel(camera_rate_hz=30.0, latency_s=latency_s,
+                                     position_noise_mm=1.45, heading_noise_deg=1.0,
+                                     encoder_counts_per_rev=2000,
+                                     frame_drop_probability=drop),
+        estimator=EstimatorConfig(kind="ekf", predict=True))
+    m = sc.run(record=False).metrics
+    got = (1e3 * np.mean(m["estimate_position_rms_m"]),
+           1e3 * np.mean(m["estimate_heading_rms_rad"]),
+           1e3 * np.mean(m["estimate_speed_rms_mps"]))
+    for value, replay in zip(got, _REPLAY_ESTIMATE[(drop, latency_s)], strict=True):
+        assert value <= 1.01 * replay
+    assert not np.any(m["diverged"]) and np.all(m["max_error_m"] < 0.005)

@@ -15,10 +15,11 @@ Three estimators (docs/camera_loop.md):
 
 With ``predict = true`` the estimate is carried over the latency to the time the torque
 is applied: the frame's estimate is propagated with the nominal model and the torques
-already sent; the EKF fuses each frame at its exposure time and replays the buffered
-encoder increments and torques since. Without it the estimate describes the exposure time
-(``"ideal"``, ``"differentiate"``; the law then takes the reference at that time) or, for
-the EKF, a late frame is fused as if it were current.
+already sent; the EKF fuses each frame at its exposure time through a clone of its state
+kept since, with the encoder updates between (stochastic cloning). Without it the
+estimate describes the exposure time (``"ideal"``, ``"differentiate"``; the law then
+takes the reference at that time) or, for the EKF, a late frame is fused as if it were
+current.
 
 The filter's steps are CasADi functions here; the simulator's C kernel is generated from
 them (:mod:`wmr_opt.sim.kernel`). The covariance ``P`` is carried as its 15 upper-triangle

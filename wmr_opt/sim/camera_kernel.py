@@ -11,8 +11,8 @@ plant step generated from CasADi), with, at every control period (the kernel's t
    put in a ring of frames in flight (with the true state, and whether it is lost);
 3. at its arrival, the estimator takes it (docs/camera_loop.md): ``"ideal"`` the true
    state at the exposure, ``"differentiate"`` the pose with finite-difference speeds,
-   ``"ekf"`` a camera update; with ``predict``, at the exposure time, then replayed to now
-   over the buffered ticks;
+   ``"ekf"`` a camera update; with ``predict``, at the exposure time through the frame's
+   clone (:mod:`.camera_clones`);
 4. the law on the estimate (the reference at the estimate's time without ``predict``),
    the torque zero until a first frame has arrived; metrics as in the ideal loop, plus the
    estimate's errors against the truth at the time it describes;
