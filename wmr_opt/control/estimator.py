@@ -121,6 +121,25 @@ def _packed(m: ca.SX) -> ca.SX:
     return ca.vertcat(*[0.5 * (m[i, j] + m[j, i]) for i, j in P_INDEX])
 
 
+def _upper(m: ca.SX) -> ca.SX:
+    """The 15 stored entries of a matrix known to be symmetric (its upper triangle only)."""
+    return ca.vertcat(*[m[i, j] for i, j in P_INDEX])
+
+
+def _inv_sym(s: ca.SX) -> ca.SX:
+    """The inverse of a symmetric 2 x 2 or 3 x 3 matrix, by its adjugate."""
+    if s.shape == (2, 2):
+        a, b, d = s[0, 0], s[0, 1], s[1, 1]
+        r = 1.0 / (a * d - b * b)
+        return ca.vertcat(ca.horzcat(d * r, -b * r), ca.horzcat(-b * r, a * r))
+    a, b, c, d, e, f = s[0, 0], s[0, 1], s[0, 2], s[1, 1], s[1, 2], s[2, 2]
+    ca_, cb, cc = d * f - e * e, c * e - b * f, b * e - c * d
+    cd, ce, cf = a * f - c * c, b * c - a * e, a * d - b * b
+    r = 1.0 / (a * ca_ + b * cb + c * cc)
+    return ca.vertcat(ca.horzcat(ca_ * r, cb * r, cc * r), ca.horzcat(cb * r, cd * r, ce * r),
+                      ca.horzcat(cc * r, ce * r, cf * r))
+
+
 def nominal_rhs(z: ca.SX, u: ca.SX, beta_hat: ca.SX) -> ca.SX:
     """The nominal model ``dz/dt`` (reduced dynamics, no disturbance) [SI].
 
@@ -174,21 +193,22 @@ def ekf_covariance_step() -> ca.Function:
     a = ca.SX.eye(5) + h * ca.jacobian(nominal_rhs(z, u0, ca.DM.ones(2)), z)
     q = ca.diag(ca.vertcat(0, 0, 0, noise[0] ** 2 * h, noise[1] ** 2 * h))
     return ca.Function("ekf_covariance_step", [z, p, noise, h],
-                       [_packed(a @ _full(p) @ a.T + q)])
+                       [_upper(a @ _full(p) @ a.T + q)])
 
 
 def _update(z: ca.SX, p: ca.SX, rows: tuple[int, ...], innovation: ca.SX, r: ca.SX,
             gate: ca.SX) -> tuple[ca.SX, ca.SX]:
-    """Kalman measurement update of the states ``rows`` (measured directly)."""
+    """Kalman measurement update of the states ``rows`` (measured directly).
+
+    ``K = P H^T S^-1``, ``z+ = z + K innovation``, ``P+ = P - K (P H^T)^T`` (its upper
+    triangle only: the product is symmetric).
+    """
     pf = _full(p)
-    h = ca.SX.zeros(len(rows), 5)
-    for k, j in enumerate(rows):
-        h[k, j] = 1.0
-    s = h @ pf @ h.T + r
-    gain = pf @ h.T @ ca.inv(s)
+    ph = pf[:, list(rows)]
+    gain = ph @ _inv_sym(ph[list(rows), :] + r)
     z_new = z + gate * (gain @ innovation)
-    p_new = pf - gate * (gain @ h @ pf)
-    return z_new, _packed(p_new)
+    p_new = ca.vertcat(*[pf[i, j] - gate * ca.dot(gain[i, :], ph[j, :]) for i, j in P_INDEX])
+    return z_new, p_new
 
 
 @cache
@@ -273,8 +293,7 @@ def ekf_encoder_terms() -> ca.Function:
     jac = ca.jacobian(nominal_rhs(z, ca.SX.zeros(2), ca.DM.ones(2)), z)
     a = h * ca.vertcat(jac[0, 2], jac[0, 3], jac[1, 2], jac[1, 3], jac[2, 4])
     pf = _full(p)
-    s = pf[3:5, 3:5] + ca.diag(var)
-    sinv = ca.inv(s)
+    sinv = _inv_sym(pf[3:5, 3:5] + ca.diag(var))
     gain = pf[:, 3:5] @ sinv
     return ca.Function("ekf_encoder_terms", [z, p, meas, var, gate, h],
                        [a, gate * _flat(gain), gate * _pack(sinv, 2), meas - z[3:5]])
@@ -297,10 +316,11 @@ def clone_encoder_step() -> ca.Function:
                          strict=True):
         am[i, j] = v
     e = cm[3:5, :]
-    si = _sym(sinv, 2)
+    g = _sym(sinv, 2) @ e
     c_new = (am @ cm) - _rows(k, 5, 2) @ e
+    pe_new = ca.vertcat(*[pe[n] - ca.dot(e[:, i], g[:, j]) for n, (i, j) in enumerate(P3_INDEX)])
     return ca.Function("clone_encoder_step", [cc, c, pe, a, k, sinv, nu],
-                       [_flat(c_new), c + e.T @ (si @ nu), _pack(_sym(pe, 3) - e.T @ si @ e, 3)])
+                       [_flat(c_new), c + g.T @ nu, pe_new])
 
 
 @cache
@@ -331,12 +351,13 @@ def clone_camera_update() -> ca.Function:
     nu = ca.vertcat(pose[0] - c[0], pose[1] - c[1], wrap_angle(pose[2] - c[2]))
     r = ca.SX.zeros(3, 3)
     r[0, 0], r[0, 1], r[1, 0], r[1, 1], r[2, 2] = rpos[0], rpos[1], rpos[1], rpos[2], rhead
-    sinv = ca.inv(_sym(pe, 3) + r)
+    sinv = _inv_sym(_sym(pe, 3) + r)
     cm = _rows(cc, 5, 3)
     kz = cm @ sinv
+    pf = _full(p)
+    p_new = ca.vertcat(*[pf[i, j] - ca.dot(kz[i, :], cm[j, :]) for i, j in P_INDEX])
     return ca.Function("clone_camera_update", [z, p, cc, c, pe, pose, rpos, rhead],
-                       [z + kz @ nu, _packed(_full(p) - kz @ cm.T), _flat(kz),
-                        _pack(sinv, 3), nu])
+                       [z + kz @ nu, p_new, _flat(kz), _pack(sinv, 3), nu])
 
 
 @cache
@@ -348,10 +369,12 @@ def clone_camera_later() -> ca.Function:
     """
     c, pe, cc, d = ca.SX.sym("c", 3), ca.SX.sym("Pe", 6), ca.SX.sym("C", 15), ca.SX.sym("D", 9)
     kz, sinv, nu = ca.SX.sym("Kz", 15), ca.SX.sym("Sinv", 6), ca.SX.sym("nu", 3)
-    dm, si = _rows(d, 3, 3), _sym(sinv, 3)
+    dm = _rows(d, 3, 3)
+    g = _sym(sinv, 3) @ dm
+    pe_new = ca.vertcat(*[pe[n] - ca.dot(dm[:, i], g[:, j])
+                          for n, (i, j) in enumerate(P3_INDEX)])
     return ca.Function("clone_camera_later", [c, pe, cc, d, kz, sinv, nu],
-                       [c + dm.T @ (si @ nu), _pack(_sym(pe, 3) - dm.T @ si @ dm, 3),
-                        _flat(_rows(cc, 5, 3) - _rows(kz, 5, 3) @ dm)])
+                       [c + g.T @ nu, pe_new, _flat(_rows(cc, 5, 3) - _rows(kz, 5, 3) @ dm)])
 
 
 @cache

@@ -73,22 +73,24 @@ def take_pair() -> str:
 
 
 def encoder_pair() -> str:
-    """C: ``D(sa, sb)`` through the running filter's encoder update (both clones valid)."""
+    """C: ``D(sa, sb)`` through the running filter's encoder update.
+
+    Unmasked: a clone that is not valid (taken before its lane's filter started) has zero
+    covariances, which the update keeps at zero, and is never fused.
+    """
     d = pair("sa", "sb")
-    out = temps("ep", 9)
-    body = block(dense(clone_encoder_pair()), [d, _clone("sa")[2], _clone("sb")[2], _GAIN[2]],
-                 [out], "epa")
-    mask = f"{_clone('sa')[3]} > 0.5 && {_clone('sb')[3]} > 0.5"
-    return "\n".join(["double " + ", ".join(out) + ";", body, *masked_store(d, out, mask)])
+    return block(dense(clone_encoder_pair()), [d, _clone("sa")[2], _clone("sb")[2], _GAIN[2]],
+                 [d], "epa")
 
 
 def encoder_step() -> str:
-    """C: the clone of frame slot ``sa`` through the covariance step and encoder update."""
-    pose, cov, cross, valid = _clone("sa")
-    tc, tp, te = temps("es", 15), temps("ec", 3), temps("eq", 6)
-    body = block(dense(clone_encoder_step()), [cross, pose, cov, *_GAIN], [tc, tp, te], "esa")
-    return "\n".join(["double " + ", ".join(tc + tp + te) + ";", body,
-                      *masked_store(cross + pose + cov, tc + tp + te, f"{valid} > 0.5")])
+    """C: the clone of frame slot ``sa`` through the covariance step and encoder update.
+
+    Unmasked, as :func:`encoder_pair`.
+    """
+    pose, cov, cross, _valid = _clone("sa")
+    return block(dense(clone_encoder_step()), [cross, pose, cov, *_GAIN], [cross, pose, cov],
+                 "esa")
 
 
 def camera_update(pos_var: list[str], head_var: str) -> str:

@@ -271,6 +271,8 @@ void wmr_simulate_camera(int64_t n, int64_t n_periods, int64_t n_sub, double h,
     for (int64_t i = 0; i < n; i++) {
         ${v_last} = q[3 * n + i];
         ${w_last} = q[4 * n + i];
+        /* the wheel angles are integrated in counts: h/2 times counts per radian over r */
+        ${wheel_k} = 0.5 * h * count_scale / pl[2 * n + i];
     }
     for (int64_t k = 0; k < n_periods; k++) {
         const double t = t0 + (double)k * dt;
@@ -282,7 +284,7 @@ void wmr_simulate_camera(int64_t n, int64_t n_periods, int64_t n_sub, double h,
         /* 1. encoders, the tick's inputs, the running estimate carried one tick */
         #pragma omp simd
         for (int64_t i = 0; i < n; i++) {
-            const double cr = floor(${thR} * count_scale), cl = floor(${thL} * count_scale);
+            const double cr = floor(${thR}), cl = floor(${thL});
             ${tick_u1} = u[i];
             ${tick_u2} = u[n + i];
             ${tick_v} = cr;  /* cumulative counts: increments over any period */
@@ -513,18 +515,15 @@ ${tick_checks}
                 ${trace_body}
             }
         }
-        /* 5. the plant, then the wheel angles (trapezoid on the wheel speeds) */
+        /* 5. the plant, then the wheel angles in counts (trapezoid on the wheel speeds) */
         for (int64_t j = 0; j < n_sub; j++) {
             ${substep_call}
             #pragma omp simd
             for (int64_t i = 0; i < n; i++) {
-                const double r_w = pl[2 * n + i], b_w = pl[3 * n + i];
-                const double wr = (${v_last} + q[3 * n + i]
-                                   + b_w * (${w_last} + q[4 * n + i])) / r_w;
-                const double wl = (${v_last} + q[3 * n + i]
-                                   - b_w * (${w_last} + q[4 * n + i])) / r_w;
-                ${thR} += 0.5 * h * wr;
-                ${thL} += 0.5 * h * wl;
+                const double b_w = pl[3 * n + i], k_w = ${wheel_k};
+                const double sv = ${v_last} + q[3 * n + i], sw = ${w_last} + q[4 * n + i];
+                ${thR} += k_w * (sv + b_w * sw);
+                ${thL} += k_w * (sv - b_w * sw);
                 ${v_last} = q[3 * n + i];
                 ${w_last} = q[4 * n + i];
             }
@@ -549,7 +548,7 @@ def c_source(accel_estimate: str, blend: bool = True, arrival: bool = True) -> s
     fields = {
         "variant": control_law(accel_estimate, blend, arrival).name(),
         "state_rows": len(STATE_ROWS), "frame_width": FRAME_WIDTH, "n_ref": N_REF,
-        "thR": _w("thR"), "thL": _w("thL"),
+        "thR": _w("thR"), "thL": _w("thL"), "wheel_k": _w("wheel_k"),
         "tick_u1": _tick(0, "slot_k"), "tick_u2": _tick(1, "slot_k"),
         "tick_v": _tick(2, "slot_k"), "tick_w": _tick(3, "slot_k"),
         "propagate_now": _propagate("z", "P", "slot_k", f"{_w('has_est')} > 0.5", "pn_", True),

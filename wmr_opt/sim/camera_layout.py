@@ -26,7 +26,7 @@ STATE_ROWS = (*(f"z{j}" for j in range(5)), *(f"P{j}" for j in range(N_P)),
               *(f"ck{j}" for j in range(15)), *(f"cs{j}" for j in range(6)),
               *(f"cn{j}" for j in range(3)), "cm",
               "lag_init", "has_est", "est_row", *(f"et{j}" for j in range(5)),
-              "pv0", "pv1", "pv2", "pv_tick", "has_prev", "thR", "thL",
+              "pv0", "pv1", "pv2", "pv_tick", "has_prev", "thR", "thL", "wheel_k",
               "v_last", "w_last", "err", "has", "zero")
 #: Entries per frame slot: measured pose (3), true state (5), lost flag, then the EKF's
 #: clone of the frame (with ``predict``): the pose at the exposure (3), its covariance (6),
