@@ -25,6 +25,7 @@ the SIMD loop over samples; only losses differ per sample, as masks.
 from __future__ import annotations
 
 import ctypes
+import string
 from functools import cache
 
 from wmr_opt.control.estimator import (
@@ -281,15 +282,8 @@ void wmr_simulate_camera(int64_t n, int64_t n_periods, int64_t n_sub, double h,
         const int64_t f_exp = (int64_t)sched[3 * k], f_arr = (int64_t)sched[3 * k + 1];
         const int64_t e_arr = (int64_t)sched[3 * k + 2];
         const int64_t slot_k = k % n_tick_slots;
-        /* 1. encoders, the tick's inputs, the running estimate carried one tick */
-        #pragma omp simd
-        for (int64_t i = 0; i < n; i++) {
-            const double cr = floor(${thR}), cl = floor(${thL});
-            ${tick_u1} = u[i];
-            ${tick_u2} = u[n + i];
-            ${tick_v} = cr;  /* cumulative counts: increments over any period */
-            ${tick_w} = cl;
-        }
+        /* 1. the running estimate carried one tick (the tick's inputs, the torque applied
+           over the last period and the encoder counts now, were stored at its end) */
         if (k > 0 && ekf && pred && k % filter_period == 0) {
             #pragma omp simd
             for (int64_t i = 0; i < n; i++) {
@@ -518,19 +512,37 @@ ${tick_checks}
         /* 5. the plant, then the wheel angles in counts (trapezoid on the wheel speeds) */
         for (int64_t j = 0; j < n_sub; j++) {
             ${substep_call}
-            #pragma omp simd
-            for (int64_t i = 0; i < n; i++) {
-                const double b_w = pl[3 * n + i], k_w = ${wheel_k};
-                const double sv = ${v_last} + q[3 * n + i], sw = ${w_last} + q[4 * n + i];
-                ${thR} += k_w * (sv + b_w * sw);
-                ${thL} += k_w * (sv - b_w * sw);
-                ${v_last} = q[3 * n + i];
-                ${w_last} = q[4 * n + i];
+            if (j + 1 < n_sub) {
+                #pragma omp simd
+                for (int64_t i = 0; i < n; i++) {
+                    ${wheel_body}
+                }
+            } else {
+                /* the last substep: the next tick's inputs into its slot (the torque
+                   applied over this period; the encoders read at its end) */
+                const int64_t slot_n = (k + 1) % n_tick_slots;
+                #pragma omp simd
+                for (int64_t i = 0; i < n; i++) {
+                    ${wheel_body}
+                    ${tick_u1} = u[i];
+                    ${tick_u2} = u[n + i];
+                    ${tick_v} = floor(${thR});  /* cumulative counts: increments over any */
+                    ${tick_w} = floor(${thL});  /* period */
+                }
             }
         }
     }
 }
 """)
+
+
+#: C: the wheel angles over a substep, in counts (trapezoid on the wheel speeds).
+_WHEEL = """const double b_w = pl[3 * n + i], k_w = ${wheel_k};
+const double sv = ${v_last} + q[3 * n + i], sw = ${w_last} + q[4 * n + i];
+${thR} += k_w * (sv + b_w * sw);
+${thL} += k_w * (sv - b_w * sw);
+${v_last} = q[3 * n + i];
+${w_last} = q[4 * n + i];"""
 
 
 def c_source(accel_estimate: str, blend: bool = True, arrival: bool = True) -> str:
@@ -549,8 +561,8 @@ def c_source(accel_estimate: str, blend: bool = True, arrival: bool = True) -> s
         "variant": control_law(accel_estimate, blend, arrival).name(),
         "state_rows": len(STATE_ROWS), "frame_width": FRAME_WIDTH, "n_ref": N_REF,
         "thR": _w("thR"), "thL": _w("thL"), "wheel_k": _w("wheel_k"),
-        "tick_u1": _tick(0, "slot_k"), "tick_u2": _tick(1, "slot_k"),
-        "tick_v": _tick(2, "slot_k"), "tick_w": _tick(3, "slot_k"),
+        "tick_u1": _tick(0, "slot_n"), "tick_u2": _tick(1, "slot_n"),
+        "tick_v": _tick(2, "slot_n"), "tick_w": _tick(3, "slot_n"),
         "propagate_now": _propagate("z", "P", "slot_k", f"{_w('has_est')} > 0.5", "pn_", True),
         "propagate_now_mean": _propagate("z", "P", "slot_k", f"{_w('has_est')} > 0.5", "pm_",
                                          False),
@@ -587,6 +599,7 @@ def c_source(accel_estimate: str, blend: bool = True, arrival: bool = True) -> s
         "trace_body": trace_body, "acc_body": acc_body,
         **{f"frame{c}": _frame(c) for c in range(FRAME_WIDTH)},
     }
+    fields["wheel_body"] = string.Template(_WHEEL).substitute(fields)
     return _TEMPLATE.substitute(fields)
 
 
