@@ -176,23 +176,54 @@ def nominal_step() -> ca.Function:
     return ca.Function("nominal_step", [z, u, bh, h], [_midpoint(z, u, bh, h)])
 
 
+#: ``(row, column)`` of the entries of ``A - I`` that are not zero, for ``A`` the Jacobian of
+#: a step of the nominal model or a product of such (``w`` drives ``phi``, which with ``v``
+#: drives the position): the stored transition ``m`` of the covariance step.
+A_ENTRIES = ((0, 2), (0, 3), (1, 2), (1, 3), (2, 4), (0, 4), (1, 4))
+
+
+def _from_entries(m: ca.SX) -> ca.SX:
+    a = ca.SX.eye(5)
+    for (i, j), v in zip(A_ENTRIES, ca.vertsplit(m), strict=True):
+        a[i, j] = v
+    return a
+
+
+@cache
+def ekf_mean_step() -> ca.Function:
+    """The EKF's mean one control period on, and the transition since its covariance step.
+
+    ``(z+[5], m+[7]) = M(z[5], m[7], u[2], beta_hat[2], h)``: ``z+`` by
+    :func:`nominal_step`; ``m`` the entries :data:`A_ENTRIES` of ``A - I``, ``A`` the
+    product of the steps' Jacobians since the last covariance step (``m = 0`` right after
+    it): ``A+ = (d z+ / d z) A``. The covariance step carries ``P`` with this ``A``, the
+    linearisation of the very steps the mean took, so a correction carried by ``A`` (the
+    clones of frames in flight) moves as the mean would have moved it.
+    """
+    z, m, u, bh, h = (ca.SX.sym("z", 5), ca.SX.sym("m", len(A_ENTRIES)), ca.SX.sym("u", 2),
+                      ca.SX.sym("bh", 2), ca.SX.sym("h"))
+    z_new = _midpoint(z, u, bh, h)
+    a_new = ca.jacobian(z_new, z) @ _from_entries(m)
+    return ca.Function("ekf_mean_step", [z, m, u, bh, h],
+                       [z_new, ca.vertcat(*[a_new[i, j] for i, j in A_ENTRIES])])
+
+
 @cache
 def ekf_covariance_step() -> ca.Function:
     """EKF covariance time update over one filter period ``h``.
 
-    ``P+ = F(z[5], P[15], noise[2], h) = A P A^T + Q`` with ``A = I + h df/dz`` at ``z``
-    (the nominal model; its Jacobian does not depend on the torques) and
-    ``Q = diag(0, 0, 0, qa^2 h, qw^2 h)``, ``noise = (qa, qw)``
-    (:attr:`EstimatorConfig.accel_noise_mps2`, ``yaw_accel_noise_radps2``). The mean moves
-    every control period by :func:`nominal_step`; the covariance and the encoder update
-    every :attr:`EstimatorConfig.ekf_period_s`.
+    ``P+ = F(m[7], P[15], noise[2], h) = A P A^T + Q`` with ``A`` the transition of the
+    mean's steps over the period (:func:`ekf_mean_step`, ``m`` its entries
+    :data:`A_ENTRIES` of ``A - I``) and ``Q = diag(0, 0, 0, qa^2 h, qw^2 h)``,
+    ``noise = (qa, qw)`` (:attr:`EstimatorConfig.accel_noise_mps2`,
+    ``yaw_accel_noise_radps2``). The mean moves every control period; the covariance and
+    the encoder update every :attr:`EstimatorConfig.ekf_period_s`.
     """
-    z, p = ca.SX.sym("z", 5), ca.SX.sym("P", N_P)
+    m, p = ca.SX.sym("m", len(A_ENTRIES)), ca.SX.sym("P", N_P)
     noise, h = ca.SX.sym("noise", 2), ca.SX.sym("h")
-    u0 = ca.SX.zeros(2)
-    a = ca.SX.eye(5) + h * ca.jacobian(nominal_rhs(z, u0, ca.DM.ones(2)), z)
+    a = _from_entries(m)
     q = ca.diag(ca.vertcat(0, 0, 0, noise[0] ** 2 * h, noise[1] ** 2 * h))
-    return ca.Function("ekf_covariance_step", [z, p, noise, h],
+    return ca.Function("ekf_covariance_step", [m, p, noise, h],
                        [_upper(a @ _full(p) @ a.T + q)])
 
 
@@ -281,40 +312,34 @@ def _flat(m: ca.SX) -> ca.SX:
 def ekf_encoder_terms() -> ca.Function:
     """What the clones take from one encoder update of the running filter.
 
-    ``(a[5], K[10], Sinv[3], nu[2]) = T(z[5], P[15], meas[2], var[2], gate, h)`` at the
-    filter's mean ``z`` and covariance ``P`` after its covariance step over ``h`` [s]:
-    ``a`` the non-trivial entries ``A02, A03, A12, A13, A24`` of ``A - I``
-    (:func:`ekf_covariance_step`), ``K`` the encoder gain (5 x 2, row-major, times
-    ``gate``), ``Sinv`` the inverse innovation covariance (2 x 2 packed, times ``gate``),
-    ``nu`` the innovation ``meas - (v, w)``.
+    ``(K[10], Sinv[3], nu[2]) = T(z[5], P[15], meas[2], var[2], gate)`` at the filter's
+    mean ``z`` and covariance ``P`` after its covariance step: ``K`` the encoder gain
+    (5 x 2, row-major, times ``gate``), ``Sinv`` the inverse innovation covariance (2 x 2
+    packed, times ``gate``), ``nu`` the innovation ``meas - (v, w)``.
     """
     z, p, meas = ca.SX.sym("z", 5), ca.SX.sym("P", N_P), ca.SX.sym("meas", 2)
-    var, gate, h = ca.SX.sym("var", 2), ca.SX.sym("gate"), ca.SX.sym("h")
-    jac = ca.jacobian(nominal_rhs(z, ca.SX.zeros(2), ca.DM.ones(2)), z)
-    a = h * ca.vertcat(jac[0, 2], jac[0, 3], jac[1, 2], jac[1, 3], jac[2, 4])
+    var, gate = ca.SX.sym("var", 2), ca.SX.sym("gate")
     pf = _full(p)
     sinv = _inv_sym(pf[3:5, 3:5] + ca.diag(var))
     gain = pf[:, 3:5] @ sinv
-    return ca.Function("ekf_encoder_terms", [z, p, meas, var, gate, h],
-                       [a, gate * _flat(gain), gate * _pack(sinv, 2), meas - z[3:5]])
+    return ca.Function("ekf_encoder_terms", [z, p, meas, var, gate],
+                       [gate * _flat(gain), gate * _pack(sinv, 2), meas - z[3:5]])
 
 
 @cache
 def clone_encoder_step() -> ca.Function:
     """A clone through the running filter's covariance step and encoder update.
 
-    ``(C+[15], c+[3], Pe+[6]) = S(C[15], c[3], Pe[6], a[5], K[10], Sinv[3], nu[2])``
-    (:func:`ekf_encoder_terms`): ``C+ = (I - K H_e) A C``, and with ``E = H_e C``
+    ``(C+[15], c+[3], Pe+[6]) = S(C[15], c[3], Pe[6], a[7], K[10], Sinv[3], nu[2])``
+    (``a`` the covariance step's transition, :func:`ekf_covariance_step`; the rest
+    :func:`ekf_encoder_terms`): ``C+ = (I - K H_e) A C``, and with ``E = H_e C``
     (rows v, w of ``C``), ``c+ = c + E^T Sinv nu``, ``Pe+ = Pe - E^T Sinv E``.
     """
     cc, c, pe = ca.SX.sym("C", 15), ca.SX.sym("c", 3), ca.SX.sym("Pe", 6)
-    a, k, sinv, nu = (ca.SX.sym("a", 5), ca.SX.sym("K", 10), ca.SX.sym("Sinv", 3),
-                      ca.SX.sym("nu", 2))
+    a, k, sinv, nu = (ca.SX.sym("a", len(A_ENTRIES)), ca.SX.sym("K", 10),
+                      ca.SX.sym("Sinv", 3), ca.SX.sym("nu", 2))
     cm = _rows(cc, 5, 3)
-    am = ca.SX.eye(5)
-    for (i, j), v in zip(((0, 2), (0, 3), (1, 2), (1, 3), (2, 4)), ca.vertsplit(a),
-                         strict=True):
-        am[i, j] = v
+    am = _from_entries(a)
     e = cm[3:5, :]
     g = _sym(sinv, 2) @ e
     c_new = (am @ cm) - _rows(k, 5, 2) @ e
@@ -340,14 +365,16 @@ def clone_encoder_pair() -> ca.Function:
 def clone_camera_update() -> ca.Function:
     """The running filter corrected with a frame fused at its exposure, through its clone.
 
-    ``(z+[5], P+[15], Kz[15], Sinv[6], nu[3]) = U(z, P, C, c, Pe, pose[3], rpos[3], rhead)``:
-    ``nu = pose - c`` (heading wrapped to (-pi, pi]), ``S = Pe + R``, ``Kz = C S^-1``,
-    ``z+ = z + Kz nu``, ``P+ = P - Kz C^T``; ``Kz``, ``S^-1`` (packed) and ``nu`` are
-    what the later clones take (:func:`clone_camera_later`).
+    ``(z+[5], P+[15], Kz[15], Sinv[6], nu[3]) = U(z, P, C, c, Pe, pose[3], rpos[3], rhead,
+    m[7])``: ``nu = pose - c`` (heading wrapped to (-pi, pi]), ``S = Pe + R``,
+    ``Kz = C S^-1``, ``P+ = P - Kz C^T``; ``P`` and ``C`` describe the state at the last
+    covariance step, so the mean now moves by ``A Kz nu``, ``A`` the transition since
+    (``m``, :func:`ekf_mean_step`). ``Kz``, ``S^-1`` (packed) and ``nu`` are what the
+    later clones take (:func:`clone_camera_later`).
     """
     z, p, cc = ca.SX.sym("z", 5), ca.SX.sym("P", N_P), ca.SX.sym("C", 15)
     c, pe, pose = ca.SX.sym("c", 3), ca.SX.sym("Pe", 6), ca.SX.sym("pose", 3)
-    rpos, rhead = ca.SX.sym("rpos", 3), ca.SX.sym("rhead")
+    rpos, rhead, m = ca.SX.sym("rpos", 3), ca.SX.sym("rhead"), ca.SX.sym("m", len(A_ENTRIES))
     nu = ca.vertcat(pose[0] - c[0], pose[1] - c[1], wrap_angle(pose[2] - c[2]))
     r = ca.SX.zeros(3, 3)
     r[0, 0], r[0, 1], r[1, 0], r[1, 1], r[2, 2] = rpos[0], rpos[1], rpos[1], rpos[2], rhead
@@ -356,8 +383,36 @@ def clone_camera_update() -> ca.Function:
     kz = cm @ sinv
     pf = _full(p)
     p_new = ca.vertcat(*[pf[i, j] - ca.dot(kz[i, :], cm[j, :]) for i, j in P_INDEX])
-    return ca.Function("clone_camera_update", [z, p, cc, c, pe, pose, rpos, rhead],
-                       [z + kz @ nu, p_new, _flat(kz), _pack(sinv, 3), nu])
+    return ca.Function("clone_camera_update", [z, p, cc, c, pe, pose, rpos, rhead, m],
+                       [z + _from_entries(m) @ (kz @ nu), p_new, _flat(kz), _pack(sinv, 3),
+                        nu])
+
+
+@cache
+def clone_take() -> ca.Function:
+    """A new clone's covariances: ``(Pe[6], C[15]) = T(P[15], m[7])``.
+
+    The clone is the pose now, ``c = H A z0`` with ``z0`` the state at the last covariance
+    step (covariance ``P``) and ``A`` the transition since (``m``): ``C = Cov(z0, c) =
+    P (H A)^T``, ``Pe = H A P (H A)^T``.
+    """
+    p, m = ca.SX.sym("P", N_P), ca.SX.sym("m", len(A_ENTRIES))
+    ha = _from_entries(m)[0:3, :]
+    cm = _full(p) @ ha.T
+    pe = ha @ cm
+    return ca.Function("clone_take", [p, m],
+                       [ca.vertcat(*[pe[i, j] for i, j in P3_INDEX]), _flat(cm)])
+
+
+@cache
+def clone_take_pair() -> ca.Function:
+    """``D = Cov(c_f, c_new) = (H A C_f)^T`` of a frame in flight and a new clone.
+
+    ``D[9] = T(C_f[15], m[7])``, ``m`` the transition since the last covariance step.
+    """
+    cf, m = ca.SX.sym("Cf", 15), ca.SX.sym("m", len(A_ENTRIES))
+    return ca.Function("clone_take_pair", [cf, m],
+                       [_flat((_from_entries(m)[0:3, :] @ _rows(cf, 5, 3)).T)])
 
 
 @cache

@@ -143,7 +143,9 @@ def camera_options(loop: CameraLoop, schedule: FrameSchedule, control_period_s: 
         enc_v = enc_w = 1.0
     values = {
         "dt_s": control_period_s, "rms_after_s": rms_after_s, "error_bound_m": error_bound_m,
-        "t0_s": 0.0, "kind": float(e.code), "predict": float(e.predict),
+        "t0_s": 0.0, "kind": float(e.code),
+        # the EKF has nothing to predict over without latency: it fuses each frame now
+        "predict": float(e.predict and not (e.kind == "ekf" and schedule.latency_ticks == 0)),
         "counts_per_rev": float(m.encoder_counts_per_rev),
         "drop_probability": m.frame_drop_probability, "heading_std_rad": m.heading_noise_rad,
         "seed": float(m.seed), "r_hat_m": loop.r_hat_m, "b_hat_m": loop.b_hat_m,

@@ -14,13 +14,14 @@ from __future__ import annotations
 
 from wmr_opt.control.estimator import (
     N_P,
-    P3_INDEX,
     P_INDEX,
     clone_camera_later,
     clone_camera_pair,
     clone_camera_update,
     clone_encoder_pair,
     clone_encoder_step,
+    clone_take,
+    clone_take_pair,
 )
 from wmr_opt.sim.camera_layout import (
     CLONE_COV,
@@ -38,7 +39,7 @@ from wmr_opt.sim.camera_layout import (
     ws,
 )
 
-_GAIN = ws("ga", 5), ws("gk", 10), ws("gs", 3), ws("gn", 2)
+_GAIN = ws("ga", 7), ws("gk", 10), ws("gs", 3), ws("gn", 2)
 _CAM = ws("ck", 15), ws("cs", 6), ws("cn", 3)
 
 
@@ -53,23 +54,22 @@ def _p_entry(i: int, j: int) -> str:
 
 
 def take_clone() -> str:
-    """C: the clone of the frame exposed now (slot ``slot_f``) from the running filter."""
+    """C: the clone of the frame exposed now (slot ``slot_f``) from the running filter.
+
+    The pose now; its covariances from ``P`` and the mean's transition since the last
+    covariance step (:func:`~wmr_opt.control.estimator.clone_take`).
+    """
     pose, cov, cross, valid = _clone("slot_f")
-    src = (ws("z", 3) + [_p_entry(i, j) for i, j in P3_INDEX]
-           + [_p_entry(r, a) for r in range(5) for a in range(3)] + [w("has_est")])
-    return "\n".join(f"{t} = {v};" for t, v in zip(pose + cov + cross + [valid], src,
-                                                   strict=True))
+    body = block(dense(clone_take()), [ws("P", N_P), ws("M", 7)], [cov, cross], "cta")
+    copies = [f"{t} = {v};" for t, v in zip(pose + [valid], ws("z", 3) + [w("has_est")],
+                                            strict=True)]
+    return "\n".join([body, *copies])
 
 
 def take_pair() -> str:
-    """C: ``D = Cov(c_a, c_now)`` of an earlier frame in flight (``sa``) and ``slot_f``.
-
-    The new clone is the running pose, so ``D[a][b] = C_a[b][a]``.
-    """
-    cross_a = _clone("sa")[2]
-    dst = pair("sa", "slot_f")
-    return "\n".join(f"{dst[a * 3 + b]} = {cross_a[b * 3 + a]};"
-                     for a in range(3) for b in range(3))
+    """C: ``D = Cov(c_a, c_now)`` of an earlier frame in flight (``sa``) and ``slot_f``."""
+    return block(dense(clone_take_pair()), [_clone("sa")[2], ws("M", 7)],
+                 [pair("sa", "slot_f")], "ctp")
 
 
 def encoder_pair() -> str:
@@ -103,7 +103,8 @@ def camera_update(pos_var: list[str], head_var: str) -> str:
     zt, pt = temps("cz", 5), temps("cp", N_P)
     mask = (f"({frame(8)} < 0.5 && {valid} > 0.5 && {w('has_est')} > 0.5) ? 1.0 : 0.0")
     body = block(dense(clone_camera_update()),
-                 [ws("z", 5), ws("P", N_P), cross, pose, cov, frames(0, 3), pos_var, [head_var]],
+                 [ws("z", 5), ws("P", N_P), cross, pose, cov, frames(0, 3), pos_var, [head_var],
+                  ws("M", 7)],
                  [zt, pt, *_CAM], "cua")
     return "\n".join(["double " + ", ".join(zt + pt) + ";", body, f"{w('cm')} = {mask};",
                       *masked_store(ws("z", 5) + ws("P", N_P), zt + pt, f"{w('cm')} > 0.5")])

@@ -36,6 +36,7 @@ from wmr_opt.control.estimator import (
     ekf_encoder_terms,
     ekf_encoder_update,
     ekf_initial,
+    ekf_mean_step,
     estimate_errors,
     nominal_step,
 )
@@ -81,35 +82,40 @@ def _propagate(z: str, p: str, slot: str, mask: str, prefix: str, full: bool,
                terms: bool = False) -> str:
     """C: carry the EKF ``z``/``P`` rows one tick with the inputs of tick ``slot``.
 
-    The mean by the nominal model every tick; with ``full`` (a filter tick) also the
-    covariance over the filter period and the encoder update with the count increments
-    over it (from ``filter_period`` ticks before tick ``slot``); with ``terms`` also what
-    the clones of the frames in flight take from that update (rows ``ga`` .. ``gn``).
+    The mean by the nominal model every tick, with the transition of its steps since the
+    last covariance step (rows ``M``, or ``Mr`` for the replay's ``zr``); with ``full``
+    (a filter tick) also the covariance over the filter period with that transition (then
+    reset) and the encoder update with the count increments over it (from
+    ``filter_period`` ticks before tick ``slot``); with ``terms`` also what the clones of
+    the frames in flight take from that update (rows ``ga`` .. ``gn``).
     """
-    zin, pin = _ws(z, 5), _ws(p, N_P)
-    zt = [f"{prefix}z{j}" for j in range(5)]
+    zin, pin, min_ = _ws(z, 5), _ws(p, N_P), _ws("M" if z == "z" else "Mr", 7)
+    zt, mt = [f"{prefix}z{j}" for j in range(5)], [f"{prefix}a{j}" for j in range(7)]
     u = [_tick(0, slot), _tick(1, slot)]
     bh = ["cp[10 * n + i]", "cp[11 * n + i]"]
-    mean = _block(_dense(nominal_step()), [zin, u, bh, ["dt"]], [zt], prefix + "m")
+    mean = _block(_dense(ekf_mean_step()), [zin, min_, u, bh, ["dt"]], [zt, mt], prefix + "m")
     if not full:
-        store = [f"{t} = ({mask}) ? {m} : {t};" for t, m in zip(zin, zt, strict=True)]
-        return "\n".join(["double " + ", ".join(zt) + ";", mean, *store])
+        store = [f"{t} = ({mask}) ? {m} : {t};" for t, m in zip(zin + min_, zt + mt,
+                                                             strict=True)]
+        return "\n".join(["double " + ", ".join(zt + mt) + ";", mean, *store])
     pt = [f"{prefix}p{j}" for j in range(N_P)]
     tmp = [f"{prefix}e{j}" for j in range(5)], [f"{prefix}f{j}" for j in range(N_P)]
     old = f"(({slot}) + n_tick_slots - filter_period) % n_tick_slots"
     d_r, d_l = f"({_tick(2, slot)} - {_tick(2, old)})", f"({_tick(3, slot)} - {_tick(3, old)})"
     meas = [f"enc_scale * ({d_r} + {d_l})", f"enc_scale * ({d_r} - {d_l}) / b_hat"]
-    cov = _block(_dense(ekf_covariance_step()), [zt, pin, ["qa", "qw"], ["filter_h"]], [pt],
+    cov = _block(_dense(ekf_covariance_step()), [mt, pin, ["qa", "qw"], ["filter_h"]], [pt],
                  prefix + "c")
     enc = _block(_dense(ekf_encoder_update()),
                  [zt, pt, meas, ["enc_var_v", "enc_var_w"], ["enc_gate"]],
                  [tmp[0], tmp[1]], prefix + "b")
-    decl = "double " + ", ".join(zt + pt + tmp[0] + tmp[1]) + ";"
+    decl = "double " + ", ".join(zt + mt + pt + tmp[0] + tmp[1]) + ";"
     store = [f"{t} = ({mask}) ? {v} : {t};" for t, v in zip(zin + pin, tmp[0] + tmp[1],
                                                          strict=True)]
+    store += [f"{t} = ({mask}) ? 0.0 : {t};" for t in min_]
     gains = [_block(_dense(ekf_encoder_terms()),
-                    [zt, pt, meas, ["enc_var_v", "enc_var_w"], ["enc_gate"], ["filter_h"]],
-                    [_ws("ga", 5), _ws("gk", 10), _ws("gs", 3), _ws("gn", 2)], prefix + "g")
+                    [zt, pt, meas, ["enc_var_v", "enc_var_w"], ["enc_gate"]],
+                    [_ws("gk", 10), _ws("gs", 3), _ws("gn", 2)], prefix + "g"),
+             *(f"{t} = {v};" for t, v in zip(_ws("ga", 7), mt, strict=True))
              ] if terms else []
     return "\n".join([decl, mean, cov, enc, *gains, *store])
 
@@ -162,14 +168,15 @@ def _init_first() -> str:
     return "\n".join([
         "double " + ", ".join(zi + pi) + ";", ini,
         *(f"{t} = {v};" for t, v in zip(rows, zi + pi, strict=True)),
+        *(f"{t} = 0.0;" for t in _ws("Mr", 7)),
         f"{_w('rinit')} = ({_frame(8)} < 0.5 && {_w('has_est')} < 0.5) ? 1.0 : 0.0;",
         f"any_init = fmax(any_init, {_w('rinit')});"])
 
 
 def _adopt_first() -> str:
     """C: the running filter = the replayed start, where the filter started now."""
-    src = _ws("zr", 5) + _ws("Pr", N_P) + ["1.0"]
-    dst = _ws("z", 5) + _ws("P", N_P) + [_w("has_est")]
+    src = _ws("zr", 5) + _ws("Pr", N_P) + _ws("Mr", 7) + ["1.0"]
+    dst = _ws("z", 5) + _ws("P", N_P) + _ws("M", 7) + [_w("has_est")]
     return "\n".join(f"{t} = ({_w('rinit')} > 0.5) ? {v} : {t};"
                       for t, v in zip(dst, src, strict=True))
 

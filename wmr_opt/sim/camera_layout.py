@@ -16,12 +16,14 @@ from wmr_opt.control.estimator import N_P
 from wmr_opt.sim.codegen import emit
 
 #: Per-sample rows of the work array before the rings: the EKF (``z``, ``P``), the
-#: replay of a first frame (``zr``, ``Pr``, ``rinit``), the terms of the last encoder update
+#: replay of a first frame (``zr``, ``Pr``, ``rinit``), their mean's transitions since the
+#: last covariance step (``M``, ``Mr``), the terms of the last encoder update
 #: the clones take (``ga`` .. ``gn``), the terms of the last frame fused through its clone
 #: (``ck`` .. ``cm``), the other estimators' state and the kernel's scratch rows.
 STATE_ROWS = (*(f"z{j}" for j in range(5)), *(f"P{j}" for j in range(N_P)),
               *(f"zr{j}" for j in range(5)), *(f"Pr{j}" for j in range(N_P)), "rinit",
-              *(f"ga{j}" for j in range(5)), *(f"gk{j}" for j in range(10)),
+              *(f"M{j}" for j in range(7)), *(f"Mr{j}" for j in range(7)),
+              *(f"ga{j}" for j in range(7)), *(f"gk{j}" for j in range(10)),
               *(f"gs{j}" for j in range(3)), *(f"gn{j}" for j in range(2)),
               *(f"ck{j}" for j in range(15)), *(f"cs{j}" for j in range(6)),
               *(f"cn{j}" for j in range(3)), "cm",
