@@ -186,3 +186,28 @@ def test_the_clones_estimate_within_one_percent_of_the_replay(drop, latency_s):
     for value, replay in zip(got, _REPLAY_ESTIMATE[(drop, latency_s)], strict=True):
         assert value <= 1.01 * replay
     assert not np.any(m["diverged"]) and np.all(m["max_error_m"] < 0.005)
+
+
+#: Worst maximum tracking error [m] over the 64 samples of the paper's loop (boundary layer
+#: (0.1, 0.3)) seen by a 25 Hz camera without noise and without encoders, EKF, by (predict,
+#: latency [s], duration [s]), as the code before the clones gave it (main at a5ac9f1: the
+#: fixed-lag replay, the Euler covariance step). 44 ms keeps two frames in flight.
+_BEFORE_CLONES = {(True, 0.04, 20.0): 0.007115, (True, 0.044, 20.0): 0.007390,
+                  (False, 0.04, 3.0): 0.012806, (False, 0.044, 3.0): 0.034134}
+#: How much worse than before a case may be: the clones fuse about another linearisation.
+_MARGIN = {True: 1.02, False: 1.001}
+
+
+@pytest.mark.parametrize("predict, latency_s, duration_s", sorted(_BEFORE_CLONES))
+def test_a_noiseless_camera_without_encoders_tracks_as_before_the_clones(predict, latency_s,
+                                                                         duration_s):
+    """The clones' nearly singular case (the filter's position noise floored) and the EKF
+    without prediction (its covariance step and arithmetic kept from before the clones;
+    the loop is fragile there, a late frame being fused as current)."""
+    sc = _scenario(duration_s=duration_s, count=64,
+                   measurement=MeasurementModel(camera_rate_hz=25.0, latency_s=latency_s,
+                                                position_noise_mm=0.0,
+                                                encoder_counts_per_rev=0),
+                   estimator=EstimatorConfig(kind="ekf", predict=predict))
+    worst = float(np.max(sc.run(record=False).metrics["max_error_m"]))
+    assert worst <= _MARGIN[predict] * _BEFORE_CLONES[(predict, latency_s, duration_s)]

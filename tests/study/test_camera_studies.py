@@ -5,9 +5,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
 from click.testing import CliRunner
 
 from wmr_opt.cli import cli
+from wmr_opt.study.runner import run_study
+from wmr_opt.study.spec import spec_from_dict
+from wmr_opt.study.store import StudyStore
 
 STUDIES = Path(__file__).resolve().parents[2] / "studies"
 
@@ -68,3 +72,43 @@ def test_a_config_tuned_in_the_camera_loop_records_it_and_is_refused_elsewhere(t
     forced = CliRunner().invoke(cli, ["simulate", str(STUDIES / "paper.toml"), "--controller",
                                       str(out / "tuned.toml"), "--other-box", "--json"])
     assert forced.exit_code == 0, forced.output
+
+
+#: Worst maximum tracking error [m] at the 64 box vertices, paper gains, boundary layer
+#: (0.1, 0.3), 3 s, a 25 Hz camera without noise and without encoders, by (estimator,
+#: latency [s]), as the code before the EKF's clones gave it (main at a5ac9f1), and how much
+#: worse a run may be (the clones fuse about another linearisation; the EKF without
+#: prediction keeps the arithmetic of before).
+_VERTICES_BEFORE = {("ekf", "0.04"): (0.12386, 1.001), ("ekf", "0.044"): (0.35687, 1.001),
+                    ("ekf + predict", "0.04"): (0.00737, 1.02),
+                    ("ekf + predict", "0.044"): (0.00766, 1.02)}
+
+
+@pytest.fixture(scope="module")
+def noiseless_vertices(tmp_path_factory) -> dict:
+    """Worst max error by (estimator, latency) of the sweep of :data:`_VERTICES_BEFORE`."""
+    out = tmp_path_factory.mktemp("noiseless")
+    spec = spec_from_dict({
+        "study": {"kind": "sweep", "scenario": str(STUDIES / "paper.toml")},
+        "scenario": {"simulation": {"duration_s": 3.0, "rms_after_s": 2.0},
+                     "measurement": {"camera_rate_hz": 25.0}},
+        "sweep": {"gamma": [5.0], "boundary_layer": [[0.1, 0.3]],
+                  "measurement.latency_s": [0.04, 0.044],
+                  "axes": {"estimator": {
+                      "values": [{"estimator.kind": "ekf"},
+                                 {"estimator": {"kind": "ekf", "predict": True}}],
+                      "labels": ["ekf", "ekf + predict"]}}},
+        "criteria": {"max_error_m": 0.001}})
+    run_study(spec, out, workers=0, show_progress=False)
+    with StudyStore(out) as st:
+        return {(r.params["conditions"]["estimator"],
+                 r.params["conditions"]["measurement.latency_s"]):
+                r.result["summary"]["worst"]["max_error_m"]
+                for r in st.points() if r.status == "done"}
+
+
+@pytest.mark.parametrize("case", sorted(_VERTICES_BEFORE))
+def test_the_vertices_with_a_noiseless_camera_track_as_before_the_clones(noiseless_vertices,
+                                                                         case):
+    before, margin = _VERTICES_BEFORE[case]
+    assert noiseless_vertices[case] <= margin * before

@@ -227,14 +227,41 @@ def ekf_covariance_step() -> ca.Function:
                        [_upper(a @ _full(p) @ a.T + q)])
 
 
+@cache
+def ekf_covariance_step_euler() -> ca.Function:
+    """EKF covariance time update over one filter period ``h``, Euler transition.
+
+    ``P+ = F(z[5], P[15], noise[2], h) = A P A^T + Q`` with ``A = I + h df/dz`` at ``z``
+    (the nominal model; its Jacobian does not depend on the torques) and ``Q`` as in
+    :func:`ekf_covariance_step`. The EKF without prediction keeps this step: a late frame
+    is fused there as if current, and the more exact transition of
+    :func:`ekf_covariance_step` couples the yaw rate more strongly to the position, which
+    turns that mismodelled delay into a yaw-rate error (docs/camera_loop.md).
+    """
+    z, p = ca.SX.sym("z", 5), ca.SX.sym("P", N_P)
+    noise, h = ca.SX.sym("noise", 2), ca.SX.sym("h")
+    a = ca.SX.eye(5) + h * ca.jacobian(nominal_rhs(z, ca.SX.zeros(2), ca.DM.ones(2)), z)
+    q = ca.diag(ca.vertcat(0, 0, 0, noise[0] ** 2 * h, noise[1] ** 2 * h))
+    return ca.Function("ekf_covariance_step_euler", [z, p, noise, h],
+                       [_packed(a @ _full(p) @ a.T + q)])
+
+
 def _update(z: ca.SX, p: ca.SX, rows: tuple[int, ...], innovation: ca.SX, r: ca.SX,
-            gate: ca.SX) -> tuple[ca.SX, ca.SX]:
+            gate: ca.SX, averaged: bool = False) -> tuple[ca.SX, ca.SX]:
     """Kalman measurement update of the states ``rows`` (measured directly).
 
     ``K = P H^T S^-1``, ``z+ = z + K innovation``, ``P+ = P - K (P H^T)^T`` (its upper
-    triangle only: the product is symmetric).
+    triangle only: the product is symmetric). With ``averaged`` the form of earlier
+    versions: ``S^-1`` by CasADi's general inverse and ``P+ = P - K H P`` averaged with its
+    transpose (the EKF without prediction keeps it, see :func:`ekf_encoder_update`).
     """
     pf = _full(p)
+    if averaged:
+        h = ca.SX.zeros(len(rows), 5)
+        for k, j in enumerate(rows):
+            h[k, j] = 1.0
+        gain = pf @ h.T @ ca.inv(h @ pf @ h.T + r)
+        return z + gate * (gain @ innovation), _packed(pf - gate * (gain @ h @ pf))
     ph = pf[:, list(rows)]
     gain = ph @ _inv_sym(ph[list(rows), :] + r)
     z_new = z + gate * (gain @ innovation)
@@ -243,34 +270,39 @@ def _update(z: ca.SX, p: ca.SX, rows: tuple[int, ...], innovation: ca.SX, r: ca.
 
 
 @cache
-def ekf_encoder_update() -> ca.Function:
+def ekf_encoder_update(averaged: bool = False) -> ca.Function:
     """EKF update with the wheel-encoder speeds of the last filter period.
 
     ``(z+, P+) = E(z[5], P[15], meas[2], var[2], gate)``: ``meas`` the measured ``v, w``
     [m/s, rad/s] (count increments over the period), ``var`` their variances
     (quantisation, :func:`encoder_speed_variances`), ``gate`` 1 to apply, 0 to skip.
+    ``averaged``: the arithmetic of earlier versions (:func:`_update`), which the EKF
+    without prediction keeps so that its results stay those of before the clones: that
+    loop is fragile with a latency (a late frame fused as current), and a different
+    rounding alone moves its worst case.
     """
     z, p, meas = ca.SX.sym("z", 5), ca.SX.sym("P", N_P), ca.SX.sym("meas", 2)
     var, gate = ca.SX.sym("var", 2), ca.SX.sym("gate")
     innovation = meas - z[3:5]
-    z_new, p_new = _update(z, p, (3, 4), innovation, ca.diag(var), gate)
+    z_new, p_new = _update(z, p, (3, 4), innovation, ca.diag(var), gate, averaged)
     return ca.Function("ekf_encoder_update", [z, p, meas, var, gate], [z_new, p_new])
 
 
 @cache
-def ekf_camera_update() -> ca.Function:
+def ekf_camera_update(averaged: bool = False) -> ca.Function:
     """EKF update with one camera pose.
 
     ``(z+, P+) = C(z[5], P[15], pose[3], rpos[3], rhead, gate)``: ``pose`` the measured
     ``x, y, phi``; ``rpos`` the position covariance ``xx, xy, yy`` [m^2]; ``rhead`` the
     heading variance [rad^2]; the heading innovation is wrapped to (-pi, pi].
+    ``averaged`` as in :func:`ekf_encoder_update`.
     """
     z, p, pose = ca.SX.sym("z", 5), ca.SX.sym("P", N_P), ca.SX.sym("pose", 3)
     rpos, rhead, gate = ca.SX.sym("rpos", 3), ca.SX.sym("rhead"), ca.SX.sym("gate")
     innovation = ca.vertcat(pose[0] - z[0], pose[1] - z[1], wrap_angle(pose[2] - z[2]))
     r = ca.SX.zeros(3, 3)
     r[0, 0], r[0, 1], r[1, 0], r[1, 1], r[2, 2] = rpos[0], rpos[1], rpos[1], rpos[2], rhead
-    z_new, p_new = _update(z, p, (0, 1, 2), innovation, r, gate)
+    z_new, p_new = _update(z, p, (0, 1, 2), innovation, r, gate, averaged)
     return ca.Function("ekf_camera_update", [z, p, pose, rpos, rhead, gate], [z_new, p_new])
 
 

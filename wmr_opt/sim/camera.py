@@ -22,6 +22,11 @@ from wmr_opt.sim.measurement import MeasurementModel, NoiseGrid
 #: Floors of the EKF's assumed camera noise: a noiseless camera still gives a proper filter.
 _MIN_POSITION_STD_M = 1e-5
 _MIN_HEADING_STD_RAD = 1e-4
+#: Floor of the assumed position noise when the EKF fuses late frames through clones: their
+#: covariances after a frame are differences of the prior's size that leave one of the
+#: camera's; below about 0.03 mm that cancellation makes the gains go astray
+#: (docs/camera_loop.md, "Where the clones need a floor").
+_MIN_CLONE_POSITION_STD_M = 1e-4
 
 
 @dataclass(frozen=True)
@@ -134,7 +139,9 @@ def camera_options(loop: CameraLoop, schedule: FrameSchedule, control_period_s: 
                else loop.grid.typical_std_m())
     head_std = (math.radians(e.camera_heading_std_deg) if e.camera_heading_std_deg > 0
                 else m.heading_noise_rad)
-    pos_std, head_std = max(pos_std, _MIN_POSITION_STD_M), max(head_std, _MIN_HEADING_STD_RAD)
+    clones = e.kind == "ekf" and e.predict and schedule.latency_ticks > 0
+    pos_std = max(pos_std, _MIN_CLONE_POSITION_STD_M if clones else _MIN_POSITION_STD_M)
+    head_std = max(head_std, _MIN_HEADING_STD_RAD)
     ticks = filter_ticks(e, control_period_s)
     if m.encoder_counts_per_rev > 0:
         enc_v, enc_w = encoder_speed_variances(m.encoder_counts_per_rev, loop.r_hat_m,

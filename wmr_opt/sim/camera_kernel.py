@@ -33,6 +33,7 @@ from wmr_opt.control.estimator import (
     differentiated_state,
     ekf_camera_update,
     ekf_covariance_step,
+    ekf_covariance_step_euler,
     ekf_encoder_terms,
     ekf_encoder_update,
     ekf_initial,
@@ -120,6 +121,37 @@ def _propagate(z: str, p: str, slot: str, mask: str, prefix: str, full: bool,
     return "\n".join([decl, mean, cov, enc, *gains, *store])
 
 
+def _propagate_current(slot: str, mask: str, prefix: str, full: bool) -> str:
+    """C: the EKF without prediction one tick on (``z``/``P`` rows, tick ``slot``'s inputs).
+
+    The mean by the nominal model; with ``full`` (a filter tick) the covariance with the
+    Euler transition at the new mean (:func:`ekf_covariance_step_euler`) and the encoder
+    update, as before the clones: no transition is carried (nothing is fused late).
+    """
+    zin, pin = _ws("z", 5), _ws("P", N_P)
+    zt = [f"{prefix}z{j}" for j in range(5)]
+    u = [_tick(0, slot), _tick(1, slot)]
+    bh = ["cp[10 * n + i]", "cp[11 * n + i]"]
+    mean = _block(_dense(nominal_step()), [zin, u, bh, ["dt"]], [zt], prefix + "m")
+    if not full:
+        store = [f"{t} = ({mask}) ? {m} : {t};" for t, m in zip(zin, zt, strict=True)]
+        return "\n".join(["double " + ", ".join(zt) + ";", mean, *store])
+    pt = [f"{prefix}p{j}" for j in range(N_P)]
+    tmp = [f"{prefix}e{j}" for j in range(5)], [f"{prefix}f{j}" for j in range(N_P)]
+    old = f"(({slot}) + n_tick_slots - filter_period) % n_tick_slots"
+    d_r, d_l = f"({_tick(2, slot)} - {_tick(2, old)})", f"({_tick(3, slot)} - {_tick(3, old)})"
+    meas = [f"enc_scale * ({d_r} + {d_l})", f"enc_scale * ({d_r} - {d_l}) / b_hat"]
+    cov = _block(_dense(ekf_covariance_step_euler()), [zt, pin, ["qa", "qw"], ["filter_h"]],
+                 [pt], prefix + "c")
+    enc = _block(_dense(ekf_encoder_update(True)),
+                 [zt, pt, meas, ["enc_var_v", "enc_var_w"], ["enc_gate"]],
+                 [tmp[0], tmp[1]], prefix + "b")
+    decl = "double " + ", ".join(zt + pt + tmp[0] + tmp[1]) + ";"
+    store = [f"{t} = ({mask}) ? {v} : {t};" for t, v in zip(zin + pin, tmp[0] + tmp[1],
+                                                         strict=True)]
+    return "\n".join([decl, mean, cov, enc, *store])
+
+
 def _nominal(z: str, slot: str, mask: str, prefix: str) -> str:
     """C: carry the estimate ``z`` one tick with the nominal model and tick ``slot``'s torque."""
     zin = _ws(z, 5)
@@ -140,7 +172,8 @@ def _camera_fuse(z: str, p: str, init_flag: str, prefix: str) -> str:
     pc = [f"{prefix}p{j}" for j in range(N_P)]
     zi = [f"{prefix}i{j}" for j in range(5)]
     pi = [f"{prefix}q{j}" for j in range(N_P)]
-    upd = _block(_dense(ekf_camera_update()), [zin, pin, pose, rpos, ["ekf_head_var"], ["1.0"]],
+    upd = _block(_dense(ekf_camera_update(True)), [zin, pin, pose, rpos, ["ekf_head_var"],
+                                                ["1.0"]],
                  [zc, pc], prefix + "a")
     ini = _block(_dense(ekf_initial()), [pose, rpos, ["ekf_head_var"], ["prior_v", "prior_w"]],
                  [zi, pi], prefix + "b")
@@ -314,10 +347,15 @@ void wmr_simulate_camera(int64_t n, int64_t n_periods, int64_t n_sub, double h,
                     ${encoder_step}
                 }
             }
-        } else if (k > 0 && ekf && k % filter_period == 0) {
+        } else if (k > 0 && ekf && !pred && k % filter_period == 0) {
             #pragma omp simd
             for (int64_t i = 0; i < n; i++) {
                 ${propagate_now}
+            }
+        } else if (k > 0 && ekf && !pred) {
+            #pragma omp simd
+            for (int64_t i = 0; i < n; i++) {
+                ${propagate_current_mean}
             }
         } else if (k > 0 && ekf) {
             #pragma omp simd
@@ -570,7 +608,9 @@ def c_source(accel_estimate: str, blend: bool = True, arrival: bool = True) -> s
         "thR": _w("thR"), "thL": _w("thL"), "wheel_k": _w("wheel_k"),
         "tick_u1": _tick(0, "slot_n"), "tick_u2": _tick(1, "slot_n"),
         "tick_v": _tick(2, "slot_n"), "tick_w": _tick(3, "slot_n"),
-        "propagate_now": _propagate("z", "P", "slot_k", f"{_w('has_est')} > 0.5", "pn_", True),
+        "propagate_now": _propagate_current("slot_k", f"{_w('has_est')} > 0.5", "pn_", True),
+        "propagate_current_mean": _propagate_current("slot_k", f"{_w('has_est')} > 0.5", "pc_",
+                                                     False),
         "propagate_now_mean": _propagate("z", "P", "slot_k", f"{_w('has_est')} > 0.5", "pm_",
                                          False),
         "nominal_now": _nominal("z", "slot_k", f"{_w('has_est')} > 0.5", "nn_"),
