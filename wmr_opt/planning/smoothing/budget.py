@@ -19,6 +19,12 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
 
+#: Objective evaluations in one SLSQP iteration from which its line search counts as
+#: exhausted (SLSQP backtracks up to 10 times after the full step).
+STALLED_EVALUATIONS = 10
+#: Consecutive such iterations after which a run is stopped (:class:`MeteredRun`).
+STALLED_ITERATIONS = 3
+
 
 def batch_cost(points: int) -> float:
     """Cost of one batched evaluation of ``points`` objective values, in scalar evaluations.
@@ -67,20 +73,48 @@ class MeteredRun:
         (``workers(func, points)``).
     budget : WorkBudget or None
         Charged for every evaluation; ``None``: nothing is charged or stopped.
+    gradient : callable, optional
+        ``gradient(x, *args) -> (grad, cost)``: the objective's gradient [m per
+        variable unit] and its cost in scalar evaluations (:meth:`jac`).
+
+    Notes
+    -----
+    With an exact gradient a line search that backtracks to its limit means the
+    objective is not smooth along the step (a lead turn's sweep wrapping round by a
+    full turn, a chain ceasing to exist); SLSQP then crawls at ~11 evaluations per
+    iteration to its iteration limit. The run is stopped (as by a spent budget) after
+    :data:`STALLED_ITERATIONS` consecutive iterations of at least
+    :data:`STALLED_EVALUATIONS` objective evaluations each.
     """
 
     def __init__(self, fun: Callable[..., float],
-                 workers: Callable[[Callable, Iterable], list], budget: WorkBudget | None
-                 ) -> None:
+                 workers: Callable[[Callable, Iterable], list], budget: WorkBudget | None,
+                 gradient: Callable[..., tuple[Any, float]] | None = None) -> None:
         self._fun = fun
         self._workers = workers
+        self._gradient = gradient
         self.budget = budget
+        self._evaluations = 0  # objective evaluations since the last iteration
+        self._stalled = 0  # consecutive iterations with an exhausted line search
 
     def fun(self, x: Any, *args: Any) -> float:
         """The objective at ``x``, charged one evaluation [m]."""
         if self.budget is not None:
             self.budget.spend(1.0)
+        self._evaluations += 1
         return self._fun(x, *args)
+
+    def jac(self, x: Any, *args: Any) -> Any:
+        """The gradient at ``x`` by ``gradient``, charged the cost it reports.
+
+        ``gradient(x, *args)`` returns the gradient and its cost in scalar evaluations.
+        """
+        if self._gradient is None:
+            raise ValueError("MeteredRun.jac: no gradient was given to this run")
+        grad, cost = self._gradient(x, *args)
+        if self.budget is not None:
+            self.budget.spend(cost)
+        return grad
 
     def workers(self, func: Callable, points: Iterable) -> list:
         """The batch map, charged :func:`batch_cost` of the points."""
@@ -90,7 +124,15 @@ class MeteredRun:
         return self._workers(func, pts)
 
     def callback(self, xk: Any) -> None:
-        """Stop the run (:class:`StopIteration`) once the budget is spent."""
+        """Stop the run (:class:`StopIteration`) once the budget is spent or it stalls.
+
+        Stalling is counted only with a ``gradient`` (see the class notes).
+        """
         del xk
         if self.budget is not None and self.budget.exhausted:
+            raise StopIteration
+        stalled = self._gradient is not None and self._evaluations >= STALLED_EVALUATIONS
+        self._stalled = self._stalled + 1 if stalled else 0
+        self._evaluations = 0
+        if self._stalled >= STALLED_ITERATIONS:
             raise StopIteration

@@ -22,6 +22,7 @@ import numpy as np
 
 from wmr_opt.planning.smoothing.budget import MeteredRun, WorkBudget
 from wmr_opt.planning.smoothing.chain_batch import BatchLengths
+from wmr_opt.planning.smoothing.chain_gradient import LengthGradient
 from wmr_opt.planning.smoothing.chain_length import chain_length
 from wmr_opt.planning.smoothing.corners import (
     _BackwardArcError,
@@ -421,6 +422,10 @@ def _initial_centres(pts: np.ndarray, groups: list[tuple[int, int, float]], unit
 _SLSQP_PROXY = (60, 1e-8)
 _SLSQP_EXACT = (200, 1e-12)
 
+#: Where :meth:`_CircleLayout.restore` puts a violated containment constraint [m^2]
+#: (a vertex ~4e-13 m inside its circle of radius ~0.12 m).
+_RESTORED = 1e-13
+
 _Attach = tuple[bool, bool]
 _Lead = tuple[float, float] | None
 _Chain = tuple[float, list[Piece]]
@@ -507,6 +512,26 @@ class _CircleLayout:
         """Per vertex: ``(radius - inset)^2`` minus its squared distance to its centre."""
         c = self.decode(x, attach)[self.owner]
         return (self.radius_m - self.inset_m) ** 2 - np.sum((c - self.stacked) ** 2, axis=1)
+
+    def restore(self, x: np.ndarray, attach: _Attach, steps: int = 4) -> np.ndarray:
+        """``x`` moved the least to satisfy :meth:`containment` (Gauss-Newton).
+
+        SLSQP's result at a loose ``ftol`` may violate the constraints by up to about
+        ``ftol``; from there a run on the exact length balances the objective against
+        the violation's penalty and its line search stalls (and the check
+        ``containment >= -1e-12`` of a result rejects it). The violated constraints are
+        pushed to :data:`_RESTORED` by minimum-norm Newton steps on the exact
+        :meth:`containment_jacobian`; ``x`` itself when none is violated.
+        """
+        for _ in range(steps):
+            g = self.containment(x, attach)
+            bad = g < 0.0
+            if not bad.any():
+                break
+            jac = self.containment_jacobian(x, attach)[bad]
+            step = np.linalg.lstsq(jac, _RESTORED - g[bad], rcond=None)[0]
+            x = x + step
+        return x
 
     def containment_jacobian(self, x: np.ndarray, attach: _Attach) -> np.ndarray:
         """Exact Jacobian of :meth:`containment`, ``(vertices, variables)`` [m, m^2/rad]."""
@@ -604,18 +629,22 @@ def _place_circles(layout: _CircleLayout, attach: _Attach, lead: _Lead,
         if budget is not None and budget.exhausted:
             break  # the query's optimiser budget is spent: the best centres so far
         maxiter, ftol = _SLSQP_PROXY if proxy else _SLSQP_EXACT
-        # the gradient's difference points are evaluated together (same values)
-        run = MeteredRun(layout.length, BatchLengths(layout, attach, lead, proxy), budget)
+        x = layout.restore(x, attach)
+        # the exact gradient by complex steps (a finite difference where it has none)
+        batch = BatchLengths(layout, attach, lead, proxy)
+        run = MeteredRun(layout.length, batch, budget, LengthGradient(layout, batch))
         try:
             res = minimize(run.fun, x, args=(attach, lead, proxy), method="SLSQP",
+                           jac=run.jac,
                            constraints=[{"type": "ineq", "fun": layout.containment,
                                          "jac": layout.containment_jacobian,
                                          "args": (attach,)}],
                            callback=run.callback,
                            options={"maxiter": maxiter, "ftol": ftol, "workers": run.workers})
-            if layout.length(res.x, attach, lead) < layout.length(x, attach, lead) \
-                    and np.all(layout.containment(res.x, attach) >= -1e-12):
-                x = res.x
+            found = layout.restore(res.x, attach)
+            if layout.length(found, attach, lead) < layout.length(x, attach, lead) \
+                    and np.all(layout.containment(found, attach) >= -1e-12):
+                x = found
         except (ValueError, FloatingPointError):  # pragma: no cover
             pass
     if not np.all(layout.containment(x, attach) >= -1e-12):

@@ -1,0 +1,96 @@
+"""The complex-step gradient of the circle placement's objective against differences.
+
+Central differences of the scalar objective (the exact length converged to 1e-13)
+have an error of about ``1e-13 / h + h^2 |f'''|``; at ``h = 1e-5`` m that is ~1e-8 of
+a slope of order 1, so the exact gradient must agree to 1e-6 wherever the chain
+exists in a neighbourhood (a branch such as a clothoid's small-to-full turn may lie
+between the difference points, so a few components may differ; none may by much
+more than the difference's noise on most points).
+"""
+
+import importlib
+import math
+
+import numpy as np
+import pytest
+
+from wmr_opt.planning.smoothing.chain_batch import BatchLengths
+from wmr_opt.planning.smoothing.chain_gradient import LengthGradient, chain_gradient
+from wmr_opt.planning.smoothing.spline import clean_polyline, polyline_turns
+
+tc = importlib.import_module("wmr_opt.planning.smoothing.tangent_circles")
+
+ATTACH = [(False, False), (True, False), (False, True), (True, True)]
+
+
+def zigzag(rng, corners):
+    """A polyline of random legs (0.05..1 m) and turns (5..150 degrees, either way)."""
+    heading, p = rng.uniform(-math.pi, math.pi), np.zeros(2)
+    pts = [p]
+    for _ in range(corners + 1):
+        p = p + rng.uniform(0.05, 1.0) * np.array([math.cos(heading), math.sin(heading)])
+        pts.append(p)
+        heading += rng.choice([-1, 1]) * math.radians(rng.uniform(5, 150))
+    return clean_polyline(np.array(pts))
+
+
+def central_difference(layout, x, attach, lead, proxy, h=1e-5):
+    grad = np.empty(len(x))
+    for k in range(len(x)):
+        e = np.zeros(len(x))
+        e[k] = h
+        up = layout.length(x + e, attach, lead, proxy)
+        down = layout.length(x - e, attach, lead, proxy)
+        if max(up, down) >= 1e6:
+            return None
+        grad[k] = (up - down) / (2 * h)
+    return grad
+
+
+def layouts(rng, count):
+    for _ in range(count):
+        pts = zigzag(rng, int(rng.integers(1, 7)))
+        radius = float(rng.choice([0.101, 0.112, 0.125]))
+        groups = tc._corner_groups(pts, radius)
+        _lengths, unit, turn = polyline_turns(pts)
+        centres0 = tc._initial_centres(pts, groups, unit, radius, 1e-4)
+        if centres0 is None or not groups:
+            continue
+        for rate in (100.0 / 1.3, math.inf):
+            yield tc._CircleLayout.of(pts, groups, turn, radius, 1e-4, centres0, rate)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_complex_step_gradient_matches_central_differences(seed):
+    rng = np.random.default_rng(seed + 40)
+    compared = agree = 0
+    for layout in layouts(rng, 6):
+        for attach in ATTACH:
+            for lead in (None, (float(rng.uniform(-3, 3)), 1.0)):
+                x0 = layout.initial(attach)
+                for scale in (0.0, 1e-3, 2e-2):
+                    x = x0 + rng.normal(size=len(x0)) * scale
+                    for proxy in (True, False):
+                        grad = chain_gradient(layout, x, attach, lead, proxy)
+                        ref = central_difference(layout, x, attach, lead, proxy)
+                        if grad is None or ref is None:
+                            continue
+                        compared += 1
+                        agree += bool(np.max(np.abs(grad - ref)) <= 1e-6)
+    assert compared > 60
+    assert agree >= 0.95 * compared, (agree, compared)
+
+
+def test_gradient_falls_back_to_the_forward_difference_where_no_chain_exists():
+    rng = np.random.default_rng(7)
+    for layout in layouts(rng, 8):
+        attach, lead = (False, False), None
+        x = layout.initial(attach) + 5.0  # every centre far off: usually no chain
+        if layout.length(x, attach, lead, False) < 1e6:
+            continue
+        assert chain_gradient(layout, x, attach, lead, False) is None
+        grad, cost = LengthGradient(layout, BatchLengths(layout, attach, lead, False))(
+            x, attach, lead, False)
+        assert grad.shape == x.shape and cost > 1.0
+        return
+    pytest.fail("no layout without a chain was drawn")
