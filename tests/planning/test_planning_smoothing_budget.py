@@ -19,7 +19,13 @@ from wmr_opt.planning.maps import random_free_points, random_obstacles
 from wmr_opt.planning.pipeline import MarginPlanners
 from wmr_opt.planning.search import Planner
 from wmr_opt.planning.smoothing import check_path, cubic_spline, smooth
-from wmr_opt.planning.smoothing.budget import MeteredRun, WorkBudget, batch_cost
+from wmr_opt.planning.smoothing.budget import (
+    STALLED_EVALUATIONS,
+    STALLED_ITERATIONS,
+    MeteredRun,
+    WorkBudget,
+    batch_cost,
+)
 from wmr_opt.planning.smoothing.spline import polyline_turns
 from wmr_opt.planning.smoothing.tangent_circles import (
     _CircleLayout,
@@ -71,6 +77,59 @@ def test_metered_run_charges_every_evaluation_and_stops_when_spent():
     free = MeteredRun(lambda x: 1.0, map, None)  # no budget: nothing charged or stopped
     assert free.fun(0.0) == 1.0
     free.callback(None)
+
+
+def test_metered_run_stops_after_consecutive_exhausted_line_searches():
+    def grad(x):
+        return 2.0 * x, 1.0
+
+    run = MeteredRun(lambda x: float(x @ x), map, WorkBudget(1e6), grad)
+    x = np.array([1.0, 2.0])
+    assert np.array_equal(run.jac(x), 2.0 * x)
+    for evaluations in (STALLED_EVALUATIONS, STALLED_EVALUATIONS, 1):  # a short one resets
+        for _ in range(evaluations):
+            run.fun(x)
+        run.callback(x)
+    for _ in range(STALLED_ITERATIONS - 1):
+        for _ in range(STALLED_EVALUATIONS):
+            run.fun(x)
+        run.callback(x)
+    for _ in range(STALLED_EVALUATIONS):
+        run.fun(x)
+    with pytest.raises(StopIteration):
+        run.callback(x)
+    # without a gradient (finite differences) long line searches are not counted
+    plain = MeteredRun(lambda x: float(x @ x), map, None)
+    for _ in range(STALLED_ITERATIONS + 1):
+        for _ in range(STALLED_EVALUATIONS):
+            plain.fun(x)
+        plain.callback(x)
+    with pytest.raises(ValueError, match="no gradient"):
+        plain.jac(x)
+
+
+def test_restore_puts_slightly_violated_centres_inside_by_a_tiny_step():
+    layout = _layout(ZIGZAG)
+    attach = (False, False)
+    x0 = layout.initial(attach)
+    assert np.min(layout.containment(x0, attach)) >= -1e-16  # on the circles, to rounding
+    assert layout.restore(x0, attach) is x0  # feasible: unchanged
+    # every centre pushed away from its tightest vertex by 1e-8 m
+    grad = layout.containment_jacobian(x0, attach)
+    x = x0 - 1e-8 * np.sign(grad.sum(axis=0))
+    assert np.min(layout.containment(x, attach)) < -1e-12
+    fixed = layout.restore(x, attach)
+    assert np.min(layout.containment(fixed, attach)) >= -1e-13
+    assert 0.0 < np.max(np.abs(fixed - x)) < 1e-6
+
+
+@pytest.mark.parametrize("attach", ATTACH[1:])
+def test_restore_leaves_centres_far_outside_alone(attach):
+    # the attached modes' starting centres leave vertices far outside their circle
+    layout = _layout(ZIGZAG)
+    x0 = layout.initial(attach)
+    assert np.min(layout.containment(x0, attach)) < -1e-3
+    assert layout.restore(x0, attach) is x0
 
 
 def test_placement_stops_within_the_budget():

@@ -422,9 +422,11 @@ def _initial_centres(pts: np.ndarray, groups: list[tuple[int, int, float]], unit
 _SLSQP_PROXY = (60, 1e-8)
 _SLSQP_EXACT = (200, 1e-12)
 
-#: Where :meth:`_CircleLayout.restore` puts a violated containment constraint [m^2]
-#: (a vertex ~4e-13 m inside its circle of radius ~0.12 m).
+#: :meth:`_CircleLayout.restore` moves containment constraints below ``-_RESTORED``
+#: to ``+_RESTORED`` [m^2] (a vertex ~4e-13 m inside its circle of radius ~0.12 m).
 _RESTORED = 1e-13
+#: The largest change of a variable :meth:`_CircleLayout.restore` makes [m or rad].
+_RESTORE_STEP = 1e-6
 
 _Attach = tuple[bool, bool]
 _Lead = tuple[float, float] | None
@@ -519,19 +521,25 @@ class _CircleLayout:
         SLSQP's result at a loose ``ftol`` may violate the constraints by up to about
         ``ftol``; from there a run on the exact length balances the objective against
         the violation's penalty and its line search stalls (and the check
-        ``containment >= -1e-12`` of a result rejects it). The violated constraints are
-        pushed to :data:`_RESTORED` by minimum-norm Newton steps on the exact
-        :meth:`containment_jacobian`; ``x`` itself when none is violated.
+        ``containment >= -1e-12`` of a result rejects it). The constraints violated by
+        more than :data:`_RESTORED` are pushed to ``+_RESTORED`` by minimum-norm Newton
+        steps on the exact
+        :meth:`containment_jacobian`; ``x`` itself when none is violated or the steps
+        do not make every constraint hold within :data:`_RESTORE_STEP` (a constraint
+        nearly independent of the variables, e.g. of an attached circle's angle).
         """
+        y = x
         for _ in range(steps):
-            g = self.containment(x, attach)
-            bad = g < 0.0
+            g = self.containment(y, attach)
+            bad = g < -_RESTORED  # a rounding's violation (~1e-18) is left alone
             if not bad.any():
+                return y
+            jac = self.containment_jacobian(y, attach)[bad]
+            y = y + np.linalg.lstsq(jac, _RESTORED - g[bad], rcond=None)[0]
+            if not np.max(np.abs(y - x)) <= _RESTORE_STEP:
                 break
-            jac = self.containment_jacobian(x, attach)[bad]
-            step = np.linalg.lstsq(jac, _RESTORED - g[bad], rcond=None)[0]
-            x = x + step
-        return x
+        return y if np.all(self.containment(y, attach) >= -_RESTORED) \
+            and np.max(np.abs(y - x), initial=0.0) <= _RESTORE_STEP else x
 
     def containment_jacobian(self, x: np.ndarray, attach: _Attach) -> np.ndarray:
         """Exact Jacobian of :meth:`containment`, ``(vertices, variables)`` [m, m^2/rad]."""
