@@ -8,7 +8,9 @@ on any machine and load): :class:`MeteredRun` charges every evaluation of a run 
 one unit per scalar evaluation and :func:`batch_cost` per batched finite-difference
 gradient (about what they take in time), and stops the run at its next iteration once
 the budget is spent (SLSQP's callback raises :class:`StopIteration`; the run returns
-its last iterate). No placement starts on a spent budget. Whatever centres a run
+its last iterate). No placement starts on a spent budget. With the exact gradient
+of :mod:`~wmr_opt.planning.smoothing.chain_gradient` a run is also stopped when its
+line search is exhausted three iterations in a row (a non-smooth objective). Whatever centres a run
 ends with are verified like any other; when the repair finds nothing in its budget,
 the margin re-plans (no SLSQP) and at last the polyline fallback take over.
 """

@@ -1,9 +1,10 @@
 """The lengths of many tangent chains at once: the points of a finite-difference gradient.
 
-SLSQP's gradient of the circle placement's objective is a forward difference: one
+The circle placement's gradient is exact (:mod:`.chain_gradient`) except where that
+has none (no plain chain at the point); there it is a forward difference: one
 chain length per variable, each point differing from the current one in one
-variable. :class:`BatchLengths` is the map scipy evaluates those points with
-(``options={"workers": ...}``); it computes all of them together, array by array, by
+variable. :class:`BatchLengths` is the map they are evaluated with
+(:class:`~.chain_gradient.LengthGradient`); it computes all of them together, array by array, by
 the operations of :func:`~wmr_opt.planning.smoothing.chain_length.chain_length`:
 additions, products, quotients and square roots elementwise in numpy (IEEE, as on
 scalars), the squared line lengths by :func:`numpy.vecdot`, the transcendental

@@ -5,7 +5,8 @@ corner touches an obstacle, so such a fillet enters it. Here each run of corners
 (:func:`_corner_groups`) is rounded by a circle whose disk *contains* the run's
 vertices (the path goes round the outside of the obstacle corner), the path being the
 chain of lines tangent to consecutive circles (:func:`_tangent_chain`); the centres
-are placed by SLSQP to minimise the length (:func:`_solve_circles`). Only the corners
+are placed by SLSQP to minimise the length (:func:`_solve_circles`), on its exact
+gradient (:mod:`~wmr_opt.planning.smoothing.chain_gradient`). Only the corners
 that need room move the path, so it stays within a fraction of a percent of the
 polyline's length. With a start heading, :func:`replanned_lead_in_path` re-plans the
 corners from where the lead-in turn ends.
@@ -616,7 +617,11 @@ def _place_circles(layout: _CircleLayout, attach: _Attach, lead: _Lead,
 
     SLSQP minimises the proxy length (:data:`_SLSQP_PROXY`), then the exact one from
     there (:data:`_SLSQP_EXACT`), each within what is left of ``budget`` (none once it
-    is spent; the exact run cut short keeps its best feasible centres).
+    is spent; the exact run cut short keeps its best feasible centres). The gradient
+    is exact (complex steps, :class:`~.chain_gradient.LengthGradient`); a run whose
+    line search stalls is stopped (:class:`~.budget.MeteredRun`), and each run starts
+    from and ends on centres put back inside the constraints
+    (:meth:`_CircleLayout.restore`).
     """
     from scipy.optimize import minimize
 
