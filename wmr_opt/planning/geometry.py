@@ -456,8 +456,60 @@ class FreeSpace:
                             f"(bounds {self.bounds} shrunk by {self.growth_m:g} m)")
 
 
+@dataclass(frozen=True)
+class GrownObstacles:
+    """The obstacles and walls of a free space grown by a margin, before any kept points.
+
+    Attributes
+    ----------
+    margin_m : float
+        The extra growth [m].
+    grown : tuple of shapely.Polygon
+        Each raw obstacle grown by the free space's growth plus the margin.
+    blocked : shapely geometry or None
+        Their union (``None`` when the walls leave no room).
+    region : shapely geometry or None
+        The walls' inner box less ``blocked`` (``None`` likewise).
+    """
+
+    margin_m: float
+    grown: tuple
+    blocked: Any
+    region: Any
+
+
+def grown_obstacles(free: FreeSpace, margin_m: float,
+                    disk_sides: int = DEFAULT_DISK_SIDES) -> GrownObstacles:
+    """The obstacles and walls of ``free`` grown by ``margin_m`` more (for :func:`with_margin`).
+
+    Parameters
+    ----------
+    free : FreeSpace
+        The original free space.
+    margin_m : float
+        Extra growth [m], > 0.
+    disk_sides : int
+        Sides of the polygon circumscribing the growth disk.
+
+    Returns
+    -------
+    GrownObstacles
+        What :func:`with_margin` computes before it keeps the free space near points.
+    """
+    growth = free.growth_m + margin_m
+    grown = tuple(grow_polygon(p, growth, disk_sides) for p in free.raw)
+    xmin, ymin, xmax, ymax = free.bounds
+    if xmax - xmin <= 2 * growth or ymax - ymin <= 2 * growth:
+        return GrownObstacles(margin_m, grown, None, None)
+    inner = box(xmin + growth, ymin + growth, xmax - growth, ymax - growth)
+    blocked = shapely.union_all(list(grown)) if grown else Polygon()
+    region = inner.difference(blocked) if grown else inner
+    return GrownObstacles(margin_m, grown, blocked, region)
+
+
 def with_margin(free: FreeSpace, margin_m: float, keep_points: tuple = (),
-                disk_sides: int = DEFAULT_DISK_SIDES) -> FreeSpace:
+                disk_sides: int = DEFAULT_DISK_SIDES,
+                cached: GrownObstacles | None = None) -> FreeSpace:
     """The free space with obstacles and walls grown by ``margin_m`` more.
 
     Near each of ``keep_points`` (start, goal) the original free space is kept within
@@ -474,16 +526,19 @@ def with_margin(free: FreeSpace, margin_m: float, keep_points: tuple = (),
         Points around which the original free space is kept.
     disk_sides : int
         Sides of the polygon circumscribing the growth disk.
+    cached : GrownObstacles, optional
+        ``grown_obstacles(free, margin_m, disk_sides)`` computed before (the same
+        result, without growing and merging the obstacles again).
     """
+    if cached is not None and cached.margin_m != margin_m:
+        raise ValueError(f"with_margin: cached grown obstacles are for margin "
+                         f"{cached.margin_m} m, expected {margin_m} m")
+    obst = cached if cached is not None else grown_obstacles(free, margin_m, disk_sides)
     growth = free.growth_m + margin_m
-    grown = tuple(grow_polygon(p, growth, disk_sides) for p in free.raw)
-    xmin, ymin, xmax, ymax = free.bounds
-    if xmax - xmin <= 2 * growth or ymax - ymin <= 2 * growth:
+    grown, blocked, region = obst.grown, obst.blocked, obst.region
+    if region is None:
         return FreeSpace(free.bounds, growth, free.raw, grown, Polygon(), (),
                          free.obstacle_index)
-    inner = box(xmin + growth, ymin + growth, xmax - growth, ymax - growth)
-    blocked = shapely.union_all(list(grown)) if grown else Polygon()
-    region = inner.difference(blocked) if grown else inner
     if keep_points:
         disks = shapely.union_all([Point(p).buffer(2 * margin_m) for p in keep_points])
         region = shapely.union_all([region, free.region.intersection(disks)])

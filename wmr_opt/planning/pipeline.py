@@ -20,8 +20,10 @@ from wmr_opt.errors import ConfigError, GeometryError, NoPathError
 from wmr_opt.planning.geometry import (
     DEFAULT_DISK_SIDES,
     FreeSpace,
+    GrownObstacles,
     PlanningMap,
     free_space_of,
+    grown_obstacles,
     load_map,
     with_margin,
 )
@@ -78,10 +80,18 @@ class MarginPlanners:
         self.free = free
         self.disk_sides = disk_sides
         self._planners: dict[float, Planner | None] = {}
+        self._grown: dict[float, GrownObstacles] = {}
+
+    def _obstacles(self, margin_m: float) -> GrownObstacles:
+        """The obstacles grown by ``margin_m`` more, computed once per margin."""
+        if margin_m not in self._grown:
+            self._grown[margin_m] = grown_obstacles(self.free, margin_m, self.disk_sides)
+        return self._grown[margin_m]
 
     def _planner(self, margin_m: float) -> Planner | None:
         if margin_m not in self._planners:
-            grown = with_margin(self.free, margin_m, (), self.disk_sides)
+            grown = with_margin(self.free, margin_m, (), self.disk_sides,
+                                self._obstacles(margin_m))
             self._planners[margin_m] = Planner(grown) if grown.components else None
         return self._planners[margin_m]
 
@@ -90,7 +100,8 @@ class MarginPlanners:
         """Shortest polyline with the extra margin, or ``None`` if there is none.
 
         A start or goal closer than the margin to an obstacle is handled by keeping the
-        original free space around it (a graph built for this query only).
+        original free space around it (a graph built for this query only, on the grown
+        obstacles of the margin computed once).
         """
         planner = self._planner(margin_m)
         try:
@@ -100,7 +111,8 @@ class MarginPlanners:
         except NoPathError:
             return None
         except GeometryError:
-            grown = with_margin(self.free, margin_m, (start, goal), self.disk_sides)
+            grown = with_margin(self.free, margin_m, (start, goal), self.disk_sides,
+                                self._obstacles(margin_m))
             if not grown.components:
                 return None
             try:
