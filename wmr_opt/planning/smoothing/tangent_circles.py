@@ -5,7 +5,8 @@ corner touches an obstacle, so such a fillet enters it. Here each run of corners
 (:func:`_corner_groups`) is rounded by a circle whose disk *contains* the run's
 vertices (the path goes round the outside of the obstacle corner), the path being the
 chain of lines tangent to consecutive circles (:func:`_tangent_chain`); the centres
-are placed by SLSQP to minimise the length (:func:`_solve_circles`). Only the corners
+are placed by SLSQP to minimise the length (:func:`_solve_circles`), on its exact
+gradient (:mod:`~wmr_opt.planning.smoothing.chain_gradient`). Only the corners
 that need room move the path, so it stays within a fraction of a percent of the
 polyline's length. With a start heading, :func:`replanned_lead_in_path` re-plans the
 corners from where the lead-in turn ends.
@@ -22,6 +23,7 @@ import numpy as np
 
 from wmr_opt.planning.smoothing.budget import MeteredRun, WorkBudget
 from wmr_opt.planning.smoothing.chain_batch import BatchLengths
+from wmr_opt.planning.smoothing.chain_gradient import LengthGradient
 from wmr_opt.planning.smoothing.chain_length import chain_length
 from wmr_opt.planning.smoothing.corners import (
     _BackwardArcError,
@@ -421,6 +423,12 @@ def _initial_centres(pts: np.ndarray, groups: list[tuple[int, int, float]], unit
 _SLSQP_PROXY = (60, 1e-8)
 _SLSQP_EXACT = (200, 1e-12)
 
+#: :meth:`_CircleLayout.restore` moves containment constraints below ``-_RESTORED``
+#: to ``+_RESTORED`` [m^2] (a vertex ~4e-13 m inside its circle of radius ~0.12 m).
+_RESTORED = 1e-13
+#: The largest change of a variable :meth:`_CircleLayout.restore` makes [m or rad].
+_RESTORE_STEP = 1e-6
+
 _Attach = tuple[bool, bool]
 _Lead = tuple[float, float] | None
 _Chain = tuple[float, list[Piece]]
@@ -508,6 +516,32 @@ class _CircleLayout:
         c = self.decode(x, attach)[self.owner]
         return (self.radius_m - self.inset_m) ** 2 - np.sum((c - self.stacked) ** 2, axis=1)
 
+    def restore(self, x: np.ndarray, attach: _Attach, steps: int = 4) -> np.ndarray:
+        """``x`` moved the least to satisfy :meth:`containment` (Gauss-Newton).
+
+        SLSQP's result at a loose ``ftol`` may violate the constraints by up to about
+        ``ftol``; from there a run on the exact length balances the objective against
+        the violation's penalty and its line search stalls (and the check
+        ``containment >= -1e-12`` of a result rejects it). The constraints violated by
+        more than :data:`_RESTORED` are pushed to ``+_RESTORED`` by minimum-norm Newton
+        steps on the exact
+        :meth:`containment_jacobian`; ``x`` itself when none is violated or the steps
+        do not make every constraint hold within :data:`_RESTORE_STEP` (a constraint
+        nearly independent of the variables, e.g. of an attached circle's angle).
+        """
+        y = x
+        for _ in range(steps):
+            g = self.containment(y, attach)
+            bad = g < -_RESTORED  # a rounding's violation (~1e-18) is left alone
+            if not bad.any():
+                return y
+            jac = self.containment_jacobian(y, attach)[bad]
+            y = y + np.linalg.lstsq(jac, _RESTORED - g[bad], rcond=None)[0]
+            if not np.max(np.abs(y - x)) <= _RESTORE_STEP:
+                break
+        return y if np.all(self.containment(y, attach) >= -_RESTORED) \
+            and np.max(np.abs(y - x), initial=0.0) <= _RESTORE_STEP else x
+
     def containment_jacobian(self, x: np.ndarray, attach: _Attach) -> np.ndarray:
         """Exact Jacobian of :meth:`containment`, ``(vertices, variables)`` [m, m^2/rad]."""
         c = self.decode(x, attach)
@@ -583,7 +617,11 @@ def _place_circles(layout: _CircleLayout, attach: _Attach, lead: _Lead,
 
     SLSQP minimises the proxy length (:data:`_SLSQP_PROXY`), then the exact one from
     there (:data:`_SLSQP_EXACT`), each within what is left of ``budget`` (none once it
-    is spent; the exact run cut short keeps its best feasible centres).
+    is spent; the exact run cut short keeps its best feasible centres). The gradient
+    is exact (complex steps, :class:`~.chain_gradient.LengthGradient`); a run whose
+    line search stalls is stopped (:class:`~.budget.MeteredRun`), and each run starts
+    from and ends on centres put back inside the constraints
+    (:meth:`_CircleLayout.restore`).
     """
     from scipy.optimize import minimize
 
@@ -604,18 +642,22 @@ def _place_circles(layout: _CircleLayout, attach: _Attach, lead: _Lead,
         if budget is not None and budget.exhausted:
             break  # the query's optimiser budget is spent: the best centres so far
         maxiter, ftol = _SLSQP_PROXY if proxy else _SLSQP_EXACT
-        # the gradient's difference points are evaluated together (same values)
-        run = MeteredRun(layout.length, BatchLengths(layout, attach, lead, proxy), budget)
+        x = layout.restore(x, attach)
+        # the exact gradient by complex steps (a finite difference where it has none)
+        batch = BatchLengths(layout, attach, lead, proxy)
+        run = MeteredRun(layout.length, batch, budget, LengthGradient(layout, batch))
         try:
             res = minimize(run.fun, x, args=(attach, lead, proxy), method="SLSQP",
+                           jac=run.jac,
                            constraints=[{"type": "ineq", "fun": layout.containment,
                                          "jac": layout.containment_jacobian,
                                          "args": (attach,)}],
                            callback=run.callback,
                            options={"maxiter": maxiter, "ftol": ftol, "workers": run.workers})
-            if layout.length(res.x, attach, lead) < layout.length(x, attach, lead) \
-                    and np.all(layout.containment(res.x, attach) >= -1e-12):
-                x = res.x
+            found = layout.restore(res.x, attach)
+            if layout.length(found, attach, lead) < layout.length(x, attach, lead) \
+                    and np.all(layout.containment(found, attach) >= -1e-12):
+                x = found
         except (ValueError, FloatingPointError):  # pragma: no cover
             pass
     if not np.all(layout.containment(x, attach) >= -1e-12):
