@@ -18,7 +18,7 @@ from wmr_opt.commands.common import cli_errors
               default=None, help="Output folder (default: reports/<run name>).")
 @click.option("--scale", type=click.Choice(["smoke", "default", "full"]), default=None,
               help="Sizes of the studies: smoke (CI: about 1 min), default (at most 5 min "
-                   "on 2 cores; about 2), full (larger: the spec's [run.full.*] tables). "
+                   "on 2 cores; about 1.5), full (larger: the spec's [run.full.*] tables). "
                    "Default: the spec's [run] scale.")
 @click.option("--fresh", is_flag=True, help="Discard what OUT holds and compute everything.")
 @click.option("--workers", type=click.IntRange(min=0), default=None,
