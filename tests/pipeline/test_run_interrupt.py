@@ -85,3 +85,13 @@ def test_ctrl_c_keeps_finished_points_and_the_next_run_computes_the_rest(tmp_pat
     data = read_result(out, "montecarlo")["data"]
     assert data["points"] - data["computed"] >= kept  # the kept points were not redone
     assert data["computed"] > 0
+
+
+def test_the_study_stages_run_on_a_local_dask_cluster(tmp_path):
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "wmr_opt", "run", str(STUDIES / "paper_smoke.toml"), "--out",
+           str(out), "--quiet", "--dask-local", "1", "--only", "sweep"]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    data = read_result(out, "sweep")["data"]
+    assert "dask" in data["backend"] and data["computed"] == data["points"] > 0

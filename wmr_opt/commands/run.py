@@ -23,13 +23,19 @@ from wmr_opt.commands.common import cli_errors
 @click.option("--fresh", is_flag=True, help="Discard what OUT holds and compute everything.")
 @click.option("--workers", type=click.IntRange(min=0), default=None,
               help="Worker processes of the studies (default: one per core; 0: this one).")
+@click.option("--scheduler", default=None, envvar="DASK_SCHEDULER_ADDRESS",
+              help="Run the studies on an existing Dask scheduler, tcp://HOST:PORT "
+                   "(or $DASK_SCHEDULER_ADDRESS).")
+@click.option("--dask-local", type=click.IntRange(min=1), default=None,
+              help="Run the studies on a local Dask cluster of N workers on 127.0.0.1.")
 @click.option("--only", "only", multiple=True,
               type=click.Choice(["plan", "simulate", "sweep", "montecarlo", "worstcase",
                                  "camera_sweep", "tune", "vision", "deploy"]),
               help="Compute only this stage (repeatable); the others keep what OUT holds.")
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 def run_command(spec_file: Path, out_dir: Path | None, scale: str | None, fresh: bool,
-                workers: int | None, only: tuple[str, ...], quiet: bool) -> None:
+                workers: int | None, scheduler: str | None, dask_local: int | None,
+                only: tuple[str, ...], quiet: bool) -> None:
     """Plan, simulate, verify, tune, calibrate and deploy as SPEC_FILE says; write the report.
 
     Every stage that finished before with the same inputs is not computed again, and a
@@ -48,7 +54,8 @@ def run_command(spec_file: Path, out_dir: Path | None, scale: str | None, fresh:
         click.echo(f"run {spec.name} (scale {spec.scale}) into {out}")
         try:
             outcome = run_pipeline(spec, out, fresh=fresh, workers=workers,
-                                   show_progress=not quiet, only=only, echo=click.echo)
+                                   show_progress=not quiet, only=only, echo=click.echo,
+                                   scheduler=scheduler, dask_local=dask_local)
         except KeyboardInterrupt:
             click.echo("interrupted: finished stages and study points are kept; run again "
                        "to resume", err=True)

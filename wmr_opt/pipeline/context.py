@@ -43,6 +43,10 @@ class StageContext:
         Stage name -> ``data`` of every stage finished before this one.
     workers : int or None
         Worker processes for the study stages (None: one per core).
+    scheduler : str or None
+        Address of a Dask scheduler the study stages run on (``tcp://HOST:PORT``).
+    dask_local : int or None
+        Start a local Dask cluster of this many workers on 127.0.0.1 for each study.
     show_progress : bool
         Draw progress bars for long work.
     echo : callable
@@ -58,6 +62,8 @@ class StageContext:
     workers: int | None = None
     show_progress: bool = True
     echo: Callable[[str], None] = logger.info
+    scheduler: str | None = None
+    dask_local: int | None = None
 
     def rel(self, path: str | Path) -> str:
         """``path`` relative to OUT, as the report links it.

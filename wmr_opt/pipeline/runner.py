@@ -155,7 +155,8 @@ def _run_stage(ctx: StageContext, key: str) -> tuple[str, dict[str, Any]]:
 def run_pipeline(spec: RunSpec, out: str | Path, *, fresh: bool = False,
                  workers: int | None = None, show_progress: bool = True,
                  only: tuple[str, ...] = (),
-                 echo: Callable[[str], None] = logger.info) -> PipelineOutcome:
+                 echo: Callable[[str], None] = logger.info, scheduler: str | None = None,
+                 dask_local: int | None = None) -> PipelineOutcome:
     """Run (or resume) every stage of ``spec`` into ``out``.
 
     Parameters
@@ -174,6 +175,10 @@ def run_pipeline(spec: RunSpec, out: str | Path, *, fresh: bool = False,
         Run only these stages (and use the recorded data of the others); empty: all.
     echo : callable
         Prints one line of progress.
+    scheduler : str, optional
+        A Dask scheduler (``tcp://HOST:PORT``) for the study stages.
+    dask_local : int, optional
+        A local Dask cluster of this many workers on 127.0.0.1 for the study stages.
 
     Returns
     -------
@@ -205,7 +210,8 @@ def run_pipeline(spec: RunSpec, out: str | Path, *, fresh: bool = False,
         else:
             echo(f"[{i}/{len(STAGES)}] {stage} ...")
             ctx = StageContext(spec, stage, spec.stages[stage], out, stage_dir(out, stage),
-                               dict(results), workers, show_progress, echo)
+                               dict(results), workers, show_progress, echo, scheduler,
+                               dask_local)
             status, record = _run_stage(ctx, key)
             results[stage], seconds = record["data"], record["seconds"]
             echo(f"[{i}/{len(STAGES)}] {stage}: {status} in {seconds:.1f} s")

@@ -151,8 +151,8 @@ def run(ctx: StageContext) -> dict[str, Any]:
     except ConfigError as err:  # name the run's table that made this study
         raise ConfigError(f"run.{ctx.stage} (its study {spec_file}): {err}") from None
     study_dir = ctx.folder / "study"
-    outcome = run_study(spec, study_dir, workers=ctx.workers,
-                        show_progress=ctx.show_progress)
+    outcome = run_study(spec, study_dir, workers=ctx.workers, scheduler=ctx.scheduler,
+                        dask_local=ctx.dask_local, show_progress=ctx.show_progress)
     st = outcome.status
     ctx.say(f"{spec.name}: {st['done']} of {st['total']} points ({outcome.computed} computed "
             f"in {outcome.wall_seconds:.1f} s)")
@@ -168,7 +168,8 @@ def run(ctx: StageContext) -> dict[str, Any]:
     data: dict[str, Any] = {"kind": spec.kind, "name": spec.name,
                             "spec_file": ctx.rel(spec_file), "study_dir": ctx.rel(study_dir),
                             "report": ctx.rel(report), "points": st["total"],
-                            "computed": outcome.computed, **extra}
+                            "computed": outcome.computed, "backend": outcome.backend,
+                            **extra}
     if spec.kind == "tune":
         tuned = study_dir / "tuned.toml"
         data["tuned"] = ctx.rel(tuned) if tuned.is_file() else None
