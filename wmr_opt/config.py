@@ -445,6 +445,35 @@ def json_ready(value: Any) -> Any:
     return value
 
 
+def merge_tables(base: dict[str, Any], over: dict[str, Any], *,
+                 dotted_leaves: bool = False) -> dict[str, Any]:
+    """``over`` merged into a copy of ``base``, table by table (neither is changed).
+
+    Parameters
+    ----------
+    base, over : dict
+        TOML documents or tables; a value of ``over`` replaces the one of ``base`` unless
+        both are tables, which are merged the same way.
+    dotted_leaves : bool
+        Treat a key with a dot (``"montecarlo.samples"``, an override of another file's
+        key) as a value even when it holds a table.
+
+    Returns
+    -------
+    dict
+    """
+    import copy
+
+    out = copy.deepcopy(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict) and not (
+                dotted_leaves and "." in key):
+            out[key] = merge_tables(out[key], value, dotted_leaves=dotted_leaves)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
 def write_text_atomic(path: str | Path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file and a rename (never truncated)."""
     import os

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import shapely
 from scipy.sparse.csgraph import dijkstra
 from shapely.geometry import LineString
+
+from wmr_opt.planning.smoothing.spline import clean_polyline
 
 
 def _brute_force_length(free, start, goal) -> float:
@@ -32,6 +36,17 @@ def _brute_force_length(free, start, goal) -> float:
     return float(dijkstra(weights, indices=0)[1])
 
 
+def _zigzag(rng, corners):
+    """A polyline of random legs (0.05..1 m) and turns (5..150 degrees, either way)."""
+    heading, p = rng.uniform(-math.pi, math.pi), np.zeros(2)
+    pts = [p]
+    for _ in range(corners + 1):
+        p = p + rng.uniform(0.05, 1.0) * np.array([math.cos(heading), math.sin(heading)])
+        pts.append(p)
+        heading += rng.choice([-1, 1]) * math.radians(rng.uniform(5, 150))
+    return clean_polyline(np.array(pts))
+
+
 def _polyline_in_free(free, points) -> bool:
     region = free.region
     shapely.prepare(region)
@@ -47,3 +62,9 @@ def brute_force_length():
 @pytest.fixture(scope="session")
 def polyline_in_free():
     return _polyline_in_free
+
+
+@pytest.fixture(scope="session")
+def zigzag():
+    """``zigzag(rng, corners)``: a random polyline of legs and turns (see :func:`_zigzag`)."""
+    return _zigzag

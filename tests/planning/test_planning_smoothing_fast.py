@@ -21,7 +21,7 @@ from wmr_opt.planning.smoothing.clearance import (
     brute_force_min_signed_clearance,
     min_signed_clearance,
 )
-from wmr_opt.planning.smoothing.spline import clean_polyline, polyline_turns
+from wmr_opt.planning.smoothing.spline import polyline_turns
 from wmr_opt.planning.smoothing.verify import _derivatives
 
 tc = importlib.import_module("wmr_opt.planning.smoothing.tangent_circles")
@@ -35,17 +35,6 @@ def random_map(n, seed):
     far = (bounds[0] - 5.0, bounds[1] - 5.0, bounds[2] + 5.0, bounds[3] + 5.0)
     free = build_free_space(far, obstacles, 0.05, 8)
     return bounds, free
-
-
-def zigzag(rng, corners):
-    """A polyline of random legs (0.05..1 m) and turns (5..150 degrees, either way)."""
-    heading, p = rng.uniform(-math.pi, math.pi), np.zeros(2)
-    pts = [p]
-    for _ in range(corners + 1):
-        p = p + rng.uniform(0.05, 1.0) * np.array([math.cos(heading), math.sin(heading)])
-        pts.append(p)
-        heading += rng.choice([-1, 1]) * math.radians(rng.uniform(5, 150))
-    return clean_polyline(np.array(pts))
 
 
 def reference_length(layout, x, attach, lead, proxy):
@@ -70,7 +59,7 @@ def test_vecdot_is_the_kernel_of_a_two_vector_dot():
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_scalar_chain_length_is_bit_identical_to_the_built_chain(seed):
+def test_scalar_chain_length_is_bit_identical_to_the_built_chain(seed, zigzag):
     rng = np.random.default_rng(seed)
     kinds = {"value": 0, "none": 0, "backward": 0}
     for _ in range(6):
@@ -98,7 +87,7 @@ def test_scalar_chain_length_is_bit_identical_to_the_built_chain(seed):
 
 
 @pytest.mark.parametrize("seed", [0, 1])
-def test_batched_lengths_equal_the_scalar_ones(seed):
+def test_batched_lengths_equal_the_scalar_ones(seed, zigzag):
     rng = np.random.default_rng(seed + 10)
     failed = exists = 0
     for _ in range(5):

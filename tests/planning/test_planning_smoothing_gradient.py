@@ -16,22 +16,11 @@ import pytest
 
 from wmr_opt.planning.smoothing.chain_batch import BatchLengths
 from wmr_opt.planning.smoothing.chain_gradient import LengthGradient, chain_gradient
-from wmr_opt.planning.smoothing.spline import clean_polyline, polyline_turns
+from wmr_opt.planning.smoothing.spline import polyline_turns
 
 tc = importlib.import_module("wmr_opt.planning.smoothing.tangent_circles")
 
 ATTACH = [(False, False), (True, False), (False, True), (True, True)]
-
-
-def zigzag(rng, corners):
-    """A polyline of random legs (0.05..1 m) and turns (5..150 degrees, either way)."""
-    heading, p = rng.uniform(-math.pi, math.pi), np.zeros(2)
-    pts = [p]
-    for _ in range(corners + 1):
-        p = p + rng.uniform(0.05, 1.0) * np.array([math.cos(heading), math.sin(heading)])
-        pts.append(p)
-        heading += rng.choice([-1, 1]) * math.radians(rng.uniform(5, 150))
-    return clean_polyline(np.array(pts))
 
 
 def central_difference(layout, x, attach, lead, proxy, h=1e-5):
@@ -47,7 +36,7 @@ def central_difference(layout, x, attach, lead, proxy, h=1e-5):
     return grad
 
 
-def layouts(rng, count):
+def layouts(rng, count, zigzag):
     for _ in range(count):
         pts = zigzag(rng, int(rng.integers(1, 7)))
         radius = float(rng.choice([0.101, 0.112, 0.125]))
@@ -61,10 +50,10 @@ def layouts(rng, count):
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_complex_step_gradient_matches_central_differences(seed):
+def test_complex_step_gradient_matches_central_differences(seed, zigzag):
     rng = np.random.default_rng(seed + 40)
     compared = agree = 0
-    for layout in layouts(rng, 6):
+    for layout in layouts(rng, 6, zigzag):
         for attach in ATTACH:
             for lead in (None, (float(rng.uniform(-3, 3)), 1.0)):
                 x0 = layout.initial(attach)
@@ -81,9 +70,9 @@ def test_complex_step_gradient_matches_central_differences(seed):
     assert agree >= 0.95 * compared, (agree, compared)
 
 
-def test_gradient_falls_back_to_the_forward_difference_where_no_chain_exists():
+def test_gradient_falls_back_to_the_forward_difference_where_no_chain_exists(zigzag):
     rng = np.random.default_rng(7)
-    for layout in layouts(rng, 8):
+    for layout in layouts(rng, 8, zigzag):
         attach, lead = (False, False), None
         x = layout.initial(attach) + 5.0  # every centre far off: usually no chain
         if layout.length(x, attach, lead, False) < 1e6:

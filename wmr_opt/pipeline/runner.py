@@ -21,7 +21,7 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-from wmr_opt.config import load_toml, write_text_atomic
+from wmr_opt.config import write_text_atomic
 from wmr_opt.pipeline.context import StageContext, StageSkippedError
 from wmr_opt.pipeline.spec import STUDY_STAGES, RunSpec
 from wmr_opt.report.run_layout import (
@@ -98,10 +98,9 @@ def _file_digest(path: str | Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def _scenario_digest(path: Path) -> str:
+def _scenario_digest(spec: RunSpec) -> str:
     """Hash of the scenario tables (parsed; the ``[run]`` table and comments left out)."""
-    data = load_toml(path, "scenario file")
-    data.pop("run", None)
+    data = spec.scenario_tables()
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
 
 
@@ -128,7 +127,7 @@ def stage_key(spec: RunSpec, stage: str, upstream: dict[str, str]) -> str:
     files = {k: _file_digest(v) for k, v in settings.items()
              if isinstance(v, str) and k in ("study", "map", "camera") and Path(v).is_file()}
     text = json.dumps({"stage": stage, "settings": settings, "files": files,
-                       "scenario": _scenario_digest(spec.scenario_file),
+                       "scenario": _scenario_digest(spec),
                        "code": code_version(), "pipeline": pipeline_version(),
                        "upstream": {d: upstream.get(d) for d in DEPENDS.get(stage, ())}},
                       sort_keys=True, default=str)

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from wmr_opt.config import Table, load_toml
+from wmr_opt.config import Table, load_toml, merge_tables
 from wmr_opt.errors import ConfigError
 from wmr_opt.report.run_layout import STAGES
 
@@ -130,6 +130,24 @@ class RunSpec:
     scale: str
     stages: dict[str, dict[str, Any]]
 
+    def scenario_tables(self, drop: tuple[str, ...] = ()) -> dict[str, Any]:
+        """The scenario file's tables, read afresh, without ``[run]`` and ``drop``.
+
+        Parameters
+        ----------
+        drop : tuple of str
+            Further tables to leave out (e.g. ``("samples",)`` for one sample).
+
+        Returns
+        -------
+        dict
+            A new document each call (the caller may change it).
+        """
+        data = load_toml(self.scenario_file, "scenario file")
+        for table in ("run", *drop):
+            data.pop(table, None)
+        return data
+
     def resolved(self) -> dict[str, Any]:
         """The resolved run table, as written to ``run.json`` (paths as text)."""
         return {"name": self.name, "spec": str(self.path),
@@ -144,15 +162,6 @@ def _plain(value: Any) -> Any:
         return str(value)
     return value
 
-
-def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    out = copy.deepcopy(base)
-    for k, v in over.items():
-        if isinstance(v, dict) and isinstance(out.get(k), dict) and "." not in k:
-            out[k] = _merge(out[k], v)
-        else:
-            out[k] = copy.deepcopy(v)
-    return out
 
 
 def _resolve_paths(run: dict[str, Any], base_dir: Path) -> dict[str, Any]:
@@ -192,7 +201,7 @@ def _read_run_table(path: Path, seen: tuple[Path, ...] = ()) -> tuple[dict[str, 
         raise ConfigError(f"run.extends: {base} extends itself (circle of run specs)")
     base_run, scenario_file = _read_run_table(base_path, (*seen, path.resolve()))
     base_run.pop("name", None)
-    return _merge(base_run, run), scenario_file
+    return merge_tables(base_run, run, dotted_leaves=True), scenario_file
 
 
 def _stage_settings(stage: str, table: Table) -> dict[str, Any]:
@@ -255,7 +264,7 @@ def load_run_spec(path: str | Path, scale: str | None = None) -> RunSpec:
             overrides = table
     stages = {}
     for stage in STAGES:
-        merged = _merge(root.raw(stage, {}), overrides.get(stage, {}))
+        merged = merge_tables(root.raw(stage, {}), overrides.get(stage, {}), dotted_leaves=True)
         stages[stage] = _stage_settings(stage, Table(merged, f"run.{stage}"))
     root.finish()
     logger.info("run spec %s: scale %s, scenario %s", path, chosen, scenario_file)

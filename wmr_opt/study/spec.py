@@ -10,14 +10,13 @@ filled in) is what is hashed, stored with the results and shown in the report.
 
 from __future__ import annotations
 
-import copy
 import hashlib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from wmr_opt.config import Table, load_toml
+from wmr_opt.config import Table, load_toml, merge_tables
 from wmr_opt.errors import ConfigError
 from wmr_opt.sim.metrics import CRITERIA_METRICS
 from wmr_opt.sim.scenario import Scenario, scenario_from_dict
@@ -26,15 +25,6 @@ from wmr_opt.study.montecarlo import zero_failure_samples
 
 KINDS = ("sweep", "montecarlo", "worstcase", "region", "tune")
 
-
-def _merge(base: dict, over: dict) -> dict:
-    out = copy.deepcopy(base)
-    for key, value in over.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _merge(out[key], value)
-        else:
-            out[key] = copy.deepcopy(value)
-    return out
 
 
 def spec_hash(resolved: dict[str, Any]) -> str:
@@ -252,7 +242,7 @@ def spec_from_dict(data: dict[str, Any], base_dir: Path | None = None,
         scen_path = (base_dir / scenario_file).resolve()
         scen_base = load_toml(scen_path)
         scen_dir = scen_path.parent
-    raw_scenario = _merge(scen_base, overrides)
+    raw_scenario = merge_tables(scen_base, overrides)
     try:
         scenario = scenario_from_dict(raw_scenario, base_dir=scen_dir)
     except ConfigError as err:

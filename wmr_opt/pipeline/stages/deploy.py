@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from wmr_opt.config import dump_toml, load_toml, write_text_atomic
+from wmr_opt.config import dump_toml, write_text_atomic
 from wmr_opt.control.tuned import TunedConfig, load_tuned
 from wmr_opt.deploy import protocol as p
 from wmr_opt.deploy.emulator import gain_set_hash, wire_time_s
@@ -157,8 +157,7 @@ def write_hil_scenario(ctx: StageContext, tuned: TunedConfig, period_s: float
     notes : dict
         ``rms_after_s`` and ``dropped`` (the scenario tables and values left out).
     """
-    raw = load_toml(ctx.spec.scenario_file, "scenario file")
-    raw.pop("run", None)
+    raw = ctx.spec.scenario_tables()
     dropped = [k for k in CAMERA_TABLES if raw.pop(k, None) is not None]
     doc = tuned.document
     raw["controller"] = {**copy.deepcopy(doc["controller"]), "control_period_s": period_s}

@@ -24,7 +24,6 @@ from typing import Any
 
 import numpy as np
 
-from wmr_opt.config import load_toml
 from wmr_opt.errors import ConfigError
 from wmr_opt.model.params import PlantBatch, RobotParams
 from wmr_opt.pipeline.context import StageContext
@@ -160,8 +159,7 @@ def _save_paths(result: PlanResult, series: dict[str, np.ndarray], folder: Path)
 
 def _robot_and_box(ctx: StageContext) -> tuple[RobotParams, Any]:
     """The scenario's nominal robot and uncertainty box (the plants of the timing)."""
-    raw = load_toml(ctx.spec.scenario_file, "scenario file")
-    raw.pop("samples", None)
+    raw = ctx.spec.scenario_tables(drop=("samples",))
     scenario = scenario_from_dict(raw, base_dir=ctx.spec.scenario_file.parent)
     return scenario.nominal, scenario.uncertainty
 

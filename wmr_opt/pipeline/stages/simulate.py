@@ -10,7 +10,6 @@ the localisation stage renders frames from.
 
 from __future__ import annotations
 
-import copy
 import json
 import logging
 from pathlib import Path
@@ -18,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from wmr_opt.config import json_ready, load_toml, write_text_atomic
+from wmr_opt.config import json_ready, merge_tables, write_text_atomic
 from wmr_opt.errors import ConfigError
 from wmr_opt.pipeline.context import StageContext
 from wmr_opt.report.sim_figures import plot_run
@@ -29,14 +28,6 @@ logger = logging.getLogger(__name__)
 
 #: The two loops of the stage: folder name -> title.
 LOOPS = {"ideal": "ideal loop", "camera": "camera loop"}
-
-
-def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    out = copy.deepcopy(base)
-    for k, v in over.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) \
-            else copy.deepcopy(v)
-    return out
 
 
 def scenarios(ctx: StageContext) -> dict[str, Scenario]:
@@ -53,8 +44,7 @@ def scenarios(ctx: StageContext) -> dict[str, Scenario]:
         ``{"ideal": Scenario, "camera": Scenario}``, one sample each.
     """
     path = ctx.spec.scenario_file
-    raw = load_toml(path, "scenario file")
-    raw.pop("samples", None)  # the nominal run is one sample: the true plant as written
+    raw = ctx.spec.scenario_tables(drop=("samples",))  # one sample: the plant as written
     camera = ctx.settings["camera"]
     bad = [k for k in camera if k not in ("measurement", "estimator")]
     if bad:
@@ -62,7 +52,7 @@ def scenarios(ctx: StageContext) -> dict[str, Scenario]:
                           f"measurement and estimator")
     out = {"ideal": scenario_from_dict(raw, base_dir=path.parent)}
     try:
-        out["camera"] = scenario_from_dict(_merge(raw, camera), base_dir=path.parent)
+        out["camera"] = scenario_from_dict(merge_tables(raw, camera), base_dir=path.parent)
     except ConfigError as err:
         raise ConfigError(f"run.simulate.camera: {err}") from None
     if out["camera"].measurement_record()["model"] != "camera":
@@ -130,11 +120,9 @@ def _speed_stats(entry: dict[str, Any], ctx: StageContext) -> dict[str, float]:
 
 def _printed_law(ctx: StageContext) -> dict[str, Any]:
     """The paper's printed law (the minus sign of its Eq. 18) on the same scenario."""
-    path = ctx.spec.scenario_file
-    raw = load_toml(path, "scenario file")
-    raw.pop("samples", None)
+    raw = ctx.spec.scenario_tables(drop=("samples",))
     raw.setdefault("controller", {})["heading_switch"] = "paper"
-    scenario = scenario_from_dict(raw, base_dir=path.parent)
+    scenario = scenario_from_dict(raw, base_dir=ctx.spec.scenario_file.parent)
     result = scenario.run()
     m = {name: float(result.metrics[name][0]) for name in METRIC_NAMES}
     ctx.say(f"printed law (heading_switch = \"paper\"): diverged = {bool(m['diverged'])}"
