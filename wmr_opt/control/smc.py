@@ -182,14 +182,16 @@ def _symbols() -> dict[str, ca.SX]:
 
 
 def _guidance(q: ca.SX, ref: ca.SX, gamma: tuple[ca.SX, ca.SX], vd: ca.SX, p_min: ca.SX,
-              blend_speed: ca.SX | None) -> dict[str, ca.SX]:
+              blend_speed: ca.SX | None, blend_always: bool = False) -> dict[str, ca.SX]:
     """p, p', p'', |p|, fp, Psi, Psi', Psi'' as CasADi expressions (docs/equations.md §2).
 
     ``vd`` is the forward acceleration used where ``p''`` needs the robot's acceleration;
     ``blend_speed`` > 0 blends the heading target into ``phi_r`` at low ``|p|``
     (:mod:`wmr_opt.control.heading`, docs/equations.md §6); None leaves the blend out of
-    the expressions altogether (today's law, operation for operation). Also returns the time
-    derivative ``vt_dot`` of the arrival mode's signed speed target.
+    the expressions altogether (today's law, operation for operation). ``blend_always``
+    assumes ``blend_speed > 0`` in every sample and leaves out the unblended heading, which
+    the select would discard there (wrong for a sample with the blend off). Also returns
+    the time derivative ``vt_dot`` of the arrival mode's signed speed target.
     """
     x, y, phi, v, w = (q[i] for i in range(5))
     xr, xr1, xr2, xr3, yr, yr1, yr2, yr3 = (ref[i] for i in range(8))
@@ -214,7 +216,11 @@ def _guidance(q: ca.SX, ref: ca.SX, gamma: tuple[ca.SX, ca.SX], vd: ca.SX, p_min
     if blend_speed is not None:
         blended = blended_heading()(p_guarded, pd, pdd, ref[8:11], blend_speed, p_min)
         on = blend_speed > 0
-        psi, psid, psidd = (ca.if_else(on, b, a) for a, b in zip((psi, psid, psidd), blended,
+        # blend_always: the select stays, its discarded branch a value computed anyway (not
+        # a heading): the C compiler then treats the blended heading as with the select
+        # of both headings, and rounds it the same, bit for bit (tests/sim).
+        unused = (p_guarded[0], pd[0], pdd[0]) if blend_always else (psi, psid, psidd)
+        psi, psid, psidd = (ca.if_else(on, b, a) for a, b in zip(unused, blended,
                                                                  strict=True))
     vt_dot = time_derivative(signed_speed_target(q, p), q, qdot, ref, ref_dot)
     return {"p": p, "pd": pd, "pdd": pdd, "p_norm": p_norm, "fp": fp, "psi": psi,
@@ -251,14 +257,18 @@ def _control_terms(fp: ca.SX, h: ca.SX, s1: ca.SX, s2: ca.SX, layers: tuple[ca.S
 
 
 @cache
-def control_law(accel_estimate: str = "nominal", blend: bool = True, arrival: bool = True
-                ) -> ca.Function:
+def control_law(accel_estimate: str = "nominal", blend: bool = True, arrival: bool = True,
+                blend_always: bool = False) -> ca.Function:
     """The complete law as one CasADi function, built once per variant.
 
     ``blend`` and ``arrival`` include the heading blend and the arrival mode
     (docs/equations.md §6; each is then on or off per sample, by its keys). A variant
     without them is today's law operation for operation, so a batch where no sample uses
-    them (the simulator's choice) gives bit-identical results.
+    them (the simulator's choice) gives bit-identical results. ``blend_always`` (with
+    ``blend``) is the variant for a batch where every sample has the blend on
+    (``heading_blend_speed_mps > 0``): the unblended heading, which the per-sample select
+    would discard, is left out (the same formulas for those samples, fewer operations;
+    wrong for a sample with the blend off).
 
     Inputs: ``q[5]`` (state), ``ref[12]`` (:data:`REFERENCE_NAMES`), ``cpar``
     (:data:`CONTROLLER_PARAM_NAMES`), ``plant[5]`` and ``d[2]`` (the true plant and the
@@ -278,7 +288,8 @@ def control_law(accel_estimate: str = "nominal", blend: bool = True, arrival: bo
     w, phi = q[4], q[2]
     # Speed surface (needs only p'): build with a placeholder acceleration first.
     vd = ca.SX.sym("vd")
-    g = _guidance(q, ref, (c["g1"], c["g2"]), vd, c["p_min"], c["blend"] if blend else None)
+    g = _guidance(q, ref, (c["g1"], c["g2"]), vd, c["p_min"], c["blend"] if blend else None,
+                  blend and blend_always)
     fp = g["fp"]
     if ca.depends_on(fp, vd):
         raise AssertionError("fp must not depend on the acceleration")
@@ -315,6 +326,7 @@ def control_law(accel_estimate: str = "nominal", blend: bool = True, arrival: bo
                            ca.fmax(ca.fabs(tau1_cmd), ca.fabs(tau2_cmd)) > tau_max, 0)
     outputs = [tau1 + tau2, tau1 - tau2, tau1, tau2, s1, s2, g["p_norm"], saturated, M,
                arrived]
-    name = f"smc_{accel_estimate}" + ("_blend" if blend else "") + ("_arrival" if arrival else "")
+    name = (f"smc_{accel_estimate}" + ("_blend" if blend else "")
+            + ("_always" if blend and blend_always else "") + ("_arrival" if arrival else ""))
     return ca.Function(name, [q, ref, cp, plant, d], outputs,
                        ["q", "ref", "cpar", "plant", "d"], list(LAW_OUTPUT_NAMES))

@@ -278,7 +278,7 @@ def simulate_batch(
     if backend not in BACKENDS:
         raise SimulationError(f"backend: expected one of {BACKENDS}, got {backend!r}")
     arrays, ref, t_ctrl = _prepare(trajectory, inputs, settings, record)
-    variant = law_variant(arrays.cpar, arrays.table)
+    variant = kernel_variant(arrays.cpar, arrays.table)
     kernel = None
     if arrays.camera is not None:
         if backend == "numpy":
@@ -339,6 +339,34 @@ def law_variant(controller_params: np.ndarray, table: np.ndarray) -> tuple[bool,
     return blend, arrival
 
 
+def kernel_variant(controller_params: np.ndarray, table: np.ndarray
+                   ) -> tuple[bool, bool, bool]:
+    """The law variant a batch's kernel runs: ``(blend, arrival, blend_always)``.
+
+    :func:`law_variant`, and whether every sample has the blend on
+    (``heading_blend_speed_mps > 0``, the usual case): the law then leaves out the unblended
+    heading its per-sample select would discard
+    (:func:`~wmr_opt.control.smc.control_law`), the same formulas in fewer operations.
+
+    Parameters
+    ----------
+    controller_params : numpy.ndarray
+        Shape ``(N, len(CONTROLLER_PARAM_NAMES))``.
+    table : numpy.ndarray
+        The reference table, shape ``(K, len(REFERENCE_NAMES))``.
+
+    Returns
+    -------
+    tuple of bool
+        ``(blend, arrival, blend_always)``.
+    """
+    blend, arrival = law_variant(controller_params, table)
+    cp = np.atleast_2d(controller_params)
+    always = blend and bool(np.all(
+        cp[:, CONTROLLER_PARAM_NAMES.index("heading_blend_speed_mps")] > 0))
+    return blend, arrival, always
+
+
 def precompile(trajectory: Trajectory, controller_params: np.ndarray,
                settings: RunSettings) -> None:
     """Build (or load) the kernel a batch of these inputs will run, ahead of the batch.
@@ -348,7 +376,7 @@ def precompile(trajectory: Trajectory, controller_params: np.ndarray,
     """
     n_periods = max(1, int(round(settings.duration_s / settings.control_period_s)))
     table, _ = reference_table(trajectory, np.arange(n_periods) * settings.control_period_s)
-    variant = law_variant(controller_params, table)
+    variant = kernel_variant(controller_params, table)
     if settings.camera_loop:
         cam.compiled_camera_kernel(settings.accel_estimate, *variant)
     else:
@@ -556,7 +584,8 @@ def _run_block(kernel: kern.CompiledKernel, a: _KernelArrays, lo: int, hi: int,
 
 
 def _run_numpy(accel_estimate: str, arrays: _KernelArrays, record: bool,
-               progress: Callable | None, variant: tuple[bool, bool] = (True, True)
+               progress: Callable | None,
+               variant: tuple[bool, bool, bool] = (True, True, False)
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     a = arrays
     n_periods, n_sub, step_s, table, wave = a.n_periods, a.n_sub, a.step_s, a.table, a.wave

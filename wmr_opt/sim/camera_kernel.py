@@ -590,8 +590,9 @@ ${v_last} = q[3 * n + i];
 ${w_last} = q[4 * n + i];"""
 
 
-def c_source(accel_estimate: str, blend: bool = True, arrival: bool = True) -> str:
-    """The camera kernel's C source for one law variant."""
+def c_source(accel_estimate: str, blend: bool = True, arrival: bool = True,
+             blend_always: bool = False) -> str:
+    """The camera kernel's C source for one law variant (see :func:`compiled_camera_kernel`)."""
     acc_rows = [f"acc[{j} * n + i]" for j in range(len(ACCUMULATORS))]
     acc = dict(zip(accumulator_names(ACCUMULATORS), acc_rows, strict=True))
     acc_body = "\n".join(emit_update(
@@ -603,7 +604,7 @@ def c_source(accel_estimate: str, blend: bool = True, arrival: bool = True) -> s
     trace_body = "\n".join(f"trace[(k * {len(TRACE_NAMES)} + {j}) * n + i] = {value};"
                            for j, value in enumerate(channels))
     fields = {
-        "variant": control_law(accel_estimate, blend, arrival).name(),
+        "variant": control_law(accel_estimate, blend, arrival, blend_always).name(),
         "state_rows": len(STATE_ROWS), "frame_width": FRAME_WIDTH, "n_ref": N_REF,
         "thR": _w("thR"), "thL": _w("thL"), "wheel_k": _w("wheel_k"),
         "tick_u1": _tick(0, "slot_n"), "tick_u2": _tick(1, "slot_n"),
@@ -631,11 +632,12 @@ def c_source(accel_estimate: str, blend: bool = True, arrival: bool = True) -> s
         "has_est": _w("has_est"), "lag_init": _w("lag_init"), "est_row": _w("est_row"),
         "frame_estimate": _frame_estimate(),
         "nominal_replay": _nominal("z", "slot_j", f"{_w('lag_init')} > 0.5", "nr_"),
-        "law_function": law_function(accel_estimate, blend, arrival),
+        "law_function": law_function(accel_estimate, blend, arrival,
+                                     blend_always=blend_always),
         "law_rows_function": law_function(
             accel_estimate, blend, arrival, "wmr_law_rows",
             [f"r[{N_REF} * (int64_t)x[{STATE_ROWS.index('est_row')} * n + i] + {j}]"
-             for j in range(N_REF)]),
+             for j in range(N_REF)], blend_always),
         "law_outputs": LAW_OUTPUTS, "errors_body": _errors_body(),
         "step_function": step_function(acc["alive"]), "substep_call": SUBSTEP_CALL,
         "v_last": _w("v_last"), "w_last": _w("w_last"), "err_row": _w("err"),
@@ -651,11 +653,15 @@ def c_source(accel_estimate: str, blend: bool = True, arrival: bool = True) -> s
 
 
 @cache
-def compiled_camera_kernel(accel_estimate: str, blend: bool = True, arrival: bool = True
-                           ) -> CompiledKernel | None:
-    """Compile (or load from the cache) the camera kernel; None without a C compiler."""
-    source = c_source(accel_estimate, blend, arrival)
-    variant = control_law(accel_estimate, blend, arrival).name()
+def compiled_camera_kernel(accel_estimate: str, blend: bool = True, arrival: bool = True,
+                           blend_always: bool = False) -> CompiledKernel | None:
+    """Compile (or load from the cache) the camera kernel; None without a C compiler.
+
+    ``blend``, ``arrival`` and ``blend_always`` select the law variant
+    (:func:`~wmr_opt.control.smc.control_law`).
+    """
+    source = c_source(accel_estimate, blend, arrival, blend_always)
+    variant = control_law(accel_estimate, blend, arrival, blend_always).name()
     dp = ctypes.POINTER(ctypes.c_double)
     argtypes = [ctypes.c_int64, ctypes.c_int64, ctypes.c_int64, ctypes.c_double,
                 *([dp] * 15)]

@@ -169,7 +169,8 @@ U_ROWS = ("u1", "u2", "tau1", "tau2", "s1", "s2", "pn", "sat", "arr")
 
 
 def law_function(accel_estimate: str, blend: bool, arrival: bool,
-                 name: str = "wmr_law", ref: list[str] | None = None) -> str:
+                 name: str = "wmr_law", ref: list[str] | None = None,
+                 blend_always: bool = False) -> str:
     """C: ``name(n, x, r, wv, cp, pl, dc, da, u)``, the law for every sample into ``u``.
 
     ``x`` holds the law's state (5 rows of ``n``), ``r`` the reference row shared by all
@@ -184,7 +185,7 @@ def law_function(accel_estimate: str, blend: bool, arrival: bool,
     law_in = [_soa("x", 5), ref, _soa("cp", N_CPAR), _soa("pl", 5), dist_now]
     outs = [f"u[{j} * n + i]" for j in range(len(U_ROWS))]
     law_out = [[o] for o in outs[:8]] + [[""], [outs[8]]]
-    law = control_law(accel_estimate, blend, arrival)
+    law = control_law(accel_estimate, blend, arrival, blend_always)
     body = "\n        ".join(emit(law, law_in, law_out, "c", "a"))
     return (f"static void __attribute__((noinline)) {name}(\n"
             "    int64_t n, const double *restrict x, const double *restrict r,\n"
@@ -243,7 +244,7 @@ def _step_body() -> str:
 
 def _c_source(accel_estimate: str,
               accumulators: tuple[Accumulator, ...] = ACCUMULATORS, blend: bool = True,
-              arrival: bool = True) -> str:
+              arrival: bool = True, blend_always: bool = False) -> str:
     """The kernel's C source for one law variant and accumulator declaration."""
     acc_rows = [f"acc[{j} * n + i]" for j in range(len(accumulators))]
     acc = dict(zip(accumulator_names(accumulators), acc_rows, strict=True))
@@ -253,8 +254,9 @@ def _c_source(accel_estimate: str,
     trace = {f"tr_{name}": f"trace[(k * {len(TRACE_NAMES)} + {j}) * n + i]"
              for j, name in enumerate(TRACE_NAMES)}
     return _KERNEL_TEMPLATE.substitute(
-        accel_estimate=control_law(accel_estimate, blend, arrival).name(), n_ref=N_REF,
-        law_function=law_function(accel_estimate, blend, arrival),
+        accel_estimate=control_law(accel_estimate, blend, arrival, blend_always).name(),
+        n_ref=N_REF,
+        law_function=law_function(accel_estimate, blend, arrival, blend_always=blend_always),
         law_outputs=LAW_OUTPUTS,
         step_function=step_function(acc["alive"]), substep_call=SUBSTEP_CALL,
         acc_body=acc_body, alive=acc["alive"],
@@ -291,7 +293,7 @@ class CompiledKernel:
 @cache
 def compiled_kernel(accel_estimate: str,
                     accumulators: tuple[Accumulator, ...] = ACCUMULATORS, blend: bool = True,
-                    arrival: bool = True) -> CompiledKernel | None:
+                    arrival: bool = True, blend_always: bool = False) -> CompiledKernel | None:
     """Compile (or load from the cache) the C kernel; None when no compiler is available.
 
     Parameters
@@ -300,17 +302,17 @@ def compiled_kernel(accel_estimate: str,
         Acceleration estimate of the law (see :class:`~wmr_opt.control.SMCConfig`).
     accumulators : tuple of Accumulator
         The accumulator declaration (rows of the ``acc`` array the kernel updates).
-    blend, arrival : bool
-        Law variant: with the heading blend and the arrival mode
-        (:func:`~wmr_opt.control.smc.control_law`).
+    blend, arrival, blend_always : bool
+        Law variant: with the heading blend and the arrival mode, and the blend on for
+        every sample (:func:`~wmr_opt.control.smc.control_law`).
 
     Returns
     -------
     CompiledKernel or None
         The loaded kernel, or None when no C compiler exists or the build failed.
     """
-    source = _c_source(accel_estimate, accumulators, blend, arrival)
-    variant = control_law(accel_estimate, blend, arrival).name()
+    source = _c_source(accel_estimate, accumulators, blend, arrival, blend_always)
+    variant = control_law(accel_estimate, blend, arrival, blend_always).name()
     dp = ctypes.POINTER(ctypes.c_double)
     argtypes = [ctypes.c_int64, ctypes.c_int64, ctypes.c_int64, ctypes.c_double,
                 dp, dp, dp, dp, dp, dp, dp, dp, dp, dp, dp]
@@ -348,8 +350,9 @@ def build_kernel(source: str, stem: str, symbol: str, argtypes: list
     return CompiledKernel(target, fn)
 
 
-def _np_source(accel_estimate: str, blend: bool = True, arrival: bool = True) -> str:
-    law = control_law(accel_estimate, blend, arrival)
+def _np_source(accel_estimate: str, blend: bool = True, arrival: bool = True,
+               blend_always: bool = False) -> str:
+    law = control_law(accel_estimate, blend, arrival, blend_always)
     step = plant_step_function()
     law_in = [[f"q[{j}]" for j in range(5)], [f"r[{j}]" for j in range(N_REF)],
               [f"cp[{j}]" for j in range(N_CPAR)], [f"pl[{j}]" for j in range(5)],
@@ -368,13 +371,15 @@ def _np_source(accel_estimate: str, blend: bool = True, arrival: bool = True) ->
 
 
 @cache
-def numpy_functions(accel_estimate: str, blend: bool = True, arrival: bool = True) -> tuple:
+def numpy_functions(accel_estimate: str, blend: bool = True, arrival: bool = True,
+                    blend_always: bool = False) -> tuple:
     """The law and the plant step as NumPy functions generated from the same CasADi code.
 
-    ``blend`` and ``arrival`` select the law variant, as for :func:`compiled_kernel`.
+    ``blend``, ``arrival`` and ``blend_always`` select the law variant, as for
+    :func:`compiled_kernel`.
     """
     namespace: dict = {"np": np}
-    code = compile(_np_source(accel_estimate, blend, arrival),
+    code = compile(_np_source(accel_estimate, blend, arrival, blend_always),
                    f"<wmr_opt numpy kernel {accel_estimate}>", "exec")
     exec(code, namespace)  # noqa: S102 - our own generated source
     return namespace["law"], namespace["step"]
