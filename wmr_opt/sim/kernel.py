@@ -266,8 +266,11 @@ def _c_source(accel_estimate: str,
 
 #: ``-fno-tree-pre``: partial redundancy elimination turns the law's nested selects into
 #: boolean phis GCC cannot vectorise; without it the law's loop runs in SIMD (1.5x faster).
+#: ``-fschedule-insns -fsched-pressure``: instructions scheduled before register allocation,
+#: minding register pressure (the law's loop spills): ~3 % faster camera kernel, the same
+#: arithmetic (scheduling reorders instructions, never the operations of a value).
 CFLAGS = ("-O3", "-march=native", "-mprefer-vector-width=512", "-ffast-math", "-fno-tree-pre",
-          "-fopenmp-simd", "-fPIC", "-std=c99")
+          "-fschedule-insns", "-fsched-pressure", "-fopenmp-simd", "-fPIC", "-std=c99")
 #: Linked separately and *without* -ffast-math: linking with it adds crtfastmath.o, which
 #: switches the whole process to flush-to-zero / denormals-are-zero when the library loads.
 LDFLAGS = ("-shared",)
