@@ -532,14 +532,17 @@ void wmr_simulate_camera(int64_t n, int64_t n_periods, int64_t n_sub, double h,
             est_head2 = (has > 0.5) ? est_head2 : 0.0;
             est_speed2 = (has > 0.5) ? est_speed2 : 0.0;
 ${tick_checks}
-            /* kept for the trace, written in a loop of its own (no branch in this one) */
-            u[2 * n + i] = tau1;
-            u[3 * n + i] = tau2;
-            u[4 * n + i] = s1;
-            u[5 * n + i] = s2;
-            u[6 * n + i] = pn;
-            ${err_row} = err;
-            ${has_row} = has;
+            /* kept for the trace, written in a loop of its own (no branch there); a loop
+               invariant test here: without a trace, GCC's copy of this loop has no stores */
+            if (trace) {
+                u[2 * n + i] = tau1;
+                u[3 * n + i] = tau2;
+                u[4 * n + i] = s1;
+                u[5 * n + i] = s2;
+                u[6 * n + i] = pn;
+                ${err_row} = err;
+                ${has_row} = has;
+            }
             const double after = (t >= rms_after - 1e-12) ? live : 0.0;
             const double est_after = after * has;
             const double dropped = lost[i];
