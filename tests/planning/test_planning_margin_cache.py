@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from wmr_opt.planning import geometry
+from wmr_opt.planning import cropped
 from wmr_opt.planning.geometry import build_free_space, grown_obstacles, with_margin
 from wmr_opt.planning.maps import random_free_points, random_obstacles
 from wmr_opt.planning.pipeline import MarginPlanners
@@ -32,23 +32,27 @@ def test_with_margin_from_cached_obstacles_equals_growing_them_again():
         with_margin(free, 0.03, cached=cached)
 
 
-def test_margin_planners_grow_each_margin_once(monkeypatch):
+def test_margin_planners_grow_each_obstacle_once_per_margin(monkeypatch):
     bounds, free = _free()
     calls = []
-    real = geometry.grow_polygon
-    monkeypatch.setattr(geometry, "grow_polygon",
-                        lambda *a, **k: calls.append(1) or real(*a, **k))
+    real = cropped.grow_polygon
+    monkeypatch.setattr(cropped, "grow_polygon",
+                        lambda poly, *a, **k: calls.append(id(poly)) or real(poly, *a, **k))
     planners = MarginPlanners(free, 8)
     # points next to an obstacle: closer than the margin, so each re-plan keeps the
-    # original free space around them (a graph per query)
+    # original free space around them
     near = [tuple(free.grown[k].exterior.coords[0]) for k in range(4)]
     goal = tuple(random_free_points(free.region, bounds, 1, np.random.default_rng(2))[0])
-    reference = [MarginPlanners(free, 8).replan(0.04, s, goal) for s in near]
+    reference = [MarginPlanners(free, 8)._whole_map_replan(0.04, s, goal) for s in near]
     calls.clear()
     got = [planners.replan(0.04, s, goal) for s in near]
-    assert len(calls) == len(free.raw)  # grown once for the margin, not per query
-    for a, b in zip(got, reference, strict=True):
-        assert (a is None) == (b is None)
+    # the crops grow the obstacles they need, each once for the margin, not per query
+    assert 0 < len(calls) == len(set(calls)) <= len(free.raw)
+    calls.clear()
+    again = [planners.replan(0.04, s, goal) for s in near]
+    assert calls == []
+    for a, b, c in zip(got, reference, again, strict=True):
+        assert (a is None) == (b is None) == (c is None)
         if a is not None:
-            assert np.array_equal(a, b)
+            assert np.array_equal(a, b) and np.array_equal(a, c)
     assert any(a is not None for a in got)

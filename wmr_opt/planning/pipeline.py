@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from wmr_opt.errors import ConfigError, GeometryError, NoPathError
+from wmr_opt.planning.cropped import CroppedMargins, first_bound, next_bound
 from wmr_opt.planning.geometry import (
     DEFAULT_DISK_SIDES,
     FreeSpace,
@@ -65,8 +66,19 @@ class PlanResult:
     trajectory: PathTrajectory
 
 
+#: A crop (:mod:`~wmr_opt.planning.cropped`) holding more than this fraction of the
+#: obstacles saves little: the margin's graph of the whole map is built once and used.
+_WHOLE_MAP_FRACTION = 0.5
+
+
 class MarginPlanners:
-    """Planners on the free space grown by extra margins, built once per margin.
+    """Shortest polylines on the free space grown by extra margins.
+
+    A re-plan builds the graph of the obstacles near the query only, in the ellipse
+    that holds every path as short as a bound (:mod:`~wmr_opt.planning.cropped`):
+    the same shortest path as the graph of the whole map, without building that for
+    each new margin. A query whose crop holds most of the map uses the whole map's
+    graph of the margin, built once.
 
     Parameters
     ----------
@@ -81,6 +93,7 @@ class MarginPlanners:
         self.disk_sides = disk_sides
         self._planners: dict[float, Planner | None] = {}
         self._grown: dict[float, GrownObstacles] = {}
+        self._crops = CroppedMargins(free, disk_sides)
 
     def _obstacles(self, margin_m: float) -> GrownObstacles:
         """The obstacles grown by ``margin_m`` more, computed once per margin."""
@@ -100,9 +113,45 @@ class MarginPlanners:
         """Shortest polyline with the extra margin, or ``None`` if there is none.
 
         A start or goal closer than the margin to an obstacle is handled by keeping the
-        original free space around it (a graph built for this query only, on the grown
-        obstacles of the margin computed once).
+        original free space around it (:func:`~wmr_opt.planning.geometry.with_margin`).
+        The path is that of the whole map (see the class notes).
         """
+        start = (float(start[0]), float(start[1]))
+        goal = (float(goal[0]), float(goal[1]))
+        bound = first_bound(start, goal, self.free.growth_m + margin_m)
+        while True:
+            index = self._crops.select(margin_m, start, goal, bound)
+            if len(index) > _WHOLE_MAP_FRACTION * self._crops.n_obstacles:
+                return self._whole_map_replan(margin_m, start, goal)
+            found = self._cropped_replan(margin_m, index, start, goal)
+            if found is None or found.length_m <= bound:
+                return None if found is None else found.points
+            logger.debug("margin %.4g m: the crop's path (%.4f m) is longer than its bound "
+                         "%.4f m; a larger crop", margin_m, found.length_m, bound)
+            bound = next_bound(start, goal, bound, found.length_m)
+
+    def _cropped_replan(self, margin_m: float, index: np.ndarray, start: tuple[float, float],
+                        goal: tuple[float, float]) -> PlannedPath | None:
+        """The shortest path on the crop of the obstacles ``index``; ``None``: none there."""
+        grown = self._crops.free_space(margin_m, index)
+        try:
+            if not grown.components:
+                raise GeometryError("no free space at this margin")
+            return Planner(grown).query(start, goal)
+        except NoPathError:
+            return None
+        except GeometryError:
+            grown = self._crops.free_space(margin_m, index, (start, goal))
+            if not grown.components:
+                return None
+            try:
+                return Planner(grown).query(start, goal)
+            except (NoPathError, GeometryError):
+                return None
+
+    def _whole_map_replan(self, margin_m: float, start: tuple[float, float],
+                          goal: tuple[float, float]) -> np.ndarray | None:
+        """:meth:`replan` on the graph of the whole map grown by ``margin_m``."""
         planner = self._planner(margin_m)
         try:
             if planner is None:
