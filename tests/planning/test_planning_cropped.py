@@ -118,3 +118,27 @@ def test_select_keeps_every_obstacle_that_meets_the_crop():
     meets = {i for i in range(len(free.raw)) if crops.grown(margin, i).intersects(zone)}
     assert meets <= index
     assert len(index) < len(free.raw)  # and it is a crop
+
+
+def test_a_crop_asked_again_reuses_its_graph(monkeypatch):
+    from wmr_opt.planning import pipeline
+
+    bounds, obstacles = random_obstacles(60, 7)
+    free = build_free_space((bounds[0] - 5, bounds[1] - 5, bounds[2] + 5, bounds[3] + 5),
+                            obstacles, 0.05, 8)
+    pts = random_free_points(free.region, bounds, 2, np.random.default_rng(7))
+    built = []
+
+    class Counting(pipeline.Planner):
+        def __init__(self, *args, **kwargs):
+            built.append(1)
+            super().__init__(*args, **kwargs)
+
+    monkeypatch.setattr(pipeline, "Planner", Counting)
+    planners = MarginPlanners(free, 8)
+    first = planners.replan(0.01, tuple(pts[0]), tuple(pts[1]))
+    assert len(built) >= 1
+    built.clear()
+    again = planners.replan(0.01, tuple(pts[0]), tuple(pts[1]))
+    assert built == []
+    np.testing.assert_array_equal(first, again)

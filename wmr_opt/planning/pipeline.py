@@ -10,6 +10,7 @@ import dataclasses
 import logging
 import math
 import time
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -69,6 +70,8 @@ class PlanResult:
 #: A crop (:mod:`~wmr_opt.planning.cropped`) holding more than this fraction of the
 #: obstacles saves little: the margin's graph of the whole map is built once and used.
 _WHOLE_MAP_FRACTION = 0.5
+#: Crop planners kept by a :class:`MarginPlanners` (least recently used dropped).
+_CROP_PLANNERS = 64
 
 
 class MarginPlanners:
@@ -94,6 +97,7 @@ class MarginPlanners:
         self._planners: dict[float, Planner | None] = {}
         self._grown: dict[float, GrownObstacles] = {}
         self._crops = CroppedMargins(free, disk_sides)
+        self._crop_planners: OrderedDict[tuple, Planner | None] = OrderedDict()
 
     def _obstacles(self, margin_m: float) -> GrownObstacles:
         """The obstacles grown by ``margin_m`` more, computed once per margin."""
@@ -130,22 +134,42 @@ class MarginPlanners:
                          "%.4f m; a larger crop", margin_m, found.length_m, bound)
             bound = next_bound(start, goal, bound, found.length_m)
 
+    def _crop_planner(self, margin_m: float, index: np.ndarray,
+                      keep_points: tuple = ()) -> Planner | None:
+        """The planner of a crop (``None``: no free space), kept for the next queries.
+
+        The graph depends only on the margin, the obstacles and the kept points, so a
+        query asking for the same crop again (the warm smoothing of a query, the
+        margins tried for one goal) reuses it; the :data:`_CROP_PLANNERS` most recent
+        are kept.
+        """
+        key = (margin_m, index.tobytes(), keep_points)
+        if key in self._crop_planners:
+            self._crop_planners.move_to_end(key)
+            return self._crop_planners[key]
+        grown = self._crops.free_space(margin_m, index, keep_points)
+        planner = Planner(grown) if grown.components else None
+        self._crop_planners[key] = planner
+        if len(self._crop_planners) > _CROP_PLANNERS:
+            self._crop_planners.popitem(last=False)
+        return planner
+
     def _cropped_replan(self, margin_m: float, index: np.ndarray, start: tuple[float, float],
                         goal: tuple[float, float]) -> PlannedPath | None:
         """The shortest path on the crop of the obstacles ``index``; ``None``: none there."""
-        grown = self._crops.free_space(margin_m, index)
+        planner = self._crop_planner(margin_m, index)
         try:
-            if not grown.components:
+            if planner is None:
                 raise GeometryError("no free space at this margin")
-            return Planner(grown).query(start, goal)
+            return planner.query(start, goal)
         except NoPathError:
             return None
         except GeometryError:
-            grown = self._crops.free_space(margin_m, index, (start, goal))
-            if not grown.components:
+            planner = self._crop_planner(margin_m, index, (start, goal))
+            if planner is None:
                 return None
             try:
-                return Planner(grown).query(start, goal)
+                return planner.query(start, goal)
             except (NoPathError, GeometryError):
                 return None
 
