@@ -542,6 +542,26 @@ class _CircleLayout:
         return y if np.all(self.containment(y, attach) >= -_RESTORED) \
             and np.max(np.abs(y - x), initial=0.0) <= _RESTORE_STEP else x
 
+    def cannot_attach(self, attach: _Attach) -> bool:
+        """Whether no circle through an attached end can contain its group's vertices.
+
+        A circle of radius ``r`` through the start (goal) has its centre ``r`` from
+        it, so a vertex it contains within :meth:`containment`'s acceptance
+        (``>= -1e-12``) is at most ``r + sqrt((r - inset)^2 + 1e-12)`` from that end
+        (triangle inequality). A group with a vertex farther than that (with a
+        rounding's slack) is infeasible whatever the angle: SLSQP would spend its
+        budget and end on violated constraints, whose result is rejected.
+        """
+        r = self.radius_m
+        reach = (r + math.sqrt((r - self.inset_m) ** 2 + 1e-12)) * (1.0 + 1e-9) + 1e-12
+        ends = [(attach[0], 0, self.start), (attach[1], self.m - 1, self.goal)]
+        for attached, circle, end in ends:
+            if attached:
+                mine = self.stacked[self.owner == circle]
+                if len(mine) and float(np.max(np.hypot(*(mine - end).T))) > reach:
+                    return True
+        return False
+
     def containment_jacobian(self, x: np.ndarray, attach: _Attach) -> np.ndarray:
         """Exact Jacobian of :meth:`containment`, ``(vertices, variables)`` [m, m^2/rad]."""
         c = self.decode(x, attach)
@@ -633,6 +653,8 @@ def _place_circles(layout: _CircleLayout, attach: _Attach, lead: _Lead,
             return None, None
     except _BackwardArcError as err:
         return None, err.index
+    if layout.cannot_attach(attach):
+        return None, None  # what the runs would end with, without spending the budget
     x = x0
     # with clothoids, the smooth proxy length first (cheap), then the exact length
     objectives = [True, False] if math.isfinite(layout.rate_per_m2) else [False]
