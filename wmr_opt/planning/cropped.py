@@ -35,10 +35,14 @@ ELLIPSE_SIDES = 32
 #: The first bound on the re-planned length: ``FIRST_RATIO`` times the straight
 #: distance plus ``FIRST_GROWTHS`` times the obstacles' growth (a detour round one
 #: obstacle is about its size); each retry multiplies the excess over the straight
-#: distance by ``RETRY_FACTOR`` (and takes at least the length the crop found).
-FIRST_RATIO = 1.01
-FIRST_GROWTHS = 4.0
+#: distance by ``RETRY_FACTOR`` and takes at least ``RETRY_RATIO`` times the length
+#: the crop found. Measured on bench_smoothing's 500-obstacle map (400 re-plans at 4
+#: margins): 7.6 ms per re-plan on average and 10 retries, against 12.3 ms and none
+#: with 1.01 and 4 growths (a wider crop) and 9 ms and 133 retries with 1.001 and 1.
+FIRST_RATIO = 1.002
+FIRST_GROWTHS = 2.0
 RETRY_FACTOR = 4.0
+RETRY_RATIO = 1.01
 
 
 def ellipse_polygon(start: tuple[float, float], goal: tuple[float, float], bound_m: float,
@@ -83,7 +87,7 @@ def next_bound(start: tuple[float, float], goal: tuple[float, float], bound_m: f
                found_m: float) -> float:
     """The bound after a crop's path of length ``found_m`` exceeded ``bound_m`` [m]."""
     dist = math.dist(start, goal)
-    return max(dist + RETRY_FACTOR * (bound_m - dist), FIRST_RATIO * found_m)
+    return max(dist + RETRY_FACTOR * (bound_m - dist), RETRY_RATIO * found_m)
 
 
 class CroppedMargins:
