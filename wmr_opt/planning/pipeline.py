@@ -70,7 +70,8 @@ class PlanResult:
 #: A crop (:mod:`~wmr_opt.planning.cropped`) holding more than this fraction of the
 #: obstacles saves little: the margin's graph of the whole map is built once and used.
 _WHOLE_MAP_FRACTION = 0.5
-#: Crop planners kept by a :class:`MarginPlanners` (least recently used dropped).
+#: Crop planners (and queries' lengths) kept by a :class:`MarginPlanners` (least
+#: recently used dropped).
 _CROP_PLANNERS = 64
 
 
@@ -98,6 +99,8 @@ class MarginPlanners:
         self._grown: dict[float, GrownObstacles] = {}
         self._crops = CroppedMargins(free, disk_sides)
         self._crop_planners: OrderedDict[tuple, Planner | None] = OrderedDict()
+        # per (start, goal): the shortest lengths found at each margin [m]
+        self._lengths: OrderedDict[tuple, dict[float, float]] = OrderedDict()
 
     def _obstacles(self, margin_m: float) -> GrownObstacles:
         """The obstacles grown by ``margin_m`` more, computed once per margin."""
@@ -122,17 +125,55 @@ class MarginPlanners:
         """
         start = (float(start[0]), float(start[1]))
         goal = (float(goal[0]), float(goal[1]))
-        bound = first_bound(start, goal, self.free.growth_m + margin_m)
+        bound = self._bound(margin_m, start, goal)
         while True:
             index = self._crops.select(margin_m, start, goal, bound)
             if len(index) > _WHOLE_MAP_FRACTION * self._crops.n_obstacles:
-                return self._whole_map_replan(margin_m, start, goal)
+                return self._remember(margin_m, start, goal,
+                                      self._whole_map_replan(margin_m, start, goal))
             found = self._cropped_replan(margin_m, index, start, goal)
             if found is None or found.length_m <= bound:
-                return None if found is None else found.points
+                return self._remember(margin_m, start, goal,
+                                      None if found is None else found.points)
             logger.debug("margin %.4g m: the crop's path (%.4f m) is longer than its bound "
                          "%.4f m; a larger crop", margin_m, found.length_m, bound)
             bound = next_bound(start, goal, bound, found.length_m)
+
+    def _bound(self, margin_m: float, start: tuple[float, float],
+               goal: tuple[float, float]) -> float:
+        """The first crop's length bound [m], from the lengths found at other margins.
+
+        Growing the obstacles more only lengthens the shortest path, so the shortest
+        length found at a larger margin is the likely bound, and one at a smaller
+        margin plus :func:`~wmr_opt.planning.cropped.first_bound`'s excess a good
+        guess. Only a guess either way (the original free space kept round a start
+        or goal near an obstacle grows with the margin): the crop's result is
+        certified by its own length (:meth:`replan`).
+        """
+        growth = self.free.growth_m + margin_m
+        known = self._lengths.get((start, goal), {})
+        above = [length for m, length in known.items() if m >= margin_m]
+        if above:
+            return min(above) * (1.0 + 1e-12)
+        below = [length for m, length in known.items() if m < margin_m]
+        guess = first_bound(start, goal, growth)
+        if below:
+            low = max(below)
+            guess = max(guess, first_bound(start, goal, growth) - math.dist(start, goal)
+                        + low)
+        return guess
+
+    def _remember(self, margin_m: float, start: tuple[float, float],
+                  goal: tuple[float, float], points: np.ndarray | None) -> np.ndarray | None:
+        """Record the length of ``points`` (for :meth:`_bound`) and return them."""
+        if points is not None:
+            key = (start, goal)
+            self._lengths.setdefault(key, {})[margin_m] = float(
+                np.sum(np.hypot(*np.diff(points, axis=0).T)))
+            self._lengths.move_to_end(key)
+            if len(self._lengths) > _CROP_PLANNERS:
+                self._lengths.popitem(last=False)
+        return points
 
     def _crop_planner(self, margin_m: float, index: np.ndarray,
                       keep_points: tuple = ()) -> Planner | None:
