@@ -142,3 +142,24 @@ def test_a_crop_asked_again_reuses_its_graph(monkeypatch):
     again = planners.replan(0.01, tuple(pts[0]), tuple(pts[1]))
     assert built == []
     np.testing.assert_array_equal(first, again)
+
+
+def test_lengths_at_other_margins_bound_the_next_crop(caplog):
+    # the wall map: the first crop at a margin is too short, a known length is not
+    wall = np.array([[4.9, 0.5], [5.1, 0.5], [5.1, 9.0], [4.9, 9.0]])
+    free = build_free_space((0.0, 0.0, 50.0, 10.0), [wall, *_far_squares()], 0.05, 8)
+    s, g = (1.0, 5.0), (9.0, 5.0)
+    planners = MarginPlanners(free, 8)
+    whole = MarginPlanners(free, 8)
+    with caplog.at_level("DEBUG", logger="wmr_opt.planning.pipeline"):
+        first = planners.replan(0.04, s, g)
+        assert "a larger crop" in caplog.text
+        caplog.clear()
+        for margin in (0.01, 0.02, 0.05):  # below: bounded by 0.04's; above: its + excess
+            got = planners.replan(margin, s, g)
+            np.testing.assert_array_equal(got, whole._whole_map_replan(margin, s, g))
+        assert "a larger crop" not in caplog.text
+    again = planners.replan(0.04, s, g)  # the same call: the same polyline, a copy
+    np.testing.assert_array_equal(again, first)
+    again[0] = (-1.0, -1.0)
+    assert np.array_equal(planners.replan(0.04, s, g)[0], s)

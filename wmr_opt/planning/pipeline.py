@@ -99,8 +99,9 @@ class MarginPlanners:
         self._grown: dict[float, GrownObstacles] = {}
         self._crops = CroppedMargins(free, disk_sides)
         self._crop_planners: OrderedDict[tuple, Planner | None] = OrderedDict()
-        # per (start, goal): the shortest lengths found at each margin [m]
-        self._lengths: OrderedDict[tuple, dict[float, float]] = OrderedDict()
+        # per (start, goal) and margin: the re-plan's polyline and its length [m]
+        self._found: OrderedDict[tuple, dict[float, tuple[np.ndarray | None, float]]] = \
+            OrderedDict()
 
     def _obstacles(self, margin_m: float) -> GrownObstacles:
         """The obstacles grown by ``margin_m`` more, computed once per margin."""
@@ -125,6 +126,11 @@ class MarginPlanners:
         """
         start = (float(start[0]), float(start[1]))
         goal = (float(goal[0]), float(goal[1]))
+        known = self._found.get((start, goal), {})
+        if margin_m in known:  # asked before (the warm smoothing of a query)
+            self._found.move_to_end((start, goal))
+            points = known[margin_m][0]
+            return None if points is None else points.copy()
         bound = self._bound(margin_m, start, goal)
         while True:
             index = self._crops.select(margin_m, start, goal, bound)
@@ -151,28 +157,28 @@ class MarginPlanners:
         certified by its own length (:meth:`replan`).
         """
         growth = self.free.growth_m + margin_m
-        known = self._lengths.get((start, goal), {})
-        above = [length for m, length in known.items() if m >= margin_m]
+        known = [(m, length) for m, (points, length) in
+                 self._found.get((start, goal), {}).items() if points is not None]
+        above = [length for m, length in known if m >= margin_m]
         if above:
             return min(above) * (1.0 + 1e-12)
-        below = [length for m, length in known.items() if m < margin_m]
+        below = [length for m, length in known if m < margin_m]
         guess = first_bound(start, goal, growth)
         if below:
-            low = max(below)
-            guess = max(guess, first_bound(start, goal, growth) - math.dist(start, goal)
-                        + low)
+            guess = max(guess, guess - math.dist(start, goal) + max(below))
         return guess
 
     def _remember(self, margin_m: float, start: tuple[float, float],
                   goal: tuple[float, float], points: np.ndarray | None) -> np.ndarray | None:
-        """Record the length of ``points`` (for :meth:`_bound`) and return them."""
-        if points is not None:
-            key = (start, goal)
-            self._lengths.setdefault(key, {})[margin_m] = float(
-                np.sum(np.hypot(*np.diff(points, axis=0).T)))
-            self._lengths.move_to_end(key)
-            if len(self._lengths) > _CROP_PLANNERS:
-                self._lengths.popitem(last=False)
+        """Keep the result of a re-plan (for the same call again and :meth:`_bound`)."""
+        key = (start, goal)
+        length = math.inf if points is None else float(
+            np.sum(np.hypot(*np.diff(points, axis=0).T)))
+        self._found.setdefault(key, {})[margin_m] = (
+            None if points is None else points.copy(), length)
+        self._found.move_to_end(key)
+        if len(self._found) > _CROP_PLANNERS:
+            self._found.popitem(last=False)
         return points
 
     def _crop_planner(self, margin_m: float, index: np.ndarray,
