@@ -69,8 +69,11 @@ _NEAR_FRACTION = 0.1
 #: lead-in turns and the re-plans from the lead-in's end take many placements each.
 _CIRCLE_BUDGET_EVALUATIONS = 1500.0
 _HEADING_BUDGET_EVALUATIONS = 8000.0
-#: What the margin re-plans may add to the query's work once the circles' is counted:
-#: they stop at the next margin when it is spent and a collision-free candidate exists.
+#: The margin re-plans' own work (no more than the circles left of the query's): they
+#: stop at the next margin when it is spent and a collision-free candidate exists. It
+#: does not grow by what the circles did not spend: skipping the attached placements
+#: no angle can satisfy left ~1000 more to the re-plans of some queries, whose
+#: dozen fillets and verifications then took longer than the placements had.
 #: Verifying and building a fillet are charged per metre of path (measured against one
 #: scalar evaluation of the circles' objective).
 _MARGIN_BUDGET_EVALUATIONS = 500.0
@@ -421,6 +424,7 @@ def _smooth(polyline: np.ndarray, free: FreeSpace, replan: Replan | None,
     if done and done.check.length_m <= near_length:
         return done
     # within the targets but not near the polyline (or not found): try the re-plans too
+    candidates.work = WorkBudget(min(work.evaluations, _MARGIN_BUDGET_EVALUATIONS))
     if margins_m is None:
         margins_m = _default_margins(pts, min_radius)
     if replan is not None:  # stops at the first re-plan within all bounds
