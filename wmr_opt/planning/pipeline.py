@@ -70,6 +70,14 @@ class PlanResult:
 #: A crop (:mod:`~wmr_opt.planning.cropped`) holding more than this fraction of the
 #: obstacles saves little: the margin's graph of the whole map is built once and used.
 _WHOLE_MAP_FRACTION = 0.5
+#: The first bound of a crop above a margin whose length ``low`` is known: ``low``
+#: plus these shares of its detour (``low`` minus the straight distance) and of the
+#: margin's increase [m]. Measured on bench_smoothing's 500-obstacle map (the 7
+#: margins of 100 queries, a loaded machine): 40-50 ms per query, 43-59 with 0.25
+#: and 8, 51 with the first bound's excess instead (3 retries each, all at the first
+#: margin); 0.02 and 1 retried 45 times.
+_DETOUR_SHARE = 0.1
+_MARGIN_SHARE = 4.0
 #: Crop planners (and queries' lengths) kept by a :class:`MarginPlanners` (least
 #: recently used dropped).
 _CROP_PLANNERS = 64
@@ -150,11 +158,12 @@ class MarginPlanners:
         """The first crop's length bound [m], from the lengths found at other margins.
 
         Growing the obstacles more only lengthens the shortest path, so the shortest
-        length found at a larger margin is the likely bound, and one at a smaller
-        margin plus :func:`~wmr_opt.planning.cropped.first_bound`'s excess a good
-        guess. Only a guess either way (the original free space kept round a start
-        or goal near an obstacle grows with the margin): the crop's result is
-        certified by its own length (:meth:`replan`).
+        length found at a larger margin is the likely bound, and the longest found at
+        a smaller margin plus a share of its detour and of the margin's increase a
+        good guess (:data:`_DETOUR_SHARE`, :data:`_MARGIN_SHARE`). Only a guess
+        either way (the original free space kept round a start or goal near an
+        obstacle grows with the margin): the crop's result is certified by its own
+        length (:meth:`replan`).
         """
         growth = self.free.growth_m + margin_m
         known = [(m, length) for m, (points, length) in
@@ -162,11 +171,12 @@ class MarginPlanners:
         above = [length for m, length in known if m >= margin_m]
         if above:
             return min(above) * (1.0 + 1e-12)
-        below = [length for m, length in known if m < margin_m]
-        guess = first_bound(start, goal, growth)
+        below = [(length, m) for m, length in known if m < margin_m]
         if below:
-            guess = max(guess, guess - math.dist(start, goal) + max(below))
-        return guess
+            low, low_margin = max(below)
+            detour = low - math.dist(start, goal)
+            return low + _DETOUR_SHARE * detour + _MARGIN_SHARE * (margin_m - low_margin)
+        return first_bound(start, goal, growth)
 
     def _remember(self, margin_m: float, start: tuple[float, float],
                   goal: tuple[float, float], points: np.ndarray | None) -> np.ndarray | None:
