@@ -44,7 +44,7 @@ from wmr_opt.planning.smoothing.tangent_circles import (
     replanned_lead_in_path,
     tangent_circle_path,
 )
-from wmr_opt.planning.smoothing.verify import PathCheck, check_path, max_curvature
+from wmr_opt.planning.smoothing.verify import PathCheck, check_path, exceeds_curvature
 from wmr_opt.trajectory import ArcLengthPath
 
 logger = logging.getLogger(__name__)
@@ -278,7 +278,7 @@ def _radii(pts: np.ndarray, candidates: _Candidates, max_curvature_per_m: float,
                 continue
             path, poly = built
             if factor != _CIRCLE_RADIUS_FACTORS[-1] \
-                    and max_curvature(path) > max_curvature_per_m:
+                    and exceeds_curvature(path, max_curvature_per_m):
                 continue  # the fit overshoots the bound: a larger radius next (cheap test)
             done = candidates.consider(path, "circles", 0.0, poly)
             if done:

@@ -119,7 +119,8 @@ def curvature_profile(path: ArcLengthPath, s: np.ndarray) -> tuple[np.ndarray, n
     return kappa, (num_rate * den - num * den_rate) / den ** 2 / speed
 
 
-def max_curvature(path: ArcLengthPath, spacing_m: float = 0.0005, refine: int = 32) -> float:
+def max_curvature(path: ArcLengthPath, spacing_m: float = 0.0005, refine: int = 32,
+                  stop_above: float = math.inf) -> float:
     """Largest |curvature| of a path [1/m], sampled and refined at the peaks.
 
     The curvature is sampled every ``spacing_m``; around the ``refine`` highest local
@@ -137,6 +138,10 @@ def max_curvature(path: ArcLengthPath, spacing_m: float = 0.0005, refine: int = 
         Sampling step [m].
     refine : int
         Number of sampled local maxima refined.
+    stop_above : float
+        Return as soon as a curvature above this is found [1/m] (the samples' maximum
+        or a refined peak; the result is then above it too, see
+        :func:`exceeds_curvature`).
 
     Returns
     -------
@@ -149,6 +154,8 @@ def max_curvature(path: ArcLengthPath, spacing_m: float = 0.0005, refine: int = 
     s = np.linspace(0.0, path.length_m, n)
     curv = _curvature(path, s)
     best = float(np.max(curv))
+    if best > stop_above:
+        return best
     peaks = np.nonzero((curv[1:-1] >= curv[:-2]) & (curv[1:-1] >= curv[2:])
                        & (curv[1:-1] >= _PEAK_FRACTION * best))[0] + 1
     peaks = peaks[np.argsort(curv[peaks])[::-1][:refine]]
@@ -157,7 +164,37 @@ def max_curvature(path: ArcLengthPath, spacing_m: float = 0.0005, refine: int = 
                               bounds=(s[i - 1], s[i + 1]), method="bounded",
                               options={"xatol": 1e-8})
         best = max(best, -float(res.fun))
+        if best > stop_above:
+            break
     return best
+
+
+def exceeds_curvature(path: ArcLengthPath, bound_per_m: float, spacing_m: float = 0.0005,
+                      refine: int = 32) -> bool:
+    """Whether ``max_curvature(path, spacing_m, refine) > bound_per_m``, deciding early.
+
+    The maximum only grows as the peaks are refined, so once the samples' maximum
+    or a refined peak is above the bound, so is the result: the remaining peaks
+    (each a bounded scalar search) are not refined. The answer is the same as the
+    full computation's.
+
+    Parameters
+    ----------
+    path : ArcLengthPath
+        The path.
+    bound_per_m : float
+        Curvature bound [1/m].
+    spacing_m : float
+        Sampling step [m] (as :func:`max_curvature`).
+    refine : int
+        Number of sampled local maxima refined (as :func:`max_curvature`).
+
+    Returns
+    -------
+    bool
+        The path's largest |curvature| exceeds the bound.
+    """
+    return max_curvature(path, spacing_m, refine, stop_above=bound_per_m) > bound_per_m
 
 
 def check_path(path: ArcLengthPath, free: FreeSpace, check_spacing_m: float = 0.002,
