@@ -71,7 +71,7 @@ def test_a_crop_too_short_is_redone_larger(caplog, brute_force_length):
     free = build_free_space((0.0, 0.0, 50.0, 10.0), [wall, *_far_squares()], 0.05, 8)
     s, g = (1.0, 5.0), (9.0, 5.0)
     planners = MarginPlanners(free, 8)
-    with caplog.at_level("DEBUG", logger="wmr_opt.planning.pipeline"):
+    with caplog.at_level("DEBUG", logger="wmr_opt.planning.margins"):
         got = planners.replan(0.01, s, g)
     assert "a larger crop" in caplog.text
     assert 0.01 not in planners._planners  # answered by crops
@@ -121,7 +121,7 @@ def test_select_keeps_every_obstacle_that_meets_the_crop():
 
 
 def test_a_crop_asked_again_reuses_its_graph(monkeypatch):
-    from wmr_opt.planning import pipeline
+    from wmr_opt.planning import margins
 
     bounds, obstacles = random_obstacles(60, 7)
     free = build_free_space((bounds[0] - 5, bounds[1] - 5, bounds[2] + 5, bounds[3] + 5),
@@ -129,12 +129,12 @@ def test_a_crop_asked_again_reuses_its_graph(monkeypatch):
     pts = random_free_points(free.region, bounds, 2, np.random.default_rng(7))
     built = []
 
-    class Counting(pipeline.Planner):
+    class Counting(margins.Planner):
         def __init__(self, *args, **kwargs):
             built.append(1)
             super().__init__(*args, **kwargs)
 
-    monkeypatch.setattr(pipeline, "Planner", Counting)
+    monkeypatch.setattr(margins, "Planner", Counting)
     planners = MarginPlanners(free, 8)
     first = planners.replan(0.01, tuple(pts[0]), tuple(pts[1]))
     assert len(built) >= 1
@@ -151,7 +151,7 @@ def test_lengths_at_other_margins_bound_the_next_crop(caplog):
     s, g = (1.0, 5.0), (9.0, 5.0)
     planners = MarginPlanners(free, 8)
     whole = MarginPlanners(free, 8)
-    with caplog.at_level("DEBUG", logger="wmr_opt.planning.pipeline"):
+    with caplog.at_level("DEBUG", logger="wmr_opt.planning.margins"):
         first = planners.replan(0.04, s, g)
         assert "a larger crop" in caplog.text
         caplog.clear()
