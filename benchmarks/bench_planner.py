@@ -191,7 +191,7 @@ def print_table(rows) -> None:
 def smoothing_stats(free, planner, pts, n_queries, rate=100.0):
     cubic_bad = 0
     rows = []
-    margins = MarginPlanners(free, DISK_SIDES)  # graphs per margin shared by all queries
+    margins = MarginPlanners(free, DISK_SIDES)  # crop graphs and re-plans shared by all queries
     for k in range(n_queries):
         s, g = tuple(pts[2 * k]), tuple(pts[2 * k + 1])
         shortest = planner.query(s, g)
