@@ -20,13 +20,11 @@ from wmr_opt.errors import ConfigError, GeometryError, NoPathError
 from wmr_opt.planning.geometry import (
     DEFAULT_DISK_SIDES,
     FreeSpace,
-    GrownObstacles,
     PlanningMap,
     free_space_of,
-    grown_obstacles,
     load_map,
-    with_margin,
 )
+from wmr_opt.planning.margins import MarginPlanners
 from wmr_opt.planning.search import PlannedPath, Planner
 from wmr_opt.planning.smoothing import SmoothedPath, smooth
 from wmr_opt.planning.smoothing.hold import hold_path, hold_trajectory
@@ -63,67 +61,6 @@ class PlanResult:
     shortest: PlannedPath
     smoothed: SmoothedPath
     trajectory: PathTrajectory
-
-
-class MarginPlanners:
-    """Planners on the free space grown by extra margins, built once per margin.
-
-    Parameters
-    ----------
-    free : FreeSpace
-        The original free space.
-    disk_sides : int
-        Sides of the polygon circumscribing the growth disk.
-    """
-
-    def __init__(self, free: FreeSpace, disk_sides: int = DEFAULT_DISK_SIDES) -> None:
-        self.free = free
-        self.disk_sides = disk_sides
-        self._planners: dict[float, Planner | None] = {}
-        self._grown: dict[float, GrownObstacles] = {}
-
-    def _obstacles(self, margin_m: float) -> GrownObstacles:
-        """The obstacles grown by ``margin_m`` more, computed once per margin."""
-        if margin_m not in self._grown:
-            self._grown[margin_m] = grown_obstacles(self.free, margin_m, self.disk_sides)
-        return self._grown[margin_m]
-
-    def _planner(self, margin_m: float) -> Planner | None:
-        if margin_m not in self._planners:
-            grown = with_margin(self.free, margin_m, (), self.disk_sides,
-                                self._obstacles(margin_m))
-            self._planners[margin_m] = Planner(grown) if grown.components else None
-        return self._planners[margin_m]
-
-    def replan(self, margin_m: float, start: tuple[float, float],
-               goal: tuple[float, float]) -> np.ndarray | None:
-        """Shortest polyline with the extra margin, or ``None`` if there is none.
-
-        A start or goal closer than the margin to an obstacle is handled by keeping the
-        original free space around it (a graph built for this query only, on the grown
-        obstacles of the margin computed once).
-        """
-        planner = self._planner(margin_m)
-        try:
-            if planner is None:
-                raise GeometryError("no free space at this margin")
-            return planner.query(start, goal).points
-        except NoPathError:
-            return None
-        except GeometryError:
-            grown = with_margin(self.free, margin_m, (start, goal), self.disk_sides,
-                                self._obstacles(margin_m))
-            if not grown.components:
-                return None
-            try:
-                return Planner(grown).query(start, goal).points
-            except (NoPathError, GeometryError):
-                return None
-
-    def replanner(self, goal: tuple[float, float]
-                  ) -> Callable[[float, tuple[float, float]], np.ndarray | None]:
-        """A ``replan(margin_m, start)`` callable for :func:`~wmr_opt.planning.smoothing.smooth`."""
-        return lambda margin_m, start: self.replan(margin_m, start, goal)
 
 
 def margin_replanner(free: FreeSpace, start: tuple[float, float], goal: tuple[float, float],
