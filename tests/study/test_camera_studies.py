@@ -79,7 +79,14 @@ def test_a_config_tuned_in_the_camera_loop_records_it_and_is_refused_elsewhere(t
 #: latency [s]), as the code before the EKF's clones gave it (main at a5ac9f1), and how much
 #: worse a run may be (the clones fuse about another linearisation; the EKF without
 #: prediction keeps the arithmetic of before).
-_VERTICES_BEFORE = {("ekf", "0.04"): (0.12386, 1.001), ("ekf", "0.044"): (0.35687, 1.001),
+#:
+#: The EKF without prediction at 44 ms is not pinned: that loop is unstable, and its worst
+#: error is a chaotic outcome of the rounding, not a property of the code. At d9dcf29 it was
+#: 0.357 m, and 0.824 m with gamma one ulp above 5 (the other three cases moved by 1e-12
+#: relative, or 0.3 % for the EKF at 40 ms); with the generated code's own sine (issue 14)
+#: 0.580 m and 0.672 m. :func:`test_the_ekf_without_prediction_at_44_ms_loses_track`
+#: checks what is robust about it.
+_VERTICES_BEFORE = {("ekf", "0.04"): (0.12386, 1.001),
                     ("ekf + predict", "0.04"): (0.00737, 1.02),
                     ("ekf + predict", "0.044"): (0.00766, 1.02)}
 
@@ -112,3 +119,9 @@ def test_the_vertices_with_a_noiseless_camera_track_as_before_the_clones(noisele
                                                                          case):
     before, margin = _VERTICES_BEFORE[case]
     assert noiseless_vertices[case] <= margin * before
+
+
+def test_the_ekf_without_prediction_at_44_ms_loses_track(noiseless_vertices):
+    """Unstable without prediction (decimetres within 3 s); the prediction holds 1 cm."""
+    assert noiseless_vertices[("ekf", "0.044")] > 0.1
+    assert noiseless_vertices[("ekf + predict", "0.044")] < 0.01

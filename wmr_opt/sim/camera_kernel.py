@@ -46,6 +46,7 @@ from wmr_opt.sim import camera_clones as clones
 from wmr_opt.sim import camera_layout as layout
 from wmr_opt.sim.accumulators import ACCUMULATORS, SIGNAL_NAMES, accumulator_names, emit_update
 from wmr_opt.sim.accumulators import updated as updated_rows
+from wmr_opt.sim.codegen import C_TRIG
 from wmr_opt.sim.kernel import (
     LAW_OUTPUTS,
     SUBSTEP_CALL,
@@ -248,6 +249,7 @@ _TEMPLATE = with_checks(
 #include <math.h>
 #include <stdint.h>
 #include <string.h>
+${c_trig}
 
 static inline double finite_bits(double x)
 {
@@ -608,7 +610,7 @@ def c_source(accel_estimate: str, blend: bool = True, arrival: bool = True,
                            for j, value in enumerate(channels))
     fields = {
         "variant": control_law(accel_estimate, blend, arrival, blend_always).name(),
-        "state_rows": len(STATE_ROWS), "frame_width": FRAME_WIDTH, "n_ref": N_REF,
+        "c_trig": C_TRIG, "state_rows": len(STATE_ROWS), "frame_width": FRAME_WIDTH, "n_ref": N_REF,
         "thR": _w("thR"), "thL": _w("thL"), "wheel_k": _w("wheel_k"),
         "tick_u1": _tick(0, "slot_n"), "tick_u2": _tick(1, "slot_n"),
         "tick_v": _tick(2, "slot_n"), "tick_w": _tick(3, "slot_n"),

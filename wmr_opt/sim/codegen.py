@@ -34,6 +34,53 @@ _NP_FUNC2 = {ca.OP_ATAN2: "np.arctan2", ca.OP_FMIN: "np.fmin", ca.OP_FMAX: "np.f
              ca.OP_COPYSIGN: "np.copysign", ca.OP_FMOD: "np.fmod", ca.OP_HYPOT: "np.hypot"}
 
 
+#: C: ``wmr_sin`` / ``wmr_cos``, the sine and cosine of the generated code, inline and
+#: branch-free so that they vectorise in any loop (include before the code :func:`emit`
+#: writes). The argument is reduced by ``k = rint(x 2/pi)`` with pi/2 in three parts
+#: (``fma``: the reduced argument is good to about ``|k| 1e-49``), then fdlibm's
+#: minimax polynomials of sine and cosine on [-pi/4, pi/4] and the quadrant ``k mod 4``.
+#: Within a few ulp of libm for ``|x|`` up to about 1e9 (tested); NaN for a NaN or an
+#: infinite argument. Both functions of one argument, after inlining, share every
+#: operation but the last selects (the compiler removes the repeats).
+C_TRIG = r"""
+static inline __attribute__((always_inline)) void wmr_sincos_parts(double x, double *s, double *c)
+{
+    const double k = rint(x * 0.6366197723675814);
+    double r = fma(-k, 1.5707963267948966, x);
+    r = fma(-k, 6.123233995736766e-17, r);
+    r = fma(-k, -1.4973849048591698e-33, r);
+    const double z = r * r;
+    const double ps = -1.66666666666666324348e-01 + z * (8.33333333332248946124e-03
+        + z * (-1.98412698298579493134e-04 + z * (2.75573137070700676789e-06
+        + z * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10))));
+    const double pc = 4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03
+        + z * (2.48015872894767294178e-05 + z * (-2.75573143513906633035e-07
+        + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11))));
+    const double sr = fma(r * z, ps, r);
+    const double cr = fma(z * z, pc, 1.0 - 0.5 * z);
+    const double q = k - 4.0 * floor(0.25 * k);  /* the quadrant, 0 .. 3 */
+    const double a = (q == 1.0 || q == 3.0) ? cr : sr;  /* sine up to sign */
+    const double b = (q == 1.0 || q == 3.0) ? sr : cr;  /* cosine up to sign */
+    *s = (q >= 2.0) ? -a : a;
+    *c = (q == 1.0 || q == 2.0) ? -b : b;
+}
+
+static inline __attribute__((always_inline)) double wmr_sin(double x)
+{
+    double s, c;
+    wmr_sincos_parts(x, &s, &c);
+    return s;
+}
+
+static inline __attribute__((always_inline)) double wmr_cos(double x)
+{
+    double s, c;
+    wmr_sincos_parts(x, &s, &c);
+    return c;
+}
+"""
+
+
 #: Pseudo-operation of :func:`emit` with ``ssa=True``: ``c ? a : b`` (not a CasADi code).
 _SELECT = -1
 
@@ -95,10 +142,11 @@ def _expression(fn: ca.Function, k: int, op: int, a: list[str], c: bool) -> str:
             f"np.where({a[0]} != 0, {a[1]}, {a[2]})"
     if op == ca.OP_SIGN:
         return f"(double)(({a[0]} > 0) - ({a[0]} < 0))" if c else f"np.sign({a[0]})"
-    if c and op == ca.OP_COS:
-        # cos(a) = sin(a + pi/2): GCC fuses sin(a) and cos(a) into sincos(), which has
-        # no vector variant and stops the whole loop from vectorising.
-        return f"sin({a[0]} + 1.5707963267948966)"
+    if c and op in (ca.OP_SIN, ca.OP_COS):
+        # Inline, branch-free sine and cosine (:data:`C_TRIG`): libm's would be fused into
+        # sincos(), which does not vectorise, and libmvec's are calls that spill the loop's
+        # vector registers; the two of one argument share their reduction after inlining.
+        return f"{'wmr_sin' if op == ca.OP_SIN else 'wmr_cos'}({a[0]})"
     if c and op in _C_UNARY:
         return f"{_C_UNARY[op]}({a[0]})"
     if not c and op in _NP_UNARY:

@@ -44,7 +44,7 @@ from wmr_opt.sim.accumulators import (
     start_values,
     updated,
 )
-from wmr_opt.sim.codegen import emit
+from wmr_opt.sim.codegen import C_TRIG, emit
 
 logger = logging.getLogger(__name__)
 
@@ -112,6 +112,7 @@ _KERNEL_TEMPLATE = with_checks(
     """#include <math.h>
 #include <stdint.h>
 #include <string.h>
+${c_trig}
 
 static inline double finite_bits(double x)
 {
@@ -254,6 +255,7 @@ def _c_source(accel_estimate: str,
     trace = {f"tr_{name}": f"trace[(k * {len(TRACE_NAMES)} + {j}) * n + i]"
              for j, name in enumerate(TRACE_NAMES)}
     return _KERNEL_TEMPLATE.substitute(
+        c_trig=C_TRIG,
         accel_estimate=control_law(accel_estimate, blend, arrival, blend_always).name(),
         n_ref=N_REF,
         law_function=law_function(accel_estimate, blend, arrival, blend_always=blend_always),
