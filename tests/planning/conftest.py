@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import math
 
 import numpy as np
@@ -10,7 +11,7 @@ import shapely
 from scipy.sparse.csgraph import dijkstra
 from shapely.geometry import LineString
 
-from wmr_opt.planning.smoothing.spline import clean_polyline
+from wmr_opt.planning.smoothing.spline import clean_polyline, polyline_turns
 
 
 def _brute_force_length(free, start, goal) -> float:
@@ -68,3 +69,28 @@ def polyline_in_free():
 def zigzag():
     """``zigzag(rng, corners)``: a random polyline of legs and turns (see :func:`_zigzag`)."""
     return _zigzag
+
+
+def _circle_layouts(rng, count, radii=(0.101, 0.112, 0.125)):
+    """Circle-placement layouts of ``count`` random zigzags, at both curvature rates.
+
+    Each zigzag draws its corners and a radius from ``rng`` (in that order); one without
+    corner groups or initial centres yields nothing.
+    """
+    tc = importlib.import_module("wmr_opt.planning.smoothing.tangent_circles")
+    for _ in range(count):
+        pts = _zigzag(rng, int(rng.integers(1, 7)))
+        radius = float(rng.choice(list(radii)))
+        groups = tc._corner_groups(pts, radius)
+        _lengths, unit, turn = polyline_turns(pts)
+        centres0 = tc._initial_centres(pts, groups, unit, radius, 1e-4)
+        if centres0 is None or not groups:
+            continue
+        for rate in (100.0 / 1.3, math.inf):
+            yield tc._CircleLayout.of(pts, groups, turn, radius, 1e-4, centres0, rate)
+
+
+@pytest.fixture(scope="session")
+def circle_layouts():
+    """``circle_layouts(rng, count, radii=...)``: see :func:`_circle_layouts`."""
+    return _circle_layouts

@@ -21,7 +21,6 @@ from wmr_opt.planning.smoothing.clearance import (
     brute_force_min_signed_clearance,
     min_signed_clearance,
 )
-from wmr_opt.planning.smoothing.spline import polyline_turns
 from wmr_opt.planning.smoothing.verify import _derivatives
 
 tc = importlib.import_module("wmr_opt.planning.smoothing.tangent_circles")
@@ -59,58 +58,40 @@ def test_vecdot_is_the_kernel_of_a_two_vector_dot():
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_scalar_chain_length_is_bit_identical_to_the_built_chain(seed, zigzag):
+def test_scalar_chain_length_is_bit_identical_to_the_built_chain(seed, circle_layouts):
     rng = np.random.default_rng(seed)
     kinds = {"value": 0, "none": 0, "backward": 0}
-    for _ in range(6):
-        pts = zigzag(rng, int(rng.integers(1, 7)))
-        radius = float(rng.choice([0.101, 0.112, 0.125]))
-        groups = tc._corner_groups(pts, radius)
-        _lengths, unit, turn = polyline_turns(pts)
-        centres0 = tc._initial_centres(pts, groups, unit, radius, 1e-4)
-        if centres0 is None or not groups:
-            continue
-        for rate in (100.0 / 1.3, math.inf):
-            layout = tc._CircleLayout.of(pts, groups, turn, radius, 1e-4, centres0, rate)
-            for attach in ATTACH:
-                for lead in (None, (float(rng.uniform(-3, 3)), 1.0), (0.5, -1.0)):
-                    x0 = layout.initial(attach)
-                    for scale in (0.0, 1e-7, 1e-3, 3e-2):
-                        x = x0 + rng.normal(size=len(x0)) * scale
-                        for proxy in (True, False):
-                            want = reference_length(layout, x, attach, lead, proxy)
-                            got = fast_length(layout, x, attach, lead, proxy)
-                            assert got == want, (attach, lead, proxy, scale)
-                            kinds["value" if isinstance(want, float) else
-                                  "none" if want is None else "backward"] += 1
+    for layout in circle_layouts(rng, 6):
+        for attach in ATTACH:
+            for lead in (None, (float(rng.uniform(-3, 3)), 1.0), (0.5, -1.0)):
+                x0 = layout.initial(attach)
+                for scale in (0.0, 1e-7, 1e-3, 3e-2):
+                    x = x0 + rng.normal(size=len(x0)) * scale
+                    for proxy in (True, False):
+                        want = reference_length(layout, x, attach, lead, proxy)
+                        got = fast_length(layout, x, attach, lead, proxy)
+                        assert got == want, (attach, lead, proxy, scale)
+                        kinds["value" if isinstance(want, float) else
+                              "none" if want is None else "backward"] += 1
     assert kinds["value"] > 100 and kinds["none"] > 0  # the cases are exercised
 
 
 @pytest.mark.parametrize("seed", [0, 1])
-def test_batched_lengths_equal_the_scalar_ones(seed, zigzag):
+def test_batched_lengths_equal_the_scalar_ones(seed, circle_layouts):
     rng = np.random.default_rng(seed + 10)
     failed = exists = 0
-    for _ in range(5):
-        pts = zigzag(rng, int(rng.integers(1, 7)))
-        radius = float(rng.choice([0.101, 0.125]))
-        groups = tc._corner_groups(pts, radius)
-        _lengths, unit, turn = polyline_turns(pts)
-        centres0 = tc._initial_centres(pts, groups, unit, radius, 1e-4)
-        if centres0 is None or not groups:
-            continue
-        for rate in (100.0 / 1.3, math.inf):
-            layout = tc._CircleLayout.of(pts, groups, turn, radius, 1e-4, centres0, rate)
-            for attach in ATTACH:
-                for lead in (None, (float(rng.uniform(-3, 3)), -1.0)):
-                    x0 = layout.initial(attach)
-                    for proxy in (True, False):
-                        xs = x0 + rng.normal(size=(12, len(x0))) \
-                            * rng.choice([0.0, 1e-8, 1e-3, 3e-2], size=(12, 1))
-                        want = [layout.length(x, attach, lead, proxy) for x in xs]
-                        got = BatchLengths(layout, attach, lead, proxy)(None, list(xs))
-                        assert [float(g[0]) for g in got] == want, (attach, lead, proxy)
-                        failed += sum(w == 1e6 for w in want)
-                        exists += sum(w != 1e6 for w in want)
+    for layout in circle_layouts(rng, 5, (0.101, 0.125)):
+        for attach in ATTACH:
+            for lead in (None, (float(rng.uniform(-3, 3)), -1.0)):
+                x0 = layout.initial(attach)
+                for proxy in (True, False):
+                    xs = x0 + rng.normal(size=(12, len(x0))) \
+                        * rng.choice([0.0, 1e-8, 1e-3, 3e-2], size=(12, 1))
+                    want = [layout.length(x, attach, lead, proxy) for x in xs]
+                    got = BatchLengths(layout, attach, lead, proxy)(None, list(xs))
+                    assert [float(g[0]) for g in got] == want, (attach, lead, proxy)
+                    failed += sum(w == 1e6 for w in want)
+                    exists += sum(w != 1e6 for w in want)
     assert failed > 0 and exists > 100
 
 

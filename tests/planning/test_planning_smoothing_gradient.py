@@ -9,14 +9,12 @@ more than the difference's noise on most points).
 """
 
 import importlib
-import math
 
 import numpy as np
 import pytest
 
 from wmr_opt.planning.smoothing.chain_batch import BatchLengths
 from wmr_opt.planning.smoothing.chain_gradient import LengthGradient, chain_gradient
-from wmr_opt.planning.smoothing.spline import polyline_turns
 
 tc = importlib.import_module("wmr_opt.planning.smoothing.tangent_circles")
 
@@ -36,24 +34,11 @@ def central_difference(layout, x, attach, lead, proxy, h=1e-5):
     return grad
 
 
-def layouts(rng, count, zigzag):
-    for _ in range(count):
-        pts = zigzag(rng, int(rng.integers(1, 7)))
-        radius = float(rng.choice([0.101, 0.112, 0.125]))
-        groups = tc._corner_groups(pts, radius)
-        _lengths, unit, turn = polyline_turns(pts)
-        centres0 = tc._initial_centres(pts, groups, unit, radius, 1e-4)
-        if centres0 is None or not groups:
-            continue
-        for rate in (100.0 / 1.3, math.inf):
-            yield tc._CircleLayout.of(pts, groups, turn, radius, 1e-4, centres0, rate)
-
-
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_complex_step_gradient_matches_central_differences(seed, zigzag):
+def test_complex_step_gradient_matches_central_differences(seed, circle_layouts):
     rng = np.random.default_rng(seed + 40)
     compared = agree = 0
-    for layout in layouts(rng, 6, zigzag):
+    for layout in circle_layouts(rng, 6):
         for attach in ATTACH:
             for lead in (None, (float(rng.uniform(-3, 3)), 1.0)):
                 x0 = layout.initial(attach)
@@ -70,9 +55,10 @@ def test_complex_step_gradient_matches_central_differences(seed, zigzag):
     assert agree >= 0.95 * compared, (agree, compared)
 
 
-def test_gradient_falls_back_to_the_forward_difference_where_no_chain_exists(zigzag):
+def test_gradient_falls_back_to_the_forward_difference_where_no_chain_exists(
+        circle_layouts):
     rng = np.random.default_rng(7)
-    for layout in layouts(rng, 8, zigzag):
+    for layout in circle_layouts(rng, 8):
         attach, lead = (False, False), None
         x = layout.initial(attach) + 5.0  # every centre far off: usually no chain
         if layout.length(x, attach, lead, False) < 1e6:
