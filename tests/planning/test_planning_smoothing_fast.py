@@ -187,3 +187,44 @@ def test_check_path_reports_the_depth_outside():
     assert not check.collision_free
     assert check.min_clearance_m == brute_force_min_signed_clearance(free, samples, covered)
     assert check.min_clearance_m < -0.05
+
+
+def _separate_check(path, free):
+    """check_path as measured before its samples were shared: every sample's cover, the
+    curvature maximum and the profile each on their own stations."""
+    n = max(16, math.ceil(path.length_m / 0.002) + 1)
+    samples = path.evaluate(np.linspace(0.0, path.length_m, n))[0]
+    inside = bool(free.region.covers(shapely.LineString(samples)))
+    covered = shapely.covers(free.region, shapely.points(samples))
+    clearance = brute_force_min_signed_clearance(free, samples, covered)
+    fine = np.linspace(0.0, path.length_m, max(61, math.ceil(path.length_m / 0.0005) + 1))
+    signed, rate = verify.curvature_profile(path, fine)
+    return inside, min(clearance, 0.0) if not inside else clearance, \
+        verify.max_curvature(path, 0.0005), np.max(np.abs(rate)), \
+        np.max(np.abs(np.diff(signed)))
+
+
+@pytest.mark.parametrize("seed", [3, 8])
+def test_check_path_and_the_quick_collision_test_equal_separate_measurements(seed):
+    bounds, free = random_map(40, seed)
+    region = free.region
+    shapely.prepare(region)
+    rng = np.random.default_rng(seed)
+    pts = random_free_points(region, bounds, 24, rng)
+    planner = Planner(free)
+    kinds = set()
+    for k in range(12):
+        a, b = pts[2 * k], pts[2 * k + 1]
+        smoothed = smooth(planner.query(tuple(a), tuple(b)).points, free,
+                          max_curvature_rate_per_m2=100.0).path
+        for path in (smoothed, cubic_spline(np.array([a, b]))):  # the line may collide
+            check = check_path(path, free)
+            inside, clearance, kappa, rate, jump = _separate_check(path, free)
+            kinds.add(inside)
+            assert verify.leaves_free_space(path, free) is (not inside)
+            assert check.collision_free is inside
+            assert check.min_clearance_m == clearance
+            assert check.max_curvature_per_m == kappa  # the same stations, bit for bit
+            assert check.max_curvature_rate_per_m2 == rate
+            assert check.max_curvature_jump_per_m == jump
+    assert kinds == {True, False}

@@ -44,7 +44,12 @@ from wmr_opt.planning.smoothing.tangent_circles import (
     replanned_lead_in_path,
     tangent_circle_path,
 )
-from wmr_opt.planning.smoothing.verify import PathCheck, check_path, exceeds_curvature
+from wmr_opt.planning.smoothing.verify import (
+    PathCheck,
+    check_path,
+    exceeds_curvature,
+    leaves_free_space,
+)
 from wmr_opt.trajectory import ArcLengthPath
 
 logger = logging.getLogger(__name__)
@@ -277,6 +282,8 @@ def _radii(pts: np.ndarray, candidates: _Candidates, max_curvature_per_m: float,
             if built is None:
                 continue
             path, poly = built
+            if leaves_free_space(path, candidates.free):
+                continue  # rejected by the verification for that alone (cheap test)
             if factor != _CIRCLE_RADIUS_FACTORS[-1] \
                     and exceeds_curvature(path, max_curvature_per_m):
                 continue  # the fit overshoots the bound: a larger radius next (cheap test)

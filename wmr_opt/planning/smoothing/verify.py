@@ -119,16 +119,26 @@ def curvature_profile(path: ArcLengthPath, s: np.ndarray) -> tuple[np.ndarray, n
     return kappa, (num_rate * den - num * den_rate) / den ** 2 / speed
 
 
+#: Least containment stations of a path, and curvature stations (4x the intervals).
+_LEAST_STATIONS = 16
+_LEAST_CURVATURE_STATIONS = 4 * (_LEAST_STATIONS - 1) + 1
+
+
+def _stations(length_m: float, spacing_m: float, least: int = _LEAST_STATIONS) -> np.ndarray:
+    """Stations from 0 to ``length_m`` about ``spacing_m`` apart, at least ``least`` [m]."""
+    return np.linspace(0.0, length_m, max(least, int(math.ceil(length_m / spacing_m)) + 1))
+
+
 def max_curvature(path: ArcLengthPath, spacing_m: float = 0.0005, refine: int = 32,
-                  stop_above: float = math.inf) -> float:
+                  stop_above: float = math.inf, sampled: np.ndarray | None = None) -> float:
     """Largest |curvature| of a path [1/m], sampled and refined at the peaks.
 
-    The curvature is sampled every ``spacing_m``; around the ``refine`` highest local
-    maxima of the samples the peak is located by a bounded scalar search (to 1e-8 m),
-    so a narrow curvature bump between samples is not missed. Only maxima above
-    ``0.8`` of the sampled maximum are refined: the bumps of the quintic fit are a few
-    millimetres wide, so sampling them every 0.5 mm underestimates them by a few
-    percent at most (measured: 10.484 sampled vs 10.499 1/m refined).
+    The curvature is sampled every ``spacing_m`` (at least 61 stations); around the
+    ``refine`` highest local maxima of the samples the peak is located by a bounded
+    scalar search (to 1e-8 m), so a narrow curvature bump between samples is not
+    missed. Only maxima above ``0.8`` of the sampled maximum are refined: the bumps of
+    the quintic fit are a few millimetres wide, so sampling them every 0.5 mm
+    underestimates them by a few percent at most (measured: 10.484 sampled vs 10.499 1/m refined).
 
     Parameters
     ----------
@@ -142,6 +152,9 @@ def max_curvature(path: ArcLengthPath, spacing_m: float = 0.0005, refine: int = 
         Return as soon as a curvature above this is found [1/m] (the samples' maximum
         or a refined peak; the result is then above it too, see
         :func:`exceeds_curvature`).
+    sampled : numpy.ndarray, optional
+        The |curvature| at the stations every ``spacing_m`` [1/m], already computed
+        (:func:`check_path` has them from the curvature profile); the same result.
 
     Returns
     -------
@@ -150,9 +163,8 @@ def max_curvature(path: ArcLengthPath, spacing_m: float = 0.0005, refine: int = 
     """
     from scipy.optimize import minimize_scalar
 
-    n = max(16, int(math.ceil(path.length_m / spacing_m)) + 1)
-    s = np.linspace(0.0, path.length_m, n)
-    curv = _curvature(path, s)
+    s = _stations(path.length_m, spacing_m, _LEAST_CURVATURE_STATIONS)
+    curv = _curvature(path, s) if sampled is None else sampled
     best = float(np.max(curv))
     if best > stop_above:
         return best
@@ -197,6 +209,42 @@ def exceeds_curvature(path: ArcLengthPath, bound_per_m: float, spacing_m: float 
     return max_curvature(path, spacing_m, refine, stop_above=bound_per_m) > bound_per_m
 
 
+def _containment_samples(path: ArcLengthPath, free: FreeSpace, check_spacing_m: float
+                         ) -> tuple[np.ndarray, bool]:
+    """The path's containment samples [m] and whether the free space covers their polyline."""
+    pts = _derivatives(path, _stations(path.length_m, check_spacing_m), (0,))[0]
+    region = free.region  # computed and prepared once per free space
+    shapely.prepare(region)
+    line = LineString(pts) if path.length_m > 0 else shapely.points(pts[0])
+    return pts, bool(region.covers(line))
+
+
+def leaves_free_space(path: ArcLengthPath, free: FreeSpace,
+                      check_spacing_m: float = 0.002) -> bool:
+    """Whether :func:`check_path` finds the path not collision free, deciding nothing else.
+
+    The same samples and the same GEOS predicate as :func:`check_path`'s
+    ``collision_free`` (its negation), without the clearance and the curvature: a
+    candidate that collides is rejected for that alone (a few ms on a 30 m path
+    instead of tens).
+
+    Parameters
+    ----------
+    path : ArcLengthPath
+        The path.
+    free : FreeSpace
+        The free space it must stay in.
+    check_spacing_m : float
+        Arc-length step of the containment samples [m] (as :func:`check_path`).
+
+    Returns
+    -------
+    bool
+        The sampled path leaves the closed free space.
+    """
+    return not _containment_samples(path, free, check_spacing_m)[1]
+
+
 def check_path(path: ArcLengthPath, free: FreeSpace, check_spacing_m: float = 0.002,
                curvature_outside: bool = True) -> PathCheck:
     """Verify a smooth path: containment in the free space, clearance and curvature.
@@ -223,15 +271,11 @@ def check_path(path: ArcLengthPath, free: FreeSpace, check_spacing_m: float = 0.
         Containment, clearance [m], largest |curvature| [1/m], length [m], largest
         ``|d kappa / ds|`` [1/m^2] and curvature jump [1/m].
     """
-    n = max(16, int(math.ceil(path.length_m / check_spacing_m)) + 1)
-    s = np.linspace(0.0, path.length_m, n)
-    pts = _derivatives(path, s, (0,))[0]
-    region = free.region  # computed and prepared once per free space
-    shapely.prepare(region)
-    line = LineString(pts) if path.length_m > 0 else shapely.points(pts[0])
-    inside = bool(region.covers(line))
-    # a point intersects the region exactly when the region covers it (closed set)
-    covered = shapely.intersects_xy(region, pts[:, 0], pts[:, 1])
+    pts, inside = _containment_samples(path, free, check_spacing_m)
+    # the polyline through the samples is covered, so is every sample; otherwise a
+    # point intersects the region exactly when the region covers it (closed set)
+    covered = np.ones(len(pts), dtype=bool) if inside \
+        else shapely.intersects_xy(free.region, pts[:, 0], pts[:, 1])
     # signed: negative for samples outside the free space (depth of the violation)
     clearance = min_signed_clearance(free, pts, covered)
     if not inside:
@@ -239,9 +283,11 @@ def check_path(path: ArcLengthPath, free: FreeSpace, check_spacing_m: float = 0.
         if not curvature_outside:
             return PathCheck(False, clearance, math.nan, float(path.length_m), math.nan,
                              math.nan)
-    kappa = max_curvature(path, check_spacing_m / 4)
-    fine = np.linspace(0.0, path.length_m, max(16, 4 * (n - 1) + 1))
-    signed, rate = curvature_profile(path, fine)
+    # the curvature's samples (every check_spacing_m / 4) serve its maximum, rate and jump
+    fine_spacing = check_spacing_m / 4
+    signed, rate = curvature_profile(path, _stations(path.length_m, fine_spacing,
+                                                     _LEAST_CURVATURE_STATIONS))
+    kappa = max_curvature(path, fine_spacing, sampled=np.abs(signed))
     return PathCheck(inside, clearance, kappa, float(path.length_m),
                      float(np.max(np.abs(rate))), float(np.max(np.abs(np.diff(signed)))))
 
