@@ -39,16 +39,16 @@ def random_map(n, seed):
 def reference_length(layout, x, attach, lead, proxy):
     try:
         res = layout.chain(x, attach, lead, proxy=proxy)
-    except tc._BackwardArcError:
-        return "backward"
+    except tc._BackwardArcError as err:
+        return ("backward", err.index)
     return None if res is None else res[0]
 
 
 def fast_length(layout, x, attach, lead, proxy):
     try:
         return layout.scalar_length(x, attach, lead, proxy=proxy)
-    except tc._BackwardArcError:
-        return "backward"
+    except tc._BackwardArcError as err:  # indexed among the unattached circles
+        return ("backward", err.index + (1 if attach[0] else 0))
 
 
 def test_vecdot_is_the_kernel_of_a_two_vector_dot():
@@ -60,7 +60,7 @@ def test_vecdot_is_the_kernel_of_a_two_vector_dot():
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_scalar_chain_length_is_bit_identical_to_the_built_chain(seed, circle_layouts):
     rng = np.random.default_rng(seed)
-    kinds = {"value": 0, "none": 0, "backward": 0}
+    kinds = {"value": 0, "none": 0, "backward": 0, "backward, attached": 0}
     for layout in circle_layouts(rng, 6):
         for attach in ATTACH:
             for lead in (None, (float(rng.uniform(-3, 3)), 1.0), (0.5, -1.0)):
@@ -72,8 +72,10 @@ def test_scalar_chain_length_is_bit_identical_to_the_built_chain(seed, circle_la
                         got = fast_length(layout, x, attach, lead, proxy)
                         assert got == want, (attach, lead, proxy, scale)
                         kinds["value" if isinstance(want, float) else
-                              "none" if want is None else "backward"] += 1
-    assert kinds["value"] > 100 and kinds["none"] > 0  # the cases are exercised
+                              "none" if want is None else
+                              "backward" if not attach[0] else "backward, attached"] += 1
+    # the cases are exercised, a backward arc after an attached first circle among them
+    assert kinds["value"] > 100 and kinds["none"] > 0 and kinds["backward, attached"] > 0
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -113,7 +115,7 @@ def test_pruned_clearance_equals_measuring_every_sample(seed):
             covered = shapely.covers(region, shapely.points(samples))
             outside += int(not covered.all())
             want = brute_force_min_signed_clearance(free, samples, covered)
-            for stride in (4, 16, 64):
+            for stride in (1, 3, 4, 16, 64, 256):
                 assert min_signed_clearance(free, samples, covered, stride) == want
     assert outside > 0
 
@@ -149,7 +151,7 @@ def _reference_check(monkeypatch):
 
     def built_length(self, x, attach, lead, proxy=False):
         res = reference_length(self, x, attach, lead, proxy)
-        return 1e6 if res is None or res == "backward" else res
+        return 1e6 if res is None or isinstance(res, tuple) else res
 
     monkeypatch.setattr(tc._CircleLayout, "length", built_length)
     monkeypatch.setattr(tc, "BatchLengths", lambda *args: map)  # gradients point by point

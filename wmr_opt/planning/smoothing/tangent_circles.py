@@ -648,11 +648,11 @@ def _place_circles(layout: _CircleLayout, attach: _Attach, lead: _Lead,
     x0 = layout.initial(attach)
     if budget is not None and budget.exhausted:
         return None, None  # not the unoptimised starting centres
-    try:
-        if layout.chain(x0, attach, lead) is None:
+    try:  # the chain's existence at the start by its length alone (no pieces built)
+        if layout.scalar_length(x0, attach, lead) is None:
             return None, None
-    except _BackwardArcError as err:
-        return None, err.index
+    except _BackwardArcError as err:  # indexed among the unattached circles: shifted
+        return None, err.index + (1 if attach[0] else 0)
     if layout.cannot_attach(attach):
         return None, None  # what the runs would end with, without spending the budget
     x = x0
