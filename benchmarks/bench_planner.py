@@ -112,13 +112,22 @@ def rival_extremity(boundary, holes, queries, out):
     out.put(("done",))
 
 
+def _rival_child(target, args, out):
+    """Run a rival in its child process; a crash is reported, not printed as a traceback."""
+    try:
+        target(*args, out)
+    except Exception as err:  # noqa: BLE001 - report any rival failure
+        out.put(("crash", f"{type(err).__name__}: {err}"))
+
+
 def run_rival(target, args, cap_s):
+    """``(build_s, answers, finished, crash)`` of a rival run under the time cap."""
     ctx = mp.get_context("fork")
     out = ctx.Queue()
-    proc = ctx.Process(target=target, args=(*args, out), daemon=True)
+    proc = ctx.Process(target=_rival_child, args=(target, args, out), daemon=True)
     proc.start()
     deadline = time.perf_counter() + cap_s
-    build, queries, finished = None, [], False
+    build, queries, finished, crash = None, [], False, None
     while time.perf_counter() < deadline:
         try:
             msg = out.get(timeout=max(0.01, deadline - time.perf_counter()))
@@ -128,13 +137,16 @@ def run_rival(target, args, cap_s):
             build = msg[1]
         elif msg[0] == "query":
             queries.append((msg[1], msg[2]))
+        elif msg[0] == "crash":
+            crash = msg[1]
+            break
         else:
             finished = True
             break
     if proc.is_alive():
         proc.terminate()
     proc.join(5)
-    return build, queries, finished
+    return build, queries, finished, crash
 
 
 def length(points) -> float:
@@ -143,9 +155,10 @@ def length(points) -> float:
 
 
 def compare(name, ours, rival, region, cap_s):
-    build, answers, finished = rival
+    build, answers, finished, crash = rival
     if build is None:
-        print(f"  {name:22s} build did not finish within {cap_s:.0f} s")
+        print(f"  {name:22s} build " + (f"crashed ({crash[:70]})" if crash else
+                                        f"did not finish within {cap_s:.0f} s"))
         return None
     same = bad_len = failed = invalid = 0
     times = []
@@ -264,9 +277,11 @@ def degenerate_cases(cap_s: float) -> None:
         for rname, target, rargs in (
                 ("pyvisgraph", rival_pyvisgraph, (holes, [(start, goal)])),
                 ("extremitypathfinder", rival_extremity, (boundary, holes, [(start, goal)]))):
-            build, answers, _done = run_rival(target, rargs, cap_s)
-            if build is None or not answers:
-                res.append(f"{rname}: crashed or no answer")
+            build, answers, _done, crash = run_rival(target, rargs, cap_s)
+            if crash is not None:
+                res.append(f"{rname}: crashed ({crash[:60]})")
+            elif build is None or not answers:
+                res.append(f"{rname}: no answer")
             elif isinstance(answers[0][1], str):
                 res.append(f"{rname}: error {answers[0][1][:60]}")
             else:
