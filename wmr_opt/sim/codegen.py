@@ -41,7 +41,11 @@ _NP_FUNC2 = {ca.OP_ATAN2: "np.arctan2", ca.OP_FMIN: "np.fmin", ca.OP_FMAX: "np.f
 #: minimax polynomials of sine and cosine on [-pi/4, pi/4] and the quadrant ``k mod 4``.
 #: Within a few ulp of libm for ``|x|`` up to about 1e9 (tested); NaN for a NaN or an
 #: infinite argument. Both functions of one argument, after inlining, share every
-#: operation but the last selects (the compiler removes the repeats).
+#: operation but the last selects (the compiler removes the repeats). ``wmr_atan2``, the
+#: four-quadrant arc tangent, likewise: ``atan(a / b)`` of ``a = min(|x|, |y|)``,
+#: ``b = max(|x|, |y|)`` on fdlibm's three ranges of [0, 1] in one division (its reduced
+#: arguments exact there) and fdlibm's polynomial, then the octant; within 2 ulp of libm
+#: (tested), libm's values at the signed zeros, NaN for two infinite arguments.
 C_TRIG = r"""
 static inline __attribute__((always_inline)) void wmr_sincos_parts(double x, double *s, double *c)
 {
@@ -77,6 +81,35 @@ static inline __attribute__((always_inline)) double wmr_cos(double x)
     double s, c;
     wmr_sincos_parts(x, &s, &c);
     return c;
+}
+
+static inline __attribute__((always_inline)) double wmr_atan2(double y, double x)
+{
+    const double ax = fabs(x), ay = fabs(y);
+    const int swap = ay > ax;
+    const double a = swap ? ax : ay, b = swap ? ay : ax;  /* atan(a / b) in [0, pi/4] */
+    /* fdlibm's ranges of a / b: [0, 7/16], (7/16, 11/16), [11/16, 1]; the reduced
+       argument in one division, 2a - b and a - b exact there (Sterbenz) */
+    const int r0 = a <= 0.4375 * b, r1 = a < 0.6875 * b;
+    const double num = r0 ? a : (r1 ? 2.0 * a - b : a - b);
+    const double den = r0 ? ((b > 0.0) ? b : 1.0) : (r1 ? 2.0 * b + a : a + b);
+    const double t = num / den;
+    const double z = t * t, w = z * z;
+    const double s1 = z * (3.33333333333329318027e-01 + w * (1.42857142725034663711e-01
+        + w * (9.09088713343650656196e-02 + w * (6.66107313738753120669e-02
+        + w * (4.97687799461593236017e-02 + w * 1.62858201153657823623e-02)))));
+    const double s2 = w * (-1.99999999998764832476e-01 + w * (-1.11111104054623557880e-01
+        + w * (-7.69187620504482999495e-02 + w * (-5.83357013379057348645e-02
+        + w * -3.65315727442169155270e-02))));
+    const double p = t * (s1 + s2);
+    const double hi = r1 ? 4.63647609000806093515e-01 : 7.85398163397448278999e-01;
+    const double lo = r1 ? 2.26987774529616870924e-17 : 3.06161699786838301793e-17;
+    const double r = r0 ? t - p : hi - ((p - lo) - t);
+    const double u = swap ? 1.57079632679489655800e+00 - (r - 6.12323399573676603587e-17) : r;
+    const union { double d; uint64_t b; } xs = {x};  /* the sign of x, of a zero too */
+    const double v = (xs.b >> 63) ? 3.14159265358979311600e+00 - (u - 1.22464679914735317720e-16)
+                                  : u;
+    return copysign(v, y);
 }
 """
 
@@ -147,6 +180,10 @@ def _expression(fn: ca.Function, k: int, op: int, a: list[str], c: bool) -> str:
         # sincos(), which does not vectorise, and libmvec's are calls that spill the loop's
         # vector registers; the two of one argument share their reduction after inlining.
         return f"{'wmr_sin' if op == ca.OP_SIN else 'wmr_cos'}({a[0]})"
+    if c and op == ca.OP_ATAN2:
+        # Inline and branch-free (:data:`C_TRIG`): libmvec's atan2 is a call, around
+        # which the law's loop spills its vector registers.
+        return f"wmr_atan2({a[0]}, {a[1]})"
     if c and op in _C_UNARY:
         return f"{_C_UNARY[op]}({a[0]})"
     if not c and op in _NP_UNARY:
