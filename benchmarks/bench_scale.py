@@ -42,9 +42,11 @@ _SIMULATE = textwrap.dedent("""
     warm = dataclasses.replace(inputs, plants=type(inputs.plants)(
         inputs.plants.params[:64], inputs.plants.disturbance_Nm[:64]))
     simulate_batch(sc.reference, warm, sc.settings())  # compile / load the kernel
-    t = time.perf_counter()
-    res = simulate_batch(sc.reference, inputs, sc.settings())
-    el = time.perf_counter() - t
+    el = float("inf")
+    for _ in range(int(sys.argv[4])):  # best of the repeats: a short run is noisy
+        t = time.perf_counter()
+        res = simulate_batch(sc.reference, inputs, sc.settings())
+        el = min(el, time.perf_counter() - t)
     print(json.dumps({"seconds": el, "ms_per_sample": 1e3 * el / n,
                       "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
 """)
@@ -136,6 +138,11 @@ def _mc_spec(folder: Path, samples: int, camera: bool) -> Path:
     return path
 
 
+def _repeats(n: int) -> int:
+    """Runs of ``simulate`` at N samples whose best is reported: about 16 k samples' worth."""
+    return max(1, min(5, 16000 // n))
+
+
 def _simulate_rows(trees: list[tuple[str, Path]], full: bool) -> None:
     """The simulator's cost per sample as N grows, per tree."""
     sizes = [1000, 4000, 16000, 100000] + ([1000000] if full else [])
@@ -146,10 +153,12 @@ def _simulate_rows(trees: list[tuple[str, Path]], full: bool) -> None:
     for n in sizes:
         cells = []
         for label, tree in trees:
-            r = _run(tree, _SIMULATE, str(n), str(duration), scenario)
+            r = _run(tree, _SIMULATE, str(n), str(duration), scenario, str(_repeats(n)))
             cells.append(f"{label} {r['ms_per_sample']:.3f} ms ({r['maxrss_mb']:.0f} MB)")
         print(f"  N = {n:>7}: " + " | ".join(cells), flush=True)
-    print("  (per sample, incl. a fixed ~0.1 s of set-up; at 1 M samples use --full)")
+    print("  (wall time per sample of one simulate_batch call on all cores, the best of "
+          + ", ".join(f"{_repeats(n)} at {n}" for n in sizes) + " runs; at 1 M samples use "
+          "--full)")
 
 
 def _mc_cell(label: str, tree: Path, spec_small: Path, spec: Path, sizes: tuple[int, int],

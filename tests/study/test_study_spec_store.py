@@ -152,3 +152,23 @@ def test_monte_carlo_reports_interior_worst_cases():
     worse = {w["metric"] for w in a["worse_than_vertices"]}
     assert "torque_variation_Nm_per_s" in worse and "max_error_m" not in worse
     json.dumps(a)  # JSON-ready
+
+
+def test_shared_reads_decode_each_row_once_and_see_every_commit(tmp_path):
+    with StudyStore(tmp_path, "a" * 64, {"study": {"name": "one"}}, "v1") as st:
+        st.register("mc", [("p0", {"seed": 0}), ("p1", {"seed": 1})])
+        st.commit_result("p0", {"metrics": [1.0, 2.0]}, 0.1)
+        plain = [r.result for r in st.points(stage="mc")]
+        assert plain == [{"metrics": [1.0, 2.0]}, None]
+        with st.shared_reads():
+            first = st.points(stage="mc")
+            again = st.points(stage="mc", status="done")
+            assert again[0] is first[0]  # decoded once: the same record
+            assert first[0].result == {"metrics": [1.0, 2.0]} and first[1].result is None
+            st.commit_result("p1", {"metrics": [3.0]}, 0.1)  # a commit is a new attempt
+            st.commit_result("p0", {"metrics": [4.0]}, 0.1)
+            now = st.points(stage="mc")
+            assert [r.result for r in now] == [{"metrics": [4.0]}, {"metrics": [3.0]}]
+            assert now[0] is not first[0] and [r.attempts for r in now] == [2, 1]
+        outside = st.points(stage="mc")
+        assert outside[0] is not now[0] and outside[0].result == {"metrics": [4.0]}

@@ -18,7 +18,7 @@ def _finish(out_dir: Path, write_html: bool = True) -> dict:
     from wmr_opt.study.finish import finish
     from wmr_opt.study.runner import require_store
 
-    with require_store(out_dir) as store:
+    with require_store(out_dir) as store, store.shared_reads():  # each result decoded once
         analysis = finish(out_dir, store)
         if write_html:
             from wmr_opt.report.study_report import write_report

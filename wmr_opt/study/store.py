@@ -13,6 +13,7 @@ import logging
 import sqlite3
 import time
 from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -58,6 +59,13 @@ class PointRecord:
     elapsed_s: float | None
 
 
+def _record(row: tuple) -> PointRecord:
+    """A ``points`` row (id, stage, seq, params, status, result, error, attempts, elapsed_s)."""
+    return PointRecord(row[0], row[1], row[2], json.loads(row[3]), row[4],
+                       json.loads(row[5]) if row[5] is not None else None, row[6], row[7],
+                       row[8])
+
+
 def _json(value: object) -> str:
     return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=True)
 
@@ -85,6 +93,7 @@ class StudyStore:
                  fresh: bool = False) -> None:
         self.out_dir = Path(out_dir)
         self.path = self.out_dir / STORE_NAME
+        self._shared: dict[tuple, PointRecord] | None = None  # see shared_reads
         if spec_hash is None and not self.path.exists():
             raise StudyError(f"{self.path}: no study store here (run 'wmr-opt study run' "
                              "first)")
@@ -194,13 +203,40 @@ class StudyStore:
             self.db.execute("UPDATE points SET status='failed', error=?, attempts=attempts+1, "
                             "finished_at=? WHERE id=?", (error[:4000], time.time(), point_id))
 
+    @contextmanager
+    def shared_reads(self) -> Iterator[None]:
+        """Within the block, :meth:`points` decodes each stored row once.
+
+        Analysing and reporting a large Monte Carlo study read the same results several
+        times, and decoding their JSON was most of the time (2.6 s per read of 293
+        chunks of 1024 samples). Inside the block a row read again, unchanged (the same
+        id, status and attempt count: every commit counts an attempt), is the record
+        decoded before, the *same* objects: for read-only use.
+        """
+        self._shared = {}
+        try:
+            yield
+        finally:
+            self._shared = None
+
     def _records(self, where: str, args: tuple) -> Iterator[PointRecord]:
-        cur = self.db.execute("SELECT id, stage, seq, params, status, result, error, attempts, "
-                              f"elapsed_s FROM points WHERE {where} ORDER BY stage, seq", args)
-        for row in cur:
-            yield PointRecord(row[0], row[1], row[2], json.loads(row[3]), row[4],
-                              json.loads(row[5]) if row[5] is not None else None, row[6],
-                              row[7], row[8])
+        shared = self._shared
+        if shared is None:
+            cur = self.db.execute("SELECT id, stage, seq, params, status, result, error, "
+                                  f"attempts, elapsed_s FROM points WHERE {where} "
+                                  "ORDER BY stage, seq", args)
+            for row in cur:
+                yield _record(row)
+            return
+        cur = self.db.execute(f"SELECT id, status, attempts FROM points WHERE {where} "
+                              "ORDER BY stage, seq", args)
+        for key in cur.fetchall():
+            if key not in shared:
+                row = self.db.execute("SELECT id, stage, seq, params, status, result, error, "
+                                      "attempts, elapsed_s FROM points WHERE id = ?",
+                                      (key[0],)).fetchone()
+                shared[key] = _record(row)
+            yield shared[key]
 
     def points(self, stage: str | None = None, status: str | None = None) -> list[PointRecord]:
         """Stored points, optionally of one stage and/or status, in plan order."""
