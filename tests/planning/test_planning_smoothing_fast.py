@@ -36,6 +36,15 @@ def random_map(n, seed):
     return bounds, free
 
 
+def map_points_planner(seed):
+    """A random map of 40 obstacles, 24 free points on it and its planner."""
+    bounds, free = random_map(40, seed)
+    region = free.region
+    shapely.prepare(region)
+    pts = random_free_points(region, bounds, 24, np.random.default_rng(seed))
+    return free, pts, Planner(free)
+
+
 def reference_length(layout, x, attach, lead, proxy):
     try:
         res = layout.chain(x, attach, lead, proxy=proxy)
@@ -99,12 +108,7 @@ def test_batched_lengths_equal_the_scalar_ones(seed, circle_layouts):
 
 @pytest.mark.parametrize("seed", [4, 5])
 def test_pruned_clearance_equals_measuring_every_sample(seed):
-    bounds, free = random_map(40, seed)
-    region = free.region
-    shapely.prepare(region)
-    rng = np.random.default_rng(seed)
-    pts = random_free_points(region, bounds, 24, rng)
-    planner = Planner(free)
+    free, pts, planner = map_points_planner(seed)
     outside = 0
     for k in range(12):
         a, b = pts[2 * k], pts[2 * k + 1]
@@ -112,7 +116,7 @@ def test_pruned_clearance_equals_measuring_every_sample(seed):
                      cubic_spline(np.array([a, b]))):  # straight: crosses obstacles
             s = np.linspace(0.0, path.length_m, max(16, int(path.length_m / 0.002) + 1))
             samples = path.evaluate(s)[0]
-            covered = shapely.covers(region, shapely.points(samples))
+            covered = shapely.covers(free.region, shapely.points(samples))
             outside += int(not covered.all())
             want = brute_force_min_signed_clearance(free, samples, covered)
             for stride in (1, 3, 4, 16, 64, 256):
@@ -208,12 +212,7 @@ def _separate_check(path, free):
 
 @pytest.mark.parametrize("seed", [3, 8])
 def test_check_path_and_the_quick_collision_test_equal_separate_measurements(seed):
-    bounds, free = random_map(40, seed)
-    region = free.region
-    shapely.prepare(region)
-    rng = np.random.default_rng(seed)
-    pts = random_free_points(region, bounds, 24, rng)
-    planner = Planner(free)
+    free, pts, planner = map_points_planner(seed)
     kinds = set()
     for k in range(12):
         a, b = pts[2 * k], pts[2 * k + 1]

@@ -12,35 +12,17 @@ import ctypes
 import numpy as np
 import pytest
 
-from wmr_opt import cbuild
-from wmr_opt.sim.codegen import C_TRIG
-from wmr_opt.sim.kernel import CFLAGS, LDFLAGS
-
-_SOURCE = "#include <math.h>\n#include <stdint.h>\n" + C_TRIG + r"""
-void arc(int64_t n, const double *restrict y, const double *restrict x, double *restrict a)
-{
-    #pragma omp simd
-    for (int64_t i = 0; i < n; i++) {
-        a[i] = wmr_atan2(y[i], x[i]);
-    }
-}
-"""
-
 
 @pytest.fixture(scope="module")
-def arc():
+def arc(c_trig_loop):
     """``arc(y, x) -> atan2(y, x)`` through the compiled C."""
-    path = cbuild.build_shared(_SOURCE, "wmr_test_atan2", CFLAGS, LDFLAGS, "the atan2 test")
-    assert path is not None, "a C compiler is needed (the CI installs gcc)"
-    lib = ctypes.CDLL(str(path))
+    fn = c_trig_loop("arc", "a2[i] = wmr_atan2(a0[i], a1[i]);", 3)
     dp = ctypes.POINTER(ctypes.c_double)
-    lib.arc.argtypes = [ctypes.c_int64, dp, dp, dp]
-    lib.arc.restype = None
 
     def run(y: np.ndarray, x: np.ndarray) -> np.ndarray:
         y, x = (np.ascontiguousarray(v, dtype=float) for v in np.broadcast_arrays(y, x))
         a = np.empty_like(x)
-        lib.arc(len(x), *(v.ctypes.data_as(dp) for v in (y, x, a)))
+        fn(len(x), *(v.ctypes.data_as(dp) for v in (y, x, a)))
         return a
 
     return run

@@ -12,36 +12,17 @@ import ctypes
 import numpy as np
 import pytest
 
-from wmr_opt import cbuild
-from wmr_opt.sim.codegen import C_TRIG
-from wmr_opt.sim.kernel import CFLAGS, LDFLAGS
-
-_SOURCE = "#include <math.h>\n#include <stdint.h>\n" + C_TRIG + r"""
-void trig(int64_t n, const double *restrict x, double *restrict s, double *restrict c)
-{
-    #pragma omp simd
-    for (int64_t i = 0; i < n; i++) {
-        s[i] = wmr_sin(x[i]);
-        c[i] = wmr_cos(x[i]);
-    }
-}
-"""
-
 
 @pytest.fixture(scope="module")
-def trig():
+def trig(c_trig_loop):
     """``trig(x) -> (sin, cos)`` through the compiled C."""
-    path = cbuild.build_shared(_SOURCE, "wmr_test_trig", CFLAGS, LDFLAGS, "the trig test")
-    assert path is not None, "a C compiler is needed (the CI installs gcc)"
-    lib = ctypes.CDLL(str(path))
+    fn = c_trig_loop("trig", "a1[i] = wmr_sin(a0[i]);\n        a2[i] = wmr_cos(a0[i]);", 3)
     dp = ctypes.POINTER(ctypes.c_double)
-    lib.trig.argtypes = [ctypes.c_int64, dp, dp, dp]
-    lib.trig.restype = None
 
     def run(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         x = np.ascontiguousarray(x, dtype=float)
         s, c = np.empty_like(x), np.empty_like(x)
-        lib.trig(len(x), *(a.ctypes.data_as(dp) for a in (x, s, c)))
+        fn(len(x), *(a.ctypes.data_as(dp) for a in (x, s, c)))
         return s, c
 
     return run
