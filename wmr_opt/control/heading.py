@@ -18,7 +18,7 @@ import casadi as ca
 
 def smoothstep5(x: ca.SX) -> ca.SX:
     """Quintic smoothstep ``6 x^5 - 15 x^4 + 10 x^3`` of ``x`` clamped to [0, 1] (C2)."""
-    c = ca.fmin(ca.fmax(x, 0.0), 1.0)
+    c = ca.if_else(x < 0.0, 0.0, ca.if_else(x > 1.0, 1.0, x))
     return c * c * c * (c * (6.0 * c - 15.0) + 10.0)
 
 

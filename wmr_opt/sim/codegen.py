@@ -196,8 +196,30 @@ def _expression(fn: ca.Function, k: int, op: int, a: list[str], c: bool) -> str:
                                     "is not supported by the code generator")
 
 
+def shared_denominators(fn: ca.Function, min_uses: int = 2) -> set[int]:
+    """Instructions of ``fn`` whose value is the denominator of ``min_uses`` or more divisions.
+
+    Symbolic differentiation divides by the same quantity many times (the law's heading
+    derivatives six times by ``|P|^2``); the C compiler merges such divisions into one
+    reciprocal only within one basic block, which the law's selects break up. Values are
+    told apart by the instruction that computes them, so repeated subexpressions must be
+    merged first (``casadi.cse``) for their divisions to count together.
+    """
+    slot: dict[int, int] = {}  # work slot -> instruction that wrote it last
+    uses: dict[int, int] = {}
+    for k in range(fn.n_instructions()):
+        op = fn.instruction_id(k)
+        if op == ca.OP_OUTPUT:
+            continue
+        if op == ca.OP_DIV:
+            den = slot[fn.instruction_input(k)[1]]
+            uses[den] = uses.get(den, 0) + 1
+        slot[fn.instruction_output(k)[0]] = k
+    return {k for k, n in uses.items() if n >= min_uses}
+
+
 def emit(fn: ca.Function, inputs: list[list[str]], outputs: list[list[str]], lang: str,
-         prefix: str = "w", *, ssa: bool = False) -> list[str]:
+         prefix: str = "w", *, ssa: bool = False, reciprocals: bool = False) -> list[str]:
     """Straight-line statements evaluating ``fn``.
 
     Parameters
@@ -219,6 +241,13 @@ def emit(fn: ca.Function, inputs: list[list[str]], outputs: list[list[str]], lan
         outputs may be the inputs' own storage, for updates in place), each ``if_else``
         (``if_else_zero(c, a) + if_else_zero(!c, b)`` in SX) emitted as one select
         ``c ? a : b``, and instructions no output needs dropped.
+    reciprocals : bool
+        With ``ssa=False``: repeated subexpressions are merged (``casadi.cse``; the same
+        values), then each denominator of two or more divisions
+        (:func:`shared_denominators`) is inverted once, where it is computed, and its
+        divisions become multiplications, ``x / d -> x * (1 / d)`` (each such quotient may
+        round differently by about an ulp; one vector division costs several
+        multiplications).
 
     Returns
     -------
@@ -234,11 +263,17 @@ def emit(fn: ca.Function, inputs: list[list[str]], outputs: list[list[str]], lan
     c = lang == "c"
     if ssa:
         return _emit_ssa(fn, inputs, outputs, c, prefix)
+    if reciprocals:  # repeated subexpressions merged first, so that their divisions count
+        fn = ca.Function(fn.name(), fn.sx_in(), ca.cse(fn.call(fn.sx_in())), fn.name_in(),
+                         fn.name_out())
+    shared = shared_denominators(fn) if reciprocals else set()
+    w, end = prefix, ";" if c else ""
     lines: list[str] = []
     if c:
-        n_work = fn.sz_w()
-        lines.append("double " + ", ".join(f"{prefix}{j}" for j in range(n_work)) + ";")
-    w = prefix
+        work = [f"{prefix}{j}" for j in range(fn.sz_w())]
+        work += [f"{prefix}r{k}" for k in sorted(shared)]
+        lines.append("double " + ", ".join(work) + ";")
+    slot: dict[int, int] = {}  # work slot -> instruction that wrote it last
     for k in range(fn.n_instructions()):
         op = fn.instruction_id(k)
         args = fn.instruction_input(k)
@@ -249,11 +284,16 @@ def emit(fn: ca.Function, inputs: list[list[str]], outputs: list[list[str]], lan
         elif op == ca.OP_OUTPUT:
             target = outputs[res[0]][res[1]]
             if target:
-                lines.append(f"{target} = {a[0]};" if c else f"{target} = {a[0]}")
+                lines.append(f"{target} = {a[0]}{end}")
             continue
+        elif op == ca.OP_DIV and slot[args[1]] in shared:
+            expr = f"{a[0]} * {w}r{slot[args[1]]}"
         else:
             expr = _expression(fn, k, op, a, c)
-        lines.append(f"{w}{res[0]} = {expr};" if c else f"{w}{res[0]} = {expr}")
+        lines.append(f"{w}{res[0]} = {expr}{end}")
+        slot[res[0]] = k
+        if k in shared:  # the reciprocal of a shared denominator, where it is computed
+            lines.append(f"{w}r{k} = 1.0 / {w}{res[0]}{end}")
     return lines
 
 

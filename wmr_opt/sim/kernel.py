@@ -187,7 +187,7 @@ def law_function(accel_estimate: str, blend: bool, arrival: bool,
     outs = [f"u[{j} * n + i]" for j in range(len(U_ROWS))]
     law_out = [[o] for o in outs[:8]] + [[""], [outs[8]]]
     law = control_law(accel_estimate, blend, arrival, blend_always)
-    body = "\n        ".join(emit(law, law_in, law_out, "c", "a"))
+    body = "\n        ".join(emit(law, law_in, law_out, "c", "a", reciprocals=True))
     return (f"static void __attribute__((noinline)) {name}(\n"
             "    int64_t n, const double *restrict x, const double *restrict r,\n"
             "    const double *restrict wv, const double *restrict cp,\n"
@@ -364,7 +364,7 @@ def _np_source(accel_estimate: str, blend: bool = True, arrival: bool = True,
               ["dnow[0]", "dnow[1]"]]
     law_out = [["u1"], ["u2"], ["tau1"], ["tau2"], ["s1"], ["s2"], ["pn"], ["sat"], [""],
                ["arr"]]
-    body = "\n    ".join(emit(law, law_in, law_out, "numpy", "a"))
+    body = "\n    ".join(emit(law, law_in, law_out, "numpy", "a", reciprocals=True))
     step_in = [[f"q[{j}]" for j in range(5)], ["u[0]", "u[1]"], ["d0[0]", "d0[1]"],
                ["dm[0]", "dm[1]"], ["d1[0]", "d1[1]"], [f"pl[{j}]" for j in range(5)], ["h"]]
     step_out = [[f"qn{j}" for j in range(5)]]
