@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from wmr_opt.control.estimator import EstimatorConfig
+from wmr_opt.control.smc import CONTROLLER_PARAM_NAMES
 from wmr_opt.errors import SimulationError
 from wmr_opt.sim.batch import BatchInputs, simulate_batch
 from wmr_opt.sim.measurement import MeasurementModel
@@ -60,3 +61,47 @@ def test_a_block_must_be_whole_simd_vectors():
     inputs = BatchInputs(sc.plants(), sc.controller_parameters(), sc.initial_state)
     with pytest.raises(SimulationError, match="multiple of 8"):
         simulate_batch(sc.reference, inputs, sc.settings(), block=12)
+
+
+@pytest.mark.parametrize("camera", [False, True])
+def test_a_sample_blends_alone_whoever_shares_its_block(camera):
+    """The law's second pass (the heading blend) runs where some sample of a block has
+    |p| below its blend speed; a sample's result does not depend on its block-mates: the
+    same in a batch of its own kind as among samples that blend at other times."""
+    sc = load_scenario(PAPER)
+    sc = dataclasses.replace(
+        sc, samples=dataclasses.replace(sc.samples, count=32),
+        simulation=dataclasses.replace(sc.simulation, duration_s=1.0, rms_after_s=0.5))
+    if camera:
+        sc = dataclasses.replace(
+            sc, controller=dataclasses.replace(sc.controller, boundary_layer=(0.02, 0.05)),
+            measurement=MeasurementModel(camera_rate_hz=30.0, latency_s=0.04,
+                                         position_noise_mm=1.0, encoder_counts_per_rev=2000),
+            estimator=EstimatorConfig(kind="ekf", predict=True))
+    plants = sc.plants()
+    cp = np.tile(sc.controller_parameters(), (32, 1))
+    blend = CONTROLLER_PARAM_NAMES.index("heading_blend_speed_mps")
+    slow = np.arange(32) % 3 == 0  # |p| (about 0.1 m/s) is below 0.5 m/s all the way
+    cp[slow, blend] = 0.5
+    seeds = 1000.0 + np.arange(32)
+
+    def run(idx, block):
+        inputs = BatchInputs(type(plants)(plants.params[idx], plants.disturbance_Nm[idx]),
+                             cp[idx], sc.initial_state, noise_seed=seeds[idx])
+        return simulate_batch(sc.reference, inputs, sc.settings(), threads=1, block=block)
+
+    mixed = run(np.arange(32), 8)
+    for idx in (np.flatnonzero(slow), np.flatnonzero(~slow)):
+        alone = run(idx, 4096)
+        assert np.array_equal(alone.final_state, mixed.final_state[idx])
+        for name in mixed.metrics:
+            assert np.array_equal(np.asarray(alone.metrics[name], float),
+                                  np.asarray(mixed.metrics[name], float)[idx],
+                                  equal_nan=True), name
+    # and the blend acted: the same plants without it end elsewhere
+    cp_off = cp.copy()
+    cp_off[:, blend] = 0.02
+    inputs = BatchInputs(plants, cp_off, sc.initial_state, noise_seed=seeds)
+    off = simulate_batch(sc.reference, inputs, sc.settings(), threads=1, block=8)
+    assert not np.array_equal(off.final_state[slow], mixed.final_state[slow])
+    assert np.array_equal(off.final_state[~slow], mixed.final_state[~slow])

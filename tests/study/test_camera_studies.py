@@ -77,17 +77,17 @@ def test_a_config_tuned_in_the_camera_loop_records_it_and_is_refused_elsewhere(t
 #: Worst maximum tracking error [m] at the 64 box vertices, paper gains, boundary layer
 #: (0.1, 0.3), 3 s, a 25 Hz camera without noise and without encoders, by (estimator,
 #: latency [s]), as the code before the EKF's clones gave it (main at a5ac9f1), and how much
-#: worse a run may be (the clones fuse about another linearisation; the EKF without
-#: prediction keeps the arithmetic of before).
+#: worse a run may be (the clones fuse about another linearisation).
 #:
-#: The EKF without prediction at 44 ms is not pinned: that loop is unstable, and its worst
-#: error is a chaotic outcome of the rounding, not a property of the code. At d9dcf29 it was
-#: 0.357 m, and 0.824 m with gamma one ulp above 5 (the other three cases moved by 1e-12
-#: relative, or 0.3 % for the EKF at 40 ms); with the generated code's own sine (issue 14)
-#: 0.580 m and 0.672 m. :func:`test_the_ekf_without_prediction_at_44_ms_loses_track`
-#: checks what is robust about it.
-_VERTICES_BEFORE = {("ekf", "0.04"): (0.12386, 1.001),
-                    ("ekf + predict", "0.04"): (0.00737, 1.02),
+#: The EKF without prediction is not pinned, at either latency: that loop is unstable, and
+#: its worst error is a chaotic outcome of the rounding, not a property of the code. At
+#: 44 ms it was 0.357 m at d9dcf29, and 0.824 m with gamma one ulp above 5; with the
+#: generated code's own sine (issue 14) 0.580 m and 0.672 m. At 40 ms, main at b881dc8 gave
+#: 0.1227, 0.1247, 0.3400, 0.2836 and 0.1241 m with gamma 0 to 4 ulp above 5 (it was pinned
+#: at 0.12386 m within 0.1 %); the law in two passes (issue 14) gives 0.1379, 1.2445,
+#: 0.1237, 0.1241 and 0.1226 m. :func:`test_the_ekf_without_prediction_loses_track` checks
+#: what is robust about it.
+_VERTICES_BEFORE = {("ekf + predict", "0.04"): (0.00737, 1.02),
                     ("ekf + predict", "0.044"): (0.00766, 1.02)}
 
 
@@ -121,7 +121,8 @@ def test_the_vertices_with_a_noiseless_camera_track_as_before_the_clones(noisele
     assert noiseless_vertices[case] <= margin * before
 
 
-def test_the_ekf_without_prediction_at_44_ms_loses_track(noiseless_vertices):
+@pytest.mark.parametrize("latency", ["0.04", "0.044"])
+def test_the_ekf_without_prediction_loses_track(noiseless_vertices, latency):
     """Unstable without prediction (decimetres within 3 s); the prediction holds 1 cm."""
-    assert noiseless_vertices[("ekf", "0.044")] > 0.1
-    assert noiseless_vertices[("ekf + predict", "0.044")] < 0.01
+    assert noiseless_vertices[("ekf", latency)] > 0.1
+    assert noiseless_vertices[("ekf + predict", latency)] < 0.01

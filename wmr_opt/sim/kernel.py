@@ -169,6 +169,40 @@ ${tick_checks}
 U_ROWS = ("u1", "u2", "tau1", "tau2", "s1", "s2", "pn", "sat", "arr")
 
 
+#: Row of the heading blend speed [m/s] in the kernel's controller parameters ``cp``.
+_BLEND_ROW = CONTROLLER_PARAM_NAMES.index("heading_blend_speed_mps")
+#: C signature of a law pass: ``(n, x, r, wv, cp, pl, dc, da, u)``.
+_LAW_ARGS = ("    int64_t n, const double *restrict x, const double *restrict r,\n"
+             "    const double *restrict wv, const double *restrict cp,\n"
+             "    const double *restrict pl, const double *restrict dc,\n"
+             "    const double *restrict da, double *restrict u)")
+
+
+def _law_pass(name: str, law: ca.Function, ref: list[str], blended: bool) -> str:
+    """C: one pass of the law over every sample, out of line.
+
+    ``blended``: the pass of the law with the heading blend, which writes its outputs only
+    where the blend acts (``|p|`` below the sample's blend speed, read from the first
+    pass's ``pn`` row before it is overwritten); else every output is written.
+    """
+    dist_now = ["(dc[i] + da[i] * wv[0])", "(dc[n + i] + da[n + i] * wv[0])"]
+    law_in = [_soa("x", 5), ref, _soa("cp", N_CPAR), _soa("pl", 5), dist_now]
+    outs = [f"u[{j} * n + i]" for j in range(len(U_ROWS))]
+    targets = [f"o{j}" for j in range(len(U_ROWS))] if blended else outs
+    law_out = [[t] for t in targets[:8]] + [[""], [targets[8]]]
+    lines = emit(law, law_in, law_out, "c", "a", reciprocals=True)
+    if blended:
+        blend = f"cp[{_BLEND_ROW} * n + i]"
+        lines = [f"const double on = ({blend} > 0.0 && u[6 * n + i] < {blend}) ? 1.0 : 0.0;",
+                 "double " + ", ".join(targets) + ";", *lines,
+                 *(f"{o} = (on > 0.5) ? {t} : {o};" for o, t in zip(outs, targets,
+                                                                   strict=True))]
+    body = "\n        ".join(lines)
+    return (f"static void __attribute__((noinline)) {name}(\n{_LAW_ARGS}\n{{\n"
+            "    #pragma omp simd\n    for (int64_t i = 0; i < n; i++) {\n"
+            f"        {body}\n    }}\n}}")
+
+
 def law_function(accel_estimate: str, blend: bool, arrival: bool,
                  name: str = "wmr_law", ref: list[str] | None = None,
                  blend_always: bool = False) -> str:
@@ -176,25 +210,37 @@ def law_function(accel_estimate: str, blend: bool, arrival: bool,
 
     ``x`` holds the law's state (5 rows of ``n``), ``r`` the reference row shared by all
     samples (or, with ``ref`` given, the expressions of a per-sample reference), and the
-    outputs go to the rows :data:`U_ROWS` of ``u``. The law is one function, out of line,
-    compiled from the same text in every kernel: with ``-ffast-math`` code may be rounded
-    differently in different surroundings, and the ideal loop and the camera loop with a
-    perfect camera must agree bit for bit.
+    outputs go to the rows :data:`U_ROWS` of ``u``. The law is out of line, compiled from
+    the same text in every kernel: with ``-ffast-math`` code may be rounded differently in
+    different surroundings, and the ideal loop and the camera loop with a perfect camera
+    must agree bit for bit.
+
+    With the heading blend (``blend``), the law runs in two passes: the law without the
+    blend for every sample, then, only if some sample has ``|p|`` below its blend speed,
+    the law with the blend (``blend_always`` its variant), whose outputs replace the first
+    pass's there. Where ``|p|`` is at or above the blend speed the blend's weight is 1
+    with zero derivatives (docs/equations.md §6), so the two laws are the same formulas
+    there; a sample's result depends on its own state only, never on which samples share
+    its block.
     """
-    dist_now = ["(dc[i] + da[i] * wv[0])", "(dc[n + i] + da[n + i] * wv[0])"]
     ref = ref if ref is not None else [f"r[{j}]" for j in range(N_REF)]
-    law_in = [_soa("x", 5), ref, _soa("cp", N_CPAR), _soa("pl", 5), dist_now]
-    outs = [f"u[{j} * n + i]" for j in range(len(U_ROWS))]
-    law_out = [[o] for o in outs[:8]] + [[""], [outs[8]]]
-    law = control_law(accel_estimate, blend, arrival, blend_always)
-    body = "\n        ".join(emit(law, law_in, law_out, "c", "a", reciprocals=True))
-    return (f"static void __attribute__((noinline)) {name}(\n"
-            "    int64_t n, const double *restrict x, const double *restrict r,\n"
-            "    const double *restrict wv, const double *restrict cp,\n"
-            "    const double *restrict pl, const double *restrict dc,\n"
-            "    const double *restrict da, double *restrict u)\n{\n"
-            "    #pragma omp simd\n    for (int64_t i = 0; i < n; i++) {\n"
-            f"        {body}\n    }}\n}}")
+    plain = _law_pass(f"{name}_plain" if blend else name,
+                      control_law(accel_estimate, False, arrival), ref, False)
+    if not blend:
+        return plain
+    blended = _law_pass(f"{name}_blend",
+                        control_law(accel_estimate, True, arrival, blend_always), ref, True)
+    args = "n, x, r, wv, cp, pl, dc, da, u"
+    return (f"{plain}\n\n{blended}\n\n"
+            f"static void __attribute__((noinline)) {name}(\n{_LAW_ARGS}\n{{\n"
+            f"    {name}_plain({args});\n"
+            "    double blends = 0.0;  /* does any sample's |p| lie below its blend speed? */\n"
+            "    #pragma omp simd reduction(max:blends)\n"
+            "    for (int64_t i = 0; i < n; i++) {\n"
+            f"        const double b = cp[{_BLEND_ROW} * n + i];\n"
+            "        blends = fmax(blends, (b > 0.0 && u[6 * n + i] < b) ? 1.0 : 0.0);\n"
+            "    }\n"
+            f"    if (blends > 0.5) {{\n        {name}_blend({args});\n    }}\n}}")
 
 
 #: C: the law's outputs for sample ``i`` as the tick's bookkeeping reads them.
@@ -357,14 +403,24 @@ def build_kernel(source: str, stem: str, symbol: str, argtypes: list
 
 def _np_source(accel_estimate: str, blend: bool = True, arrival: bool = True,
                blend_always: bool = False) -> str:
-    law = control_law(accel_estimate, blend, arrival, blend_always)
     step = plant_step_function()
     law_in = [[f"q[{j}]" for j in range(5)], [f"r[{j}]" for j in range(N_REF)],
               [f"cp[{j}]" for j in range(N_CPAR)], [f"pl[{j}]" for j in range(5)],
               ["dnow[0]", "dnow[1]"]]
-    law_out = [["u1"], ["u2"], ["tau1"], ["tau2"], ["s1"], ["s2"], ["pn"], ["sat"], [""],
-               ["arr"]]
-    body = "\n    ".join(emit(law, law_in, law_out, "numpy", "a", reciprocals=True))
+    names = ["u1", "u2", "tau1", "tau2", "s1", "s2", "pn", "sat", "arr"]
+    law_out = [[n] for n in names[:8]] + [[""], [names[8]]]
+    # as the C kernel (law_function): the law without the blend, then with it where |p|
+    # is below the blend speed
+    lines = emit(control_law(accel_estimate, False, arrival), law_in, law_out, "numpy", "a",
+                 reciprocals=True)
+    if blend:
+        blended = [[f"b_{n}"] for n in names[:8]] + [[""], [f"b_{names[8]}"]]
+        lines += emit(control_law(accel_estimate, True, arrival, blend_always), law_in,
+                      blended, "numpy", "c", reciprocals=True)
+        speed = f"cp[{_BLEND_ROW}]"
+        lines.append(f"on = ({speed} > 0.0) & (pn < {speed})")
+        lines += [f"{n} = np.where(on, b_{n}, {n})" for n in names]
+    body = "\n    ".join(lines)
     step_in = [[f"q[{j}]" for j in range(5)], ["u[0]", "u[1]"], ["d0[0]", "d0[1]"],
                ["dm[0]", "dm[1]"], ["d1[0]", "d1[1]"], [f"pl[{j}]" for j in range(5)], ["h"]]
     step_out = [[f"qn{j}" for j in range(5)]]
