@@ -477,25 +477,31 @@ def _with_camera(arrays: _KernelArrays, inputs: BatchInputs, settings: RunSettin
     return dataclasses.replace(arrays, opts=opts, camera=extra)
 
 
-#: Working set of one block of the C kernel [bytes]: about half the L2 cache of a core, so
-#: a block's state stays in cache over its whole time loop.
+#: Largest working set of one block of the C kernel [bytes]: about half the L2 cache of a
+#: core, so a block's state stays in cache over its whole time loop.
 BLOCK_BYTES = 1 << 20
-#: Largest block [samples].
-MAX_BLOCK = 4096
+#: Samples per block, unless ``BLOCK_BYTES`` allows fewer: 8 SIMD vectors. A block's rows
+#: are then 512 bytes long; the ideal loop's state (about 70 rows, 35 KB) stays in the L1
+#: cache and the camera loop's (about 570 rows, 290 KB) in L2. Kernel time per sample on
+#: a 2-core Xeon VM (48 KB L1d, 2 MB L2; 20 s; best of 2): the ideal loop 0.359 ms at 64
+#: samples, 0.37-0.39 ms at 40-152 and the old 1 MB blocks (1896), 0.44-0.49 ms at 256-1024
+#: (rows of 2-8 KB, a power of two: their cache sets collide); the camera loop 0.554 ms at
+#: 64, 0.563-0.585 at 40-104 and the old 1 MB blocks (224), 0.69 ms at 256.
+BLOCK = 64
 
 
 def block_samples(arrays: _KernelArrays) -> int:
-    """Samples per block of the C kernel: a multiple of the SIMD width in ``BLOCK_BYTES``.
+    """Samples per block of the C kernel: :data:`BLOCK`, fewer if ``BLOCK_BYTES`` says so.
 
     The kernel runs each block's whole time loop before the next block, so the cost per
     sample does not grow with the batch (the state of all samples no longer streams
-    through memory at every step).
+    through memory at every step). Always a multiple of the SIMD width.
     """
     rows = (5 + len(kern.U_ROWS) + len(kern.ACC_NAMES) + arrays.cpar.shape[1] + 5 + 2 + 2)
     if arrays.camera is not None:
         rows += arrays.camera.work_rows + 1
     block = (BLOCK_BYTES // (8 * rows)) // kern.LANES * kern.LANES
-    return int(min(MAX_BLOCK, max(kern.LANES, block)))
+    return int(min(BLOCK, max(kern.LANES, block)))
 
 
 def _run_c(kernel: kern.CompiledKernel, arrays: _KernelArrays, record: bool,
