@@ -1,6 +1,7 @@
 """The study store: ``OUT/store.sqlite`` in WAL mode, written by the driver alone.
 
-One row per planned point (id, stage, parameters, status, result); a finished point is
+One row per planned point (id, stage, parameters, status, result: JSON, its long lists of
+numbers packed as binary, :mod:`wmr_opt.study.packing`); a finished point is
 committed in its own transaction, so a driver killed at any moment loses nothing that
 finished and a re-run computes only what is missing. The store remembers the hash of the
 spec that wrote it and refuses another spec.
@@ -19,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from wmr_opt.errors import StudyError
+from wmr_opt.study.packing import pack, unpack
 
 logger = logging.getLogger(__name__)
 
@@ -62,8 +64,8 @@ class PointRecord:
 def _record(row: tuple) -> PointRecord:
     """A ``points`` row (id, stage, seq, params, status, result, error, attempts, elapsed_s)."""
     return PointRecord(row[0], row[1], row[2], json.loads(row[3]), row[4],
-                       json.loads(row[5]) if row[5] is not None else None, row[6], row[7],
-                       row[8])
+                       unpack(json.loads(row[5])) if row[5] is not None else None, row[6],
+                       row[7], row[8])
 
 
 def _json(value: object) -> str:
@@ -195,7 +197,7 @@ class StudyStore:
         with self._transaction():
             self.db.execute("UPDATE points SET status='done', result=?, error=NULL, "
                             "attempts=attempts+1, elapsed_s=?, finished_at=? WHERE id=?",
-                            (_json(result), elapsed_s, time.time(), point_id))
+                            (_json(pack(result)), elapsed_s, time.time(), point_id))
 
     def commit_failure(self, point_id: str, error: str) -> None:
         """Record a point whose evaluation raised; it is retried on the next run."""
@@ -260,9 +262,10 @@ class StudyStore:
 
         Read from each result's ``summary`` (``samples``, ``failed_samples``) inside
         SQLite, without loading the results into Python (their ``NaN`` and ``Infinity``,
-        which SQLite's JSON does not take, read as null).
+        either sign, which SQLite's JSON does not take, read as null).
         """
-        clean = "replace(replace(result, 'NaN', 'null'), 'Infinity', 'null')"
+        clean = ("replace(replace(replace(result, '-Infinity', 'null'), 'Infinity', 'null'), "
+                 "'NaN', 'null')")
         row = self.db.execute(
             f"SELECT COALESCE(SUM(json_extract({clean}, '$.summary.samples')), 0), "
             f"COALESCE(SUM(json_extract({clean}, '$.summary.failed_samples')), 0) "
