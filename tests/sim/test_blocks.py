@@ -11,6 +11,7 @@ import pytest
 from wmr_opt.control.estimator import EstimatorConfig
 from wmr_opt.control.smc import CONTROLLER_PARAM_NAMES
 from wmr_opt.errors import SimulationError
+from wmr_opt.model.dynamics import MAX_STAGE_TURN_RAD
 from wmr_opt.sim.batch import BatchInputs, simulate_batch
 from wmr_opt.sim.measurement import MeasurementModel
 from wmr_opt.sim.scenario import load_scenario
@@ -105,3 +106,28 @@ def test_a_sample_blends_alone_whoever_shares_its_block(camera):
     off = simulate_batch(sc.reference, inputs, sc.settings(), threads=1, block=8)
     assert not np.array_equal(off.final_state[slow], mixed.final_state[slow])
     assert np.array_equal(off.final_state[~slow], mixed.final_state[~slow])
+
+
+def test_a_sample_spinning_too_fast_for_the_small_turn_step_steps_alone():
+    """The plant's second pass (the RK4 step with four sines and cosines) runs where some
+    sample's stage turns more than MAX_STAGE_TURN_RAD; it does not touch the others."""
+    sc = load_scenario(PAPER)
+    sc = dataclasses.replace(
+        sc, samples=dataclasses.replace(sc.samples, count=24),
+        simulation=dataclasses.replace(sc.simulation, duration_s=0.2, rms_after_s=0.1))
+    q0 = np.tile(np.asarray(sc.initial_state, dtype=float), (24, 1))
+    spin = np.arange(24) % 5 == 2
+    q0[spin, 4] = 2.5 * MAX_STAGE_TURN_RAD / sc.simulation.step_s  # rad/s: half-step 1.25x
+    plants, cp = sc.plants(), np.tile(sc.controller_parameters(), (24, 1))
+
+    def run(idx, block):
+        inputs = BatchInputs(type(plants)(plants.params[idx], plants.disturbance_Nm[idx]),
+                             cp[idx], q0[idx])
+        return simulate_batch(sc.reference, inputs, sc.settings(), threads=1, block=block)
+
+    mixed = run(np.arange(24), 8)
+    for idx in (np.flatnonzero(spin), np.flatnonzero(~spin)):
+        alone = run(idx, 4096)
+        assert np.array_equal(alone.final_state, mixed.final_state[idx], equal_nan=True)
+    calm = run(np.flatnonzero(~spin), 8)
+    assert np.all(np.isfinite(calm.final_state))

@@ -110,3 +110,62 @@ def rk4_step_expr(q: ca.SX, u: ca.SX, d_stages: tuple[ca.SX, ca.SX, ca.SX], para
     k3 = reduced_rhs_expr(q + 0.5 * h * k2, u, dm, params)
     k4 = reduced_rhs_expr(q + h * k3, u, d1, params)
     return q + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+#: Largest heading turn [rad] of an RK4 stage for :func:`rk4_step_small_turn_expr`: its
+#: sine and cosine polynomials are then within 1e-17 of the true values.
+MAX_STAGE_TURN_RAD = 0.2
+
+
+def small_turn(delta: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """``sin(delta), cos(delta)`` by their Taylor polynomials (to delta^11 and delta^10).
+
+    For ``|delta| <= MAX_STAGE_TURN_RAD`` the first terms left out, ``delta^13 / 13!`` and
+    ``delta^12 / 12!``, are below 1.3e-19 and 8.6e-18.
+    """
+    z = delta * delta
+    sine = delta + delta * z * (-1.0 / 6.0 + z * (1.0 / 120.0 + z * (
+        -1.0 / 5040.0 + z * (1.0 / 362880.0 + z * (-1.0 / 39916800.0)))))
+    cosine = 1.0 + z * (-0.5 + z * (1.0 / 24.0 + z * (-1.0 / 720.0 + z * (
+        1.0 / 40320.0 + z * (-1.0 / 3628800.0)))))
+    return sine, cosine
+
+
+def rk4_step_small_turn_expr(q: ca.SX, u: ca.SX, d_stages: tuple[ca.SX, ca.SX, ca.SX],
+                             params: ca.SX, h: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """:func:`rk4_step_expr` with one sine and cosine, and the stages' heading turns.
+
+    The same RK4 step; the sine and cosine of each later stage's heading
+    ``phi + delta`` come from those of ``phi`` by the angle sum, with ``delta`` (the
+    stage's turn, ``h/2 w`` and so on) through :func:`small_turn`: one full sine and
+    cosine per step instead of four. Valid where every ``|delta|`` is at most
+    :data:`MAX_STAGE_TURN_RAD` (a yaw rate of 200 rad/s at 1 ms); the caller checks the
+    returned largest turn and takes :func:`rk4_step_expr` where it is larger.
+
+    Returns
+    -------
+    tuple of casadi.SX
+        The state after the step, and the largest ``|delta|`` of its stages [rad].
+    """
+    d0, dm, d1 = d_stages
+    m, inertia, r, b, iw = (params[i] for i in range(5))
+    b1, b2 = b1_of(m, inertia, r, b, iw), b2_of(m, inertia, r, b, iw)
+    s0, c0 = ca.sin(q[2]), ca.cos(q[2])
+
+    def rates(qs: ca.SX, sine: ca.SX, cosine: ca.SX, d: ca.SX) -> ca.SX:
+        return ca.vertcat(qs[3] * cosine, qs[3] * sine, qs[4], b1 * (u[0] + d[0]),
+                          b2 * (u[1] + d[1]))
+
+    def turned(delta: ca.SX) -> tuple[ca.SX, ca.SX]:
+        sd, cd = small_turn(delta)
+        return s0 * cd + c0 * sd, c0 * cd - s0 * sd
+
+    k1 = rates(q, s0, c0, d0)
+    turns = [0.5 * h * k1[2]]
+    k2 = rates(q + 0.5 * h * k1, *turned(turns[0]), dm)
+    turns.append(0.5 * h * k2[2])
+    k3 = rates(q + 0.5 * h * k2, *turned(turns[1]), dm)
+    turns.append(h * k3[2])
+    k4 = rates(q + h * k3, *turned(turns[2]), d1)
+    largest = ca.fmax(ca.fmax(ca.fabs(turns[0]), ca.fabs(turns[1])), ca.fabs(turns[2]))
+    return q + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4), largest

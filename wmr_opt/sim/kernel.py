@@ -34,7 +34,11 @@ import numpy as np
 
 from wmr_opt import cbuild
 from wmr_opt.control.smc import CONTROLLER_PARAM_NAMES, REFERENCE_NAMES, control_law
-from wmr_opt.model.dynamics import rk4_step_expr
+from wmr_opt.model.dynamics import (
+    MAX_STAGE_TURN_RAD,
+    rk4_step_expr,
+    rk4_step_small_turn_expr,
+)
 from wmr_opt.sim.accumulators import (
     ACCUMULATORS,
     SIGNAL_NAMES,
@@ -66,10 +70,18 @@ _ALIGN_BYTES = 64
 
 
 @cache
-def plant_step_function() -> ca.Function:
-    """CasADi function of one RK4 step with the input held: ``q+ = S(q, u, d0, dm, d1, p, h)``."""
+def plant_step_function(small_turn: bool = False) -> ca.Function:
+    """CasADi function of one RK4 step with the input held: ``q+ = S(q, u, d0, dm, d1, p, h)``.
+
+    ``small_turn``: the step with one sine and cosine
+    (:func:`~wmr_opt.model.dynamics.rk4_step_small_turn_expr`), with a second output, the
+    largest heading turn of its stages [rad].
+    """
     q, u, p = ca.SX.sym("q", 5), ca.SX.sym("u", 2), ca.SX.sym("p", 5)
     d0, dm, d1, h = ca.SX.sym("d0", 2), ca.SX.sym("dm", 2), ca.SX.sym("d1", 2), ca.SX.sym("h")
+    if small_turn:
+        return ca.Function("plant_step_small_turn", [q, u, d0, dm, d1, p, h],
+                           list(rk4_step_small_turn_expr(q, u, (d0, dm, d1), p, h)))
     return ca.Function("plant_step", [q, u, d0, dm, d1, p, h],
                        [rk4_step_expr(q, u, (d0, dm, d1), p, h)])
 
@@ -165,8 +177,11 @@ ${tick_checks}
 
 
 #: Rows of the kernel's ``u`` array: the plant input, then the law's other outputs (the
-#: law runs in a loop of its own, so it compiles the same way in every kernel).
-U_ROWS = ("u1", "u2", "tau1", "tau2", "s1", "s2", "pn", "sat", "arr")
+#: law runs in a loop of its own, so it compiles the same way in every kernel), then the
+#: plant step's own row (1 where a stage turned too far for its small-turn step).
+U_ROWS = ("u1", "u2", "tau1", "tau2", "s1", "s2", "pn", "sat", "arr", "wide_turn")
+#: Rows of ``u`` the law writes.
+_LAW_ROWS = 9
 
 
 #: Row of the heading blend speed [m/s] in the kernel's controller parameters ``cp``.
@@ -187,8 +202,8 @@ def _law_pass(name: str, law: ca.Function, ref: list[str], blended: bool) -> str
     """
     dist_now = ["(dc[i] + da[i] * wv[0])", "(dc[n + i] + da[n + i] * wv[0])"]
     law_in = [_soa("x", 5), ref, _soa("cp", N_CPAR), _soa("pl", 5), dist_now]
-    outs = [f"u[{j} * n + i]" for j in range(len(U_ROWS))]
-    targets = [f"o{j}" for j in range(len(U_ROWS))] if blended else outs
+    outs = [f"u[{j} * n + i]" for j in range(_LAW_ROWS)]
+    targets = [f"o{j}" for j in range(_LAW_ROWS)] if blended else outs
     law_out = [[t] for t in targets[:8]] + [[""], [targets[8]]]
     lines = emit(law, law_in, law_out, "c", "a", reciprocals=True)
     if blended:
@@ -254,22 +269,45 @@ def step_function(alive: str) -> str:
 
     Out of line, so that it compiles the same way in every kernel (see
     :func:`law_function`); ``alive`` is the accumulator row that stops a diverged sample.
+    Two passes: the step with one sine and cosine (``plant_step_function(True)``) for every
+    sample, kept where no stage turned more than ``MAX_STAGE_TURN_RAD``; then, only if some
+    sample's stage did, the step with four (``plant_step_function()``) for those samples,
+    from their state left as it was (the row ``wide_turn`` of ``u`` marks them). A sample's
+    result depends on its own state only.
     """
+    wide = f"u[{U_ROWS.index('wide_turn')} * n + i]"
+    keep = [f"q[{j} * n + i] = (take > 0.5) ? qn{j} : q[{j} * n + i];" if j else
+            "q[i] = (take > 0.5) ? qn0 : q[i];" for j in range(5)]
+    pad = "\n        "
     return f"""static void __attribute__((noinline)) wmr_substep(
     int64_t n, double h, const double *restrict wv, double *restrict q,
-    const double *restrict u, const double *restrict pl, const double *restrict dc,
+    double *restrict u, const double *restrict pl, const double *restrict dc,
     const double *restrict da, const double *restrict acc)
 {{
     #pragma omp simd
     for (int64_t i = 0; i < n; i++) {{
-        double qn0, qn1, qn2, qn3, qn4;
-        {_step_body()}
+        double qn0, qn1, qn2, qn3, qn4, turn;
+        {_step_body(True)}
         const double live = {alive};
-        q[i] = (live > 0.5) ? qn0 : q[i];
-        q[n + i] = (live > 0.5) ? qn1 : q[n + i];
-        q[2 * n + i] = (live > 0.5) ? qn2 : q[2 * n + i];
-        q[3 * n + i] = (live > 0.5) ? qn3 : q[3 * n + i];
-        q[4 * n + i] = (live > 0.5) ? qn4 : q[4 * n + i];
+        /* a sample whose state is not finite is stopped by the tick's check either way */
+        const double wide = (turn <= {MAX_STAGE_TURN_RAD!r}) ? 0.0 : 1.0;
+        const double take = (live > 0.5 && wide < 0.5) ? 1.0 : 0.0;
+        {pad.join(keep)}
+        {wide} = (live > 0.5) ? wide : 0.0;
+    }}
+    double any_wide = 0.0;  /* a loop of its own: a reduction in the step's loop */
+    #pragma omp simd reduction(max:any_wide)  /* would keep it from running in SIMD */
+    for (int64_t i = 0; i < n; i++) {{
+        any_wide = fmax(any_wide, {wide});
+    }}
+    if (any_wide > 0.5) {{
+        #pragma omp simd
+        for (int64_t i = 0; i < n; i++) {{
+            double qn0, qn1, qn2, qn3, qn4;
+            {_step_body(False)}
+            const double take = {wide};
+            {pad.join(keep)}
+        }}
     }}
 }}"""
 
@@ -278,15 +316,16 @@ def step_function(alive: str) -> str:
 SUBSTEP_CALL = "wmr_substep(n, h, wave + 3 * (k * n_sub + j), q, u, pl, dc, da, acc);"
 
 
-def _step_body() -> str:
+def _step_body(small_turn: bool) -> str:
     """C statements of one RK4 plant step for sample ``i``, from its CasADi function."""
     def dstage(col: int) -> list[str]:
         return [f"(dc[i] + da[i] * wv[{col}])", f"(dc[n + i] + da[n + i] * wv[{col}])"]
 
     step_in = [_soa("q", 5), ["u[i]", "u[n + i]"], dstage(0), dstage(1), dstage(2),
                _soa("pl", 5), ["h"]]
-    step_out = [[f"qn{j}" for j in range(5)]]
-    return "\n            ".join(emit(plant_step_function(), step_in, step_out, "c", "b"))
+    step_out = [[f"qn{j}" for j in range(5)]] + ([["turn"]] if small_turn else [])
+    return "\n            ".join(emit(plant_step_function(small_turn), step_in, step_out, "c",
+                                      "b" if small_turn else "e"))
 
 
 def _c_source(accel_estimate: str,
