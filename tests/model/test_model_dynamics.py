@@ -69,9 +69,9 @@ def test_the_small_turn_step_is_the_rk4_step_for_turns_up_to_its_bound():
     for w in [0.0, 0.3, -2.0, 50.0, -199.0, 399.0]:  # largest turn h w, up to 0.399 rad
         for phi in rng.uniform(-40.0, 40.0, 20):
             state = [0.3, -0.2, phi, 0.2, w]
-            want = np.ravel(full(state, [0.8, -0.6], [0.1, -0.2], params, h_s))
+            want = np.asarray(full(state, [0.8, -0.6], [0.1, -0.2], params, h_s)).ravel()
             got, turn = small(state, [0.8, -0.6], [0.1, -0.2], params, h_s)
-            got = np.ravel(got)
+            got = np.asarray(got).ravel()
             w3 = w + 0.5 * h_s * float(b2_of(*params)) * (-0.6 - 0.2)
             assert float(turn) == pytest.approx(max(abs(0.5 * h_s * w), abs(h_s * w3)),
                                                 rel=1e-12)
@@ -82,9 +82,9 @@ def test_the_small_turn_polynomials_are_exact_to_an_ulp_up_to_the_bound_only():
     delta = ca.SX.sym("delta")
     f = ca.Function("t", [delta], list(small_turn(delta)))
     inside = np.linspace(-MAX_STAGE_TURN_RAD, MAX_STAGE_TURN_RAD, 2001)
-    s, c = (np.ravel(v) for v in f.map(inside.size)(inside))
+    s, c = (np.asarray(v).ravel() for v in f.map(inside.size)(inside))
     assert np.max(np.abs(s - np.sin(inside))) <= 2.3e-16
     assert np.max(np.abs(c - np.cos(inside))) <= 2.3e-16
     beyond = np.linspace(2.0 * MAX_STAGE_TURN_RAD - 0.01, 2.0 * MAX_STAGE_TURN_RAD, 11)
-    s, c = (np.ravel(v) for v in f.map(beyond.size)(beyond))
+    s, c = (np.asarray(v).ravel() for v in f.map(beyond.size)(beyond))
     assert np.min(np.abs(c - np.cos(beyond))) > 1e-14  # why the kernel then steps in full
