@@ -19,19 +19,26 @@ from wmr_opt.sim.scenario import load_scenario
 PAPER = Path(__file__).resolve().parents[2] / "studies" / "paper.toml"
 
 
-def _runs(camera: bool):
+def _paper(count: int, duration_s: float, rms_after_s: float,
+           camera: MeasurementModel | None = None):
+    """The paper's scenario, ``count`` samples over ``duration_s``; with ``camera``, seen by
+    it through the EKF with prediction (and the boundary layer that loop needs)."""
     sc = load_scenario(PAPER)
     sc = dataclasses.replace(
-        sc, samples=dataclasses.replace(sc.samples, count=100),
-        simulation=dataclasses.replace(sc.simulation, duration_s=3.0, rms_after_s=1.0))
-    if camera:
+        sc, samples=dataclasses.replace(sc.samples, count=count),
+        simulation=dataclasses.replace(sc.simulation, duration_s=duration_s,
+                                       rms_after_s=rms_after_s))
+    if camera is not None:
         sc = dataclasses.replace(
             sc, controller=dataclasses.replace(sc.controller, boundary_layer=(0.02, 0.05)),
-            measurement=MeasurementModel(camera_rate_hz=30.0, latency_s=0.04,
-                                         position_noise_mm=1.0, heading_noise_deg=0.5,
-                                         encoder_counts_per_rev=2000,
-                                         frame_drop_probability=0.1),
-            estimator=EstimatorConfig(kind="ekf", predict=True))
+            measurement=camera, estimator=EstimatorConfig(kind="ekf", predict=True))
+    return sc
+
+
+def _runs(camera: bool):
+    sc = _paper(100, 3.0, 1.0, MeasurementModel(
+        camera_rate_hz=30.0, latency_s=0.04, position_noise_mm=1.0, heading_noise_deg=0.5,
+        encoder_counts_per_rev=2000, frame_drop_probability=0.1) if camera else None)
     inputs = BatchInputs(sc.plants(), sc.controller_parameters(), sc.initial_state)
     seen = []
     out = {}
@@ -69,16 +76,9 @@ def test_a_sample_blends_alone_whoever_shares_its_block(camera):
     """The law's second pass (the heading blend) runs where some sample of a block has
     |p| below its blend speed; a sample's result does not depend on its block-mates: the
     same in a batch of its own kind as among samples that blend at other times."""
-    sc = load_scenario(PAPER)
-    sc = dataclasses.replace(
-        sc, samples=dataclasses.replace(sc.samples, count=32),
-        simulation=dataclasses.replace(sc.simulation, duration_s=1.0, rms_after_s=0.5))
-    if camera:
-        sc = dataclasses.replace(
-            sc, controller=dataclasses.replace(sc.controller, boundary_layer=(0.02, 0.05)),
-            measurement=MeasurementModel(camera_rate_hz=30.0, latency_s=0.04,
-                                         position_noise_mm=1.0, encoder_counts_per_rev=2000),
-            estimator=EstimatorConfig(kind="ekf", predict=True))
+    sc = _paper(32, 1.0, 0.5, MeasurementModel(
+        camera_rate_hz=30.0, latency_s=0.04, position_noise_mm=1.0,
+        encoder_counts_per_rev=2000) if camera else None)
     plants = sc.plants()
     cp = np.tile(sc.controller_parameters(), (32, 1))
     blend = CONTROLLER_PARAM_NAMES.index("heading_blend_speed_mps")
@@ -111,10 +111,7 @@ def test_a_sample_blends_alone_whoever_shares_its_block(camera):
 def test_a_sample_spinning_too_fast_for_the_small_turn_step_steps_alone():
     """The plant's second pass (the RK4 step with four sines and cosines) runs where some
     sample's stage turns more than MAX_STAGE_TURN_RAD; it does not touch the others."""
-    sc = load_scenario(PAPER)
-    sc = dataclasses.replace(
-        sc, samples=dataclasses.replace(sc.samples, count=24),
-        simulation=dataclasses.replace(sc.simulation, duration_s=0.2, rms_after_s=0.1))
+    sc = _paper(24, 0.2, 0.1)
     q0 = np.tile(np.asarray(sc.initial_state, dtype=float), (24, 1))
     spin = np.arange(24) % 5 == 2
     q0[spin, 4] = 2.5 * MAX_STAGE_TURN_RAD / sc.simulation.step_s  # rad/s: half-step 1.25x
