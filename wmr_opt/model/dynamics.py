@@ -112,8 +112,9 @@ def rk4_step_expr(q: ca.SX, u: ca.SX, d_stages: tuple[ca.SX, ca.SX, ca.SX], para
     return q + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
-#: Largest heading turn [rad] of an RK4 stage for :func:`rk4_step_small_turn_expr`: its
-#: sine and cosine polynomials are then within 1e-17 of the true values.
+#: Largest heading turn [rad] of an RK4 stage for :func:`rk4_step_small_turn_expr`: the
+#: terms its sine and cosine polynomials leave out are then below 1e-17 (tested: within an
+#: ulp of libm's).
 MAX_STAGE_TURN_RAD = 0.2
 
 
