@@ -186,6 +186,10 @@ _LAW_ROWS = 9
 
 #: Row of the heading blend speed [m/s] in the kernel's controller parameters ``cp``.
 _BLEND_ROW = CONTROLLER_PARAM_NAMES.index("heading_blend_speed_mps")
+#: C: whether the heading blend acts on sample ``i`` (its blend speed is on and ``|p|``,
+#: the law's first pass's ``pn`` row, is below it).
+_BLEND_ACTS = (f"(cp[{_BLEND_ROW} * n + i] > 0.0 && u[{U_ROWS.index('pn')} * n + i] < "
+               f"cp[{_BLEND_ROW} * n + i])")
 #: C signature of a law pass: ``(n, x, r, wv, cp, pl, dc, da, u)``.
 _LAW_ARGS = ("    int64_t n, const double *restrict x, const double *restrict r,\n"
              "    const double *restrict wv, const double *restrict cp,\n"
@@ -207,8 +211,7 @@ def _law_pass(name: str, law: ca.Function, ref: list[str], blended: bool) -> str
     law_out = [[t] for t in targets[:8]] + [[""], [targets[8]]]
     lines = emit(law, law_in, law_out, "c", "a", reciprocals=True)
     if blended:
-        blend = f"cp[{_BLEND_ROW} * n + i]"
-        lines = [f"const double on = ({blend} > 0.0 && u[6 * n + i] < {blend}) ? 1.0 : 0.0;",
+        lines = [f"const double on = {_BLEND_ACTS} ? 1.0 : 0.0;",
                  "double " + ", ".join(targets) + ";", *lines,
                  *(f"{o} = (on > 0.5) ? {t} : {o};" for o, t in zip(outs, targets,
                                                                    strict=True))]
@@ -252,8 +255,7 @@ def law_function(accel_estimate: str, blend: bool, arrival: bool,
             "    double blends = 0.0;  /* does any sample's |p| lie below its blend speed? */\n"
             "    #pragma omp simd reduction(max:blends)\n"
             "    for (int64_t i = 0; i < n; i++) {\n"
-            f"        const double b = cp[{_BLEND_ROW} * n + i];\n"
-            "        blends = fmax(blends, (b > 0.0 && u[6 * n + i] < b) ? 1.0 : 0.0);\n"
+            f"        blends = fmax(blends, {_BLEND_ACTS} ? 1.0 : 0.0);\n"
             "    }\n"
             f"    if (blends > 0.5) {{\n        {name}_blend({args});\n    }}\n}}")
 
@@ -276,8 +278,7 @@ def step_function(alive: str) -> str:
     result depends on its own state only.
     """
     wide = f"u[{U_ROWS.index('wide_turn')} * n + i]"
-    keep = [f"q[{j} * n + i] = (take > 0.5) ? qn{j} : q[{j} * n + i];" if j else
-            "q[i] = (take > 0.5) ? qn0 : q[i];" for j in range(5)]
+    keep = [f"q[{j} * n + i] = (take > 0.5) ? qn{j} : q[{j} * n + i];" for j in range(5)]
     pad = "\n        "
     return f"""static void __attribute__((noinline)) wmr_substep(
     int64_t n, double h, const double *restrict wv, double *restrict q,
@@ -446,7 +447,7 @@ def _np_source(accel_estimate: str, blend: bool = True, arrival: bool = True,
     law_in = [[f"q[{j}]" for j in range(5)], [f"r[{j}]" for j in range(N_REF)],
               [f"cp[{j}]" for j in range(N_CPAR)], [f"pl[{j}]" for j in range(5)],
               ["dnow[0]", "dnow[1]"]]
-    names = ["u1", "u2", "tau1", "tau2", "s1", "s2", "pn", "sat", "arr"]
+    names = list(U_ROWS[:_LAW_ROWS])
     law_out = [[n] for n in names[:8]] + [[""], [names[8]]]
     # as the C kernel (law_function): the law without the blend, then with it where |p|
     # is below the blend speed
