@@ -42,3 +42,11 @@ class LinkError(WmrOptError):
 
 class StudyError(WmrOptError):
     """A study store or study run cannot proceed (foreign store, corrupt record, ...)."""
+
+
+class OutputPathError(WmrOptError, OSError):
+    """An output path (a report folder, a figure, a written config) cannot be written.
+
+    The message names the path and the reason (a parent that is a regular file, a
+    read-only file system, no permission).
+    """

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import errno
 import json
+import os
 import sys
+import tempfile
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -12,7 +15,13 @@ from typing import Any
 import click
 import numpy as np
 
-from wmr_opt.errors import ConfigError, GeometryError, NoPathError, WmrOptError
+from wmr_opt.errors import (
+    ConfigError,
+    GeometryError,
+    NoPathError,
+    OutputPathError,
+    WmrOptError,
+)
 
 #: Exit status for invalid input (bad config, bad geometry, bad data).
 EXIT_INVALID = 2
@@ -34,6 +43,9 @@ def cli_errors(as_json: bool = False,
                extra: Callable[[WmrOptError], dict] | None = None) -> Iterator[None]:
     """Turn a :class:`WmrOptError` raised inside the block into one line and an exit code.
 
+    An :class:`OSError` that names a file (an output folder under a regular file, a
+    read-only file system, ...) becomes one line naming that path, with exit status 2.
+
     Parameters
     ----------
     as_json : bool
@@ -45,15 +57,102 @@ def cli_errors(as_json: bool = False,
     try:
         yield
     except WmrOptError as err:
-        code = exit_code_for(err)
-        if as_json:
-            payload = {"type": type(err).__name__, "message": str(err)}
-            if extra is not None:
-                payload.update(extra(err))
-            click.echo(json.dumps({"error": payload}))
-        else:
-            click.echo(f"wmr-opt: error: {err}", err=True)
-        sys.exit(code)
+        _report(err, as_json, extra)
+    except OSError as err:
+        if err.filename is None:
+            raise
+        _report(OutputPathError(f"cannot use {err.filename}: {err.strerror or err}"),
+                as_json, None)
+
+
+def _report(err: WmrOptError, as_json: bool,
+            extra: Callable[[WmrOptError], dict] | None) -> None:
+    """Print ``err`` as one line (or one JSON object) and exit with its status."""
+    code = exit_code_for(err)
+    if as_json:
+        payload = {"type": type(err).__name__, "message": str(err)}
+        if extra is not None:
+            payload.update(extra(err))
+        click.echo(json.dumps({"error": payload}))
+    else:
+        click.echo(f"wmr-opt: error: {err}", err=True)
+    sys.exit(code)
+
+
+def _why_not_writable(path: Path, err: OSError) -> str:
+    """The reason, in words, that ``path`` could not be created or written."""
+    for parent in [path, *path.parents]:
+        if parent.exists() and not parent.is_dir():
+            return f"{parent} is a file, not a folder"
+    if err.errno in (errno.EROFS,):
+        return "the file system is read-only"
+    if err.errno in (errno.EACCES, errno.EPERM):
+        return "permission denied"
+    return err.strerror or str(err)
+
+
+def writable_dir(path: Path, what: str) -> Path:
+    """Create the folder ``path`` if needed and check that a file can be written in it.
+
+    Called before any work, so a bad output path costs nothing.
+
+    Parameters
+    ----------
+    path : Path
+        The output folder.
+    what : str
+        What it is for, for the message (e.g. ``"--out"``).
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    OutputPathError
+        One line naming the path and why it cannot be written (exit status 2).
+    """
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".wmr-opt-write-test-", dir=path)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as err:
+        raise OutputPathError(f"{what}: cannot write into {path}: "
+                              f"{_why_not_writable(path, err)}") from err
+    return path
+
+
+def writable_file(path: Path, what: str) -> Path:
+    """Check that the file ``path`` can be written (its folder is created if needed).
+
+    Parameters
+    ----------
+    path : Path
+        The output file.
+    what : str
+        What it is for, for the message (e.g. ``"--plot"``).
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    OutputPathError
+        The path is a folder, or its folder cannot be written (exit status 2).
+    """
+    if path.is_dir():
+        raise OutputPathError(f"{what}: {path} is a folder; give a file name")
+    parent = path.parent if str(path.parent) else Path(".")
+    try:
+        writable_dir(parent, what)
+    except OutputPathError as err:
+        raise OutputPathError(f"{what}: cannot write {path}: "
+                              f"{_why_not_writable(parent, err.__cause__)}") from err
+    return path
 
 
 def read_table(path: Path, columns: str, what: str, finite: bool = True) -> np.ndarray:
