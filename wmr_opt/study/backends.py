@@ -18,7 +18,7 @@ from typing import Any
 
 from wmr_opt.errors import StudyError
 from wmr_opt.study import stages
-from wmr_opt.study.workers import worker_main
+from wmr_opt.study.workers import caller_script_hidden, worker_main
 
 logger = logging.getLogger(__name__)
 
@@ -102,7 +102,9 @@ class LocalPoolBackend(Backend):
     """Spawned worker processes on this machine, each with its own pipe.
 
     Workers start with SIGINT ignored (a Ctrl-C in the terminal reaches the driver alone,
-    which stops cleanly) and die with the driver. Each has a private pipe, so a worker
+    which stops cleanly) and die with the driver; they do not re-run the caller's script
+    (:func:`~wmr_opt.study.workers.caller_script_hidden`), so a plain script without an
+    ``if __name__ == "__main__":`` guard can run a study. Each has a private pipe, so a worker
     killed at any moment (e.g. by the OOM killer) can hold no lock the others need: only
     its own task fails, a replacement starts, and the run goes on.
 
@@ -133,7 +135,8 @@ class LocalPoolBackend(Backend):
         try:
             proc = self.ctx.Process(target=worker_main, args=(child, os.getpid()),
                                     daemon=True)
-            proc.start()
+            with caller_script_hidden():  # works from a script without a __main__ guard
+                proc.start()
         finally:
             if previous is not None:
                 signal.signal(signal.SIGINT, previous)
