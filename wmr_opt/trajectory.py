@@ -20,7 +20,6 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import CubicSpline, make_interp_spline
 
 from wmr_opt.errors import ConfigError
 
@@ -414,6 +413,8 @@ class ArcLengthPath:
     def __init__(self, s_m: np.ndarray, points_m: np.ndarray,
                  end_derivatives: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
                  | None = None) -> None:
+        from scipy.interpolate import make_interp_spline  # here: `import wmr_opt` stays light
+
         s = np.asarray(s_m, dtype=float)
         pts = np.asarray(points_m, dtype=float)
         if s.ndim != 1 or pts.shape != (s.size, 2) or s.size < 2:
@@ -448,6 +449,8 @@ class ArcLengthPath:
             Tangent direction at the first waypoint [rad]; natural end conditions
             otherwise.
         """
+        from scipy.interpolate import CubicSpline  # here: `import wmr_opt` stays light
+
         pts = np.asarray(points_m, dtype=float)
         if pts.ndim != 2 or pts.shape[1] != 2 or not np.all(np.isfinite(pts)):
             raise ConfigError("points_m: expected a list of finite [x, y] pairs in metres")

@@ -6,7 +6,10 @@ import hashlib
 from functools import cache
 from pathlib import Path
 
-import wmr_opt
+from wmr_opt._version import __version__
+
+#: The package's folder (not ``import wmr_opt``: the root re-exports the upper layers).
+_PACKAGE_DIR = Path(__file__).parent.parent
 
 #: Parts of the package that cannot change a study's results (drawing, printing).
 #: The pipeline runs studies but computes none of their points: its own stages are keyed by
@@ -20,7 +23,7 @@ def result_sources() -> list[Path]:
     That is the whole package (the config readers, model, control, planning, vision,
     simulator, study code...) except the presentation layers :data:`_PRESENTATION`.
     """
-    root = Path(wmr_opt.__file__).parent
+    root = _PACKAGE_DIR
     files = []
     for f in sorted(root.rglob("*")):
         rel = f.relative_to(root)
@@ -34,18 +37,18 @@ def result_sources() -> list[Path]:
 @cache
 def code_version() -> str:
     """``"<version>+<12 hex digits>"``: the hash covers :func:`result_sources`."""
-    root = Path(wmr_opt.__file__).parent
+    root = _PACKAGE_DIR
     digest = hashlib.sha256()
     for f in result_sources():
         digest.update(f.relative_to(root).as_posix().encode())
         digest.update(f.read_bytes())
-    return f"{wmr_opt.__version__}+{digest.hexdigest()[:12]}"
+    return f"{__version__}+{digest.hexdigest()[:12]}"
 
 
 @cache
 def pipeline_version() -> str:
     """12 hex digits over the pipeline's sources (``wmr_opt/pipeline``): part of its stage keys."""
-    root = Path(wmr_opt.__file__).parent
+    root = _PACKAGE_DIR
     digest = hashlib.sha256()
     for f in sorted((root / "pipeline").rglob("*.py")):
         digest.update(f.relative_to(root).as_posix().encode())
