@@ -48,8 +48,15 @@ from wmr_opt.errors import (
 )
 
 if TYPE_CHECKING:
-    from wmr_opt.api import load_map, load_scenario, load_spec, plan_path, summarize_study
-    from wmr_opt.control.tuned import TunedConfig, load_tuned
+    from wmr_opt.api import (
+        load_map,
+        load_scenario,
+        load_spec,
+        load_tuned,
+        plan_path,
+        summarize_study,
+    )
+    from wmr_opt.control.tuned import TunedConfig
     from wmr_opt.pipeline.runner import PipelineOutcome, run_pipeline
     from wmr_opt.pipeline.spec import RunSpec, load_run_spec
     from wmr_opt.planning.geometry import PlanningMap
@@ -87,7 +94,7 @@ _LAZY: dict[str, str] = {
     "StudySpec": "wmr_opt.study.spec",
     "run_study": "wmr_opt.study.runner",
     "RunOutcome": "wmr_opt.study.runner",
-    "load_tuned": "wmr_opt.control.tuned",
+    "load_tuned": "wmr_opt.api",
     "TunedConfig": "wmr_opt.control.tuned",
     "load_run_spec": "wmr_opt.pipeline.spec",
     "RunSpec": "wmr_opt.pipeline.spec",

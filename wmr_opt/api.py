@@ -1,10 +1,11 @@
-"""The documented entry points of the top-level API: plan a map, load a scenario or study.
+"""Documented entry points of the top-level API: plan a map, load a scenario, a study, a tune.
 
-Re-exported by :mod:`wmr_opt` (``wmr_opt.plan_path`` etc.). Each function imports the
-sub-package that does the work when it is called, so ``import wmr_opt`` stays light.
-The other entry points (:func:`~wmr_opt.study.runner.run_study`,
-:func:`~wmr_opt.control.tuned.load_tuned`, :func:`~wmr_opt.pipeline.spec.load_run_spec`,
-:func:`~wmr_opt.pipeline.runner.run_pipeline`) are re-exported as they are.
+Re-exported by :mod:`wmr_opt` (``wmr_opt.plan_path`` etc.), with the docstrings a user
+reads in ``help()``. Each function imports the sub-package that does the work when it is
+called, so ``import wmr_opt`` stays light, and calls it with the same arguments. The other
+entry points (:func:`~wmr_opt.study.runner.run_study`,
+:func:`~wmr_opt.pipeline.spec.load_run_spec`, :func:`~wmr_opt.pipeline.runner.run_pipeline`)
+are re-exported as they are.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from wmr_opt.control.tuned import TunedConfig
     from wmr_opt.planning.geometry import PlanningMap
     from wmr_opt.planning.pipeline import PlanResult
     from wmr_opt.sim.scenario import Scenario
@@ -139,6 +141,36 @@ def load_spec(path: str | Path) -> StudySpec:
     from wmr_opt.study.spec import load_spec as _load_spec
 
     return _load_spec(path)
+
+
+def load_tuned(path: str | Path, *, allow_unverified: bool = False) -> TunedConfig:
+    """Read a tuned controller config, check its hash and its verification.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        ``tuned.toml`` as a tuning study writes it (``wmr-opt study run studies/tune.toml``),
+        or a ``candidate.toml`` (unverified).
+    allow_unverified : bool
+        Accept a config whose verification did not pass (or never ran); the caller must
+        say so in its output.
+
+    Returns
+    -------
+    TunedConfig
+        ``controller`` (the gains and options), ``nominal`` (the model they were tuned
+        for), ``uncertainty`` (the box they were verified against), ``document`` (the
+        whole file), ``hash`` and ``verified``.
+
+    Raises
+    ------
+    ConfigError
+        If a key is missing or malformed, the hash does not match the content (the file
+        was edited or truncated), or the config is unverified and that was not allowed.
+    """
+    from wmr_opt.control.tuned import load_tuned as _load_tuned
+
+    return _load_tuned(path, allow_unverified=allow_unverified)
 
 
 def summarize_study(out_dir: str | Path) -> dict[str, Any]:
