@@ -260,7 +260,8 @@ class DaskBackend(Backend):
             import dask
 
             # Our own cluster: no statistical profiler sampling the workers every 10 ms.
-            with dask.config.set({"distributed.worker.profile.enabled": False}):
+            with dask.config.set({"distributed.worker.profile.enabled": False}), \
+                    caller_script_hidden():  # its nannies spawn the workers meanwhile
                 self.cluster = LocalCluster(n_workers=local_workers or 1,
                                             threads_per_worker=1, processes=True,
                                             host="127.0.0.1", dashboard_address=None,

@@ -242,7 +242,9 @@ def run_study(spec: StudySpec, out_dir: str | Path, *, fresh: bool = False,
     fresh : bool
         Discard an existing store (also one written by another spec).
     workers : int, optional
-        Local worker processes (default: CPU count; 0 runs in-process).
+        Local worker processes (default: CPU count; 0 runs in-process). They do not
+        re-run the caller's script, so a plain script needs no
+        ``if __name__ == "__main__":`` guard.
     scheduler : str, optional
         Address of a Dask scheduler (``tcp://HOST:PORT``).
     dask_local : int, optional
