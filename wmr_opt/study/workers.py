@@ -63,7 +63,8 @@ def caller_script_hidden() -> Iterator[None]:
     side effects. A study worker needs nothing from ``__main__`` (its target is
     :func:`worker_main`, its tasks are plain dicts), so while a process starts the main
     module is replaced by an empty one: the child's start-up data then names no script.
-    Guarded scripts, ``python -c`` and notebooks start the same workers.
+    Guarded scripts, ``python -c`` and notebooks start the same workers. The replacement
+    is process-wide and lasts while the processes start (the driver's thread waits).
     """
     main = sys.modules.get("__main__")
     sys.modules["__main__"] = types.ModuleType("__main__")  # no __file__, no __spec__
