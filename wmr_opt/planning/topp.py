@@ -31,6 +31,17 @@ sqrt(b_{k+1}))``; with ``c_k <= sqrt(b_k)`` (a second-order cone) the objective
   Whatever the last change of node times leaves over the bound is caught by the checks
   of :func:`wmr_opt.planning.timing.optimal_trajectory`.
 
+**Feasible by construction.** An interior-point solver meets its rows only to its stated
+tolerance (Clarabel: relative primal residual ``tol_feas = 1e-8``, ``1e-4`` for an
+"inaccurate" optimum), so its ``b`` may exceed a limit by that much (measured: up to
+``1.1e-8`` relative). After each solve :func:`fit_to_rows` therefore scales the whole
+profile, ``b -> c b`` with ``c <= 1``: every row is homogeneous of degree 1 in ``(a, b)``
+(the torque rows' offsets sit inside ``lo <= 0 <= hi``), so ``c = 1 / (worst ratio of a
+row's value to its bound)`` makes every row hold; ``c`` is then lowered by ulps until the
+rows hold as evaluated in floating point (:func:`row_ratios`, the arithmetic of the
+check). The margin is thus the solver's measured excess, never a fixed guess; the time
+grows by ``(1/sqrt(c) - 1)``, about half that excess (below ``1e-8`` relative).
+
 The solver is Clarabel through cvxpy (an interior-point conic solver).
 """
 
@@ -318,7 +329,118 @@ def _solve_once(prob: _Problem, limits: TimingLimits,
                           "check the limits (max_speed_mps, max_accel_mps2, ...)")
     bv = np.clip(np.asarray(bs.value, dtype=float) / b_scale, 0.0, prob.ub)
     bv[0] = bv[-1] = 0.0
-    return bv, np.diff(bv) / (2.0 * prob.ds)
+    bv, av, excess = fit_to_rows(prob, limits, bv, pairs)
+    if excess > 0:
+        logger.debug("speed profile: the solver's optimum exceeds a limit by %.3g relative; "
+                     "scaled to fit", excess)
+    return bv, av
+
+
+def row_ratios(prob: _Problem, limits: TimingLimits, b: np.ndarray, a: np.ndarray,
+               pairs: tuple[np.ndarray, np.ndarray, float] | None = None) -> np.ndarray:
+    """Each row's value over its bound [-], on every interval: <= 1 where it holds.
+
+    The rows of :func:`_solve_once`, evaluated in floating point as the check does:
+    ``b / ub`` at both nodes (speed, lateral acceleration, wheel speed, caps),
+    ``|sigma a + sigma' b| / max_accel`` at both ends, each wheel torque's dynamic part
+    over its bound (``hi > 0`` above, ``lo < 0`` below) and, with ``pairs``, the box
+    filter's jerk ``|a_j - a_i| / (J w)`` (counted on the later interval ``j``).
+
+    Parameters
+    ----------
+    prob : _Problem
+        The grid data.
+    limits : TimingLimits
+        The limits.
+    b, a : numpy.ndarray
+        ``s'^2`` at the nodes [m^2/s^2] and ``s''`` on the intervals [m/s^2].
+    pairs : tuple, optional
+        The jerk rows, as passed to :func:`_solve_once`.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape ``(n - 1,)``: the worst ratio on each interval (``inf`` where a bound of 0
+        is exceeded).
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        node = np.where(b > 0, b / prob.ub, 0.0)
+        worst = np.maximum(node[:-1], node[1:])
+        sig, dsig = prob.geom.sigma, prob.geom.dsigma
+        for end in (slice(0, b.size - 1), slice(1, b.size)):
+            tangential = np.abs(sig[end] * a + dsig[end] * b[end]) / limits.max_accel_mps2
+            worst = np.maximum(worst, tangential)
+        dyn = prob.torque_a @ a + prob.torque_b @ b
+        torque = np.where(dyn > 0, dyn / prob.torque_hi,
+                          np.where(dyn < 0, dyn / prob.torque_lo, 0.0))
+        worst = np.maximum(worst, torque.reshape(-1, a.size).max(axis=0))
+        if pairs is not None:
+            pi, pj, width = pairs
+            a_ext = np.concatenate([[0.0], a, [0.0]])
+            jerk = np.abs(a_ext[pj + 1] - a_ext[pi + 1]) / (limits.max_jerk_mps3 * width)
+            np.maximum.at(worst, np.clip(pj, 0, a.size - 1), jerk)
+    return worst
+
+
+#: Most ulp-steps of :func:`fit_to_rows` after the exact ratio (each doubles the step).
+FIT_STEPS = 60
+
+
+def fit_to_rows(prob: _Problem, limits: TimingLimits, b: np.ndarray,
+                pairs: tuple[np.ndarray, np.ndarray, float] | None = None
+                ) -> tuple[np.ndarray, np.ndarray, float]:
+    """Scale a grid profile ``b -> c b`` (``c <= 1``) until every row holds exactly.
+
+    Every row is homogeneous of degree 1 in ``(a, b)`` (``a = diff(b) / (2 ds)``), and
+    the torque rows' bounds satisfy ``lo <= 0 <= hi``, so scaling by ``c = 1 / r`` (``r``
+    the worst ratio of :func:`row_ratios`) makes them hold in exact arithmetic; in
+    floating point ``c`` is then lowered by ``4 eps``, doubling each time, until
+    :func:`row_ratios` says ``<= 1`` everywhere. The margin is the measured excess plus a
+    few rounding errors of the check's own arithmetic. Scaling ``b`` by ``c`` is the
+    time scaling ``s(t) -> s(sqrt(c) t)``: the profile's shape (and where each limit
+    binds) is kept, its time grows by ``1/sqrt(c)``.
+
+    Parameters
+    ----------
+    prob : _Problem
+        The grid data.
+    limits : TimingLimits
+        The limits.
+    b : numpy.ndarray
+        ``s'^2`` at the nodes [m^2/s^2], 0 at both ends.
+    pairs : tuple, optional
+        The jerk rows, as passed to :func:`_solve_once`.
+
+    Returns
+    -------
+    b, a : numpy.ndarray
+        The fitted profile: ``s'^2`` at the nodes and ``s''`` on the intervals.
+    excess : float
+        ``r - 1`` before fitting (<= 0 if every row held already).
+
+    Raises
+    ------
+    ConfigError
+        If no positive ``c`` fits (a row whose bound is 0 is exceeded).
+    """
+    a = np.diff(b) / (2.0 * prob.ds)
+    worst = float(np.max(row_ratios(prob, limits, b, a, pairs)))
+    if worst <= 1.0:
+        return b, a, worst - 1.0
+    if not math.isfinite(worst):
+        raise ConfigError("timing: the speed profile exceeds a limit of zero (a wheel "
+                          "torque bound equal to the disturbance?); check the limits")
+    scale = 1.0 / worst
+    step = 4.0 * np.finfo(float).eps
+    for _ in range(FIT_STEPS):
+        fitted = b * scale
+        a = np.diff(fitted) / (2.0 * prob.ds)
+        if np.max(row_ratios(prob, limits, fitted, a, pairs)) <= 1.0:
+            return fitted, a, worst - 1.0
+        scale *= 1.0 - step
+        step *= 2.0
+    raise ConfigError(f"timing: the speed profile could not be scaled within its limits "
+                      f"(worst ratio {worst:.6g})")  # not reached: c -> 0 fits
 
 
 def node_times(s_m: np.ndarray, b: np.ndarray) -> np.ndarray:
