@@ -48,8 +48,10 @@ def test_straight_line_is_bang_bang(length, accel, expected):
     assert report.binding["tangential_accel"][0][0] < 0.01 * length
     cruises = length > 0.1**2 / accel  # long enough to reach the speed limit
     assert bool(report.binding["speed"]) == cruises
+    # the promise, exactly: the grid rows hold in floating point (topp.fit_to_rows) and
+    # the smoothed speed and acceleration are averages of the grid's (topp_profile)
     prof = traj.profile.evaluate(np.linspace(0.0, traj.duration_s, 4001))
-    assert prof[1].max() <= 0.1 * (1 + 1e-9) and np.abs(prof[2]).max() <= accel * (1 + 1e-9)
+    assert prof[1].max() <= 0.1 and np.abs(prof[2]).max() <= accel
 
 
 def test_lateral_limit_binds_on_an_arc():
@@ -65,7 +67,7 @@ def test_lateral_limit_binds_on_an_arc():
     prof = traj.profile.evaluate(np.linspace(0.0, traj.duration_s, 4001))
     geom = path_geometry(traj.path, prof[0])
     speed, _ = path_speed_accel(geom, prof[2], prof[1] ** 2)
-    assert np.max(np.abs(geom.curvature_per_m) * speed**2) <= a_lat * (1 + 1e-9)
+    assert np.max(np.abs(geom.curvature_per_m) * speed**2) <= a_lat
 
 
 @pytest.fixture(scope="module")
@@ -119,10 +121,11 @@ def test_jerk_bound_holds_numerically(jerky):
     (traj, report), limits = jerky
     t = np.linspace(0.0, traj.duration_s, 40001)
     prof = traj.profile.evaluate(t)
-    assert np.abs(prof[3]).max() <= limits.max_jerk_mps3 * (1 + 1e-9)
+    assert np.abs(prof[3]).max() <= limits.max_jerk_mps3
+    # central differences of the sampled acceleration: their own error, O(dt^2 s'''')
     fd = np.gradient(prof[2], t)
     assert np.abs(fd).max() <= limits.max_jerk_mps3 * (1 + 1e-3)
-    assert np.abs(prof[2]).max() <= limits.max_accel_mps2 * (1 + 1e-9)
+    assert np.abs(prof[2]).max() <= limits.max_accel_mps2
     unbounded, _ = optimal_trajectory(s_curve(), TimingLimits(max_jerk_mps3=0.0),
                                       timing_plants(), 250)
     jerk_free = unbounded.profile.evaluate(np.linspace(0, unbounded.duration_s, 40001))

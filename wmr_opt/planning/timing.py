@@ -37,7 +37,7 @@ from wmr_opt.planning.topp_model import (
     wheel_speed_factor,
     wheel_torques,
 )
-from wmr_opt.planning.topp_profile import SCALE_MARGIN, SMOOTHING_S, SmoothProfile
+from wmr_opt.planning.topp_profile import SMOOTHING_S, SmoothProfile, fitted_time_scale
 from wmr_opt.trajectory import ArcLengthPath, PathTrajectory, SpeedProfile
 
 logger = logging.getLogger(__name__)
@@ -342,9 +342,7 @@ def optimal_trajectory(path: ArcLengthPath, limits: TimingLimits | None = None,
         if lam.max() <= 1.0 + REPAIR_THRESHOLD or attempt == REPAIRS:
             break
         cap = _tightened_cap(grid, profile, s_check, lam, cap, s_fine)
-    scale = float(lam.max())
-    if scale > 1.0 + 1e-9:  # not for rounding errors
-        profile = profile.scaled(scale * (1.0 + SCALE_MARGIN))
+    profile = profile.scaled(fitted_time_scale(lam, profile.rounding()))
     logger.info("optimal timing: grid %.3f s, %d repairs, smoothed and scaled x%.4f: %.3f s",
                 grid.duration_s, attempt, profile.time_scale, profile.duration_s)
     report = TimingReport("optimal", profile.duration_s, solve_s, grid_points,
