@@ -20,11 +20,12 @@ and keep ``|v| <= max_speed`` and ``|a| <= max_accel``. They are evaluated as su
 and each piece's integral of ``s^(n)(t - u) K(u)`` (a polynomial of degree <= 3) is
 Simpson's rule, exact; every weight is >= 0, the weights sum to 1 up to the rounding of
 the sum, and every value lies between the piece's end values. The result is thus a true
-average up to ``(pieces + 4) eps`` relative (:meth:`SmoothProfile.rounding`), whatever
+average up to a few ``eps`` per term relative (:meth:`SmoothProfile.rounding`), whatever
 the path's length or duration; the jerk and its derivative are the sums
 ``sum_k (a_k - a_k-1) K(t - t_k)`` and ``... K'(t - t_k)`` over the nodes in the window.
-(A difference of large primitives, as before, loses ``log10(L T / (w1 w2 v))`` digits:
-``2.8e-9`` relative in the lateral acceleration of a 50 s arc.)
+(A four-point difference of the global second primitive of ``s``, the closed form of the
+same convolution, loses ``log10(L T / (w1 w2 v))`` digits to cancellation: ``2.8e-9``
+relative in the lateral acceleration of a 50 s arc, ``1e-8`` on a 123 s one.)
 
 **Limits after smoothing.** The limits that depend on the position along the path
 (lateral acceleration, wheel speeds, wheel torques) and the jerk are checked on the
@@ -33,7 +34,10 @@ the whole profile is slowed uniformly, ``s(t) -> s(t / lam)``: speeds scale with
 ``1/lam``, ``(s'', s'^2)`` with ``1/lam^2`` (so every torque's dynamic part does, while
 the disturbance offset stays within the limit by construction), jerk with ``1/lam^3``.
 ``lam`` is the smallest factor that satisfies every checked limit, times
-``1 + SCALE_MARGIN`` for the values between the checked instants.
+``1 + SCALE_MARGIN`` for the values between the checked instants; a profile within
+``ROUNDING_SCALE`` of a limit (over or under: the grid optimum binds, and the check's
+rounding must not decide) is slowed by ``1 + ROUNDING_SCALE`` only
+(:func:`fitted_time_scale`), which costs 1e-9 of its duration.
 """
 
 from __future__ import annotations
