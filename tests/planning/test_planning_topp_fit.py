@@ -15,7 +15,12 @@ import numpy as np
 import pytest
 
 from wmr_opt.model.params import PlantBatch, RobotParams
-from wmr_opt.planning.timing import optimal_trajectory, timing_plants
+from wmr_opt.planning.timing import (
+    limit_ratios,
+    optimal_trajectory,
+    required_time_scale,
+    timing_plants,
+)
 from wmr_opt.planning.topp import (
     TimingLimits,
     _setup,
@@ -191,6 +196,9 @@ def test_long_arc_keeps_its_lateral_limit_exactly():
     assert np.max(np.abs(accel)) <= limits.max_accel_mps2
     tau = wheel_torques(geom, prof[2], prof[1] ** 2, NOMINAL)
     assert np.abs(tau).max() <= limits.usable_torque_Nm
+    # the planner's own check agrees, at its instants: no slow-down is left to do
+    assert np.max(limit_ratios(traj.profile, traj.path, NOMINAL, limits)[1]) < 1.0
+    assert required_time_scale(traj.profile, traj.path, NOMINAL, limits) == 1.0
     # the fits cost next to nothing: within 1e-6 of the grid optimum and the smoothing
     smoothed = report.grid_duration_s + 2 * 0.01
     assert traj.duration_s <= smoothed * (1 + 1e-6)
