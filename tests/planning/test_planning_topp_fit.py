@@ -63,7 +63,7 @@ def _worst(path, plants, limits, grid, pairs=None):
 @pytest.mark.parametrize("case", ["triangle", "robust"])
 def test_every_grid_row_holds_exactly_after_the_solve(case):
     # on today's releases the raw optimum of both exceeds a row (the triangle's
-    # acceleration by 1.9e-9, the robust torques by 1.1e-8): fit_to_rows removes it
+    # acceleration by 1.9e-9, the robust torques by 2.2e-8): fit_to_rows removes it
     if case == "triangle":
         path, plants = _line(0.3), NOMINAL
         limits = TimingLimits(max_speed_mps=0.1, max_accel_mps2=0.02, max_jerk_mps3=0.0)

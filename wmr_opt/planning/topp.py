@@ -34,13 +34,14 @@ sqrt(b_{k+1}))``; with ``c_k <= sqrt(b_k)`` (a second-order cone) the objective
 **Feasible by construction.** An interior-point solver meets its rows only to its stated
 tolerance (Clarabel: relative primal residual ``tol_feas = 1e-8``, ``1e-4`` for an
 "inaccurate" optimum), so its ``b`` may exceed a limit by that much (measured: up to
-``1.1e-8`` relative). After each solve :func:`fit_to_rows` therefore scales the whole
-profile, ``b -> c b`` with ``c <= 1``: every row is homogeneous of degree 1 in ``(a, b)``
-(the torque rows' offsets sit inside ``lo <= 0 <= hi``), so ``c = 1 / (worst ratio of a
-row's value to its bound)`` makes every row hold; ``c`` is then lowered by ulps until the
-rows hold as evaluated in floating point (:func:`row_ratios`, the arithmetic of the
-check). The margin is thus the solver's measured excess, never a fixed guess; the time
-grows by ``(1/sqrt(c) - 1)``, about half that excess (below ``1e-8`` relative).
+``2.2e-8`` relative, a wheel torque of the robust S-curve). After each solve
+:func:`fit_to_rows` therefore scales the whole profile, ``b -> c b`` with ``c <= 1``:
+every row is homogeneous of degree 1 in ``(a, b)`` (the torque rows' offsets sit inside
+``lo <= 0 <= hi``), so ``c = 1 / (worst ratio of a row's value to its bound)`` makes
+every row hold; ``c`` is then lowered by ulps until the rows hold as evaluated in
+floating point (:func:`row_ratios`, the arithmetic of the check). The margin is thus the
+solver's measured excess, never a fixed guess; the time grows by ``1/sqrt(c) - 1``,
+about half that excess (at most 1.1e-8 relative on the tests' and benchmark's paths).
 
 The solver is Clarabel through cvxpy (an interior-point conic solver).
 """
