@@ -12,7 +12,7 @@ import sys
 
 import click
 
-from wmr_opt import __version__
+from wmr_opt._version import __version__
 from wmr_opt.commands.analyze import analyze_command
 from wmr_opt.commands.calibrate import calibrate_command
 from wmr_opt.commands.deploy import deploy_group
