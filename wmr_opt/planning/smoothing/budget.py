@@ -98,13 +98,18 @@ class MeteredRun:
         self.budget = budget
         self._evaluations = 0  # objective evaluations since the last iteration
         self._stalled = 0  # consecutive iterations with an exhausted line search
+        self.best: tuple[float, Any] | None = None  # the lowest objective evaluated, at x
+
 
     def fun(self, x: Any, *args: Any) -> float:
         """The objective at ``x``, charged one evaluation [m]."""
         if self.budget is not None:
             self.budget.spend(1.0)
         self._evaluations += 1
-        return self._fun(x, *args)
+        value = self._fun(x, *args)
+        if self.best is None or value < self.best[0]:
+            self.best = (value, x.copy() if hasattr(x, "copy") else x)
+        return value
 
     def jac(self, x: Any, *args: Any) -> Any:
         """The gradient at ``x`` by ``gradient``, charged the cost it reports.

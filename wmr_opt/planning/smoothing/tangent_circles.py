@@ -676,10 +676,14 @@ def _place_circles(layout: _CircleLayout, attach: _Attach, lead: _Lead,
                                          "args": (attach,)}],
                            callback=run.callback,
                            options={"maxiter": maxiter, "ftol": ftol, "workers": run.workers})
-            found = layout.restore(res.x, attach)
-            if layout.length(found, attach, lead) < layout.length(x, attach, lead) \
-                    and np.all(layout.containment(found, attach) >= -1e-12):
-                x = found
+            # the run's end, or the shortest centres it evaluated (a run stopped on a
+            # stalled line search ends where the chain may not exist)
+            ends = [res.x] + ([run.best[1]] if run.best is not None else [])
+            for end in ends:
+                found = layout.restore(end, attach)
+                if layout.length(found, attach, lead) < layout.length(x, attach, lead) \
+                        and np.all(layout.containment(found, attach) >= -1e-12):
+                    x = found
         except (ValueError, FloatingPointError):  # pragma: no cover
             pass
     if not np.all(layout.containment(x, attach) >= -1e-12):
