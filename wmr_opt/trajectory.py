@@ -480,6 +480,23 @@ class ArcLengthPath:
         return cls(s_new, spline(u_new))
 
 
+def _time_derivatives(P: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``x, y`` and their first four time derivatives of ``P(s(t))`` (chain rule).
+
+    ``P`` is ``(5, *S, 2)``: the path's position and derivatives by arc length at
+    ``s[0]``; ``s`` is ``(5, *S)``: arc length and its time derivatives.
+    """
+    s1, s2, s3, s4 = s[1][..., None], s[2][..., None], s[3][..., None], s[4][..., None]
+    d0 = P[0]
+    d1 = P[1] * s1
+    d2 = P[2] * s1**2 + P[1] * s2
+    d3 = P[3] * s1**3 + 3 * P[2] * s1 * s2 + P[1] * s3
+    d4 = (P[4] * s1**4 + 6 * P[3] * s1**2 * s2 + P[2] * (3 * s2**2 + 4 * s1 * s3)
+          + P[1] * s4)
+    out = np.stack([d0, d1, d2, d3, d4])  # (5, *S, 2)
+    return out[..., 0], out[..., 1]
+
+
 class PathTrajectory(Trajectory):
     """A geometric path followed with a speed profile: ``P(t) = path(s(t))``.
 
@@ -498,16 +515,7 @@ class PathTrajectory(Trajectory):
 
     def _derivatives(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         s = self.profile.evaluate(t_s)  # (5, *S)
-        P = self.path.evaluate(s[0])  # (5, *S, 2)
-        s1, s2, s3, s4 = s[1][..., None], s[2][..., None], s[3][..., None], s[4][..., None]
-        d0 = P[0]
-        d1 = P[1] * s1
-        d2 = P[2] * s1**2 + P[1] * s2
-        d3 = P[3] * s1**3 + 3 * P[2] * s1 * s2 + P[1] * s3
-        d4 = (P[4] * s1**4 + 6 * P[3] * s1**2 * s2 + P[2] * (3 * s2**2 + 4 * s1 * s3)
-              + P[1] * s4)
-        out = np.stack([d0, d1, d2, d3, d4])  # (5, *S, 2)
-        return out[..., 0], out[..., 1]
+        return _time_derivatives(self.path.evaluate(s[0]), s)
 
     def _heading(self, t_s: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Heading from the derivatives; at rest, the path's tangent direction.
@@ -547,3 +555,285 @@ class WaypointTrajectory(PathTrajectory):
                                                start_heading_rad=start_heading_rad)
         super().__init__(path, SpeedProfile.with_acceleration(path.length_m, speed_mps,
                                                               max_accel_mps2))
+
+
+#: Peak of the quintic smoothstep's rate, ``max d sigma / d tau``.
+SMOOTHSTEP_PEAK_RATE = 1.875
+#: Peak of the quintic smoothstep's second derivative, ``max |d2 sigma / d tau2|``
+#: (``10 / sqrt(3)``, at ``tau = 1/2 -+ sqrt(3)/6``).
+SMOOTHSTEP_PEAK_ACCEL = 10.0 / math.sqrt(3.0)
+
+
+def smoothstep(tau: np.ndarray) -> np.ndarray:
+    """``sigma(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5`` and its first three derivatives.
+
+    Parameters
+    ----------
+    tau : numpy.ndarray
+        Normalised time, clipped to [0, 1].
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape ``(4, *tau.shape)``: ``sigma`` and ``d^k sigma / d tau^k``, k = 1..3.
+    """
+    tau = np.clip(tau, 0.0, 1.0)
+    return np.stack([10 * tau**3 - 15 * tau**4 + 6 * tau**5,
+                     30 * tau**2 - 60 * tau**3 + 30 * tau**4,
+                     60 * tau - 180 * tau**2 + 120 * tau**3,
+                     60 - 360 * tau + 360 * tau**2])
+
+
+def turn_duration_s(turn_rad: float, max_yaw_rate_radps: float,
+                    max_yaw_accel_radps2: float = math.inf) -> float:
+    """Duration of a turn on the spot by a quintic smoothstep of the heading [s].
+
+    The shortest for which the peak yaw rate ``1.875 |turn| / T`` and the peak yaw
+    acceleration ``5.77 |turn| / T^2`` stay within the bounds; 0 for no turn.
+
+    Parameters
+    ----------
+    turn_rad : float
+        Signed turn [rad].
+    max_yaw_rate_radps : float
+        Peak yaw rate [rad/s], > 0.
+    max_yaw_accel_radps2 : float
+        Peak yaw acceleration [rad/s^2], > 0 (``inf``: unbounded).
+    """
+    turn = abs(float(turn_rad))
+    if turn == 0.0:
+        return 0.0
+    by_rate = SMOOTHSTEP_PEAK_RATE * turn / _positive("max_yaw_rate_radps", max_yaw_rate_radps)
+    by_accel = math.sqrt(SMOOTHSTEP_PEAK_ACCEL * turn
+                         / _positive("max_yaw_accel_radps2", max_yaw_accel_radps2)) \
+        if math.isfinite(max_yaw_accel_radps2) else 0.0
+    return max(by_rate, by_accel)
+
+
+@dataclass(frozen=True)
+class PathStop:
+    """A point of a path where the robot comes to rest and turns on the spot.
+
+    Attributes
+    ----------
+    arc_length_m : float
+        Where along the path [m].
+    position_m : tuple of float
+        ``(x, y)`` [m].
+    heading_rad : float
+        Heading on arrival (the path's tangent, or the start heading) [rad].
+    turn_rad : float
+        Signed turn on the spot, counter-clockwise positive, in (-pi, pi] [rad].
+    """
+
+    arc_length_m: float
+    position_m: tuple[float, float]
+    heading_rad: float
+    turn_rad: float
+
+    def as_dict(self) -> dict[str, float | list[float]]:
+        """The stop as JSON-ready values (``arc_length_m``, ``position_m``, ``turn_rad``)."""
+        return {"arc_length_m": self.arc_length_m, "position_m": list(self.position_m),
+                "turn_rad": self.turn_rad}
+
+
+class JoinedPath:
+    """Paths joined end to end, parameterised by the total arc length.
+
+    Position is continuous at a join; the tangent may turn there (a stop where the
+    robot turns on the spot, :class:`StopsTrajectory`). At a join, :meth:`evaluate`
+    gives the leg that ends there (the start of the path: the first leg).
+
+    Parameters
+    ----------
+    legs : sequence of ArcLengthPath
+        The legs, each of positive length, each starting where the previous ends.
+    """
+
+    def __init__(self, legs: list[ArcLengthPath] | tuple[ArcLengthPath, ...]) -> None:
+        self.legs = tuple(legs)
+        if not self.legs:
+            raise ConfigError("JoinedPath: expected at least one leg")
+        lengths = np.array([leg.length_m for leg in self.legs], dtype=float)
+        if not np.all(lengths > 0):
+            raise ConfigError("JoinedPath: expected legs of positive length")
+        self.offsets_m = np.concatenate([[0.0], np.cumsum(lengths)[:-1]])
+        self.length_m = float(np.sum(lengths))
+
+    def leg_index(self, s_m: np.ndarray) -> np.ndarray:
+        """Index of the leg holding each arc length (at a join, the leg ending there)."""
+        s = np.clip(np.asarray(s_m, dtype=float), 0.0, self.length_m)
+        return np.searchsorted(self.offsets_m[1:], s, side="left")
+
+    def evaluate(self, s_m: np.ndarray) -> np.ndarray:
+        """Position and derivatives w.r.t. arc length, shape ``(5, *s.shape, 2)``."""
+        s = np.clip(np.asarray(s_m, dtype=float), 0.0, self.length_m)
+        return self.evaluate_legs(s - self.offsets_m[self.leg_index(s)], self.leg_index(s))
+
+    def evaluate_legs(self, local_m: np.ndarray, which: np.ndarray) -> np.ndarray:
+        """Leg ``which`` at its own arc length ``local_m``, shape ``(5, *S, 2)``."""
+        local = np.asarray(local_m, dtype=float)
+        out = np.zeros((5, *local.shape, 2))
+        for j, leg in enumerate(self.legs):
+            sel = which == j
+            if np.any(sel):
+                out[:, sel] = leg.evaluate(local[sel])
+        return out
+
+    def tangent_angles(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each leg's tangent direction at its start and at its end [rad]."""
+        ends = [(leg.evaluate(np.array([0.0]))[1][0], leg.evaluate(np.array([leg.length_m]))[1][0])
+                for leg in self.legs]
+        start = np.array([math.atan2(a[1], a[0]) for a, _ in ends])
+        end = np.array([math.atan2(b[1], b[0]) for _, b in ends])
+        return start, end
+
+
+def wrap_angle(angle_rad: np.ndarray | float) -> np.ndarray:
+    """Angle wrapped to (-pi, pi] [rad]."""
+    return np.pi - np.mod(np.pi - np.asarray(angle_rad, dtype=float), 2 * np.pi)
+
+
+class LegsProfile(SpeedProfile):
+    """Arc length against time along legs driven from rest to rest, with pauses between.
+
+    Each leg follows :meth:`SpeedProfile.with_acceleration` (its own cruise speed, ramps
+    of peak acceleration ``max_accel_mps2`` at both ends); before each leg the profile
+    rests for its pause (a turn on the spot).
+
+    Parameters
+    ----------
+    legs_m : sequence of float
+        Leg lengths [m], > 0.
+    pauses_s : sequence of float
+        Rest before each leg [s] (0 for none).
+    speed_mps : float or sequence of float
+        Cruise speed, one for all legs or one per leg [m/s].
+    max_accel_mps2 : float
+        Peak acceleration of each leg's ramps [m/s^2].
+    """
+
+    def __init__(self, legs_m: list[float], pauses_s: list[float],
+                 speed_mps: float | list[float], max_accel_mps2: float) -> None:
+        speeds = ([float(speed_mps)] * len(legs_m) if np.ndim(speed_mps) == 0
+                  else [float(v) for v in speed_mps])  # type: ignore[union-attr]
+        super().__init__(float(sum(legs_m)), max(speeds), 0.0)
+        object.__setattr__(self, "legs", [SpeedProfile.with_acceleration(
+            length, speed, max_accel_mps2) for length, speed in zip(legs_m, speeds,
+                                                                      strict=True)])
+        starts, t = [], 0.0
+        for pause_s, leg in zip(pauses_s, self.legs, strict=True):
+            t += pause_s
+            starts.append(t)
+            t += leg.duration_s
+        object.__setattr__(self, "leg_starts_s", np.array(starts))
+        object.__setattr__(self, "leg_offsets_m",
+                           np.concatenate([[0.0], np.cumsum(legs_m)[:-1]]))
+        object.__setattr__(self, "pauses_s", np.array(pauses_s, dtype=float))
+        object.__setattr__(self, "total_s", t)
+
+    @property
+    def duration_s(self) -> float:
+        """Total duration [s], pauses included."""
+        return self.total_s
+
+    def leg_of(self, t_s: np.ndarray) -> np.ndarray:
+        """Index of the leg under way or last finished at each time (pauses: the next leg's)."""
+        ends = self.leg_starts_s + np.array([leg.duration_s for leg in self.legs])
+        return np.clip(np.searchsorted(ends, t_s, side="left"), 0, len(self.legs) - 1)
+
+    def evaluate(self, t_s: np.ndarray) -> np.ndarray:
+        """Arc length and its first four time derivatives, shape ``(5, *t.shape)``."""
+        t = np.clip(np.asarray(t_s, dtype=float), 0.0, self.total_s)
+        which = self.leg_of(t)
+        out = np.zeros((5, *t.shape))
+        for j, leg in enumerate(self.legs):
+            sel = which == j
+            if np.any(sel):
+                local = leg.evaluate(t[sel] - self.leg_starts_s[j])  # 0 before the leg
+                out[:, sel] = local
+                out[0, sel] += self.leg_offsets_m[j]
+        return out
+
+
+class StopsTrajectory(PathTrajectory):
+    """A path with stops: each leg from rest to rest, a turn on the spot at each stop.
+
+    The robot follows leg ``j`` of a :class:`JoinedPath` with its own speed profile
+    (:class:`LegsProfile`), comes to rest at its end, turns on the spot by a quintic
+    smoothstep of the heading (peak yaw rate and acceleration bounded,
+    :func:`turn_duration_s`) and starts the next leg from rest. Position, heading and
+    their derivatives the law uses (``x, y`` to third order, ``phi`` to second) are
+    continuous; the heading's third derivative steps at a turn's ends, as the arc
+    length's fourth does at a ramp's.
+
+    Parameters
+    ----------
+    path : JoinedPath
+        The legs.
+    stops : sequence of PathStop
+        The turns: each at the start of a leg (the path's start for a turn from a
+        start heading, else a join). A join without a stop must join tangentially.
+    speed_mps : float or sequence of float
+        Cruise speed, one or one per leg [m/s].
+    max_accel_mps2 : float
+        Peak acceleration of each leg's ramps [m/s^2].
+    max_yaw_rate_radps : float
+        Peak yaw rate of the turns [rad/s].
+    max_yaw_accel_radps2 : float
+        Peak yaw acceleration of the turns [rad/s^2].
+    """
+
+    def __init__(self, path: JoinedPath, stops: list[PathStop] | tuple[PathStop, ...],
+                 speed_mps: float | list[float], max_accel_mps2: float,
+                 max_yaw_rate_radps: float, max_yaw_accel_radps2: float = math.inf) -> None:
+        n = len(path.legs)
+        self.stops = tuple(stops)
+        self.turn_from = np.zeros(n)
+        self.turn_by = np.zeros(n)
+        turns_s = np.zeros(n)
+        for stop in self.stops:
+            j = int(np.argmin(np.abs(path.offsets_m - stop.arc_length_m)))
+            if abs(path.offsets_m[j] - stop.arc_length_m) > 1e-9 * max(1.0, path.length_m):
+                raise ConfigError(f"StopsTrajectory: a stop at {stop.arc_length_m} m is not "
+                                  "at the start of a leg")
+            self.turn_from[j] = stop.heading_rad
+            self.turn_by[j] = stop.turn_rad
+            turns_s[j] = turn_duration_s(stop.turn_rad, max_yaw_rate_radps,
+                                         max_yaw_accel_radps2)
+        self.turns_s = turns_s
+        super().__init__(path, LegsProfile([leg.length_m for leg in path.legs], list(turns_s),
+                                           speed_mps, max_accel_mps2))
+        self._start_tangent, self._end_tangent = path.tangent_angles()
+
+    def _derivatives(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        prof = self.profile
+        s = prof.evaluate(t_s)
+        which = prof.leg_of(np.clip(t_s, 0.0, self.duration_s))
+        local = s[0] - prof.leg_offsets_m[which]
+        return _time_derivatives(self.path.evaluate_legs(local, which), s)
+
+    def _heading(self, t_s: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        prof = self.profile
+        phi = heading_from_derivatives(x, y)
+        rest = np.hypot(x[1], y[1]) <= _REST_SPEED_MPS
+        if not np.any(rest):
+            return phi
+        which = prof.leg_of(t_s)
+        start = prof.leg_starts_s[which]
+        dur = self.turns_s[which]
+        # at rest: turning before the leg, else at its start or at its end
+        middle = start + np.array([leg.duration_s for leg in prof.legs])[which] / 2
+        at_end = t_s > middle
+        tangent = np.where(at_end, self._end_tangent[which], self._start_tangent[which])
+        turning = (t_s < start) & (dur > 0)
+        safe = np.where(dur > 0, dur, 1.0)
+        sig = smoothstep((t_s - (start - dur)) / safe)
+        delta = self.turn_by[which]
+        turn = np.stack([wrap_angle(self.turn_from[which] + delta * sig[0])]
+                        + [delta * sig[k] / safe**k for k in (1, 2, 3)])
+        held = np.stack([tangent] + [np.zeros_like(tangent)] * 3)
+        phi = phi.copy()
+        for k in range(4):
+            phi[k] = np.where(rest, np.where(turning, turn[k], held[k]), phi[k])
+        return phi

@@ -16,7 +16,12 @@ from wmr_opt.config import key_fields
 from wmr_opt.errors import ConfigError
 from wmr_opt.model.params import PlantBatch, RobotParams, UncertaintyBox
 from wmr_opt.planning.geometry import load_map
-from wmr_opt.planning.pipeline import PlanResult, cruise_speed_within_bounds, plan_path
+from wmr_opt.planning.pipeline import (
+    PlanResult,
+    cruise_speed_within_bounds,
+    plan_path,
+    plan_stops,
+)
 from wmr_opt.planning.timing import (
     TIMING_METHODS,
     PlanTiming,
@@ -173,6 +178,9 @@ def plan_summary(result: PlanResult, sample_period_s: float,
     intervals [m]). ``smoothing_check`` has the verification's fields (containment,
     clearance, largest curvature, ``|d kappa / ds|`` and curvature jump, length) and
     ``bounds_exceeded`` names the map's bounds the smoothed path does not meet.
+    ``stops`` lists where the robot comes to rest and turns on the spot
+    (``arc_length_m`` [m], ``position_m`` ``[x, y]`` [m], ``turn_rad`` [rad],
+    counter-clockwise positive; empty when it does not stop).
     """
     graph = result.planner.graph
     check = result.smoothed.check
@@ -192,6 +200,7 @@ def plan_summary(result: PlanResult, sample_period_s: float,
         "max_curvature_rate_per_m2": check.max_curvature_rate_per_m2,
         "smoothing_check": check.as_dict(),
         "bounds_exceeded": bounds_exceeded(result),
+        "stops": [stop.as_dict() for stop in plan_stops(result)],
         "cruise_speed_mps": cruise_speed_within_bounds(result.smoothed, result.map,
                                                        result.map.speed_mps),
         "graph": {"vertices": graph.n_nodes, "edges": graph.n_edges,

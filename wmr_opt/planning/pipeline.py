@@ -30,7 +30,7 @@ from wmr_opt.planning.smoothing import SmoothedPath, smooth
 from wmr_opt.planning.smoothing.hold import hold_path, hold_trajectory
 from wmr_opt.planning.smoothing.stop_and_turn import StopAndTurnTrajectory
 from wmr_opt.planning.timing import timed_trajectory
-from wmr_opt.trajectory import ArcLengthPath, PathTrajectory
+from wmr_opt.trajectory import ArcLengthPath, JoinedPath, PathStop, PathTrajectory, StopsTrajectory
 
 logger = logging.getLogger(__name__)
 
@@ -146,17 +146,54 @@ def cruise_speed_within_bounds(smoothed: SmoothedPath, planning_map: PlanningMap
     return speed_mps * factor
 
 
+def turn_limits(planning_map: PlanningMap, speed_mps: float) -> tuple[float, float]:
+    """Peak yaw rate [rad/s] and yaw acceleration [rad/s^2] of a turn on the spot.
+
+    What a path within the map's bounds asks at ``speed_mps``: ``v kappa_max`` and
+    ``v^2 (dkappa/ds)_max``, so the wheels turn on the spot within what they do on the
+    tightest piece of a smooth path.
+    """
+    rate = planning_map.max_curvature_rate_per_m2
+    return (speed_mps * planning_map.max_curvature_per_m,
+            speed_mps**2 * rate if math.isfinite(rate) and rate > 0 else math.inf)
+
+
+def plan_stops(result: PlanResult) -> list[PathStop]:
+    """Where the planned reference stops and turns on the spot (empty when it does not).
+
+    A ``"stops"`` path's stops; a ``"polyline"`` path driven with stops turns at every
+    corner (and at the start, to leave along the first leg from a start heading).
+    """
+    trajectory = result.trajectory
+    if isinstance(trajectory, StopsTrajectory):
+        return list(trajectory.stops)
+    if isinstance(trajectory, StopAndTurnTrajectory):
+        offsets = trajectory.profile.leg_offsets_m
+        return [PathStop(float(offsets[j]), (float(trajectory.points[j][0]),
+                                          float(trajectory.points[j][1])),
+                         float(trajectory.turn_from[j]), float(trajectory.turn_by[j]))
+                for j in range(len(trajectory.turn_by)) if trajectory.turn_by[j] != 0.0]
+    return []
+
+
 def reference_of(smoothed: SmoothedPath, planning_map: PlanningMap, speed_mps: float,
                  max_accel_mps2: float) -> PathTrajectory:
     """The cruise-timed reference of a smoothed path.
 
-    A ``"polyline"`` fallback with corners (or a start heading to turn to) is driven
+    A ``"stops"`` path is driven leg by leg from rest to rest with turns on the spot at
+    its stops within :func:`turn_limits`
+    (:class:`~wmr_opt.trajectory.StopsTrajectory`). A ``"polyline"`` fallback with
+    corners (or a start heading to turn to) is driven
     leg by leg from rest to rest with turns on the spot at a peak yaw rate of
     ``speed_mps * max_curvature_per_m``
     (:class:`~wmr_opt.planning.smoothing.stop_and_turn.StopAndTurnTrajectory`); any
     other path is followed at the cruise speed with ramps, lowered where the path exceeds
     the map's curvature bounds (:func:`cruise_speed_within_bounds`).
     """
+    if smoothed.method == "stops":
+        assert isinstance(smoothed.path, JoinedPath)
+        return StopsTrajectory(smoothed.path, smoothed.stops, speed_mps, max_accel_mps2,
+                               *turn_limits(planning_map, speed_mps))
     if smoothed.method == "polyline" and (len(smoothed.polyline) > 2
                                           or planning_map.start_heading_rad is not None):
         return StopAndTurnTrajectory(smoothed.polyline, smoothed.path, speed_mps,
@@ -207,7 +244,7 @@ def trajectory_from_map(path: str | Path, speed_mps: float | None = None,
                             f"{err}") from err
     if result.smoothed.method == "hold":
         return result.trajectory
-    if timing is not None and result.smoothed.method != "polyline":
+    if timing is not None and result.smoothed.method not in ("polyline", "stops"):
         return timing(result.smoothed.path)
     if speed_mps is None and max_accel_mps2 is None:
         return result.trajectory

@@ -40,6 +40,7 @@ from wmr_opt.planning.smoothing.pieces import (
     pieces_path,
 )
 from wmr_opt.planning.smoothing.spline import clean_polyline, cubic_spline
+from wmr_opt.planning.smoothing.stops import split_at_stops
 from wmr_opt.planning.smoothing.tangent_circles import (
     replanned_lead_in_path,
     tangent_circle_path,
@@ -50,9 +51,16 @@ from wmr_opt.planning.smoothing.verify import (
     exceeds_curvature,
     leaves_free_space,
 )
-from wmr_opt.trajectory import ArcLengthPath
+from wmr_opt.trajectory import ArcLengthPath, JoinedPath, PathStop
 
 logger = logging.getLogger(__name__)
+
+#: The smoothed path is at most this many times the shortest polyline's length: the
+#: smoothing may give up at most 1 % of the shortest path's optimality (what the
+#: planner's tests and ``benchmarks/bench_planner.py`` hold it to). The chooser enforces
+#: it: a longer candidate is never returned; without one within every bound the robot
+#: stops and turns on the spot at the corners that need it (:mod:`.stops`).
+MAX_LENGTH_RATIO = 1.01
 
 #: Fillet and lead-in radii are designed this much above 1 / max curvature, for the
 #: curvature overshoot of the quintic fit where an arc meets a line.
@@ -95,25 +103,31 @@ class SmoothedPath:
 
     Attributes
     ----------
-    path : ArcLengthPath
-        The smooth path, parameterised by arc length.
+    path : ArcLengthPath or JoinedPath
+        The smooth path, parameterised by arc length (with stops: its smooth legs).
     method : str
         ``"cubic"`` (the paper's spline passed verification), ``"circles"`` (repaired
-        locally by :func:`~wmr_opt.planning.smoothing.tangent_circle_path`) or
-        ``"fillet"`` (repaired by re-planning with a margin).
+        locally by :func:`~wmr_opt.planning.smoothing.tangent_circle_path`),
+        ``"fillet"`` (repaired by re-planning with a margin), ``"stops"`` (smooth legs
+        and turns on the spot at the corners no leg within the bounds rounds,
+        :mod:`.stops`), ``"polyline"`` (:func:`polyline_fallback`) or ``"hold"``.
     check : PathCheck
         Its verification.
     margin_m : float
         Extra margin of the re-planned polyline (0 for ``"cubic"``) [m].
     polyline : numpy.ndarray
         The polyline that was smoothed, ``(k, 2)`` [m].
+    stops : tuple of PathStop
+        Where the robot stops and turns on the spot (method ``"stops"``; empty
+        otherwise).
     """
 
-    path: ArcLengthPath
+    path: ArcLengthPath | JoinedPath
     method: str
     check: PathCheck
     margin_m: float
     polyline: np.ndarray
+    stops: tuple[PathStop, ...] = ()
 
 
 def _aim_lead_in(poly: np.ndarray, heading: float, radius: float,
@@ -234,6 +248,11 @@ class _Candidates:
         """The best candidate so far (the first of equal ones); needs at least one."""
         return min(self.found, key=self.score)
 
+    def admissible(self) -> SmoothedPath | None:
+        """The shortest candidate within every bound (length included), if any."""
+        within = [c for c in self.found if not self.score(c)[0]]
+        return min(within, key=self.score) if within else None
+
 
 def _circle_repair(pts: np.ndarray, candidates: _Candidates, max_curvature_per_m: float,
                    start_heading_rad: float | None, replan: Replan | None = None
@@ -344,7 +363,7 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
            replan: Callable[[float, tuple[float, float]], np.ndarray | None] | None = None,
            start_heading_rad: float | None = None, max_curvature_per_m: float = 10.0,
            margins_m: tuple[float, ...] | None = None,
-           max_length_ratio: float = 1.01,
+           max_length_ratio: float = MAX_LENGTH_RATIO,
            max_curvature_rate_per_m2: float = DEFAULT_MAX_CURVATURE_RATE_PER_M2
            ) -> SmoothedPath:
     """Smooth a shortest polyline, verify it, and repair it until it is collision-free.
@@ -367,7 +386,8 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
         Margins to try, in order; by default derived from the sharpest corner so that
         fillets of radius ``1 / max_curvature_per_m`` fit, then larger and smaller ones.
     max_length_ratio : float
-        Target on the smoothed length relative to the given polyline.
+        Bound on the smoothed length relative to the given polyline
+        (:data:`MAX_LENGTH_RATIO`).
     max_curvature_rate_per_m2 : float
         Bound on ``|d kappa / ds|`` [1/m^2] of the repairs, whose lines join their arcs
         through clothoids (curvature-continuous). The paper's cubic spline is
@@ -380,10 +400,11 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
         The cubic spline or the tangent-circle repair if collision-free, within the
         curvature bound and within a tenth of the allowed excess length; else the
         shortest of the candidates tried until the first margin re-plan within all
-        bounds; otherwise the best collision-free candidate (within all bounds first,
-        then within the curvature bound, then the rate bound, then the shortest). When
-        no candidate is collision-free, the polyline itself (method ``"polyline"``,
-        see :func:`polyline_fallback`).
+        bounds. Without a candidate within every bound (collision-free, curvature,
+        rate and length), smooth legs joined by stops and turns on the spot at the
+        corners no leg within the bounds rounds (method ``"stops"``, see
+        :mod:`.stops`). When no candidate is collision-free, the polyline itself
+        (method ``"polyline"``, see :func:`polyline_fallback`).
 
     Raises
     ------
@@ -403,8 +424,12 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
 def _smooth(polyline: np.ndarray, free: FreeSpace, replan: Replan | None,
             start_heading_rad: float | None, max_curvature_per_m: float,
             margins_m: tuple[float, ...] | None, max_length_ratio: float,
-            max_curvature_rate_per_m2: float) -> SmoothedPath:
-    """The body of :func:`smooth` (same parameters and result)."""
+            max_curvature_rate_per_m2: float, stops: bool = True) -> SmoothedPath:
+    """The body of :func:`smooth` (same parameters and result).
+
+    With ``stops=False`` (a leg of :func:`_with_stops`) the best collision-free
+    candidate is returned when none is within every bound, as the caller checks.
+    """
     pts = clean_polyline(polyline)
     if len(pts) < 2:
         raise GeometryError("smoothing: the path has fewer than 2 distinct points")
@@ -444,11 +469,59 @@ def _smooth(polyline: np.ndarray, free: FreeSpace, replan: Replan | None,
                         "arc fillets", max_curvature_per_m)
             _margin_repair(candidates, replan, margins_m, start, min_radius,
                            start_heading_rad, math.inf)
+    chosen = candidates.admissible()
+    if chosen is not None:
+        return chosen
+    if candidates.found and stops:
+        logger.warning("smoothing: no smooth path within every bound (curvature %.3g 1/m, "
+                       "rate %.3g 1/m^2, length %.4g x the polyline's); stops and turns on "
+                       "the spot where needed", max_curvature_per_m,
+                       max_curvature_rate_per_m2, max_length_ratio)
+        return _with_stops(pts, free, start_heading_rad, max_curvature_per_m,
+                           max_length_ratio, max_curvature_rate_per_m2)
     if candidates.found:
         return candidates.best()
     logger.warning("smoothing: no collision-free smooth path; the polyline is driven with "
                    "stops and turns on the spot at its %d corner(s)", len(pts) - 2)
     return polyline_fallback(pts, free)
+
+
+def within_bounds(check: PathCheck, max_curvature_per_m: float, max_length_m: float,
+                  max_curvature_rate_per_m2: float) -> bool:
+    """The check is collision-free and within the curvature, rate and length bounds."""
+    return bool(check.collision_free and check.max_curvature_per_m <= max_curvature_per_m
+                and check.max_curvature_rate_per_m2 <= max_curvature_rate_per_m2
+                and check.length_m <= max_length_m)
+
+
+def _with_stops(pts: np.ndarray, free: FreeSpace, start_heading_rad: float | None,
+                max_curvature_per_m: float, max_length_ratio: float,
+                max_curvature_rate_per_m2: float) -> SmoothedPath:
+    """Smooth legs within every bound, stops at the corners between (:mod:`.stops`).
+
+    Each leg is smoothed by the spline and the tangent-circle repair (its ends are
+    corners on the obstacles, where a margin re-plan cannot start) and kept only
+    within every bound, its length within ``max_length_ratio`` of its own polyline's.
+    """
+
+    def leg(points: np.ndarray, heading: float | None
+            ) -> tuple[ArcLengthPath, PathCheck] | None:
+        out = _smooth(points, free, None, heading, max_curvature_per_m, None,
+                      max_length_ratio, max_curvature_rate_per_m2, stops=False)
+        length = float(np.sum(np.hypot(*np.diff(points, axis=0).T)))
+        if out.method == "polyline" and (len(points) > 2 or heading is not None):
+            return None  # corners (or a start heading) the polyline would stop for
+        if not within_bounds(out.check, max_curvature_per_m, max_length_ratio * length,
+                             max_curvature_rate_per_m2):
+            return None
+        return out.path, out.check
+
+    def straight(points: np.ndarray) -> tuple[ArcLengthPath, PathCheck]:
+        out = polyline_fallback(points, free)
+        return out.path, out.check
+
+    split = split_at_stops(pts, start_heading_rad, leg, straight)
+    return SmoothedPath(split.path, "stops", split.check, 0.0, pts, split.stops)
 
 
 def polyline_fallback(polyline: np.ndarray, free: FreeSpace) -> SmoothedPath:
