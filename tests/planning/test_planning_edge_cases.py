@@ -78,28 +78,37 @@ def test_smoothing_falls_back_to_the_polyline_when_nothing_smooth_is_free():
 
 
 def test_narrow_pre_grown_gap_is_reported_never_silent(tmp_path):
+    # no turn of radius 0.1 m fits the 0.05 m slot: the robot stops and turns on the
+    # spot at the wall ends, and the path keeps the map's bounds (it used to be a fillet
+    # bending at ~100 1/m, driven at a tenth of the cruise speed all the way)
     doc = _plan_json(tmp_path, SLIT)
     check = doc["smoothing_check"]
     assert set(check) == {"collision_free", "min_clearance_m", "max_curvature_per_m",
                           "max_curvature_rate_per_m2", "max_curvature_jump_per_m",
                           "length_m"}
-    assert check["collision_free"]
-    assert check["max_curvature_per_m"] > 10.0  # no turn of radius 0.1 m fits the slot
-    assert "max_curvature_per_m" in doc["bounds_exceeded"]
+    assert doc["smoothing"] == "stops" and check["collision_free"]
+    assert check["max_curvature_per_m"] <= 10.0
+    assert check["max_curvature_rate_per_m2"] <= 100.0
+    assert doc["bounds_exceeded"] == []
     assert doc["max_curvature_per_m"] == check["max_curvature_per_m"]
     assert doc["max_curvature_rate_per_m2"] == check["max_curvature_rate_per_m2"]
-    # ... and slowed so that its yaw rate and yaw acceleration stay within what a path
-    # inside the bounds asks at the map's cruise speed (0.1 m/s unless the map says)
-    v, kappa = np.array(doc["samples"]["speed_mps"]), np.array(doc["samples"]["curvature_per_m"])
-    cruise = doc["cruise_speed_mps"]
-    assert cruise <= 0.1 * min(10.0 / check["max_curvature_per_m"],
-                               math.sqrt(100.0 / check["max_curvature_rate_per_m2"])) + 1e-12
-    # (5 %: the path's parameter departs from true arc length in these 0.01 m turns)
-    assert np.max(v) <= 1.05 * cruise and np.max(v * np.abs(kappa)) <= 1.05 * 0.1 * 10.0
+    # the stops are listed: at the polyline's corners round the wall ends, in order
+    stops = doc["stops"]
+    corners = [tuple(p) for p in doc["path"][1:-1]]
+    assert stops and all(tuple(s["position_m"]) in corners for s in stops)
+    assert set(stops[0]) == {"arc_length_m", "position_m", "turn_rad"}
+    arcs = [s["arc_length_m"] for s in stops]
+    assert arcs == sorted(arcs) and 0.0 < arcs[0] and arcs[-1] < check["length_m"]
+    assert all(0.0 < abs(s["turn_rad"]) <= math.pi for s in stops)
+    # at the map's cruise speed between the stops, not slowed all the way
+    v = np.array(doc["samples"]["speed_mps"])
+    assert doc["cruise_speed_mps"] == 0.1 and np.max(v) == pytest.approx(0.1, rel=1e-9)
+    yaw_rate = np.abs(np.diff(np.unwrap(doc["samples"]["heading_rad"]))) / 0.05
+    assert np.max(yaw_rate) <= 0.1 * 10.0 * 1.001  # the turns: at most v kappa_max
     path = tmp_path / "map.toml"
     res = CliRunner().invoke(cli, ["plan", str(path)])
-    assert res.exit_code == 0 and "warning: the smoothed path exceeds max_curvature_per_m" \
-        in res.output
+    assert res.exit_code == 0 and "smoothed (stops)" in res.output
+    assert "warning: the smoothed path exceeds" not in res.output
 
 
 def test_polyline_fallback_is_driven_with_stops_and_turns_on_the_spot():

@@ -481,8 +481,10 @@ def _smooth(polyline: np.ndarray, free: FreeSpace, replan: Replan | None,
                            max_length_ratio, max_curvature_rate_per_m2)
     if candidates.found:
         return candidates.best()
-    logger.warning("smoothing: no collision-free smooth path; the polyline is driven with "
-                   "stops and turns on the spot at its %d corner(s)", len(pts) - 2)
+    # a leg of the stops' split (stops=False) is only a trial: its caller decides
+    logger.log(logging.WARNING if stops else logging.DEBUG,
+               "smoothing: no collision-free smooth path; the polyline is driven with "
+               "stops and turns on the spot at its %d corner(s)", len(pts) - 2)
     return polyline_fallback(pts, free)
 
 

@@ -4,11 +4,11 @@ When no curvature-continuous path within the bounds exists for the whole polylin
 channel a few centimetres wide leaves no room for a turn of radius ``1 / kappa_max``),
 a differential-drive robot can still follow it: it comes to rest at a corner, turns on
 the spot and drives on. :func:`split_at_stops` finds the corners that need it: from
-the start (or the last stop) the run of corners smoothed as one leg is extended, corner
-by corner, while the leg's smoothing is within every bound (collision-free, curvature,
-``|d kappa / ds|`` and length); where it no longer is, the robot stops at the last
-corner of the run that was. A leg of one polyline segment is the segment itself
-(always within the bounds), so the split always exists; with every corner a stop it is
+the start (or the last stop) the longest leg whose smoothing is within every bound
+(collision-free, curvature, ``|d kappa / ds|`` and length) is taken, the leg to the goal
+first, then each shorter by one corner; the robot stops where it ends. A leg of one
+polyline segment is the segment itself (always within the bounds), so the split
+always exists; with every corner a stop it is
 the polyline driven with stops (:mod:`.stop_and_turn`). A start heading the first leg
 cannot honour is a turn on the spot at the start.
 
@@ -32,6 +32,11 @@ logger = logging.getLogger(__name__)
 
 #: A turn at a join smaller than this is no stop (the legs join tangentially) [rad].
 MIN_TURN_RAD = 1e-9
+
+#: Legs smoothed per corner of the polyline at most, over the whole split: the longest
+#: leg from each stop is tried first, so a split with few stops takes few trials; the
+#: cap bounds the work (a leg costs one smoothing query) when many corners need stops.
+TRIALS_PER_CORNER = 3
 
 #: ``leg(points, start_heading_rad)``: the leg through ``points`` (``(k, 2)`` [m]) and
 #: its check when within every bound, else ``None``.
@@ -73,7 +78,7 @@ def combined_check(checks: list[PathCheck]) -> PathCheck:
 
 def split_at_stops(pts: np.ndarray, start_heading_rad: float | None, leg: LegSmoother,
                    straight: Callable[[np.ndarray], tuple[ArcLengthPath, PathCheck]],
-                   whole_failed: bool = True) -> StopsSplit:
+                   whole_failed: bool = True, max_trials: int | None = None) -> StopsSplit:
     """Split ``pts`` into legs within the bounds, stopping at the fewest corners found.
 
     Parameters
@@ -91,6 +96,10 @@ def split_at_stops(pts: np.ndarray, start_heading_rad: float | None, leg: LegSmo
     whole_failed : bool
         The whole polyline (with the start heading) is known to have no leg within the
         bounds: it is not tried again.
+    max_trials : int, optional
+        Most legs smoothed in all (:data:`TRIALS_PER_CORNER` per corner by default);
+        once spent, the remaining corners are stops (single segments, always within
+        the bounds).
 
     Returns
     -------
@@ -101,22 +110,34 @@ def split_at_stops(pts: np.ndarray, start_heading_rad: float | None, leg: LegSmo
     ends: list[int] = []
     heading = start_heading_rad
     start_turn = False
+    trials = max_trials if max_trials is not None else TRIALS_PER_CORNER * max(n - 2, 1)
     i = 0
+    if heading is not None and whole_failed and n > 2:
+        # the heading costs the whole path its bounds: a turn on the spot at the start
+        # and the whole polyline as one leg, if that is within them, is one stop
+        trials -= 1
+        got = leg(pts, None)
+        if got is not None:
+            legs.append(got)
+            ends.append(n - 1)
+            i, heading, start_turn = n - 1, None, True
     while i < n - 1:
         found: tuple[int, tuple[ArcLengthPath, PathCheck]] | None = None
-        if heading is None:
-            found = (i + 1, straight(pts[i:i + 2]))
-        for j in range(i + 1 if heading is not None else i + 2, n):
+        # the longest leg first: a stop ends a leg only where no longer one fits
+        for j in range(n - 1, i if heading is not None else i + 1, -1):
             if whole_failed and i == 0 and j == n - 1 and heading == start_heading_rad:
+                continue
+            if trials <= 0:
                 break
+            trials -= 1
             got = leg(pts[i:j + 1], heading)
-            if got is None:
+            if got is not None:
+                found = (j, got)
                 break
-            found = (j, got)
-        if found is None:  # the first leg cannot leave along the start heading
-            heading, start_turn = None, True
+        if found is None and heading is not None:
+            heading, start_turn = None, True  # a turn on the spot at the start first
             continue
-        j, got = found
+        j, got = found if found is not None else (i + 1, straight(pts[i:i + 2]))
         legs.append(got)
         ends.append(j)
         i, heading = j, None

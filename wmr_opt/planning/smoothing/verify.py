@@ -211,8 +211,16 @@ def exceeds_curvature(path: ArcLengthPath, bound_per_m: float, spacing_m: float 
 
 def _containment_samples(path: ArcLengthPath, free: FreeSpace, check_spacing_m: float
                          ) -> tuple[np.ndarray, bool]:
-    """The path's containment samples [m] and whether the free space covers their polyline."""
-    pts = _derivatives(path, _stations(path.length_m, check_spacing_m), (0,))[0]
+    """The path's containment samples [m] and whether the free space covers their polyline.
+
+    A :class:`~wmr_opt.trajectory.JoinedPath` is also sampled at its joins (a stop
+    at an obstacle's corner: a chord across the join would cut the corner).
+    """
+    stations = _stations(path.length_m, check_spacing_m)
+    joins = getattr(path, "offsets_m", None)
+    if joins is not None:
+        stations = np.union1d(stations, joins)
+    pts = _derivatives(path, stations, (0,))[0]
     region = free.region  # computed and prepared once per free space
     shapely.prepare(region)
     line = LineString(pts) if path.length_m > 0 else shapely.points(pts[0])
