@@ -46,12 +46,17 @@ def test_repaired_path_is_free_bounded_short_and_honours_heading(heading_deg):
 
 def test_start_heading_facing_a_wall_corner_turns_the_long_way_round():
     # Facing the wall corner 0.18 m away: no fillet lead-in of radius 0.1 m fits; the
-    # tangent-circle repair turns the long way round, within the curvature and rate
-    # bounds, curvature-continuous.
+    # tangent-circle repair's turn the long way round is more than 1 % longer than the
+    # shortest path (the length bound the chooser enforces, issue 22), so the robot
+    # turns on the spot at the start instead and follows the smooth path from there,
+    # within the curvature and rate bounds, curvature-continuous.
     result = plan_path(map_from_dict({**TWO_WALLS, "start_heading_deg": -135.0}))
     check = check_path(result.smoothed.path, result.free, check_spacing_m=0.001)
     assert check.collision_free
-    assert result.smoothed.method == "circles"
+    assert result.smoothed.method == "stops"
+    (stop,) = result.smoothed.stops
+    assert stop.arc_length_m == 0.0 and stop.heading_rad == math.radians(-135.0)
+    assert check.length_m <= 1.01 * result.shortest.length_m
     assert check.max_curvature_per_m <= 10.0
     assert check.max_curvature_rate_per_m2 <= 100.0
     ref = result.trajectory.evaluate(np.array([0.0]))
