@@ -51,15 +51,17 @@ from wmr_opt.planning.smoothing.verify import (
     exceeds_curvature,
     leaves_free_space,
 )
-from wmr_opt.trajectory import ArcLengthPath, JoinedPath, PathStop
+from wmr_opt.trajectory import ArcLengthPath, JoinedPath, PathStop, wrap_angle
 
 logger = logging.getLogger(__name__)
 
 #: The smoothed path is at most this many times the shortest polyline's length: the
 #: smoothing may give up at most 1 % of the shortest path's optimality (what the
 #: planner's tests and ``benchmarks/bench_planner.py`` hold it to). The chooser enforces
-#: it: a longer candidate is never returned; without one within every bound the robot
-#: stops and turns on the spot at the corners that need it (:mod:`.stops`).
+#: it: a longer candidate is never returned (with a start heading, none longer than
+#: this plus the lead-in turn's length, :func:`lead_in_allowance_m`); without one
+#: within every bound the robot stops and turns on the spot at the corners that need
+#: it (:mod:`.stops`).
 MAX_LENGTH_RATIO = 1.01
 
 #: Fillet and lead-in radii are designed this much above 1 / max curvature, for the
@@ -470,6 +472,9 @@ def _smooth(polyline: np.ndarray, free: FreeSpace, replan: Replan | None,
             _margin_repair(candidates, replan, margins_m, start, min_radius,
                            start_heading_rad, math.inf)
     chosen = candidates.admissible()
+    if chosen is None and start_heading_rad is not None:
+        chosen = _within_lead_in_allowance(candidates, pts, start_heading_rad,
+                                           max_curvature_per_m)
     if chosen is not None:
         return chosen
     if candidates.found and stops:
@@ -486,6 +491,36 @@ def _smooth(polyline: np.ndarray, free: FreeSpace, replan: Replan | None,
                "smoothing: no collision-free smooth path; the polyline is driven with "
                "stops and turns on the spot at its %d corner(s)", len(pts) - 2)
     return polyline_fallback(pts, free)
+
+
+def lead_in_allowance_m(pts: np.ndarray, start_heading_rad: float,
+                        max_curvature_per_m: float) -> float:
+    """Length a start heading may add beyond the length bound [m]: ``|turn| / kappa_max``.
+
+    The path must first turn from the start heading to the first leg; on a circle of
+    radius ``1 / kappa_max`` that turn is ``|turn| / kappa_max`` long, about what it
+    adds to the polyline's length at most (less where the turn cuts the corner).
+    """
+    leg = pts[1] - pts[0]
+    turn = float(wrap_angle(math.atan2(leg[1], leg[0]) - start_heading_rad))
+    return abs(turn) / max_curvature_per_m
+
+
+def _within_lead_in_allowance(candidates: _Candidates, pts: np.ndarray,
+                              start_heading_rad: float, max_curvature_per_m: float
+                              ) -> SmoothedPath | None:
+    """The shortest candidate within the bounds with the start heading's allowance.
+
+    Without a candidate within every bound, one within the curvature and rate bounds
+    and within the length bound plus :func:`lead_in_allowance_m` (the lead-in turn's
+    length) is taken before stopping to turn on the spot at the start.
+    """
+    bound = candidates.max_length_m + lead_in_allowance_m(pts, start_heading_rad,
+                                                          max_curvature_per_m)
+    within = [c for c in candidates.found
+              if within_bounds(c.check, candidates.max_curvature_per_m, bound,
+                               candidates.max_curvature_rate_per_m2)]
+    return min(within, key=candidates.score) if within else None
 
 
 def within_bounds(check: PathCheck, max_curvature_per_m: float, max_length_m: float,
