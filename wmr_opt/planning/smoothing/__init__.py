@@ -46,6 +46,13 @@ chord between samples departs from the curve by at most ``kappa h^2 / 8`` (5e-6 
 2 mm and 10 1/m). It also reports ``|d kappa / ds|`` and the largest jump of the
 curvature between samples every ``check_spacing_m / 4``.
 
+The chooser returns no candidate over a bound: collision-free, the curvature and rate
+bounds, and at most :data:`~.smooth.MAX_LENGTH_RATIO` (1.01) times the polyline's length
+(with a start heading, plus the lead-in turn's length). Without one, the robot stops and
+turns on the spot only at the corners no leg within the bounds rounds, the legs between
+being smooth (``"stops"``, :mod:`.stops`; timed by
+:class:`~wmr_opt.trajectory.StopsTrajectory`, rest, turn, rest).
+
 When no smooth candidate is collision-free, the shortest polyline itself is the result
 (``"polyline"``): a straight one as it is, one with corners driven with stops and turns
 on the spot (:mod:`.stop_and_turn`). A query whose start is its goal is a path of
@@ -77,8 +84,8 @@ Modules: :mod:`.verify` (the verification), :mod:`.clearance` (its clearance),
 clothoids, sampled into the quintic path), :mod:`.fillet`, :mod:`.tangent_circles` (the
 two repairs), :mod:`.corners`, :mod:`.chain_length` and :mod:`.chain_batch` (the
 circles' turns and lengths), :mod:`.budget` (the optimiser's work cap), :mod:`.smooth`
-(the driver), :mod:`.hold` and :mod:`.stop_and_turn` (the zero-length and polyline
-references).
+(the driver), :mod:`.stops` (stops where needed), :mod:`.hold` and
+:mod:`.stop_and_turn` (the zero-length and polyline references).
 """
 
 from wmr_opt.planning.smoothing.fillet import fillet_path
