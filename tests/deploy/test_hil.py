@@ -73,10 +73,13 @@ def test_hil_against_pure_simulation(tmp_path):
     hil = json.loads(done.stdout)
     sim = json.loads(CliRunner().invoke(cli, ["simulate", str(path), "--json",
                                               "--backend", "numpy"]).stdout)
-    assert set(hil) == set(sim) | {"link"}
+    assert set(hil) == set(sim) | {"link", "passed", "failure", "failure_message",
+                                   "stopped_at_s"}
+    assert hil["passed"] is True and hil["failure"] is hil["stopped_at_s"] is None
     assert set(hil["metrics"]) == set(sim["metrics"])
     assert set(hil["link"]) == {"rtt_p50_ms", "rtt_p99_ms", "bad_frames", "lost_frames",
-                                "watchdog_trips"}
+                                "watchdog_trips", "torque_commands", "max_lost"}
+    assert hil["link"]["torque_commands"] == 200 and hil["link"]["max_lost"] == 0
     assert hil["link"]["watchdog_trips"] == 0 and hil["link"]["bad_frames"] == 0
     h, s = hil["metrics"], sim["metrics"]
     assert h["diverged"] == s["diverged"] == [False]

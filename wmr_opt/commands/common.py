@@ -180,7 +180,7 @@ def read_table(path: Path, columns: str, what: str, finite: bool = True) -> np.n
 
 
 def tuned_scenario(scenario: Any, controller_file: Path | None, unverified: bool,
-                   other_box: bool) -> tuple[Any, str | None]:
+                   other_loop: bool, hil: bool = False) -> tuple[Any, str | None]:
     """The scenario with a tuned controller, and the warning every output must carry.
 
     Parameters
@@ -189,8 +189,11 @@ def tuned_scenario(scenario: Any, controller_file: Path | None, unverified: bool
         The scenario.
     controller_file : Path or None
         A tuned config (``tuned.toml``); None leaves the scenario as it is.
-    unverified, other_box : bool
-        Accept an unverified config / one verified under another uncertainty box.
+    unverified, other_loop : bool
+        Accept an unverified config / one verified in another loop or under another
+        uncertainty box (``--other-loop``, alias ``--other-box``).
+    hil : bool
+        The run is ``deploy hil``'s: its loop is the encoders', not the scenario's camera.
 
     Returns
     -------
@@ -204,11 +207,12 @@ def tuned_scenario(scenario: Any, controller_file: Path | None, unverified: bool
     from wmr_opt.sim.scenario import with_tuned_controller
 
     scenario = with_tuned_controller(scenario, controller_file, allow_unverified=unverified,
-                                     allow_other_box=other_box)
-    if not (unverified or other_box):
+                                     allow_other_box=other_loop,
+                                     loop="encoders" if hil else "scenario")
+    if not (unverified or other_loop):
         return scenario, None
     flags = " and ".join(w for w, on in (("--unverified", unverified),
-                                         ("--other-box", other_box)) if on)
+                                         ("--other-loop", other_loop)) if on)
     warning = f"controller {controller_file} used with {flags}"
     click.echo(f"warning: {warning}", err=True)
     return scenario, warning

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import click
@@ -18,15 +19,21 @@ def deploy_group() -> None:
 @deploy_group.command("emulate")
 @click.option("--scenario", "scenario_file", type=click.Path(dir_okay=False, path_type=Path),
               default=None, help="Scenario whose robot, initial state and disturbance the "
-                                 "emulated board drives (default: the paper robot at rest).")
+                                 "emulated board drives, and whose gains it serves (default: "
+                                 "the paper robot at rest, gain hash 0).")
+@click.option("--controller", "controller_file",
+              type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="A tuned controller config (tuned.toml): the board serves its gain set "
+                   "and gain hash, as one flashed with its 'deploy export' header would.")
 @click.option("--baud", type=int, default=115200, show_default=True,
               help="Baud rate whose wire time the emulator paces replies at.")
-def emulate_command(scenario_file: Path | None, baud: int) -> None:
+def emulate_command(scenario_file: Path | None, controller_file: Path | None,
+                    baud: int) -> None:
     """Run the firmware's C code on a pseudo-terminal; print its device path, serve until ^C."""
     from wmr_opt.deploy.emulator import serve
 
     with cli_errors():
-        serve(scenario_file, baud)
+        serve(scenario_file, baud, controller_path=controller_file)
 
 
 @deploy_group.command("ping")
@@ -56,6 +63,10 @@ def ping_command(port: str, baud: int, as_json: bool) -> None:
                f"rtt {summary['rtt_p50_ms']:.2f} ms")
 
 
+#: Exit status of ``deploy hil`` for each way a run fails (see ``deploy hil --help``).
+HIL_EXIT_CODES = {"diverged": 5, "watchdog_tripped": 6, "lost_replies": 7}
+
+
 @deploy_group.command("hil")
 @click.argument("scenario_file", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--port", default=None, help="Serial device of the board (or an emulator); "
@@ -63,53 +74,95 @@ def ping_command(port: str, baud: int, as_json: bool) -> None:
 @click.option("--baud", type=int, default=115200, show_default=True, help="Baud rate.")
 @click.option("--controller", "controller_file", type=click.Path(dir_okay=False, path_type=Path),
               default=None, help="A tuned controller config whose gains replace the "
-                                 "scenario's (the board must report its gain hash).")
+                                 "scenario's (the board must report its gain hash: "
+                                 "'deploy emulate --controller' or a board flashed with its "
+                                 "'deploy export' header). Its control period must be one "
+                                 "the link carries (>= 4.9 ms at 115200 baud).")
 @click.option("--unverified", is_flag=True,
               help="Accept a tuned config whose verification did not pass (said in the "
                    "output).")
-@click.option("--other-box", is_flag=True,
-              help="Accept a tuned config verified under another uncertainty box, or in "
-                   "another loop (ideal / camera), than the scenario's.")
+@click.option("--other-loop", "--other-box", "other_loop", is_flag=True,
+              help="Accept a tuned config verified in another loop (ideal / camera, or "
+                   "other [measurement] or [estimator] values) or under another "
+                   "uncertainty box than this run's. HIL runs the encoder loop, so a config "
+                   "verified in the camera loop needs it. --other-box is the old name.")
 @click.option("--lockstep", is_flag=True,
               help="Emulator only: simulated time, the board's clock advancing one control "
                    "period per torque command (reproducible on a loaded machine; the wire's "
                    "timing is not modelled).")
+@click.option("--max-lost", "max_lost", default=None, metavar="N|P%",
+              help="Lost STATUS replies the run may have: a count, or a percentage of its "
+                   "torque commands; one more stops it and fails it. [default: 0 with "
+                   "--lockstep, 1% in real time]")
 @click.option("--json", "as_json", is_flag=True,
-              help="Print the object of 'simulate --json' plus 'link'.")
+              help="Print the object of 'simulate --json' plus 'link', 'passed', 'failure', "
+                   "'failure_message' and 'stopped_at_s'.")
 def hil_command(scenario_file: Path, port: str | None, baud: int, controller_file: Path | None,
-                unverified: bool, other_box: bool, lockstep: bool, as_json: bool) -> None:
+                unverified: bool, other_loop: bool, lockstep: bool, max_lost: str | None,
+                as_json: bool) -> None:
     """Hardware in the loop: the law on the PC, torques over the link, encoders back.
 
     Runs in real time at the scenario's control period for the scenario's duration (or, with
-    --lockstep, in the emulator's simulated time).
-    """
+    --lockstep, in the emulator's simulated time). The run fails, stops, and says at which
+    time and why, when the board's watchdog trips, the run diverges, or more replies are
+    lost than --max-lost allows; the metrics printed then cover only the part that ran.
+
+    \b
+    Exit status:
+      0  the run went to its end
+      2  invalid input, or the board refused (gain hash, period, port)
+      5  the run diverged
+      6  the board's watchdog tripped
+      7  more replies were lost than --max-lost allows
+    """  # noqa: D301 - \b keeps click from rewrapping the table
     import types
 
     from wmr_opt.commands.simulate import metrics_payload
-    from wmr_opt.deploy.hil import run_hil
+    from wmr_opt.deploy.hil import LossLimit, run_hil
     from wmr_opt.sim.metrics import METRIC_NAMES
     from wmr_opt.sim.scenario import load_scenario
 
     with cli_errors(as_json):
+        limit = LossLimit.parse(max_lost) if max_lost is not None else None
         scenario = load_scenario(scenario_file)
-        scenario, warning = tuned_scenario(scenario, controller_file, unverified, other_box)
+        scenario, warning = tuned_scenario(scenario, controller_file, unverified, other_loop,
+                                           hil=True)
         result = run_hil(scenario, port, baud, scenario_path=str(scenario_file),
-                         lockstep=lockstep)
+                         lockstep=lockstep, max_lost=limit,
+                         controller_path=None if controller_file is None
+                         else str(controller_file))
     shim = types.SimpleNamespace(n_samples=1, elapsed_s=result.elapsed_s, backend="hil",
                                  metrics=result.metrics)
     payload = metrics_payload(shim, scenario)
     payload["link"] = result.link
+    payload.update(passed=result.passed, failure=result.failure,
+                   failure_message=result.failure_message, stopped_at_s=result.stopped_at_s)
     if warning is not None:
         payload["warning"] = warning
+    code = HIL_EXIT_CODES[result.failure] if result.failure else 0
     if as_json:
         click.echo(json.dumps(payload))
+        if code:
+            sys.exit(code)
         return
+    if result.passed:
+        click.echo(f"deploy hil: passed ({result.duration_s:g} s, "
+                   f"{result.link['torque_commands']} torque commands, "
+                   f"{result.link['lost_frames']} replies lost)")
+    else:
+        click.echo(f"deploy hil: FAILED: {result.failure_message}")
+        click.echo(f"metrics of the {result.stopped_at_s:g} s that ran (a stopped run: not a "
+                   f"result):")
     for name in METRIC_NAMES:
         click.echo(f"{name:<28} {float(result.metrics[name][0]):.6g}")
     click.echo("link: " + ", ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}"
                                     for k, v in result.link.items()))
     if warning is not None:
         click.echo(f"warning: {warning}")
+    if not result.passed:
+        click.echo(f"deploy hil: FAILED (exit status {code}): {result.failure_message}",
+                   err=True)
+        sys.exit(code)
 
 
 def _read_tuned(path: Path) -> tuple:

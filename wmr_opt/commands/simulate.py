@@ -76,9 +76,10 @@ def _summary(result, console: Console, scenario=None) -> None:  # noqa: ANN001
 @click.option("--unverified", is_flag=True,
               help="Accept a tuned config whose verification did not pass (said in every "
                    "output).")
-@click.option("--other-box", is_flag=True,
-              help="Accept a tuned config verified under another uncertainty box, or in "
-                   "another loop (ideal / camera), than the scenario's.")
+@click.option("--other-loop", "--other-box", "other_box", is_flag=True,
+              help="Accept a tuned config verified in another loop (ideal / camera, or "
+                   "other [measurement] or [estimator] values) or under another "
+                   "uncertainty box than the scenario's. --other-box is the old name.")
 @click.option("--backend", type=click.Choice(["auto", "c", "numpy"]), default="auto",
               show_default=True, help="Compiled C kernel or the pure NumPy path.")
 def simulate_command(scenario_file: Path, as_json: bool, plot_dir: Path | None, svg: bool,

@@ -155,3 +155,102 @@ def load_tuned(path: str | Path, *, allow_unverified: bool = False) -> TunedConf
         raise ConfigError(f"{path}: unverified tuned config ({'; '.join(reasons)}); pass "
                           "--unverified to use it anyway")
     return tuned
+
+
+#: Keys of a loop's tables that decide it first, named first when loops differ.
+_LOOP_KEY_ORDER = ("measurement.camera_rate_hz", "estimator.kind")
+
+
+def toml_value(value: Any) -> str:
+    """A value as a TOML file writes it (``30``, ``"ekf"``, ``true``, ``[0.5, 0.5]``)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    return str(value)
+
+
+def table_differences(verified: dict[str, Any], run: dict[str, Any], prefix: str = ""
+                      ) -> list[tuple[str, Any, Any]]:
+    """Keys whose values differ between two (nested) tables, with dotted names.
+
+    Parameters
+    ----------
+    verified, run : dict
+        The tables the verification holds and the run's (a key missing on one side is
+        ``None`` there).
+    prefix : str
+        Dotted name of the tables (e.g. ``"uncertainty"``).
+
+    Returns
+    -------
+    list of tuple
+        ``(dotted key, verified value, run value)``, in the tables' key order.
+    """
+    out: list[tuple[str, Any, Any]] = []
+    for key in list(verified) + [k for k in run if k not in verified]:
+        name = f"{prefix}.{key}" if prefix else str(key)
+        a, b = verified.get(key), run.get(key)
+        if isinstance(a, dict) and isinstance(b, dict):
+            out.extend(table_differences(a, b, name))
+        elif a != b:
+            out.append((name, a, b))
+    return out
+
+
+def loop_differences(verified: dict[str, Any], run_tables: dict[str, Any] | None
+                     ) -> list[tuple[str, Any, Any]]:
+    """The keys of ``[measurement]`` and ``[estimator]`` on which two loops differ.
+
+    Parameters
+    ----------
+    verified : dict
+        The verification's loop (``verified_under.measurement``: ``model`` and, for the
+        camera loop, ``tables``).
+    run_tables : dict or None
+        The run's ``{"measurement": {...}, "estimator": {...}}``; None for a loop without
+        a camera whose other keys do not apply (HIL's encoder loop).
+
+    Returns
+    -------
+    list of tuple
+        ``(dotted key, verified value, run value)``, the deciding keys
+        (``measurement.camera_rate_hz``, ``estimator.kind``) first.
+    """
+    tables = verified.get("tables") or {}
+    if run_tables is None or not tables:
+        rate = (tables.get("measurement") or {}).get("camera_rate_hz",
+                                                     verified.get("camera_rate_hz", 0.0))
+        run_rate = ((run_tables or {}).get("measurement") or {}).get("camera_rate_hz", 0.0)
+        return [("measurement.camera_rate_hz", rate, run_rate)] if rate != run_rate else []
+    diffs = table_differences(dict(tables), dict(run_tables))
+    rank = {name: i for i, name in enumerate(_LOOP_KEY_ORDER)}
+    return sorted(diffs, key=lambda d: rank.get(d[0], len(rank)))
+
+
+def describe_differences(diffs: list[tuple[str, Any, Any]], run_name: str = "the scenario",
+                         named: int = 2) -> str:
+    """The first ``named`` differences with both values, and how many more there are.
+
+    Returns
+    -------
+    str
+        e.g. ``measurement.camera_rate_hz = 30 in the verification, 0 in the scenario;
+        estimator.kind = "ekf" in the verification, "ideal" in the scenario (and 5 more:
+        measurement.latency_s, ...)``.
+    """
+    def value(v: Any) -> str:
+        return "unset" if v is None else toml_value(v)
+
+    parts = [f"{name} = {value(a)} in the verification, {value(b)} in {run_name}"
+             for name, a, b in diffs[:named]]
+    text = "; ".join(parts)
+    rest = [name for name, _, _ in diffs[named:]]
+    if rest:
+        text += f" (and {len(rest)} more: {', '.join(rest)})"
+    return text
+

@@ -137,6 +137,7 @@ class Emulator:
             baud = 0  # simulated time: the wire's timing is not modelled
         self.baud = baud
         self.firmware = HostFirmware(EMULATOR_BUILD_ID, gain_hash, clock_ms=0)
+        self.firmware_gain_hash = gain_hash
         self.master, self.slave = os.openpty()
         tty.setraw(self.slave, termios.TCSANOW)
         os.set_blocking(self.master, False)
@@ -262,14 +263,32 @@ def gain_set_hash(parameters: object) -> int:
     return zlib.crc32(np.asarray(parameters, dtype="<f8").tobytes()) & 0xFFFFFFFF
 
 
+def tuned_gain_hash(controller_path: str | Path) -> int:
+    """The gain-set hash of a tuned config (what its ``deploy export`` header holds).
+
+    Raises
+    ------
+    ConfigError
+        When the file is not a tuned config or its content hash does not match.
+    """
+    from wmr_opt.control.tuned import load_tuned
+
+    tuned = load_tuned(controller_path, allow_unverified=True)
+    return gain_set_hash(tuned.controller.parameter_vector(tuned.nominal, tuned.uncertainty))
+
+
 def build_emulator(scenario_path: str | Path | None = None, baud: int = DEFAULT_BAUD,
-                   gain_hash: int | None = None, lockstep_ms: int = 0) -> Emulator:
+                   gain_hash: int | None = None, lockstep_ms: int = 0,
+                   controller_path: str | Path | None = None) -> Emulator:
     """An emulator for a scenario's robot (initial state, constant disturbance, gains).
 
     Without a scenario the default :class:`RobotParams` start at rest at the origin and the
-    gain hash is 0. ``gain_hash`` overrides the hash of the scenario's gains (for a tuned
-    controller flashed in place of the scenario's).
+    gain hash is 0. ``controller_path`` (a tuned config) makes the board serve that
+    config's gain hash, as a board flashed with its header does; ``gain_hash`` overrides
+    both.
     """
+    if gain_hash is None and controller_path is not None:
+        gain_hash = tuned_gain_hash(controller_path)
     if scenario_path is None:
         return Emulator(EncoderPlant(RobotParams()), baud, gain_hash or 0, lockstep_ms)
     from wmr_opt.sim.scenario import load_scenario
@@ -282,9 +301,16 @@ def build_emulator(scenario_path: str | Path | None = None, baud: int = DEFAULT_
 
 
 def serve(scenario_path: str | Path | None = None, baud: int = DEFAULT_BAUD,
-          gain_hash: int | None = None, lockstep_ms: int = 0) -> None:
+          gain_hash: int | None = None, lockstep_ms: int = 0,
+          controller_path: str | Path | None = None) -> None:
     """Start an emulator, print its device path on the first line, run until interrupted."""
-    emulator = build_emulator(scenario_path, baud, gain_hash, lockstep_ms)
+    emulator = build_emulator(scenario_path, baud, gain_hash, lockstep_ms, controller_path)
+    source = ("the controller's" if controller_path is not None and gain_hash is None else
+              "the scenario's" if scenario_path is not None and gain_hash is None else
+              "as given" if gain_hash is not None else
+              "no gain set: start it with --scenario or --controller to serve one")
+    print(f"emulated board serves gain hash 0x{emulator.firmware_gain_hash:08X} ({source})",
+          file=sys.stderr, flush=True)
 
     def stop(signum: int, frame: object) -> None:
         emulator.running = False
@@ -301,8 +327,11 @@ def serve(scenario_path: str | Path | None = None, baud: int = DEFAULT_BAUD,
 @contextlib.contextmanager
 def emulator_process(scenario_path: str | Path | None = None, baud: int = DEFAULT_BAUD,
                      timeout_s: float = 30.0, gain_hash: int | None = None,
-                     lockstep_ms: int = 0) -> Iterator[str]:
+                     lockstep_ms: int = 0, controller_path: str | Path | None = None
+                     ) -> Iterator[str]:
     """Run an emulator in a child process; yields its device path, always stops it.
+
+    The arguments are those of :func:`build_emulator`.
 
     Raises
     ------
@@ -316,6 +345,8 @@ def emulator_process(scenario_path: str | Path | None = None, baud: int = DEFAUL
         cmd += ["--gain-hash", str(gain_hash)]
     if lockstep_ms:
         cmd += ["--lockstep-ms", str(int(lockstep_ms))]
+    if controller_path is not None:
+        cmd += ["--controller", str(controller_path)]
     errors = tempfile.TemporaryFile()  # a file, not a pipe: a chatty child never blocks
     child = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=errors, text=True)
     try:
@@ -341,14 +372,15 @@ def emulator_process(scenario_path: str | Path | None = None, baud: int = DEFAUL
 
 
 def main(argv: list[str] | None = None) -> None:
-    """``python -m wmr_opt.deploy.emulator [--scenario S.toml] [--baud N]``."""
+    """``python -m wmr_opt.deploy.emulator [--scenario S] [--controller T] [--baud N]``."""
     parser = argparse.ArgumentParser(prog="wmr_opt.deploy.emulator")
     parser.add_argument("--scenario", default=None)
     parser.add_argument("--baud", type=int, default=DEFAULT_BAUD)
     parser.add_argument("--gain-hash", type=int, default=None)
     parser.add_argument("--lockstep-ms", type=int, default=0)
+    parser.add_argument("--controller", default=None)
     args = parser.parse_args(argv)
-    serve(args.scenario, args.baud, args.gain_hash, args.lockstep_ms)
+    serve(args.scenario, args.baud, args.gain_hash, args.lockstep_ms, args.controller)
 
 
 if __name__ == "__main__":

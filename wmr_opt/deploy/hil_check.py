@@ -25,7 +25,7 @@ import numpy as np
 from wmr_opt.deploy import protocol as p
 from wmr_opt.deploy.emulator import DEFAULT_BAUD, emulator_process, gain_set_hash
 from wmr_opt.deploy.framing import cobs_encode, crc16_ccitt_false
-from wmr_opt.deploy.hil import check_period, control_loop, prepare_link
+from wmr_opt.deploy.hil import build_loop, check_period, control_loop, prepare_link
 from wmr_opt.deploy.hil_metrics import series_metrics
 from wmr_opt.deploy.link import Link
 from wmr_opt.errors import ConfigError, LinkError
@@ -49,12 +49,19 @@ class HilCheck:
         ``tau1_Nm``, ``tau2_Nm``, ...
     elapsed_s : float
         Wall time of the control loop [s] (simulated time on the board).
+    failure : str or None
+        Why the run stopped early (a key of :data:`wmr_opt.deploy.hil.FAILURES`), None
+        when it ran to its end.
+    stopped_at_s : float or None
+        Run time it stopped at [s], None when it ran to its end.
     """
 
     metrics: dict[str, np.ndarray]
     link: dict[str, Any]
     series: dict[str, np.ndarray] = field(repr=False)
     elapsed_s: float = 0.0
+    failure: str | None = None
+    stopped_at_s: float | None = None
 
 
 class _CheckLink(Link):
@@ -160,21 +167,23 @@ def lockstep_check(scenario: Scenario, scenario_path: str, board_gain_hash: int,
         raise ConfigError(f"controller.control_period_s: expected whole milliseconds for a "
                           f"lockstep emulator, got {period_ms:g} ms")
     expected = gain_set_hash(scenario.controller_parameters())
+    plan = build_loop(scenario, period)  # before ARM: the watchdog runs from there
     with emulator_process(scenario_path, baud, gain_hash=board_gain_hash,
                           lockstep_ms=round(period_ms)) as port, \
             _CheckLink(port, baud, expected_gain_hash=expected) as link:
-        limit_Nm = prepare_link(link, scenario)
+        limit_Nm = prepare_link(link, scenario, scenario_path)
         started = time.perf_counter()
         try:
-            series, diverged_at, trips = control_loop(link, scenario, period, limit_Nm,
-                                               realtime=False)
+            outcome = control_loop(link, scenario, plan, limit_Nm, realtime=False)
         finally:
             link.disarm()
         elapsed = time.perf_counter() - started
         for frame in corrupted_frames(corrupted):  # disarmed: after the run, not before it
             link.send_raw(frame)
         board = _board_stats(link)
-        account = _link_account(link, corrupted, board, trips, board_gain_hash)
-    metrics = series_metrics(series, period, scenario.simulation.rms_after_s, diverged_at)
-    logger.info("lockstep HIL: %d periods, link %s", len(series["t_s"]), account)
-    return HilCheck(metrics, account, series, elapsed)
+        account = _link_account(link, corrupted, board, outcome.trips, board_gain_hash)
+    metrics = series_metrics(outcome.series, period, scenario.simulation.rms_after_s,
+                             outcome.diverged_at_s)
+    logger.info("lockstep HIL: %d periods, link %s", len(outcome.series["t_s"]), account)
+    return HilCheck(metrics, account, outcome.series, elapsed, outcome.failure,
+                    outcome.stopped_at_s)

@@ -181,6 +181,7 @@ class Link:
         sent = time.perf_counter()
         self._write(message.encode(seq))
         self.stats.requests += 1
+        logger.debug("serial port %s: sent %s seq %d", self.port, type(message).__name__, seq)
         deadline = sent + timeout_s
         while True:
             data = self._read_some(deadline - time.perf_counter())

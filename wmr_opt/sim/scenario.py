@@ -22,7 +22,12 @@ import numpy as np
 from wmr_opt.config import Table, load_toml, read_table, table_values
 from wmr_opt.control.estimator import EstimatorConfig
 from wmr_opt.control.smc import SMCConfig
-from wmr_opt.control.tuned import load_tuned
+from wmr_opt.control.tuned import (
+    describe_differences,
+    load_tuned,
+    loop_differences,
+    table_differences,
+)
 from wmr_opt.errors import ConfigError, SimulationError
 from wmr_opt.model.params import PlantBatch, RobotParams, UncertaintyBox
 from wmr_opt.planning.topp import TimingLimits
@@ -286,32 +291,66 @@ def _read_measurement(table: Table, base_dir: Path, controller: SMCConfig
 
 def with_tuned_controller(scenario: Scenario, path: str | Path, *,
                           allow_unverified: bool = False,
-                          allow_other_box: bool = False) -> Scenario:
+                          allow_other_box: bool = False,
+                          loop: str = "scenario") -> Scenario:
     """The scenario with the controller, nominal model and box of a tuned config.
 
     The config's hash and verification are checked
     (:func:`wmr_opt.control.tuned.load_tuned`), and it is refused where the scenario's
-    uncertainty box differs from the one it was verified against, unless
-    ``allow_other_box``.
+    uncertainty box, or the loop of the run, differs from the one it was verified in,
+    unless ``allow_other_box`` (``--other-loop``, alias ``--other-box``). A refusal names
+    the keys that differ, both values, and what would make them agree.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario whose controller, nominal model and box are replaced.
+    path : path
+        The tuned config (``tuned.toml``).
+    allow_unverified : bool
+        Accept a config whose verification did not pass (``--unverified``).
+    allow_other_box : bool
+        Accept a config verified in another loop or under another box.
+    loop : str
+        ``"scenario"``: the run is in the scenario's loop (its ``[measurement]`` and
+        ``[estimator]``); ``"encoders"``: in HIL's loop, the law sees the pose the board's
+        encoders give (no camera), whatever the scenario's tables say.
     """
     tuned = load_tuned(path, allow_unverified=allow_unverified)
     box = table_values(scenario.uncertainty)
     verified_box = tuned.verified_under.get("uncertainty", table_values(tuned.uncertainty))
     if box != verified_box and not allow_other_box:
-        raise ConfigError(f"{path}: verified under uncertainty {verified_box}, but the "
-                          f"scenario's is {box}; pass --other-box to use it anyway")
+        diffs = describe_differences(table_differences(verified_box, box, "uncertainty"))
+        raise ConfigError(f"{path}: verified under another uncertainty box than the "
+                          f"scenario's: {diffs}; write the verified values into the "
+                          f"scenario's [uncertainty], or pass --other-box to use it anyway")
     verified_loop = tuned.verified_under.get("measurement")
-    loop = scenario.measurement_record()
-    if verified_loop is not None and verified_loop.get("model") != loop["model"] or (
-            loop["model"] == "camera" and verified_loop is not None
-            and verified_loop.get("tables") != loop["tables"]):
+    if loop == "encoders":
+        run_model, run_tables, run_name = "ideal", None, "deploy hil's encoder loop"
+    else:
+        record = scenario.measurement_record()
+        run_model, run_name = record["model"], "the scenario"
+        run_tables = {"measurement": table_values(scenario.measurement),
+                      "estimator": table_values(scenario.estimator)}
+    if verified_loop is not None and (verified_loop.get("model") != run_model or (
+            run_model == "camera" and verified_loop.get("tables") != run_tables)):
         if not allow_other_box:
-            raise ConfigError(
-                f"{path}: verified in the {verified_loop.get('model')} loop "
-                f"{verified_loop.get('tables', '')}, but the scenario runs the "
-                f"{loop['model']} loop {loop.get('tables', '')}; pass --other-box to use it "
-                f"anyway")
-        logger.warning("%s was verified in another loop than the scenario's", path)
+            diffs = describe_differences(loop_differences(verified_loop, run_tables),
+                                         run_name)
+            if loop == "encoders":
+                todo = ("HIL has no camera: pass --other-loop to run it in the encoder loop "
+                        "anyway")
+            else:
+                todo = ("give the scenario the verified [measurement] and [estimator] "
+                        "values (in the tuned config under "
+                        "[verification.verified_under.measurement.tables]; a run spec's "
+                        "[run.simulate.camera.*] tables), or pass --other-loop to run it "
+                        "in the scenario's loop anyway")
+            where = ("deploy hil runs the ideal loop with encoder feedback" if loop == "encoders"
+                     else f"the scenario runs the {run_model} loop")
+            raise ConfigError(f"{path}: verified in the {verified_loop.get('model')} loop, "
+                              f"but {where}: {diffs}; {todo}")
+        logger.warning("%s was verified in another loop than the run's", path)
     return dataclasses.replace(scenario, controller=tuned.controller, nominal=tuned.nominal,
                                uncertainty=tuned.uncertainty)
 
