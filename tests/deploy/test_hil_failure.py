@@ -89,11 +89,16 @@ def test_a_stalled_host_trips_the_board_and_fails_the_run(tmp_path):
             time.sleep(0.5)  # the stall: five times the board's 100 ms watchdog
             os.kill(proc.pid, signal.SIGCONT)
             result, err = _finish(proc)
+            # the trip latches: the next run is refused, saying what to do
+            again = CliRunner().invoke(cli, ["deploy", "hil", str(path), "--port", port])
         finally:
             if proc.poll() is None:
                 os.kill(proc.pid, signal.SIGCONT)
                 proc.kill()
                 proc.wait()
+    assert again.exit_code == 2 and again.stderr.strip().endswith(
+        "board refused ARM (fault code 1: it is tripped or e-stopped, and a trip latches until "
+        "CLEAR_FAULT or a reset: restart the emulator, or reset the board)"), again.output
     assert proc.returncode == HIL_EXIT_CODES["watchdog_tripped"] == 6, err
     assert result["passed"] is False and result["failure"] == "watchdog_tripped"
     # it stopped where the stall was, after the commands it had reported, before the end

@@ -246,18 +246,24 @@ class Link:
             raise LinkError(f"serial port {self.port}: refusing to arm before a HELLO handshake")
         if hello.version != p.PROTOCOL_VERSION:
             raise LinkError(f"serial port {self.port}: refusing to arm: board speaks protocol "
-                            f"version {hello.version}, expected {p.PROTOCOL_VERSION}")
+                            f"version {hello.version}, expected {p.PROTOCOL_VERSION}: flash "
+                            f"the firmware of this wmr-opt (wmr_opt/deploy/firmware) or use "
+                            f"the wmr-opt release that speaks version {hello.version}")
         if self.expected_gain_hash is not None and hello.gain_hash != self.expected_gain_hash:
             raise LinkError(f"serial port {self.port}: refusing to arm: board gain hash "
                             f"0x{hello.gain_hash:08X}, the configuration's is "
-                            f"0x{self.expected_gain_hash:08X}")
+                            f"0x{self.expected_gain_hash:08X}: start the emulator with "
+                            f"--controller tuned.toml (or --scenario), or flash the "
+                            f"wmr_gains.h of 'wmr-opt deploy export'")
         if not self.handshake_ok:
             raise LinkError(f"serial port {self.port}: refusing to arm without a valid "
                             "handshake")
         reply = self._acked(p.Arm())
         if isinstance(reply, p.Fault):
             raise LinkError(f"serial port {self.port}: board refused ARM (fault code "
-                            f"{reply.code}; clear a latched trip or e-stop first)")
+                            f"{reply.code}: it is tripped or e-stopped, and a trip latches "
+                            f"until CLEAR_FAULT or a reset: restart the emulator, or reset "
+                            f"the board)")
 
     def param_set(self, param_id: int, value: int) -> None:
         """PARAM_SET with ACK (board must be disarmed).
