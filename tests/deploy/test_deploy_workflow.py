@@ -155,13 +155,15 @@ def test_the_main_jobs_camera_config_is_refused_by_name(tmp_path):
             "measurement.heading_noise_deg, measurement.encoder_counts_per_rev, "
             "estimator.predict); give the scenario the verified [measurement] and "
             "[estimator] values") in line
-    assert line.endswith("or pass --other-loop to run it in the scenario's loop anyway")
+    assert line.endswith("or pass --other-loop (old name --other-box) to run it in the "
+                         "scenario's loop anyway")
     line = _error(CliRunner().invoke(cli, ["deploy", "hil", str(scenario), "--controller",
                                            str(tuned), "--lockstep"]))
     assert line.endswith(f"{tuned}: verified in the camera loop, but deploy hil runs the "
                          "ideal loop with encoder feedback: measurement.camera_rate_hz = 30 "
                          "in the verification, 0 in deploy hil's encoder loop; HIL has no "
-                         "camera: pass --other-loop to run it in the encoder loop anyway")
+                         "camera: pass --other-loop (old name --other-box) to run it in the "
+                         "encoder loop anyway")
 
 
 def test_one_key_of_the_camera_loop_differs(tmp_path):

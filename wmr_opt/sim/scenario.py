@@ -338,14 +338,14 @@ def with_tuned_controller(scenario: Scenario, path: str | Path, *,
             diffs = describe_differences(loop_differences(verified_loop, run_tables),
                                          run_name)
             if loop == "encoders":
-                todo = ("HIL has no camera: pass --other-loop to run it in the encoder loop "
-                        "anyway")
+                todo = ("HIL has no camera: pass --other-loop (old name --other-box) to run "
+                        "it in the encoder loop anyway")
             else:
                 todo = ("give the scenario the verified [measurement] and [estimator] "
                         "values (in the tuned config under "
                         "[verification.verified_under.measurement.tables]; a run spec's "
-                        "[run.simulate.camera.*] tables), or pass --other-loop to run it "
-                        "in the scenario's loop anyway")
+                        "[run.simulate.camera.*] tables), or pass --other-loop (old name "
+                        "--other-box) to run it in the scenario's loop anyway")
             where = ("deploy hil runs the ideal loop with encoder feedback" if loop == "encoders"
                      else f"the scenario runs the {run_model} loop")
             raise ConfigError(f"{path}: verified in the {verified_loop.get('model')} loop, "
