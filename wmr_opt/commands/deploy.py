@@ -23,8 +23,9 @@ def deploy_group() -> None:
                                  "the paper robot at rest, gain hash 0).")
 @click.option("--controller", "controller_file",
               type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="A tuned controller config (tuned.toml): the board serves its gain set "
-                   "and gain hash, as one flashed with its 'deploy export' header would.")
+              help="A tuned controller config (tuned.toml): the board reports its gain-set "
+                   "hash, as one flashed with its 'deploy export' header would, so 'deploy hil "
+                   "--controller' with it arms (the law itself runs on the PC).")
 @click.option("--baud", type=int, default=115200, show_default=True,
               help="Baud rate whose wire time the emulator paces replies at.")
 def emulate_command(scenario_file: Path | None, controller_file: Path | None,
@@ -110,7 +111,8 @@ def hil_command(scenario_file: Path, port: str | None, baud: int, controller_fil
     \b
     Exit status:
       0  the run went to its end
-      2  invalid input, or the board refused (gain hash, period, port)
+      2  invalid input (a file, a period the link cannot carry), or a board
+         that refuses to arm or does not answer
       5  the run diverged
       6  the board's watchdog tripped
       7  more replies were lost than --max-lost allows
