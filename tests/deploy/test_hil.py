@@ -61,8 +61,10 @@ def test_odometry_arc_and_rates():
 
 def test_period_too_short_for_the_link(tmp_path):
     scenario = load_scenario(_scenario_file(tmp_path, period_s=0.002))
-    with pytest.raises(ConfigError, match="control_period_s: 2 ms is too short"):
+    with pytest.raises(ConfigError, match="control_period_s: 2 ms is too short") as err:
         check_period(scenario, 115200)
+    assert str(err.value).endswith("give the scenario a controller.control_period_s of at "
+                                   "least 5 ms (no baud rate up to 921600 carries 2 ms)")
 
 
 @pytest.mark.integration

@@ -242,11 +242,12 @@ def check_period(scenario: Scenario, baud: int, source: str | None = None) -> fl
     faster = [b for b in STANDARD_BAUDS if b > baud and period >= shortest_period_s(b)]
     todo = (f"; or --baud {faster[0]}, if the board's UART runs at it" if faster else
             f" (no baud rate up to {STANDARD_BAUDS[-1]} carries {period * 1e3:g} ms)")
-    what = ("use a controller tuned at a control period of at least "
-            f"{math.ceil(shortest_period_s(baud) * 1e3):g} ms (controller.control_period_s of "
-            "the tune's scenario), or the HIL scenario 'wmr-opt run' writes "
-            "(OUT/deploy/hil_scenario.toml: the tuned gains at the link's period)"
-            if source else "give the scenario a longer controller.control_period_s")
+    shortest_ms = math.ceil(shortest_period_s(baud) * 1e3)
+    what = (f"use a controller tuned at a control period of at least {shortest_ms:g} ms "
+            "(controller.control_period_s of the tune's scenario), or the HIL scenario "
+            "'wmr-opt run' writes (OUT/deploy/hil_scenario.toml: the tuned gains at the "
+            "link's period)" if source else
+            f"give the scenario a controller.control_period_s of at least {shortest_ms:g} ms")
     raise ConfigError(f"controller.control_period_s: {period * 1e3:g} ms{where} is too short "
                       f"for hardware in the loop at {baud} baud (one cycle takes "
                       f"{cycle * 1e3:.3f} ms on the wire; expected >= "
