@@ -198,3 +198,34 @@ def test_the_law_tracks_a_plan_with_a_stop_from_rest_to_rest_within_the_wheel_li
     smooth_peak = SPEED * (1 + robot.half_track_m * KAPPA) / robot.wheel_radius_m
     assert np.max(wheel) <= 1.05 * smooth_peak
     assert np.abs(v[-1]) < 1e-3 and np.abs(w[-1]) < 1e-2  # at rest at the goal
+
+
+def test_optimal_timing_keeps_the_stops_in_the_cli_and_the_pipeline(tmp_path):
+    """`plan --timing optimal` and the pipeline's plan stage share one rule: a plan with
+    stops keeps its rest-to-rest timing (one arc-length profile cannot stop and turn)."""
+    import json
+
+    from click.testing import CliRunner
+
+    from wmr_opt.cli import cli
+    from wmr_opt.planning.pipeline import optimal_timing_applies
+
+    by, bx, gy = SUBSET[0]
+    result = plan_path(tight_map(by, bx, gy))
+    assert result.smoothed.method == "stops" and not optimal_timing_applies(result.smoothed)
+    wide = plan_path(tight_map(by, 1.2, gy))
+    assert optimal_timing_applies(wide.smoothed)
+    map_file = tmp_path / "tight.toml"
+    map_file.write_text(
+        "bounds = [0.0, 0.0, 2.5, 3.0]\nstart = [0.3, 1.6]\n"
+        f"goal = [2.2, {gy}]\nrobot_radius_m = 0.0\nclearance_m = 0.0\n"
+        "obstacles = [[[0.5, 0.0], [1.0, 0.0], [1.0, 1.0], [0.5, 1.0]],\n"
+        f"  [[{bx}, {by}], [{bx + 0.5}, {by}], [{bx + 0.5}, 3.0], [{bx}, 3.0]]]\n")
+    out = {}
+    for timing in ("cruise", "optimal"):
+        run = CliRunner().invoke(cli, ["plan", str(map_file), "--json", "--timing", timing])
+        assert run.exit_code == 0, run.output
+        out[timing] = json.loads(run.output)
+    assert out["optimal"]["stops"] == out["cruise"]["stops"] and out["cruise"]["stops"]
+    assert out["optimal"]["duration_s"] == out["cruise"]["duration_s"]
+    assert out["cruise"]["duration_s"] == pytest.approx(result.trajectory.duration_s)

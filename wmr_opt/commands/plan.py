@@ -19,6 +19,7 @@ from wmr_opt.planning.geometry import load_map
 from wmr_opt.planning.pipeline import (
     PlanResult,
     cruise_speed_within_bounds,
+    optimal_timing_applies,
     plan_path,
     plan_stops,
 )
@@ -137,9 +138,10 @@ def retime(result: PlanResult, request: TimingRequest) -> tuple[PlanResult, Timi
     """The plan with its smoothed path timed as ``request`` asks.
 
     ``cruise`` keeps the map's ``speed_mps`` and ``max_accel_mps2`` (the planner's
-    trajectory, unchanged), as does a plan that holds its pose (start = goal).
+    trajectory, unchanged), as does a plan that holds its pose (start = goal) or stops
+    and turns on the spot (:func:`~wmr_opt.planning.pipeline.optimal_timing_applies`).
     """
-    if request.method == "cruise" or result.smoothed.method == "hold":
+    if request.method == "cruise" or not optimal_timing_applies(result.smoothed):
         return result, TimingReport(request.method, result.trajectory.duration_s)
     plants = timing_plants(request.robot, request.box, request.nominal_only)
     try:

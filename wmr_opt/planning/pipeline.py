@@ -176,6 +176,21 @@ def plan_stops(result: PlanResult) -> list[PathStop]:
     return []
 
 
+#: Smoothing methods whose reference keeps its own timing under ``--timing optimal``: a
+#: pose held in place, and the paths driven from rest to rest with turns on the spot
+#: (the time-optimal profile of one arc-length path cannot stop and turn at a corner).
+CRUISE_ONLY_METHODS = ("hold", "polyline", "stops")
+
+
+def optimal_timing_applies(smoothed: SmoothedPath) -> bool:
+    """Whether ``--timing optimal`` (``[timing] method = "optimal"``) retimes this path.
+
+    Not for the :data:`CRUISE_ONLY_METHODS`, whose stops the time-optimal profile of one
+    arc-length path does not know; the CLI and the pipeline both ask this.
+    """
+    return smoothed.method not in CRUISE_ONLY_METHODS
+
+
 def reference_of(smoothed: SmoothedPath, planning_map: PlanningMap, speed_mps: float,
                  max_accel_mps2: float) -> PathTrajectory:
     """The cruise-timed reference of a smoothed path.

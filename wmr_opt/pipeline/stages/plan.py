@@ -29,7 +29,7 @@ from wmr_opt.model.params import PlantBatch, RobotParams
 from wmr_opt.pipeline.context import StageContext
 from wmr_opt.pipeline.stages.plan_rest import build_rest_scenario, rest_metrics, rest_scenario_table
 from wmr_opt.planning.geometry import PlanningMap, load_map
-from wmr_opt.planning.pipeline import PlanResult, plan_path
+from wmr_opt.planning.pipeline import PlanResult, optimal_timing_applies, plan_path
 from wmr_opt.planning.timing import (
     TIMING_METHODS,
     PlanTiming,
@@ -102,7 +102,7 @@ def plan_and_time(planning_map: PlanningMap, timing: PlanTiming, plants: PlantBa
     t0 = time.perf_counter()
     result = plan_path(planning_map)
     report = TimingReport("cruise", result.trajectory.duration_s)
-    if timing.method == "optimal" and result.smoothed.method not in ("hold", "polyline"):
+    if timing.method == "optimal" and optimal_timing_applies(result.smoothed):
         traj, report = time_path(result.smoothed.path, "optimal", limits=timing.limits,
                                  plants=plants, grid_points=timing.grid_points)
         result = dataclasses.replace(result, trajectory=traj)
