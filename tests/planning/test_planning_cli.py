@@ -97,7 +97,7 @@ def test_plan_optimal_timing_json(tmp_path):
                 "wheel_torque_Nm"):
         assert len(samples[key]) == n, key
     assert samples["speed_mps"][0] == 0.0 and samples["speed_mps"][-1] == 0.0
-    assert max(samples["speed_mps"]) <= 0.2 * (1 + 1e-9)
+    assert max(samples["speed_mps"]) <= 0.2
     assert abs(samples["arc_length_m"][-1] - doc["smoothed_length_m"]) < 1e-3
     assert all(len(pair) == 2 for pair in samples["wheel_torque_Nm"])
     assert abs(samples["x_m"][-1] - 2.7) < 1e-9

@@ -65,10 +65,10 @@ def test_plan_uses_the_map_timing_and_flags_override_it(tmp_path):
     assert doc["timing"]["method"] == "optimal" and doc["timing"]["grid_points"] == 120
     assert doc["timing"]["robust_plants"] == 1  # nominal = true
     assert doc["timing"]["binding"]["speed"], "the map's 0.2 m/s should be reached"
-    assert 0.15 < max(doc["samples"]["speed_mps"]) <= 0.2 * (1 + 1e-9)  # default: 0.1
+    assert 0.15 < max(doc["samples"]["speed_mps"]) <= 0.2  # the promise, exactly (default: 0.1)
     slower = _plan(tmp_path, MAP + TIMING, "--max-speed-mps", "0.15", "--grid-points", "100")
     assert slower["timing"]["grid_points"] == 100
-    assert max(slower["samples"]["speed_mps"]) <= 0.15 * (1 + 1e-9)
+    assert max(slower["samples"]["speed_mps"]) <= 0.15
     assert slower["duration_s"] > doc["duration_s"]
     cruise = _plan(tmp_path, MAP + TIMING, "--timing", "cruise")
     assert cruise["timing"]["method"] == "cruise"
