@@ -28,6 +28,7 @@ entries, row by row (:data:`P_INDEX`).
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass
 from functools import cache
@@ -37,8 +38,17 @@ import casadi as ca
 from wmr_opt.config import check_fields, key
 from wmr_opt.model.angles import wrap_angle
 
-#: Estimator kinds.
-ESTIMATOR_KINDS = ("ideal", "differentiate", "ekf")
+
+class EstimatorKind(enum.IntEnum):
+    """The estimators, by the code the simulator's kernels take (docs/camera_loop.md §2)."""
+
+    IDEAL = 0
+    DIFFERENTIATE = 1
+    EKF = 2
+
+
+#: Estimator kinds, as ``[estimator].kind`` names them (:class:`EstimatorKind`, in order).
+ESTIMATOR_KINDS = tuple(kind.name.lower() for kind in EstimatorKind)
 #: ``(row, column)`` of each stored covariance entry (upper triangle, row by row).
 P_INDEX = tuple((i, j) for i in range(5) for j in range(i, 5))
 N_P = len(P_INDEX)
@@ -102,9 +112,9 @@ class EstimatorConfig:
         check_fields(self, "estimator")
 
     @property
-    def code(self) -> int:
-        """The kind's index in :data:`ESTIMATOR_KINDS` (as the kernel takes it)."""
-        return ESTIMATOR_KINDS.index(self.kind)
+    def code(self) -> EstimatorKind:
+        """The kind as the kernels take it (its index in :data:`ESTIMATOR_KINDS`)."""
+        return EstimatorKind[self.kind.upper()]
 
 
 def _full(p: ca.SX) -> ca.SX:

@@ -26,12 +26,14 @@ from __future__ import annotations
 
 import ctypes
 import string
+from dataclasses import dataclass
 from functools import cache
 
 import jinja2
 
 from wmr_opt.control.estimator import (
     N_P,
+    EstimatorKind,
     differentiated_state,
     ekf_camera_update,
     ekf_covariance_step,
@@ -63,13 +65,89 @@ from wmr_opt.sim.kernel import (
 N_REF = len(REFERENCE_NAMES)
 N_CPAR = len(CONTROLLER_PARAM_NAMES)
 
-#: Shared options of the camera kernel (``opt`` array), in order.
-OPTION_NAMES = (
-    "dt_s", "rms_after_s", "error_bound_m", "t0_s", "kind", "predict", "counts_per_rev",
-    "drop_probability", "heading_std_rad", "seed", "r_hat_m", "b_hat_m", "ekf_pos_var_m2",
-    "ekf_head_var_rad2", "accel_noise", "yaw_accel_noise", "prior_v_mps", "prior_w_radps",
-    "enc_var_v", "enc_var_w", "grid_x0_m", "grid_y0_m", "grid_dx_m", "grid_dy_m", "grid_nx",
-    "grid_ny", "frame_slots", "tick_slots", "filter_period")
+
+@dataclass(frozen=True)
+class KernelOption:
+    """One shared option of the camera kernel (an entry of its ``opt`` array).
+
+    Attributes
+    ----------
+    name : str
+        The option's name, in :func:`~wmr_opt.sim.camera.camera_options` and as the C local
+        the kernel unpacks it into.
+    ctype : str
+        The local's C type: ``double``, or ``int64_t`` / ``uint64_t`` for the whole numbers
+        the array carries as doubles. The estimator's kind and ``predict`` stay doubles
+        (compared by equality): a conversion more in the kernel's prologue renumbers GCC's
+        values, and under ``-ffast-math`` the order in which it reassociates sums follows
+        that numbering, so the results would round differently.
+    doc : str
+        What it is, with its unit.
+    """
+
+    name: str
+    ctype: str
+    doc: str
+
+
+#: The camera kernel's shared options (its ``opt`` array), in order: the one definition
+#: the array (:func:`~wmr_opt.sim.camera.camera_options`) and the C's unpacking of it
+#: (``templates/camera_kernel.c.j2``) are made from.
+CAMERA_OPTIONS = (
+    KernelOption("dt_s", "double", "control period, the kernel's tick [s]"),
+    KernelOption("rms_after_s", "double", "start of the metrics' RMS window [s]"),
+    KernelOption("error_bound_m", "double", "tracking error that stops a sample [m]"),
+    KernelOption("t0_s", "double", "time of tick 0 [s]"),
+    KernelOption("kind", "double", "the estimator, an EstimatorKind code"),
+    KernelOption("predict", "double", "1: carry the estimate over the latency, else 0"),
+    KernelOption("counts_per_rev", "double", "encoder counts per wheel revolution (0: none)"),
+    KernelOption("drop_probability", "double", "probability that a frame is lost"),
+    KernelOption("heading_std_rad", "double", "camera heading noise [rad]"),
+    KernelOption("seed", "uint64_t", "the measurement's noise seed"),
+    KernelOption("r_hat_m", "double", "nominal wheel radius of the encoders [m]"),
+    KernelOption("b_hat_m", "double", "nominal half-track of the encoders [m]"),
+    KernelOption("ekf_pos_var_m2", "double", "EKF: assumed camera position variance [m^2]"),
+    KernelOption("ekf_head_var_rad2", "double", "EKF: assumed camera heading variance [rad^2]"),
+    KernelOption("accel_noise", "double", "EKF: process noise on dv/dt [m/s^2/sqrt(Hz)]"),
+    KernelOption("yaw_accel_noise", "double", "EKF: process noise on dw/dt [rad/s^2/sqrt(Hz)]"),
+    KernelOption("prior_v_mps", "double", "EKF: prior std of v at its first frame [m/s]"),
+    KernelOption("prior_w_radps", "double", "EKF: prior std of w at its first frame [rad/s]"),
+    KernelOption("enc_var_v", "double", "EKF: variance of the encoder speed [m^2/s^2]"),
+    KernelOption("enc_var_w", "double", "EKF: variance of the encoder yaw rate [rad^2/s^2]"),
+    KernelOption("grid_x0_m", "double", "noise grid: x of its first node [m]"),
+    KernelOption("grid_y0_m", "double", "noise grid: y of its first node [m]"),
+    KernelOption("grid_dx_m", "double", "noise grid: node spacing in x [m]"),
+    KernelOption("grid_dy_m", "double", "noise grid: node spacing in y [m]"),
+    KernelOption("grid_nx", "double", "noise grid: nodes in x"),
+    KernelOption("grid_ny", "double", "noise grid: nodes in y"),
+    KernelOption("frame_slots", "int64_t", "slots of the ring of frames in flight"),
+    KernelOption("tick_slots", "int64_t", "slots of the ring of tick inputs"),
+    KernelOption("filter_period", "int64_t", "EKF: ticks per covariance step and encoder update"),
+)
+#: Names of :data:`CAMERA_OPTIONS`, in order.
+OPTION_NAMES = tuple(option.name for option in CAMERA_OPTIONS)
+
+
+def _o(name: str) -> str:
+    """C: the kernel's local of option ``name`` (a name not in :data:`OPTION_NAMES` fails)."""
+    if name not in OPTION_NAMES:
+        raise KeyError(f"camera kernel option {name!r}: expected one of {OPTION_NAMES}")
+    return name
+
+
+#: C: the nominal model's ``beta_hat = (1/b1, 1/b2)`` of lane ``i``, from the controller
+#: parameters ``cp`` (the rows of ``beta_hat1``, ``beta_hat2`` in CONTROLLER_PARAM_NAMES).
+_BETA_HAT = [f"cp[{CONTROLLER_PARAM_NAMES.index(name)} * n + i]"
+             for name in ("beta_hat1", "beta_hat2")]
+#: C: the camera position covariance the EKF assumes, ``(xx, xy, yy)``: isotropic.
+_RPOS = [_o("ekf_pos_var_m2"), "0.0", _o("ekf_pos_var_m2")]
+#: C: its heading variance, its prior speed deviations and its encoder speeds' variances.
+_RHEAD = [_o("ekf_head_var_rad2")]
+_PRIOR = [_o("prior_v_mps"), _o("prior_w_radps")]
+_ENC_VAR = [_o("enc_var_v"), _o("enc_var_w")]
+_NOISE = [_o("accel_noise"), _o("yaw_accel_noise")]
+_DT = [_o("dt_s")]
+
 
 #: Per-sample rows of the work array before the rings (:mod:`.camera_layout`).
 STATE_ROWS = layout.STATE_ROWS
@@ -80,6 +158,17 @@ TICK_WIDTH = layout.TICK_WIDTH
 work_rows = layout.work_rows
 _w, _ws, _frame, _tick = layout.w, layout.ws, layout.frame, layout.tick
 _block, _dense = layout.block, layout.dense
+
+
+def _encoder_speeds(slot: str) -> list[str]:
+    """C: the encoder speeds ``(v, w)`` over the filter period that ends at tick ``slot``.
+
+    From the count increments since ``filter_period`` ticks before (docs/camera_loop.md §3),
+    with the nominal wheel radius and half-track.
+    """
+    old = f"(({slot}) + {_o('tick_slots')} - {_o('filter_period')}) % {_o('tick_slots')}"
+    d_r, d_l = f"({_tick(2, slot)} - {_tick(2, old)})", f"({_tick(3, slot)} - {_tick(3, old)})"
+    return [f"enc_scale * ({d_r} + {d_l})", f"enc_scale * ({d_r} - {d_l}) / {_o('b_hat_m')}"]
 
 
 def _propagate(z: str, p: str, slot: str, mask: str, prefix: str, full: bool,
@@ -96,28 +185,24 @@ def _propagate(z: str, p: str, slot: str, mask: str, prefix: str, full: bool,
     zin, pin, min_ = _ws(z, 5), _ws(p, N_P), _ws("M" if z == "z" else "Mr", 7)
     zt, mt = [f"{prefix}z{j}" for j in range(5)], [f"{prefix}a{j}" for j in range(7)]
     u = [_tick(0, slot), _tick(1, slot)]
-    bh = ["cp[10 * n + i]", "cp[11 * n + i]"]
-    mean = _block(_dense(ekf_mean_step()), [zin, min_, u, bh, ["dt"]], [zt, mt], prefix + "m")
+    mean = _block(_dense(ekf_mean_step()), [zin, min_, u, _BETA_HAT, _DT], [zt, mt],
+                  prefix + "m")
     if not full:
         store = [f"{t} = ({mask}) ? {m} : {t};" for t, m in zip(zin + min_, zt + mt,
                                                              strict=True)]
         return "\n".join(["double " + ", ".join(zt + mt) + ";", mean, *store])
     pt = [f"{prefix}p{j}" for j in range(N_P)]
     tmp = [f"{prefix}e{j}" for j in range(5)], [f"{prefix}f{j}" for j in range(N_P)]
-    old = f"(({slot}) + n_tick_slots - filter_period) % n_tick_slots"
-    d_r, d_l = f"({_tick(2, slot)} - {_tick(2, old)})", f"({_tick(3, slot)} - {_tick(3, old)})"
-    meas = [f"enc_scale * ({d_r} + {d_l})", f"enc_scale * ({d_r} - {d_l}) / b_hat"]
-    cov = _block(_dense(ekf_covariance_step()), [mt, pin, ["qa", "qw"], ["filter_h"]], [pt],
+    meas = _encoder_speeds(slot)
+    cov = _block(_dense(ekf_covariance_step()), [mt, pin, _NOISE, ["filter_h"]], [pt],
                  prefix + "c")
-    enc = _block(_dense(ekf_encoder_update()),
-                 [zt, pt, meas, ["enc_var_v", "enc_var_w"], ["enc_gate"]],
+    enc = _block(_dense(ekf_encoder_update()), [zt, pt, meas, _ENC_VAR, ["enc_gate"]],
                  [tmp[0], tmp[1]], prefix + "b")
     decl = "double " + ", ".join(zt + mt + pt + tmp[0] + tmp[1]) + ";"
     store = [f"{t} = ({mask}) ? {v} : {t};" for t, v in zip(zin + pin, tmp[0] + tmp[1],
                                                          strict=True)]
     store += [f"{t} = ({mask}) ? 0.0 : {t};" for t in min_]
-    gains = [_block(_dense(ekf_encoder_terms()),
-                    [zt, pt, meas, ["enc_var_v", "enc_var_w"], ["enc_gate"]],
+    gains = [_block(_dense(ekf_encoder_terms()), [zt, pt, meas, _ENC_VAR, ["enc_gate"]],
                     [_ws("gk", 10), _ws("gs", 3), _ws("gn", 2)], prefix + "g"),
              *(f"{t} = {v};" for t, v in zip(_ws("ga", 7), mt, strict=True))
              ] if terms else []
@@ -134,20 +219,16 @@ def _propagate_current(slot: str, mask: str, prefix: str, full: bool) -> str:
     zin, pin = _ws("z", 5), _ws("P", N_P)
     zt = [f"{prefix}z{j}" for j in range(5)]
     u = [_tick(0, slot), _tick(1, slot)]
-    bh = ["cp[10 * n + i]", "cp[11 * n + i]"]
-    mean = _block(_dense(nominal_step()), [zin, u, bh, ["dt"]], [zt], prefix + "m")
+    mean = _block(_dense(nominal_step()), [zin, u, _BETA_HAT, _DT], [zt], prefix + "m")
     if not full:
         store = [f"{t} = ({mask}) ? {m} : {t};" for t, m in zip(zin, zt, strict=True)]
         return "\n".join(["double " + ", ".join(zt) + ";", mean, *store])
     pt = [f"{prefix}p{j}" for j in range(N_P)]
     tmp = [f"{prefix}e{j}" for j in range(5)], [f"{prefix}f{j}" for j in range(N_P)]
-    old = f"(({slot}) + n_tick_slots - filter_period) % n_tick_slots"
-    d_r, d_l = f"({_tick(2, slot)} - {_tick(2, old)})", f"({_tick(3, slot)} - {_tick(3, old)})"
-    meas = [f"enc_scale * ({d_r} + {d_l})", f"enc_scale * ({d_r} - {d_l}) / b_hat"]
-    cov = _block(_dense(ekf_covariance_step_euler()), [zt, pin, ["qa", "qw"], ["filter_h"]],
+    meas = _encoder_speeds(slot)
+    cov = _block(_dense(ekf_covariance_step_euler()), [zt, pin, _NOISE, ["filter_h"]],
                  [pt], prefix + "c")
-    enc = _block(_dense(ekf_encoder_update(True)),
-                 [zt, pt, meas, ["enc_var_v", "enc_var_w"], ["enc_gate"]],
+    enc = _block(_dense(ekf_encoder_update(True)), [zt, pt, meas, _ENC_VAR, ["enc_gate"]],
                  [tmp[0], tmp[1]], prefix + "b")
     decl = "double " + ", ".join(zt + pt + tmp[0] + tmp[1]) + ";"
     store = [f"{t} = ({mask}) ? {v} : {t};" for t, v in zip(zin + pin, tmp[0] + tmp[1],
@@ -159,9 +240,8 @@ def _nominal(z: str, slot: str, mask: str, prefix: str) -> str:
     """C: carry the estimate ``z`` one tick with the nominal model and tick ``slot``'s torque."""
     zin = _ws(z, 5)
     zt = [f"{prefix}z{j}" for j in range(5)]
-    step = _block(_dense(nominal_step()), [zin, [_tick(0, slot), _tick(1, slot)],
-                                           ["cp[10 * n + i]", "cp[11 * n + i]"], ["dt"]],
-                  [zt], prefix + "a")
+    step = _block(_dense(nominal_step()), [zin, [_tick(0, slot), _tick(1, slot)], _BETA_HAT,
+                                           _DT], [zt], prefix + "a")
     store = [f"{t} = ({mask}) ? {s} : {t};" for t, s in zip(zin, zt, strict=True)]
     return "\n".join(["double " + ", ".join(zt) + ";", step, *store])
 
@@ -170,16 +250,13 @@ def _camera_fuse(z: str, p: str, init_flag: str, prefix: str) -> str:
     """C: fuse frame ``slot_f`` into ``z``/``P`` (initialise where ``init_flag`` is 0)."""
     zin, pin = _ws(z, 5), _ws(p, N_P)
     pose = [_frame(0), _frame(1), _frame(2)]
-    rpos = ["ekf_pos_var", "0.0", "ekf_pos_var"]
     zc = [f"{prefix}z{j}" for j in range(5)]
     pc = [f"{prefix}p{j}" for j in range(N_P)]
     zi = [f"{prefix}i{j}" for j in range(5)]
     pi = [f"{prefix}q{j}" for j in range(N_P)]
-    upd = _block(_dense(ekf_camera_update(True)), [zin, pin, pose, rpos, ["ekf_head_var"],
-                                                ["1.0"]],
+    upd = _block(_dense(ekf_camera_update(True)), [zin, pin, pose, _RPOS, _RHEAD, ["1.0"]],
                  [zc, pc], prefix + "a")
-    ini = _block(_dense(ekf_initial()), [pose, rpos, ["ekf_head_var"], ["prior_v", "prior_w"]],
-                 [zi, pi], prefix + "b")
+    ini = _block(_dense(ekf_initial()), [pose, _RPOS, _RHEAD, _PRIOR], [zi, pi], prefix + "b")
     decl = "double " + ", ".join(zc + pc + zi + pi) + ";"
     lost = _frame(8)
     init = _w(init_flag)
@@ -197,9 +274,7 @@ def _init_first() -> str:
     """
     pose = [_frame(0), _frame(1), _frame(2)]
     zi, pi = [f"fi_z{j}" for j in range(5)], [f"fi_p{j}" for j in range(N_P)]
-    ini = _block(_dense(ekf_initial()),
-                 [pose, ["ekf_pos_var", "0.0", "ekf_pos_var"], ["ekf_head_var"],
-                  ["prior_v", "prior_w"]], [zi, pi], "fia")
+    ini = _block(_dense(ekf_initial()), [pose, _RPOS, _RHEAD, _PRIOR], [zi, pi], "fia")
     rows = _ws("zr", 5) + _ws("Pr", N_P)
     return "\n".join([
         "double " + ", ".join(zi + pi) + ";", ini,
@@ -223,13 +298,14 @@ def _frame_estimate() -> str:
     zd = [f"fd{j}" for j in range(5)]
     diff = _block(_dense(differentiated_state()),
                   [pose, [_w("pv0"), _w("pv1"), _w("pv2")],
-                   [f"(e_tick - {_w('pv_tick')}) * dt"], [_w("has_prev")]], [zd], "fda")
+                   [f"(e_tick - {_w('pv_tick')}) * {_DT[0]}"], [_w("has_prev")]], [zd],
+                  "fda")
     truth = [_frame(3 + j) for j in range(5)]
     lines = ["double " + ", ".join(zd) + ";", diff,
              f"const double fresh = ({_frame(8)} > 0.5) ? 0.0 : 1.0;"]
     for j in range(5):
-        lines.append(f"{_w(f'z{j}')} = (fresh > 0.5) ? ((kind > 0.5) ? {zd[j]} : {truth[j]}) "
-                     f": {_w(f'z{j}')};")
+        lines.append(f"{_w(f'z{j}')} = (fresh > 0.5) ? ((differentiate) ? {zd[j]} : "
+                     f"{truth[j]}) : {_w(f'z{j}')};")
         lines.append(f"{_w(f'et{j}')} = (fresh > 0.5) ? {truth[j]} : {_w(f'et{j}')};")
     for j in range(3):
         lines.append(f"{_w(f'pv{j}')} = (fresh > 0.5) ? {pose[j]} : {_w(f'pv{j}')};")
@@ -274,7 +350,8 @@ def c_source(accel_estimate: str, blend: bool = True, arrival: bool = True,
                            for j, value in enumerate(channels))
     fields = {
         "variant": control_law(accel_estimate, blend, arrival, blend_always).name(),
-        "c_trig": C_TRIG, "state_rows": len(STATE_ROWS), "frame_width": FRAME_WIDTH, "n_ref": N_REF,
+        "c_trig": C_TRIG, "options": CAMERA_OPTIONS, "estimator_kinds": list(EstimatorKind),
+        "state_rows": len(STATE_ROWS), "frame_width": FRAME_WIDTH, "n_ref": N_REF,
         "thR": _w("thR"), "thL": _w("thL"), "wheel_k": _w("wheel_k"),
         "tick_u1": _tick(0, "slot_n"), "tick_u2": _tick(1, "slot_n"),
         "tick_v": _tick(2, "slot_n"), "tick_w": _tick(3, "slot_n"),
@@ -288,8 +365,7 @@ def c_source(accel_estimate: str, blend: bool = True, arrival: bool = True,
                                           True, True),
         "encoder_pair": clones.encoder_pair(), "encoder_step": clones.encoder_step(),
         "take_clone": clones.take_clone(), "take_pair": clones.take_pair(),
-        "camera_update": clones.camera_update(["ekf_pos_var", "0.0", "ekf_pos_var"],
-                                              "ekf_head_var"),
+        "camera_update": clones.camera_update(_RPOS, _RHEAD[0]),
         "camera_pair": clones.camera_pair(), "camera_later": clones.camera_later(),
         "init_first": _init_first(), "adopt_first": _adopt_first(),
         "tick_width": TICK_WIDTH,

@@ -84,7 +84,7 @@ def tick(c: int, slot: str) -> str:
 
 def pair(first: str, second: str) -> list[str]:
     """C: the 9 entries of ``D = Cov(c_first, c_second)`` (frame slots, C expressions)."""
-    return [f"work[(DR + (({first}) * n_frames_slots + ({second})) * {PAIR_WIDTH} + {j})"
+    return [f"work[(DR + (({first}) * frame_slots + ({second})) * {PAIR_WIDTH} + {j})"
             " * n + i]" for j in range(PAIR_WIDTH)]
 
 
