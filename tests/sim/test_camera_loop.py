@@ -142,10 +142,14 @@ def test_bad_measurement_and_estimator_tables_are_named():
         scenario_from_dict({"measurement": {"frame_drop_probability": 1.0}})
 
 
-def test_the_numpy_backend_refuses_the_camera_loop():
-    sc = _scenario(duration_s=1.0, measurement=NOISY)
-    with pytest.raises(SimulationError, match="C kernel"):
-        sc.run(backend="numpy")
+def test_the_numpy_backend_runs_the_camera_loop_reference():
+    """``backend="numpy"`` runs the NumPy reference (tests/sim/test_camera_reference.py
+    compares it with the kernel); the metrics say how many frames were lost."""
+    sc = _scenario(duration_s=0.5, measurement=dataclasses.replace(
+        NOISY, frame_drop_probability=0.5))
+    result = sc.run(record=False, backend="numpy")
+    assert result.backend == "numpy"
+    assert 0 < result.metrics["frames_dropped"][0] < 15  # 15 frames in 0.5 s at 30 Hz
 
 
 def test_a_noise_map_beyond_the_cameras_view_is_said(caplog):

@@ -25,6 +25,7 @@ from wmr_opt.sim import camera_kernel as cam
 from wmr_opt.sim import kernel as kern
 from wmr_opt.sim.accumulators import SIGNAL_NAMES, updated
 from wmr_opt.sim.camera import CameraLoop, camera_options, filter_ticks, frame_schedule
+from wmr_opt.sim.camera_reference import run_camera_reference
 from wmr_opt.sim.metrics import finalize
 from wmr_opt.trajectory import ReferenceSample, Trajectory
 
@@ -280,15 +281,12 @@ def simulate_batch(
     arrays, ref, t_ctrl = _prepare(trajectory, inputs, settings, record)
     variant = kernel_variant(arrays.cpar, arrays.table)
     kernel = None
-    if arrays.camera is not None:
-        if backend == "numpy":
-            raise SimulationError("the camera loop runs only in the C kernel: use "
-                                  "backend='auto' or 'c' (it needs a C compiler)")
+    if arrays.camera is not None and backend in ("auto", "c"):
         kernel = cam.compiled_camera_kernel(settings.accel_estimate, *variant)
-        if kernel is None:
-            raise SimulationError("the camera loop needs the C kernel, but no C compiler "
-                                  "could build it (see the log); install gcc")
-    elif backend in ("auto", "c"):
+        if kernel is None and backend == "c":
+            raise SimulationError("backend 'c' asked for, but no C compiler could build the "
+                                  "camera kernel (see the log); use backend='numpy'")
+    elif arrays.camera is None and backend in ("auto", "c"):
         kernel = kern.compiled_kernel(settings.accel_estimate, kern.ACCUMULATORS, *variant)
         if kernel is None and backend == "c":
             raise SimulationError("backend 'c' asked for, but no C compiler could build the "
@@ -300,8 +298,8 @@ def simulate_batch(
                                            settings.control_period_s)
     else:
         used = "numpy"
-        acc, q_end, trace_arr = _run_numpy(settings.accel_estimate, arrays, record, progress,
-                                           variant)
+        run = _run_numpy if arrays.camera is None else run_camera_reference
+        acc, q_end, trace_arr = run(settings.accel_estimate, arrays, record, progress, variant)
         metrics = finalize(acc, settings.control_period_s)
     elapsed = time.perf_counter() - start
     trace = None
