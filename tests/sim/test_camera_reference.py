@@ -3,8 +3,8 @@
 The kernel compiles the formulas with ``-ffast-math`` (contractions, reassociation, vector
 sines); the reference evaluates the same CasADi functions in IEEE order. The two then agree
 to rounding amplified by the loop: on the boundary-layer law over 0.8 s, positions within
-1e-10 m (measured: at most a few 1e-14 m) and metrics within 1e-8 relative (measured: at
-most a few 1e-11). The ideal and differentiating estimators without prediction are
+1e-10 m (measured: at most 1.2e-15 m) and metrics within 1e-8 relative (measured: at
+most 3e-11). The ideal and differentiating estimators without prediction are
 delay-unstable beyond a tick of latency (docs/camera_loop.md §5), and an unstable loop
 amplifies rounding without bound; they are drawn with a latency of at most one tick.
 """
@@ -19,7 +19,7 @@ import pytest
 
 from wmr_opt.control.estimator import ESTIMATOR_KINDS, EstimatorConfig
 from wmr_opt.sim.measurement import MeasurementModel
-from wmr_opt.sim.scenario import load_scenario
+from wmr_opt.sim.scenario import load_scenario, scenario_from_dict
 
 PAPER = Path(__file__).resolve().parents[2] / "studies" / "paper.toml"
 POSITION_TOL_M = 1e-10
@@ -81,3 +81,30 @@ def test_the_reference_loses_frames_and_delays_the_estimate_as_the_kernel_does()
     assert np.all(np.isnan(xhat[:60]))  # no frame has arrived before 60 ms
     assert np.all(ref.metrics["frames_dropped"] > 0)
     assert np.all(ref.metrics["estimate_position_rms_m"] < 2e-3)
+
+
+def test_the_reference_draws_the_noise_of_a_calibration_map_as_the_kernel_does():
+    """A noise map over the floor (25 x 25 nodes, bilinear, clamped): the measured poses, so
+    the EKF's estimate and its errors, as the kernel's."""
+    cal = PAPER.parent / "cameras" / "paper_calibration.toml"
+    sc = scenario_from_dict({
+        "controller": {"boundary_layer": [0.1, 0.3]},
+        "reference": {"kind": "circle", "center_m": [0.0, 0.05], "radius_m": 0.05,
+                      "speed_mps": 0.02},
+        "initial": {"position_m": [0.0, 0.0], "heading_deg": 0.0},
+        "simulation": {"duration_s": 0.6, "rms_after_s": 0.3},
+        "samples": {"count": 3},
+        "measurement": {"camera_rate_hz": 30.0, "latency_s": 0.04,
+                        "position_noise_mm": "calibration", "calibration": str(cal),
+                        "pixel_noise_px": 0.5, "heading_noise_deg": 0.5, "seed": 3},
+        "estimator": {"kind": "differentiate", "predict": True}})
+    assert sc.camera_loop().grid.factors_m.shape[:2] == (25, 25)
+    c = sc.run(record=True, backend="c")
+    ref = sc.run(record=True, backend="numpy")
+    # the differentiated speeds carry the position noise divided by the frame gap
+    for name in ("xhat_m", "yhat_m", "vhat_mps"):
+        a, b = c.trace.channels[name], ref.trace.channels[name]
+        assert np.nanmax(np.abs(a - b)) <= POSITION_TOL_M, name
+    assert np.allclose(c.metrics["estimate_position_rms_m"],
+                       ref.metrics["estimate_position_rms_m"], rtol=METRIC_RTOL)
+    assert np.all(ref.metrics["estimate_position_rms_m"] > 1e-4)  # the map's noise is there
