@@ -9,13 +9,10 @@ import numpy as np
 import pytest
 
 from wmr_opt.errors import ConfigError
-from wmr_opt.sim import kernel
 from wmr_opt.sim.scenario import load_scenario, scenario_from_dict
 
 PAPER_CALIBRATION = (Path(__file__).resolve().parents[2] / "studies" / "cameras"
                      / "paper_calibration.toml")
-NEEDS_CC = pytest.mark.skipif(kernel.find_compiler() is None,
-                              reason="the camera loop runs only in the C kernel")
 
 #: A 2 s run inside the paper camera's view (about x -0.14..0.125, y -0.1..0.1 in the
 #: calibration's floor frame taken in metres): a 5 cm circle from the floor origin.
@@ -60,7 +57,6 @@ def write_scenario(folder: Path, noise: str, calibration: str) -> Path:
     return path
 
 
-@NEEDS_CC
 def test_calibration_noise_scenario_loads_and_runs(tmp_path):
     shutil.copy(PAPER_CALIBRATION, tmp_path / "camera.toml")
     scenario = load_scenario(write_scenario(tmp_path, '"calibration"', "camera.toml"))

@@ -615,14 +615,7 @@ def _run_numpy(accel_estimate: str, arrays: _KernelArrays, record: bool,
         u1, u2, tau1, tau2, s1, s2, pn, sat, arr = (np.broadcast_to(np.asarray(x, float), (n,))
                                                for x in out)
         err = np.hypot(q[0] - r[0], q[1] - r[4])
-        total = q[0] + q[1] + q[2] + q[3] + q[4] + u1 + u2 + err
-        ok = np.isfinite(total) & (err < bound)
-        alive = A["alive"] > 0.5
-        live = alive & ok
-        A["diverged_at_s"] = np.where(alive & ~ok, t, A["diverged_at_s"])
-        A["alive"] = live.astype(float)
-        A["last_not_arrived_s"] = np.where(live & (arr < 0.5), t, A["last_not_arrived_s"])
-        A["arrived_last"] = np.where(live, arr, A["arrived_last"])
+        live = kern.numpy_tick_checks(A, t, q, u1, u2, err, arr, bound)
         lv = live.astype(float)
         u1, u2, tau1, tau2 = lv * u1, lv * u2, lv * tau1, lv * tau2
         if tr is not None:

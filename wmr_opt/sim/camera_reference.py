@@ -186,13 +186,7 @@ def run_camera_reference(accel_estimate: str, arrays: _KernelArrays, record: boo
                                                                          e_speed2))
         r_now = a.table[k]
         err = np.sqrt((q[0] - r_now[0]) ** 2 + (q[1] - r_now[4]) ** 2)
-        ok = np.isfinite(q.sum(axis=0) + u1 + u2 + err) & (err < opts["error_bound_m"])
-        alive = acc["alive"] > 0.5
-        live = alive & ok
-        acc["diverged_at_s"] = np.where(alive & ~ok, t, acc["diverged_at_s"])
-        acc["alive"] = live.astype(float)
-        acc["last_not_arrived_s"] = np.where(live & (arr < 0.5), t, acc["last_not_arrived_s"])
-        acc["arrived_last"] = np.where(live, arr, acc["arrived_last"])
+        live = kern.numpy_tick_checks(acc, t, list(q), u1, u2, err, arr, opts["error_bound_m"])
         lv = live.astype(float)
         u1, u2, tau1, tau2 = lv * u1, lv * u2, lv * tau1, lv * tau2
         if trace is not None:

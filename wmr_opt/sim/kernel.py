@@ -114,6 +114,26 @@ TICK_CHECKS = """            const double alive = ${alive};
             tau2 = live * tau2;"""
 
 
+def numpy_tick_checks(acc: dict[str, np.ndarray], t: float, q: list[np.ndarray],
+                      u1: np.ndarray, u2: np.ndarray, err: np.ndarray, arr: np.ndarray,
+                      bound: float) -> np.ndarray:
+    """The NumPy twin of :data:`TICK_CHECKS`: a sample's checks at a control instant.
+
+    Updates the accumulator rows ``alive``, ``diverged_at_s``, ``last_not_arrived_s`` and
+    ``arrived_last`` of ``acc`` in place and returns ``live`` (bool per sample): alive,
+    finite (state, input and error summed as the C sums them) and within ``bound`` [m].
+    """
+    total = q[0] + q[1] + q[2] + q[3] + q[4] + u1 + u2 + err
+    ok = np.isfinite(total) & (err < bound)
+    alive = acc["alive"] > 0.5
+    live = alive & ok
+    acc["diverged_at_s"] = np.where(alive & ~ok, t, acc["diverged_at_s"])
+    acc["alive"] = live.astype(float)
+    acc["last_not_arrived_s"] = np.where(live & (arr < 0.5), t, acc["last_not_arrived_s"])
+    acc["arrived_last"] = np.where(live, arr, acc["arrived_last"])
+    return live
+
+
 def with_checks(text: str) -> string.Template:
     """A kernel template, its ``${tick_checks}`` line replaced by :data:`TICK_CHECKS`."""
     return string.Template(text.replace("${tick_checks}", TICK_CHECKS))
