@@ -20,6 +20,12 @@ plant step generated from CasADi), with, at every control period (the kernel's t
 
 Frame times are shared by all samples (the schedule), so every loop over ticks is outside
 the SIMD loop over samples; only losses differ per sample, as masks.
+
+The C is the Jinja2 template ``templates/camera_kernel.c.j2``; this module fills it with
+the snippets generated from the CasADi functions of :mod:`wmr_opt.control.estimator`, the
+shared options of :data:`CAMERA_OPTIONS` (unpacked by name) and the estimator kinds of
+:class:`~wmr_opt.control.estimator.EstimatorKind` (a C enum). Its NumPy reference is
+:mod:`.camera_reference`.
 """
 
 from __future__ import annotations
