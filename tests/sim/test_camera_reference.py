@@ -3,7 +3,7 @@
 The kernel compiles the formulas with ``-ffast-math`` (contractions, reassociation, vector
 sines); the reference evaluates the same CasADi functions in IEEE order. The two then agree
 to rounding amplified by the loop: on the boundary-layer law over 0.8 s, positions within
-1e-10 m (measured: at most 1.2e-15 m) and metrics within 1e-8 relative (measured: at
+1e-10 m (measured: at most 1.3e-14 m) and metrics within 1e-8 relative (measured: at
 most 3e-11). The ideal and differentiating estimators without prediction are
 delay-unstable beyond a tick of latency (docs/camera_loop.md §5), and an unstable loop
 amplifies rounding without bound; they are drawn with a latency of at most one tick.
@@ -70,16 +70,23 @@ def test_the_numpy_reference_follows_the_c_kernel(kind, predict, seed):
 
 
 def test_the_reference_loses_frames_and_delays_the_estimate_as_the_kernel_does():
-    """A case with every part on: 30 Hz, 60 ms (two frames in flight), lost frames, noise,
-    encoders, the EKF with its clones; the estimate exists from the first frame on."""
+    """Every part on: 30 Hz, 100 ms (four frames in flight), 30 % lost frames, noise,
+    encoders, the EKF with its clones and its replayed start; no estimate before the
+    first frame has arrived, then the kernel's, to rounding."""
     sc = _random_scenario(np.random.default_rng(0), "ekf", True)
     sc = dataclasses.replace(sc, measurement=MeasurementModel(
-        camera_rate_hz=30.0, latency_s=0.06, position_noise_mm=1.0, heading_noise_deg=0.5,
-        encoder_counts_per_rev=2000, frame_drop_probability=0.3))
+        camera_rate_hz=30.0, latency_s=0.1, position_noise_mm=1.0, heading_noise_deg=0.5,
+        encoder_counts_per_rev=2000, frame_drop_probability=0.3, seed=5))
+    c = sc.run(record=True, backend="c")
     ref = sc.run(record=True, backend="numpy")
     xhat = ref.trace.channels["xhat_m"]
-    assert np.all(np.isnan(xhat[:60]))  # no frame has arrived before 60 ms
+    assert np.all(np.isnan(xhat[:100]))  # no frame has arrived before 100 ms
+    assert np.array_equal(np.isnan(xhat), np.isnan(c.trace.channels["xhat_m"]))
     assert np.all(ref.metrics["frames_dropped"] > 0)
+    assert np.array_equal(c.metrics["frames_dropped"], ref.metrics["frames_dropped"])
+    for name in ("x_m", "y_m", "xhat_m", "yhat_m", "phihat_rad"):
+        assert np.nanmax(np.abs(c.trace.channels[name] - ref.trace.channels[name])) \
+            <= POSITION_TOL_M, name
     assert np.all(ref.metrics["estimate_position_rms_m"] < 2e-3)
 
 
