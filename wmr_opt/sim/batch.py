@@ -261,7 +261,10 @@ def simulate_batch(
     record : bool
         Keep time histories (memory grows as ``K x N x 16`` doubles).
     backend : {"auto", "c", "numpy"}
-        ``"auto"`` uses the compiled C kernel where a C compiler exists.
+        ``"auto"`` uses the compiled C kernel where a C compiler exists. ``"numpy"`` runs
+        the NumPy twin of the ideal loop, or the NumPy reference of the camera loop
+        (:mod:`.camera_reference`: for reading and testing; about 450 times slower than
+        the kernel at 64 samples).
     threads : int, optional
         Threads for the C backend (default: CPU count, at most one per 64 samples).
     progress : callable, optional
