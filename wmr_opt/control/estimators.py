@@ -143,9 +143,14 @@ class EstimatorSettings:
 class TickInputs:
     """The inputs of past ticks the estimators read back.
 
-    ``u[k]`` the torque ``(u1, u2)`` applied over the period that ends at tick ``k``,
-    ``counts[k]`` the encoders' cumulative counts (right, left) read at tick ``k`` (both 0
-    at tick 0); each ``(2, n)``.
+    Attributes
+    ----------
+    u : list of numpy.ndarray
+        ``u[k]``, ``(2, n)``: the torque ``(u1, u2)`` applied over the period that ends at
+        tick ``k`` [N m] (0 at tick 0).
+    counts : list of numpy.ndarray
+        ``counts[k]``, ``(2, n)``: the encoders' cumulative counts (right, left) read at
+        tick ``k`` (0 at tick 0).
     """
 
     u: list[np.ndarray]
@@ -239,6 +244,13 @@ class FrameEstimator:
     with ``predict`` the estimate is carried to now, and on every tick, by the nominal
     model (:func:`~wmr_opt.control.estimator.nominal_step`), else it describes its
     exposure.
+
+    Parameters
+    ----------
+    settings : EstimatorSettings
+        The estimator's settings.
+    n : int
+        Samples.
     """
 
     settings: EstimatorSettings
@@ -317,6 +329,13 @@ class KalmanEstimator:
     covariance step and the averaged update arithmetic
     (:func:`~wmr_opt.control.estimator.ekf_covariance_step_euler`,
     ``ekf_camera_update(True)``); with it, at its exposure through its clone.
+
+    Parameters
+    ----------
+    settings : EstimatorSettings
+        The filter's settings.
+    n : int
+        Samples.
     """
 
     settings: EstimatorSettings
