@@ -25,6 +25,7 @@ from wmr_opt.sim import camera_kernel as cam
 from wmr_opt.sim import kernel as kern
 from wmr_opt.sim.accumulators import SIGNAL_NAMES, updated
 from wmr_opt.sim.camera import CameraLoop, camera_options, filter_ticks, frame_schedule
+from wmr_opt.sim.camera_reference import run_camera_reference
 from wmr_opt.sim.metrics import finalize
 from wmr_opt.trajectory import ReferenceSample, Trajectory
 
@@ -260,7 +261,10 @@ def simulate_batch(
     record : bool
         Keep time histories (memory grows as ``K x N x 16`` doubles).
     backend : {"auto", "c", "numpy"}
-        ``"auto"`` uses the compiled C kernel where a C compiler exists.
+        ``"auto"`` uses the compiled C kernel where a C compiler exists. ``"numpy"`` runs
+        the NumPy twin of the ideal loop, or the NumPy reference of the camera loop
+        (:mod:`.camera_reference`: for reading and testing; about 450 times slower than
+        the kernel at 64 samples).
     threads : int, optional
         Threads for the C backend (default: CPU count, at most one per 64 samples).
     progress : callable, optional
@@ -280,15 +284,12 @@ def simulate_batch(
     arrays, ref, t_ctrl = _prepare(trajectory, inputs, settings, record)
     variant = kernel_variant(arrays.cpar, arrays.table)
     kernel = None
-    if arrays.camera is not None:
-        if backend == "numpy":
-            raise SimulationError("the camera loop runs only in the C kernel: use "
-                                  "backend='auto' or 'c' (it needs a C compiler)")
+    if arrays.camera is not None and backend in ("auto", "c"):
         kernel = cam.compiled_camera_kernel(settings.accel_estimate, *variant)
-        if kernel is None:
-            raise SimulationError("the camera loop needs the C kernel, but no C compiler "
-                                  "could build it (see the log); install gcc")
-    elif backend in ("auto", "c"):
+        if kernel is None and backend == "c":
+            raise SimulationError("backend 'c' asked for, but no C compiler could build the "
+                                  "camera kernel (see the log); use backend='numpy'")
+    elif arrays.camera is None and backend in ("auto", "c"):
         kernel = kern.compiled_kernel(settings.accel_estimate, kern.ACCUMULATORS, *variant)
         if kernel is None and backend == "c":
             raise SimulationError("backend 'c' asked for, but no C compiler could build the "
@@ -300,8 +301,8 @@ def simulate_batch(
                                            settings.control_period_s)
     else:
         used = "numpy"
-        acc, q_end, trace_arr = _run_numpy(settings.accel_estimate, arrays, record, progress,
-                                           variant)
+        run = _run_numpy if arrays.camera is None else run_camera_reference
+        acc, q_end, trace_arr = run(settings.accel_estimate, arrays, record, progress, variant)
         metrics = finalize(acc, settings.control_period_s)
     elapsed = time.perf_counter() - start
     trace = None
@@ -617,14 +618,7 @@ def _run_numpy(accel_estimate: str, arrays: _KernelArrays, record: bool,
         u1, u2, tau1, tau2, s1, s2, pn, sat, arr = (np.broadcast_to(np.asarray(x, float), (n,))
                                                for x in out)
         err = np.hypot(q[0] - r[0], q[1] - r[4])
-        total = q[0] + q[1] + q[2] + q[3] + q[4] + u1 + u2 + err
-        ok = np.isfinite(total) & (err < bound)
-        alive = A["alive"] > 0.5
-        live = alive & ok
-        A["diverged_at_s"] = np.where(alive & ~ok, t, A["diverged_at_s"])
-        A["alive"] = live.astype(float)
-        A["last_not_arrived_s"] = np.where(live & (arr < 0.5), t, A["last_not_arrived_s"])
-        A["arrived_last"] = np.where(live, arr, A["arrived_last"])
+        live = kern.numpy_tick_checks(A, t, q, u1, u2, err, arr, bound)
         lv = live.astype(float)
         u1, u2, tau1, tau2 = lv * u1, lv * u2, lv * tau1, lv * tau2
         if tr is not None:

@@ -20,16 +20,26 @@ plant step generated from CasADi), with, at every control period (the kernel's t
 
 Frame times are shared by all samples (the schedule), so every loop over ticks is outside
 the SIMD loop over samples; only losses differ per sample, as masks.
+
+The C is the Jinja2 template ``templates/camera_kernel.c.j2``; this module fills it with
+the snippets generated from the CasADi functions of :mod:`wmr_opt.control.estimator`, the
+shared options of :data:`CAMERA_OPTIONS` (unpacked by name) and the estimator kinds of
+:class:`~wmr_opt.control.estimator.EstimatorKind` (a C enum). Its NumPy reference is
+:mod:`.camera_reference`.
 """
 
 from __future__ import annotations
 
 import ctypes
 import string
+from dataclasses import dataclass
 from functools import cache
+
+import jinja2
 
 from wmr_opt.control.estimator import (
     N_P,
+    EstimatorKind,
     differentiated_state,
     ekf_camera_update,
     ekf_covariance_step,
@@ -50,24 +60,100 @@ from wmr_opt.sim.codegen import C_TRIG
 from wmr_opt.sim.kernel import (
     LAW_OUTPUTS,
     SUBSTEP_CALL,
+    TICK_CHECKS,
     TRACE_NAMES,
     CompiledKernel,
     build_kernel,
     law_function,
     step_function,
-    with_checks,
 )
 
 N_REF = len(REFERENCE_NAMES)
 N_CPAR = len(CONTROLLER_PARAM_NAMES)
 
-#: Shared options of the camera kernel (``opt`` array), in order.
-OPTION_NAMES = (
-    "dt_s", "rms_after_s", "error_bound_m", "t0_s", "kind", "predict", "counts_per_rev",
-    "drop_probability", "heading_std_rad", "seed", "r_hat_m", "b_hat_m", "ekf_pos_var_m2",
-    "ekf_head_var_rad2", "accel_noise", "yaw_accel_noise", "prior_v_mps", "prior_w_radps",
-    "enc_var_v", "enc_var_w", "grid_x0_m", "grid_y0_m", "grid_dx_m", "grid_dy_m", "grid_nx",
-    "grid_ny", "frame_slots", "tick_slots", "filter_period")
+
+@dataclass(frozen=True)
+class KernelOption:
+    """One shared option of the camera kernel (an entry of its ``opt`` array).
+
+    Attributes
+    ----------
+    name : str
+        The option's name, in :func:`~wmr_opt.sim.camera.camera_options` and as the C local
+        the kernel unpacks it into.
+    ctype : str
+        The local's C type: ``double``, or ``int64_t`` / ``uint64_t`` for the whole numbers
+        the array carries as doubles. The estimator's kind and ``predict`` stay doubles
+        (compared by equality): a conversion more in the kernel's prologue renumbers GCC's
+        values, and under ``-ffast-math`` the order in which it reassociates sums follows
+        that numbering, so the results would round differently.
+    doc : str
+        What it is, with its unit.
+    """
+
+    name: str
+    ctype: str
+    doc: str
+
+
+#: The camera kernel's shared options (its ``opt`` array), in order: the one definition
+#: the array (:func:`~wmr_opt.sim.camera.camera_options`) and the C's unpacking of it
+#: (``templates/camera_kernel.c.j2``) are made from.
+CAMERA_OPTIONS = (
+    KernelOption("dt_s", "double", "control period, the kernel's tick [s]"),
+    KernelOption("rms_after_s", "double", "start of the metrics' RMS window [s]"),
+    KernelOption("error_bound_m", "double", "tracking error that stops a sample [m]"),
+    KernelOption("t0_s", "double", "time of tick 0 [s]"),
+    KernelOption("kind", "double", "the estimator, an EstimatorKind code"),
+    KernelOption("predict", "double", "1: carry the estimate over the latency, else 0"),
+    KernelOption("counts_per_rev", "double", "encoder counts per wheel revolution (0: none)"),
+    KernelOption("drop_probability", "double", "probability that a frame is lost"),
+    KernelOption("heading_std_rad", "double", "camera heading noise [rad]"),
+    KernelOption("seed", "uint64_t", "the measurement's noise seed"),
+    KernelOption("r_hat_m", "double", "nominal wheel radius of the encoders [m]"),
+    KernelOption("b_hat_m", "double", "nominal half-track of the encoders [m]"),
+    KernelOption("ekf_pos_var_m2", "double", "EKF: assumed camera position variance [m^2]"),
+    KernelOption("ekf_head_var_rad2", "double", "EKF: assumed camera heading variance [rad^2]"),
+    KernelOption("accel_noise", "double", "EKF: process noise on dv/dt [m/s^2/sqrt(Hz)]"),
+    KernelOption("yaw_accel_noise", "double", "EKF: process noise on dw/dt [rad/s^2/sqrt(Hz)]"),
+    KernelOption("prior_v_mps", "double", "EKF: prior std of v at its first frame [m/s]"),
+    KernelOption("prior_w_radps", "double", "EKF: prior std of w at its first frame [rad/s]"),
+    KernelOption("enc_var_v", "double", "EKF: variance of the encoder speed [m^2/s^2]"),
+    KernelOption("enc_var_w", "double", "EKF: variance of the encoder yaw rate [rad^2/s^2]"),
+    KernelOption("grid_x0_m", "double", "noise grid: x of its first node [m]"),
+    KernelOption("grid_y0_m", "double", "noise grid: y of its first node [m]"),
+    KernelOption("grid_dx_m", "double", "noise grid: node spacing in x [m]"),
+    KernelOption("grid_dy_m", "double", "noise grid: node spacing in y [m]"),
+    KernelOption("grid_nx", "double", "noise grid: nodes in x"),
+    KernelOption("grid_ny", "double", "noise grid: nodes in y"),
+    KernelOption("frame_slots", "int64_t", "slots of the ring of frames in flight"),
+    KernelOption("tick_slots", "int64_t", "slots of the ring of tick inputs"),
+    KernelOption("filter_period", "int64_t", "EKF: ticks per covariance step and encoder update"),
+)
+#: Names of :data:`CAMERA_OPTIONS`, in order.
+OPTION_NAMES = tuple(option.name for option in CAMERA_OPTIONS)
+
+
+def _o(name: str) -> str:
+    """C: the kernel's local of option ``name`` (a name not in :data:`OPTION_NAMES` fails)."""
+    if name not in OPTION_NAMES:
+        raise KeyError(f"camera kernel option {name!r}: expected one of {OPTION_NAMES}")
+    return name
+
+
+#: C: the nominal model's ``beta_hat = (1/b1, 1/b2)`` of lane ``i``, from the controller
+#: parameters ``cp`` (the rows of ``beta_hat1``, ``beta_hat2`` in CONTROLLER_PARAM_NAMES).
+_BETA_HAT = [f"cp[{CONTROLLER_PARAM_NAMES.index(name)} * n + i]"
+             for name in ("beta_hat1", "beta_hat2")]
+#: C: the camera position covariance the EKF assumes, ``(xx, xy, yy)``: isotropic.
+_RPOS = [_o("ekf_pos_var_m2"), "0.0", _o("ekf_pos_var_m2")]
+#: C: its heading variance, its prior speed deviations and its encoder speeds' variances.
+_RHEAD = [_o("ekf_head_var_rad2")]
+_PRIOR = [_o("prior_v_mps"), _o("prior_w_radps")]
+_ENC_VAR = [_o("enc_var_v"), _o("enc_var_w")]
+_NOISE = [_o("accel_noise"), _o("yaw_accel_noise")]
+_DT = [_o("dt_s")]
+
 
 #: Per-sample rows of the work array before the rings (:mod:`.camera_layout`).
 STATE_ROWS = layout.STATE_ROWS
@@ -78,6 +164,17 @@ TICK_WIDTH = layout.TICK_WIDTH
 work_rows = layout.work_rows
 _w, _ws, _frame, _tick = layout.w, layout.ws, layout.frame, layout.tick
 _block, _dense = layout.block, layout.dense
+
+
+def _encoder_speeds(slot: str) -> list[str]:
+    """C: the encoder speeds ``(v, w)`` over the filter period that ends at tick ``slot``.
+
+    From the count increments since ``filter_period`` ticks before (docs/camera_loop.md §3),
+    with the nominal wheel radius and half-track.
+    """
+    old = f"(({slot}) + {_o('tick_slots')} - {_o('filter_period')}) % {_o('tick_slots')}"
+    d_r, d_l = f"({_tick(2, slot)} - {_tick(2, old)})", f"({_tick(3, slot)} - {_tick(3, old)})"
+    return [f"enc_scale * ({d_r} + {d_l})", f"enc_scale * ({d_r} - {d_l}) / {_o('b_hat_m')}"]
 
 
 def _propagate(z: str, p: str, slot: str, mask: str, prefix: str, full: bool,
@@ -94,28 +191,24 @@ def _propagate(z: str, p: str, slot: str, mask: str, prefix: str, full: bool,
     zin, pin, min_ = _ws(z, 5), _ws(p, N_P), _ws("M" if z == "z" else "Mr", 7)
     zt, mt = [f"{prefix}z{j}" for j in range(5)], [f"{prefix}a{j}" for j in range(7)]
     u = [_tick(0, slot), _tick(1, slot)]
-    bh = ["cp[10 * n + i]", "cp[11 * n + i]"]
-    mean = _block(_dense(ekf_mean_step()), [zin, min_, u, bh, ["dt"]], [zt, mt], prefix + "m")
+    mean = _block(_dense(ekf_mean_step()), [zin, min_, u, _BETA_HAT, _DT], [zt, mt],
+                  prefix + "m")
     if not full:
         store = [f"{t} = ({mask}) ? {m} : {t};" for t, m in zip(zin + min_, zt + mt,
                                                              strict=True)]
         return "\n".join(["double " + ", ".join(zt + mt) + ";", mean, *store])
     pt = [f"{prefix}p{j}" for j in range(N_P)]
     tmp = [f"{prefix}e{j}" for j in range(5)], [f"{prefix}f{j}" for j in range(N_P)]
-    old = f"(({slot}) + n_tick_slots - filter_period) % n_tick_slots"
-    d_r, d_l = f"({_tick(2, slot)} - {_tick(2, old)})", f"({_tick(3, slot)} - {_tick(3, old)})"
-    meas = [f"enc_scale * ({d_r} + {d_l})", f"enc_scale * ({d_r} - {d_l}) / b_hat"]
-    cov = _block(_dense(ekf_covariance_step()), [mt, pin, ["qa", "qw"], ["filter_h"]], [pt],
+    meas = _encoder_speeds(slot)
+    cov = _block(_dense(ekf_covariance_step()), [mt, pin, _NOISE, ["filter_h"]], [pt],
                  prefix + "c")
-    enc = _block(_dense(ekf_encoder_update()),
-                 [zt, pt, meas, ["enc_var_v", "enc_var_w"], ["enc_gate"]],
+    enc = _block(_dense(ekf_encoder_update()), [zt, pt, meas, _ENC_VAR, ["enc_gate"]],
                  [tmp[0], tmp[1]], prefix + "b")
     decl = "double " + ", ".join(zt + mt + pt + tmp[0] + tmp[1]) + ";"
     store = [f"{t} = ({mask}) ? {v} : {t};" for t, v in zip(zin + pin, tmp[0] + tmp[1],
                                                          strict=True)]
     store += [f"{t} = ({mask}) ? 0.0 : {t};" for t in min_]
-    gains = [_block(_dense(ekf_encoder_terms()),
-                    [zt, pt, meas, ["enc_var_v", "enc_var_w"], ["enc_gate"]],
+    gains = [_block(_dense(ekf_encoder_terms()), [zt, pt, meas, _ENC_VAR, ["enc_gate"]],
                     [_ws("gk", 10), _ws("gs", 3), _ws("gn", 2)], prefix + "g"),
              *(f"{t} = {v};" for t, v in zip(_ws("ga", 7), mt, strict=True))
              ] if terms else []
@@ -132,20 +225,16 @@ def _propagate_current(slot: str, mask: str, prefix: str, full: bool) -> str:
     zin, pin = _ws("z", 5), _ws("P", N_P)
     zt = [f"{prefix}z{j}" for j in range(5)]
     u = [_tick(0, slot), _tick(1, slot)]
-    bh = ["cp[10 * n + i]", "cp[11 * n + i]"]
-    mean = _block(_dense(nominal_step()), [zin, u, bh, ["dt"]], [zt], prefix + "m")
+    mean = _block(_dense(nominal_step()), [zin, u, _BETA_HAT, _DT], [zt], prefix + "m")
     if not full:
         store = [f"{t} = ({mask}) ? {m} : {t};" for t, m in zip(zin, zt, strict=True)]
         return "\n".join(["double " + ", ".join(zt) + ";", mean, *store])
     pt = [f"{prefix}p{j}" for j in range(N_P)]
     tmp = [f"{prefix}e{j}" for j in range(5)], [f"{prefix}f{j}" for j in range(N_P)]
-    old = f"(({slot}) + n_tick_slots - filter_period) % n_tick_slots"
-    d_r, d_l = f"({_tick(2, slot)} - {_tick(2, old)})", f"({_tick(3, slot)} - {_tick(3, old)})"
-    meas = [f"enc_scale * ({d_r} + {d_l})", f"enc_scale * ({d_r} - {d_l}) / b_hat"]
-    cov = _block(_dense(ekf_covariance_step_euler()), [zt, pin, ["qa", "qw"], ["filter_h"]],
+    meas = _encoder_speeds(slot)
+    cov = _block(_dense(ekf_covariance_step_euler()), [zt, pin, _NOISE, ["filter_h"]],
                  [pt], prefix + "c")
-    enc = _block(_dense(ekf_encoder_update(True)),
-                 [zt, pt, meas, ["enc_var_v", "enc_var_w"], ["enc_gate"]],
+    enc = _block(_dense(ekf_encoder_update(True)), [zt, pt, meas, _ENC_VAR, ["enc_gate"]],
                  [tmp[0], tmp[1]], prefix + "b")
     decl = "double " + ", ".join(zt + pt + tmp[0] + tmp[1]) + ";"
     store = [f"{t} = ({mask}) ? {v} : {t};" for t, v in zip(zin + pin, tmp[0] + tmp[1],
@@ -157,9 +246,8 @@ def _nominal(z: str, slot: str, mask: str, prefix: str) -> str:
     """C: carry the estimate ``z`` one tick with the nominal model and tick ``slot``'s torque."""
     zin = _ws(z, 5)
     zt = [f"{prefix}z{j}" for j in range(5)]
-    step = _block(_dense(nominal_step()), [zin, [_tick(0, slot), _tick(1, slot)],
-                                           ["cp[10 * n + i]", "cp[11 * n + i]"], ["dt"]],
-                  [zt], prefix + "a")
+    step = _block(_dense(nominal_step()), [zin, [_tick(0, slot), _tick(1, slot)], _BETA_HAT,
+                                           _DT], [zt], prefix + "a")
     store = [f"{t} = ({mask}) ? {s} : {t};" for t, s in zip(zin, zt, strict=True)]
     return "\n".join(["double " + ", ".join(zt) + ";", step, *store])
 
@@ -168,16 +256,13 @@ def _camera_fuse(z: str, p: str, init_flag: str, prefix: str) -> str:
     """C: fuse frame ``slot_f`` into ``z``/``P`` (initialise where ``init_flag`` is 0)."""
     zin, pin = _ws(z, 5), _ws(p, N_P)
     pose = [_frame(0), _frame(1), _frame(2)]
-    rpos = ["ekf_pos_var", "0.0", "ekf_pos_var"]
     zc = [f"{prefix}z{j}" for j in range(5)]
     pc = [f"{prefix}p{j}" for j in range(N_P)]
     zi = [f"{prefix}i{j}" for j in range(5)]
     pi = [f"{prefix}q{j}" for j in range(N_P)]
-    upd = _block(_dense(ekf_camera_update(True)), [zin, pin, pose, rpos, ["ekf_head_var"],
-                                                ["1.0"]],
+    upd = _block(_dense(ekf_camera_update(True)), [zin, pin, pose, _RPOS, _RHEAD, ["1.0"]],
                  [zc, pc], prefix + "a")
-    ini = _block(_dense(ekf_initial()), [pose, rpos, ["ekf_head_var"], ["prior_v", "prior_w"]],
-                 [zi, pi], prefix + "b")
+    ini = _block(_dense(ekf_initial()), [pose, _RPOS, _RHEAD, _PRIOR], [zi, pi], prefix + "b")
     decl = "double " + ", ".join(zc + pc + zi + pi) + ";"
     lost = _frame(8)
     init = _w(init_flag)
@@ -195,9 +280,7 @@ def _init_first() -> str:
     """
     pose = [_frame(0), _frame(1), _frame(2)]
     zi, pi = [f"fi_z{j}" for j in range(5)], [f"fi_p{j}" for j in range(N_P)]
-    ini = _block(_dense(ekf_initial()),
-                 [pose, ["ekf_pos_var", "0.0", "ekf_pos_var"], ["ekf_head_var"],
-                  ["prior_v", "prior_w"]], [zi, pi], "fia")
+    ini = _block(_dense(ekf_initial()), [pose, _RPOS, _RHEAD, _PRIOR], [zi, pi], "fia")
     rows = _ws("zr", 5) + _ws("Pr", N_P)
     return "\n".join([
         "double " + ", ".join(zi + pi) + ";", ini,
@@ -221,13 +304,14 @@ def _frame_estimate() -> str:
     zd = [f"fd{j}" for j in range(5)]
     diff = _block(_dense(differentiated_state()),
                   [pose, [_w("pv0"), _w("pv1"), _w("pv2")],
-                   [f"(e_tick - {_w('pv_tick')}) * dt"], [_w("has_prev")]], [zd], "fda")
+                   [f"(e_tick - {_w('pv_tick')}) * {_DT[0]}"], [_w("has_prev")]], [zd],
+                  "fda")
     truth = [_frame(3 + j) for j in range(5)]
     lines = ["double " + ", ".join(zd) + ";", diff,
              f"const double fresh = ({_frame(8)} > 0.5) ? 0.0 : 1.0;"]
     for j in range(5):
-        lines.append(f"{_w(f'z{j}')} = (fresh > 0.5) ? ((kind > 0.5) ? {zd[j]} : {truth[j]}) "
-                     f": {_w(f'z{j}')};")
+        lines.append(f"{_w(f'z{j}')} = (fresh > 0.5) ? ((differentiate) ? {zd[j]} : "
+                     f"{truth[j]}) : {_w(f'z{j}')};")
         lines.append(f"{_w(f'et{j}')} = (fresh > 0.5) ? {truth[j]} : {_w(f'et{j}')};")
     for j in range(3):
         lines.append(f"{_w(f'pv{j}')} = (fresh > 0.5) ? {pose[j]} : {_w(f'pv{j}')};")
@@ -244,355 +328,17 @@ def _errors_body() -> str:
                   [["est_pos2"], ["est_head2"], ["est_speed2"]], "ee")
 
 
-_TEMPLATE = with_checks(
-    "/* Generated by wmr_opt.sim.camera_kernel (${variant}). Do not edit. */\n" r"""
-#include <math.h>
-#include <stdint.h>
-#include <string.h>
-${c_trig}
+@cache
+def _templates() -> jinja2.Environment:
+    """The Jinja2 environment of the kernel's C templates (``wmr_opt/sim/templates``).
 
-static inline double finite_bits(double x)
-{
-    uint64_t b;
-    memcpy(&b, &x, sizeof b);
-    return ((b & 0x7ff0000000000000ULL) != 0x7ff0000000000000ULL) ? 1.0 : 0.0;
-}
-
-static inline uint64_t mix64(uint64_t z)
-{
-    z += 0x9E3779B97F4A7C15ULL;
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-    return z ^ (z >> 31);
-}
-
-/* uniform in (0, 1) from a sample's key and a counter (splitmix64 finaliser) */
-static inline double uniform01(uint64_t key, uint64_t counter)
-{
-    return ((double)(mix64(key ^ mix64(counter)) >> 11) + 0.5) * 0x1.0p-53;
-}
-
-${law_function}
-
-${law_rows_function}
-
-${step_function}
-
-void wmr_simulate_camera(int64_t n, int64_t n_periods, int64_t n_sub, double h,
-                         const double *restrict ref, const double *restrict wave,
-                         const double *restrict pl, const double *restrict dc,
-                         const double *restrict da, const double *restrict cp,
-                         double *restrict q, double *restrict u, double *restrict acc,
-                         const double *restrict opt, double *restrict trace,
-                         const double *restrict seeds, const double *restrict sched,
-                         const double *restrict grid, double *restrict work)
-{
-    const double dt = opt[0], rms_after = opt[1], bound = opt[2], t0 = opt[3];
-    const double kind = opt[4], predict = opt[5], cpr = opt[6], drop_p = opt[7];
-    const double head_std = opt[8];
-    const uint64_t seed = (uint64_t)opt[9];
-    const double r_hat = opt[10], b_hat = opt[11], ekf_pos_var = opt[12];
-    const double ekf_head_var = opt[13], qa = opt[14], qw = opt[15], prior_v = opt[16];
-    const double prior_w = opt[17], enc_var_v = opt[18], enc_var_w = opt[19];
-    const double gx0 = opt[20], gy0 = opt[21], gdx = opt[22], gdy = opt[23];
-    const double gnx = opt[24], gny = opt[25];
-    const int64_t n_frames_slots = (int64_t)opt[26], n_tick_slots = (int64_t)opt[27];
-    const int64_t FR = ${state_rows};
-    const int64_t TR = FR + ${frame_width} * n_frames_slots;
-    const int64_t DR = TR + ${tick_width} * n_tick_slots;
-    const double enc_gate = (cpr > 0.5) ? 1.0 : 0.0;
-    const int64_t filter_period = (int64_t)opt[28];
-    const double filter_h = (double)filter_period * dt;
-    const double enc_scale = (cpr > 0.5) ? r_hat * 3.141592653589793 / (cpr * filter_h) : 0.0;
-    const double count_scale = cpr / 6.283185307179586;
-    const int ekf = kind > 1.5, pred = predict > 0.5;
-    /* without prediction the ideal/differentiate estimate describes its exposure time */
-    const int old_est = (!ekf && !pred);
-    int64_t shared_row = 0;
-    /* the frames in flight (exposed, not yet arrived): next_arr .. last_exp */
-    int64_t next_arr = 0, last_exp = -1;
-    for (int64_t i = 0; i < n; i++) {
-        ${v_last} = q[3 * n + i];
-        ${w_last} = q[4 * n + i];
-        /* the wheel angles are integrated in counts: h/2 times counts per radian over r */
-        ${wheel_k} = 0.5 * h * count_scale / pl[2 * n + i];
-    }
-    for (int64_t k = 0; k < n_periods; k++) {
-        const double t = t0 + (double)k * dt;
-        const double *r = ref + ${n_ref} * k;
-        const double *wv = wave + 3 * (k * n_sub);
-        const int64_t f_exp = (int64_t)sched[3 * k], f_arr = (int64_t)sched[3 * k + 1];
-        const int64_t e_arr = (int64_t)sched[3 * k + 2];
-        const int64_t slot_k = k % n_tick_slots;
-        /* 1. the running estimate carried one tick (the tick's inputs, the torque applied
-           over the last period and the encoder counts now, were stored at its end) */
-        if (k > 0 && ekf && pred && k % filter_period == 0) {
-            #pragma omp simd
-            for (int64_t i = 0; i < n; i++) {
-                ${propagate_now_terms}
-            }
-            /* the clones of the frames in flight follow the update: pairs first (they
-               read the clones' cross-covariances before their own update) */
-            for (int64_t fa = next_arr; fa <= last_exp; fa++) {
-                for (int64_t fb = fa + 1; fb <= last_exp; fb++) {
-                    const int64_t sa = fa % n_frames_slots, sb = fb % n_frames_slots;
-                    #pragma omp simd
-                    for (int64_t i = 0; i < n; i++) {
-                        ${encoder_pair}
-                    }
-                }
-            }
-            for (int64_t fa = next_arr; fa <= last_exp; fa++) {
-                const int64_t sa = fa % n_frames_slots;
-                #pragma omp simd
-                for (int64_t i = 0; i < n; i++) {
-                    ${encoder_step}
-                }
-            }
-        } else if (k > 0 && ekf && !pred && k % filter_period == 0) {
-            #pragma omp simd
-            for (int64_t i = 0; i < n; i++) {
-                ${propagate_now}
-            }
-        } else if (k > 0 && ekf && !pred) {
-            #pragma omp simd
-            for (int64_t i = 0; i < n; i++) {
-                ${propagate_current_mean}
-            }
-        } else if (k > 0 && ekf) {
-            #pragma omp simd
-            for (int64_t i = 0; i < n; i++) {
-                ${propagate_now_mean}
-            }
-        } else if (k > 0 && pred) {
-            #pragma omp simd
-            for (int64_t i = 0; i < n; i++) {
-                ${nominal_now}
-            }
-        }
-        /* 2. a frame is exposed */
-        if (f_exp >= 0) {
-            const int64_t slot_f = f_exp % n_frames_slots;
-            #pragma omp simd
-            for (int64_t i = 0; i < n; i++) {
-                const uint64_t key = mix64(seed * 0x632BE59BD9B4E019ULL ^ (uint64_t)seeds[i]);
-                const uint64_t c0 = (uint64_t)f_exp * 8;
-                const double u1 = uniform01(key, c0), u2 = uniform01(key, c0 + 1);
-                const double u3 = uniform01(key, c0 + 2), u4 = uniform01(key, c0 + 3);
-                const double u5 = uniform01(key, c0 + 4);
-                const double rad1 = sqrt(-2.0 * log(u1)), rad2 = sqrt(-2.0 * log(u3));
-                const double n1 = rad1 * sin(6.283185307179586 * u2 + 1.5707963267948966);
-                const double n2 = rad1 * sin(6.283185307179586 * u2);
-                const double n3 = rad2 * sin(6.283185307179586 * u4 + 1.5707963267948966);
-                /* the noise factor at the true position, bilinear on the grid, clamped */
-                const double gx = fmin(fmax((q[i] - gx0) / gdx, 0.0), gnx - 1.0);
-                const double gy = fmin(fmax((q[n + i] - gy0) / gdy, 0.0), gny - 1.0);
-                const double fx0 = fmin(floor(gx), fmax(gnx - 2.0, 0.0));
-                const double fy0 = fmin(floor(gy), fmax(gny - 2.0, 0.0));
-                const double fx = gx - fx0, fy = gy - fy0;
-                const int64_t ix = (int64_t)fx0, iy = (int64_t)fy0;
-                const int64_t jx = ix + (gnx > 1.5 ? 1 : 0), jy = iy + (gny > 1.5 ? 1 : 0);
-                const int64_t nx = (int64_t)gnx;
-                double lf[3];
-                for (int c = 0; c < 3; c++) {
-                    lf[c] = (1.0 - fy) * ((1.0 - fx) * grid[(iy * nx + ix) * 3 + c]
-                                          + fx * grid[(iy * nx + jx) * 3 + c])
-                            + fy * ((1.0 - fx) * grid[(jy * nx + ix) * 3 + c]
-                                    + fx * grid[(jy * nx + jx) * 3 + c]);
-                }
-                ${frame0} = q[i] + lf[0] * n1;
-                ${frame1} = q[n + i] + lf[1] * n1 + lf[2] * n2;
-                ${frame2} = q[2 * n + i] + head_std * n3;
-                ${frame3} = q[i];
-                ${frame4} = q[n + i];
-                ${frame5} = q[2 * n + i];
-                ${frame6} = q[3 * n + i];
-                ${frame7} = q[4 * n + i];
-                ${frame8} = (u5 < drop_p) ? 1.0 : 0.0;
-            }
-            if (ekf && pred) {
-                #pragma omp simd
-                for (int64_t i = 0; i < n; i++) {
-                    ${take_clone}
-                }
-                for (int64_t fa = next_arr; fa < f_exp; fa++) {
-                    const int64_t sa = fa % n_frames_slots;
-                    #pragma omp simd
-                    for (int64_t i = 0; i < n; i++) {
-                        ${take_pair}
-                    }
-                }
-            }
-            last_exp = f_exp;
-        }
-        /* 3. a frame arrives */
-        if (f_arr >= 0) {
-            const int64_t slot_f = f_arr % n_frames_slots;
-            const double e_tick = (double)e_arr;
-            shared_row = e_arr;
-            if (ekf && pred) {
-                /* fuse the frame at its exposure through its clone, then correct the
-                   clones of the later frames in flight with it */
-                #pragma omp simd
-                for (int64_t i = 0; i < n; i++) {
-                    ${camera_update}
-                }
-                for (int64_t fa = f_arr + 1; fa <= last_exp; fa++) {
-                    for (int64_t fb = fa + 1; fb <= last_exp; fb++) {
-                        const int64_t sa = fa % n_frames_slots, sb = fb % n_frames_slots;
-                        #pragma omp simd
-                        for (int64_t i = 0; i < n; i++) {
-                            ${camera_pair}
-                        }
-                    }
-                }
-                for (int64_t fa = f_arr + 1; fa <= last_exp; fa++) {
-                    const int64_t sa = fa % n_frames_slots;
-                    #pragma omp simd
-                    for (int64_t i = 0; i < n; i++) {
-                        ${camera_later}
-                    }
-                }
-                /* a lane whose filter starts with this frame: started at the exposure and
-                   replayed to now (once per run; skipped when no lane starts) */
-                double any_init = 0.0;
-                #pragma omp simd reduction(max:any_init)
-                for (int64_t i = 0; i < n; i++) {
-                    ${init_first}
-                }
-                for (int64_t j = e_arr + 1; j <= k && any_init > 0.5; j++) {
-                    const int64_t slot_j = j % n_tick_slots;
-                    if (j % filter_period == 0) {
-                        #pragma omp simd
-                        for (int64_t i = 0; i < n; i++) {
-                            ${propagate_replay}
-                        }
-                    } else {
-                        #pragma omp simd
-                        for (int64_t i = 0; i < n; i++) {
-                            ${propagate_replay_mean}
-                        }
-                    }
-                }
-                if (any_init > 0.5) {
-                    #pragma omp simd
-                    for (int64_t i = 0; i < n; i++) {
-                        ${adopt_first}
-                    }
-                }
-                next_arr = f_arr + 1;
-            } else if (ekf) {
-                #pragma omp simd
-                for (int64_t i = 0; i < n; i++) {
-                    ${fuse_now}
-                    ${has_est} = ${lag_init};
-                }
-            } else {
-                #pragma omp simd
-                for (int64_t i = 0; i < n; i++) {
-                    ${frame_estimate}
-                }
-                for (int64_t j = e_arr + 1; j <= k && pred; j++) {
-                    const int64_t slot_j = j % n_tick_slots;
-                    #pragma omp simd
-                    for (int64_t i = 0; i < n; i++) {
-                        ${nominal_replay}
-                    }
-                }
-            }
-        }
-        /* 4. the law on the estimate (the reference row shared by all samples unless
-           lost frames leave them on different frames), the checks and the metrics */
-        if (!old_est || drop_p <= 0.0) {
-            const double *rr = ref + ${n_ref} * (old_est ? shared_row : k);
-            wmr_law(n, work, rr, wv, cp, pl, dc, da, u);
-        } else {
-            wmr_law_rows(n, work, ref, wv, cp, pl, dc, da, u);
-        }
-        /* the truth at the time the estimate describes: its exposure, or now */
-        const double *truth = old_est ? work + ${et_row} * n : q;
-        /* the lost flag of a frame exposed now, else a row of zeros */
-        const double *lost = work + ((f_exp >= 0)
-            ? FR + (f_exp % n_frames_slots) * ${frame_width} + 8 : ${zero_row}) * n;
-        #pragma omp simd
-        for (int64_t i = 0; i < n; i++) {
-            ${law_outputs}
-            double est_pos2, est_head2, est_speed2;
-            ${errors_body}
-            /* no torque, and no law signals, until a first frame has arrived */
-            const double has = ${has_est};
-            u[i] = (has > 0.5) ? u[i] : 0.0;
-            u[n + i] = (has > 0.5) ? u[n + i] : 0.0;
-            tau1 = (has > 0.5) ? tau1 : 0.0;
-            tau2 = (has > 0.5) ? tau2 : 0.0;
-            s1 = (has > 0.5) ? s1 : 0.0;
-            s2 = (has > 0.5) ? s2 : 0.0;
-            pn = (has > 0.5) ? pn : 1e300;
-            sat = (has > 0.5) ? sat : 0.0;
-            arr = (has > 0.5) ? arr : 0.0;
-            est_pos2 = (has > 0.5) ? est_pos2 : 0.0;
-            est_head2 = (has > 0.5) ? est_head2 : 0.0;
-            est_speed2 = (has > 0.5) ? est_speed2 : 0.0;
-${tick_checks}
-            /* kept for the trace, written in a loop of its own (no branch there); a loop
-               invariant test here: without a trace, GCC's copy of this loop has no stores */
-            if (trace) {
-                u[2 * n + i] = tau1;
-                u[3 * n + i] = tau2;
-                u[4 * n + i] = s1;
-                u[5 * n + i] = s2;
-                u[6 * n + i] = pn;
-                ${err_row} = err;
-                ${has_row} = has;
-            }
-            const double after = (t >= rms_after - 1e-12) ? live : 0.0;
-            const double est_after = after * has;
-            const double dropped = lost[i];
-            ${acc_body}
-        }
-        if (trace) {
-            #pragma omp simd
-            for (int64_t i = 0; i < n; i++) {
-                const double tau1 = u[2 * n + i], tau2 = u[3 * n + i], s1 = u[4 * n + i];
-                const double s2 = u[5 * n + i], pn = u[6 * n + i], err = ${err_row};
-                const double has = ${has_row};
-                ${trace_body}
-            }
-        }
-        /* 5. the plant, then the wheel angles in counts (trapezoid on the wheel speeds) */
-        for (int64_t j = 0; j < n_sub; j++) {
-            ${substep_call}
-            if (j + 1 < n_sub) {
-                #pragma omp simd
-                for (int64_t i = 0; i < n; i++) {
-                    ${wheel_body}
-                }
-            } else {
-                /* the last substep: the next tick's inputs into its slot (the torque
-                   applied over this period; the encoders read at its end) */
-                const int64_t slot_n = (k + 1) % n_tick_slots;
-                #pragma omp simd
-                for (int64_t i = 0; i < n; i++) {
-                    ${wheel_body}
-                    ${tick_u1} = u[i];
-                    ${tick_u2} = u[n + i];
-                    ${tick_v} = floor(${thR});  /* cumulative counts: increments over any */
-                    ${tick_w} = floor(${thL});  /* period */
-                }
-            }
-        }
-    }
-}
-""")
-
-
-#: C: the wheel angles over a substep, in counts (trapezoid on the wheel speeds).
-_WHEEL = """const double b_w = pl[3 * n + i], k_w = ${wheel_k};
-const double sv = ${v_last} + q[3 * n + i], sw = ${w_last} + q[4 * n + i];
-${thR} += k_w * (sv + b_w * sw);
-${thL} += k_w * (sv - b_w * sw);
-${v_last} = q[3 * n + i];
-${w_last} = q[4 * n + i];"""
+    Nothing is escaped (the output is C); an undefined field is an error, never an empty
+    string.
+    """
+    return jinja2.Environment(  # noqa: S701 - C source, not HTML
+        loader=jinja2.PackageLoader("wmr_opt.sim", "templates"), autoescape=False,
+        undefined=jinja2.StrictUndefined, keep_trailing_newline=True, trim_blocks=True,
+        lstrip_blocks=True)
 
 
 def c_source(accel_estimate: str, blend: bool = True, arrival: bool = True,
@@ -610,7 +356,8 @@ def c_source(accel_estimate: str, blend: bool = True, arrival: bool = True,
                            for j, value in enumerate(channels))
     fields = {
         "variant": control_law(accel_estimate, blend, arrival, blend_always).name(),
-        "c_trig": C_TRIG, "state_rows": len(STATE_ROWS), "frame_width": FRAME_WIDTH, "n_ref": N_REF,
+        "c_trig": C_TRIG, "options": CAMERA_OPTIONS, "estimator_kinds": list(EstimatorKind),
+        "state_rows": len(STATE_ROWS), "frame_width": FRAME_WIDTH, "n_ref": N_REF,
         "thR": _w("thR"), "thL": _w("thL"), "wheel_k": _w("wheel_k"),
         "tick_u1": _tick(0, "slot_n"), "tick_u2": _tick(1, "slot_n"),
         "tick_v": _tick(2, "slot_n"), "tick_w": _tick(3, "slot_n"),
@@ -624,8 +371,7 @@ def c_source(accel_estimate: str, blend: bool = True, arrival: bool = True,
                                           True, True),
         "encoder_pair": clones.encoder_pair(), "encoder_step": clones.encoder_step(),
         "take_clone": clones.take_clone(), "take_pair": clones.take_pair(),
-        "camera_update": clones.camera_update(["ekf_pos_var", "0.0", "ekf_pos_var"],
-                                              "ekf_head_var"),
+        "camera_update": clones.camera_update(_RPOS, _RHEAD[0]),
         "camera_pair": clones.camera_pair(), "camera_later": clones.camera_later(),
         "init_first": _init_first(), "adopt_first": _adopt_first(),
         "tick_width": TICK_WIDTH,
@@ -653,8 +399,8 @@ def c_source(accel_estimate: str, blend: bool = True, arrival: bool = True,
         "trace_body": trace_body, "acc_body": acc_body,
         **{f"frame{c}": _frame(c) for c in range(FRAME_WIDTH)},
     }
-    fields["wheel_body"] = string.Template(_WHEEL).substitute(fields)
-    return _TEMPLATE.substitute(fields)
+    fields["tick_checks"] = string.Template(TICK_CHECKS).substitute(fields)
+    return _templates().get_template("camera_kernel.c.j2").render(fields)
 
 
 @cache
