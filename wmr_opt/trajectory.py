@@ -147,6 +147,26 @@ class Trajectory(ABC):
                 phi[k] = np.where(outside, 0.0, phi[k])
         return ReferenceSample(t_s=t, x=x[:4], y=y[:4], phi=phi)
 
+    def holds(self, t_s: np.ndarray | float) -> np.ndarray:
+        """Where the law should hold the reference's pose: from ``duration_s`` on.
+
+        There the law holds the pose (its arrival mode: a signed speed target and the
+        reference heading, docs/equations.md §6.2) rather than chase the direction of a
+        commanded velocity that has vanished. A trajectory that also rests before its
+        end (a turn on the spot between legs) says so here.
+
+        Parameters
+        ----------
+        t_s : array_like
+            Times [s].
+
+        Returns
+        -------
+        numpy.ndarray
+            Booleans shaped like ``t_s``.
+        """
+        return np.asarray(t_s, dtype=float) >= self.duration_s
+
 
 def _positive(name: str, value: float) -> float:
     value = float(value)
@@ -389,6 +409,23 @@ class SpeedProfile:
             out[k] = np.where(in_up, up[k], np.where(in_down, mirrored, cruise))
         return out
 
+    def holds(self, t_s: np.ndarray) -> np.ndarray:
+        """Where the arc length rests, or has only just left rest, before its end.
+
+        None here: the path is driven in one go (:meth:`LegsProfile.holds`).
+
+        Parameters
+        ----------
+        t_s : numpy.ndarray
+            Times [s].
+
+        Returns
+        -------
+        numpy.ndarray
+            Booleans shaped like ``t_s``.
+        """
+        return np.zeros(np.shape(t_s), dtype=bool)
+
 
 class ArcLengthPath:
     """A C4-smooth planar path parameterised by arc length.
@@ -533,6 +570,17 @@ class PathTrajectory(Trajectory):
             phi = phi.copy()
             phi[0] = np.where(rest, np.arctan2(tangent[..., 1], tangent[..., 0]), phi[0])
         return phi
+
+    def holds(self, t_s: np.ndarray | float) -> np.ndarray:
+        """Where the law should hold the reference's pose.
+
+        From ``duration_s`` on, and where the profile rests between legs or has only
+        just left rest (:meth:`SpeedProfile.holds`; a profile without the method, such
+        as the time-optimal one, is driven in one go).
+        """
+        t = np.asarray(t_s, dtype=float)
+        rests = getattr(self.profile, "holds", None)
+        return (t >= self.duration_s) | (rests(t) if rests is not None else False)
 
 
 class WaypointTrajectory(PathTrajectory):
@@ -744,6 +792,37 @@ class LegsProfile(SpeedProfile):
         """Index of the leg under way or last finished at each time (pauses: the next leg's)."""
         ends = self.leg_starts_s + np.array([leg.duration_s for leg in self.legs])
         return np.clip(np.searchsorted(ends, t_s, side="left"), 0, len(self.legs) - 1)
+
+    def holds(self, t_s: np.ndarray) -> np.ndarray:
+        """Where the profile rests between legs, and the next leg's first half ramp.
+
+        From the end of a leg (or ``t = 0``) to the start of the next, wherever that
+        takes time (a turn on the spot), and on until the next leg reaches half its
+        cruise speed (the middle of its ramp). The law holds the pose there (its
+        arrival mode, docs/equations.md §6.2): at a reference speed below the error's
+        ``gamma |e|`` the direction of the commanded velocity ``p`` is the error's, and
+        the tracking law, whose speed target ``|p|`` is unsigned, would drive a robot
+        that a turn left a fraction of a millimetre ahead further ahead.
+
+        Parameters
+        ----------
+        t_s : numpy.ndarray
+            Times [s].
+
+        Returns
+        -------
+        numpy.ndarray
+            Booleans shaped like ``t_s`` (closed intervals).
+        """
+        t = np.asarray(t_s, dtype=float)
+        starts = np.asarray(self.leg_starts_s, dtype=float)
+        ends = starts + np.array([leg.duration_s for leg in self.legs])
+        previous = np.concatenate([[0.0], ends[:-1]])
+        out = np.zeros(t.shape, dtype=bool)
+        for begin, start, leg in zip(previous, starts, self.legs, strict=True):
+            if start > begin:
+                out |= (t >= begin) & (t <= start + leg.ramp_s / 2)
+        return out
 
     def evaluate(self, t_s: np.ndarray) -> np.ndarray:
         """Arc length and its first four time derivatives, shape ``(5, *t.shape)``."""

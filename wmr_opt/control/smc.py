@@ -34,7 +34,8 @@ from wmr_opt.model.dynamics import reduced_rhs_expr
 from wmr_opt.model.params import RobotParams, UncertaintyBox, b1_of
 
 #: Reference inputs of the law, in order: x_r and y_r with 1st-3rd time derivatives, the
-#: reference heading phi_r with its 1st-2nd, and 1 once the reference has stopped.
+#: reference heading phi_r with its 1st-2nd, and 1 where the law should hold the pose (the
+#: reference has stopped, or turns on the spot: :meth:`wmr_opt.trajectory.Trajectory.holds`).
 REFERENCE_NAMES = ("xr_m", "xr_d1", "xr_d2", "xr_d3", "yr_m", "yr_d1", "yr_d2", "yr_d3",
                    "phir_rad", "phir_d1", "phir_d2", "ref_stopped")
 

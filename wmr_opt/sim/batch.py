@@ -224,13 +224,15 @@ def reference_table(trajectory: Trajectory, t_s: np.ndarray) -> tuple[np.ndarray
     table : numpy.ndarray
         Shape ``(K, 12)``, columns :data:`wmr_opt.control.smc.REFERENCE_NAMES`: ``x_r``,
         ``y_r`` with 1st-3rd derivatives [m, m/s, m/s^2, m/s^3], ``phi_r`` with 1st-2nd
-        [rad, rad/s, rad/s^2], and 1 from ``t_s >= duration_s`` on (the reference has
-        stopped), else 0.
+        [rad, rad/s, rad/s^2], and 1 where the reference holds its position
+        (:meth:`~wmr_opt.trajectory.Trajectory.holds`: from ``t_s >= duration_s`` on,
+        and during a turn on the spot between legs until the next leg is under way),
+        else 0.
     ref : ReferenceSample
         The reference at ``t_s``.
     """
     ref = trajectory.evaluate(t_s)
-    stopped = (np.asarray(t_s, dtype=float) >= trajectory.duration_s).astype(float)
+    stopped = trajectory.holds(np.asarray(t_s, dtype=float)).astype(float)
     table = np.concatenate([ref.x.T, ref.y.T, ref.phi[:3].T, stopped[:, None]], axis=1)
     return np.ascontiguousarray(table), ref
 

@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from wmr_opt.planning.smoothing.spline import clean_polyline
-from wmr_opt.trajectory import ArcLengthPath, PathTrajectory, SpeedProfile
+from wmr_opt.trajectory import ArcLengthPath, LegsProfile, PathTrajectory, SpeedProfile
 
 #: Peak of the quintic smoothstep's rate, ``max d sigma / d tau``.
 _SMOOTHSTEP_PEAK = 1.875
@@ -63,6 +63,10 @@ class StopAndTurnProfile(SpeedProfile):
     def duration_s(self) -> float:
         """Total duration [s], turns included."""
         return self.total_s
+
+    #: Where the profile rests between legs (the turns) or has just left rest: as
+    #: :class:`LegsProfile`'s.
+    holds = LegsProfile.holds
 
     def leg_of(self, t_s: np.ndarray) -> np.ndarray:
         """Index of the leg under way or last finished at each time (turns: the next leg's)."""
