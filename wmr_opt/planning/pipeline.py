@@ -29,7 +29,7 @@ from wmr_opt.planning.search import PlannedPath, Planner
 from wmr_opt.planning.smoothing import SmoothedPath, smooth
 from wmr_opt.planning.smoothing.hold import hold_path, hold_trajectory
 from wmr_opt.planning.smoothing.stop_and_turn import StopAndTurnTrajectory
-from wmr_opt.planning.timing import timed_trajectory
+from wmr_opt.planning.timing import bounded_cruise_trajectory, timed_trajectory
 from wmr_opt.trajectory import ArcLengthPath, JoinedPath, PathStop, PathTrajectory, StopsTrajectory
 
 logger = logging.getLogger(__name__)
@@ -123,27 +123,26 @@ def with_start_pose(planning_map: PlanningMap,
     return dataclasses.replace(planning_map, start=(x, y), start_heading_rad=phi)
 
 
+def exceeds_bounds(smoothed: SmoothedPath, planning_map: PlanningMap) -> bool:
+    """Whether the smoothed path's check exceeds the map's curvature or curvature-rate bound."""
+    check = smoothed.check
+    rate_bound = planning_map.max_curvature_rate_per_m2
+    return (check.max_curvature_per_m > planning_map.max_curvature_per_m > 0
+            or (math.isfinite(rate_bound)
+                and check.max_curvature_rate_per_m2 > rate_bound > 0))
+
+
 def cruise_speed_within_bounds(smoothed: SmoothedPath, planning_map: PlanningMap,
                                speed_mps: float) -> float:
-    """The cruise speed [m/s], lowered where the smoothed path exceeds the map's bounds.
+    """The cruise speed [m/s] of the cruise timing: ``speed_mps``, over the bounds too.
 
-    A path over the curvature bound ``kappa_max`` is followed at
-    ``speed * kappa_bound / kappa_max``, and one over the curvature-rate bound at
-    ``speed * sqrt(rate_bound / rate_max)``, so its yaw rate ``v kappa`` and yaw
-    acceleration ``v^2 dkappa/ds`` (and with them the wheel speeds and torques they take)
-    stay within what a path inside the bounds asks at the map's speed.
+    A path sharper than the map's bounds is no longer driven slower all the way: the
+    cruise timing slows it only on its sharp pieces (:func:`reference_of`,
+    :func:`~wmr_opt.planning.timing.bounded_cruise_trajectory`, which logs where and how
+    much), and elsewhere it drives at this speed (``plan --json``'s ``cruise_speed_mps``).
     """
-    check = smoothed.check
-    factor = 1.0
-    if check.max_curvature_per_m > planning_map.max_curvature_per_m > 0:
-        factor = min(factor, planning_map.max_curvature_per_m / check.max_curvature_per_m)
-    rate_bound = planning_map.max_curvature_rate_per_m2
-    if math.isfinite(rate_bound) and check.max_curvature_rate_per_m2 > rate_bound > 0:
-        factor = min(factor, math.sqrt(rate_bound / check.max_curvature_rate_per_m2))
-    if factor < 1.0:
-        logger.warning("the smoothed path exceeds the map's curvature bounds: cruise speed "
-                       "lowered from %.4g to %.4g m/s", speed_mps, speed_mps * factor)
-    return speed_mps * factor
+    del smoothed, planning_map  # the speed away from the sharp pieces is the cruise speed
+    return speed_mps
 
 
 def turn_limits(planning_map: PlanningMap, speed_mps: float) -> tuple[float, float]:
@@ -202,8 +201,11 @@ def reference_of(smoothed: SmoothedPath, planning_map: PlanningMap, speed_mps: f
     leg by leg from rest to rest with turns on the spot at a peak yaw rate of
     ``speed_mps * max_curvature_per_m``
     (:class:`~wmr_opt.planning.smoothing.stop_and_turn.StopAndTurnTrajectory`); any
-    other path is followed at the cruise speed with ramps, lowered where the path exceeds
-    the map's curvature bounds (:func:`cruise_speed_within_bounds`).
+    other path is followed at the cruise speed with ramps; where it is sharper than the
+    map's curvature bounds the speed is lowered there only, to
+    ``speed * kappa_max / |kappa|`` and ``speed * sqrt(rate_max / |dkappa/ds|)``, with
+    ramps of ``max_accel_mps2`` into and out of the slow pieces
+    (:func:`~wmr_opt.planning.timing.bounded_cruise_trajectory`).
     """
     if smoothed.method == "stops":
         assert isinstance(smoothed.path, JoinedPath)
@@ -215,9 +217,11 @@ def reference_of(smoothed: SmoothedPath, planning_map: PlanningMap, speed_mps: f
                                      max_accel_mps2,
                                      speed_mps * planning_map.max_curvature_per_m,
                                      planning_map.start_heading_rad)
-    return timed_trajectory(smoothed.path,
-                            cruise_speed_within_bounds(smoothed, planning_map, speed_mps),
-                            max_accel_mps2)
+    if not exceeds_bounds(smoothed, planning_map):
+        return timed_trajectory(smoothed.path, speed_mps, max_accel_mps2)
+    return bounded_cruise_trajectory(smoothed.path, speed_mps, max_accel_mps2,
+                                     planning_map.max_curvature_per_m,
+                                     planning_map.max_curvature_rate_per_m2)[0]
 
 
 def trajectory_from_map(path: str | Path, speed_mps: float | None = None,

@@ -138,6 +138,181 @@ def timed_trajectory(path: ArcLengthPath, speed_mps: float = 0.1,
     return PathTrajectory(path, profile)
 
 
+#: Width of each smoothing box of :func:`bounded_cruise_trajectory`, times ``speed / accel``:
+#: ``w1 + w2 = 0.875 v / a``, so its ramps from and to rest take the cruise ramps' time
+#: (``v / a`` of constant acceleration plus the smoothing, ``1.875 v / a`` in all).
+BOUNDED_SMOOTHING = 0.4375
+#: Station spacing of the curvature sampled for the speed caps [m].
+CAP_SPACING_M = 0.00025
+#: Relative margin of the speed caps, for the curvature between the stations (measured:
+#: a cubic spline's peak between stations 0.5 mm apart is 0.07 % above the samples').
+CAP_MARGIN = 0.01
+#: Nodes of the speed grid per distance the smoothing reaches (the window's nodes: the
+#: cost of each evaluation).
+NODES_PER_REACH = 16
+
+
+@dataclass(frozen=True)
+class SlowPiece:
+    """A stretch of a path sharper than the map's bounds, and how slowly it is driven.
+
+    Attributes
+    ----------
+    start_m, end_m : float
+        Where the path exceeds a bound [m of arc length].
+    speed_mps : float
+        The speed cap there (the lowest of ``v kappa_max / |kappa|`` and
+        ``v sqrt(rate_max / |dkappa/ds|)``) [m/s]; the profile keeps below it.
+    """
+
+    start_m: float
+    end_m: float
+    speed_mps: float
+
+
+def curvature_speed_caps(path: ArcLengthPath, s_m: np.ndarray, speed_mps: float,
+                         max_curvature_per_m: float, max_curvature_rate_per_m2: float
+                         ) -> np.ndarray:
+    """Speed caps [m/s] that keep a path's yaw rate and yaw acceleration within the bounds.
+
+    ``min(v, v kappa_max / |kappa|, v sqrt(rate_max / |dkappa/ds|))`` at ``s_m``: there
+    the yaw rate ``u kappa`` and the yaw acceleration's path part ``u^2 dkappa/ds`` at the
+    speed ``u`` are at most what a path within the bounds asks at ``v``. A bound that is
+    0 or not finite is not applied.
+
+    Parameters
+    ----------
+    path : ArcLengthPath
+        The path [m].
+    s_m : numpy.ndarray
+        Arc-length stations [m].
+    speed_mps : float
+        Cruise speed ``v`` [m/s].
+    max_curvature_per_m, max_curvature_rate_per_m2 : float
+        The map's bounds [1/m], [1/m^2].
+
+    Returns
+    -------
+    numpy.ndarray
+        Shaped like ``s_m``; ``speed_mps`` where the path is within the bounds.
+    """
+    from wmr_opt.planning.smoothing.verify import curvature_profile
+
+    kappa, rate = (np.abs(x) for x in curvature_profile(path, np.asarray(s_m, dtype=float)))
+    cap = np.full(kappa.shape, float(speed_mps))
+    with np.errstate(divide="ignore"):
+        if math.isfinite(max_curvature_per_m) and max_curvature_per_m > 0:
+            over = kappa > max_curvature_per_m
+            cap[over] = speed_mps * max_curvature_per_m / kappa[over]
+        if math.isfinite(max_curvature_rate_per_m2) and max_curvature_rate_per_m2 > 0:
+            over = rate > max_curvature_rate_per_m2
+            cap[over] = np.minimum(cap[over], speed_mps * np.sqrt(
+                max_curvature_rate_per_m2 / rate[over]))
+    return cap
+
+
+def _slow_pieces(s_m: np.ndarray, cap: np.ndarray, speed_mps: float,
+                 merge_gap_m: float = 0.0) -> list[SlowPiece]:
+    """The runs of stations where ``cap < speed_mps``, each with its lowest cap.
+
+    Runs less than ``merge_gap_m`` [m] apart are one piece (the profile slows for them
+    together).
+    """
+    below = cap < speed_mps
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], below.astype(np.int8), [0]])))
+    runs: list[list[int]] = []
+    for lo, hi in zip(edges[::2], edges[1::2], strict=True):
+        if runs and s_m[lo] - s_m[runs[-1][1] - 1] < merge_gap_m:
+            runs[-1][1] = hi
+        else:
+            runs.append([lo, hi])
+    return [SlowPiece(float(s_m[lo]), float(s_m[hi - 1]), float(np.min(cap[lo:hi])))
+            for lo, hi in runs]
+
+
+def bounded_cruise_trajectory(path: ArcLengthPath, speed_mps: float, max_accel_mps2: float,
+                              max_curvature_per_m: float,
+                              max_curvature_rate_per_m2: float = math.inf
+                              ) -> tuple[PathTrajectory, list[SlowPiece]]:
+    """The cruise timing, slowed only where the path is sharper than the map's bounds.
+
+    A path within the bounds gets :func:`timed_trajectory` (the same reference, bit for
+    bit). Otherwise the speed is capped by :func:`curvature_speed_caps` where the path is
+    sharper, the caps are spread by the distance the smoothing reaches (the lowest cap
+    within ``v (w1 + w2)`` of each point), and the fastest rest-to-rest profile under
+    them (on the robot's speed ``|dP/ds| s'``) with the acceleration ``max_accel_mps2`` is
+    found by a forward and a backward
+    pass on an arc-length grid (constant acceleration between nodes: the exact optimum of
+    a speed cap and an acceleration limit). That grid profile is smoothed in time by two
+    boxes of ``BOUNDED_SMOOTHING v / a`` (:class:`~wmr_opt.planning.topp_profile.
+    SmoothProfile`), so position has continuous derivatives to third order; the smoothed
+    speed and acceleration are averages of the grid's, so the speed stays within each cap
+    (the cap spread covers the window) and at the cruise speed away from the sharp pieces
+    and their ramps, and the acceleration within ``max_accel_mps2``.
+
+    Parameters
+    ----------
+    path : ArcLengthPath
+        Smooth path [m].
+    speed_mps : float
+        Cruise speed [m/s], > 0.
+    max_accel_mps2 : float
+        Peak tangential acceleration [m/s^2], > 0.
+    max_curvature_per_m, max_curvature_rate_per_m2 : float
+        The map's bounds [1/m], [1/m^2].
+
+    Returns
+    -------
+    trajectory : PathTrajectory
+        The timed reference.
+    pieces : list of SlowPiece
+        Where the path exceeds a bound (empty: the plain cruise timing).
+    """
+    speed = float(speed_mps)
+    if not (math.isfinite(speed) and speed > 0):
+        raise ConfigError(f"speed_mps: expected a positive speed in m/s, got {speed_mps!r}")
+    if max_accel_mps2 is None or not (math.isfinite(max_accel_mps2) and max_accel_mps2 > 0):
+        raise ConfigError(f"max_accel_mps2: expected a positive acceleration in m/s^2, got "
+                          f"{max_accel_mps2!r}")
+    length = path.length_m
+    stations = np.linspace(0.0, length, max(61, int(math.ceil(length / CAP_SPACING_M)) + 1))
+    cap = curvature_speed_caps(path, stations, speed, max_curvature_per_m,
+                               max_curvature_rate_per_m2)
+    if not np.any(cap < speed):
+        return timed_trajectory(path, speed, max_accel_mps2), []
+    from scipy.ndimage import minimum_filter1d  # here: only a path over the bounds needs it
+
+    width = BOUNDED_SMOOTHING * speed / max_accel_mps2
+    spacing = float(stations[1] - stations[0])
+    reach = speed * 2.0 * width + 2.0 * spacing  # positions averaged by the smoothing
+    pieces = _slow_pieces(stations, cap, speed, reach)
+    # the caps bound the robot's speed |dP/ds| s' (|dP/ds| is 1 to the fit's accuracy:
+    # 1 % off at a kink of the paper's spline), the profile's s'
+    tangent = np.linalg.norm(path.evaluate(stations)[1], axis=-1)
+    cap = np.where(cap < speed, np.minimum(speed, cap * (1.0 - CAP_MARGIN) / tangent), speed)
+    spread = minimum_filter1d(cap, 2 * int(math.ceil(reach / spacing)) + 1, mode="nearest")
+    nodes = np.linspace(0.0, length, max(3, min(stations.size, int(math.ceil(
+        NODES_PER_REACH * length / reach)) + 1)))
+    # each node's cap: the lowest spread cap within a node interval of it
+    per_node = int(math.ceil((nodes[1] - nodes[0]) / spacing)) + 1
+    ceiling = minimum_filter1d(spread, 2 * per_node + 1, mode="nearest")
+    b = np.interp(nodes, stations, ceiling) ** 2
+    step = 2.0 * max_accel_mps2 * np.diff(nodes)
+    b[0] = b[-1] = 0.0
+    for k in range(1, b.size):  # forward: accelerate at most max_accel_mps2
+        b[k] = min(b[k], b[k - 1] + step[k - 1])
+    for k in range(b.size - 2, -1, -1):  # backward: brake at most max_accel_mps2
+        b[k] = min(b[k], b[k + 1] + step[k])
+    profile = SmoothProfile(nodes, b, (width, width))
+    trajectory = PathTrajectory(path, profile)
+    logger.warning("the smoothed path exceeds the map's curvature bounds on %d piece(s) of "
+                   "its %.3f m: cruise speed %.4g m/s lowered there only, %s (duration "
+                   "%.2f s)", len(pieces), length, speed,
+                   ", ".join(f"to {p.speed_mps:.4g} m/s at s = {p.start_m:.3f}-"
+                             f"{p.end_m:.3f} m" for p in pieces), trajectory.duration_s)
+    return trajectory, pieces
+
+
 def sample_trajectory(trajectory: PathTrajectory, period_s: float = 0.05
                       ) -> dict[str, list[float]]:
     """Sample a trajectory every ``period_s`` (and at its end) for output.
