@@ -139,3 +139,38 @@ def test_without_the_hold_the_tracking_law_loses_the_robot_during_the_turn(corri
     # then the heading target flips by pi and the law asks for an absurd torque
     assert float(run.metrics["peak_wheel_torque_Nm"][0]) > 1e3  # measured 6.8e9 N m
     assert _turn_metrics(run, tracked)["heading_error_rad"] > 3.0
+
+
+def test_the_polyline_driven_with_stops_holds_through_its_turns_too(tmp_path):
+    """The smoother's last fallback turns on the spot at the start and at each corner
+    (StopAndTurnTrajectory, with its own profile): the same hold, the same law."""
+    from wmr_opt.planning.geometry import build_free_space, map_from_dict
+    from wmr_opt.planning.pipeline import reference_of
+    from wmr_opt.planning.smoothing import smooth
+    from wmr_opt.planning.smoothing.stop_and_turn import StopAndTurnTrajectory
+
+    free = build_free_space((0.0, 0.0, 1.0, 1.0), [], 0.0)
+    out = smooth(np.array([[0.0, 0.5], [0.0, 0.9], [0.4, 0.9]]), free,
+                 start_heading_rad=np.pi)
+    plan_map = map_from_dict({"bounds": [0, 0, 1, 1], "obstacles": [], "start": [0, 0.5],
+                              "goal": [0.4, 0.9], "start_heading_deg": 180.0})
+    traj = reference_of(out, plan_map, SPEED, ACCEL)
+    assert isinstance(traj, StopAndTurnTrajectory) and np.all(traj.turns_s > 1.0)
+    prof = traj.profile
+    halves = prof.leg_starts_s + np.array([leg.ramp_s for leg in prof.legs]) / 2
+    t = np.linspace(0.0, traj.duration_s, 2001)
+    ends = prof.leg_starts_s + np.array([leg.duration_s for leg in prof.legs])
+    expected = (t <= halves[0]) | ((t >= ends[0]) & (t <= halves[1])) | (t >= ends[1])
+    np.testing.assert_array_equal(traj.holds(t), expected)
+    data = {"initial": {"position_m": [0.0, 0.5], "heading_deg": 180.0},
+            "controller": {"boundary_layer": [0.005, 0.01],
+                           "wheel_torque_limit_Nm": TORQUE_LIMIT},
+            "disturbance": {"constant_Nm": [0.3, 0.3]},
+            "simulation": {"duration_s": traj.duration_s + 1.5, "rms_after_s": 1.0}}
+    scenario = dataclasses.replace(scenario_from_dict(data, tmp_path), reference=traj)
+    m = {k: float(v[0]) for k, v in scenario.run(backend="c").metrics.items()}
+    # measured 3.5 N m and 0.41 mm (tracked through the turns: 5.9e9 N m, 13 mm)
+    assert not m["diverged"] and m["saturation_fraction"] == 0.0
+    assert m["peak_wheel_torque_Nm"] <= 0.25 * TORQUE_LIMIT
+    assert m["max_error_m"] <= 1e-3
+    assert traj.duration_s <= m["arrived_at_s"] <= traj.duration_s + 1.0
