@@ -174,3 +174,15 @@ def test_the_polyline_driven_with_stops_holds_through_its_turns_too(tmp_path):
     assert m["peak_wheel_torque_Nm"] <= 0.25 * TORQUE_LIMIT
     assert m["max_error_m"] <= 1e-3
     assert traj.duration_s <= m["arrived_at_s"] <= traj.duration_s + 1.0
+
+
+def test_the_start_turn_holds_over_the_uncertainty_box(corridor):
+    """64 plants and constant disturbances drawn from the scenario's box (the first is
+    the scenario's): every one turns, drives and arrives within the wheel limit."""
+    draws = dataclasses.replace(corridor.samples, count=64, seed=3)
+    m = dataclasses.replace(corridor, samples=draws).run(record=False, backend="c").metrics
+    end = corridor.reference.duration_s
+    assert not np.any(m["diverged"]) and np.all(m["saturation_fraction"] == 0.0)
+    assert np.max(m["peak_wheel_torque_Nm"]) <= 0.5 * TORQUE_LIMIT  # measured 7.1 N m
+    assert np.max(m["max_error_m"]) <= 2e-3  # measured 0.81 mm
+    assert np.all((m["arrived_at_s"] >= end) & (m["arrived_at_s"] <= end + 1.0))
