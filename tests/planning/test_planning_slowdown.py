@@ -151,3 +151,21 @@ def test_the_law_tracks_the_locally_slowed_plan_from_rest_to_rest(tmp_path):
     assert m["peak_wheel_torque_Nm"] <= 0.1 * 20.0  # measured 1.04 N m (whole-path: 0.85)
     assert m["max_error_m"] <= 1e-3  # measured 0.50 mm
     assert traj.duration_s <= m["arrived_at_s"] <= traj.duration_s + 1.0
+
+
+def test_plan_slow_pieces_lists_where_the_cruise_timing_slows_down():
+    """What `plan --json` lists as `slow_pieces`: the pieces the timing slows, no others."""
+    from wmr_opt.planning.pipeline import PlanResult, plan_slow_pieces
+
+    smoothed, plan_map = _plan(KINKED)
+    traj = reference_of(smoothed, plan_map, SPEED, ACCEL)
+    result = PlanResult(plan_map, None, None, None, smoothed, traj)
+    _, pieces = bounded_cruise_trajectory(smoothed.path, SPEED, ACCEL, KAPPA, RATE)
+    assert plan_slow_pieces(result) == pieces and len(pieces) == 1
+    piece = pieces[0]
+    assert 0.9 < piece.start_m <= piece.end_m < 1.3 and piece.speed_mps < SPEED
+    smooth, smooth_map = _plan(np.array([[0.0, 0.0], [1.0, 0.0], [2.5, 0.3]]))
+    assert not exceeds_bounds(smooth, smooth_map)
+    calm = PlanResult(smooth_map, None, None, None, smooth,
+                      reference_of(smooth, smooth_map, SPEED, ACCEL))
+    assert plan_slow_pieces(calm) == []

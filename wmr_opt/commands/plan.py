@@ -18,9 +18,9 @@ from wmr_opt.model.params import PlantBatch, RobotParams, UncertaintyBox
 from wmr_opt.planning.geometry import load_map
 from wmr_opt.planning.pipeline import (
     PlanResult,
-    cruise_speed_within_bounds,
     optimal_timing_applies,
     plan_path,
+    plan_slow_pieces,
     plan_stops,
 )
 from wmr_opt.planning.timing import (
@@ -182,7 +182,10 @@ def plan_summary(result: PlanResult, sample_period_s: float,
     ``bounds_exceeded`` names the map's bounds the smoothed path does not meet.
     ``stops`` lists where the robot comes to rest and turns on the spot
     (``arc_length_m`` [m], ``position_m`` ``[x, y]`` [m], ``turn_rad`` [rad],
-    counter-clockwise positive; empty when it does not stop).
+    counter-clockwise positive; empty when it does not stop). ``slow_pieces`` lists where
+    the cruise timing drives below ``cruise_speed_mps`` [m/s] because the path is sharper
+    than the map's curvature bounds (``start_m``, ``end_m`` [m of arc length] and
+    ``speed_mps``, the speed cap there; empty within the bounds and for optimal timing).
     """
     graph = result.planner.graph
     check = result.smoothed.check
@@ -203,8 +206,9 @@ def plan_summary(result: PlanResult, sample_period_s: float,
         "smoothing_check": check.as_dict(),
         "bounds_exceeded": bounds_exceeded(result),
         "stops": [stop.as_dict() for stop in plan_stops(result)],
-        "cruise_speed_mps": cruise_speed_within_bounds(result.smoothed, result.map,
-                                                       result.map.speed_mps),
+        "cruise_speed_mps": result.map.speed_mps,
+        "slow_pieces": ([dataclasses.asdict(piece) for piece in plan_slow_pieces(result)]
+                        if timing.method == "cruise" else []),
         "graph": {"vertices": graph.n_nodes, "edges": graph.n_edges,
                   "build_s": graph.build_s, "query_s": result.shortest.query_s,
                   "visited": result.shortest.visited},
@@ -282,6 +286,14 @@ def plan_command(map_file: Path, as_json: bool, plot_file: Path | None,
             if summary["bounds_exceeded"]:
                 click.echo("warning: the smoothed path exceeds "
                            + ", ".join(summary["bounds_exceeded"]) + " (see --json)")
+            for stop in summary["stops"]:
+                x, y = stop["position_m"]
+                click.echo(f"stop: at s = {stop['arc_length_m']:.3f} m ({x:.3f}, {y:.3f}) m, "
+                           f"turn on the spot by {math.degrees(stop['turn_rad']):.1f} deg")
+            for piece in summary["slow_pieces"]:
+                click.echo(f"slowed: s = {piece['start_m']:.3f}-{piece['end_m']:.3f} m to "
+                           f"{piece['speed_mps']:.4g} m/s (sharper than the map's bounds; "
+                           f"cruise {summary['cruise_speed_mps']:.4g} m/s elsewhere)")
             if report.method == "optimal":
                 binds = ", ".join(k for k, v in report.binding.items() if v) or "none"
                 click.echo(f"timing: {report.grid_points} grid points, solved in "

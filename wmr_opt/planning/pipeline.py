@@ -29,7 +29,12 @@ from wmr_opt.planning.search import PlannedPath, Planner
 from wmr_opt.planning.smoothing import SmoothedPath, smooth
 from wmr_opt.planning.smoothing.hold import hold_path, hold_trajectory
 from wmr_opt.planning.smoothing.stop_and_turn import StopAndTurnTrajectory
-from wmr_opt.planning.timing import bounded_cruise_trajectory, timed_trajectory
+from wmr_opt.planning.timing import (
+    SlowPiece,
+    bounded_cruise_trajectory,
+    slow_pieces,
+    timed_trajectory,
+)
 from wmr_opt.trajectory import ArcLengthPath, JoinedPath, PathStop, PathTrajectory, StopsTrajectory
 
 logger = logging.getLogger(__name__)
@@ -132,17 +137,19 @@ def exceeds_bounds(smoothed: SmoothedPath, planning_map: PlanningMap) -> bool:
                 and check.max_curvature_rate_per_m2 > rate_bound > 0))
 
 
-def cruise_speed_within_bounds(smoothed: SmoothedPath, planning_map: PlanningMap,
-                               speed_mps: float) -> float:
-    """The cruise speed [m/s] of the cruise timing: ``speed_mps``, over the bounds too.
+def plan_slow_pieces(result: PlanResult) -> list[SlowPiece]:
+    """Where the cruise-timed reference drives below the cruise speed for the bounds.
 
-    A path sharper than the map's bounds is no longer driven slower all the way: the
-    cruise timing slows it only on its sharp pieces (:func:`reference_of`,
-    :func:`~wmr_opt.planning.timing.bounded_cruise_trajectory`, which logs where and how
-    much), and elsewhere it drives at this speed (``plan --json``'s ``cruise_speed_mps``).
+    A path sharper than the map's curvature bounds is slowed there only
+    (:func:`~wmr_opt.planning.timing.bounded_cruise_trajectory`); empty for a path within
+    them and for the paths driven with stops (:data:`CRUISE_ONLY_METHODS`).
     """
-    del smoothed, planning_map  # the speed away from the sharp pieces is the cruise speed
-    return speed_mps
+    smoothed, planning_map = result.smoothed, result.map
+    if not optimal_timing_applies(smoothed) or not exceeds_bounds(smoothed, planning_map):
+        return []
+    return slow_pieces(smoothed.path, planning_map.speed_mps, planning_map.max_accel_mps2,
+                       planning_map.max_curvature_per_m,
+                       planning_map.max_curvature_rate_per_m2)
 
 
 def turn_limits(planning_map: PlanningMap, speed_mps: float) -> tuple[float, float]:

@@ -230,6 +230,44 @@ def _slow_pieces(s_m: np.ndarray, cap: np.ndarray, speed_mps: float,
             for lo, hi in runs]
 
 
+def _speed_caps(path: ArcLengthPath, speed_mps: float, max_accel_mps2: float,
+                max_curvature_per_m: float, max_curvature_rate_per_m2: float
+                ) -> tuple[np.ndarray, np.ndarray, float, list[SlowPiece]]:
+    """Stations [m], their speed caps [m/s], the smoothing's reach [m] and the slow pieces."""
+    length = path.length_m
+    stations = np.linspace(0.0, length, max(61, int(math.ceil(length / CAP_SPACING_M)) + 1))
+    cap = curvature_speed_caps(path, stations, speed_mps, max_curvature_per_m,
+                               max_curvature_rate_per_m2)
+    width = BOUNDED_SMOOTHING * speed_mps / max_accel_mps2
+    spacing = float(stations[1] - stations[0])
+    reach = speed_mps * 2.0 * width + 2.0 * spacing  # positions averaged by the smoothing
+    pieces = _slow_pieces(stations, cap, speed_mps, reach) if np.any(cap < speed_mps) else []
+    return stations, cap, reach, pieces
+
+
+def slow_pieces(path: ArcLengthPath, speed_mps: float, max_accel_mps2: float,
+                max_curvature_per_m: float, max_curvature_rate_per_m2: float = math.inf
+                ) -> list[SlowPiece]:
+    """Where :func:`bounded_cruise_trajectory` slows the path down, and to what speed.
+
+    Parameters
+    ----------
+    path : ArcLengthPath
+        Smooth path [m].
+    speed_mps, max_accel_mps2 : float
+        Cruise speed [m/s] and peak tangential acceleration [m/s^2], both > 0.
+    max_curvature_per_m, max_curvature_rate_per_m2 : float
+        The map's bounds [1/m], [1/m^2].
+
+    Returns
+    -------
+    list of SlowPiece
+        Empty for a path within the bounds (driven at the cruise speed all the way).
+    """
+    return _speed_caps(path, float(speed_mps), float(max_accel_mps2), max_curvature_per_m,
+                       max_curvature_rate_per_m2)[3]
+
+
 def bounded_cruise_trajectory(path: ArcLengthPath, speed_mps: float, max_accel_mps2: float,
                               max_curvature_per_m: float,
                               max_curvature_rate_per_m2: float = math.inf
@@ -275,17 +313,14 @@ def bounded_cruise_trajectory(path: ArcLengthPath, speed_mps: float, max_accel_m
         raise ConfigError(f"max_accel_mps2: expected a positive acceleration in m/s^2, got "
                           f"{max_accel_mps2!r}")
     length = path.length_m
-    stations = np.linspace(0.0, length, max(61, int(math.ceil(length / CAP_SPACING_M)) + 1))
-    cap = curvature_speed_caps(path, stations, speed, max_curvature_per_m,
-                               max_curvature_rate_per_m2)
-    if not np.any(cap < speed):
+    stations, cap, reach, pieces = _speed_caps(path, speed, max_accel_mps2,
+                                               max_curvature_per_m, max_curvature_rate_per_m2)
+    if not pieces:
         return timed_trajectory(path, speed, max_accel_mps2), []
     from scipy.ndimage import minimum_filter1d  # here: only a path over the bounds needs it
 
     width = BOUNDED_SMOOTHING * speed / max_accel_mps2
     spacing = float(stations[1] - stations[0])
-    reach = speed * 2.0 * width + 2.0 * spacing  # positions averaged by the smoothing
-    pieces = _slow_pieces(stations, cap, speed, reach)
     # the caps bound the robot's speed |dP/ds| s' (|dP/ds| is 1 to the fit's accuracy:
     # 1 % off at a kink of the paper's spline), the profile's s'
     tangent = np.linalg.norm(path.evaluate(stations)[1], axis=-1)
