@@ -22,6 +22,7 @@ from PIL import Image
 from wmr_opt.cli import cli
 from wmr_opt.report.html import format_value
 from wmr_opt.report.run_layout import STAGES, read_result
+from wmr_opt.report.run_verdict import run_verdict
 from wmr_opt.study import analysis as study_analysis
 from wmr_opt.study.runner import require_store
 
@@ -35,8 +36,17 @@ def run_out(tmp_path_factory) -> tuple[Path, str]:
     out = tmp_path_factory.mktemp("run") / "paper_smoke"
     res = CliRunner().invoke(cli, ["run", str(STUDIES / "paper_smoke.toml"), "--out", str(out),
                                    "--quiet"])
-    assert res.exit_code == 0, res.output
+    _assert_exit_matches_verdict(res, out)
     return out, res.output
+
+
+def _assert_exit_matches_verdict(res, out: Path) -> None:
+    """The exit status is 0 iff every check passed; 4 tuning/certification, 5 deployment."""
+    verdict = run_verdict(out)
+    failed = {c.name for c in verdict.failed}
+    expected = 0 if not failed else 4 if failed - {"deployment check"} else 5
+    assert res.exit_code == expected, res.output
+    assert f"verdict: {verdict.headline}" in res.output
 
 
 def _page(out: Path) -> str:
@@ -98,10 +108,67 @@ def test_a_second_run_computes_nothing(run_out):
     before = {s: read_result(out, s)["finished_utc"] for s in STAGES}
     res = CliRunner().invoke(cli, ["run", str(STUDIES / "paper_smoke.toml"), "--out",
                                    str(out), "--quiet"])
-    assert res.exit_code == 0, res.output
+    _assert_exit_matches_verdict(res, out)
     assert "0 stage(s) computed" in res.output
     assert all(f"{s}: cached" in res.output for s in STAGES)
     assert {s: read_result(out, s)["finished_utc"] for s in STAGES} == before
+    run = json.loads((out / "run.json").read_text())
+    assert run["compute_seconds"] == 0.0  # cached stages' old times are not this run's
+    assert run["cached_seconds"] == pytest.approx(sum(read_result(out, s)["seconds"]
+                                                      for s in STAGES))
+    cached = f"0 stages computed in 0 s, {len(STAGES)} cached from an earlier run"
+    assert cached in _page(out) and cached in (out / "summary.md").read_text()
+
+
+def test_the_page_and_the_summary_open_with_the_verdict(run_out):
+    out, output = run_out
+    verdict = run_verdict(out)
+    assert {c.name for c in verdict.checks} >= {"tuning", "deployment check"}
+    headline = f"Verdict: {verdict.headline}"
+    assert headline.startswith("Verdict: passed: " if verdict.passed else "Verdict: FAILED: ")
+    page = _page(out)
+    assert page.index(headline) < page.index("Code version") < page.index("The planner")
+    summary = (out / "summary.md").read_text().splitlines()
+    assert summary[2] == f"**{headline}**"
+    for check in verdict.checks:
+        assert f"- {check.line}" in summary[:8] and check.line in output
+
+
+def _extended_spec(tmp_path: Path, tables: str) -> Path:
+    spec = tmp_path / "changed.toml"
+    spec.write_text(f'[run]\nextends = "{STUDIES / "paper_smoke.toml"}"\n{tables}')
+    return spec
+
+
+def test_a_failed_deployment_check_exits_5_after_writing_the_report(run_out, tmp_path):
+    out, _ = run_out
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    (copy / "index.html").unlink()
+    spec = _extended_spec(tmp_path, "[run.deploy]\ntolerance_mm = 0.001\n")  # 1 um
+    res = CliRunner().invoke(cli, ["run", str(spec), "--out", str(copy), "--quiet"])
+    assert res.exit_code == 5, res.output
+    assert "deploy: ran" in res.output and "tune: cached" in res.output
+    data = read_result(copy, "deploy")["data"]
+    assert data["passed"] is False and data["checks"]["within_tolerance"] is False
+    assert "deployment check: FAILED (within_tolerance; see the report)" in res.output
+    assert res.output.strip().splitlines()[-1] == f"report: {copy / 'index.html'}"
+    assert "Verdict: FAILED: deployment check (passed: tuning)" in _page(copy)
+    assert "**Verdict: FAILED: deployment check (passed: tuning)**" in \
+        (copy / "summary.md").read_text()
+
+
+def test_a_failed_tuning_verification_exits_4(run_out, tmp_path):
+    out, _ = run_out
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    spec = _extended_spec(tmp_path, '[run.tune]\n"criteria.max_error_m" = 1e-9\n')
+    res = CliRunner().invoke(cli, ["run", str(spec), "--out", str(copy), "--quiet"])
+    assert res.exit_code == 4, res.output
+    assert read_result(copy, "tune")["data"]["verified"] is False
+    assert read_result(copy, "deploy")["status"] == "skipped"
+    assert "tuning: NOT verified" in res.output
+    assert "Verdict: FAILED: tuning" in _page(copy)
 
 
 def test_a_lost_stage_record_reruns_the_stage_but_no_finished_point(run_out):
@@ -109,7 +176,7 @@ def test_a_lost_stage_record_reruns_the_stage_but_no_finished_point(run_out):
     (out / "sweep" / "result.json").unlink()
     res = CliRunner().invoke(cli, ["run", str(STUDIES / "paper_smoke.toml"), "--out",
                                    str(out), "--quiet", "--only", "sweep"])
-    assert res.exit_code == 0, res.output
+    _assert_exit_matches_verdict(res, out)
     assert "(0 computed" in res.output  # the study's store kept every finished point
     assert read_result(out, "sweep")["data"]["computed"] == 0
 

@@ -16,7 +16,7 @@ from typing import Any
 import click
 import numpy as np
 
-from wmr_opt.commands.common import cli_errors
+from wmr_opt.commands.common import cli_errors, writable_dir
 from wmr_opt.config import json_ready, write_text_atomic
 from wmr_opt.errors import ConfigError
 from wmr_opt.study.loop_problem import motion_of, problem_of  # noqa: F401 - re-exported
@@ -152,6 +152,8 @@ def analyze_command(scenario_file: Path, as_json: bool, plot_dir: Path | None,
     from wmr_opt.sim.scenario import load_scenario
 
     with cli_errors(as_json):
+        if plot_dir is not None:
+            writable_dir(plot_dir, "--plot")
         if not (math.isfinite(required) and required >= 1.0):
             raise ConfigError(f"--gain-margin: expected a number >= 1, got {required}")
         scenario = load_scenario(scenario_file)

@@ -10,7 +10,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from wmr_opt.commands.common import cli_errors, read_table
+from wmr_opt.commands.common import cli_errors, read_table, writable_dir, writable_file
 from wmr_opt.errors import CalibrationError, ConfigError
 from wmr_opt.vision.detect import find_chessboard, read_grey
 from wmr_opt.vision.homography import HomographyCalibration
@@ -112,6 +112,10 @@ def calibrate_command(points_file: Path | None, camera_file: Path | None,
                       out_file: Path | None, report_dir: Path | None, as_json: bool) -> None:
     """Calibrate the overhead camera by Tsai's coplanar method."""
     with cli_errors(as_json=as_json):
+        if out_file is not None:
+            writable_file(out_file, "--out")
+        if report_dir is not None:
+            writable_dir(report_dir, "--report")
         if (points_file is None) == (images_dir is None):
             raise ConfigError("give exactly one of --points FILE or --images DIR")
         if points_file is not None:

@@ -139,12 +139,14 @@ def export_command(tuned_file: Path, out_dir: Path, control_period_s: float | No
                    measurement: str, torque_limit_Nm: float | None,
                    slew_Nm_per_ms: float) -> None:
     """Write wmr_gains.h (fixed-point gains, limits, gain hash) from a verified TUNED_FILE."""
+    from wmr_opt.commands.common import writable_dir
     from wmr_opt.config import write_text_atomic
     from wmr_opt.control.smc import CONTROLLER_PARAM_NAMES
     from wmr_opt.deploy.codegen import check_exportable, gain_header
     from wmr_opt.deploy.emulator import gain_set_hash
 
     with cli_errors():
+        writable_dir(out_dir, "--out")
         controller, nominal, box, document = _read_tuned(tuned_file)
         period = controller.control_period_s if control_period_s is None else control_period_s
         check_exportable(document, str(tuned_file), period, measurement)

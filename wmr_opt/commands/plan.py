@@ -241,6 +241,10 @@ def plan_command(map_file: Path, as_json: bool, plot_file: Path | None,
     `--timing optimal` re-times the smoothed path in minimum time under the limits.
     """
     with cli_errors(as_json=as_json):
+        if plot_file is not None:
+            from wmr_opt.commands.common import writable_file
+
+            writable_file(plot_file, "--plot")
         if not (math.isfinite(sample_period_s) and sample_period_s > 0):
             raise ConfigError(f"--sample-period-s: expected a positive time in s, "
                               f"got {sample_period_s}")

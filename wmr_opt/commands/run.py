@@ -9,7 +9,7 @@ from pathlib import Path
 
 import click
 
-from wmr_opt.commands.common import cli_errors
+from wmr_opt.commands.common import cli_errors, writable_dir
 
 
 @click.command("run")
@@ -39,18 +39,25 @@ def run_command(spec_file: Path, out_dir: Path | None, scale: str | None, fresh:
     """Plan, simulate, verify, tune, calibrate and deploy as SPEC_FILE says; write the report.
 
     Every stage that finished before with the same inputs is not computed again, and a
-    study stage killed half-way resumes from its store. Prints the report's path last.
-    Exit status: 0 done; 2 bad input; 130 interrupted (finished work is kept).
+    study stage killed half-way resumes from its store. Prints the verdict of the run's
+    checks, then the report's path last.
+
+    Exit status, after the report is written: 0 every check passed; 2 bad input or an
+    output folder that cannot be written; 4 the tuning's verification or a certification
+    failed; 5 the deployment check failed (tuning and certification passed); 130
+    interrupted (finished stages and study points are kept).
     """
     from wmr_opt.pipeline.runner import run_pipeline
     from wmr_opt.pipeline.spec import load_run_spec
     from wmr_opt.report.run_report import write_run_report
+    from wmr_opt.report.run_verdict import run_verdict
 
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.default_int_handler)
     with cli_errors():
         spec = load_run_spec(spec_file, scale)
         out = out_dir if out_dir is not None else Path("reports") / spec.name
+        writable_dir(out, "--out")
         click.echo(f"run {spec.name} (scale {spec.scale}) into {out}")
         try:
             outcome = run_pipeline(spec, out, fresh=fresh, workers=workers,
@@ -63,29 +70,14 @@ def run_command(spec_file: Path, out_dir: Path | None, scale: str | None, fresh:
         page = write_run_report(out)
         ran = sum(1 for _, status, _ in outcome.stages if status == "ran")
         click.echo(f"{ran} stage(s) computed in {outcome.seconds:.1f} s")
-        for line in _verdicts(out):
-            click.echo(line)
+        verdict = run_verdict(out)
+        for check in verdict.checks:
+            click.echo(check.line)
+        click.echo(f"verdict: {verdict.headline}")
         click.echo(f"summary: {out / 'summary.md'}")
         click.echo(f"report: {page}")
-
-
-def _verdicts(out: Path) -> list[str]:
-    """One line per verdict of the run: the tuned config, the deployment check."""
-    from wmr_opt.report.run_layout import read_result
-
-    lines = []
-    tune = (read_result(out, "tune") or {}).get("data", {})
-    if "verified" in tune:
-        lines.append(f"tuning: verified, {tune['tuned']}" if tune["verified"] else
-                     f"tuning: NOT verified (unverified candidate {tune.get('candidate')})")
-    deploy = (read_result(out, "deploy") or {}).get("data", {})
-    if "passed" in deploy:
-        failed = [k for k, ok in deploy.get("checks", {}).items() if not ok]
-        lines.append("deployment check: passed" if deploy["passed"] else
-                     f"deployment check: FAILED ({', '.join(failed)}; see the report)")
-    elif "skipped" in deploy:
-        lines.append(f"deployment check: skipped ({deploy['skipped']})")
-    return lines
+    if verdict.exit_code:
+        sys.exit(verdict.exit_code)
 
 
 @click.command("report")

@@ -12,7 +12,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table as RichTable
 
-from wmr_opt.commands.common import cli_errors, tuned_scenario
+from wmr_opt.commands.common import cli_errors, tuned_scenario, writable_dir
 from wmr_opt.config import dump_toml, json_ready, write_text_atomic
 from wmr_opt.sim.metrics import METRIC_DESCRIPTIONS, METRIC_NAMES
 
@@ -89,6 +89,8 @@ def simulate_command(scenario_file: Path, as_json: bool, plot_dir: Path | None, 
     from wmr_opt.sim.settings import Samples
 
     with cli_errors(as_json):
+        if plot_dir is not None:
+            writable_dir(plot_dir, "--plot")
         scenario = load_scenario(scenario_file)
         scenario, warning = tuned_scenario(scenario, controller_file, unverified, other_box)
         record = plot_dir is not None or None

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import click
 
-from wmr_opt.commands.common import cli_errors
+from wmr_opt.commands.common import cli_errors, writable_dir
 
 
 def _finish(out_dir: Path, write_html: bool = True) -> dict:
@@ -98,6 +98,7 @@ def run_command(spec_file: Path, out_dir: Path, fresh: bool, workers: int | None
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.default_int_handler)
     with cli_errors():
+        writable_dir(out_dir, "--out")
         spec = load_spec(spec_file)
         outcome = run_study(spec, out_dir, fresh=fresh, workers=workers, scheduler=scheduler,
                             dask_local=dask_local, show_progress=not quiet)

@@ -218,6 +218,9 @@ def run_pipeline(spec: RunSpec, out: str | Path, *, fresh: bool = False,
         run_record["stages"][stage] = {"status": status, "seconds": seconds}
     outcome.seconds = time.perf_counter() - t0
     run_record["seconds"] = outcome.seconds
-    run_record["compute_seconds"] = sum(s for _, _, s in outcome.stages)
+    # Only the stages computed by this call: a cached stage's time is that of the run
+    # that computed it, recorded apart.
+    run_record["compute_seconds"] = sum(s for _, st, s in outcome.stages if st == "ran")
+    run_record["cached_seconds"] = sum(s for _, st, s in outcome.stages if st == "cached")
     write_text_atomic(out / RUN_FILE, json.dumps(run_record, indent=1))
     return outcome

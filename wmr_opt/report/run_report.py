@@ -22,6 +22,7 @@ from wmr_opt.report.html import render
 from wmr_opt.report.run_layout import PAGE_FILE, RUN_FILE, SUMMARY_FILE, read_json
 from wmr_opt.report.run_sections import claims, deploy, plan, simulate, studies, vision
 from wmr_opt.report.run_sections.common import RunView
+from wmr_opt.report.run_verdict import RunVerdict, run_verdict
 
 logger = logging.getLogger(__name__)
 
@@ -41,13 +42,48 @@ def _spec_text(run: dict[str, Any]) -> str:
         return f"(the scenario file {path} cannot be read: {err})"
 
 
-def _summary_md(run: dict[str, Any], sections: list[dict[str, Any]]) -> str:
-    """``summary.md``: the key numbers of every section, for people who read text."""
+def timing_text(run: dict[str, Any]) -> str:
+    """How long the last ``wmr-opt run`` took, and which stages it computed or reused.
+
+    Parameters
+    ----------
+    run : dict
+        ``run.json``.
+
+    Returns
+    -------
+    str
+        E.g. ``"this run took 0.04 s: 0 stages computed, 9 cached (computed earlier
+        in 80.1 s)"``.
+    """
+    statuses = [v.get("status") for v in run.get("stages", {}).values()]
+    ran, cached = statuses.count("ran"), statuses.count("cached")
+    skipped, not_run = statuses.count("skipped"), statuses.count("not run")
+    seconds = run.get("seconds")
+    took = f"{seconds:.3g} s" if isinstance(seconds, (int, float)) else "an unrecorded time"
+    parts = [f"{ran} stage{'s' if ran != 1 else ''} computed in "
+             f"{run.get('compute_seconds', 0.0):.3g} s"]
+    if cached:
+        earlier = run.get("cached_seconds")
+        parts.append(f"{cached} cached from an earlier run" +
+                     (f" (computed then in {earlier:.3g} s)"
+                      if isinstance(earlier, (int, float)) else ""))
+    if skipped:
+        parts.append(f"{skipped} skipped")
+    if not_run:
+        parts.append(f"{not_run} not run (--only)")
+    return f"this run took {took}: " + ", ".join(parts)
+
+
+def _summary_md(run: dict[str, Any], sections: list[dict[str, Any]],
+                verdict: RunVerdict) -> str:
+    """``summary.md``: the verdict, then the key numbers of every section."""
     lines = [f"# wmr_opt run {run['spec']['name']}", "",
+             f"**Verdict: {verdict.headline}**", "",
+             *[f"- {c.line}" for c in verdict.checks], *([""] if verdict.checks else []),
              f"- spec: `{run['spec']['spec']}` (scale {run['spec']['scale']})",
-             f"- code version {run['code_version']}, started {run['started_utc']}, "
-             f"run time {run.get('seconds', float('nan')):.1f} s "
-             f"(stages computed this run: {run.get('compute_seconds', 0.0):.1f} s)", ""]
+             f"- code version {run['code_version']}, started {run['started_utc']}; "
+             f"{timing_text(run)}", ""]
     for s in sections:
         lines += [f"## {s['title']}", "", *s.get("summary", []), ""]
     return "\n".join(lines)
@@ -78,10 +114,11 @@ def write_run_report(out: str | Path) -> Path:
     view = RunView(out, run)
     sections = [build(view) for build in SECTIONS]
     stages = [{"stage": k, **v} for k, v in run.get("stages", {}).items()]
+    verdict = run_verdict(out)
     page = render("run/page.html", run=run, sections=sections, stages=stages,
-                  spec_text=_spec_text(run))
+                  spec_text=_spec_text(run), verdict=verdict, timing=timing_text(run))
     path = out / PAGE_FILE
     write_text_atomic(path, page)
-    write_text_atomic(out / SUMMARY_FILE, _summary_md(run, sections))
+    write_text_atomic(out / SUMMARY_FILE, _summary_md(run, sections, verdict))
     logger.info("run report written to %s", path)
     return path
