@@ -25,13 +25,51 @@ from wmr_opt.commands.study import study_group
 logger = logging.getLogger(__name__)
 
 
+class _OncePerMessage(logging.Filter):
+    """Let each distinct warning (logger, level, text) through once per command.
+
+    A library function called twice on the same input (``wmr-opt plan`` times the path and
+    then reports the cruise speed with the same function) would otherwise say the same
+    warning twice; debug and info records always pass.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._seen: set[tuple[str, int, str]] = set()
+
+    def filter(self, record: logging.LogRecord) -> bool:  # noqa: D102 - logging.Filter
+        if record.levelno < logging.WARNING:
+            return True
+        key = (record.name, record.levelno, record.getMessage())
+        if key in self._seen:
+            return False
+        self._seen.add(key)
+        return True
+
+
+def configure_logging(verbose: int) -> None:
+    """Log to stderr as :func:`logging.basicConfig` does, each warning said once.
+
+    Like ``basicConfig``, it changes nothing where the root logger already has a handler
+    (an application embedding the command, or pytest's log capture).
+
+    Parameters
+    ----------
+    verbose : int
+        0 warnings, 1 info, 2 or more debug.
+    """
+    handler = logging.StreamHandler()
+    handler.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
+    handler.addFilter(_OncePerMessage())
+    logging.basicConfig(level=logging.WARNING - 10 * min(verbose, 2), handlers=[handler])
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="wmr-opt")
 @click.option("-v", "--verbose", count=True, help="More log output (-v info, -vv debug).")
 def cli(verbose: int) -> None:
     """Plan, control, verify, localise and deploy a two-wheeled mobile robot."""
-    level = logging.WARNING - 10 * min(verbose, 2)
-    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    configure_logging(verbose)
 
 
 cli.add_command(run_command)

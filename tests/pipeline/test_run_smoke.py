@@ -162,6 +162,7 @@ def test_a_failed_tuning_verification_exits_4(run_out, tmp_path):
     out, _ = run_out
     copy = tmp_path / "copy"
     shutil.copytree(out, copy)
+    shutil.rmtree(copy / "tune")  # its store belongs to the tuning with the old criteria
     spec = _extended_spec(tmp_path, '[run.tune]\n"criteria.max_error_m" = 1e-9\n')
     res = CliRunner().invoke(cli, ["run", str(spec), "--out", str(copy), "--quiet"])
     assert res.exit_code == 4, res.output
