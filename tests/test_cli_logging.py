@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-from pathlib import Path
 
 #: A channel a few centimetres wide (issue 22): the smoother falls back to a fillet over
 #: the curvature bound, and the cruise timing warns that it lowers the speed.

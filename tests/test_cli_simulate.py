@@ -1,4 +1,5 @@
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -127,3 +128,25 @@ def test_tracking_a_planned_path(tmp_path):
     bad.write_text('[reference]\nkind = "plan"\nmap = "nowhere.toml"\n')
     res = CliRunner().invoke(cli, ["simulate", str(bad)])
     assert res.exit_code == 2 and "reference.map" in res.output
+
+
+@pytest.mark.parametrize("columns", [80, 140])
+def test_a_batch_table_is_whole_at_its_width_with_no_warning_and_no_nan(tmp_path, columns):
+    f = tmp_path / "batch.toml"
+    f.write_text(PAPER.read_text().split("# --- The whole job")[0]
+                 + "[samples]\ncount = 200\n")
+    env = {**os.environ, "COLUMNS": str(columns),
+           "PYTHONWARNINGS": "error::RuntimeWarning"}
+    done = subprocess.run([sys.executable, "-m", "wmr_opt", "simulate", str(f)],
+                          capture_output=True, text=True, env=env, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "Warning" not in done.stderr, done.stderr
+    lines = done.stdout.splitlines()
+    assert max(len(line) for line in lines) <= columns
+    cells = [[c.strip() for c in ln.split("│")[1:-1]] for ln in lines if ln.startswith("│")]
+    rows = {row[0]: row[1:] for row in cells if row[0]}
+    assert set(METRIC_NAMES) <= set(rows)  # every name whole, in the first column
+    assert rows["diverged_at_s"][:4] == ["inf"] * 4  # none diverged: inf, never nan
+    assert "nan" not in done.stdout
+    meaning = "time of divergence [s] (inf if it did not diverge)"
+    assert meaning in " ".join(" ".join(ln.replace("│", " ").split()) for ln in lines)

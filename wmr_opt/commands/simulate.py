@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import textwrap
 from pathlib import Path
 
 import click
@@ -37,18 +38,42 @@ def loop_text(scenario) -> str:  # noqa: ANN001 - Scenario
     return describe_loop(scenario.measurement_record())
 
 
+def _statistics(v: np.ndarray) -> list[str]:
+    """min, median, p95 and max of one metric over the samples, as table cells.
+
+    The 95th percentile is the nearest-rank one (``method="inverted_cdf"``: a value of the
+    samples that 95 % of them do not exceed), so a metric that is inf in every sample
+    (e.g. ``diverged_at_s`` when none diverged) reads inf, never NaN, and no interpolation
+    between infinities raises a RuntimeWarning.
+    """
+    stats = (np.min(v), np.median(v), np.quantile(v, 0.95, method="inverted_cdf"), np.max(v))
+    return [f"{x:.4g}" for x in stats]
+
+
+#: The narrowest the meaning column may be beside the numbers [characters].
+_MEANING_MIN_WIDTH = 28
+
+
 def _summary(result, console: Console, scenario=None) -> None:  # noqa: ANN001
+    """The metrics table; at a narrow console the meanings follow it as a legend.
+
+    A metric's name is never wrapped or cut; the meaning column wraps, and where the
+    console is too narrow for it beside the numbers (80 columns with four statistics),
+    each meaning is printed below the table, wrapped, after its name.
+    """
     n = result.n_samples
     loop = f"; {loop_text(scenario)}" if scenario is not None else ""
+    name_width = max(len(name) for name in METRIC_NAMES)
+    stat_columns = ("value",) if n == 1 else ("min", "median", "p95", "max")
+    numbers_width = name_width + len(stat_columns) * 12 + 4
+    beside = console.width >= numbers_width + _MEANING_MIN_WIDTH
     table = RichTable(title=f"{n} sample{'s' if n > 1 else ''}, {result.elapsed_s:.3f} s "
                             f"of simulation ({result.backend}){loop}")
-    table.add_column("metric")
-    if n == 1:
-        table.add_column("value", justify="right")
-    else:
-        for col in ("min", "median", "p95", "max"):
-            table.add_column(col, justify="right")
-    table.add_column("meaning")
+    table.add_column("metric", no_wrap=True, min_width=name_width)
+    for col in stat_columns:
+        table.add_column(col, justify="right", no_wrap=True)
+    if beside:
+        table.add_column("meaning", overflow="fold", min_width=_MEANING_MIN_WIDTH)
     for name in METRIC_NAMES:
         v = result.metrics[name]
         if v.dtype == bool:
@@ -56,10 +81,18 @@ def _summary(result, console: Console, scenario=None) -> None:  # noqa: ANN001
         elif n == 1:
             cells = [f"{v[0]:.6g}"]
         else:
-            cells = [f"{x:.4g}" for x in (np.min(v), np.median(v), np.quantile(v, 0.95),
-                                          np.max(v))]
-        table.add_row(name, *cells, escape(METRIC_DESCRIPTIONS[name]))
+            cells = _statistics(v)
+        table.add_row(name, *cells, *([escape(METRIC_DESCRIPTIONS[name])] if beside else []))
     console.print(table)
+    if not beside:
+        console.print("meaning:")
+        indent = " " * (name_width + 4)
+        for name in METRIC_NAMES:
+            lines = textwrap.wrap(METRIC_DESCRIPTIONS[name],
+                                  width=max(console.width - len(indent), 20))
+            console.print(escape(f"  {name:<{name_width}}  {lines[0]}"), soft_wrap=True)
+            for line in lines[1:]:
+                console.print(escape(indent + line), soft_wrap=True)
 
 
 @click.command("simulate")
