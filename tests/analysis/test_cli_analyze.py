@@ -105,3 +105,19 @@ def test_analyze_with_prediction_uses_the_kernels_multirate_loop(tmp_path):
     assert a["scenario_plant"]["stable"] and a["worst_vertex"]["stable"]
     assert a["scenario_plant"]["gain_margin"]["both"] > 10  # the law runs at 1 kHz
     assert a["borders"]["largest_latency"]["latency_s"] > 0.1
+
+
+@pytest.mark.parametrize("camera, stable, why", [
+    ("camera_rate_hz = 25.0\nlatency_s = 0.04\n[estimator]\npredict = true", True,
+     "the loop gain never crosses 1"),
+    ("camera_rate_hz = 25.0\nlatency_s = 0.04", False,
+     "undefined: the closed loop is unstable")])
+def test_a_missing_phase_margin_is_said_in_words(tmp_path, camera, stable, why):
+    path = _scenario(tmp_path, camera=camera)
+    data = json.loads(_run(["analyze", str(path), "--json", "--no-borders"]).output)
+    plant = data["analysis"]["scenario_plant"]
+    assert plant["stable"] is stable and plant["phase_margin_deg"] == {"u1": None, "u2": None}
+    res = _run(["analyze", str(path), "--no-borders"])
+    assert res.exit_code == 0, res.output
+    assert f"phase margin: u1 and u2 none ({why})" in res.output
+    assert " - deg" not in res.output and " -," not in res.output

@@ -203,3 +203,43 @@ def test_homography_calibration_file_round_trip(tmp_path):
     result = CliRunner().invoke(cli, ["localize", "--calibration", str(cal_file), "--pixels",
                                       str(pixels_file), "--height-mm", "30"])
     assert result.exit_code == 2 and "height" in result.output
+
+
+POINTS_OK = "# xw yw zw Xf Yf\n0 0 0 100 100\n\n10 0 0 120 100\n"
+
+
+@pytest.mark.parametrize("tail, message", [
+    ("10 10 0 120\n", "line 5: expected 5 columns (xw yw zw Xf Yf), got 4"),
+    ("10 10 0 120 100 7\n", "line 5: expected 5 columns (xw yw zw Xf Yf), got 6"),
+    ("10 10 0 120 x  # a comment\n", "line 5: column Yf is 'x', expected a number"),
+])
+def test_a_bad_points_line_is_named_by_its_line_number(tmp_path, camera_file, tail, message):
+    points = tmp_path / "points.dat"
+    points.write_text(POINTS_OK + tail)
+    result = CliRunner().invoke(cli, ["calibrate", "--points", str(points), "--camera",
+                                      str(camera_file)])
+    assert result.exit_code == 2
+    assert result.output.strip() == f"wmr-opt: error: points file {points}, {message}"
+    assert "usecols" not in result.output
+
+
+@pytest.mark.parametrize("text, message", [
+    ("100 200\n300 x\n", "line 2: column Yf is 'x', expected a number"),
+    ("100 200\n300 400 5\n", "line 2: expected 2 columns (Xf Yf), got 3"),
+    ("# Xf Yf\n100 200\nnan 400\n", "line 3: expected finite numbers, got nan 400"),
+    ("# nothing\n\n", "no rows (expected lines of Xf Yf)"),
+])
+def test_a_bad_pixels_line_is_named_by_its_line_number(reference_data, camera_file,
+                                                       tmp_path, text, message):
+    cal = tmp_path / "cal.toml"
+    made = CliRunner().invoke(cli, ["calibrate", "--points", str(
+        reference_data / "calibration" / "tsai" / "cc_cd.dat"), "--camera", str(camera_file),
+        "--out", str(cal)])
+    assert made.exit_code == 0, made.output
+    pixels = tmp_path / "pixels.txt"
+    pixels.write_text(text)
+    result = CliRunner().invoke(cli, ["localize", "--calibration", str(cal), "--pixels",
+                                      str(pixels)])
+    assert result.exit_code == 2
+    sep = ", " if message.startswith("line") else ": "
+    assert result.output.strip() == f"wmr-opt: error: pixels file {pixels}{sep}{message}"

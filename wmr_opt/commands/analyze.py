@@ -70,10 +70,28 @@ def _fmt(value: Any, spec: str = ".3g") -> str:
         else format(value, spec)
 
 
+def _margin_text(margins: dict[str, Any], stable: bool, unit: str, spec: str,
+                 missing: str) -> str:
+    """Margins per channel; a missing one (JSON null) said in words, not as ``-``.
+
+    A margin is null where it does not exist: no gain crossover (phase margin; a gain
+    margin found no instability up to the search limit) when the loop is stable, or an
+    unstable closed loop.
+    """
+    given = [f"{k} {format(v, spec)}{unit}" for k, v in margins.items() if v is not None]
+    absent = [k for k, v in margins.items() if v is None]
+    if not absent:
+        return ", ".join(given)
+    why = missing if stable else "undefined: the closed loop is unstable"
+    return ", ".join([*given, f"{' and '.join(absent)} none ({why})"])
+
+
 def _loop_lines(name: str, rep: dict[str, Any]) -> list[str]:
     pole = rep["dominant_poles"][0]
-    gm = ", ".join(f"{k} {_fmt(v)}" for k, v in rep["gain_margin"].items())
-    pm = ", ".join(f"{k} {_fmt(v, '.1f')} deg" for k, v in rep["phase_margin_deg"].items())
+    gm = _margin_text(rep["gain_margin"], rep["stable"], "", ".3g",
+                      "no instability up to the search limit")
+    pm = _margin_text(rep["phase_margin_deg"], rep["stable"], " deg", ".1f",
+                      "the loop gain never crosses 1")
     return [f"{name}: {'stable' if rep['stable'] else 'UNSTABLE'}, spectral radius "
             f"{rep['spectral_radius']:.4f}; dominant pole z = {pole['z_re']:.4f} "
             f"{pole['z_im']:+.4f}j (s = {pole['s_re_1ps']:.3g} {pole['s_im_radps']:+.3g}j "

@@ -158,25 +158,60 @@ def writable_file(path: Path, what: str) -> Path:
 def read_table(path: Path, columns: str, what: str, finite: bool = True) -> np.ndarray:
     """A whitespace-separated numeric table with the named ``columns`` (e.g. ``"Xf Yf"``).
 
+    ``#`` starts a comment; blank lines are skipped. Errors name the file's line by its
+    number as an editor shows it (the first line is line 1).
+
+    Parameters
+    ----------
+    path : Path
+        The file.
+    columns : str
+        The column names, separated by spaces (their count is the expected width).
+    what : str
+        What the file is, for the message (e.g. ``"pixels file"``).
+    finite : bool
+        Refuse NaN and infinite values.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape ``(rows, len(columns.split()))``.
+
     Raises
     ------
     ConfigError
-        Missing file, unreadable rows, wrong column count, or (with ``finite``)
-        non-finite values.
+        Missing or unreadable file, a line with another number of columns, a value that
+        is not a number, no rows, or (with ``finite``) a non-finite value.
     """
-    n = len(columns.split())
+    names = columns.split()
     try:
-        data = np.loadtxt(path, ndmin=2)
+        text = path.read_text()
     except FileNotFoundError as err:
         raise ConfigError(f"{what} {path} does not exist") from err
-    except ValueError as err:
-        raise ConfigError(f"{what} {path}: {err}") from err
-    if data.shape[1] != n:
-        raise ConfigError(f"{what} {path}: expected {n} columns ({columns}), got "
-                          f"{data.shape[1]}")
-    if finite and not np.isfinite(data).all():
-        raise ConfigError(f"{what} {path}: contains NaN or infinite values")
-    return data
+    except (OSError, UnicodeDecodeError) as err:
+        raise ConfigError(f"{what} {path}: cannot be read as text: {err}") from err
+    rows = []
+    for number, line in enumerate(text.splitlines(), 1):
+        fields = line.split("#", 1)[0].split()
+        if not fields:
+            continue
+        if len(fields) != len(names):
+            raise ConfigError(f"{what} {path}, line {number}: expected {len(names)} "
+                              f"columns ({columns}), got {len(fields)}")
+        values = []
+        for name, field in zip(names, fields, strict=True):
+            try:
+                values.append(float(field))
+            except ValueError:
+                raise ConfigError(f"{what} {path}, line {number}: column {name} is "
+                                  f"{field!r}, expected a number") from None
+        if finite and not all(np.isfinite(values)):
+            raise ConfigError(f"{what} {path}, line {number}: expected finite numbers, "
+                              f"got {' '.join(fields)}")
+        rows.append(values)
+    if not rows:
+        raise ConfigError(f"{what} {path}: no rows (expected lines of {columns})")
+    return np.array(rows, dtype=float)
 
 
 def tuned_scenario(scenario: Any, controller_file: Path | None, unverified: bool,
