@@ -16,6 +16,7 @@ from typing import Any
 from wmr_opt.config import dump_toml, write_text_atomic
 from wmr_opt.report import study_figures
 from wmr_opt.report.html import render
+from wmr_opt.report.units import shown
 from wmr_opt.sim.metrics import LOWER_BOUND_METRICS
 from wmr_opt.study.montecarlo import concat_metrics
 from wmr_opt.study.store import StudyStore
@@ -92,13 +93,23 @@ def _mc_section(a: dict[str, Any], vertices: dict[str, Any] | None, folder: Path
     if not a or not a["samples"]:
         return section
     worst_vertex = (vertices or {}).get("worst", {})
-    rows = [[name, q["p50"], q["p90"], q["p95"], q["p99"], a["worst"][name],
-             worst_vertex.get(name, math.nan) if vertices else math.nan]
-            for name, q in a["quantiles"].items()]
+    rows = []
+    for name, q in a["quantiles"].items():
+        sh = shown(name)
+        rows.append([sh.quantity, sh.unit,
+                     *[sh.value(v) for v in (q["p50"], q["p90"], q["p95"], q["p99"],
+                                             a["worst"][name],
+                                             worst_vertex.get(name) if vertices else None)],
+                     name])
     figure = study_figures.histogram_figure(concat_metrics(results), vertices, folder, title)
-    return {**section, "mc": a, "figure": figure,
-            "table": _table(["metric", "p50", "p90", "p95", "p99", "worst sample",
-                             "worst vertex"], rows)}
+    worse = [{"key": w["metric"], "quantity": shown(w["metric"]).quantity,
+              "unit": shown(w["metric"]).unit,
+              "montecarlo": shown(w["metric"]).value(w["montecarlo"]),
+              "vertices": shown(w["metric"]).value(w["vertices"])}
+             for w in a.get("worse_than_vertices") or []]
+    return {**section, "mc": a, "figure": figure, "worse_than_vertices": worse,
+            "table": _table(["quantity", "unit", "p50", "p90", "p95", "p99", "worst sample",
+                             "worst vertex", "key (SI)"], rows)}
 
 
 def _search_section(s: dict[str, Any] | None, folder: Path) -> dict[str, Any]:
@@ -106,6 +117,12 @@ def _search_section(s: dict[str, Any] | None, folder: Path) -> dict[str, Any]:
                                "search": None}
     if not s:
         return section
+    try:
+        sh = shown(s["metric"])
+        section["worst"] = {"quantity": sh.quantity, "value": sh.value(s["value"]),
+                            "unit": sh.unit}
+    except KeyError:
+        section["worst"] = {"quantity": s["metric"], "value": s["value"], "unit": ""}
     return {**section, "search": s, "figure": study_figures.search_figure(s, folder),
             "table": _table(["parameter", "worst-case value"],
                             [[k, v] for k, v in s["x"].items()])}
@@ -123,6 +140,23 @@ def _region_section(rows: list[dict[str, Any]], folder: Path) -> dict[str, Any]:
     return {**section, "table": table, "figure": study_figures.region_figure(rows, folder)}
 
 
+def _shown_row(key: str, value: Any, objective: str | None) -> list[Any]:
+    """A (quantity, unit, value, key) row in the pages' units (:mod:`~wmr_opt.report.units`).
+
+    ``objective`` and ``penalised`` are values of the objective metric; other keys that
+    are not metrics are shown as they are.
+    """
+    metric = objective if key in ("objective", "penalised") else key
+    try:
+        sh = shown(metric) if metric is not None else None
+    except KeyError:
+        sh = None
+    if sh is None or isinstance(value, bool) or not isinstance(value, (int, float)):
+        return [key, "", value, key]
+    what = sh.quantity if metric == key else f"{key}: {sh.quantity}"
+    return [what, sh.unit, sh.value(value), key]
+
+
 def _tune_section(a: dict[str, Any], folder: Path, tuned_path: Path | None,
                   objective: str | None) -> dict[str, Any]:
     ref = a.get("refine")
@@ -131,7 +165,8 @@ def _tune_section(a: dict[str, Any], folder: Path, tuned_path: Path | None,
         return section
     return {**section, "refine": ref,
             "figure": study_figures.tune_figure(ref["history"], objective, folder),
-            "table": _table(["quantity", "value"], [[k, v] for k, v in ref["value"].items()]),
+            "table": _table(["quantity", "unit", "value", "key (SI)"],
+                            [_shown_row(k, v, objective) for k, v in ref["value"].items()]),
             "verify_vertices": a.get("verify_vertices"),
             "verify_montecarlo": a.get("verify_montecarlo"),
             "verification": a.get("verification"),

@@ -6,12 +6,12 @@ The ideal loop and, beside it, the same run in the camera loop, with a table of 
 from __future__ import annotations
 
 import logging
-import math
 from typing import Any
 
 from wmr_opt.report.run_sections.common import RunView, missing_section, table
+from wmr_opt.report.units import shown
 from wmr_opt.sim.measurement import describe_loop
-from wmr_opt.sim.metrics import METRIC_DESCRIPTIONS, METRIC_NAMES
+from wmr_opt.sim.metrics import METRIC_NAMES
 
 logger = logging.getLogger(__name__)
 
@@ -34,21 +34,6 @@ FIGURES = {
 }
 
 
-def _metric_cell(name: str, value: float | None) -> float:
-    """A metric in the table's unit (lengths in mm)."""
-    if value is None:
-        return math.nan
-    return 1e3 * value if name.endswith("_m") or name.endswith("_mps") else value
-
-
-def _unit(name: str) -> str:
-    for suffix, unit in (("_Nm_per_s", "N m/s"), ("_per_s", "1/s"), ("_m", "mm"),
-                         ("_mps", "mm/s"), ("_rad", "rad"), ("_s", "s"), ("_Nm", "N m")):
-        if name.endswith(suffix):
-            return unit
-    return ""
-
-
 def section(view: RunView) -> dict[str, Any]:
     """The nominal run in both loops.
 
@@ -65,9 +50,8 @@ def section(view: RunView) -> dict[str, Any]:
     if data is None:
         return missing_section(view, "simulate", TITLE)
     loops = [k for k in ("ideal", "camera") if k in data]
-    rows = [[name, _unit(name), *[_metric_cell(name, data[k]["metrics"].get(name))
-                                  for k in loops], METRIC_DESCRIPTIONS.get(name, "")]
-            for name in METRIC_NAMES]
+    rows = [[sh.quantity, sh.unit, *[sh.value(data[k]["metrics"].get(name)) for k in loops],
+             name] for name, sh in ((n, shown(n)) for n in METRIC_NAMES)]
     pairs = [{"caption": cap, "files": [data[k]["figures"].get(stem) for k in loops]}
              for stem, cap in FIGURES.items()
              if any(data[k]["figures"].get(stem) for k in loops)]
@@ -82,6 +66,6 @@ def section(view: RunView) -> dict[str, Any]:
     return {"title": TITLE, "anchor": "simulate", "template": "run/simulate.html",
             "loops": [data[k]["title"] for k in loops],
             "loop_texts": [describe_loop(data[k]["loop"]) for k in loops],
-            "table": table(["metric", "unit", *[data[k]["title"] for k in loops],
-                            "meaning"], rows),
+            "table": table(["quantity", "unit", *[data[k]["title"] for k in loops],
+                            "key in metrics.json (SI)"], rows),
             "pairs": pairs, "summary": summary}

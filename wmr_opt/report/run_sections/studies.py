@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import json
 import logging
+import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -19,10 +21,14 @@ from wmr_opt.report import study_report
 from wmr_opt.report.run_figures import gain_heatmaps_figure
 from wmr_opt.report.run_sections.common import RunView, missing_section, table
 from wmr_opt.report.study_figures import gains_label
+from wmr_opt.sim.metrics import METRICS
 from wmr_opt.study import analysis as study_analysis
 from wmr_opt.study.runner import require_store
 
 logger = logging.getLogger(__name__)
+
+#: Metric name -> :class:`~wmr_opt.sim.metrics.Metric` (unit, description, direction).
+METRICS_BY_NAME = {m.name: m for m in METRICS}
 
 
 def _prefixed(section: dict[str, Any], prefix: str) -> dict[str, Any]:
@@ -170,6 +176,37 @@ def _search_vs_vertex(view: RunView) -> dict[str, Any] | None:
             "ratio_to_vertex": ratio, "x": s["x"], "evaluations": s["evaluations"]}
 
 
+def search_sentence(sv: dict[str, Any]) -> str:
+    """The worst-case search against the worst vertex, as a sentence.
+
+    Parameters
+    ----------
+    sv : dict
+        ``metric``, ``table`` (rows: worst vertex, worst sample, search), ``evaluations``.
+
+    Returns
+    -------
+    str
+        E.g. "56 simulations inside the box found at worst a total variation of the wheel
+        torques per second of 8308 N m/s, equal to the worst vertex's (8308 N m/s): the
+        vertices bound it".
+    """
+    metric = METRICS_BY_NAME[sv["metric"]]
+    vertex, _, found = (row[1] for row in sv["table"]["rows"])
+    what = re.sub(r"\s*\[[^\]]*\]", "", metric.description).strip()
+    unit = "" if metric.unit in ("", "1") else f" {metric.unit}"
+    worse = found < vertex if metric.larger_is_better else found > vertex
+    gap = abs(found - vertex) / abs(vertex) if vertex else math.inf
+    if gap < 1e-3:
+        how, verdict = "equal to", "the vertices bound it"
+    elif worse:
+        how, verdict = f"{100 * gap:.3g} % worse than", "the vertices do not bound it"
+    else:
+        how, verdict = f"{100 * gap:.3g} % better than", "the vertices bound it"
+    return (f"{sv['evaluations']} simulations inside the box found at worst a {what} of "
+            f"{found:.4g}{unit}, {how} the worst vertex's ({vertex:.4g}{unit}): {verdict}")
+
+
 def montecarlo_section(view: RunView) -> dict[str, Any]:
     """Monte Carlo over the box, its error envelope over time, and the worst-case search.
 
@@ -197,8 +234,8 @@ def montecarlo_section(view: RunView) -> dict[str, Any]:
                               f"95 % upper bound on P_fail {mc['failure_upper_95']:.3g}"]
     sv = section["search_vs_vertex"]
     if sv is not None and sv["ratio_to_vertex"] is not None:
-        section["summary"].append(f"- worst-case search: {sv['metric']} "
-                                  f"{sv['ratio_to_vertex']:.3g} x the worst vertex's")
+        sv["sentence"] = search_sentence(sv)
+        section["summary"].append(f"- worst-case search: {sv['sentence']}")
     return section
 
 
