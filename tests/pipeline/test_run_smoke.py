@@ -206,3 +206,33 @@ def test_the_run_page_renders_in_a_browser(run_out, tmp_path, render_page):
     assert [m for m in messages if not m.startswith("CHECKED")] == []
     pixels = np.asarray(Image.open(shot).convert("L"))
     assert pixels.std() > 10
+
+
+def _rows(page_html: str, anchor: str) -> list[list[str]]:
+    """The cells of every table row in the section ``anchor`` (text, entities decoded)."""
+    start = page_html.index(f'<h2 id="{anchor}"')
+    end = page_html.find("<h2 ", start + 1)
+    rows = re.findall(r"<tr>(.*?)</tr>", page_html[start:end], re.S)
+    return [[html.unescape(re.sub(r"<[^>]+>", "", c)).strip()
+             for c in re.findall(r"<t[dh]>(.*?)</t[dh]>", r, re.S)] for r in rows]
+
+
+def test_one_unit_per_quantity_and_long_parts_collapsed(run_out):
+    out, _ = run_out
+    page = (out / "index.html").read_text()
+    ideal = json.loads((out / "simulate" / "ideal" / "metrics.json").read_text())["metrics"]
+    rows = {r[-1]: r for r in _rows(page, "simulate")}
+    assert rows["rms_error_m"][:3] == ["RMS position error after rms_after_s", "mm",
+                                       format_value(1e3 * ideal["rms_error_m"])]
+    assert rows["min_p_norm_mps"][1] == "mm/s"
+    assert rows["peak_wheel_torque_Nm"][1:3] == ["N m", format_value(
+        ideal["peak_wheel_torque_Nm"])]
+    assert not any("[m]" in cell for r in rows.values() for cell in r)
+    spec = re.search(r'<details id="resolved-spec"><summary>.*?</summary>\s*<pre>(.*?)</pre>',
+                     page, re.S)
+    assert spec and "\n" in spec.group(1)  # pretty-printed, inside a collapsed <details>
+    run = json.loads((out / "run.json").read_text())
+    assert json.loads(html.unescape(spec.group(1))) == run["spec"]
+    assert re.search(r'<details class="long"><summary>The gains: \d+ rows', page)
+    mc_page = (out / "montecarlo" / "study" / "report" / "index.html").read_text()
+    assert "<td>RMS position error after rms_after_s</td><td>mm</td>" in mc_page

@@ -12,6 +12,7 @@ from wmr_opt.cli import cli
 from wmr_opt.report import study_figures
 from wmr_opt.report.figures import save_figure
 from wmr_opt.report.html import format_value, render
+from wmr_opt.report.units import shown
 
 STUDIES = Path(__file__).resolve().parents[2] / "studies"
 EVIL = "<script>alert(1)</script> & <b>bold</b>"
@@ -82,8 +83,9 @@ def test_report_has_its_sections_local_figures_and_the_analysis_numbers(worst_ca
     bound = summary["montecarlo"]["failure_upper_95"]
     assert f"upper bound on the failure probability: {bound:.4g};" in text
     search = summary["search"]
-    assert f"Worst {search['metric']} = {search['value']:.4g} after " \
-           f"{search['evaluations']} simulations" in text
+    sh = shown(search["metric"])  # in the pages' unit, named in words and by its key
+    assert f"Worst {sh.quantity} ({search['metric']}) = {sh.factor * search['value']:.4g} " \
+           f"{sh.unit} after {search['evaluations']} simulations" in text
 
 
 def test_markup_in_the_spec_is_escaped(worst_case):
