@@ -99,6 +99,19 @@ def test_readme_block_runs(block: list[str], fresh_copy: Path):
     for command in block:
         done = subprocess.run(_argv(command), cwd=fresh_copy, env=env, capture_output=True,
                               text=True, timeout=900, check=False)
-        assert done.returncode == 0, (f"{command!r} exited with {done.returncode}:\n"
-                                      f"{done.stdout[-2000:]}\n{done.stderr[-2000:]}")
+        assert done.returncode == _expected_status(command, done.stdout), (
+            f"{command!r} exited with {done.returncode}:\n"
+            f"{done.stdout[-2000:]}\n{done.stderr[-2000:]}")
         assert done.stdout.strip(), f"{command!r} printed nothing"
+
+
+def _expected_status(command: str, stdout: str) -> int:
+    """0, but for ``wmr-opt run`` the status its printed verdict gives (README: 0, 4, 5)."""
+    if shlex.split(command)[1] != "run":
+        return 0
+    verdict = [line for line in stdout.splitlines() if line.startswith("verdict: ")]
+    assert len(verdict) == 1, stdout[-2000:]
+    if verdict[0].startswith("verdict: passed"):
+        return 0
+    failed = verdict[0].removeprefix("verdict: FAILED: ").split(" (passed")[0].split(", ")
+    return 5 if failed == ["deployment check"] else 4

@@ -1,0 +1,51 @@
+"""``studies/paper.toml`` is the paper's set-up with every key written out (README)."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+from wmr_opt.config import key_fields
+from wmr_opt.sim.references import REFERENCE_KINDS
+from wmr_opt.sim.scenario import TABLES, load_scenario
+
+PAPER = Path(__file__).resolve().parents[1] / "studies" / "paper.toml"
+
+#: Tables the paper does not speak of: written out at their defaults, so they change nothing.
+DEFAULT_TABLES = ("samples", "measurement", "estimator")
+
+
+def _doc() -> dict:
+    return tomllib.loads(PAPER.read_text())
+
+
+def test_every_key_of_every_table_is_written_out():
+    doc = _doc()
+    for name, cls in TABLES.items():
+        if name in ("nominal", "reference"):  # nominal defaults to [robot], key by key
+            continue
+        missing = [k for k, *_ in key_fields(cls) if k not in doc.get(name, {})]
+        assert not missing, f"[{name}] of {PAPER} lacks {', '.join(missing)}"
+    kind = doc["reference"]["kind"]
+    missing = [k for k, *_ in key_fields(REFERENCE_KINDS[kind]) if k not in doc["reference"]]
+    assert not missing, f"[reference] ({kind}) lacks {', '.join(missing)}"
+
+
+def test_the_keys_it_does_not_speak_of_carry_their_defaults():
+    doc = _doc()
+    for name in DEFAULT_TABLES:
+        for key, _spec, default, _required in key_fields(TABLES[name]):
+            value = doc[name][key]
+            expected = list(default) if isinstance(default, tuple) else default
+            assert value == expected, f"{name}.{key} = {value!r}, default {default!r}"
+    scenario = load_scenario(PAPER)
+    assert scenario.sample_count == 1
+    assert scenario.measurement_record()["model"] == "ideal"
+
+
+def test_it_cites_the_equations_page_that_exists():
+    text = PAPER.read_text()
+    assert "EQUATIONS.md" not in text
+    assert "docs/equations.md §1c" in text
+    equations = PAPER.parents[1] / "docs" / "equations.md"
+    assert "### 1c." in equations.read_text()
