@@ -125,7 +125,8 @@ def test_the_page_and_the_summary_open_with_the_verdict(run_out):
     verdict = run_verdict(out)
     assert {c.name for c in verdict.checks} >= {"tuning", "deployment check"}
     headline = f"Verdict: {verdict.headline}"
-    assert headline.startswith("Verdict: passed: " if verdict.passed else "Verdict: FAILED: ")
+    assert headline.startswith("Verdict: passed (every check: " if verdict.passed else
+                               "Verdict: FAILED: ")
     page = _page(out)
     assert page.index(headline) < page.index("Code version") < page.index("The planner")
     summary = (out / "summary.md").read_text().splitlines()

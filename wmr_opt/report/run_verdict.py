@@ -79,7 +79,7 @@ class RunVerdict:
 
     @property
     def headline(self) -> str:
-        """One line: ``passed: ...`` or ``FAILED: ...`` naming the checks."""
+        """One line naming the checks: ``passed (every check: ...)`` or ``FAILED: ...``."""
         if not self.checks:
             return "no check of this run has finished yet"
         if self.failed:
@@ -88,8 +88,10 @@ class RunVerdict:
                     + (f" (passed: {', '.join(ok)})" if ok else ""))
         skipped = [c.name for c in self.checks if c.passed is None]
         done = [c.name for c in self.checks if c.passed]
-        return (f"passed: {', '.join(done) if done else 'no check decided'}"
-                + (f" (skipped: {', '.join(skipped)})" if skipped else ""))
+        if not done:
+            return f"passed: no check failed (skipped: {', '.join(skipped)})"
+        return (f"passed (every check: {', '.join(done)}"
+                + (f"; skipped: {', '.join(skipped)})" if skipped else ")"))
 
 
 def _certification(out: Path, stage: str) -> Check | None:
