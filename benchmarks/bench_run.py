@@ -31,7 +31,7 @@ def _run(scale: str, out: Path, fresh: bool, cache: str | None = None) -> float:
                           env=dict(os.environ, PYTHONPATH=str(ROOT),
                                    **({"WMR_OPT_CACHE": cache} if cache else {})))
     wall = time.perf_counter() - t0
-    if done.returncode != 0:
+    if done.returncode not in (0, 4, 5):  # 4, 5: finished, a check failed (the verdict)
         raise RuntimeError(done.stdout[-2000:] + done.stderr[-2000:])
     return wall
 
