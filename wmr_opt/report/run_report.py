@@ -53,8 +53,8 @@ def timing_text(run: dict[str, Any]) -> str:
     Returns
     -------
     str
-        E.g. ``"this run took 0.04 s: 0 stages computed, 9 cached (computed earlier
-        in 80.1 s)"``.
+        E.g. ``"this run took 0.0434 s: 0 stages computed in 0 s, 9 cached from an
+        earlier run (computed then in 80.1 s)"``.
     """
     statuses = [v.get("status") for v in run.get("stages", {}).values()]
     ran, cached = statuses.count("ran"), statuses.count("cached")
