@@ -212,6 +212,7 @@ POINTS_OK = "# xw yw zw Xf Yf\n0 0 0 100 100\n\n10 0 0 120 100\n"
     ("10 10 0 120\n", "line 5: expected 5 columns (xw yw zw Xf Yf), got 4"),
     ("10 10 0 120 100 7\n", "line 5: expected 5 columns (xw yw zw Xf Yf), got 6"),
     ("10 10 0 120 x  # a comment\n", "line 5: column Yf is 'x', expected a number"),
+    ("10 10 0 nan 100\n", "line 5: expected finite numbers, got 10 10 0 nan 100"),
 ])
 def test_a_bad_points_line_is_named_by_its_line_number(tmp_path, camera_file, tail, message):
     points = tmp_path / "points.dat"

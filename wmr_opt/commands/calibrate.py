@@ -23,8 +23,9 @@ logger = logging.getLogger(__name__)
 
 def read_points(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """Rows ``xw yw zw Xf Yf`` (mm, mm, mm, px, px; Willson's format)."""
-    # Non-finite values are left to the calibration, which names the point.
-    data = read_table(path, "xw yw zw Xf Yf", "points file", finite=False)
+    # A non-finite value is named here by the file's line (the calibration would name the
+    # point by its 0-based index among the points).
+    data = read_table(path, "xw yw zw Xf Yf", "points file")
     return data[:, :3], data[:, 3:]
 
 
