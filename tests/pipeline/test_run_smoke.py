@@ -191,6 +191,7 @@ def test_report_rewrites_the_page_from_out_alone(run_out, tmp_path):
     (copy / "summary.md").unlink()
     res = CliRunner().invoke(cli, ["report", str(copy)])
     assert res.exit_code == 0, res.output
+    assert f"verdict: {run_verdict(copy).headline}" in res.output
     assert 'id="deploy"' in (copy / "index.html").read_text()
     assert (copy / "summary.md").read_text().startswith("# wmr_opt run paper_smoke")
     res = CliRunner().invoke(cli, ["report", str(tmp_path / "nothing")])

@@ -83,8 +83,15 @@ def run_command(spec_file: Path, out_dir: Path | None, scale: str | None, fresh:
 @click.command("report")
 @click.argument("out_dir", type=click.Path(file_okay=False, path_type=Path))
 def report_command(out_dir: Path) -> None:
-    """Write OUT_DIR/index.html and summary.md from what OUT_DIR holds (never recomputes)."""
+    """Write OUT_DIR/index.html and summary.md from what OUT_DIR holds (never recomputes).
+
+    Prints the run's verdict and the page's path; exit status 0 whatever the verdict (the
+    run's own exit status gave it), 2 when OUT_DIR holds no run.
+    """
     from wmr_opt.report.run_report import write_run_report
+    from wmr_opt.report.run_verdict import run_verdict
 
     with cli_errors():
-        click.echo(f"report: {write_run_report(out_dir)}")
+        page = write_run_report(out_dir)
+        click.echo(f"verdict: {run_verdict(out_dir).headline}")
+        click.echo(f"report: {page}")
