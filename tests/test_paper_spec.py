@@ -11,33 +11,31 @@ from wmr_opt.sim.scenario import TABLES, load_scenario
 
 PAPER = Path(__file__).resolve().parents[1] / "studies" / "paper.toml"
 
-#: Tables the paper does not speak of: written out at their defaults, so they change nothing.
-DEFAULT_TABLES = ("samples", "measurement", "estimator")
+#: Tables left out (the header says why): they take their defaults.
+LEFT_OUT = {"nominal", "samples", "measurement", "estimator"}
 
 
 def _doc() -> dict:
     return tomllib.loads(PAPER.read_text())
 
 
-def test_every_key_of_every_table_is_written_out():
+def test_every_key_of_every_table_it_has_is_written_out():
     doc = _doc()
+    assert set(TABLES) - set(doc) == LEFT_OUT
     for name, cls in TABLES.items():
-        if name in ("nominal", "reference"):  # nominal defaults to [robot], key by key
+        if name in LEFT_OUT or name == "reference":
             continue
-        missing = [k for k, *_ in key_fields(cls) if k not in doc.get(name, {})]
+        missing = [k for k, *_ in key_fields(cls) if k not in doc[name]]
         assert not missing, f"[{name}] of {PAPER} lacks {', '.join(missing)}"
     kind = doc["reference"]["kind"]
     missing = [k for k, *_ in key_fields(REFERENCE_KINDS[kind]) if k not in doc["reference"]]
     assert not missing, f"[reference] ({kind}) lacks {', '.join(missing)}"
 
 
-def test_the_keys_it_does_not_speak_of_carry_their_defaults():
-    doc = _doc()
-    for name in DEFAULT_TABLES:
-        for key, _spec, default, _required in key_fields(TABLES[name]):
-            value = doc[name][key]
-            expected = list(default) if isinstance(default, tuple) else default
-            assert value == expected, f"{name}.{key} = {value!r}, default {default!r}"
+def test_the_tables_left_out_are_said_and_default():
+    header = PAPER.read_text().split("\n\n[")[0]
+    for name in LEFT_OUT:
+        assert name in header, f"the header does not say why {name} is left out"
     scenario = load_scenario(PAPER)
     assert scenario.sample_count == 1
     assert scenario.measurement_record()["model"] == "ideal"

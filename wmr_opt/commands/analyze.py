@@ -15,6 +15,7 @@ from typing import Any
 
 import click
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from wmr_opt.commands.common import cli_errors, writable_dir
 from wmr_opt.config import json_ready, write_text_atomic
@@ -176,14 +177,18 @@ def analyze_command(scenario_file: Path, as_json: bool, plot_dir: Path | None,
             raise ConfigError(f"--gain-margin: expected a number >= 1, got {required}")
         scenario = load_scenario(scenario_file)
         problem, notes = problem_of(scenario)
-        out = analyze(problem, scenario.robot.as_vector(),
-                      np.asarray(scenario.disturbance.constant_Nm, float), required,
-                      with_borders=not no_borders)
-        payload = {"analysis": out, "notes": notes, "scenario": scenario.resolved}
-        if plot_dir is not None:
-            payload["border_map"] = json_ready(write_plot(problem, scenario, plot_dir,
-                                                          required))
-            write_text_atomic(plot_dir / "analysis.json", json.dumps(payload, indent=1))
+        # The loop's matrices are small: BLAS threads only contend for the cores (the 25 Hz
+        # example on a 2-core machine: 2.4 s without borders and 29 s with them in one
+        # thread, 9.1 s and 50 s with OpenBLAS's default threads).
+        with threadpool_limits(1, user_api="blas"):
+            out = analyze(problem, scenario.robot.as_vector(),
+                          np.asarray(scenario.disturbance.constant_Nm, float), required,
+                          with_borders=not no_borders)
+            payload = {"analysis": out, "notes": notes, "scenario": scenario.resolved}
+            if plot_dir is not None:
+                payload["border_map"] = json_ready(write_plot(problem, scenario, plot_dir,
+                                                              required))
+                write_text_atomic(plot_dir / "analysis.json", json.dumps(payload, indent=1))
         if as_json:
             click.echo(json.dumps(payload))
         else:
