@@ -153,7 +153,8 @@ def test_a_failed_deployment_check_exits_5_after_writing_the_report(run_out, tmp
     data = read_result(copy, "deploy")["data"]
     assert data["passed"] is False and data["checks"]["within_tolerance"] is False
     failed = ", ".join(k for k, ok in data["checks"].items() if not ok)
-    assert f"deployment check: FAILED ({failed}; see the report)" in res.output
+    assert f"deployment check: FAILED ({failed}; see the report's Deployment check " \
+        "section)" in res.output
     assert res.output.strip().splitlines()[-1] == f"report: {copy / 'index.html'}"
     assert "Verdict: FAILED: deployment check (passed: tuning)" in _page(copy)
     assert "**Verdict: FAILED: deployment check (passed: tuning)**" in \

@@ -145,7 +145,8 @@ def run_verdict(out: str | Path) -> RunVerdict:
         checks.append(Check(
             "deployment check", bool(deploy["passed"]),
             "deployment check: passed" if deploy["passed"] else
-            f"deployment check: FAILED ({', '.join(failed)}; see the report)",
+            f"deployment check: FAILED ({', '.join(failed)}; see the report's "
+            "Deployment check section)",
             EXIT_DEPLOY_FAILED))
     elif "skipped" in deploy:
         checks.append(Check("deployment check", None,
