@@ -15,8 +15,9 @@ from typing import Any
 
 import click
 import numpy as np
+from threadpoolctl import threadpool_limits
 
-from wmr_opt.commands.common import cli_errors
+from wmr_opt.commands.common import cli_errors, writable_dir
 from wmr_opt.config import json_ready, write_text_atomic
 from wmr_opt.errors import ConfigError
 from wmr_opt.study.loop_problem import motion_of, problem_of  # noqa: F401 - re-exported
@@ -70,10 +71,28 @@ def _fmt(value: Any, spec: str = ".3g") -> str:
         else format(value, spec)
 
 
+def _margin_text(margins: dict[str, Any], stable: bool, unit: str, spec: str,
+                 missing: str) -> str:
+    """Margins per channel; a missing one (JSON null) said in words, not as ``-``.
+
+    A margin is null where it does not exist: no gain crossover (phase margin; a gain
+    margin found no instability up to the search limit) when the loop is stable, or an
+    unstable closed loop.
+    """
+    given = [f"{k} {format(v, spec)}{unit}" for k, v in margins.items() if v is not None]
+    absent = [k for k, v in margins.items() if v is None]
+    if not absent:
+        return ", ".join(given)
+    why = missing if stable else "undefined: the closed loop is unstable"
+    return ", ".join([*given, f"{' and '.join(absent)} none ({why})"])
+
+
 def _loop_lines(name: str, rep: dict[str, Any]) -> list[str]:
     pole = rep["dominant_poles"][0]
-    gm = ", ".join(f"{k} {_fmt(v)}" for k, v in rep["gain_margin"].items())
-    pm = ", ".join(f"{k} {_fmt(v, '.1f')} deg" for k, v in rep["phase_margin_deg"].items())
+    gm = _margin_text(rep["gain_margin"], rep["stable"], "", ".3g",
+                      "no instability up to the search limit")
+    pm = _margin_text(rep["phase_margin_deg"], rep["stable"], " deg", ".1f",
+                      "the loop gain never crosses 1")
     return [f"{name}: {'stable' if rep['stable'] else 'UNSTABLE'}, spectral radius "
             f"{rep['spectral_radius']:.4f}; dominant pole z = {pole['z_re']:.4f} "
             f"{pole['z_im']:+.4f}j (s = {pole['s_re_1ps']:.3g} {pole['s_im_radps']:+.3g}j "
@@ -152,18 +171,24 @@ def analyze_command(scenario_file: Path, as_json: bool, plot_dir: Path | None,
     from wmr_opt.sim.scenario import load_scenario
 
     with cli_errors(as_json):
+        if plot_dir is not None:
+            writable_dir(plot_dir, "--plot")
         if not (math.isfinite(required) and required >= 1.0):
             raise ConfigError(f"--gain-margin: expected a number >= 1, got {required}")
         scenario = load_scenario(scenario_file)
         problem, notes = problem_of(scenario)
-        out = analyze(problem, scenario.robot.as_vector(),
-                      np.asarray(scenario.disturbance.constant_Nm, float), required,
-                      with_borders=not no_borders)
-        payload = {"analysis": out, "notes": notes, "scenario": scenario.resolved}
-        if plot_dir is not None:
-            payload["border_map"] = json_ready(write_plot(problem, scenario, plot_dir,
-                                                          required))
-            write_text_atomic(plot_dir / "analysis.json", json.dumps(payload, indent=1))
+        # The loop's matrices are small: BLAS threads only contend for the cores (the 25 Hz
+        # example on a 2-core machine: 2.4 s without borders and 29 s with them in one
+        # thread, 9.1 s and 50 s with OpenBLAS's default threads).
+        with threadpool_limits(1, user_api="blas"):
+            out = analyze(problem, scenario.robot.as_vector(),
+                          np.asarray(scenario.disturbance.constant_Nm, float), required,
+                          with_borders=not no_borders)
+            payload = {"analysis": out, "notes": notes, "scenario": scenario.resolved}
+            if plot_dir is not None:
+                payload["border_map"] = json_ready(write_plot(problem, scenario, plot_dir,
+                                                              required))
+                write_text_atomic(plot_dir / "analysis.json", json.dumps(payload, indent=1))
         if as_json:
             click.echo(json.dumps(payload))
         else:

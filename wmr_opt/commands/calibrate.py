@@ -10,7 +10,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from wmr_opt.commands.common import cli_errors, read_table
+from wmr_opt.commands.common import cli_errors, read_table, writable_dir, writable_file
 from wmr_opt.errors import CalibrationError, ConfigError
 from wmr_opt.vision.detect import find_chessboard, read_grey
 from wmr_opt.vision.homography import HomographyCalibration
@@ -23,8 +23,9 @@ logger = logging.getLogger(__name__)
 
 def read_points(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """Rows ``xw yw zw Xf Yf`` (mm, mm, mm, px, px; Willson's format)."""
-    # Non-finite values are left to the calibration, which names the point.
-    data = read_table(path, "xw yw zw Xf Yf", "points file", finite=False)
+    # A non-finite value is named here by the file's line (the calibration would name the
+    # point by its 0-based index among the points).
+    data = read_table(path, "xw yw zw Xf Yf", "points file")
     return data[:, :3], data[:, 3:]
 
 
@@ -112,6 +113,10 @@ def calibrate_command(points_file: Path | None, camera_file: Path | None,
                       out_file: Path | None, report_dir: Path | None, as_json: bool) -> None:
     """Calibrate the overhead camera by Tsai's coplanar method."""
     with cli_errors(as_json=as_json):
+        if out_file is not None:
+            writable_file(out_file, "--out")
+        if report_dir is not None:
+            writable_dir(report_dir, "--report")
         if (points_file is None) == (images_dir is None):
             raise ConfigError("give exactly one of --points FILE or --images DIR")
         if points_file is not None:
