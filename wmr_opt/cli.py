@@ -28,9 +28,9 @@ logger = logging.getLogger(__name__)
 class _OncePerMessage(logging.Filter):
     """Let each distinct warning (logger, level, text) through once per command.
 
-    A library function called twice on the same input (``wmr-opt plan`` times the path and
-    then reports the cruise speed with the same function) would otherwise say the same
-    warning twice; debug and info records always pass.
+    A library function called more than once on the same input (a plan timed for the
+    reference and again for a figure, the same study point in several stages) would
+    otherwise say the same warning again; debug and info records always pass.
     """
 
     def __init__(self) -> None:

@@ -10,7 +10,7 @@
 The HIL path has no camera: the law on the PC sees the pose the board's encoders give
 (dead reckoning with a one-period prediction). So the check runs the *ideal* loop with
 encoder feedback, not the camera loop the config was verified in (what ``deploy hil
---other-box`` accepts), and the simulation it is compared with is that same ideal loop.
+--other-loop`` accepts), and the simulation it is compared with is that same ideal loop.
 Its control period is the tuned one when the link carries a command and a reply in it
 with a 2 ms margin, else the shortest whole millisecond that it does (5 ms at 115200 baud
 for a tuned 1 ms). Both choices are recorded and said in the report.
