@@ -72,7 +72,7 @@ def test_random_queries_smoothed_paths_stay_free(seed):
     for k in range(3):
         s, g = tuple(pts[2 * k]), tuple(pts[2 * k + 1])
         shortest = planner.query(s, g)
-        out = smooth(shortest.points, free, margin_replanner(free, s, g))
+        out = smooth(shortest.points, free, margin_replanner(free, g))
         assert out.check.collision_free
         fine = check_path(out.path, free, check_spacing_m=0.0005)
         assert fine.collision_free
@@ -172,7 +172,7 @@ def test_tangent_circles_put_a_start_close_to_its_corner_on_the_circle():
     check = check_path(path, free, check_spacing_m=0.0005)
     assert check.collision_free and check.max_curvature_per_m <= 10.0
     assert 1.0 < check.length_m / shortest.length_m <= 1.015
-    out = smooth(shortest.points, free, margin_replanner(free, s, g))
+    out = smooth(shortest.points, free, margin_replanner(free, g))
     assert out.check.collision_free and out.check.length_m <= 1.01 * shortest.length_m
 
 

@@ -102,7 +102,7 @@ def _paper_map_query(name: str = "paper_map"):
                             / f"{name}.toml")
     free = free_space_of(planning_map)
     shortest = Planner(free).query(planning_map.start, planning_map.goal)
-    replan = margin_replanner(free, planning_map.start, planning_map.goal)
+    replan = margin_replanner(free, planning_map.goal)
     return planning_map, free, shortest, replan
 
 

@@ -18,7 +18,6 @@ from wmr_opt.model.params import PlantBatch, RobotParams
 from wmr_opt.planning.timing import (
     limit_ratios,
     optimal_trajectory,
-    required_time_scale,
     timing_plants,
 )
 from wmr_opt.planning.topp import (
@@ -198,7 +197,6 @@ def test_long_arc_keeps_its_lateral_limit_exactly():
     assert np.abs(tau).max() <= limits.usable_torque_Nm
     # the planner's own check agrees, at its instants: no slow-down is left to do
     assert np.max(limit_ratios(traj.profile, traj.path, NOMINAL, limits)[1]) < 1.0
-    assert required_time_scale(traj.profile, traj.path, NOMINAL, limits) == 1.0
     # the fits cost next to nothing: within 1e-6 of the grid optimum and the smoothing
     smoothed = report.grid_duration_s + 2 * 0.01
     assert traj.duration_s <= smoothed * (1 + 1e-6)

@@ -9,7 +9,6 @@ gain scale) with the corner that limits each.
 from __future__ import annotations
 
 import logging
-import math
 import time
 from typing import Any
 
@@ -154,8 +153,3 @@ def analyze(problem: LoopProblem, plant: np.ndarray, disturbance_Nm: np.ndarray,
     out["elapsed_s"] = time.perf_counter() - start
     logger.info("loop analysis took %.2f s", out["elapsed_s"])
     return json_ready(out)
-
-
-def is_finite_number(value: Any) -> bool:
-    """Whether ``value`` is a finite int or float (JSON-ready data's test for a number)."""
-    return isinstance(value, (int, float)) and math.isfinite(value)

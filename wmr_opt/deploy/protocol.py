@@ -13,7 +13,7 @@ from __future__ import annotations
 import logging
 import struct
 from collections.abc import Iterator
-from dataclasses import astuple, dataclass, fields
+from dataclasses import astuple, dataclass
 from typing import ClassVar
 
 from wmr_opt.deploy.framing import (
@@ -55,7 +55,7 @@ FLAG_ARMED, FLAG_TRIPPED, FLAG_SATURATED, FLAG_ESTOP = 0x01, 0x02, 0x04, 0x08
 PARAM_TORQUE_LIMIT, PARAM_SLEW_LIMIT, PARAM_WATCHDOG = 0x01, 0x02, 0x03
 
 # FAULT codes.
-FAULT_BAD_STATE, FAULT_BAD_PARAM, FAULT_READ_ONLY, FAULT_UNKNOWN = 0x01, 0x02, 0x03, 0x04
+FAULT_BAD_STATE, FAULT_BAD_PARAM, FAULT_READ_ONLY = 0x01, 0x02, 0x03
 
 
 def torque_to_q(torque_Nm: float) -> int:
@@ -350,11 +350,6 @@ def decode_message(frame: Frame, *, reply: bool) -> Message:
         raise ValueError(f"frame seq {frame.seq}: unknown {'reply' if reply else 'request'} "
                          f"type 0x{frame.msg_type:02X}")
     return cls.from_payload(frame.payload)
-
-
-def message_fields(message: Message) -> dict[str, int]:
-    """The fields of ``message`` as a dict (for logs and JSON)."""
-    return {f.name: getattr(message, f.name) for f in fields(message)}
 
 
 class MessageDecoder:

@@ -68,11 +68,14 @@ class PlanResult:
     trajectory: PathTrajectory
 
 
-def margin_replanner(free: FreeSpace, start: tuple[float, float], goal: tuple[float, float],
+def margin_replanner(free: FreeSpace, goal: tuple[float, float],
                      disk_sides: int = DEFAULT_DISK_SIDES
                      ) -> Callable[[float, tuple[float, float]], np.ndarray | None]:
-    """A ``replan(margin_m, start)`` callable for one query (see :class:`MarginPlanners`)."""
-    del start  # the start is passed to each call (it moves with a lead-in arc)
+    """A ``replan(margin_m, start)`` callable for one query to ``goal`` [m].
+
+    The start is an argument of each call (it moves with a lead-in arc); see
+    :class:`MarginPlanners`.
+    """
     return MarginPlanners(free, disk_sides).replanner(goal)
 
 
@@ -97,7 +100,7 @@ def plan_path(planning_map: PlanningMap, disk_sides: int = DEFAULT_DISK_SIDES) -
         return PlanResult(planning_map, free, planner, shortest, smoothed, trajectory)
     t0 = time.perf_counter()
     smoothed = smooth(shortest.points, free,
-                      margin_replanner(free, planning_map.start, planning_map.goal, disk_sides),
+                      margin_replanner(free, planning_map.goal, disk_sides),
                       planning_map.start_heading_rad, planning_map.max_curvature_per_m,
                       max_curvature_rate_per_m2=planning_map.max_curvature_rate_per_m2)
     logger.info("smoothing (%s) took %.3f s", smoothed.method, time.perf_counter() - t0)

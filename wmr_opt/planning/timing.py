@@ -468,15 +468,6 @@ def limit_ratios(profile: SmoothProfile, path: ArcLengthPath, plants: PlantBatch
     return s[0], np.max(np.stack(need), axis=0)
 
 
-def required_time_scale(profile: SmoothProfile, path: ArcLengthPath, plants: PlantBatch,
-                        limits: TimingLimits) -> float:
-    """Smallest uniform slow-down ``lam >= 1`` under which ``profile`` keeps every limit.
-
-    See :func:`limit_ratios`.
-    """
-    return max(1.0, float(np.max(limit_ratios(profile, path, plants, limits)[1])))
-
-
 def _smoothed(grid: GridSolution, limits: TimingLimits) -> SmoothProfile:
     """The grid optimum smoothed (by the box its jerk rows were written for, if any)."""
     w1 = grid.box_s if limits.max_jerk_mps3 > 0 else SMOOTHING_S

@@ -250,12 +250,6 @@ def graded_grid(s_m: np.ndarray, b: np.ndarray) -> np.ndarray:
     return new
 
 
-def _interval_times(ds: float, b: np.ndarray) -> np.ndarray:
-    """``T_k = 2 ds / (sqrt(b_k) + sqrt(b_k+1))`` [s]."""
-    root = np.sqrt(np.maximum(b, 0.0))
-    return 2.0 * ds / np.maximum(root[:-1] + root[1:], 1e-300)
-
-
 def box_jerk_pairs(node_t_s: np.ndarray, width_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Pairs of intervals whose accelerations a box filter of ``width_s`` [s] differences.
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 from wmr_opt.control.estimator import (
     N_P,
-    P_INDEX,
     clone_camera_later,
     clone_camera_pair,
     clone_camera_update,
@@ -47,10 +46,6 @@ def _clone(slot: str) -> tuple[list[str], list[str], list[str], str]:
     """Rows of the clone in frame slot ``slot``: pose, covariance, cross-covariance, valid."""
     return (frames(CLONE_POSE, 3, slot), frames(CLONE_COV, 6, slot),
             frames(CLONE_CROSS, 15, slot), frame(CLONE_VALID, slot))
-
-
-def _p_entry(i: int, j: int) -> str:
-    return w(f"P{P_INDEX.index((min(i, j), max(i, j)))}")
 
 
 def take_clone() -> str:
