@@ -152,3 +152,11 @@ def test_generated_c_and_numpy_updates_agree(tmp_path):
                  "has_prev", "last_saturated_s"):
         j = accumulator_names(TOY).index(name)
         assert np.array_equal(acc_c[j], acc_np[j]), name
+
+
+def test_every_signal_is_described_with_its_unit():
+    from wmr_opt.sim.accumulators import SIGNAL_DESCRIPTIONS, SIGNAL_NAMES
+
+    assert tuple(SIGNAL_DESCRIPTIONS) == SIGNAL_NAMES
+    for name, text in SIGNAL_DESCRIPTIONS.items():
+        assert text.strip(), name

@@ -17,9 +17,6 @@ from wmr_opt.analysis.motion import LoopTiming, SteadyMotion
 from wmr_opt.control.smc import SMCConfig
 from wmr_opt.model.params import PlantBatch, RobotParams, UncertaintyBox
 
-#: The gains a gain scale multiplies.
-SCALED_GAINS = ("gamma", "rho", "eta")
-
 
 @dataclass(frozen=True)
 class LoopProblem:

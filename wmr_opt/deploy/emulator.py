@@ -313,6 +313,7 @@ def serve(scenario_path: str | Path | None = None, baud: int = DEFAULT_BAUD,
           file=sys.stderr, flush=True)
 
     def stop(signum: int, frame: object) -> None:
+        del signum, frame  # a signal handler's arguments
         emulator.running = False
 
     signal.signal(signal.SIGTERM, stop)

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 logger = logging.getLogger(__name__)
 
-#: Frame delimiter.
-DELIMITER = 0x00
+#: Frame delimiter (the one byte value COBS keeps out of a frame's body).
+DELIMITER = b"\x00"
 #: Largest encoded frame on the wire, the 0x00 delimiter included [bytes].
 MAX_FRAME_BYTES = 64
 #: Largest body (seq, type, payload, crc) that encodes within MAX_FRAME_BYTES [bytes].
@@ -152,7 +152,7 @@ def encode_frame(seq: int, msg_type: int, payload: bytes = b"") -> bytes:
                          f"at most {MAX_PAYLOAD_BYTES} fit in a {MAX_FRAME_BYTES}-byte frame")
     head = bytes((seq, msg_type)) + bytes(payload)
     crc = crc16_ccitt_false(head)
-    return cobs_encode(head + bytes((crc & 0xFF, crc >> 8))) + b"\x00"
+    return cobs_encode(head + bytes((crc & 0xFF, crc >> 8))) + DELIMITER
 
 
 @dataclass(frozen=True)
@@ -231,7 +231,7 @@ class FrameDecoder:
         """
         start = 0
         while True:
-            end = data.find(b"\x00", start)
+            end = data.find(DELIMITER, start)
             if end < 0:
                 self._append(data[start:])
                 return

@@ -52,14 +52,12 @@ class EncoderPlant:
         self.step_s = step_s
         self.counts_per_rev = counts_per_rev
         self.wheel_angle_rad = [0.0, 0.0]
-        self.time_s = 0.0
         self._step = numpy_functions("nominal")[1]
 
     def step(self, tau1_Nm: float, tau2_Nm: float) -> None:
         """Advance one step with the wheel torques held (right, left) [N m]."""
         u = (tau1_Nm + tau2_Nm, tau1_Nm - tau2_Nm)
         q, h, d = self.state, self.step_s, self.disturbance
-        self.time_s += h
         if u[0] + d[0] == 0.0 and u[1] + d[1] == 0.0 and q[3] == 0.0 and q[4] == 0.0:
             return  # at rest with no net input: the state is exactly constant
         new = [float(x) for x in self._step(q, u, d, d, d, self.params, h)]

@@ -645,13 +645,3 @@ class VisibilityGraph:
         pt = np.broadcast_to(wedges.point, (len(cand), 2))
         cand = cand[_tangent_ok(X[cand], self.node_prev[cand], self.node_next[cand], pt)]
         return cand[wedges.admits(X[cand])]
-
-    def sees(self, a: PointWedges, b: PointWedges) -> bool:
-        """Whether the straight segment between two query points lies in free space."""
-        if a.component != b.component:
-            return False
-        if np.all(a.point == b.point):
-            return True
-        if not (a.admits(b.point[None])[0] and b.admits(a.point[None])[0]):
-            return False
-        return bool(self.tester.clear(a.point[None], b.point[None])[0])

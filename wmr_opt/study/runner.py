@@ -41,7 +41,6 @@ class RunOutcome:
     failed: int = 0
     interrupted: bool = False
     complete: bool = False
-    sim_seconds: float = 0.0
     wall_seconds: float = 0.0
     backend: str = ""
     stages: list[str] = field(default_factory=list)
@@ -91,7 +90,6 @@ class _StageRun:
         for item in items:
             if item["ok"]:
                 self.store.commit_result(item["id"], item["result"], item["elapsed_s"])
-                self.outcome.sim_seconds += item["elapsed_s"]
                 self.done += 1
                 if self.stop is not None and self.stop.add(item["result"]):
                     self.stopped = True
