@@ -156,7 +156,7 @@ def test_a_diverging_run_fails_and_says_when(tmp_path):
     path = scenario_file(tmp_path, period_s=0.01, duration_s=1.0, extra=(
         ("wheel_torque_limit_Nm = 0.0   #", "wheel_torque_limit_Nm = 0.3   #"),
         ("speed_mps = 0.1", "speed_mps = 1.0"),
-        ("rms_after_s = 0.5", "rms_after_s = 0.5\nerror_bound_m = 0.05")))
+        ("error_bound_m = 5.0", "error_bound_m = 0.05")))
     done = CliRunner().invoke(cli, ["deploy", "hil", str(path), "--lockstep", "--json"])
     assert done.exit_code == HIL_EXIT_CODES["diverged"] == 5, done.output
     result = json.loads(done.stdout)
