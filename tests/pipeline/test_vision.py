@@ -23,6 +23,7 @@ from wmr_opt.report.html import render
 from wmr_opt.report.run_layout import RUN_FILE, read_result, write_result
 from wmr_opt.report.run_sections import vision as vision_section
 from wmr_opt.report.run_sections.common import RunView
+from wmr_opt.vision import stage_calibration
 from wmr_opt.vision.detect import detect_robot_pose
 from wmr_opt.vision.stage_pose import pose_from_corners
 from wmr_opt.vision.stage_scenes import render_marker_roi
@@ -189,7 +190,7 @@ def _spec_with(tmp_path: Path, lines: str) -> Path:
 def test_bad_settings_name_the_key(tmp_path, lines, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         spec = load_run_spec(_spec_with(tmp_path, lines), scale="default")
-        vision.read_settings(spec.stages["vision"])
+        stage_calibration.read_settings(spec.stages["vision"])
 
 
 def test_a_marker_too_large_for_the_view_names_the_key(tmp_path):

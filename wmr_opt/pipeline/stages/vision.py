@@ -1,270 +1,32 @@
 """Stage ``vision``: calibrate the paper's camera from a view it renders, then localise the robot.
 
-1. The true camera is the paper's (Table 1: f, kappa1, T, R; the sensor constants of
-   ``run.vision.camera``). It renders a calibration view of a 13 x 9 chessboard of 16 mm
-   squares centred on the floor origin; OpenCV finds its 96 inner corners, noise of
-   ``pixel_noise_px`` is added to each coordinate (the detection error of a real camera,
-   which the clean rendering does not have), and Tsai's method (Stage 1 linear, Stage 2 as
-   a CasADi NLP, by default then the maximum-likelihood refinement) calibrates with the
-   covariance of the parameters; repeated calibrations with fresh noise check that
-   covariance (:mod:`.vision_check`). The paper's pose tilts
-   the target only about 10.6 deg from the image plane, below the 15 deg at which f and Tz
-   separate well: the stage keeps Tsai's f and Tz (no homography fallback) and shows how
-   wide their uncertainty is.
-2. Frames of the robot's ArUco marker are rendered at ``frames`` instants of the nominal
-   ideal-loop run, mapped into the camera's view (:mod:`.vision_localise`), and the
-   marker is localised with our calibration and with the true camera; the errors are
-   compared with the calibration's predicted std.
+The stage only orchestrates; the work is in :mod:`wmr_opt.vision`:
+
+1. :mod:`wmr_opt.vision.stage_calibration` checks ``run.vision``, renders the calibration
+   view of the true camera (the paper's), calibrates it by Tsai's method with the
+   covariance, and checks that covariance by repeated calibrations
+   (:mod:`wmr_opt.vision.stage_check`).
+2. :mod:`wmr_opt.vision.stage_localise` renders frames of the robot's ArUco marker at
+   ``frames`` instants of the nominal ideal-loop run, mapped into the camera's view, and
+   localises the marker with our calibration and with the true camera.
+3. :mod:`wmr_opt.vision.stage_figures` draws the figures.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import cv2
-import numpy as np
 
-from wmr_opt.errors import ConfigError, WmrOptError
 from wmr_opt.pipeline.context import StageContext, StageSkippedError
-from wmr_opt.pipeline.stages import vision_figures
-from wmr_opt.pipeline.stages.vision_check import check_covariance
-from wmr_opt.pipeline.stages.vision_localise import localise_run
-from wmr_opt.vision.figures import PAPER_TABLE1
-from wmr_opt.vision.localize import position_std_mm
-from wmr_opt.vision.model import Calibration
-from wmr_opt.vision.sensor import CameraConstants
-from wmr_opt.vision.stage_scenes import (
-    frame_size,
-    render_chessboard_view,
-    true_camera,
-    view_corners,
-)
-from wmr_opt.vision.tsai import calibrate
+from wmr_opt.vision import stage_figures
+from wmr_opt.vision.stage_calibration import calibrate_view, calibration_record, read_settings
+from wmr_opt.vision.stage_localise import localise_run
 
 logger = logging.getLogger(__name__)
-
-#: The calibration board: squares along x and y, side [mm] (12 x 8 inner corners).
-BOARD_SQUARES = (13, 9)
-BOARD_SQUARE_MM = 16.0
-#: Methods of ``run.vision.method``.
-METHODS = ("full", "basic")
-#: Per-coordinate pixel std [px] implied by the paper's mean error 2.1565 px (Table 1)
-#: for isotropic Gaussian errors: mean = sigma sqrt(pi / 2).
-PAPER_PIXEL_STD_PX = PAPER_TABLE1["distorted error mean"][0] / math.sqrt(math.pi / 2)
-#: The calibrated parameters shown beside the truth: (name, unit, PAPER_TABLE1 key).
-PARAMETERS = (("f", "mm", "f"), ("kappa1", "1/mm^2", "kappa1"), ("Tx", "mm", "Tx"),
-              ("Ty", "mm", "Ty"), ("Tz", "mm", "Tz"), ("Rx", "deg", "Rx"),
-              ("Ry", "deg", "Ry"), ("Rz", "deg", "Rz"))
-
-
-@dataclass(frozen=True)
-class VisionSettings:
-    """The checked settings of the stage (see ``STAGE_KEYS["vision"]``).
-
-    Attributes
-    ----------
-    camera : CameraConstants
-        Sensor constants of the true camera.
-    truth : Calibration
-        The true camera.
-    pixel_noise_px : float
-        Noise added to each corner coordinate [px].
-    method : str
-        ``"full"`` or ``"basic"``.
-    repeats : int
-        Repeated calibrations of the covariance check.
-    frames : int
-        Frames along the run.
-    marker_side_mm, marker_height_mm : float
-        The robot's marker [mm].
-    seed : int
-        Seed of the noise.
-    """
-
-    camera: CameraConstants
-    truth: Calibration
-    pixel_noise_px: float
-    method: str
-    repeats: int
-    frames: int
-    marker_side_mm: float
-    marker_height_mm: float
-    seed: int
-
-
-def _triple(settings: dict[str, Any], key: str) -> tuple[float, float, float]:
-    value = settings[key]
-    if len(value) != 3 or not all(isinstance(v, int | float) and not isinstance(v, bool)
-                                  and math.isfinite(v) for v in value):
-        raise ConfigError(f"run.vision.{key}: expected three numbers, got {value!r}")
-    return float(value[0]), float(value[1]), float(value[2])
-
-
-def _positive(settings: dict[str, Any], key: str, zero_ok: bool = False) -> float:
-    value = float(settings[key])
-    if not math.isfinite(value) or value < 0 or (value == 0 and not zero_ok):
-        bound = ">= 0" if zero_ok else "> 0"
-        raise ConfigError(f"run.vision.{key}: expected a number {bound}, got {value!r}")
-    return value
-
-
-def read_settings(settings: dict[str, Any]) -> VisionSettings:
-    """Check the stage's settings and build the true camera.
-
-    Parameters
-    ----------
-    settings : dict
-        ``ctx.settings`` of the stage.
-
-    Returns
-    -------
-    VisionSettings
-
-    Raises
-    ------
-    ConfigError
-        Naming ``run.vision.<key>`` and what was expected.
-    """
-    try:
-        camera = CameraConstants.from_toml(settings["camera"])
-    except (OSError, WmrOptError) as err:
-        raise ConfigError(f"run.vision.camera: {err}") from None
-    if not camera.width_px or not camera.height_px:
-        raise ConfigError(f"run.vision.camera: {settings['camera']} gives no image size "
-                          f"(expected width_px and height_px)")
-    T = _triple(settings, "T_mm")
-    R = _triple(settings, "R_deg")
-    if settings["method"] not in METHODS:
-        raise ConfigError(f"run.vision.method: expected one of {', '.join(METHODS)}, got "
-                          f"{settings['method']!r}")
-    if not 0 <= settings["repeats"] <= 1000:
-        raise ConfigError(f"run.vision.repeats: expected 0 to 1000 calibrations, got "
-                          f"{settings['repeats']!r}")
-    if not 1 <= settings["frames"] <= 1000:
-        raise ConfigError(f"run.vision.frames: expected 1 to 1000 frames, got "
-                          f"{settings['frames']!r}")
-    truth = true_camera(camera, _positive(settings, "f_mm"),
-                        float(settings["kappa1_per_mm2"]), T, R)
-    if not truth.world_to_camera(np.zeros((1, 3)))[0, 2] > 0:
-        raise ConfigError(f"run.vision.T_mm: the floor origin must lie in front of the "
-                          f"camera (expected Tz > 0), got {T!r}")
-    return VisionSettings(camera, truth, _positive(settings, "pixel_noise_px", zero_ok=True),
-                          settings["method"], settings["repeats"], settings["frames"],
-                          _positive(settings, "marker_side_mm"),
-                          _positive(settings, "marker_height_mm", zero_ok=True),
-                          settings["seed"])
-
-
-def _parameter_rows(calib: Calibration, truth: Calibration) -> list[dict[str, Any]]:
-    """Each calibrated parameter beside its truth, its 1-sigma and the paper's value."""
-    def values(c: Calibration) -> list[float]:
-        rx, ry, rz = (math.degrees(a) for a in c.rpy_rad)
-        return [c.f_mm, c.kappa1_per_mm2, *c.T_mm.tolist(), rx, ry, rz]
-
-    d = calib.diagnostics
-    stds = [d.std("f_mm"), d.std("kappa1_per_mm2"), d.std("Tx_mm"), d.std("Ty_mm"),
-            d.std("Tz_mm"), *(math.degrees(d.std(n)) for n in ("Rx_rad", "Ry_rad", "Rz_rad"))]
-    rows = []
-    for (name, unit, key), ours, true, std in zip(PARAMETERS, values(calib), values(truth),
-                                                  stds, strict=True):
-        rows.append({"name": name, "unit": unit, "truth": true, "ours": ours, "std": std,
-                     "error_sigma": (ours - true) / std if std > 0 else math.nan,
-                     "paper": PAPER_TABLE1[key][0]})
-    return rows
-
-
-def _table1(rows: list[dict[str, Any]], errors: dict[str, dict[str, float]]
-            ) -> list[dict[str, Any]]:
-    """The paper's Table 1 beside ours, as rows ``quantity, paper, ours, unit``."""
-    out = [{"quantity": r["name"], "paper": r["paper"], "ours": r["ours"], "unit": r["unit"]}
-           for r in rows]
-    for plane in ("distorted", "undistorted"):
-        for stat in ("mean", "std", "max"):
-            out.append({"quantity": f"{plane} error {stat}",
-                        "paper": PAPER_TABLE1[f"{plane} error {stat}"][0],
-                        "ours": errors[plane][f"{stat}_px"], "unit": "px"})
-    return out
-
-
-def calibrate_view(s: VisionSettings, folder: Path
-                   ) -> tuple[Calibration, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Render the calibration view, detect its corners, add the pixel noise, calibrate.
-
-    Parameters
-    ----------
-    s : VisionSettings
-        The stage's settings.
-    folder : pathlib.Path
-        Where the view (``calibration_view.png``) goes.
-
-    Returns
-    -------
-    (calibration, world_mm, pixels_px, image, detected_px)
-        Our calibration (with diagnostics), the corners' board points [mm], their measured
-        pixels (detected plus noise) [px], the view, and the detected pixels before the
-        noise [px].
-    """
-    image = render_chessboard_view(s.truth, BOARD_SQUARES, BOARD_SQUARE_MM, seed=s.seed)
-    cv2.imwrite(str(folder / "calibration_view.png"), image)
-    world, detected = view_corners(image, s.truth, BOARD_SQUARES, BOARD_SQUARE_MM)
-    rng = np.random.default_rng(s.seed)
-    pixels = detected + rng.normal(0.0, s.pixel_noise_px, detected.shape)
-    calib = calibrate(world, pixels, s.camera, full=s.method == "full", free_centre=False,
-                      fallback=False)
-    if not isinstance(calib, Calibration) or calib.diagnostics is None:
-        raise WmrOptError("the Tsai calibration returned no covariance")
-    return calib, world, pixels, image, detected
-
-
-def _floor_std(calib: Calibration, s: VisionSettings) -> dict[str, Any]:
-    """Predicted position std [mm] of a floor point over the image, three pixel noises."""
-    width, height = frame_size(s.camera)
-    u, v = np.meshgrid(np.linspace(0, width - 1, 33), np.linspace(0, height - 1, 25))
-    pixels = np.column_stack([u.ravel(), v.ravel()])
-    centre = np.array([[calib.Cx_px, calib.Cy_px]])
-    out: dict[str, Any] = {"paper_pixel_std_px": PAPER_PIXEL_STD_PX,
-                           "pixel_noise_px": s.pixel_noise_px}
-    for name, sigma in (("calibration_only", 0.0), ("with_pixel_noise", s.pixel_noise_px),
-                        ("with_paper_error", PAPER_PIXEL_STD_PX)):
-        std = position_std_mm(calib, pixels, s.marker_height_mm, sigma)
-        at_centre = float(position_std_mm(calib, centre, s.marker_height_mm, sigma)[0])
-        out[name] = {"centre_mm": at_centre, "centre_per_coordinate_mm": at_centre / math.sqrt(2),
-                     "median_mm": float(np.median(std)), "max_mm": float(std.max())}
-    return out
-
-
-def _calibration_record(calib: Calibration, world: np.ndarray, pixels: np.ndarray,
-                        s: VisionSettings, detected: np.ndarray) -> dict[str, Any]:
-    """The calibration's numbers: parameters, image errors, Table 1, floor std, check."""
-    true_px = s.truth.world_to_pixel(world)
-    detection_rms = float(np.sqrt(np.mean(np.sum((detected - true_px) ** 2, axis=1))))
-    dist, und = calib.error_stats(world, pixels)
-    errors = {"distorted": dist.as_dict(), "undistorted": und.as_dict()}
-    d = calib.diagnostics
-    rows = _parameter_rows(calib, s.truth)
-    # the covariance is s^2 (J^T J)^-1: its sigmas scale with the per-coordinate residual s
-    sigma = math.sqrt(dist.sse_px2 / (2 * len(world) - len(d.parameter_names)))
-    at_paper = {f"{r['name']}_std_at_paper_error_{r['unit']}":
-                r["std"] * PAPER_PIXEL_STD_PX / sigma for r in rows if r["name"] in ("f", "Tz")}
-    return {"calibration": {"method": d.method, "corners": int(len(world)),
-                            "residual_std_px": sigma, **at_paper,
-                            "pixel_noise_px": s.pixel_noise_px,
-                            "view_detection_rms_px": detection_rms, "tilt_deg": d.tilt_deg,
-                            "corr_f_Tz": d.corr_f_Tz, "condition_number": d.condition_number,
-                            "degenerate": bool(d.degenerate), "warnings": list(d.warnings),
-                            "board": {"squares": list(BOARD_SQUARES),
-                                      "square_mm": BOARD_SQUARE_MM}},
-            "parameters": rows, "image_errors": errors,
-            "calibration_error_px": {k: dist.as_dict()[f"{k}_px"]
-                                     for k in ("mean", "std", "max", "rms")},
-            "table1": _table1(rows, errors), "floor_std_mm": _floor_std(calib, s),
-            "covariance_check": check_covariance(world, detected, s.camera, s.truth,
-                                                 s.pixel_noise_px, s.repeats, s.seed)
-            if s.repeats > 0 else {}}
 
 
 def run(ctx: StageContext) -> dict[str, Any]:
@@ -297,7 +59,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
                       "f_mm": s.truth.f_mm, "kappa1_per_mm2": s.truth.kappa1_per_mm2,
                       "T_mm": s.truth.T_mm.tolist(),
                       "R_deg": [math.degrees(a) for a in s.truth.rpy_rad]},
-            **_calibration_record(calib, world, pixels, s, detected)}
+            **calibration_record(calib, world, pixels, s, detected)}
     p = {r["name"]: r for r in data["parameters"]}
     ctx.say(f"calibrated from {len(world)} corners: f {p['f']['ours']:.3f} +- "
             f"{p['f']['std']:.3f} mm (true {p['f']['truth']:g}), Tz {p['Tz']['ours']:.1f} +- "
@@ -312,7 +74,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
             f"{loc['position_error_rms_mm']:.3f} mm (predicted std "
             f"{loc['predicted_position_std_rms_mm']:.3f} mm), heading "
             f"{loc['heading_error_rms_deg']:.3f} deg")
-    figures = vision_figures.draw_all(ctx.folder, s.truth, calib, world, pixels, view,
+    figures = stage_figures.draw_all(ctx.folder, s.truth, calib, world, pixels, view,
                                       frame, corners, loc, s.pixel_noise_px)
     data["figures"] = {k: ctx.rel(v) for k, v in figures.items()}
     data["files"] = {"calibration": ctx.rel(ctx.folder / "calibration.toml"),

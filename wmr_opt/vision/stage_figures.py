@@ -1,4 +1,4 @@
-"""Figures of stage ``vision``: the view, residuals, floor-error map, a robot frame, errors."""
+"""Figures of the pipeline's stage ``vision``: view, residuals, floor-error map, frame, errors."""
 
 from __future__ import annotations
 

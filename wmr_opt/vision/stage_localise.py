@@ -1,4 +1,4 @@
-"""Localising the robot from frames rendered along the nominal run (stage ``vision``).
+"""Localising the robot in frames rendered along the nominal run (stage ``vision``).
 
 The paper's camera sees about 0.26 m x 0.21 m of the floor from 429 mm; the nominal run's
 path spans about 0.9 m x 1.0 m, far from the point under the camera. The calibrated camera
