@@ -180,6 +180,32 @@ class Table:
             out.append((float(pt[0]), float(pt[1])))
         return out
 
+    def polygons(self, key: str, default: object = _MISSING, *, unit: str = "m",
+                 min_count: int = 3) -> list[list[tuple[float, float]]]:
+        """A list (maybe empty) of polygons, each a list of ``[x, y]`` pairs."""
+        value = self.raw(key, default)
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{self._name(key)}: expected a list of polygons (each a list "
+                              f"of at least {min_count} [x, y] pairs [{unit}]), got {value!r}")
+        sub = Table({f"{key}[{i}]": poly for i, poly in enumerate(value)}, self.path)
+        return [sub.points(f"{key}[{i}]", unit=unit, min_count=min_count)
+                for i in range(len(value))]
+
+    def matrix(self, key: str, rows: int, columns: int, default: object = _MISSING, *,
+               unit: str = "") -> tuple[tuple[float, ...], ...]:
+        """A ``rows`` x ``columns`` matrix: a list of ``rows`` lists of finite numbers."""
+        value = self.raw(key, default)
+        if hasattr(value, "tolist"):
+            value = value.tolist()  # NumPy arrays
+        if not isinstance(value, (list, tuple)) or len(value) != rows or not all(
+                isinstance(row, (list, tuple)) and len(row) == columns
+                and all(_is_number(v) and math.isfinite(float(v)) for v in row)
+                for row in value):
+            raise ConfigError(f"{self._name(key)}: expected a {rows} x {columns} matrix (a "
+                              f"list of {rows} lists of {columns} finite numbers)"
+                              f"{' [' + unit + ']' if unit else ''}, got {value!r}")
+        return tuple(tuple(float(v) for v in row) for row in value)
+
     def finish(self) -> None:
         """Raise if the table holds keys that were never read (typos, unknown options)."""
         unknown = sorted(set(self.data) - self._used)
@@ -192,7 +218,8 @@ class Table:
 #: Marks a key without a default: it must be present.
 REQUIRED = _MISSING
 
-KINDS = ("number", "integer", "boolean", "string", "vector", "points", "number_or_choice")
+KINDS = ("number", "integer", "boolean", "string", "vector", "points", "number_or_choice",
+         "polygons", "matrix")
 
 
 @dataclass(frozen=True)
@@ -223,7 +250,10 @@ class KeySpec:
     optional : bool
         The value may be absent (``None``; TOML has no null, so it is simply left out).
     min_count : int
-        Least number of pairs of a ``"points"`` key.
+        Least number of pairs of a ``"points"`` key, or of each polygon of a
+        ``"polygons"`` key (a list of lists of ``[x, y]`` pairs).
+    rows : int
+        Number of rows of a ``"matrix"`` key (each a list of ``length`` numbers).
     """
 
     kind: str
@@ -238,13 +268,14 @@ class KeySpec:
     choices: tuple[str, ...] | None = None
     optional: bool = False
     min_count: int = 1
+    rows: int = 0
 
 
 def key(default: object, kind: str, *, help: str, unit: str = "",  # noqa: A002
         minimum: float | None = None, exclusive: bool = False,
         maximum: float | None = None, maximum_exclusive: bool = False, length: int = 0,
         scalar_ok: bool = False, choices: Sequence[str] | None = None,
-        optional: bool = False, min_count: int = 1) -> Any:
+        optional: bool = False, min_count: int = 1, rows: int = 0) -> Any:
     """A dataclass field that is a config key (see :class:`KeySpec`).
 
     ``default`` may be :data:`REQUIRED`; an ``optional`` key defaults to ``None``.
@@ -253,7 +284,7 @@ def key(default: object, kind: str, *, help: str, unit: str = "",  # noqa: A002
         raise ValueError(f"unknown key kind {kind!r}")
     spec = KeySpec(kind, unit, help, minimum, exclusive, maximum, maximum_exclusive, length,
                    scalar_ok, tuple(choices) if choices is not None else None, optional,
-                   min_count)
+                   min_count, rows)
     value = None if default is REQUIRED else default
     return field(default=value, metadata={"key": spec, "required": default is REQUIRED})
 
@@ -295,6 +326,11 @@ def _read_key(table: Table, name: str, spec: KeySpec, default: object) -> object
     if spec.kind == "vector":
         return table.vector(name, spec.length, default, unit=spec.unit, minimum=spec.minimum,
                             exclusive=spec.exclusive, scalar_ok=spec.scalar_ok)
+    if spec.kind == "matrix":
+        return table.matrix(name, spec.rows, spec.length, default, unit=spec.unit)
+    if spec.kind == "polygons":
+        return tuple(tuple(poly) for poly in table.polygons(
+            name, default, unit=spec.unit or "m", min_count=spec.min_count))
     return tuple(table.points(name, default, unit=spec.unit or "m",
                               min_count=spec.min_count))
 
@@ -330,6 +366,9 @@ def check_fields(obj: object, path: str) -> None:
             value = value.tolist()  # NumPy arrays
         if spec.kind == "points" and isinstance(value, tuple):
             value = [list(p) if isinstance(p, (list, tuple)) else p for p in value]
+        if spec.kind == "polygons" and isinstance(value, (list, tuple)):
+            value = [[list(p) if isinstance(p, (list, tuple)) else p for p in poly]
+                     if isinstance(poly, (list, tuple)) else poly for poly in value]
         if spec.kind == "vector" and isinstance(value, tuple):
             value = list(value)
         checked = _read_key(Table({name: value}, path), name, spec, _MISSING)

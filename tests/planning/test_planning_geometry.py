@@ -105,7 +105,7 @@ def test_map_from_dict_checks_keys_and_types(tmp_path):
     assert m.start_heading_rad == pytest.approx(math.pi / 2)
     with pytest.raises(ConfigError, match="unknown key.*robot_radius"):
         map_from_dict({**good, "robot_radius": 0.1})
-    with pytest.raises(ConfigError, match="missing key 'goal'"):
+    with pytest.raises(ConfigError, match=r"^goal: required key is missing"):
         map_from_dict({k: v for k, v in good.items() if k != "goal"})
     with pytest.raises(ConfigError, match=r"obstacles\[0\]\[1\]"):
         map_from_dict({**good, "obstacles": [[[0, 0], "x", [1, 1]]]})

@@ -25,7 +25,7 @@ import shapely
 from shapely.geometry import Point, Polygon, box
 from shapely.geometry.polygon import orient as orient_polygon
 
-from wmr_opt.config import Table
+from wmr_opt.config import REQUIRED, Table, key, read_table
 from wmr_opt.errors import ConfigError, GeometryError
 from wmr_opt.planning.predicates import orient
 from wmr_opt.planning.timing import PlanTiming, read_plan_timing
@@ -34,11 +34,6 @@ logger = logging.getLogger(__name__)
 
 #: Sides of the regular polygon circumscribing the robot's disk.
 DEFAULT_DISK_SIDES = 16
-
-_MAP_KEYS = {"bounds", "obstacles", "start", "goal", "robot_radius_m", "clearance_m",
-             "speed_mps", "start_heading_deg", "max_curvature_per_m", "max_accel_mps2",
-             "max_curvature_rate_per_m2", "name", "description", "timing"}
-
 
 @dataclass(frozen=True)
 class PlanningMap:
@@ -92,24 +87,45 @@ class PlanningMap:
         return self.robot_radius_m + self.clearance_m
 
 
-def _number(value: Any, key: str, *, minimum: float | None = None,
-            positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f"{key}: expected a number, got {value!r}")
-    out = float(value)
-    if not math.isfinite(out):
-        raise ConfigError(f"{key}: expected a finite number, got {value!r}")
-    if positive and out <= 0.0:
-        raise ConfigError(f"{key}: expected a positive number, got {value!r}")
-    if minimum is not None and out < minimum:
-        raise ConfigError(f"{key}: expected a number >= {minimum}, got {value!r}")
-    return out
+@dataclass(frozen=True)
+class MapKeys:
+    """The keys of a map file, as declared (the ``[timing]`` table is read apart).
 
+    Each field is a :func:`~wmr_opt.config.key`: :func:`map_from_dict` reads a map with
+    :func:`~wmr_opt.config.read_table` (unknown keys, wrong types and missing required
+    keys are one-line errors naming the key), and :func:`~wmr_opt.config.key_rows` gives
+    the documentation rows (``docs/map_keys.md``).
+    """
 
-def _point(value: Any, key: str) -> tuple[float, float]:
-    if not isinstance(value, (list, tuple)) or len(value) != 2:
-        raise ConfigError(f"{key}: expected a point [x, y] in metres, got {value!r}")
-    return (_number(value[0], f"{key}[0]"), _number(value[1], f"{key}[1]"))
+    bounds: tuple[float, float, float, float] = key(
+        REQUIRED, "vector", length=4, unit="m",
+        help="workspace [xmin, ymin, xmax, ymax] (xmin < xmax, ymin < ymax)")
+    obstacles: tuple[tuple[tuple[float, float], ...], ...] = key(
+        REQUIRED, "polygons", unit="m", min_count=3,
+        help="obstacle polygons, each a list of [x, y] vertices (either orientation)")
+    start: tuple[float, float] = key(REQUIRED, "vector", length=2, unit="m",
+                                     help="start of the axle midpoint [x, y]")
+    goal: tuple[float, float] = key(REQUIRED, "vector", length=2, unit="m",
+                                    help="goal of the axle midpoint [x, y]")
+    robot_radius_m: float = key(0.0, "number", unit="m", minimum=0.0,
+                                help="circumradius of the robot's footprint about the axle "
+                                     "midpoint (0: a point)")
+    clearance_m: float = key(0.0, "number", unit="m", minimum=0.0,
+                             help="extra clearance added to the obstacles' growth")
+    speed_mps: float = key(0.1, "number", unit="m/s", minimum=0.0, exclusive=True,
+                           help="cruise speed of the timed reference")
+    start_heading_deg: float | None = key(None, "number", unit="deg", optional=True,
+                                          help="heading of the robot at the start")
+    max_curvature_per_m: float = key(10.0, "number", unit="1/m", minimum=0.0,
+                                     exclusive=True,
+                                     help="bound on the smoothed path's curvature")
+    max_accel_mps2: float = key(0.05, "number", unit="m/s^2", minimum=0.0, exclusive=True,
+                                help="peak acceleration of the start and stop ramps")
+    max_curvature_rate_per_m2: float = key(
+        100.0, "number", unit="1/m^2", minimum=0.0, exclusive=True,
+        help="bound on the smoothed path's |d kappa / ds|")
+    name: str = key("", "string", help="name of the map")
+    description: str = key("", "string", help="one line about the map")
 
 
 def map_from_dict(data: dict[str, Any], source: str = "map") -> PlanningMap:
@@ -118,13 +134,10 @@ def map_from_dict(data: dict[str, Any], source: str = "map") -> PlanningMap:
     Parameters
     ----------
     data : dict
-        Keys ``bounds``, ``obstacles``, ``start``, ``goal`` and optionally
-        ``robot_radius_m``, ``clearance_m``, ``speed_mps``, ``start_heading_deg``,
-        ``max_curvature_per_m``, ``max_accel_mps2``, ``max_curvature_rate_per_m2``,
-        ``name``, ``description`` and a ``timing`` table (the keys of
+        The keys of :class:`MapKeys` and optionally a ``timing`` table (the keys of
         :class:`~wmr_opt.planning.timing.PlanTiming`; errors name ``timing.<key>``).
     source : str
-        Name used in error messages.
+        Name used in the message when ``data`` is not a table.
 
     Returns
     -------
@@ -133,55 +146,33 @@ def map_from_dict(data: dict[str, Any], source: str = "map") -> PlanningMap:
     Raises
     ------
     ConfigError
-        On a missing or unknown key or a value of the wrong type.
+        On a missing or unknown key or a value of the wrong type, naming the key
+        (``bounds``, ``obstacles[0][1]``, ``timing.method``...).
     GeometryError
-        On an invalid polygon or bounds.
+        On invalid bounds.
     """
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: expected a table of keys, got {type(data).__name__}")
-    unknown = sorted(set(data) - _MAP_KEYS)
-    if unknown:
-        raise ConfigError(f"{source}: unknown key(s) {', '.join(unknown)}; expected some of "
-                          f"{', '.join(sorted(_MAP_KEYS))}")
-    for key in ("bounds", "obstacles", "start", "goal"):
-        if key not in data:
-            raise ConfigError(f"{source}: missing key {key!r}")
-    raw_bounds = data["bounds"]
-    if not isinstance(raw_bounds, (list, tuple)) or len(raw_bounds) != 4:
-        raise ConfigError(f"bounds: expected [xmin, ymin, xmax, ymax] in metres, "
-                          f"got {raw_bounds!r}")
-    bounds = tuple(_number(v, f"bounds[{i}]") for i, v in enumerate(raw_bounds))
+    table = Table(data, "")
+    timing = read_plan_timing(table.table("timing")) if table.has("timing") else None
+    keys = read_table(MapKeys, table)
+    bounds = keys.bounds
     if not (bounds[0] < bounds[2] and bounds[1] < bounds[3]):
         raise GeometryError(f"bounds: expected xmin < xmax and ymin < ymax, got {bounds}")
-    raw_obstacles = data["obstacles"]
-    if not isinstance(raw_obstacles, (list, tuple)):
-        raise ConfigError("obstacles: expected a list of polygons (lists of [x, y])")
-    obstacles = []
-    for i, poly in enumerate(raw_obstacles):
-        if not isinstance(poly, (list, tuple)):
-            raise ConfigError(f"obstacles[{i}]: expected a list of [x, y] points")
-        pts = np.array([_point(p, f"obstacles[{i}][{j}]") for j, p in enumerate(poly)],
-                       dtype=float).reshape(-1, 2)
-        obstacles.append(pts)
-    heading = data.get("start_heading_deg")
-    timing = read_plan_timing(Table(data["timing"], "timing")) if "timing" in data else None
+    heading = keys.start_heading_deg
     return PlanningMap(
-        bounds=bounds,  # type: ignore[arg-type]
-        obstacles=tuple(obstacles),
-        start=_point(data["start"], "start"),
-        goal=_point(data["goal"], "goal"),
-        robot_radius_m=_number(data.get("robot_radius_m", 0.0), "robot_radius_m", minimum=0.0),
-        clearance_m=_number(data.get("clearance_m", 0.0), "clearance_m", minimum=0.0),
-        speed_mps=_number(data.get("speed_mps", 0.1), "speed_mps", positive=True),
-        start_heading_rad=(None if heading is None
-                           else math.radians(_number(heading, "start_heading_deg"))),
-        max_curvature_per_m=_number(data.get("max_curvature_per_m", 10.0),
-                                    "max_curvature_per_m", positive=True),
-        max_accel_mps2=_number(data.get("max_accel_mps2", 0.05), "max_accel_mps2",
-                               positive=True),
-        name=str(data.get("name", "")),
-        max_curvature_rate_per_m2=_number(data.get("max_curvature_rate_per_m2", 100.0),
-                                          "max_curvature_rate_per_m2", positive=True),
+        bounds=bounds,
+        obstacles=tuple(np.array(poly, dtype=float).reshape(-1, 2) for poly in keys.obstacles),
+        start=keys.start,
+        goal=keys.goal,
+        robot_radius_m=keys.robot_radius_m,
+        clearance_m=keys.clearance_m,
+        speed_mps=keys.speed_mps,
+        start_heading_rad=None if heading is None else math.radians(heading),
+        max_curvature_per_m=keys.max_curvature_per_m,
+        max_accel_mps2=keys.max_accel_mps2,
+        name=keys.name,
+        max_curvature_rate_per_m2=keys.max_curvature_rate_per_m2,
         timing=timing,
     )
 
@@ -192,7 +183,8 @@ def load_map(path: str | Path) -> PlanningMap:
     Raises
     ------
     ConfigError
-        If the file is missing, unparsable or has bad keys.
+        If the file is missing, unparsable or has bad keys (``"<file>: <key>: expected
+        ..., got ..."``).
     """
     path = Path(path)
     try:
@@ -207,7 +199,10 @@ def load_map(path: str | Path) -> PlanningMap:
     except (json.JSONDecodeError, tomllib.TOMLDecodeError) as err:
         raise ConfigError(f"{path}: not valid {path.suffix.lstrip('.').upper() or 'TOML'}: "
                           f"{err}") from err
-    return map_from_dict(data, source=str(path))
+    try:
+        return map_from_dict(data, source=str(path))
+    except ConfigError as err:
+        raise ConfigError(f"{path}: {err}") from None
 
 
 def _all_collinear(pts: np.ndarray) -> bool:

@@ -9,11 +9,12 @@ data). All functions are vectorised over points (batch first).
 from __future__ import annotations
 
 import logging
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from wmr_opt.config import load_toml
+from wmr_opt.config import REQUIRED, Table, key, load_toml, read_table
 from wmr_opt.errors import CalibrationError, ConfigError
 from wmr_opt.vision.homography import HomographyCalibration
 from wmr_opt.vision.model import PARAMETER_NAMES, Calibration, Diagnostics
@@ -250,23 +251,35 @@ def std_map(calibration: AnyCalibration, x_mm: np.ndarray, y_mm: np.ndarray,
     return position_std_mm(calibration, pixels, height_mm, pixel_std_px).reshape(gx.shape)
 
 
+@dataclass(frozen=True)
+class HomographyKeys:
+    """The ``[homography]`` table of a calibration file (the fallback model)."""
+
+    H: tuple[tuple[float, ...], ...] = key(REQUIRED, "matrix", rows=3, length=3,
+                                           help="the homography (scaled to H[2][2] = 1 on reading)")
+    kappa1_per_mm2: float = key(REQUIRED, "number", unit="1/mm^2",
+                                help="radial distortion coefficient")
+    Cx_px: float = key(REQUIRED, "number", unit="px", help="image centre, X")
+    Cy_px: float = key(REQUIRED, "number", unit="px", help="image centre, Y")
+    sx: float = key(REQUIRED, "number", minimum=0.0, exclusive=True,
+                    help="horizontal scale factor")
+
+
 def load_calibration(path: str | Path) -> AnyCalibration:
     """Read a calibration file written by ``wmr-opt calibrate --out`` (either model)."""
     path = Path(path)
     data = load_toml(path, "calibration file")
     if "homography" not in data:
         return Calibration.load(path)
-    unknown = sorted(set(data) - {"camera", "homography", "diagnostics"})
-    if unknown:
-        raise ConfigError(f"{path}: unknown table(s) {unknown}")
-    camera = CameraConstants.from_mapping(data.get("camera", {}), source=f"{path}:camera")
-    h = data["homography"]
-    keys = {"H", "kappa1_per_mm2", "Cx_px", "Cy_px", "sx"}
-    if set(h) != keys:
-        raise ConfigError(f"{path}:homography: expected keys {sorted(keys)}, got {sorted(h)}")
-    H = np.asarray(h["H"], dtype=float)
-    if H.shape != (3, 3):
-        raise ConfigError(f"{path}:homography.H must be 3x3")
+    try:
+        root = Table(data, "")
+        camera = CameraConstants.from_mapping(root.raw("camera", {}), source="camera")
+        h = read_table(HomographyKeys, root.table("homography"))
+        root.raw("diagnostics", None)
+        root.finish()
+    except ConfigError as err:
+        raise ConfigError(f"{path}: {err}") from None
+    H = np.array(h.H)
     diagnostics = None
     if "diagnostics" in data:
         d = data["diagnostics"]
@@ -277,6 +290,5 @@ def load_calibration(path: str | Path) -> AnyCalibration:
                                   float(d.get("tilt_deg", float("nan"))), True,
                                   tuple(d.get("warnings", ())), np.ones(0, bool),
                                   str(d.get("method", "homography")))
-    return HomographyCalibration(camera, H / H[2, 2], float(h["kappa1_per_mm2"]),
-                                 float(h["Cx_px"]), float(h["Cy_px"]), float(h["sx"]),
-                                 diagnostics)
+    return HomographyCalibration(camera, H / H[2, 2], h.kappa1_per_mm2, h.Cx_px, h.Cy_px,
+                                 h.sx, diagnostics)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wmr_opt.config import load_toml, toml_value
+from wmr_opt.config import REQUIRED, Table, key, load_toml, read_table, toml_value
 from wmr_opt.errors import CalibrationError, ConfigError
 from wmr_opt.vision.sensor import (
     CameraConstants,
@@ -49,6 +49,26 @@ def robust_weights(errors_px: np.ndarray, robust: str) -> np.ndarray:
     if robust == "3sigma":
         return (errors_px <= REJECT_SIGMA * sigma).astype(float)
     raise CalibrationError(f"robust: expected 'none', 'huber' or '3sigma', got {robust!r}")
+
+
+@dataclass(frozen=True)
+class CalibrationKeys:
+    """The ``[calibration]`` table of a calibration file (:meth:`Calibration.save`)."""
+
+    f_mm: float = key(REQUIRED, "number", unit="mm", minimum=0.0, exclusive=True,
+                      help="effective focal length")
+    kappa1_per_mm2: float = key(REQUIRED, "number", unit="1/mm^2",
+                                help="first radial distortion coefficient")
+    kappa2_per_mm4: float = key(REQUIRED, "number", unit="1/mm^4",
+                                help="second radial distortion coefficient")
+    Cx_px: float = key(REQUIRED, "number", unit="px", help="image centre, X")
+    Cy_px: float = key(REQUIRED, "number", unit="px", help="image centre, Y")
+    sx: float = key(REQUIRED, "number", minimum=0.0, exclusive=True,
+                    help="horizontal scale factor")
+    T_mm: tuple[float, float, float] = key(REQUIRED, "vector", length=3, unit="mm",
+                                           help="translation (camera = R world + T)")
+    R: tuple[tuple[float, ...], ...] = key(REQUIRED, "matrix", rows=3, length=3,
+                                           help="rotation matrix (camera = R world + T)")
 
 
 @dataclass(frozen=True)
@@ -240,8 +260,8 @@ class Calibration:
         """The calibration as TOML text (camera constants, parameters, covariance)."""
         lines = ["# wmr_opt camera calibration (Tsai model); camera = R world + T", "",
                  "[camera]"]
-        for key, value in self.camera.as_dict().items():
-            lines.append(f"{key} = {toml_value(value)}")
+        for name, value in self.camera.as_dict().items():
+            lines.append(f"{name} = {toml_value(value)}")
         lines += ["", "[calibration]",
                   f"f_mm = {toml_value(self.f_mm)}",
                   f"kappa1_per_mm2 = {toml_value(self.kappa1_per_mm2)}",
@@ -277,23 +297,15 @@ class Calibration:
         """Read a file written by :meth:`save`."""
         path = Path(path)
         data = load_toml(path, "calibration file")
-        unknown = sorted(set(data) - {"camera", "calibration", "diagnostics"})
-        if unknown:
-            raise ConfigError(f"{path}: unknown table(s) {unknown}")
-        if "camera" not in data or "calibration" not in data:
-            raise ConfigError(f"{path}: expected tables [camera] and [calibration]")
-        camera = CameraConstants.from_mapping(data["camera"], source=f"{path}:camera")
-        cal = data["calibration"]
-        keys = {"f_mm", "kappa1_per_mm2", "kappa2_per_mm4", "Cx_px", "Cy_px", "sx", "T_mm",
-                "R"}
-        unknown = sorted(set(cal) - keys)
-        missing = sorted(keys - set(cal))
-        if unknown or missing:
-            raise ConfigError(f"{path}:calibration: unknown keys {unknown}, missing {missing}")
-        R = np.asarray(cal["R"], dtype=float)
-        T = np.asarray(cal["T_mm"], dtype=float)
-        if R.shape != (3, 3) or T.shape != (3,):
-            raise ConfigError(f"{path}:calibration: R must be 3x3 and T_mm have 3 entries")
+        try:
+            root = Table(data, "")
+            camera = CameraConstants.from_mapping(root.raw("camera"), source="camera")
+            cal = read_table(CalibrationKeys, root.table("calibration"))
+            root.raw("diagnostics", None)
+            root.finish()
+        except ConfigError as err:
+            raise ConfigError(f"{path}: {err}") from None
+        R, T = np.array(cal.R), np.array(cal.T_mm)
         diagnostics = None
         if "diagnostics" in data:
             d = data["diagnostics"]
@@ -306,9 +318,8 @@ class Calibration:
                                       bool(d.get("degenerate", False)),
                                       tuple(d.get("warnings", ())), np.ones(0, bool),
                                       str(d.get("method", "unknown")))
-        out = cls(camera, R, T, float(cal["f_mm"]), float(cal["kappa1_per_mm2"]),
-                  float(cal["kappa2_per_mm4"]), float(cal["Cx_px"]), float(cal["Cy_px"]),
-                  float(cal["sx"]), diagnostics)
+        out = cls(camera, R, T, cal.f_mm, cal.kappa1_per_mm2, cal.kappa2_per_mm4, cal.Cx_px,
+                  cal.Cy_px, cal.sx, diagnostics)
         if not np.all(np.isfinite(out.parameter_vector)):
             raise CalibrationError(f"{path}: calibration contains non-finite values")
         return out

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wmr_opt.config import load_toml
+from wmr_opt.config import REQUIRED, Table, check_fields, key, load_toml, read_table
 from wmr_opt.errors import ConfigError
 
 logger = logging.getLogger(__name__)
@@ -54,28 +54,32 @@ class CameraConstants:
         Image size [px] (for maps and figures); None if unknown.
     """
 
-    Ncx: float
-    Nfx: float
-    dx_mm: float
-    dy_mm: float
-    Cx_px: float
-    Cy_px: float
-    sx: float = 1.0
-    f_mm: float | None = None
-    width_px: int | None = None
-    height_px: int | None = None
+    Ncx: float = key(REQUIRED, "number", minimum=0.0, exclusive=True,
+                     help="sensor elements in the X (column) direction")
+    Nfx: float = key(REQUIRED, "number", minimum=0.0, exclusive=True,
+                     help="pixels per line in the frame buffer")
+    dx_mm: float = key(REQUIRED, "number", unit="mm", minimum=0.0, exclusive=True,
+                       help="centre-to-centre distance of sensor elements in X")
+    dy_mm: float = key(REQUIRED, "number", unit="mm", minimum=0.0, exclusive=True,
+                       help="centre-to-centre distance of sensor elements in Y")
+    Cx_px: float = key(REQUIRED, "number", unit="px", help="nominal image centre, X")
+    Cy_px: float = key(REQUIRED, "number", unit="px", help="nominal image centre, Y")
+    sx: float = key(1.0, "number", minimum=0.0, exclusive=True,
+                    help="horizontal scale factor (1 for digital cameras)")
+    f_mm: float | None = key(None, "number", unit="mm", minimum=0.0, exclusive=True,
+                             optional=True, help="focal length to hold fixed (absent: "
+                                                 "estimated)")
+    width_px: int | None = key(None, "integer", unit="px", minimum=1, optional=True,
+                               help="image width (for maps and figures)")
+    height_px: int | None = key(None, "integer", unit="px", minimum=1, optional=True,
+                                help="image height (for maps and figures)")
 
     def __post_init__(self) -> None:
-        for name in ("Ncx", "Nfx", "dx_mm", "dy_mm", "sx"):
+        for name in ("width_px", "height_px"):  # NumPy integers built in Python
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ConfigError(f"camera.{name}: expected a positive number, got {value!r}")
-        for name in ("Cx_px", "Cy_px"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value)):
-                raise ConfigError(f"camera.{name}: expected a finite number, got {value!r}")
-        if self.f_mm is not None and not (math.isfinite(self.f_mm) and self.f_mm > 0):
-            raise ConfigError(f"camera.f_mm: expected a positive number, got {self.f_mm!r}")
+            if isinstance(value, np.integer):
+                object.__setattr__(self, name, int(value))
+        check_fields(self, "camera")
 
     @property
     def dpx_mm(self) -> float:
@@ -91,37 +95,27 @@ class CameraConstants:
         data : dict
             Keys as the field names of this class.
         source : str
-            Name used in error messages.
+            Dotted path of the table, in error messages (``"<source>.<key>: expected
+            ..."``; ``""`` for a file whose keys are at the top).
         """
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ConfigError(f"{source}: unknown key(s) {unknown}; expected some of "
-                              f"{sorted(known)}")
-        required = ("Ncx", "Nfx", "dx_mm", "dy_mm", "Cx_px", "Cy_px")
-        missing = [k for k in required if k not in data]
-        if missing:
-            raise ConfigError(f"{source}: missing key(s) {missing}")
-        values = dict(data)
-        for key in ("Ncx", "Nfx", "dx_mm", "dy_mm", "Cx_px", "Cy_px", "sx", "f_mm"):
-            if key in values:
-                if isinstance(values[key], bool) or not isinstance(values[key], (int, float)):
-                    raise ConfigError(f"{source}.{key}: expected a number, got "
-                                      f"{values[key]!r}")
-                values[key] = float(values[key])
-        for key in ("width_px", "height_px"):
-            if key in values and not isinstance(values[key], int):
-                raise ConfigError(f"{source}.{key}: expected an integer, got {values[key]!r}")
-        return cls(**values)
+        return read_table(cls, Table(data, source))
 
     @classmethod
     def from_toml(cls, path: str | Path) -> CameraConstants:
-        """Read a ``CAMERA.toml`` file (keys as :meth:`from_mapping`)."""
+        """Read a ``CAMERA.toml`` file (keys as :meth:`from_mapping`).
+
+        The keys are at the top or in a ``[camera]`` table; errors read ``"<file>: <key>:
+        expected ..., got ..."``.
+        """
         path = Path(path)
         data = load_toml(path, "camera file")
+        source = ""
         if "camera" in data and isinstance(data["camera"], dict) and len(data) == 1:
-            data = data["camera"]
-        return cls.from_mapping(data, source=str(path))
+            data, source = data["camera"], "camera"
+        try:
+            return cls.from_mapping(data, source=source)
+        except ConfigError as err:
+            raise ConfigError(f"{path}: {err}") from None
 
     def as_dict(self) -> dict:
         """The constants as a plain dict (None values left out)."""
