@@ -16,7 +16,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from wmr_opt.config import Table, load_toml, merge_tables
+from wmr_opt.config import (
+    REQUIRED,
+    Table,
+    key,
+    key_fields,
+    load_toml,
+    merge_tables,
+    read_table,
+    table_values,
+)
 from wmr_opt.errors import ConfigError
 from wmr_opt.sim.metrics import CRITERIA_METRICS
 from wmr_opt.sim.scenario import Scenario, scenario_from_dict
@@ -25,6 +34,88 @@ from wmr_opt.study.montecarlo import zero_failure_samples
 
 KINDS = ("sweep", "montecarlo", "worstcase", "region", "tune")
 
+
+
+
+@dataclass(frozen=True)
+class StudyKeys:
+    """The ``[study]`` table of a spec."""
+
+    kind: str = key(REQUIRED, "string", choices=KINDS, help="what the study does")
+    name: str | None = key(None, "string", optional=True,
+                           help="study name (absent: the file's stem)")
+    scenario: str | None = key(None, "string", optional=True,
+                               help="path of the scenario file, relative to the spec "
+                                    "(absent: the scenario is given inline)")
+    description: str = key("", "string", help="one line about the study")
+    points_per_task: int = key(0, "integer", minimum=0,
+                               help="points evaluated together in one task (0: automatic)")
+
+
+@dataclass(frozen=True)
+class DisturbanceKeys:
+    """The keys ``[montecarlo]`` and ``[worstcase]`` share: batches and the disturbance."""
+
+    batch: int = key(256, "integer", minimum=1, help="samples simulated together")
+    sinusoid_amplitude_Nm: tuple[float, float] = key(
+        (0.0, 0.0), "vector", length=2, unit="N m", minimum=0.0,
+        help="amplitude of the sinusoidal wheel-torque disturbance (right, left)")
+    sinusoid_frequency_hz: float = key(0.0, "number", unit="Hz", minimum=0.0,
+                                       help="frequency of the sinusoidal disturbance")
+
+
+@dataclass(frozen=True)
+class MonteCarloKeys(DisturbanceKeys):
+    """The ``[montecarlo]`` table (see :func:`_certification` for the sample count)."""
+
+    target_failure_probability: float | None = key(
+        None, "number", minimum=0.0, exclusive=True, maximum=1.0, maximum_exclusive=True,
+        optional=True, help="failure probability to certify (sizes samples)")
+    confidence: float | None = key(
+        None, "number", minimum=0.0, exclusive=True, maximum=1.0, maximum_exclusive=True,
+        optional=True, help="confidence of the failure-probability bound (0.95 when "
+                            "absent and needed)")
+    samples: int | None = key(None, "integer", minimum=1, optional=True,
+                              help="samples (absent: 1000, or the fewest that certify "
+                                   "target_failure_probability)")
+
+
+@dataclass(frozen=True)
+class WorstCaseKeys(DisturbanceKeys):
+    """The ``[worstcase]`` table."""
+
+    samples: int = key(256, "integer", minimum=1, help="samples of the initial population")
+    metric: str = key("max_error_m", "string", choices=CRITERIA_METRICS,
+                      help="metric the search maximises")
+    maxiter: int = key(15, "integer", minimum=1, help="generations of the search")
+    popsize: int = key(8, "integer", minimum=2, help="population size factor of the search")
+
+
+@dataclass(frozen=True)
+class TuneKeys:
+    """The ``[tune]`` table (the candidate gains come from ``[sweep]``)."""
+
+    objective: str = key("rms_error_m", "string", choices=CRITERIA_METRICS,
+                         help="metric the tuning minimises")
+    quantile: float = key(1.0, "number", minimum=0.0, maximum=1.0,
+                          help="quantile of the objective over the samples (1: the worst)")
+    max_peak_torque_Nm: float = key(0.0, "number", unit="N m", minimum=0.0,
+                                    help="bound on the peak wheel torque (0: none)")
+    max_torque_variation_Nm_per_s: float = key(
+        0.0, "number", unit="N m/s", minimum=0.0,
+        help="bound on the wheel torque's variation (0: none)")
+    refine_evaluations: int = key(60, "integer", minimum=0,
+                                  help="evaluations of the local refinement")
+    max_failure_probability: float = key(
+        0.01, "number", minimum=0.0, exclusive=True, maximum=1.0, maximum_exclusive=True,
+        help="failure probability the tuned gains must be verified below")
+    confidence: float = key(0.95, "number", minimum=0.0, exclusive=True, maximum=1.0,
+                            maximum_exclusive=True, help="confidence of that verification")
+    verify_samples: int | None = key(
+        None, "integer", minimum=1, optional=True,
+        help="Monte Carlo samples of the verification (absent: the fewest that certify "
+             "max_failure_probability)")
+    tune_boundary_layer: bool = key(True, "boolean", help="tune the boundary layer too")
 
 
 def spec_hash(resolved: dict[str, Any]) -> str:
@@ -81,11 +172,11 @@ class StudySpec:
 
 def _criteria(table: Table) -> dict[str, float]:
     out = {}
-    for key in list(table.data):
-        if key not in CRITERIA_METRICS:
-            raise ConfigError(f"criteria.{key}: unknown metric (expected one of "
+    for metric in list(table.data):
+        if metric not in CRITERIA_METRICS:
+            raise ConfigError(f"criteria.{metric}: unknown metric (expected one of "
                               f"{', '.join(CRITERIA_METRICS)})")
-        out[key] = table.number(key, minimum=0.0)
+        out[metric] = table.number(metric, minimum=0.0)
     table.finish()
     return out
 
@@ -109,7 +200,7 @@ def _grid(table: Table, key: str, default: list, *, pairs: bool = False, unit: s
     return out
 
 
-def _certification(table: Table) -> dict[str, Any]:
+def _certification(keys: MonteCarloKeys) -> dict[str, Any]:
     """``samples`` of a Monte Carlo, sized from ``target_failure_probability`` if given.
 
     With a target, the default sample count is the fewest that bound the failure
@@ -118,19 +209,17 @@ def _certification(table: Table) -> dict[str, Any]:
     the reported bound. Neither key is resolved when absent (older specs keep their hash).
     """
     p: dict[str, Any] = {}
-    if table.has("target_failure_probability"):
-        p["target_failure_probability"] = table.number(
-            "target_failure_probability", minimum=0, exclusive=True, maximum=1,
-            maximum_exclusive=True)
-    if table.has("confidence") or p:
-        p["confidence"] = table.number("confidence", 0.95, minimum=0, exclusive=True,
-                                       maximum=1, maximum_exclusive=True)
-    if "target_failure_probability" not in p:
-        p["samples"] = table.integer("samples", 1000, minimum=1)
+    target = keys.target_failure_probability
+    if target is not None:
+        p["target_failure_probability"] = target
+    if keys.confidence is not None or p:
+        p["confidence"] = 0.95 if keys.confidence is None else keys.confidence
+    if target is None:
+        p["samples"] = 1000 if keys.samples is None else keys.samples
         return p
-    target, confidence = p["target_failure_probability"], p["confidence"]
+    confidence = p["confidence"]
     needed = zero_failure_samples(target, confidence)
-    p["samples"] = table.integer("samples", needed, minimum=1)
+    p["samples"] = needed if keys.samples is None else keys.samples
     if p["samples"] < needed:
         raise ConfigError(
             f"montecarlo.samples: expected at least {needed} (the samples that bound the "
@@ -138,6 +227,31 @@ def _certification(table: Table) -> dict[str, Any]:
             f"montecarlo.confidence = {confidence:g} with no failure), got {p['samples']}; "
             "leave montecarlo.samples out to use that count")
     return p
+
+
+def _tune(table: Table) -> dict[str, Any]:
+    """The ``[tune]`` options, the verification's sample count resolved."""
+    keys = read_table(TuneKeys, table)
+    p = {k: v for k, v in table_values(keys).items() if k != "verify_samples"}
+    needed = zero_failure_samples(keys.max_failure_probability, keys.confidence)
+    p["verify_samples"] = needed if keys.verify_samples is None else keys.verify_samples
+    if p["verify_samples"] < needed:
+        raise ConfigError(
+            f"tune.verify_samples: expected at least {needed} (the Monte Carlo samples "
+            f"that bound the failure probability by tune.max_failure_probability = "
+            f"{keys.max_failure_probability:g} at confidence {keys.confidence:g} with no "
+            f"failure), got {p['verify_samples']}")
+    p["tune_boundary_layer"] = p.pop("tune_boundary_layer")
+    return p
+
+
+def _disturbance(keys: DisturbanceKeys) -> dict[str, Any]:
+    return {name: _plain_value(getattr(keys, name)) for name, _s, _d, _r in
+            key_fields(DisturbanceKeys)}
+
+
+def _plain_value(value: object) -> object:
+    return list(value) if isinstance(value, tuple) else value
 
 
 def _kind_params(kind: str, table: Table, tune_table: Table | None = None) -> dict[str, Any]:
@@ -166,42 +280,15 @@ def _kind_params(kind: str, table: Table, tune_table: Table | None = None) -> di
                                            allow_zero=True)
     if kind == "tune":
         table.finish()
-        table = tune_table
-        p["objective"] = table.string("objective", "rms_error_m", CRITERIA_METRICS)
-        p["quantile"] = table.number("quantile", 1.0, minimum=0.0, maximum=1.0)
-        p["max_peak_torque_Nm"] = table.number("max_peak_torque_Nm", 0.0, unit="N m",
-                                               minimum=0.0)
-        p["max_torque_variation_Nm_per_s"] = table.number(
-            "max_torque_variation_Nm_per_s", 0.0, unit="N m/s", minimum=0.0)
-        p["refine_evaluations"] = table.integer("refine_evaluations", 60, minimum=0)
-        p["max_failure_probability"] = table.number(
-            "max_failure_probability", 0.01, minimum=0, exclusive=True, maximum=1,
-            maximum_exclusive=True)
-        p["confidence"] = table.number("confidence", 0.95, minimum=0, exclusive=True,
-                                       maximum=1, maximum_exclusive=True)
-        needed = zero_failure_samples(p["max_failure_probability"], p["confidence"])
-        p["verify_samples"] = table.integer("verify_samples", needed, minimum=1)
-        if p["verify_samples"] < needed:
-            raise ConfigError(
-                f"tune.verify_samples: expected at least {needed} (the Monte Carlo samples "
-                f"that bound the failure probability by tune.max_failure_probability = "
-                f"{p['max_failure_probability']:g} at confidence {p['confidence']:g} with no "
-                f"failure), got {p['verify_samples']}")
-        p["tune_boundary_layer"] = table.boolean("tune_boundary_layer", True)
+        p.update(_tune(tune_table))
+        return p
     if kind == "montecarlo":
-        p.update(_certification(table))
+        mc = read_table(MonteCarloKeys, table)
+        return {**_certification(mc), **_disturbance(mc)}
     if kind == "worstcase":
-        p["samples"] = table.integer("samples", 256, minimum=1)
-    if kind in ("montecarlo", "worstcase"):
-        p["batch"] = table.integer("batch", 256, minimum=1)
-        p["sinusoid_amplitude_Nm"] = list(table.vector("sinusoid_amplitude_Nm", 2, (0.0, 0.0),
-                                                       unit="N m", minimum=0.0))
-        p["sinusoid_frequency_hz"] = table.number("sinusoid_frequency_hz", 0.0, unit="Hz",
-                                                  minimum=0.0)
-    if kind == "worstcase":
-        p["metric"] = table.string("metric", "max_error_m", CRITERIA_METRICS)
-        p["maxiter"] = table.integer("maxiter", 15, minimum=1)
-        p["popsize"] = table.integer("popsize", 8, minimum=2)
+        wc = read_table(WorstCaseKeys, table)
+        return {"samples": wc.samples, **_disturbance(wc), "metric": wc.metric,
+                "maxiter": wc.maxiter, "popsize": wc.popsize}
     if kind == "region":
         p["offsets_m"] = _grid(table, "offsets_m", [0.05, 0.1, 0.2, 0.35, 0.5], unit="m",
                                allow_zero=True)
@@ -223,22 +310,16 @@ def spec_from_dict(data: dict[str, Any], base_dir: Path | None = None,
     """Build a :class:`StudySpec` from a parsed TOML document."""
     base_dir = base_dir or Path.cwd()
     root = Table(data, "")
-    st = root.table("study")
-    name = st.string("name", default_name)
-    kind = st.string("kind", choices=KINDS)
-    scenario_file = st.raw("scenario", None)
-    description = st.string("description", "")
-    points_per_task = st.integer("points_per_task", 0, minimum=0)
-    st.finish()
+    study = read_table(StudyKeys, root.table("study"))
+    name = default_name if study.name is None else study.name
+    kind, scenario_file = study.kind, study.scenario
+    description, points_per_task = study.description, study.points_per_task
     overrides = root.raw("scenario", {}) if "scenario" in data else {}
     if not isinstance(overrides, dict):
         raise ConfigError("scenario: expected a table of scenario tables")
     scen_base: dict[str, Any] = {}
     scen_dir = base_dir
     if scenario_file is not None:
-        if not isinstance(scenario_file, str):
-            raise ConfigError(f"study.scenario: expected a path to a scenario TOML file, got "
-                              f"{scenario_file!r}")
         scen_path = (base_dir / scenario_file).resolve()
         scen_base = load_toml(scen_path)
         scen_dir = scen_path.parent
