@@ -396,16 +396,27 @@ def _default_text(spec: KeySpec, default: object, required: bool) -> str:
 
 
 def key_rows(cls: type, prefix: str) -> list[tuple[str, str, str, str]]:
-    """``(key, default, unit, help)`` rows documenting a config dataclass."""
+    """``(key, default, unit, help)`` rows documenting a config dataclass.
+
+    ``prefix`` is the table's dotted path (``""`` for keys at the top of a file).
+    """
     rows = []
     for name, spec, default, required in key_fields(cls):
         unit = spec.unit
         if spec.choices:
             words = " \\| ".join(f'"{c}"' for c in spec.choices)
             unit = f"{unit} \\| {words}" if spec.kind == "number_or_choice" else words
-        rows.append((f"{prefix}.{name}", _default_text(spec, default, required), unit,
-                     spec.help))
+        rows.append((f"{prefix}.{name}" if prefix else name,
+                     _default_text(spec, default, required), unit, spec.help))
     return rows
+
+
+def key_rows_markdown(rows: Sequence[tuple[str, str, str, str]]) -> str:
+    """A Markdown table of :func:`key_rows` rows (key, default, unit / choices, meaning)."""
+    lines = ["| key | default | unit / choices | meaning |", "| --- | --- | --- | --- |"]
+    for k, d, u, h in rows:
+        lines.append(f"| `{k}` | {d} | {u} | {h.replace('|', chr(92) + '|')} |")
+    return "\n".join(lines) + "\n"
 
 
 def toml_value(value: object) -> str:
