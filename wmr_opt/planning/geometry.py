@@ -94,7 +94,15 @@ class MapKeys:
     Each field is a :func:`~wmr_opt.config.key`: :func:`map_from_dict` reads a map with
     :func:`~wmr_opt.config.read_table` (unknown keys, wrong types and missing required
     keys are one-line errors naming the key), and :func:`~wmr_opt.config.key_rows` gives
-    the documentation rows (``docs/map_keys.md``).
+    the documentation rows (``docs/file_keys.md``).
+
+    Attributes
+    ----------
+    bounds, obstacles, start, goal, robot_radius_m, clearance_m, speed_mps,
+    start_heading_deg, max_curvature_per_m, max_accel_mps2, max_curvature_rate_per_m2,
+    name, description : see their ``help``
+        Each field is a :func:`~wmr_opt.config.key`; its type, unit, default and
+        meaning are in its declaration and in ``docs/file_keys.md``.
     """
 
     bounds: tuple[float, float, float, float] = key(

@@ -39,7 +39,14 @@ KINDS = ("sweep", "montecarlo", "worstcase", "region", "tune")
 
 @dataclass(frozen=True)
 class StudyKeys:
-    """The ``[study]`` table of a spec."""
+    """The ``[study]`` table of a spec.
+
+    Attributes
+    ----------
+    kind, name, scenario, description, points_per_task : see their ``help``
+        Each field is a :func:`~wmr_opt.config.key`; its type, unit, default and
+        meaning are in its declaration and in ``docs/file_keys.md``.
+    """
 
     kind: str = key(REQUIRED, "string", choices=KINDS, help="what the study does")
     name: str | None = key(None, "string", optional=True,
@@ -54,7 +61,14 @@ class StudyKeys:
 
 @dataclass(frozen=True)
 class DisturbanceKeys:
-    """The keys ``[montecarlo]`` and ``[worstcase]`` share: batches and the disturbance."""
+    """The keys ``[montecarlo]`` and ``[worstcase]`` share: batches and the disturbance.
+
+    Attributes
+    ----------
+    batch, sinusoid_amplitude_Nm, sinusoid_frequency_hz : see their ``help``
+        Each field is a :func:`~wmr_opt.config.key`; its type, unit, default and
+        meaning are in its declaration and in ``docs/file_keys.md``.
+    """
 
     batch: int = key(256, "integer", minimum=1, help="samples simulated together")
     sinusoid_amplitude_Nm: tuple[float, float] = key(
@@ -66,7 +80,14 @@ class DisturbanceKeys:
 
 @dataclass(frozen=True)
 class MonteCarloKeys(DisturbanceKeys):
-    """The ``[montecarlo]`` table (see :func:`_certification` for the sample count)."""
+    """The ``[montecarlo]`` table (see :func:`_certification` for the sample count).
+
+    Attributes
+    ----------
+    target_failure_probability, confidence, samples : see their ``help``
+        Each field is a :func:`~wmr_opt.config.key`; its type, unit, default and
+        meaning are in its declaration and in ``docs/file_keys.md``.
+    """
 
     target_failure_probability: float | None = key(
         None, "number", minimum=0.0, exclusive=True, maximum=1.0, maximum_exclusive=True,
@@ -82,7 +103,14 @@ class MonteCarloKeys(DisturbanceKeys):
 
 @dataclass(frozen=True)
 class WorstCaseKeys(DisturbanceKeys):
-    """The ``[worstcase]`` table."""
+    """The ``[worstcase]`` table.
+
+    Attributes
+    ----------
+    samples, metric, maxiter, popsize : see their ``help``
+        Each field is a :func:`~wmr_opt.config.key`; its type, unit, default and
+        meaning are in its declaration and in ``docs/file_keys.md``.
+    """
 
     samples: int = key(256, "integer", minimum=1, help="samples of the initial population")
     metric: str = key("max_error_m", "string", choices=CRITERIA_METRICS,
@@ -93,7 +121,16 @@ class WorstCaseKeys(DisturbanceKeys):
 
 @dataclass(frozen=True)
 class TuneKeys:
-    """The ``[tune]`` table (the candidate gains come from ``[sweep]``)."""
+    """The ``[tune]`` table (the candidate gains come from ``[sweep]``).
+
+    Attributes
+    ----------
+    objective, quantile, max_peak_torque_Nm, max_torque_variation_Nm_per_s,
+    refine_evaluations, max_failure_probability, confidence, verify_samples,
+    tune_boundary_layer : see their ``help``
+        Each field is a :func:`~wmr_opt.config.key`; its type, unit, default and
+        meaning are in its declaration and in ``docs/file_keys.md``.
+    """
 
     objective: str = key("rms_error_m", "string", choices=CRITERIA_METRICS,
                          help="metric the tuning minimises")

@@ -253,7 +253,14 @@ def std_map(calibration: AnyCalibration, x_mm: np.ndarray, y_mm: np.ndarray,
 
 @dataclass(frozen=True)
 class HomographyKeys:
-    """The ``[homography]`` table of a calibration file (the fallback model)."""
+    """The ``[homography]`` table of a calibration file (the fallback model).
+
+    Attributes
+    ----------
+    H, kappa1_per_mm2, Cx_px, Cy_px, sx : see their ``help``
+        Each field is a :func:`~wmr_opt.config.key`; its type, unit, default and
+        meaning are in its declaration and in ``docs/file_keys.md``.
+    """
 
     H: tuple[tuple[float, ...], ...] = key(REQUIRED, "matrix", rows=3, length=3,
                                            help="the homography (scaled to H[2][2] = 1 on reading)")

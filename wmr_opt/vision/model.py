@@ -53,7 +53,14 @@ def robust_weights(errors_px: np.ndarray, robust: str) -> np.ndarray:
 
 @dataclass(frozen=True)
 class CalibrationKeys:
-    """The ``[calibration]`` table of a calibration file (:meth:`Calibration.save`)."""
+    """The ``[calibration]`` table of a calibration file (:meth:`Calibration.save`).
+
+    Attributes
+    ----------
+    f_mm, kappa1_per_mm2, kappa2_per_mm4, Cx_px, Cy_px, sx, T_mm, R : see their ``help``
+        Each field is a :func:`~wmr_opt.config.key`; its type, unit, default and
+        meaning are in its declaration and in ``docs/file_keys.md``.
+    """
 
     f_mm: float = key(REQUIRED, "number", unit="mm", minimum=0.0, exclusive=True,
                       help="effective focal length")
