@@ -185,3 +185,44 @@ def test_study_spec_tables_give_the_same_errors(table, number, unit, kind):
 def test_a_study_without_a_kind_is_named():
     assert _spec_message({"study": {"scenario": "paper.toml"}}) == \
         "study.kind: required key is missing"
+
+
+def _sweep(**tables: object) -> dict:
+    return {"study": {"kind": "sweep", "scenario": "paper.toml"}, **tables}
+
+
+@pytest.mark.parametrize(("doc", "message"), [
+    (_sweep(sweep={"gamma": [5.0, -1.0]}),
+     "sweep.gamma[1]: expected a finite number [1/s] > 0, got -1.0"),
+    (_sweep(sweep={"gamma": []}),
+     "sweep.gamma: expected a non-empty list of candidate values [1/s], got []"),
+    (_sweep(sweep={"boundary_layer": [0.1, [0.2]]}),
+     "sweep.boundary_layer[1]: expected a number or a list of 2 finite numbers "
+     "[m/s, rad/s], each >= 0, got [0.2]"),
+    (_sweep(sweep={"gamma": [5.0], "gamma1": [4.0]}),
+     "sweep.gamma: give sweep.gamma or sweep.gamma1 / gamma2, not both"),
+    (_sweep(criteria={"rms_error_m": "small"}),
+     "criteria.rms_error_m: expected a finite number [m] >= 0, got 'small'"),
+    ({"study": {"kind": "region", "scenario": "paper.toml"},
+      "region": {"torque_limits_Nm": [0.0, "x"]}},
+     "region.torque_limits_Nm[1]: expected a finite number [N m] >= 0, got 'x'"),
+    ({"study": {"kind": "sweep", "scenario": 3}},
+     "study.scenario: expected a string [path of a scenario TOML file], got 3"),
+])
+def test_grid_criteria_and_study_keys_name_the_element(doc, message):
+    assert _spec_message(doc) == message
+
+
+def test_the_gain_grid_is_declared_from_the_controllers_keys():
+    from wmr_opt.config import key_fields
+    from wmr_opt.control.smc import SMCConfig
+    from wmr_opt.study.axes import GAIN_KEYS
+    from wmr_opt.study.spec import SweepKeys
+
+    controller = {name: spec for name, spec, _d, _r in key_fields(SMCConfig)}
+    grid = {name: spec for name, spec, _d, _r in key_fields(SweepKeys)}
+    assert tuple(grid) == GAIN_KEYS
+    for name, spec in grid.items():
+        own = controller[name.rstrip("12")]
+        assert (spec.unit, spec.minimum, spec.exclusive) == \
+            (own.unit, own.minimum, own.exclusive), name

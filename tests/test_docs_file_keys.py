@@ -13,7 +13,15 @@ import pytest
 
 from wmr_opt.config import key_fields, key_rows, key_rows_markdown
 from wmr_opt.planning.geometry import MapKeys
-from wmr_opt.study.spec import MonteCarloKeys, StudyKeys, TuneKeys, WorstCaseKeys
+from wmr_opt.study.spec import (
+    CriteriaKeys,
+    MonteCarloKeys,
+    RegionKeys,
+    StudyKeys,
+    SweepKeys,
+    TuneKeys,
+    WorstCaseKeys,
+)
 from wmr_opt.vision.localize import HomographyKeys
 from wmr_opt.vision.model import CalibrationKeys
 from wmr_opt.vision.sensor import CameraConstants
@@ -25,8 +33,9 @@ BLOCKS = {
     "map": [("", MapKeys)],
     "camera": [("", CameraConstants)],
     "calibration": [("calibration", CalibrationKeys), ("homography", HomographyKeys)],
-    "study": [("study", StudyKeys), ("montecarlo", MonteCarloKeys),
-              ("worstcase", WorstCaseKeys), ("tune", TuneKeys)],
+    "study": [("study", StudyKeys), ("sweep", SweepKeys), ("montecarlo", MonteCarloKeys),
+              ("worstcase", WorstCaseKeys), ("region", RegionKeys), ("tune", TuneKeys),
+              ("criteria", CriteriaKeys)],
 }
 
 

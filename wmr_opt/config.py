@@ -134,11 +134,12 @@ class Table:
         return value
 
     def string(self, key: str, default: str | object = _MISSING,
-               choices: Sequence[str] | None = None) -> str:
-        """A string, optionally one of ``choices``."""
+               choices: Sequence[str] | None = None, *, unit: str = "") -> str:
+        """A string, optionally one of ``choices``; ``unit`` says what it is (``"path"``)."""
         value = self.raw(key, default)
         if not isinstance(value, str) or (choices is not None and value not in choices):
-            expected = f"one of {', '.join(repr(c) for c in choices)}" if choices else "a string"
+            expected = (f"one of {', '.join(repr(c) for c in choices)}" if choices else
+                        "a string" + (f" [{unit}]" if unit else ""))
             raise ConfigError(f"{self._name(key)}: expected {expected}, got {value!r}")
         return value
 
@@ -206,6 +207,22 @@ class Table:
                               f"{' [' + unit + ']' if unit else ''}, got {value!r}")
         return tuple(tuple(float(v) for v in row) for row in value)
 
+    def grid(self, key: str, default: object = _MISSING, *, unit: str = "",
+             minimum: float | None = None, exclusive: bool = False, length: int = 0,
+             scalar_ok: bool = False) -> tuple[Any, ...]:
+        """A non-empty list of candidate values (numbers, or lists of ``length`` numbers)."""
+        value = self.raw(key, default)
+        if not isinstance(value, (list, tuple)) or not value:
+            raise ConfigError(f"{self._name(key)}: expected a non-empty list of candidate "
+                              f"values{' [' + unit + ']' if unit else ''}, got {value!r}")
+        sub = Table({f"{key}[{j}]": item for j, item in enumerate(value)}, self.path)
+        if length:
+            return tuple(sub.vector(f"{key}[{j}]", length, unit=unit, minimum=minimum,
+                                    exclusive=exclusive, scalar_ok=scalar_ok)
+                         for j in range(len(value)))
+        return tuple(sub.number(f"{key}[{j}]", unit=unit, minimum=minimum, exclusive=exclusive)
+                     for j in range(len(value)))
+
     def finish(self) -> None:
         """Raise if the table holds keys that were never read (typos, unknown options)."""
         unknown = sorted(set(self.data) - self._used)
@@ -219,7 +236,7 @@ class Table:
 REQUIRED = _MISSING
 
 KINDS = ("number", "integer", "boolean", "string", "vector", "points", "number_or_choice",
-         "polygons", "matrix")
+         "polygons", "matrix", "grid")
 
 
 @dataclass(frozen=True)
@@ -254,6 +271,10 @@ class KeySpec:
         ``"polygons"`` key (a list of lists of ``[x, y]`` pairs).
     rows : int
         Number of rows of a ``"matrix"`` key (each a list of ``length`` numbers).
+
+    A ``"grid"`` key is a non-empty list of candidate values: numbers, or lists of
+    ``length`` numbers when ``length`` > 0 (one number standing for all when
+    ``scalar_ok``); ``minimum`` bounds each number.
     """
 
     kind: str
@@ -312,7 +333,7 @@ def _read_key(table: Table, name: str, spec: KeySpec, default: object) -> object
     if spec.kind == "boolean":
         return table.boolean(name, default)
     if spec.kind == "string":
-        return table.string(name, default, spec.choices)
+        return table.string(name, default, spec.choices, unit=spec.unit)
     if spec.kind == "number_or_choice":
         if isinstance(table.raw(name, default), str):
             return table.string(name, default, spec.choices)
@@ -326,6 +347,10 @@ def _read_key(table: Table, name: str, spec: KeySpec, default: object) -> object
     if spec.kind == "vector":
         return table.vector(name, spec.length, default, unit=spec.unit, minimum=spec.minimum,
                             exclusive=spec.exclusive, scalar_ok=spec.scalar_ok)
+    if spec.kind == "grid":
+        return table.grid(name, default, unit=spec.unit, minimum=spec.minimum,
+                          exclusive=spec.exclusive, length=spec.length,
+                          scalar_ok=spec.scalar_ok)
     if spec.kind == "matrix":
         return table.matrix(name, spec.rows, spec.length, default, unit=spec.unit)
     if spec.kind == "polygons":
@@ -362,7 +387,7 @@ def check_fields(obj: object, path: str) -> None:
         value = getattr(obj, name)
         if value is None and spec.optional:
             continue
-        if hasattr(value, "tolist") and spec.kind in ("vector", "points"):
+        if hasattr(value, "tolist") and spec.kind in ("vector", "points", "matrix", "grid"):
             value = value.tolist()  # NumPy arrays
         if spec.kind == "points" and isinstance(value, tuple):
             value = [list(p) if isinstance(p, (list, tuple)) else p for p in value]
@@ -371,6 +396,8 @@ def check_fields(obj: object, path: str) -> None:
                      if isinstance(poly, (list, tuple)) else poly for poly in value]
         if spec.kind == "vector" and isinstance(value, tuple):
             value = list(value)
+        if spec.kind in ("grid", "matrix") and isinstance(value, tuple):
+            value = [list(v) if isinstance(v, tuple) else v for v in value]
         checked = _read_key(Table({name: value}, path), name, spec, _MISSING)
         object.__setattr__(obj, name, checked)
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, make_dataclass
 from pathlib import Path
 from typing import Any
 
@@ -26,8 +26,9 @@ from wmr_opt.config import (
     read_table,
     table_values,
 )
+from wmr_opt.control.smc import SMCConfig
 from wmr_opt.errors import ConfigError
-from wmr_opt.sim.metrics import CRITERIA_METRICS
+from wmr_opt.sim.metrics import CRITERIA_METRICS, METRICS
 from wmr_opt.sim.scenario import Scenario, scenario_from_dict
 from wmr_opt.study import axes as scenario_axes
 from wmr_opt.study.montecarlo import zero_failure_samples
@@ -51,12 +52,102 @@ class StudyKeys:
     kind: str = key(REQUIRED, "string", choices=KINDS, help="what the study does")
     name: str | None = key(None, "string", optional=True,
                            help="study name (absent: the file's stem)")
-    scenario: str | None = key(None, "string", optional=True,
+    scenario: str | None = key(None, "string", unit="path of a scenario TOML file",
+                               optional=True,
                                help="path of the scenario file, relative to the spec "
                                     "(absent: the scenario is given inline)")
     description: str = key("", "string", help="one line about the study")
     points_per_task: int = key(0, "integer", minimum=0,
                                help="points evaluated together in one task (0: automatic)")
+
+
+def _gain_grid_keys() -> list[tuple[str, Any, Any]]:
+    """The fields of :class:`SweepKeys`, from the controller's own declarations.
+
+    Each gain of :data:`wmr_opt.study.axes.GAIN_KEYS` takes the unit, bound and meaning of
+    its :class:`~wmr_opt.control.smc.SMCConfig` key; a pair gain (``gamma``, ``eta``) is
+    swept as one value for both or, by ``<gain>1`` / ``<gain>2``, apart.
+    """
+    specs = {name: (spec, default) for name, spec, default, _r in key_fields(SMCConfig)}
+    out: list[tuple[str, Any, Any]] = []
+    for name in scenario_axes.GAIN_KEYS:
+        if name[-1] in "12":
+            continue
+        spec, default = specs[name]
+        bounds = {"unit": spec.unit, "minimum": spec.minimum, "exclusive": spec.exclusive}
+        if name in ("gamma", "eta"):
+            first = (float(default[0]),)
+            out.append((name, tuple[float, ...], key(
+                first, "grid", **bounds, help=f"candidates of both {spec.help}")))
+            for i in (1, 2):
+                out.append((f"{name}{i}", tuple[float, ...] | None, key(
+                    None, "grid", **bounds, optional=True,
+                    help=f"candidates of {name}{i} alone (with {name}{3 - i}, instead of "
+                         f"{name}; absent: {list(first)})")))
+        elif spec.kind == "vector":
+            out.append((name, tuple[tuple[float, ...], ...], key(
+                (tuple(default),), "grid", **bounds, length=spec.length,
+                scalar_ok=spec.scalar_ok, help=f"candidates of the {spec.help}")))
+        else:
+            out.append((name, tuple[float, ...], key(
+                (float(default),), "grid", **bounds, help=f"candidates of the {spec.help}")))
+    return out
+
+
+#: The gain grid of ``[sweep]`` (a ``tune`` study's too); its other keys are scenario axes.
+SweepKeys = make_dataclass("SweepKeys", _gain_grid_keys(), frozen=True)
+SweepKeys.__doc__ = """The gain grid of ``[sweep]``: candidates of each gain of the controller.
+
+``gamma1`` / ``gamma2`` (``eta1`` / ``eta2``) give the two gains of a pair apart, instead
+of ``gamma`` (``eta``) for both; the grid is their product.
+
+Attributes
+----------
+<gain> : tuple
+    The candidates of the gain (the unit and bound of its ``controller`` key).
+"""
+SweepKeys.__module__ = __name__
+
+
+@dataclass(frozen=True)
+class RegionKeys:
+    """The ``[region]`` table.
+
+    Attributes
+    ----------
+    offsets_m, directions, torque_limits_Nm : see their ``help``
+        Each field is a :func:`~wmr_opt.config.key`; its type, unit, default and
+        meaning are in its declaration and in ``docs/file_keys.md``.
+    """
+
+    offsets_m: tuple[float, ...] = key((0.05, 0.1, 0.2, 0.35, 0.5), "grid", unit="m",
+                                       minimum=0.0, help="candidate initial offsets")
+    directions: int = key(8, "integer", minimum=1, help="directions of the initial offset")
+    torque_limits_Nm: tuple[float, ...] = key((0.0, 20.0), "grid", unit="N m", minimum=0.0,
+                                              help="candidate wheel-torque limits (0: none)")
+
+
+def _criterion_unit(unit: str) -> str:
+    return "" if unit == "1" else unit
+
+
+#: The ``[criteria]`` table: one optional bound per metric a study may use, declared from
+#: :data:`wmr_opt.sim.metrics.METRICS` (an upper bound, a lower bound for
+#: :data:`~wmr_opt.sim.metrics.LOWER_BOUND_METRICS`).
+CriteriaKeys = make_dataclass("CriteriaKeys", [
+    (m.name, float | None, key(None, "number", unit=_criterion_unit(m.unit), minimum=0.0,
+                                optional=True,
+                                help=f"{'lower' if m.larger_is_better else 'upper'} bound on "
+                                     f"the {m.description}"))
+    for m in METRICS if m.criterion], frozen=True)
+CriteriaKeys.__doc__ = """The ``[criteria]`` table: an optional bound per criterion metric.
+
+Attributes
+----------
+<metric> : float or None
+    Bound on the metric (upper, or lower for a larger-is-better one), in its unit.
+"""
+CriteriaKeys.__module__ = __name__
 
 
 @dataclass(frozen=True)
@@ -208,33 +299,9 @@ class StudySpec:
 
 
 def _criteria(table: Table) -> dict[str, float]:
-    out = {}
-    for metric in list(table.data):
-        if metric not in CRITERIA_METRICS:
-            raise ConfigError(f"criteria.{metric}: unknown metric (expected one of "
-                              f"{', '.join(CRITERIA_METRICS)})")
-        out[metric] = table.number(metric, minimum=0.0)
-    table.finish()
-    return out
-
-
-def _grid(table: Table, key: str, default: list, *, pairs: bool = False, unit: str = "",
-          allow_zero: bool = False) -> list:
-    """A list of candidate values; each a number, or a pair when ``pairs``."""
-    raw = table.raw(key, default)
-    if not isinstance(raw, list) or not raw:
-        raise ConfigError(f"{table.path}.{key}: expected a non-empty list of candidate values"
-                          f"{' [' + unit + ']' if unit else ''}, got {raw!r}")
-    out = []
-    for j, item in enumerate(raw):
-        sub = Table({"v": item}, f"{table.path}.{key}[{j}]")
-        if pairs:
-            val = list(sub.vector("v", 2, unit=unit, minimum=0.0, exclusive=not allow_zero,
-                                  scalar_ok=True))
-        else:
-            val = sub.number("v", unit=unit, minimum=0.0, exclusive=not allow_zero)
-        out.append(val)
-    return out
+    """The bounds given, in the file's order."""
+    values = table_values(read_table(CriteriaKeys, table))
+    return {metric: values[metric] for metric in table.data}
 
 
 def _certification(keys: MonteCarloKeys) -> dict[str, Any]:
@@ -298,25 +365,8 @@ def _kind_params(kind: str, table: Table, tune_table: Table | None = None) -> di
     """
     p: dict[str, Any] = {}
     if kind in ("sweep", "tune"):
-        if table.has("gamma1") or table.has("gamma2"):
-            g1 = _grid(table, "gamma1", [5.0], unit="1/s")
-            g2 = _grid(table, "gamma2", [5.0], unit="1/s")
-            p["gamma"] = [[a, b] for a in g1 for b in g2]
-        else:
-            p["gamma"] = [[g, g] for g in _grid(table, "gamma", [5.0], unit="1/s")]
-        p["rho"] = _grid(table, "rho", [7.5], unit="1/s")
-        if table.has("eta1") or table.has("eta2"):
-            e1 = _grid(table, "eta1", [7.5])
-            e2 = _grid(table, "eta2", [7.5])
-            p["eta"] = [[a, b] for a in e1 for b in e2]
-        else:
-            p["eta"] = [[e, e] for e in _grid(table, "eta", [7.5])]
-        p["boundary_layer"] = _grid(table, "boundary_layer", [[0.0, 0.0]], pairs=True,
-                                    unit="m/s, rad/s", allow_zero=True)
-        p["wheel_torque_limit_Nm"] = _grid(table, "wheel_torque_limit_Nm", [0.0], unit="N m",
-                                           allow_zero=True)
+        p = _gain_grid(table)
     if kind == "tune":
-        table.finish()
         p.update(_tune(tune_table))
         return p
     if kind == "montecarlo":
@@ -327,13 +377,31 @@ def _kind_params(kind: str, table: Table, tune_table: Table | None = None) -> di
         return {"samples": wc.samples, **_disturbance(wc), "metric": wc.metric,
                 "maxiter": wc.maxiter, "popsize": wc.popsize}
     if kind == "region":
-        p["offsets_m"] = _grid(table, "offsets_m", [0.05, 0.1, 0.2, 0.35, 0.5], unit="m",
-                               allow_zero=True)
-        p["directions"] = table.integer("directions", 8, minimum=1)
-        p["torque_limits_Nm"] = _grid(table, "torque_limits_Nm", [0.0, 20.0], unit="N m",
-                                      allow_zero=True)
-    table.finish()
+        return table_values(read_table(RegionKeys, table))
     return p
+
+
+def _gain_grid(table: Table) -> dict[str, Any]:
+    """The gain grid of ``[sweep]``: each gain's candidates, the two gains' product."""
+    keys = read_table(SweepKeys, table)
+    out = table_values(keys)
+
+    def pairs(both: str, first: str, second: str) -> list[list[float]]:
+        one, two = getattr(keys, first), getattr(keys, second)
+        if one is None and two is None:
+            return [[g, g] for g in getattr(keys, both)]
+        if table.has(both):
+            raise ConfigError(f"{table.path}.{both}: give {table.path}.{both} or "
+                              f"{table.path}.{first} / {second}, not both")
+        default = getattr(SweepKeys, both)
+        return [[a, b] for a in (default if one is None else one)
+                for b in (default if two is None else two)]
+
+    gamma = pairs("gamma", "gamma1", "gamma2")
+    eta = pairs("eta", "eta1", "eta2")
+    return {"gamma": gamma, "rho": out["rho"], "eta": eta,
+            "boundary_layer": out["boundary_layer"],
+            "wheel_torque_limit_Nm": out["wheel_torque_limit_Nm"]}
 
 
 def load_spec(path: str | Path) -> StudySpec:
