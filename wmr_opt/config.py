@@ -117,13 +117,18 @@ class Table:
         return x
 
     def integer(self, key: str, default: int | object = _MISSING, *,
-                minimum: int | None = None) -> int:
-        """An integer, optionally bounded below."""
+                minimum: int | None = None, maximum: int | None = None,
+                unit: str = "") -> int:
+        """An integer, optionally bounded (``minimum <= value <= maximum``)."""
         value = self.raw(key, default)
         if isinstance(value, bool) or not isinstance(value, int) or \
-                (minimum is not None and value < minimum):
-            bound = f" >= {minimum}" if minimum is not None else ""
-            raise ConfigError(f"{self._name(key)}: expected an integer{bound}, got {value!r}")
+                (minimum is not None and value < minimum) or \
+                (maximum is not None and value > maximum):
+            bound = (f" in [{minimum}, {maximum}]" if minimum is not None and maximum is not None
+                     else f" >= {minimum}" if minimum is not None
+                     else f" <= {maximum}" if maximum is not None else "")
+            what = f"an integer{' [' + unit + ']' if unit else ''}{bound}"
+            raise ConfigError(f"{self._name(key)}: expected {what}, got {value!r}")
         return int(value)
 
     def boolean(self, key: str, default: bool | object = _MISSING) -> bool:
@@ -329,7 +334,9 @@ def _read_key(table: Table, name: str, spec: KeySpec, default: object) -> object
                             maximum_exclusive=spec.maximum_exclusive)
     if spec.kind == "integer":
         return table.integer(name, default,
-                             minimum=None if spec.minimum is None else int(spec.minimum))
+                             minimum=None if spec.minimum is None else int(spec.minimum),
+                             maximum=None if spec.maximum is None else int(spec.maximum),
+                             unit=spec.unit)
     if spec.kind == "boolean":
         return table.boolean(name, default)
     if spec.kind == "string":

@@ -237,3 +237,32 @@ def test_a_camera_file_with_f_holds_f_and_the_section_still_renders(tmp_path):
     assert "f held fixed" in s["summary"][0]
     page = render("run/page.html", run=run, sections=[s], stages=[], spec_text="")
     assert "The camera file gives f" in page and "None" not in page
+
+
+def test_the_stage_keys_agree_with_the_run_specs_table():
+    """``run.vision``'s declaration in the vision layer and the run spec's table agree."""
+    from wmr_opt.config import key_fields
+    from wmr_opt.pipeline.spec import STAGE_KEYS
+
+    declared = {name: (default, spec) for name, spec, default, _r in
+                key_fields(stage_calibration.VisionStageKeys)}
+    table = STAGE_KEYS["vision"]
+    assert list(declared) == list(table)
+    for name, (default, _spec) in declared.items():
+        expected = table[name][1]
+        assert (list(default) if isinstance(default, tuple) else default) == expected, name
+
+
+@pytest.mark.parametrize(("lines", "message"), [
+    ("repeats = 1001", "run.vision.repeats: expected an integer in [0, 1000], got 1001"),
+    ("frames = 0", "run.vision.frames: expected an integer in [1, 1000], got 0"),
+    ("T_mm = [1.0, 2.0]", "run.vision.T_mm: expected a list of 3 finite numbers [mm], got "
+                          "[1.0, 2.0]"),
+    ("pixel_noise_px = -0.5", "run.vision.pixel_noise_px: expected a finite number [px] "
+                              ">= 0, got -0.5"),
+])
+def test_bad_settings_get_the_config_readers_words(tmp_path, lines, message):
+    spec = load_run_spec(_spec_with(tmp_path, lines), scale="default")
+    with pytest.raises(ConfigError) as info:
+        stage_calibration.read_settings(spec.stages["vision"])
+    assert str(info.value) == message

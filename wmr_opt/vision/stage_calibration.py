@@ -11,7 +11,8 @@ covariance (:mod:`.stage_check`). The paper's pose tilts the target only about 1
 from the image plane, below the 15 deg at which f and Tz separate well: the stage keeps
 Tsai's f and Tz (no homography fallback) and shows how wide their uncertainty is.
 
-* :func:`read_settings` - the stage's checked settings (:class:`VisionSettings`);
+* :func:`read_settings` - the stage's settings (:class:`VisionStageKeys`, read by the one
+  config reader) checked, and the true camera built (:class:`VisionSettings`);
 * :func:`calibrate_view` - render the view, detect its corners, add the noise, calibrate;
 * :func:`calibration_record` - the calibration's numbers beside the truth and the paper's.
 """
@@ -27,6 +28,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from wmr_opt.config import REQUIRED, Table, key, read_table
 from wmr_opt.errors import ConfigError, WmrOptError
 from wmr_opt.vision.figures import PAPER_TABLE1
 from wmr_opt.vision.localize import position_std_mm
@@ -55,6 +57,52 @@ PAPER_PIXEL_STD_PX = PAPER_TABLE1["distorted error mean"][0] / math.sqrt(math.pi
 PARAMETERS = (("f", "mm", "f"), ("kappa1", "1/mm^2", "kappa1"), ("Tx", "mm", "Tx"),
               ("Ty", "mm", "Ty"), ("Tz", "mm", "Tz"), ("Rx", "deg", "Rx"),
               ("Ry", "deg", "Ry"), ("Rz", "deg", "Rz"))
+
+
+@dataclass(frozen=True)
+class VisionStageKeys:
+    """The keys of ``[run.vision]``, as declared (their defaults are the paper's Table 1).
+
+    Attributes
+    ----------
+    camera, f_mm, kappa1_per_mm2, T_mm, R_deg : see their ``help``
+        The true camera.
+    pixel_noise_px, method, repeats, frames, marker_side_mm, marker_height_mm, seed : see
+        their ``help``
+        The calibration, its check and the localisation.
+    """
+
+    camera: str = key(REQUIRED, "string", unit="path of a camera constants file",
+                      help="camera constants file (sensor, pixel pitch, image size) of the "
+                           "camera that renders the views")
+    f_mm: float = key(7.96, "number", unit="mm", minimum=0.0, exclusive=True,
+                      help="focal length of the true camera (paper Table 1)")
+    kappa1_per_mm2: float = key(0.003946, "number", unit="1/mm^2",
+                                help="radial distortion of the true camera (paper Table 1)")
+    T_mm: tuple[float, float, float] = key(
+        (1.49, 2.84, 429.38), "vector", length=3, unit="mm",
+        help="translation (Tx, Ty, Tz) of the true camera, camera = R floor + T (paper "
+             "Table 1)")
+    R_deg: tuple[float, float, float] = key(
+        (5.98, 8.73, -0.02), "vector", length=3, unit="deg",
+        help="rotation angles (Rx, Ry, Rz) of the true camera (paper Table 1)")
+    pixel_noise_px: float = key(0.5, "number", unit="px", minimum=0.0,
+                                help="std of the noise added to each coordinate of the "
+                                     "detected corners of the calibration view")
+    method: str = key("full", "string", choices=METHODS,
+                      help='"full" (Tsai Stage 1 linear, Stage 2 for f, Tz, kappa1, then '
+                           'maximum likelihood over R, T, f, kappa1) or "basic" (without the '
+                           'last step, as the paper)')
+    repeats: int = key(20, "integer", minimum=0, maximum=1000,
+                       help="calibrations repeated with fresh pixel noise, by both methods, "
+                            "to check the stated uncertainty (0: none)")
+    frames: int = key(40, "integer", minimum=1, maximum=1000,
+                      help="frames rendered along the nominal run to localise the robot")
+    marker_side_mm: float = key(40.0, "number", unit="mm", minimum=0.0, exclusive=True,
+                                help="side of the robot's ArUco marker")
+    marker_height_mm: float = key(0.0, "number", unit="mm", minimum=0.0,
+                                  help="height of the marker above the floor")
+    seed: int = key(1, "integer", minimum=0, help="seed of the pixel and grey-level noise")
 
 
 @dataclass(frozen=True)
@@ -92,29 +140,13 @@ class VisionSettings:
     seed: int
 
 
-def _triple(settings: dict[str, Any], key: str) -> tuple[float, float, float]:
-    value = settings[key]
-    if len(value) != 3 or not all(isinstance(v, int | float) and not isinstance(v, bool)
-                                  and math.isfinite(v) for v in value):
-        raise ConfigError(f"run.vision.{key}: expected three numbers, got {value!r}")
-    return float(value[0]), float(value[1]), float(value[2])
-
-
-def _positive(settings: dict[str, Any], key: str, zero_ok: bool = False) -> float:
-    value = float(settings[key])
-    if not math.isfinite(value) or value < 0 or (value == 0 and not zero_ok):
-        bound = ">= 0" if zero_ok else "> 0"
-        raise ConfigError(f"run.vision.{key}: expected a number {bound}, got {value!r}")
-    return value
-
-
 def read_settings(settings: dict[str, Any]) -> VisionSettings:
     """Check the stage's settings and build the true camera.
 
     Parameters
     ----------
     settings : dict
-        ``ctx.settings`` of the stage.
+        ``ctx.settings`` of the stage (the keys of :class:`VisionStageKeys`).
 
     Returns
     -------
@@ -125,34 +157,20 @@ def read_settings(settings: dict[str, Any]) -> VisionSettings:
     ConfigError
         Naming ``run.vision.<key>`` and what was expected.
     """
+    keys = read_table(VisionStageKeys, Table(settings, "run.vision"))
     try:
-        camera = CameraConstants.from_toml(settings["camera"])
+        camera = CameraConstants.from_toml(keys.camera)
     except (OSError, WmrOptError) as err:
         raise ConfigError(f"run.vision.camera: {err}") from None
     if not camera.width_px or not camera.height_px:
-        raise ConfigError(f"run.vision.camera: {settings['camera']} gives no image size "
+        raise ConfigError(f"run.vision.camera: {keys.camera} gives no image size "
                           f"(expected width_px and height_px)")
-    T = _triple(settings, "T_mm")
-    R = _triple(settings, "R_deg")
-    if settings["method"] not in METHODS:
-        raise ConfigError(f"run.vision.method: expected one of {', '.join(METHODS)}, got "
-                          f"{settings['method']!r}")
-    if not 0 <= settings["repeats"] <= 1000:
-        raise ConfigError(f"run.vision.repeats: expected 0 to 1000 calibrations, got "
-                          f"{settings['repeats']!r}")
-    if not 1 <= settings["frames"] <= 1000:
-        raise ConfigError(f"run.vision.frames: expected 1 to 1000 frames, got "
-                          f"{settings['frames']!r}")
-    truth = true_camera(camera, _positive(settings, "f_mm"),
-                        float(settings["kappa1_per_mm2"]), T, R)
+    truth = true_camera(camera, keys.f_mm, keys.kappa1_per_mm2, keys.T_mm, keys.R_deg)
     if not truth.world_to_camera(np.zeros((1, 3)))[0, 2] > 0:
         raise ConfigError(f"run.vision.T_mm: the floor origin must lie in front of the "
-                          f"camera (expected Tz > 0), got {T!r}")
-    return VisionSettings(camera, truth, _positive(settings, "pixel_noise_px", zero_ok=True),
-                          settings["method"], settings["repeats"], settings["frames"],
-                          _positive(settings, "marker_side_mm"),
-                          _positive(settings, "marker_height_mm", zero_ok=True),
-                          settings["seed"])
+                          f"camera (expected Tz > 0), got {keys.T_mm!r}")
+    return VisionSettings(camera, truth, keys.pixel_noise_px, keys.method, keys.repeats,
+                          keys.frames, keys.marker_side_mm, keys.marker_height_mm, keys.seed)
 
 
 def _parameter_rows(calib: Calibration, truth: Calibration) -> list[dict[str, Any]]:
@@ -165,11 +183,11 @@ def _parameter_rows(calib: Calibration, truth: Calibration) -> list[dict[str, An
     stds = [d.std("f_mm"), d.std("kappa1_per_mm2"), d.std("Tx_mm"), d.std("Ty_mm"),
             d.std("Tz_mm"), *(math.degrees(d.std(n)) for n in ("Rx_rad", "Ry_rad", "Rz_rad"))]
     rows = []
-    for (name, unit, key), ours, true, std in zip(PARAMETERS, values(calib), values(truth),
+    for (name, unit, paper_key), ours, true, std in zip(PARAMETERS, values(calib), values(truth),
                                                   stds, strict=True):
         rows.append({"name": name, "unit": unit, "truth": true, "ours": ours, "std": std,
                      "error_sigma": (ours - true) / std if std > 0 else math.nan,
-                     "paper": PAPER_TABLE1[key][0]})
+                     "paper": PAPER_TABLE1[paper_key][0]})
     return rows
 
 
