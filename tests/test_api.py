@@ -127,7 +127,7 @@ def test_facade_functions_keep_the_signature_they_call(name):
 def test_plan_path_and_load_map_raise_the_documented_errors(tmp_path):
     bad = tmp_path / "map.toml"
     bad.write_text("bounds = [0, 0, 1, 1]\nobstacles = []\nstart = [0.5, 0.5]\n")
-    with pytest.raises(wmr_opt.ConfigError, match="missing key 'goal'"):
+    with pytest.raises(wmr_opt.ConfigError, match="goal: required key is missing"):
         wmr_opt.load_map(bad)
     bad.write_text("bounds = [0, 0, 1, 1]\nobstacles = [[[0.2, 0], [0.3, 0], [0.3, 1], "
                    "[0.2, 1]]]\nstart = [0.1, 0.5]\ngoal = [0.9, 0.5]\n")

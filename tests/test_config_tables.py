@@ -8,6 +8,7 @@ one reader (:func:`wmr_opt.config.read_table`), the same words a scenario's tabl
 
 from __future__ import annotations
 
+import math
 import tomllib
 from collections.abc import Callable
 from pathlib import Path
@@ -20,18 +21,20 @@ from wmr_opt.errors import ConfigError
 from wmr_opt.planning.geometry import load_map
 from wmr_opt.sim.scenario import scenario_from_dict
 from wmr_opt.vision.localize import load_calibration
-from wmr_opt.vision.model import Calibration
+from wmr_opt.vision.model import Calibration, Diagnostics
 from wmr_opt.vision.sensor import CameraConstants, rotation_from_rpy
 
 ROOT = Path(__file__).resolve().parents[1]
 CAMERAS = ROOT / "studies" / "cameras"
 MAP = tomllib.loads((ROOT / "studies" / "maps" / "paper_map.toml").read_text())
 CAMERA = tomllib.loads((CAMERAS / "paper_usb.toml").read_text())
-#: The paper's camera (Table 1) as a Tsai calibration file.
+#: The paper's camera (Table 1) as a Tsai calibration file, with diagnostics.
 CALIBRATION = tomllib.loads(Calibration(
     CameraConstants.from_mapping(CAMERA, source=""),
     rotation_from_rpy(*np.radians([5.98, 8.73, -0.02])), np.array([1.49, 2.84, 429.38]),
-    7.96, 0.003946, 0.0, 160.0, 120.0, 1.0).to_toml())
+    7.96, 0.003946, 0.0, 160.0, 120.0, 1.0,
+    Diagnostics(("f_mm", "Tz_mm"), np.array([[0.1, 0.05], [0.05, 4.0]]), math.nan, math.inf,
+                10.6, True, ("f and Tz",), np.ones(0, bool), "full")).to_toml())
 #: The paper's camera calibrated with the homography fallback.
 HOMOGRAPHY = tomllib.loads((CAMERAS / "paper_calibration.toml").read_text())
 
@@ -60,8 +63,10 @@ FILES: list[tuple[str, dict, Callable[[Path], object], str, str, str]] = [
      "camera.Ncx"),
     ("homography.toml", HOMOGRAPHY, load_calibration, "homography.Cx_px", "px",
      "homography.H"),
+    ("calibration.toml", CALIBRATION, Calibration.load, "diagnostics.tilt_deg", "deg",
+     "calibration.R"),
 ]
-IDS = ["map", "camera", "calibration", "calibration-camera", "homography"]
+IDS = ["map", "camera", "calibration", "calibration-camera", "homography", "diagnostics"]
 
 
 def _message(tmp_path: Path, name: str, doc: dict, reader: Callable[[Path], object]) -> str:
@@ -109,7 +114,8 @@ def test_an_unknown_key_is_named_with_the_known_ones(tmp_path, name, doc, reader
 def test_a_wrong_type_names_the_key_the_type_and_the_unit(tmp_path, name, doc, reader,
                                                           number, unit, required):
     message = _message(tmp_path, name, _set(doc, number, "fast"), reader)
-    assert message.startswith(f"{number}: expected a finite number [{unit}]"), message
+    assert message.startswith(f"{number}: expected a {'' if 'diag' in number else 'finite '}"
+                              f"number [{unit}]"), message
     assert message.endswith("got 'fast'")
     scenario = _scenario_message("simulation.duration_s", "fast")
     assert scenario.startswith("simulation.duration_s: expected a finite number [s]")
@@ -226,3 +232,26 @@ def test_the_gain_grid_is_declared_from_the_controllers_keys():
         own = controller[name.rstrip("12")]
         assert (spec.unit, spec.minimum, spec.exclusive) == \
             (own.unit, own.minimum, own.exclusive), name
+
+
+def test_diagnostics_round_trip_with_nan_and_inf(tmp_path):
+    path = tmp_path / "calibration.toml"
+    path.write_text(dump_toml(CALIBRATION))
+    d = Calibration.load(path).diagnostics
+    assert d.parameter_names == ("f_mm", "Tz_mm") and d.method == "full"
+    assert d.covariance.tolist() == [[0.1, 0.05], [0.05, 4.0]]
+    assert math.isnan(d.corr_f_Tz) and d.condition_number == math.inf and d.degenerate
+    assert d.warnings == ("f and Tz",)
+
+
+@pytest.mark.parametrize(("key", "value", "message"), [
+    ("covariance", [[1.0, 0.0, 0.0]] * 3, "diagnostics.covariance: expected a 2 x 2 matrix "
+     "(one row and column per diagnostics.parameter_names entry), got 3 rows"),
+    ("covariance", [[1.0], [0.0, 1.0]], "diagnostics.covariance: expected a square matrix"),
+    ("warnings", "one", "diagnostics.warnings: expected a list of strings, got 'one'"),
+    ("degenerate", 1, "diagnostics.degenerate: expected true or false, got 1"),
+])
+def test_bad_diagnostics_are_named(tmp_path, key, value, message):
+    got = _message(tmp_path, "calibration.toml", _set(CALIBRATION, f"diagnostics.{key}", value),
+                   Calibration.load)
+    assert got.startswith(message), got

@@ -23,7 +23,7 @@ from wmr_opt.study.spec import (
     WorstCaseKeys,
 )
 from wmr_opt.vision.localize import HomographyKeys
-from wmr_opt.vision.model import CalibrationKeys
+from wmr_opt.vision.model import CalibrationKeys, DiagnosticsKeys
 from wmr_opt.vision.sensor import CameraConstants
 
 PAGE = Path(__file__).resolve().parents[1] / "docs" / "file_keys.md"
@@ -32,7 +32,8 @@ PAGE = Path(__file__).resolve().parents[1] / "docs" / "file_keys.md"
 BLOCKS = {
     "map": [("", MapKeys)],
     "camera": [("", CameraConstants)],
-    "calibration": [("calibration", CalibrationKeys), ("homography", HomographyKeys)],
+    "calibration": [("calibration", CalibrationKeys), ("homography", HomographyKeys),
+                    ("diagnostics", DiagnosticsKeys)],
     "study": [("study", StudyKeys), ("sweep", SweepKeys), ("montecarlo", MonteCarloKeys),
               ("worstcase", WorstCaseKeys), ("region", RegionKeys), ("tune", TuneKeys),
               ("criteria", CriteriaKeys)],

@@ -96,10 +96,15 @@ class Table:
 
     def number(self, key: str, default: float | object = _MISSING, *, unit: str = "",
                minimum: float | None = None, exclusive: bool = False,
-               maximum: float | None = None, maximum_exclusive: bool = False) -> float:
-        """A finite number, optionally bounded below (``> minimum`` if ``exclusive``)."""
+               maximum: float | None = None, maximum_exclusive: bool = False,
+               finite: bool = True) -> float:
+        """A finite number, optionally bounded below (``> minimum`` if ``exclusive``).
+
+        With ``finite=False`` NaN and the infinities are numbers too (a diagnostic that
+        does not exist, an infinite condition number).
+        """
         value = self.raw(key, default)
-        what = "a finite number" + (f" [{unit}]" if unit else "")
+        what = ("a finite number" if finite else "a number") + (f" [{unit}]" if unit else "")
         if minimum is not None and maximum is not None:
             what += (f" in {'(' if exclusive else '['}{minimum:g}, {maximum:g}"
                      f"{')' if maximum_exclusive else ']'}")
@@ -107,7 +112,7 @@ class Table:
             what += f" {'>' if exclusive else '>='} {minimum:g}"
         elif maximum is not None:
             what += f" {'<' if maximum_exclusive else '<='} {maximum:g}"
-        if not _is_number(value) or not math.isfinite(float(value)):  # type: ignore[arg-type]
+        if not _is_number(value) or (finite and not math.isfinite(float(value))):  # type: ignore[arg-type]
             raise ConfigError(f"{self._name(key)}: expected {what}, got {value!r}")
         x = float(value)  # type: ignore[arg-type]
         if minimum is not None and (x < minimum or (exclusive and x == minimum)):
@@ -198,19 +203,35 @@ class Table:
                 for i in range(len(value))]
 
     def matrix(self, key: str, rows: int, columns: int, default: object = _MISSING, *,
-               unit: str = "") -> tuple[tuple[float, ...], ...]:
-        """A ``rows`` x ``columns`` matrix: a list of ``rows`` lists of finite numbers."""
+               unit: str = "", finite: bool = True) -> tuple[tuple[float, ...], ...]:
+        """A ``rows`` x ``columns`` matrix: a list of ``rows`` lists of finite numbers.
+
+        ``rows = columns = 0`` takes a square matrix of any size (``[]`` too); with
+        ``finite=False`` NaN and the infinities are numbers too.
+        """
         value = self.raw(key, default)
         if hasattr(value, "tolist"):
             value = value.tolist()  # NumPy arrays
-        if not isinstance(value, (list, tuple)) or len(value) != rows or not all(
-                isinstance(row, (list, tuple)) and len(row) == columns
-                and all(_is_number(v) and math.isfinite(float(v)) for v in row)
-                for row in value):
-            raise ConfigError(f"{self._name(key)}: expected a {rows} x {columns} matrix (a "
-                              f"list of {rows} lists of {columns} finite numbers)"
+        size = rows or (len(value) if isinstance(value, (list, tuple)) else -1)
+        width = columns or size
+        if not isinstance(value, (list, tuple)) or len(value) != size or not all(
+                isinstance(row, (list, tuple)) and len(row) == width
+                and all(_is_number(v) and (not finite or math.isfinite(float(v)))
+                        for v in row) for row in value):
+            numbers = "finite numbers" if finite else "numbers"
+            shape = (f"a {rows} x {columns} matrix (a list of {rows} lists of {columns} "
+                     f"{numbers})" if rows else
+                     f"a square matrix (a list of n lists of n {numbers})")
+            raise ConfigError(f"{self._name(key)}: expected {shape}"
                               f"{' [' + unit + ']' if unit else ''}, got {value!r}")
         return tuple(tuple(float(v) for v in row) for row in value)
+
+    def strings(self, key: str, default: object = _MISSING) -> tuple[str, ...]:
+        """A list of strings."""
+        value = self.raw(key, default)
+        if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
+            raise ConfigError(f"{self._name(key)}: expected a list of strings, got {value!r}")
+        return tuple(value)
 
     def grid(self, key: str, default: object = _MISSING, *, unit: str = "",
              minimum: float | None = None, exclusive: bool = False, length: int = 0,
@@ -241,7 +262,7 @@ class Table:
 REQUIRED = _MISSING
 
 KINDS = ("number", "integer", "boolean", "string", "vector", "points", "number_or_choice",
-         "polygons", "matrix", "grid")
+         "polygons", "matrix", "grid", "strings")
 
 
 @dataclass(frozen=True)
@@ -275,7 +296,11 @@ class KeySpec:
         Least number of pairs of a ``"points"`` key, or of each polygon of a
         ``"polygons"`` key (a list of lists of ``[x, y]`` pairs).
     rows : int
-        Number of rows of a ``"matrix"`` key (each a list of ``length`` numbers).
+        Number of rows of a ``"matrix"`` key (each a list of ``length`` numbers; 0 and 0:
+        a square matrix of any size).
+    finite : bool
+        A ``"number"`` or ``"matrix"`` key must be finite (else NaN and the infinities
+        are numbers too).
 
     A ``"grid"`` key is a non-empty list of candidate values: numbers, or lists of
     ``length`` numbers when ``length`` > 0 (one number standing for all when
@@ -295,13 +320,15 @@ class KeySpec:
     optional: bool = False
     min_count: int = 1
     rows: int = 0
+    finite: bool = True
 
 
 def key(default: object, kind: str, *, help: str, unit: str = "",  # noqa: A002
         minimum: float | None = None, exclusive: bool = False,
         maximum: float | None = None, maximum_exclusive: bool = False, length: int = 0,
         scalar_ok: bool = False, choices: Sequence[str] | None = None,
-        optional: bool = False, min_count: int = 1, rows: int = 0) -> Any:
+        optional: bool = False, min_count: int = 1, rows: int = 0,
+        finite: bool = True) -> Any:
     """A dataclass field that is a config key (see :class:`KeySpec`).
 
     ``default`` may be :data:`REQUIRED`; an ``optional`` key defaults to ``None``.
@@ -310,7 +337,7 @@ def key(default: object, kind: str, *, help: str, unit: str = "",  # noqa: A002
         raise ValueError(f"unknown key kind {kind!r}")
     spec = KeySpec(kind, unit, help, minimum, exclusive, maximum, maximum_exclusive, length,
                    scalar_ok, tuple(choices) if choices is not None else None, optional,
-                   min_count, rows)
+                   min_count, rows, finite)
     value = None if default is REQUIRED else default
     return field(default=value, metadata={"key": spec, "required": default is REQUIRED})
 
@@ -331,7 +358,7 @@ def _read_key(table: Table, name: str, spec: KeySpec, default: object) -> object
     if spec.kind == "number":
         return table.number(name, default, unit=spec.unit, minimum=spec.minimum,
                             exclusive=spec.exclusive, maximum=spec.maximum,
-                            maximum_exclusive=spec.maximum_exclusive)
+                            maximum_exclusive=spec.maximum_exclusive, finite=spec.finite)
     if spec.kind == "integer":
         return table.integer(name, default,
                              minimum=None if spec.minimum is None else int(spec.minimum),
@@ -359,7 +386,10 @@ def _read_key(table: Table, name: str, spec: KeySpec, default: object) -> object
                           exclusive=spec.exclusive, length=spec.length,
                           scalar_ok=spec.scalar_ok)
     if spec.kind == "matrix":
-        return table.matrix(name, spec.rows, spec.length, default, unit=spec.unit)
+        return table.matrix(name, spec.rows, spec.length, default, unit=spec.unit,
+                            finite=spec.finite)
+    if spec.kind == "strings":
+        return table.strings(name, default)
     if spec.kind == "polygons":
         return tuple(tuple(poly) for poly in table.polygons(
             name, default, unit=spec.unit or "m", min_count=spec.min_count))
@@ -403,7 +433,7 @@ def check_fields(obj: object, path: str) -> None:
                      if isinstance(poly, (list, tuple)) else poly for poly in value]
         if spec.kind == "vector" and isinstance(value, tuple):
             value = list(value)
-        if spec.kind in ("grid", "matrix") and isinstance(value, tuple):
+        if spec.kind in ("grid", "matrix", "strings") and isinstance(value, tuple):
             value = [list(v) if isinstance(v, tuple) else v for v in value]
         checked = _read_key(Table({name: value}, path), name, spec, _MISSING)
         object.__setattr__(obj, name, checked)

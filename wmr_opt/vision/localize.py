@@ -17,7 +17,7 @@ import numpy as np
 from wmr_opt.config import REQUIRED, Table, key, load_toml, read_table
 from wmr_opt.errors import CalibrationError, ConfigError
 from wmr_opt.vision.homography import HomographyCalibration
-from wmr_opt.vision.model import PARAMETER_NAMES, Calibration, Diagnostics
+from wmr_opt.vision.model import PARAMETER_NAMES, Calibration, Diagnostics, read_diagnostics
 from wmr_opt.vision.sensor import CameraConstants
 
 logger = logging.getLogger(__name__)
@@ -282,20 +282,12 @@ def load_calibration(path: str | Path) -> AnyCalibration:
         root = Table(data, "")
         camera = CameraConstants.from_mapping(root.raw("camera", {}), source="camera")
         h = read_table(HomographyKeys, root.table("homography"))
-        root.raw("diagnostics", None)
+        diagnostics = (read_diagnostics(root.table("diagnostics"), method="homography",
+                                        homography=True)
+                       if root.has("diagnostics") else None)
         root.finish()
     except ConfigError as err:
         raise ConfigError(f"{path}: {err}") from None
     H = np.array(h.H)
-    diagnostics = None
-    if "diagnostics" in data:
-        d = data["diagnostics"]
-        names = tuple(d.get("parameter_names", ()))
-        cov = np.asarray(d.get("covariance", []), dtype=float).reshape(len(names), len(names))
-        diagnostics = Diagnostics(names, cov, float("nan"),
-                                  float(d.get("condition_number", float("nan"))),
-                                  float(d.get("tilt_deg", float("nan"))), True,
-                                  tuple(d.get("warnings", ())), np.ones(0, bool),
-                                  str(d.get("method", "homography")))
     return HomographyCalibration(camera, H / H[2, 2], h.kappa1_per_mm2, h.Cx_px, h.Cy_px,
                                  h.sx, diagnostics)

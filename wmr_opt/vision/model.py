@@ -79,6 +79,70 @@ class CalibrationKeys:
 
 
 @dataclass(frozen=True)
+class DiagnosticsKeys:
+    """The ``[diagnostics]`` table of a calibration file (what :class:`Diagnostics` saves).
+
+    Attributes
+    ----------
+    method, parameter_names, covariance, corr_f_Tz, condition_number, tilt_deg, degenerate,
+    warnings : see their ``help``
+        Each field is a :func:`~wmr_opt.config.key`; its type, unit, default and
+        meaning are in its declaration and in ``docs/file_keys.md``.
+    """
+
+    method: str = key("unknown", "string",
+                      help='"basic", "full", "fixed-f" or "homography"')
+    parameter_names: tuple[str, ...] = key((), "strings",
+                                           help="names of the free parameters")
+    covariance: tuple[tuple[float, ...], ...] = key(
+        (), "matrix", finite=False,
+        help="parameter covariance, one row and column per parameter_names entry")
+    corr_f_Tz: float = key(math.nan, "number", finite=False,
+                           help="correlation of f and Tz (nan if either was held fixed)")
+    condition_number: float = key(math.nan, "number", finite=False,
+                                  help="condition number of J^T J, columns scaled")
+    tilt_deg: float = key(math.nan, "number", unit="deg", finite=False,
+                          help="angle between the optical axis and the target's normal")
+    degenerate: bool = key(False, "boolean",
+                           help="f and Tz are not separately observable")
+    warnings: tuple[str, ...] = key((), "strings", help="warnings of the calibration")
+
+
+def read_diagnostics(table: Table, *, method: str = "unknown",
+                     homography: bool = False) -> Diagnostics:
+    """The :class:`Diagnostics` of a calibration file's ``[diagnostics]`` table.
+
+    Parameters
+    ----------
+    table : Table
+        The table (errors name ``diagnostics.<key>``).
+    method : str
+        The method when the table gives none.
+    homography : bool
+        The homography fallback's diagnostics: degenerate, with no f-Tz correlation.
+
+    Returns
+    -------
+    Diagnostics
+
+    Raises
+    ------
+    ConfigError
+        Naming the key; a covariance of another size than ``parameter_names``.
+    """
+    d = read_table(DiagnosticsKeys, table, base=DiagnosticsKeys(method=method))
+    n = len(d.parameter_names)
+    if len(d.covariance) != n:  # square, as read
+        raise ConfigError(f"{table.path}.covariance: expected a {n} x {n} matrix (one row "
+                          f"and column per {table.path}.parameter_names entry), got "
+                          f"{len(d.covariance)} rows")
+    cov = np.array(d.covariance, dtype=float).reshape(n, n)
+    return Diagnostics(d.parameter_names, cov, math.nan if homography else d.corr_f_Tz,
+                       d.condition_number, d.tilt_deg, homography or d.degenerate,
+                       d.warnings, np.ones(0, bool), d.method)
+
+
+@dataclass(frozen=True)
 class ErrorStats:
     """Willson's error statistics of the per-point Euclidean image error [px].
 
@@ -308,25 +372,11 @@ class Calibration:
             root = Table(data, "")
             camera = CameraConstants.from_mapping(root.raw("camera"), source="camera")
             cal = read_table(CalibrationKeys, root.table("calibration"))
-            root.raw("diagnostics", None)
+            diagnostics = (read_diagnostics(root.table("diagnostics"))
+                           if root.has("diagnostics") else None)
             root.finish()
         except ConfigError as err:
             raise ConfigError(f"{path}: {err}") from None
         R, T = np.array(cal.R), np.array(cal.T_mm)
-        diagnostics = None
-        if "diagnostics" in data:
-            d = data["diagnostics"]
-            names = tuple(d.get("parameter_names", ()))
-            cov = np.asarray(d.get("covariance", []), dtype=float).reshape(len(names),
-                                                                          len(names))
-            diagnostics = Diagnostics(names, cov, float(d.get("corr_f_Tz", math.nan)),
-                                      float(d.get("condition_number", math.nan)),
-                                      float(d.get("tilt_deg", math.nan)),
-                                      bool(d.get("degenerate", False)),
-                                      tuple(d.get("warnings", ())), np.ones(0, bool),
-                                      str(d.get("method", "unknown")))
-        out = cls(camera, R, T, cal.f_mm, cal.kappa1_per_mm2, cal.kappa2_per_mm4, cal.Cx_px,
-                  cal.Cy_px, cal.sx, diagnostics)
-        if not np.all(np.isfinite(out.parameter_vector)):
-            raise CalibrationError(f"{path}: calibration contains non-finite values")
-        return out
+        return cls(camera, R, T, cal.f_mm, cal.kappa1_per_mm2, cal.kappa2_per_mm4, cal.Cx_px,
+                   cal.Cy_px, cal.sx, diagnostics)
