@@ -345,17 +345,14 @@ def _tune(table: Table) -> dict[str, Any]:
             f"that bound the failure probability by tune.max_failure_probability = "
             f"{keys.max_failure_probability:g} at confidence {keys.confidence:g} with no "
             f"failure), got {p['verify_samples']}")
-    p["tune_boundary_layer"] = p.pop("tune_boundary_layer")
+    p["tune_boundary_layer"] = p.pop("tune_boundary_layer")  # resolved last, as it was
     return p
 
 
 def _disturbance(keys: DisturbanceKeys) -> dict[str, Any]:
-    return {name: _plain_value(getattr(keys, name)) for name, _s, _d, _r in
-            key_fields(DisturbanceKeys)}
-
-
-def _plain_value(value: object) -> object:
-    return list(value) if isinstance(value, tuple) else value
+    """The keys ``[montecarlo]`` and ``[worstcase]`` share, resolved."""
+    values = table_values(keys)
+    return {name: values[name] for name, _s, _d, _r in key_fields(DisturbanceKeys)}
 
 
 def _kind_params(kind: str, table: Table, tune_table: Table | None = None) -> dict[str, Any]:
@@ -363,12 +360,10 @@ def _kind_params(kind: str, table: Table, tune_table: Table | None = None) -> di
 
     ``tune`` takes its grid from ``[sweep]`` and its options from ``[tune]``.
     """
-    p: dict[str, Any] = {}
-    if kind in ("sweep", "tune"):
-        p = _gain_grid(table)
+    if kind == "sweep":
+        return _gain_grid(table)
     if kind == "tune":
-        p.update(_tune(tune_table))
-        return p
+        return {**_gain_grid(table), **_tune(tune_table)}
     if kind == "montecarlo":
         mc = read_table(MonteCarloKeys, table)
         return {**_certification(mc), **_disturbance(mc)}
@@ -376,9 +371,7 @@ def _kind_params(kind: str, table: Table, tune_table: Table | None = None) -> di
         wc = read_table(WorstCaseKeys, table)
         return {"samples": wc.samples, **_disturbance(wc), "metric": wc.metric,
                 "maxiter": wc.maxiter, "popsize": wc.popsize}
-    if kind == "region":
-        return table_values(read_table(RegionKeys, table))
-    return p
+    return table_values(read_table(RegionKeys, table))
 
 
 def _gain_grid(table: Table) -> dict[str, Any]:
