@@ -25,7 +25,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
 from wmr_opt.config import REQUIRED, Table, key, read_table
@@ -204,7 +203,7 @@ def _table1(rows: list[dict[str, Any]], errors: dict[str, dict[str, float]]
     return out
 
 
-def calibrate_view(s: VisionSettings, folder: Path
+def calibrate_view(s: VisionSettings
                    ) -> tuple[Calibration, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Render the calibration view, detect its corners, add the pixel noise, calibrate.
 
@@ -212,8 +211,6 @@ def calibrate_view(s: VisionSettings, folder: Path
     ----------
     s : VisionSettings
         The stage's settings.
-    folder : pathlib.Path
-        Where the view (``calibration_view.png``) goes.
 
     Returns
     -------
@@ -223,7 +220,6 @@ def calibrate_view(s: VisionSettings, folder: Path
         noise [px].
     """
     image = render_chessboard_view(s.truth, BOARD_SQUARES, BOARD_SQUARE_MM, seed=s.seed)
-    cv2.imwrite(str(folder / "calibration_view.png"), image)
     world, detected = view_corners(image, s.truth, BOARD_SQUARES, BOARD_SQUARE_MM)
     rng = np.random.default_rng(s.seed)
     pixels = detected + rng.normal(0.0, s.pixel_noise_px, detected.shape)
@@ -232,6 +228,26 @@ def calibrate_view(s: VisionSettings, folder: Path
     if not isinstance(calib, Calibration) or calib.diagnostics is None:
         raise WmrOptError("the Tsai calibration returned no covariance")
     return calib, world, pixels, image, detected
+
+
+def truth_record(truth: Calibration, camera_file: str) -> dict[str, Any]:
+    """The true camera as the stage records it.
+
+    Parameters
+    ----------
+    truth : Calibration
+        The true camera.
+    camera_file : str
+        Its camera constants file (the record keeps the file's name).
+
+    Returns
+    -------
+    dict
+        ``camera_file``, ``f_mm``, ``kappa1_per_mm2``, ``T_mm`` and ``R_deg``.
+    """
+    return {"camera_file": Path(camera_file).name, "f_mm": truth.f_mm,
+            "kappa1_per_mm2": truth.kappa1_per_mm2, "T_mm": truth.T_mm.tolist(),
+            "R_deg": [math.degrees(a) for a in truth.rpy_rad]}
 
 
 def _floor_std(calib: Calibration, s: VisionSettings) -> dict[str, Any]:

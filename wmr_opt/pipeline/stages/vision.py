@@ -15,15 +15,18 @@ The stage only orchestrates; the work is in :mod:`wmr_opt.vision`:
 from __future__ import annotations
 
 import logging
-import math
-from pathlib import Path
 from typing import Any
 
 import cv2
 
 from wmr_opt.pipeline.context import StageContext, StageSkippedError
 from wmr_opt.vision import stage_figures
-from wmr_opt.vision.stage_calibration import calibrate_view, calibration_record, read_settings
+from wmr_opt.vision.stage_calibration import (
+    calibrate_view,
+    calibration_record,
+    read_settings,
+    truth_record,
+)
 from wmr_opt.vision.stage_localise import localise_run
 
 logger = logging.getLogger(__name__)
@@ -53,12 +56,10 @@ def run(ctx: StageContext) -> dict[str, Any]:
     if not trace_rel or not (ctx.out / trace_rel).is_file():
         raise StageSkippedError("no nominal run to localise along (the simulate stage has "
                                 "no ideal-loop trace)")
-    calib, world, pixels, view, detected = calibrate_view(s, ctx.folder)
+    calib, world, pixels, view, detected = calibrate_view(s)
+    cv2.imwrite(str(ctx.folder / "calibration_view.png"), view)
     calib.save(ctx.folder / "calibration.toml")
-    data = {"truth": {"camera_file": Path(ctx.settings["camera"]).name,
-                      "f_mm": s.truth.f_mm, "kappa1_per_mm2": s.truth.kappa1_per_mm2,
-                      "T_mm": s.truth.T_mm.tolist(),
-                      "R_deg": [math.degrees(a) for a in s.truth.rpy_rad]},
+    data = {"truth": truth_record(s.truth, ctx.settings["camera"]),
             **calibration_record(calib, world, pixels, s, detected)}
     p = {r["name"]: r for r in data["parameters"]}
     ctx.say(f"calibrated from {len(world)} corners: f {p['f']['ours']:.3f} +- "
