@@ -255,3 +255,12 @@ def test_bad_diagnostics_are_named(tmp_path, key, value, message):
     got = _message(tmp_path, "calibration.toml", _set(CALIBRATION, f"diagnostics.{key}", value),
                    Calibration.load)
     assert got.startswith(message), got
+
+
+def test_the_known_keys_name_the_optional_tables(tmp_path):
+    message = _message(tmp_path, "map.toml", _set(MAP, "bogus", 1.0), load_map)
+    assert message.startswith("bogus: unknown key") and "timing)" in message, message
+    no_diagnostics = _set(CALIBRATION, "diagnostics", ...)
+    message = _message(tmp_path, "calibration.toml", _set(no_diagnostics, "bogus", {}),
+                       Calibration.load)
+    assert message == "bogus: unknown key (known keys here: calibration, camera, diagnostics)"

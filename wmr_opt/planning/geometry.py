@@ -162,7 +162,9 @@ def map_from_dict(data: dict[str, Any], source: str = "map") -> PlanningMap:
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: expected a table of keys, got {type(data).__name__}")
     table = Table(data, "")
-    timing = read_plan_timing(table.table("timing")) if table.has("timing") else None
+    given = table.has("timing")
+    timing_table = table.table("timing")  # known either way, for the unknown-key message
+    timing = read_plan_timing(timing_table) if given else None
     keys = read_table(MapKeys, table)
     bounds = keys.bounds
     if not (bounds[0] < bounds[2] and bounds[1] < bounds[3]):

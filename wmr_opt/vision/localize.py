@@ -282,9 +282,10 @@ def load_calibration(path: str | Path) -> AnyCalibration:
         root = Table(data, "")
         camera = CameraConstants.from_mapping(root.raw("camera", {}), source="camera")
         h = read_table(HomographyKeys, root.table("homography"))
-        diagnostics = (read_diagnostics(root.table("diagnostics"), method="homography",
-                                        homography=True)
-                       if root.has("diagnostics") else None)
+        given = root.has("diagnostics")
+        table = root.table("diagnostics")  # known either way, for the unknown-key message
+        diagnostics = (read_diagnostics(table, method="homography", homography=True)
+                       if given else None)
         root.finish()
     except ConfigError as err:
         raise ConfigError(f"{path}: {err}") from None

@@ -372,8 +372,9 @@ class Calibration:
             root = Table(data, "")
             camera = CameraConstants.from_mapping(root.raw("camera"), source="camera")
             cal = read_table(CalibrationKeys, root.table("calibration"))
-            diagnostics = (read_diagnostics(root.table("diagnostics"))
-                           if root.has("diagnostics") else None)
+            given = root.has("diagnostics")
+            table = root.table("diagnostics")  # known either way, for the unknown-key message
+            diagnostics = read_diagnostics(table) if given else None
             root.finish()
         except ConfigError as err:
             raise ConfigError(f"{path}: {err}") from None
