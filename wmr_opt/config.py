@@ -96,10 +96,15 @@ class Table:
 
     def number(self, key: str, default: float | object = _MISSING, *, unit: str = "",
                minimum: float | None = None, exclusive: bool = False,
-               maximum: float | None = None, maximum_exclusive: bool = False) -> float:
-        """A finite number, optionally bounded below (``> minimum`` if ``exclusive``)."""
+               maximum: float | None = None, maximum_exclusive: bool = False,
+               finite: bool = True) -> float:
+        """A finite number, optionally bounded below (``> minimum`` if ``exclusive``).
+
+        With ``finite=False`` NaN and the infinities are numbers too (a diagnostic that
+        does not exist, an infinite condition number).
+        """
         value = self.raw(key, default)
-        what = "a finite number" + (f" [{unit}]" if unit else "")
+        what = ("a finite number" if finite else "a number") + (f" [{unit}]" if unit else "")
         if minimum is not None and maximum is not None:
             what += (f" in {'(' if exclusive else '['}{minimum:g}, {maximum:g}"
                      f"{')' if maximum_exclusive else ']'}")
@@ -107,7 +112,7 @@ class Table:
             what += f" {'>' if exclusive else '>='} {minimum:g}"
         elif maximum is not None:
             what += f" {'<' if maximum_exclusive else '<='} {maximum:g}"
-        if not _is_number(value) or not math.isfinite(float(value)):  # type: ignore[arg-type]
+        if not _is_number(value) or (finite and not math.isfinite(float(value))):  # type: ignore[arg-type]
             raise ConfigError(f"{self._name(key)}: expected {what}, got {value!r}")
         x = float(value)  # type: ignore[arg-type]
         if minimum is not None and (x < minimum or (exclusive and x == minimum)):
@@ -117,13 +122,18 @@ class Table:
         return x
 
     def integer(self, key: str, default: int | object = _MISSING, *,
-                minimum: int | None = None) -> int:
-        """An integer, optionally bounded below."""
+                minimum: int | None = None, maximum: int | None = None,
+                unit: str = "") -> int:
+        """An integer, optionally bounded (``minimum <= value <= maximum``)."""
         value = self.raw(key, default)
         if isinstance(value, bool) or not isinstance(value, int) or \
-                (minimum is not None and value < minimum):
-            bound = f" >= {minimum}" if minimum is not None else ""
-            raise ConfigError(f"{self._name(key)}: expected an integer{bound}, got {value!r}")
+                (minimum is not None and value < minimum) or \
+                (maximum is not None and value > maximum):
+            bound = (f" in [{minimum}, {maximum}]" if minimum is not None and maximum is not None
+                     else f" >= {minimum}" if minimum is not None
+                     else f" <= {maximum}" if maximum is not None else "")
+            what = f"an integer{' [' + unit + ']' if unit else ''}{bound}"
+            raise ConfigError(f"{self._name(key)}: expected {what}, got {value!r}")
         return int(value)
 
     def boolean(self, key: str, default: bool | object = _MISSING) -> bool:
@@ -134,11 +144,12 @@ class Table:
         return value
 
     def string(self, key: str, default: str | object = _MISSING,
-               choices: Sequence[str] | None = None) -> str:
-        """A string, optionally one of ``choices``."""
+               choices: Sequence[str] | None = None, *, unit: str = "") -> str:
+        """A string, optionally one of ``choices``; ``unit`` says what it is (``"path"``)."""
         value = self.raw(key, default)
         if not isinstance(value, str) or (choices is not None and value not in choices):
-            expected = f"one of {', '.join(repr(c) for c in choices)}" if choices else "a string"
+            expected = (f"one of {', '.join(repr(c) for c in choices)}" if choices else
+                        "a string" + (f" [{unit}]" if unit else ""))
             raise ConfigError(f"{self._name(key)}: expected {expected}, got {value!r}")
         return value
 
@@ -180,6 +191,64 @@ class Table:
             out.append((float(pt[0]), float(pt[1])))
         return out
 
+    def polygons(self, key: str, default: object = _MISSING, *, unit: str = "m",
+                 min_count: int = 3) -> list[list[tuple[float, float]]]:
+        """A list (maybe empty) of polygons, each a list of ``[x, y]`` pairs."""
+        value = self.raw(key, default)
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{self._name(key)}: expected a list of polygons (each a list "
+                              f"of at least {min_count} [x, y] pairs [{unit}]), got {value!r}")
+        sub = Table({f"{key}[{i}]": poly for i, poly in enumerate(value)}, self.path)
+        return [sub.points(f"{key}[{i}]", unit=unit, min_count=min_count)
+                for i in range(len(value))]
+
+    def matrix(self, key: str, rows: int, columns: int, default: object = _MISSING, *,
+               unit: str = "", finite: bool = True) -> tuple[tuple[float, ...], ...]:
+        """A ``rows`` x ``columns`` matrix: a list of ``rows`` lists of finite numbers.
+
+        ``rows = columns = 0`` takes a square matrix of any size (``[]`` too); with
+        ``finite=False`` NaN and the infinities are numbers too.
+        """
+        value = self.raw(key, default)
+        if hasattr(value, "tolist"):
+            value = value.tolist()  # NumPy arrays
+        size = rows or (len(value) if isinstance(value, (list, tuple)) else -1)
+        width = columns or size
+        if not isinstance(value, (list, tuple)) or len(value) != size or not all(
+                isinstance(row, (list, tuple)) and len(row) == width
+                and all(_is_number(v) and (not finite or math.isfinite(float(v)))
+                        for v in row) for row in value):
+            numbers = "finite numbers" if finite else "numbers"
+            shape = (f"a {rows} x {columns} matrix (a list of {rows} lists of {columns} "
+                     f"{numbers})" if rows else
+                     f"a square matrix (a list of n lists of n {numbers})")
+            raise ConfigError(f"{self._name(key)}: expected {shape}"
+                              f"{' [' + unit + ']' if unit else ''}, got {value!r}")
+        return tuple(tuple(float(v) for v in row) for row in value)
+
+    def strings(self, key: str, default: object = _MISSING) -> tuple[str, ...]:
+        """A list of strings."""
+        value = self.raw(key, default)
+        if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
+            raise ConfigError(f"{self._name(key)}: expected a list of strings, got {value!r}")
+        return tuple(value)
+
+    def grid(self, key: str, default: object = _MISSING, *, unit: str = "",
+             minimum: float | None = None, exclusive: bool = False, length: int = 0,
+             scalar_ok: bool = False) -> tuple[Any, ...]:
+        """A non-empty list of candidate values (numbers, or lists of ``length`` numbers)."""
+        value = self.raw(key, default)
+        if not isinstance(value, (list, tuple)) or not value:
+            raise ConfigError(f"{self._name(key)}: expected a non-empty list of candidate "
+                              f"values{' [' + unit + ']' if unit else ''}, got {value!r}")
+        sub = Table({f"{key}[{j}]": item for j, item in enumerate(value)}, self.path)
+        if length:
+            return tuple(sub.vector(f"{key}[{j}]", length, unit=unit, minimum=minimum,
+                                    exclusive=exclusive, scalar_ok=scalar_ok)
+                         for j in range(len(value)))
+        return tuple(sub.number(f"{key}[{j}]", unit=unit, minimum=minimum, exclusive=exclusive)
+                     for j in range(len(value)))
+
     def finish(self) -> None:
         """Raise if the table holds keys that were never read (typos, unknown options)."""
         unknown = sorted(set(self.data) - self._used)
@@ -192,7 +261,8 @@ class Table:
 #: Marks a key without a default: it must be present.
 REQUIRED = _MISSING
 
-KINDS = ("number", "integer", "boolean", "string", "vector", "points", "number_or_choice")
+KINDS = ("number", "integer", "boolean", "string", "vector", "points", "number_or_choice",
+         "polygons", "matrix", "grid", "strings")
 
 
 @dataclass(frozen=True)
@@ -223,7 +293,18 @@ class KeySpec:
     optional : bool
         The value may be absent (``None``; TOML has no null, so it is simply left out).
     min_count : int
-        Least number of pairs of a ``"points"`` key.
+        Least number of pairs of a ``"points"`` key, or of each polygon of a
+        ``"polygons"`` key (a list of lists of ``[x, y]`` pairs).
+    rows : int
+        Number of rows of a ``"matrix"`` key (each a list of ``length`` numbers; 0 and 0:
+        a square matrix of any size).
+    finite : bool
+        A ``"number"`` or ``"matrix"`` key must be finite (else NaN and the infinities
+        are numbers too).
+
+    A ``"grid"`` key is a non-empty list of candidate values: numbers, or lists of
+    ``length`` numbers when ``length`` > 0 (one number standing for all when
+    ``scalar_ok``); ``minimum`` bounds each number.
     """
 
     kind: str
@@ -238,13 +319,16 @@ class KeySpec:
     choices: tuple[str, ...] | None = None
     optional: bool = False
     min_count: int = 1
+    rows: int = 0
+    finite: bool = True
 
 
 def key(default: object, kind: str, *, help: str, unit: str = "",  # noqa: A002
         minimum: float | None = None, exclusive: bool = False,
         maximum: float | None = None, maximum_exclusive: bool = False, length: int = 0,
         scalar_ok: bool = False, choices: Sequence[str] | None = None,
-        optional: bool = False, min_count: int = 1) -> Any:
+        optional: bool = False, min_count: int = 1, rows: int = 0,
+        finite: bool = True) -> Any:
     """A dataclass field that is a config key (see :class:`KeySpec`).
 
     ``default`` may be :data:`REQUIRED`; an ``optional`` key defaults to ``None``.
@@ -253,7 +337,7 @@ def key(default: object, kind: str, *, help: str, unit: str = "",  # noqa: A002
         raise ValueError(f"unknown key kind {kind!r}")
     spec = KeySpec(kind, unit, help, minimum, exclusive, maximum, maximum_exclusive, length,
                    scalar_ok, tuple(choices) if choices is not None else None, optional,
-                   min_count)
+                   min_count, rows, finite)
     value = None if default is REQUIRED else default
     return field(default=value, metadata={"key": spec, "required": default is REQUIRED})
 
@@ -274,14 +358,16 @@ def _read_key(table: Table, name: str, spec: KeySpec, default: object) -> object
     if spec.kind == "number":
         return table.number(name, default, unit=spec.unit, minimum=spec.minimum,
                             exclusive=spec.exclusive, maximum=spec.maximum,
-                            maximum_exclusive=spec.maximum_exclusive)
+                            maximum_exclusive=spec.maximum_exclusive, finite=spec.finite)
     if spec.kind == "integer":
         return table.integer(name, default,
-                             minimum=None if spec.minimum is None else int(spec.minimum))
+                             minimum=None if spec.minimum is None else int(spec.minimum),
+                             maximum=None if spec.maximum is None else int(spec.maximum),
+                             unit=spec.unit)
     if spec.kind == "boolean":
         return table.boolean(name, default)
     if spec.kind == "string":
-        return table.string(name, default, spec.choices)
+        return table.string(name, default, spec.choices, unit=spec.unit)
     if spec.kind == "number_or_choice":
         if isinstance(table.raw(name, default), str):
             return table.string(name, default, spec.choices)
@@ -295,6 +381,18 @@ def _read_key(table: Table, name: str, spec: KeySpec, default: object) -> object
     if spec.kind == "vector":
         return table.vector(name, spec.length, default, unit=spec.unit, minimum=spec.minimum,
                             exclusive=spec.exclusive, scalar_ok=spec.scalar_ok)
+    if spec.kind == "grid":
+        return table.grid(name, default, unit=spec.unit, minimum=spec.minimum,
+                          exclusive=spec.exclusive, length=spec.length,
+                          scalar_ok=spec.scalar_ok)
+    if spec.kind == "matrix":
+        return table.matrix(name, spec.rows, spec.length, default, unit=spec.unit,
+                            finite=spec.finite)
+    if spec.kind == "strings":
+        return table.strings(name, default)
+    if spec.kind == "polygons":
+        return tuple(tuple(poly) for poly in table.polygons(
+            name, default, unit=spec.unit or "m", min_count=spec.min_count))
     return tuple(table.points(name, default, unit=spec.unit or "m",
                               min_count=spec.min_count))
 
@@ -326,12 +424,17 @@ def check_fields(obj: object, path: str) -> None:
         value = getattr(obj, name)
         if value is None and spec.optional:
             continue
-        if hasattr(value, "tolist") and spec.kind in ("vector", "points"):
+        if hasattr(value, "tolist") and spec.kind in ("vector", "points", "matrix", "grid"):
             value = value.tolist()  # NumPy arrays
         if spec.kind == "points" and isinstance(value, tuple):
             value = [list(p) if isinstance(p, (list, tuple)) else p for p in value]
+        if spec.kind == "polygons" and isinstance(value, (list, tuple)):
+            value = [[list(p) if isinstance(p, (list, tuple)) else p for p in poly]
+                     if isinstance(poly, (list, tuple)) else poly for poly in value]
         if spec.kind == "vector" and isinstance(value, tuple):
             value = list(value)
+        if spec.kind in ("grid", "matrix", "strings") and isinstance(value, tuple):
+            value = [list(v) if isinstance(v, tuple) else v for v in value]
         checked = _read_key(Table({name: value}, path), name, spec, _MISSING)
         object.__setattr__(obj, name, checked)
 
@@ -357,16 +460,27 @@ def _default_text(spec: KeySpec, default: object, required: bool) -> str:
 
 
 def key_rows(cls: type, prefix: str) -> list[tuple[str, str, str, str]]:
-    """``(key, default, unit, help)`` rows documenting a config dataclass."""
+    """``(key, default, unit, help)`` rows documenting a config dataclass.
+
+    ``prefix`` is the table's dotted path (``""`` for keys at the top of a file).
+    """
     rows = []
     for name, spec, default, required in key_fields(cls):
         unit = spec.unit
         if spec.choices:
             words = " \\| ".join(f'"{c}"' for c in spec.choices)
             unit = f"{unit} \\| {words}" if spec.kind == "number_or_choice" else words
-        rows.append((f"{prefix}.{name}", _default_text(spec, default, required), unit,
-                     spec.help))
+        rows.append((f"{prefix}.{name}" if prefix else name,
+                     _default_text(spec, default, required), unit, spec.help))
     return rows
+
+
+def key_rows_markdown(rows: Sequence[tuple[str, str, str, str]]) -> str:
+    """A Markdown table of :func:`key_rows` rows (key, default, unit / choices, meaning)."""
+    lines = ["| key | default | unit / choices | meaning |", "| --- | --- | --- | --- |"]
+    for k, d, u, h in rows:
+        lines.append(f"| `{k}` | {d} | {u} | {h.replace('|', chr(92) + '|')} |")
+    return "\n".join(lines) + "\n"
 
 
 def toml_value(value: object) -> str:

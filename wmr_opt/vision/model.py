@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wmr_opt.config import load_toml, toml_value
+from wmr_opt.config import REQUIRED, Table, key, load_toml, read_table, toml_value
 from wmr_opt.errors import CalibrationError, ConfigError
 from wmr_opt.vision.sensor import (
     CameraConstants,
@@ -49,6 +49,97 @@ def robust_weights(errors_px: np.ndarray, robust: str) -> np.ndarray:
     if robust == "3sigma":
         return (errors_px <= REJECT_SIGMA * sigma).astype(float)
     raise CalibrationError(f"robust: expected 'none', 'huber' or '3sigma', got {robust!r}")
+
+
+@dataclass(frozen=True)
+class CalibrationKeys:
+    """The ``[calibration]`` table of a calibration file (:meth:`Calibration.save`).
+
+    Attributes
+    ----------
+    f_mm, kappa1_per_mm2, kappa2_per_mm4, Cx_px, Cy_px, sx, T_mm, R : see their ``help``
+        Each field is a :func:`~wmr_opt.config.key`; its type, unit, default and
+        meaning are in its declaration and in ``docs/file_keys.md``.
+    """
+
+    f_mm: float = key(REQUIRED, "number", unit="mm", minimum=0.0, exclusive=True,
+                      help="effective focal length")
+    kappa1_per_mm2: float = key(REQUIRED, "number", unit="1/mm^2",
+                                help="first radial distortion coefficient")
+    kappa2_per_mm4: float = key(REQUIRED, "number", unit="1/mm^4",
+                                help="second radial distortion coefficient")
+    Cx_px: float = key(REQUIRED, "number", unit="px", help="image centre, X")
+    Cy_px: float = key(REQUIRED, "number", unit="px", help="image centre, Y")
+    sx: float = key(REQUIRED, "number", minimum=0.0, exclusive=True,
+                    help="horizontal scale factor")
+    T_mm: tuple[float, float, float] = key(REQUIRED, "vector", length=3, unit="mm",
+                                           help="translation (camera = R world + T)")
+    R: tuple[tuple[float, ...], ...] = key(REQUIRED, "matrix", rows=3, length=3,
+                                           help="rotation matrix (camera = R world + T)")
+
+
+@dataclass(frozen=True)
+class DiagnosticsKeys:
+    """The ``[diagnostics]`` table of a calibration file (what :class:`Diagnostics` saves).
+
+    Attributes
+    ----------
+    method, parameter_names, covariance, corr_f_Tz, condition_number, tilt_deg, degenerate,
+    warnings : see their ``help``
+        Each field is a :func:`~wmr_opt.config.key`; its type, unit, default and
+        meaning are in its declaration and in ``docs/file_keys.md``.
+    """
+
+    method: str = key("unknown", "string",
+                      help='"basic", "full", "fixed-f" or "homography"')
+    parameter_names: tuple[str, ...] = key((), "strings",
+                                           help="names of the free parameters")
+    covariance: tuple[tuple[float, ...], ...] = key(
+        (), "matrix", finite=False,
+        help="parameter covariance, one row and column per parameter_names entry")
+    corr_f_Tz: float = key(math.nan, "number", finite=False,
+                           help="correlation of f and Tz (nan if either was held fixed)")
+    condition_number: float = key(math.nan, "number", finite=False,
+                                  help="condition number of J^T J, columns scaled")
+    tilt_deg: float = key(math.nan, "number", unit="deg", finite=False,
+                          help="angle between the optical axis and the target's normal")
+    degenerate: bool = key(False, "boolean",
+                           help="f and Tz are not separately observable")
+    warnings: tuple[str, ...] = key((), "strings", help="warnings of the calibration")
+
+
+def read_diagnostics(table: Table, *, method: str = "unknown",
+                     homography: bool = False) -> Diagnostics:
+    """The :class:`Diagnostics` of a calibration file's ``[diagnostics]`` table.
+
+    Parameters
+    ----------
+    table : Table
+        The table (errors name ``diagnostics.<key>``).
+    method : str
+        The method when the table gives none.
+    homography : bool
+        The homography fallback's diagnostics: degenerate, with no f-Tz correlation.
+
+    Returns
+    -------
+    Diagnostics
+
+    Raises
+    ------
+    ConfigError
+        Naming the key; a covariance of another size than ``parameter_names``.
+    """
+    d = read_table(DiagnosticsKeys, table, base=DiagnosticsKeys(method=method))
+    n = len(d.parameter_names)
+    if len(d.covariance) != n:  # square, as read
+        raise ConfigError(f"{table.path}.covariance: expected a {n} x {n} matrix (one row "
+                          f"and column per {table.path}.parameter_names entry), got "
+                          f"{len(d.covariance)} rows")
+    cov = np.array(d.covariance, dtype=float).reshape(n, n)
+    return Diagnostics(d.parameter_names, cov, math.nan if homography else d.corr_f_Tz,
+                       d.condition_number, d.tilt_deg, homography or d.degenerate,
+                       d.warnings, np.ones(0, bool), d.method)
 
 
 @dataclass(frozen=True)
@@ -240,8 +331,8 @@ class Calibration:
         """The calibration as TOML text (camera constants, parameters, covariance)."""
         lines = ["# wmr_opt camera calibration (Tsai model); camera = R world + T", "",
                  "[camera]"]
-        for key, value in self.camera.as_dict().items():
-            lines.append(f"{key} = {toml_value(value)}")
+        for name, value in self.camera.as_dict().items():
+            lines.append(f"{name} = {toml_value(value)}")
         lines += ["", "[calibration]",
                   f"f_mm = {toml_value(self.f_mm)}",
                   f"kappa1_per_mm2 = {toml_value(self.kappa1_per_mm2)}",
@@ -277,38 +368,16 @@ class Calibration:
         """Read a file written by :meth:`save`."""
         path = Path(path)
         data = load_toml(path, "calibration file")
-        unknown = sorted(set(data) - {"camera", "calibration", "diagnostics"})
-        if unknown:
-            raise ConfigError(f"{path}: unknown table(s) {unknown}")
-        if "camera" not in data or "calibration" not in data:
-            raise ConfigError(f"{path}: expected tables [camera] and [calibration]")
-        camera = CameraConstants.from_mapping(data["camera"], source=f"{path}:camera")
-        cal = data["calibration"]
-        keys = {"f_mm", "kappa1_per_mm2", "kappa2_per_mm4", "Cx_px", "Cy_px", "sx", "T_mm",
-                "R"}
-        unknown = sorted(set(cal) - keys)
-        missing = sorted(keys - set(cal))
-        if unknown or missing:
-            raise ConfigError(f"{path}:calibration: unknown keys {unknown}, missing {missing}")
-        R = np.asarray(cal["R"], dtype=float)
-        T = np.asarray(cal["T_mm"], dtype=float)
-        if R.shape != (3, 3) or T.shape != (3,):
-            raise ConfigError(f"{path}:calibration: R must be 3x3 and T_mm have 3 entries")
-        diagnostics = None
-        if "diagnostics" in data:
-            d = data["diagnostics"]
-            names = tuple(d.get("parameter_names", ()))
-            cov = np.asarray(d.get("covariance", []), dtype=float).reshape(len(names),
-                                                                          len(names))
-            diagnostics = Diagnostics(names, cov, float(d.get("corr_f_Tz", math.nan)),
-                                      float(d.get("condition_number", math.nan)),
-                                      float(d.get("tilt_deg", math.nan)),
-                                      bool(d.get("degenerate", False)),
-                                      tuple(d.get("warnings", ())), np.ones(0, bool),
-                                      str(d.get("method", "unknown")))
-        out = cls(camera, R, T, float(cal["f_mm"]), float(cal["kappa1_per_mm2"]),
-                  float(cal["kappa2_per_mm4"]), float(cal["Cx_px"]), float(cal["Cy_px"]),
-                  float(cal["sx"]), diagnostics)
-        if not np.all(np.isfinite(out.parameter_vector)):
-            raise CalibrationError(f"{path}: calibration contains non-finite values")
-        return out
+        try:
+            root = Table(data, "")
+            camera = CameraConstants.from_mapping(root.raw("camera"), source="camera")
+            cal = read_table(CalibrationKeys, root.table("calibration"))
+            given = root.has("diagnostics")
+            table = root.table("diagnostics")  # known either way, for the unknown-key message
+            diagnostics = read_diagnostics(table) if given else None
+            root.finish()
+        except ConfigError as err:
+            raise ConfigError(f"{path}: {err}") from None
+        R, T = np.array(cal.R), np.array(cal.T_mm)
+        return cls(camera, R, T, cal.f_mm, cal.kappa1_per_mm2, cal.kappa2_per_mm4, cal.Cx_px,
+                   cal.Cy_px, cal.sx, diagnostics)
