@@ -38,3 +38,13 @@ _.tqdm
 _.path_interval
 _.discretization_type
 _.compute_constraint_params
+# Study spec tables declared with key(): the stages read them by name from the table's
+# values (kind_params["refine_evaluations"], ...), which vulture cannot follow.
+directions
+torque_limits_Nm
+sinusoid_amplitude_Nm
+sinusoid_frequency_hz
+max_peak_torque_Nm
+max_torque_variation_Nm_per_s
+refine_evaluations
+tune_boundary_layer
