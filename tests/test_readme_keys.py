@@ -1,4 +1,4 @@
-"""The README's table of scenario keys is generated from the config declarations.
+"""The table of scenario keys in ``docs/scenarios.md`` is generated from the config declarations.
 
 To regenerate it after changing a declaration: ``WMR_OPT_UPDATE_README=1 python -m pytest
 tests/test_readme_keys.py``.
@@ -13,21 +13,28 @@ from wmr_opt.planning.topp import TimingLimits
 from wmr_opt.sim.references import REFERENCE_KINDS, PlanTiming
 from wmr_opt.sim.scenario import TABLES, key_table_markdown
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+PAGE = Path(__file__).resolve().parents[1] / "docs" / "scenarios.md"
 BLOCK = re.compile(r"(<!-- scenario-keys:begin -->\n)(.*?)(<!-- scenario-keys:end -->)", re.S)
 
 
-def test_readme_key_table_is_the_generated_one():
-    text = README.read_text()
+def test_scenario_key_table_is_the_generated_one():
+    text = PAGE.read_text()
     match = BLOCK.search(text)
-    assert match, "README.md has no scenario-keys block"
+    assert match, "docs/scenarios.md has no scenario-keys block"
     generated = key_table_markdown()
     if os.environ.get("WMR_OPT_UPDATE_README") and match.group(2) != generated:
-        README.write_text(text[:match.start(2)] + generated + text[match.end(2):])
-        match = BLOCK.search(README.read_text())
+        PAGE.write_text(text[:match.start(2)] + generated + text[match.end(2):])
+        match = BLOCK.search(PAGE.read_text())
     assert match.group(2) == generated, (
-        "README's scenario key table is out of date: regenerate it with "
+        "docs/scenarios.md's scenario key table is out of date: regenerate it with "
         "WMR_OPT_UPDATE_README=1 python -m pytest tests/test_readme_keys.py")
+
+
+def test_the_key_table_is_on_one_page_only():
+    root = PAGE.parents[1]
+    pages = [root / "README.md", *sorted((root / "docs").glob("*.md"))]
+    holders = [p.relative_to(root).as_posix() for p in pages if BLOCK.search(p.read_text())]
+    assert holders == ["docs/scenarios.md"], holders
 
 
 def test_every_declared_key_is_in_the_table():
