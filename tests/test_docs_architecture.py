@@ -9,17 +9,19 @@ The rules, checked here so the page cannot drift from the code:
   that several modules share (``plan.py``, ``codegen.py``...) names none of them alone: such
   a module is named by a path or dotted name long enough to be unique (``stages/plan.py``,
   ``deploy.codegen``).
-* Every ``*.py`` name and every ``wmr_opt.x.y`` dotted name that ``README.md`` or a page of
-  ``docs/`` mentions exists. A name starting with ``tests/``, ``benchmarks/`` or ``.ci/``
+* Every ``*.py`` name and every dotted name (``wmr_opt.x.y``, or ``x.y`` where ``x`` is a
+  sub-package of ``wmr_opt``) that ``README.md`` or a page of ``docs/`` mentions exists. A name starting with ``tests/``, ``benchmarks/`` or ``.ci/``
   is a path from the project's root; any other ``*.py`` name must be the end of the path of
   a file under ``wmr_opt/`` (``smoothing/budget.py``); a dotted name must be a module, a
   package or an attribute of one (``wmr_opt.pipeline.spec.STAGE_KEYS``, ``wmr_opt.plan_path``).
+* The page's table of layers is ``pyproject.toml``'s import-linter contract, layer by layer.
 """
 
 from __future__ import annotations
 
 import importlib
 import re
+import tomllib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -30,6 +32,9 @@ ROOTED = ("tests/", "benchmarks/", ".ci/")
 
 PY_NAME = re.compile(r"(?<![\w.\-/])((?:\.ci/)?[\w\-/]*\w\.py)\b")
 DOTTED = re.compile(r"(?<![\w./\-])wmr_opt(?:\.\w+)+")
+SUBPACKAGES = sorted(p.name for p in PACKAGE.iterdir() if (p / "__init__.py").is_file())
+SHORT_DOTTED = re.compile(r"(?<![\w./\-])(?:" + "|".join(SUBPACKAGES) + r")(?:\.\w+)+")
+FILE_SUFFIXES = {"py", "md", "toml", "json", "html", "h", "c", "j2", "csv", "png", "txt"}
 
 
 def module_paths() -> list[tuple[str, ...]]:
@@ -96,9 +101,16 @@ def _resolves(dotted: str) -> bool:
 
 
 def missing_dotted_names(text: str) -> list[str]:
-    """The ``wmr_opt.x.y`` names of ``text`` that are no module, package or attribute."""
-    return sorted({name.rstrip(".") for name in DOTTED.findall(text)
-                   if not _resolves(name.rstrip("."))})
+    """The dotted names of ``text`` that are no module, package or attribute.
+
+    ``wmr_opt.x.y``, and ``x.y`` where ``x`` is a sub-package (``planning.geometry``); a
+    file name (``pipeline.md``, ``analysis.py``) is none.
+    """
+    full = {name for name in DOTTED.findall(text)}
+    short = {"wmr_opt." + name for name in SHORT_DOTTED.findall(text)
+             if name.rsplit(".", 1)[1] not in FILE_SUFFIXES}
+    return sorted(name.removeprefix("wmr_opt.") if name not in full else name
+                  for name in full | short if not _resolves(name))
 
 
 def test_every_module_is_named_in_the_architecture_page():
@@ -129,3 +141,22 @@ def test_the_rules_catch_what_they_should():
         "nowhere.py", "tests/none.py"]
     assert missing_dotted_names("`wmr_opt.sim.kernel`, `wmr_opt.sim.nothing`, "
                                 "`wmr_opt.pipeline.spec.STAGE_KEYS`.") == ["wmr_opt.sim.nothing"]
+    assert missing_dotted_names("planning.geometry, planning.nowhere, see pipeline.md, "
+                                "`control.smc.SMCConfig`") == ["planning.nowhere"]
+
+
+def _table_layers(text: str) -> list[set[str]]:
+    section = text.split("\n## Layers\n", 1)[1].split("\n## ", 1)[0]
+    rows = re.findall(r"^\| \d+ \| [^|]+ \| (.*) \|$", section, flags=re.M)
+    return [set(re.findall(r"`(wmr_opt[\w.]*)`", row)) - {"wmr_opt.__main__"} for row in rows]
+
+
+def test_the_layers_table_is_the_import_contract():
+    """The page's layers, lowest first, are ``pyproject.toml``'s import-linter layers."""
+    with open(ROOT / "pyproject.toml", "rb") as file:
+        contracts = tomllib.load(file)["tool"]["importlinter"]["contracts"]
+    layers = next(c["layers"] for c in contracts if c["type"] == "layers")
+    contract = [set(re.findall(r"wmr_opt[\w.]*", layer)) for layer in reversed(layers)]
+    assert _table_layers(ARCHITECTURE.read_text()) == contract, (
+        "docs/architecture.md's table of layers differs from [tool.importlinter] in "
+        f"pyproject.toml (lowest first): {contract}")
