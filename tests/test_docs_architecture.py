@@ -10,10 +10,12 @@ The rules, checked here so the page cannot drift from the code:
   a module is named by a path or dotted name long enough to be unique (``stages/plan.py``,
   ``deploy.codegen``).
 * Every ``*.py`` name and every dotted name (``wmr_opt.x.y``, or ``x.y`` where ``x`` is a
-  sub-package of ``wmr_opt``) that ``README.md`` or a page of ``docs/`` mentions exists. A name starting with ``tests/``, ``benchmarks/`` or ``.ci/``
-  is a path from the project's root; any other ``*.py`` name must be the end of the path of
-  a file under ``wmr_opt/`` (``smoothing/budget.py``); a dotted name must be a module, a
-  package or an attribute of one (``wmr_opt.pipeline.spec.STAGE_KEYS``, ``wmr_opt.plan_path``).
+  sub-package of ``wmr_opt``) that ``README.md`` or a page of ``docs/`` mentions exists. A
+  name starting with ``tests/``, ``benchmarks/`` or ``.ci/`` is a path from the project's
+  root; any other ``*.py`` name must be the end of the path of a file under ``wmr_opt/``
+  (``smoothing/budget.py``); a dotted name must be a module, a package or an attribute of
+  one (``wmr_opt.pipeline.spec.STAGE_KEYS``, ``wmr_opt.plan_path``); a file name
+  (``pipeline.md``) is no dotted name.
 * The page's table of layers is ``pyproject.toml``'s import-linter contract, layer by layer.
 """
 
