@@ -159,3 +159,39 @@ def test_a_spec_with_a_bad_timing_type_names_the_key(tmp_path):
     spec.write_text(f'[run]\nextends = "{SMOKE.as_posix()}"\n\n[run.plan]\ntiming = 3\n')
     with pytest.raises(ConfigError, match=r"run\.plan\.timing: expected str"):
         load_run_spec(spec)
+
+
+def test_the_cli_plans_the_same_reference_as_the_stage(run_out):
+    """``wmr-opt plan --json`` and the plan stage share one rule (``plan_reference``)."""
+    import json
+
+    from click.testing import CliRunner
+
+    from wmr_opt.cli import cli
+    from wmr_opt.planning.timing import sample_trajectory
+
+    spec = load_run_spec(SMOKE)
+    settings = spec.stages["plan"]
+    period = 0.1
+    res = CliRunner().invoke(cli, [
+        "plan", settings["map"], "--json", "--sample-period-s", str(period),
+        "--timing", settings["timing"], "--scenario", str(spec.scenario_file),
+        "--grid-points", str(settings["grid_points"]),
+        "--wheel-torque-limit-Nm", str(settings["wheel_torque_limit_Nm"])])
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.output)
+    data = _data(run_out)
+    assert doc["duration_s"] == data["duration_s"]
+    assert doc["timing"]["method"] == data["timing"]["method"] == "optimal"
+    assert doc["timing"]["robust_plants"] == data["timing"]["robust_plants"]
+    # the stage's own reference, sampled as the CLI samples
+    ctx = StageContext(spec, "plan", settings, run_out, run_out / "plan")
+    planning_map = load_map(settings["map"])
+    timing = plan_stage._timing(planning_map, settings)
+    result, _report, _s = plan_stage.plan_and_time(planning_map, timing,
+                                                   *plan_stage._robot_and_box(ctx))
+    assert result.trajectory.duration_s == data["duration_s"]
+    stage_samples = sample_trajectory(result.trajectory, period)
+    for key in ("t_s", "x_m", "y_m", "heading_rad"):
+        assert np.array_equal(np.asarray(doc["samples"][key]),
+                              np.asarray(stage_samples[key])), key

@@ -15,11 +15,10 @@ from wmr_opt.commands.common import cli_errors
 from wmr_opt.config import key_fields
 from wmr_opt.errors import ConfigError
 from wmr_opt.model.params import PlantBatch, RobotParams, UncertaintyBox
-from wmr_opt.planning.geometry import load_map
+from wmr_opt.planning.geometry import PlanningMap, load_map
 from wmr_opt.planning.pipeline import (
     PlanResult,
-    optimal_timing_applies,
-    plan_path,
+    plan_reference,
     plan_slow_pieces,
     plan_stops,
 )
@@ -29,7 +28,6 @@ from wmr_opt.planning.timing import (
     TimingReport,
     sample_profile,
     sample_trajectory,
-    time_path,
     timing_plants,
 )
 from wmr_opt.planning.topp import TimingLimits
@@ -95,6 +93,10 @@ class TimingRequest:
     nominal_only: bool = False
     grid_points: int = 500
 
+    def plan_timing(self) -> PlanTiming:
+        """The request as the ``[timing]`` table :func:`plan_reference` takes."""
+        return PlanTiming(self.method, self.grid_points, self.nominal_only, self.limits)
+
 
 def timing_request(method: str | None, flags: dict[str, float | None], nominal_only: bool,
                    scenario_file: Path | None, grid_points: int | None,
@@ -134,23 +136,20 @@ def timing_request(method: str | None, flags: dict[str, float | None], nominal_o
     return TimingRequest(method, limits, robot, box, nominal_only, grid_points)
 
 
-def retime(result: PlanResult, request: TimingRequest) -> tuple[PlanResult, TimingReport]:
-    """The plan with its smoothed path timed as ``request`` asks.
+def plan_with_request(planning_map: PlanningMap, request: TimingRequest
+                      ) -> tuple[PlanResult, TimingReport]:
+    """The map's planned reference timed as ``request`` asks (:func:`plan_reference`).
 
-    ``cruise`` keeps the map's ``speed_mps`` and ``max_accel_mps2`` (the planner's
-    trajectory, unchanged), as does a plan that holds its pose (start = goal) or stops
-    and turns on the spot (:func:`~wmr_opt.planning.pipeline.optimal_timing_applies`).
+    ``cruise`` keeps the map's ``speed_mps`` and ``max_accel_mps2``, as does a plan that
+    holds its pose (start = goal) or stops and turns on the spot
+    (:func:`~wmr_opt.planning.pipeline.optimal_timing_applies`): the same rule as the
+    pipeline's plan stage and a scenario's ``plan`` reference.
     """
-    if request.method == "cruise" or not optimal_timing_applies(result.smoothed):
-        return result, TimingReport(request.method, result.trajectory.duration_s)
-    plants = timing_plants(request.robot, request.box, request.nominal_only)
     try:
-        traj, report = time_path(result.smoothed.path, request.method,
-                                 limits=request.limits, plants=plants,
-                                 grid_points=request.grid_points)
+        return plan_reference(planning_map, request.plan_timing(), request.robot,
+                              request.box)
     except ConfigError as err:
         raise _with_flag_names(err) from None
-    return dataclasses.replace(result, trajectory=traj), report
 
 
 def bounds_exceeded(result: PlanResult) -> list[str]:
@@ -266,7 +265,7 @@ def plan_command(map_file: Path, as_json: bool, plot_file: Path | None,
         planning_map = load_map(map_file)
         request = timing_request(timing_method, limit_flags, nominal_only, scenario_file,
                                  grid_points, planning_map.timing)
-        result, report = retime(plan_path(planning_map), request)
+        result, report = plan_with_request(planning_map, request)
         summary = plan_summary(result, sample_period_s, report, request.robot)
         speed_file = None
         if plot_file is not None:

@@ -1,7 +1,9 @@
 """The whole planner on one map: grow, build the graph, search, smooth, time.
 
-:func:`plan_map` returns every intermediate result (for the CLI and figures);
-:func:`trajectory_from_map` is the simulator's entry point.
+:func:`plan_path` returns every intermediate result (for the CLI and figures);
+:func:`plan_reference` adds the timing rule (cruise or optimal) shared by ``wmr-opt plan``,
+the pipeline's plan stage and a scenario's ``plan`` reference
+(:func:`trajectory_from_map`).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from wmr_opt.errors import ConfigError, GeometryError, NoPathError
+from wmr_opt.model.params import RobotParams, UncertaintyBox
 from wmr_opt.planning.geometry import (
     DEFAULT_DISK_SIDES,
     FreeSpace,
@@ -30,12 +33,16 @@ from wmr_opt.planning.smoothing import SmoothedPath, smooth
 from wmr_opt.planning.smoothing.hold import hold_path, hold_trajectory
 from wmr_opt.planning.smoothing.stop_and_turn import StopAndTurnTrajectory
 from wmr_opt.planning.timing import (
+    PlanTiming,
     SlowPiece,
+    TimingReport,
     bounded_cruise_trajectory,
     slow_pieces,
+    time_path,
     timed_trajectory,
+    timing_plants,
 )
-from wmr_opt.trajectory import ArcLengthPath, JoinedPath, PathStop, PathTrajectory, StopsTrajectory
+from wmr_opt.trajectory import JoinedPath, PathStop, PathTrajectory, StopsTrajectory
 
 logger = logging.getLogger(__name__)
 
@@ -231,12 +238,60 @@ def reference_of(smoothed: SmoothedPath, planning_map: PlanningMap, speed_mps: f
                                      planning_map.max_curvature_rate_per_m2)[0]
 
 
+def plan_reference(planning_map: PlanningMap, timing: PlanTiming | None = None,
+                   robot: RobotParams | None = None, box: UncertaintyBox | None = None, *,
+                   speed_mps: float | None = None, max_accel_mps2: float | None = None
+                   ) -> tuple[PlanResult, TimingReport]:
+    """The planned reference of a map: plan, smooth, then cruise or optimal timing.
+
+    The one rule of ``wmr-opt plan``, the pipeline's plan stage and a scenario's ``plan``
+    reference: the path is timed in minimum time (``timing.method == "optimal"``) when
+    :func:`optimal_timing_applies`, else it keeps the cruise timing of
+    :func:`reference_of` (a pose held in place keeps its own).
+
+    Parameters
+    ----------
+    planning_map : PlanningMap
+        The map (its start pose already replaced where the robot starts elsewhere).
+    timing : PlanTiming, optional
+        Method, grid, ``nominal`` and limits (default: the map's ``[timing]``, else
+        cruise).
+    robot, box : RobotParams, UncertaintyBox, optional
+        The nominal robot and the uncertainty box whose plants an optimal timing bounds
+        (:func:`~wmr_opt.planning.timing.timing_plants`; the defaults when not given).
+    speed_mps, max_accel_mps2 : float, optional
+        Cruise speed [m/s] and ramp acceleration [m/s^2] of the cruise timing (default:
+        the map's).
+
+    Returns
+    -------
+    tuple
+        The plan (its ``trajectory`` the reference) and the report of the timing applied
+        (``method`` ``"cruise"`` where the optimal timing does not apply).
+    """
+    timing = timing if timing is not None else (planning_map.timing or PlanTiming())
+    result = plan_path(planning_map)
+    if timing.method == "optimal" and optimal_timing_applies(result.smoothed):
+        plants = timing_plants(robot, box, timing.nominal)
+        traj, report = time_path(result.smoothed.path, "optimal", limits=timing.limits,
+                                 plants=plants, grid_points=timing.grid_points)
+        return dataclasses.replace(result, trajectory=traj), report
+    if result.smoothed.method != "hold" and (speed_mps is not None
+                                             or max_accel_mps2 is not None):
+        traj = reference_of(result.smoothed, result.map,
+                            result.map.speed_mps if speed_mps is None else speed_mps,
+                            result.map.max_accel_mps2 if max_accel_mps2 is None
+                            else max_accel_mps2)
+        result = dataclasses.replace(result, trajectory=traj)
+    return result, TimingReport("cruise", result.trajectory.duration_s)
+
+
 def trajectory_from_map(path: str | Path, speed_mps: float | None = None,
                         max_accel_mps2: float | None = None,
                         start_pose: tuple[float, float, float] | None = None,
-                        timing: Callable[[ArcLengthPath], PathTrajectory] | None = None
-                        ) -> PathTrajectory:
-    """Load a map file, plan the shortest path, smooth it and time it.
+                        timing: PlanTiming | None = None, robot: RobotParams | None = None,
+                        box: UncertaintyBox | None = None) -> PathTrajectory:
+    """Load a map file and return its planned reference (:func:`plan_reference`).
 
     Parameters
     ----------
@@ -249,9 +304,10 @@ def trajectory_from_map(path: str | Path, speed_mps: float | None = None,
     start_pose : tuple of float, optional
         ``(x_m, y_m, phi_rad)``: plan from this pose (the robot's initial position [m] and
         heading [rad]) instead of the map's ``start`` and ``start_heading_deg``.
-    timing : callable, optional
-        Times the smoothed path (e.g. the time-optimal profile of
-        :func:`wmr_opt.planning.timing.time_path`); replaces the cruise timing.
+    timing : PlanTiming, optional
+        The timing (default: cruise, whatever the map's ``[timing]`` says).
+    robot, box : RobotParams, UncertaintyBox, optional
+        The plants an optimal timing bounds.
 
     Returns
     -------
@@ -262,19 +318,11 @@ def trajectory_from_map(path: str | Path, speed_mps: float | None = None,
     if start_pose is not None:
         planning_map = with_start_pose(planning_map, start_pose)
     try:
-        result = plan_path(planning_map)
+        result, _report = plan_reference(planning_map, timing or PlanTiming(), robot, box,
+                                         speed_mps=speed_mps, max_accel_mps2=max_accel_mps2)
     except GeometryError as err:
         if start_pose is None:
             raise
         raise GeometryError(f"initial: the start pose {tuple(start_pose)} on map {path}: "
                             f"{err}") from err
-    if result.smoothed.method == "hold":
-        return result.trajectory
-    if timing is not None and result.smoothed.method not in ("polyline", "stops"):
-        return timing(result.smoothed.path)
-    if speed_mps is None and max_accel_mps2 is None:
-        return result.trajectory
-    return reference_of(result.smoothed, result.map,
-                        result.map.speed_mps if speed_mps is None else speed_mps,
-                        result.map.max_accel_mps2 if max_accel_mps2 is None
-                        else max_accel_mps2)
+    return result.trajectory

@@ -31,7 +31,6 @@ from wmr_opt.model.params import RobotParams, UncertaintyBox
 from wmr_opt.planning.geometry import load_map
 from wmr_opt.planning.timing import PlanTiming, read_plan_timing
 from wmr_opt.trajectory import (
-    ArcLengthPath,
     CircleTrajectory,
     FigureEightTrajectory,
     LineTrajectory,
@@ -168,22 +167,13 @@ class PlanReference:
             The planned, smoothed and timed reference.
         """
         from wmr_opt.planning import trajectory_from_map
-        from wmr_opt.planning.timing import time_path, timing_plants
 
         path = Path(self.map)
         if not path.is_file():
             raise ConfigError(f"reference.map: no such map file {path}")
-        timing = None
-        if self.timing.method == "optimal":
-            plants = timing_plants(nominal, box, self.timing.nominal)
-
-            def timing(smooth_path: ArcLengthPath) -> Trajectory:
-                return time_path(smooth_path, "optimal", limits=self.timing.limits,
-                                 plants=plants, grid_points=self.timing.grid_points)[0]
-
         return trajectory_from_map(path, speed_mps=self.speed_mps,
                                    max_accel_mps2=self.max_accel_mps2, start_pose=start_pose,
-                                   timing=timing)
+                                   timing=self.timing, robot=nominal, box=box)
 
 
 #: Reference kinds and their declarations.

@@ -25,16 +25,15 @@ from typing import Any
 import numpy as np
 
 from wmr_opt.errors import ConfigError
-from wmr_opt.model.params import PlantBatch, RobotParams
+from wmr_opt.model.params import RobotParams, UncertaintyBox
 from wmr_opt.pipeline.context import StageContext
 from wmr_opt.pipeline.stages.plan_rest import build_rest_scenario, rest_metrics, rest_scenario_table
 from wmr_opt.planning.geometry import PlanningMap, load_map
-from wmr_opt.planning.pipeline import PlanResult, optimal_timing_applies, plan_path
+from wmr_opt.planning.pipeline import PlanResult, plan_reference
 from wmr_opt.planning.timing import (
     TIMING_METHODS,
     PlanTiming,
     TimingReport,
-    time_path,
     timing_plants,
 )
 from wmr_opt.report.plan_figures import (
@@ -81,9 +80,9 @@ def _timing(planning_map: PlanningMap, settings: dict[str, Any]) -> PlanTiming:
     return dataclasses.replace(base, method=settings["timing"], limits=limits, grid_points=grid)
 
 
-def plan_and_time(planning_map: PlanningMap, timing: PlanTiming, plants: PlantBatch
-                  ) -> tuple[PlanResult, TimingReport, float]:
-    """Plan, smooth and time the map as a ``plan`` reference does.
+def plan_and_time(planning_map: PlanningMap, timing: PlanTiming, robot: RobotParams,
+                  box: UncertaintyBox) -> tuple[PlanResult, TimingReport, float]:
+    """Plan, smooth and time the map as a ``plan`` reference does (:func:`plan_reference`).
 
     Parameters
     ----------
@@ -91,7 +90,7 @@ def plan_and_time(planning_map: PlanningMap, timing: PlanTiming, plants: PlantBa
         The map.
     timing : PlanTiming
         Method, grid and limits.
-    plants : PlantBatch
+    robot, box : RobotParams, UncertaintyBox
         The plants whose wheel torques an optimal timing bounds.
 
     Returns
@@ -100,12 +99,7 @@ def plan_and_time(planning_map: PlanningMap, timing: PlanTiming, plants: PlantBa
         The plan (its trajectory timed), the timing's report, and the wall time [s].
     """
     t0 = time.perf_counter()
-    result = plan_path(planning_map)
-    report = TimingReport("cruise", result.trajectory.duration_s)
-    if timing.method == "optimal" and optimal_timing_applies(result.smoothed):
-        traj, report = time_path(result.smoothed.path, "optimal", limits=timing.limits,
-                                 plants=plants, grid_points=timing.grid_points)
-        result = dataclasses.replace(result, trajectory=traj)
+    result, report = plan_reference(planning_map, timing, robot, box)
     return result, report, time.perf_counter() - t0
 
 
@@ -157,7 +151,7 @@ def _save_paths(result: PlanResult, series: dict[str, np.ndarray], folder: Path)
     return out
 
 
-def _robot_and_box(ctx: StageContext) -> tuple[RobotParams, Any]:
+def _robot_and_box(ctx: StageContext) -> tuple[RobotParams, UncertaintyBox]:
     """The scenario's nominal robot and uncertainty box (the plants of the timing)."""
     raw = ctx.spec.scenario_tables(drop=("samples",))
     scenario = scenario_from_dict(raw, base_dir=ctx.spec.scenario_file.parent)
@@ -187,7 +181,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
     timing = _timing(planning_map, settings)
     robot, box = _robot_and_box(ctx)
     plants = timing_plants(robot, box, timing.nominal)
-    result, report, plan_s = plan_and_time(planning_map, timing, plants)
+    result, report, plan_s = plan_and_time(planning_map, timing, robot, box)
     data = _plan_data(result, report, plan_s)
     ctx.say(f"{data['graph_vertices']} vertices, shortest {data['shortest_length_m']:.3f} m, "
             f"smoothed {data['smoothed_length_m']:.3f} m, {timing.method} timing "
