@@ -7,7 +7,8 @@ from pathlib import Path
 import pytest
 
 from wmr_opt.errors import ConfigError
-from wmr_opt.pipeline.spec import STAGE_KEYS, load_run_spec
+from wmr_opt.pipeline.registry import REGISTRY
+from wmr_opt.pipeline.spec import load_run_spec
 from wmr_opt.report.run_layout import STAGES
 
 STUDIES = Path(__file__).resolve().parents[2] / "studies"
@@ -77,14 +78,14 @@ def test_extends_refuses_scenario_tables_and_circles(tmp_path):
 
 
 def test_every_stage_declares_help_with_its_keys():
-    for stage, keys in STAGE_KEYS.items():
-        assert stage in STAGES
-        for key, (_kind, _default, help_text) in keys.items():
-            assert help_text, (stage, key)
+    for stage in REGISTRY:
+        assert stage.name in STAGES
+        for key, (_kind, _default, help_text) in stage.keys.items():
+            assert help_text, (stage.name, key)
 
 
 def test_stage_keys_follow_the_settings_and_scenario_not_other_stages_or_comments(tmp_path):
-    from wmr_opt.pipeline.runner import stage_key
+    from wmr_opt.pipeline.runner import stage_keys
 
     text = (STUDIES / "paper.toml").read_text().replace('"maps/', f'"{STUDIES}/maps/') \
         .replace('"cameras/', f'"{STUDIES}/cameras/')
@@ -92,15 +93,16 @@ def test_stage_keys_follow_the_settings_and_scenario_not_other_stages_or_comment
         text = text.replace(f'"{study}', f'"{STUDIES}/{study}')
     path = _spec(tmp_path, text, "paper.toml")
     base = load_run_spec(path)
-    keys = {s: stage_key(base, s, {}) for s in STAGES}
+    keys = stage_keys(base)
     path.write_text(text.replace("hil_duration_s = 5.0", "hil_duration_s = 4.0  # shorter"))
     changed = load_run_spec(path)
-    after = {s: stage_key(changed, s, {}) for s in STAGES}
+    after = stage_keys(changed)
     assert [s for s in STAGES if keys[s] != after[s]] == ["deploy"]
     path.write_text(text.replace("[robot]", "# a comment\n[robot]"))
-    assert {s: stage_key(load_run_spec(path), s, {}) for s in STAGES} == keys
+    assert stage_keys(load_run_spec(path)) == keys
     path.write_text(text.replace("mass_kg = 20.6", "mass_kg = 21.0"))
-    assert all(stage_key(load_run_spec(path), s, {}) != keys[s] for s in STAGES)
+    # every stage: vision does not read the scenario, but the simulate run it reads does
+    assert all(v != keys[s] for s, v in stage_keys(load_run_spec(path)).items())
 
 
 def test_a_bad_study_override_names_the_run_table(tmp_path):

@@ -10,6 +10,7 @@ from pathlib import Path
 import click
 
 from wmr_opt.commands.common import cli_errors, writable_dir
+from wmr_opt.pipeline.registry import STAGE_NAMES
 
 
 @click.command("run")
@@ -29,8 +30,7 @@ from wmr_opt.commands.common import cli_errors, writable_dir
 @click.option("--dask-local", type=click.IntRange(min=1), default=None,
               help="Run the studies on a local Dask cluster of N workers on 127.0.0.1.")
 @click.option("--only", "only", multiple=True,
-              type=click.Choice(["plan", "simulate", "sweep", "montecarlo", "worstcase",
-                                 "camera_sweep", "tune", "vision", "deploy"]),
+              type=click.Choice(STAGE_NAMES),
               help="Compute only this stage (repeatable); the others keep what OUT holds.")
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 def run_command(spec_file: Path, out_dir: Path | None, scale: str | None, fresh: bool,

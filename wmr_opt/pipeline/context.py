@@ -1,17 +1,74 @@
-"""What a stage gets to work with: its settings, its folder and the earlier stages' data."""
+"""What a stage gets to work with: its settings, its folder and the inputs it declared.
+
+A stage reads only what its :class:`~wmr_opt.pipeline.registry.StageDef` declares (those
+inputs, and nothing else, make its cache key): ``ctx.results`` holds the data of the
+stages in its ``depends_on`` and ``ctx.spec`` (the scenario file) is there when it
+``reads_scenario``; reading anything else raises :class:`UndeclaredInputError`, so a
+stage cannot silently depend on an input whose change would not re-run it.
+"""
 
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from wmr_opt.errors import WmrOptError
+from wmr_opt.pipeline.registry import SCENARIO, stage_def
 from wmr_opt.pipeline.spec import RunSpec
 
 logger = logging.getLogger(__name__)
+
+
+class UndeclaredInputError(WmrOptError):
+    """A stage read an input its registry entry does not declare (a bug in the stage)."""
+
+
+class DeclaredResults(Mapping[str, dict[str, Any]]):
+    """The data of the earlier stages one stage declared; any other name is an error.
+
+    Parameters
+    ----------
+    stage : str
+        The reading stage.
+    declared : tuple of str
+        Its ``depends_on``.
+    results : mapping
+        Stage name -> data of the stages finished so far.
+    """
+
+    def __init__(self, stage: str, declared: tuple[str, ...],
+                 results: Mapping[str, dict[str, Any]]) -> None:
+        self._stage = stage
+        self._declared = declared
+        self._results = {k: v for k, v in results.items() if k in declared}
+
+    def _check(self, name: str) -> None:
+        if name not in self._declared:
+            raise UndeclaredInputError(
+                f"stage {self._stage!r} read the data of stage {name!r}, which it does not "
+                f"declare (depends_on = {self._declared!r} in wmr_opt.pipeline.registry); "
+                f"declare it, so that its changes re-run {self._stage!r}")
+
+    def __getitem__(self, name: str) -> dict[str, Any]:
+        self._check(name)
+        return self._results[name]
+
+    def get(self, name: str, default: Any = None) -> Any:  # noqa: D102 - Mapping.get
+        self._check(name)
+        return self._results.get(name, default)
+
+    def __contains__(self, name: object) -> bool:
+        self._check(str(name))
+        return name in self._results
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._results)
+
+    def __len__(self) -> int:
+        return len(self._results)
 
 
 class StageSkippedError(WmrOptError):
@@ -30,17 +87,19 @@ class StageContext:
     Attributes
     ----------
     spec : RunSpec
-        The resolved run spec.
+        The resolved run spec (the scenario file): only for a stage that declares
+        ``reads_scenario``, else reading it raises :class:`UndeclaredInputError`.
     stage : str
         This stage's name.
     settings : dict
-        This stage's settings (:data:`wmr_opt.pipeline.spec.STAGE_KEYS`), scale merged.
+        This stage's settings (its registry entry's ``keys``), scale merged.
     out : pathlib.Path
         The run's output folder.
     folder : pathlib.Path
         This stage's folder ``OUT/<stage>`` (created).
-    results : dict
-        Stage name -> ``data`` of every stage finished before this one.
+    results : mapping
+        Stage name -> ``data`` of the earlier stages this one declares (``depends_on``);
+        given any mapping, kept as :class:`DeclaredResults`.
     workers : int or None
         Worker processes for the study stages (None: one per core).
     scheduler : str or None
@@ -53,17 +112,37 @@ class StageContext:
         Prints one progress line for the user.
     """
 
-    spec: RunSpec
+    run_spec: RunSpec
     stage: str
     settings: dict[str, Any]
     out: Path
     folder: Path
-    results: dict[str, dict[str, Any]] = field(default_factory=dict)
+    results: Mapping[str, dict[str, Any]] = field(default_factory=dict)
     workers: int | None = None
     show_progress: bool = True
     echo: Callable[[str], None] = logger.info
     scheduler: str | None = None
     dask_local: int | None = None
+
+    def __post_init__(self) -> None:
+        self.results = DeclaredResults(self.stage, stage_def(self.stage).depends_on,
+                                       self.results)
+
+    @property
+    def spec(self) -> RunSpec:
+        """The run spec, for a stage that declares it reads the scenario.
+
+        Raises
+        ------
+        UndeclaredInputError
+            When the stage's registry entry has ``reads_scenario = False``.
+        """
+        if SCENARIO not in stage_def(self.stage).inputs:
+            raise UndeclaredInputError(
+                f"stage {self.stage!r} read the run spec and its scenario file, which it "
+                f"does not declare (reads_scenario = False in wmr_opt.pipeline.registry); "
+                f"declare it, so that scenario changes re-run {self.stage!r}")
+        return self.run_spec
 
     def rel(self, path: str | Path) -> str:
         """``path`` relative to OUT, as the report links it.

@@ -1,7 +1,9 @@
 """Run a pipeline: every stage in order, each skipped when its inputs did not change.
 
-A stage's key hashes its settings, the scenario file's content, the code version and the
-keys of the stages it reads. A stage whose ``OUT/<stage>/result.json`` holds the same key
+The stages and their order are :data:`wmr_opt.pipeline.registry.REGISTRY`. A stage's key
+hashes only what its entry declares it reads: its settings, the content of its path keys'
+files, the scenario file's tables (when it reads the scenario), the code version and the
+keys of the stages it depends on. A stage whose ``OUT/<stage>/result.json`` holds the same key
 is not run again; a study stage that was killed half-way resumes point by point from its
 store. ``OUT/run.json`` records the resolved spec, the code version, when the run started
 and how long each stage took.
@@ -18,15 +20,15 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 from wmr_opt.config import write_text_atomic
 from wmr_opt.pipeline.context import StageContext, StageSkippedError
-from wmr_opt.pipeline.spec import STUDY_STAGES, RunSpec
+from wmr_opt.pipeline.registry import REGISTRY, stage_def
+from wmr_opt.pipeline.results import StageRecord
+from wmr_opt.pipeline.spec import RunSpec
 from wmr_opt.report.run_layout import (
     RUN_FILE,
-    STAGES,
     read_json,
     read_result,
     stage_dir,
@@ -35,10 +37,6 @@ from wmr_opt.report.run_layout import (
 from wmr_opt.study.version import code_version, pipeline_version
 
 logger = logging.getLogger(__name__)
-
-#: The earlier stages whose data each stage reads (their keys are part of its key).
-DEPENDS: dict[str, tuple[str, ...]] = {"vision": ("simulate",), "deploy": ("tune",)}
-
 
 @dataclass
 class PipelineOutcome:
@@ -59,41 +57,6 @@ class PipelineOutcome:
     seconds: float = 0.0
 
 
-def stage_module(stage: str) -> ModuleType:
-    """The module whose ``run(ctx)`` computes ``stage``.
-
-    Parameters
-    ----------
-    stage : str
-        One of :data:`wmr_opt.report.run_layout.STAGES`.
-
-    Returns
-    -------
-    module
-    """
-    if stage in STUDY_STAGES:
-        from wmr_opt.pipeline.stages import studies
-
-        return studies
-    if stage == "plan":
-        from wmr_opt.pipeline.stages import plan
-
-        return plan
-    if stage == "simulate":
-        from wmr_opt.pipeline.stages import simulate
-
-        return simulate
-    if stage == "vision":
-        from wmr_opt.pipeline.stages import vision
-
-        return vision
-    if stage == "deploy":
-        from wmr_opt.pipeline.stages import deploy
-
-        return deploy
-    raise ValueError(f"unknown stage {stage!r}")
-
-
 def _file_digest(path: str | Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
@@ -105,7 +68,7 @@ def _scenario_digest(spec: RunSpec) -> str:
 
 
 def stage_key(spec: RunSpec, stage: str, upstream: dict[str, str]) -> str:
-    """The hash a finished stage is recorded under.
+    """The hash a finished stage is recorded under: of its declared inputs only.
 
     Parameters
     ----------
@@ -114,41 +77,61 @@ def stage_key(spec: RunSpec, stage: str, upstream: dict[str, str]) -> str:
     stage : str
         The stage.
     upstream : dict
-        Keys of the stages run before (those in :data:`DEPENDS` are included).
+        Keys of the stages run before (those in its ``depends_on`` are included).
 
     Returns
     -------
     str
-        Hex SHA-256 of the settings, the content of every file they name, the scenario
-        file's tables (not its ``[run]`` table, which the settings already hold), the code
-        version and the upstream keys.
+        Hex SHA-256 of the settings, the content of every file its path keys name, the
+        scenario file's tables (not its ``[run]`` table, which the settings already hold;
+        only for a stage that reads the scenario), the code version and the keys of the
+        stages it depends on.
     """
+    declared = stage_def(stage)
     settings = spec.stages[stage]
     files = {k: _file_digest(v) for k, v in settings.items()
-             if isinstance(v, str) and k in ("study", "map", "camera") and Path(v).is_file()}
+             if isinstance(v, str) and k in declared.path_keys and Path(v).is_file()}
     text = json.dumps({"stage": stage, "settings": settings, "files": files,
-                       "scenario": _scenario_digest(spec),
+                       "scenario": _scenario_digest(spec) if declared.reads_scenario else None,
                        "code": code_version(), "pipeline": pipeline_version(),
-                       "upstream": {d: upstream.get(d) for d in DEPENDS.get(stage, ())}},
+                       "upstream": {d: upstream.get(d) for d in declared.depends_on}},
                       sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _run_stage(ctx: StageContext, key: str) -> tuple[str, dict[str, Any]]:
-    """Run one stage and record it; returns (status, record)."""
+def stage_keys(spec: RunSpec) -> dict[str, str]:
+    """Every stage's key, in order (each from its dependencies' keys).
+
+    Parameters
+    ----------
+    spec : RunSpec
+        The run spec.
+
+    Returns
+    -------
+    dict
+        Stage name -> :func:`stage_key`.
+    """
+    keys: dict[str, str] = {}
+    for stage in REGISTRY:
+        keys[stage.name] = stage_key(spec, stage.name, keys)
+    return keys
+
+
+def _run_stage(ctx: StageContext, key: str) -> StageRecord:
+    """Run one stage and record it in ``OUT/<stage>/result.json``."""
     ctx.folder.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     status = "ran"
     try:
-        data = stage_module(ctx.stage).run(ctx)
+        data = stage_def(ctx.stage).run_function()(ctx)
     except StageSkippedError as why:
         status, data = "skipped", {"skipped": str(why)}
         ctx.say(f"skipped: {why}")
-    record = {"stage": ctx.stage, "key": key, "status": status,
-              "seconds": time.perf_counter() - t0,
-              "finished_utc": datetime.now(UTC).isoformat(timespec="seconds"), "data": data}
-    write_result(ctx.out, ctx.stage, record)
-    return status, record
+    record = StageRecord(ctx.stage, key, status, time.perf_counter() - t0,
+                         datetime.now(UTC).isoformat(timespec="seconds"), data)
+    write_result(ctx.out, ctx.stage, record.as_dict())
+    return record
 
 
 def run_pipeline(spec: RunSpec, out: str | Path, *, fresh: bool = False,
@@ -186,7 +169,7 @@ def run_pipeline(spec: RunSpec, out: str | Path, *, fresh: bool = False,
     t0 = time.perf_counter()
     out = Path(out)
     if fresh:
-        for stage in STAGES:
+        for stage in (s.name for s in REGISTRY):
             shutil.rmtree(stage_dir(out, stage), ignore_errors=True)
     out.mkdir(parents=True, exist_ok=True)
     previous = read_json(out / RUN_FILE) or {}
@@ -197,23 +180,24 @@ def run_pipeline(spec: RunSpec, out: str | Path, *, fresh: bool = False,
     outcome = PipelineOutcome(out)
     keys: dict[str, str] = {}
     results: dict[str, dict[str, Any]] = {}
-    for i, stage in enumerate(STAGES, 1):
+    for i, stage in enumerate((s.name for s in REGISTRY), 1):
         key = stage_key(spec, stage, keys)
         keys[stage] = key
-        done = read_result(out, stage)
-        if (done is not None and done.get("key") == key) or (only and stage not in only):
-            status = "cached" if done is not None and done.get("key") == key else "not run"
-            results[stage] = (done or {}).get("data", {})
-            seconds = (done or {}).get("seconds", 0.0)
-            echo(f"[{i}/{len(STAGES)}] {stage}: {status}")
+        found = read_result(out, stage)
+        done = StageRecord.from_dict(found) if found is not None else None
+        if (done is not None and done.key == key) or (only and stage not in only):
+            status = "cached" if done is not None and done.key == key else "not run"
+            results[stage] = done.data if done is not None else {}
+            seconds = done.seconds if done is not None else 0.0
+            echo(f"[{i}/{len(REGISTRY)}] {stage}: {status}")
         else:
-            echo(f"[{i}/{len(STAGES)}] {stage} ...")
+            echo(f"[{i}/{len(REGISTRY)}] {stage} ...")
             ctx = StageContext(spec, stage, spec.stages[stage], out, stage_dir(out, stage),
                                dict(results), workers, show_progress, echo, scheduler,
                                dask_local)
-            status, record = _run_stage(ctx, key)
-            results[stage], seconds = record["data"], record["seconds"]
-            echo(f"[{i}/{len(STAGES)}] {stage}: {status} in {seconds:.1f} s")
+            record = _run_stage(ctx, key)
+            status, results[stage], seconds = record.status, record.data, record.seconds
+            echo(f"[{i}/{len(REGISTRY)}] {stage}: {status} in {seconds:.1f} s")
         outcome.stages.append((stage, status, seconds))
         run_record["stages"][stage] = {"status": status, "seconds": seconds}
     outcome.seconds = time.perf_counter() - t0

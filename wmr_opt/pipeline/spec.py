@@ -1,7 +1,7 @@
 """The run spec: a scenario file with a ``[run]`` table (``studies/paper.toml``).
 
 The ``[run]`` table names the run and has one sub-table per stage of
-:data:`wmr_opt.report.run_layout.STAGES`; the keys each stage takes are :data:`STAGE_KEYS`.
+:data:`wmr_opt.pipeline.registry.REGISTRY`, whose entries declare the keys each takes.
 A study stage's table names a study spec file (``study = "gain_sweep.toml"``) and may
 override its keys with dotted names (``"montecarlo.samples" = 8192``). Sizes for other
 scales sit in ``[run.smoke.<stage>]`` and ``[run.full.<stage>]`` and are merged over the
@@ -22,89 +22,13 @@ from typing import Any
 
 from wmr_opt.config import Table, load_toml, merge_tables
 from wmr_opt.errors import ConfigError
-from wmr_opt.report.run_layout import STAGES
+from wmr_opt.pipeline.registry import REGISTRY, STAGE_DEFS, STAGE_NAMES
 
 logger = logging.getLogger(__name__)
 
 #: The run's scales: ``smoke`` (CI, under 2 min), ``default`` (at most 5 min on 2 cores),
 #: ``full`` (the larger sizes).
 SCALES = ("smoke", "default", "full")
-
-#: Stages that run a study spec.
-STUDY_STAGES = ("sweep", "montecarlo", "worstcase", "camera_sweep", "tune")
-
-#: Keys that are file paths, resolved against the file that writes them.
-PATH_KEYS = ("study", "map", "camera")
-
-#: The keys of each stage's table: name -> (expected type, default, help with unit).
-STAGE_KEYS: dict[str, dict[str, tuple[type | tuple[type, ...], object, str]]] = {
-    "plan": {
-        "map": (str, None, "map file for the planner (polygon obstacles, start, goal)"),
-        "timing": (str, "optimal", '"optimal" (minimum time in the limits) or "cruise"'),
-        "wheel_torque_limit_Nm": ((int, float), 20.0, "wheel-torque limit of the optimal "
-                                  "timing (over the scenario's box) and of the controller "
-                                  "in the rest-to-rest run [N m]"),
-        "boundary_layer": (list, [0.005, 0.01], "controller boundary layer Phi1 [m/s], "
-                           "Phi2 [rad/s] of the rest-to-rest run"),
-        "grid_points": (int, 0, "nodes of the optimal timing's arc-length grid; 0: the "
-                        "map's [timing] grid_points (else 500)"),
-        "settle_s": ((int, float), 3.0, "simulated time of the rest-to-rest run after the "
-                     "reference stops [s]"),
-    },
-    "simulate": {
-        "camera": (dict, {}, "scenario tables of the camera loop ([measurement], "
-                   "[estimator]), merged over the scenario's"),
-    },
-    "vision": {
-        "camera": (str, None, "camera constants file (sensor, pixel pitch, image size) of "
-                   "the camera that renders the views"),
-        "f_mm": ((int, float), 7.96, "focal length of the true camera [mm] (paper Table 1)"),
-        "kappa1_per_mm2": ((int, float), 0.003946, "radial distortion of the true camera "
-                           "[1/mm^2] (paper Table 1)"),
-        "T_mm": (list, [1.49, 2.84, 429.38], "translation (Tx, Ty, Tz) of the true camera "
-                 "[mm], camera = R floor + T (paper Table 1)"),
-        "R_deg": (list, [5.98, 8.73, -0.02], "rotation angles (Rx, Ry, Rz) of the true "
-                  "camera [deg] (paper Table 1)"),
-        "pixel_noise_px": ((int, float), 0.5, "std of the noise added to each coordinate of "
-                           "the detected corners of the calibration view [px]"),
-        "method": (str, "full", '"full" (Tsai Stage 1 linear, Stage 2 for f, Tz, kappa1, then '
-                   'maximum likelihood over R, T, f, kappa1) or "basic" (without the last '
-                   'step, as the paper)'),
-        "repeats": (int, 20, "calibrations repeated with fresh pixel noise, by both methods, "
-                    "to check the stated uncertainty (0: none)"),
-        "frames": (int, 40, "frames rendered along the nominal run to localise the robot"),
-        "marker_side_mm": ((int, float), 40.0, "side of the robot's ArUco marker [mm]"),
-        "marker_height_mm": ((int, float), 0.0, "height of the marker above the floor [mm]"),
-        "seed": (int, 1, "seed of the pixel and grey-level noise"),
-    },
-    "deploy": {
-        "hil_duration_s": ((int, float), 5.0, "length of the hardware-in-the-loop run [s]"),
-        "baud": (int, 115200, "serial rate of the emulated link [bit/s]"),
-        "hil_control_period_s": ((int, float), 0.0, "control period of the HIL run [s], "
-                                 "whole ms; 0: the tuned config's, or the shortest the link "
-                                 "carries at the baud rate when that is shorter"),
-        "slew_Nm_per_ms": ((int, float), 1.0, "torque slew limit written to wmr_gains.h "
-                           "[N m/ms]"),
-        "corrupted_frames": (int, 2, "corrupted frames sent to the board once it is "
-                             "disarmed after the run, to show they are dropped and counted"),
-        "tolerance_mm": ((int, float), 1.0, "largest HIL-vs-simulation position difference "
-                         "the check passes [mm]"),
-    },
-    **{s: {"study": (str, None, "study spec file; dotted keys override its keys")}
-       for s in STUDY_STAGES},
-}
-STAGE_KEYS["montecarlo"] = {
-    **STAGE_KEYS["montecarlo"],
-    "envelope_samples": (int, 256, "stored samples re-simulated for the error envelope over "
-                         "time"),
-}
-STAGE_KEYS["camera_sweep"] = {
-    **STAGE_KEYS["camera_sweep"],
-    "border_latency_max_s": ((int, float), 0.1, "end of the latency grid of the predicted "
-                             "stability border [s]"),
-    "border_points": (int, 21, "latencies on the grid of the predicted border"),
-}
-
 
 @dataclass(frozen=True)
 class RunSpec:
@@ -167,13 +91,13 @@ def _plain(value: Any) -> Any:
 def _resolve_paths(run: dict[str, Any], base_dir: Path) -> dict[str, Any]:
     """Make the path keys of every stage table (and of the scale tables) absolute."""
     out = copy.deepcopy(run)
-    tables = [out.get(s) for s in STAGES]
-    tables += [t.get(s) for scale in ("smoke", "full") if isinstance(t := out.get(scale), dict)
-               for s in STAGES]
-    for table in tables:
+    tables = [(s, out.get(s.name)) for s in REGISTRY]
+    tables += [(s, t.get(s.name)) for scale in ("smoke", "full")
+               if isinstance(t := out.get(scale), dict) for s in REGISTRY]
+    for stage, table in tables:
         if not isinstance(table, dict):
             continue
-        for key in PATH_KEYS:
+        for key in stage.path_keys:
             if isinstance(table.get(key), str):
                 table[key] = str((base_dir / table[key]).resolve())
     return out
@@ -207,7 +131,8 @@ def _read_run_table(path: Path, seen: tuple[Path, ...] = ()) -> tuple[dict[str, 
 def _stage_settings(stage: str, table: Table) -> dict[str, Any]:
     """One stage's settings: declared keys with their defaults, and (studies) dotted keys."""
     settings: dict[str, Any] = {}
-    for key, (kind, default, help_text) in STAGE_KEYS[stage].items():
+    declared = STAGE_DEFS[stage]
+    for key, (kind, default, help_text) in declared.keys.items():
         value = table.raw(key, default)
         if value is None:
             raise ConfigError(f"run.{stage}.{key}: required ({help_text})")
@@ -218,7 +143,7 @@ def _stage_settings(stage: str, table: Table) -> dict[str, Any]:
             raise ConfigError(f"run.{stage}.{key}: expected {names} ({help_text}), got "
                               f"{value!r}")
         settings[key] = value
-    if stage in STUDY_STAGES:
+    if declared.study:
         for key in [k for k in table.data if "." in k]:
             settings[key] = table.raw(key)
     table.finish()
@@ -256,14 +181,14 @@ def load_run_spec(path: str | Path, scale: str | None = None) -> RunSpec:
     overrides: dict[str, Any] = {}
     for other in ("smoke", "full"):
         table = root.raw(other, {})
-        if not isinstance(table, dict) or any(k not in STAGES for k in table):
-            bad = [k for k in (table if isinstance(table, dict) else {}) if k not in STAGES]
+        if not isinstance(table, dict) or any(k not in STAGE_NAMES for k in table):
+            bad = [k for k in (table if isinstance(table, dict) else {}) if k not in STAGE_NAMES]
             raise ConfigError(f"run.{other}: expected tables named after stages "
-                              f"({', '.join(STAGES)}), got {bad or table!r}")
+                              f"({', '.join(STAGE_NAMES)}), got {bad or table!r}")
         if other == chosen:
             overrides = table
     stages = {}
-    for stage in STAGES:
+    for stage in STAGE_NAMES:
         merged = merge_tables(root.raw(stage, {}), overrides.get(stage, {}), dotted_leaves=True)
         stages[stage] = _stage_settings(stage, Table(merged, f"run.{stage}"))
     root.finish()
@@ -272,7 +197,7 @@ def load_run_spec(path: str | Path, scale: str | None = None) -> RunSpec:
 
 
 def stage_key_table_markdown() -> str:
-    """The table of every stage's keys (docs/pipeline.md), generated from :data:`STAGE_KEYS`.
+    """The table of every stage's keys (docs/pipeline.md), generated from the registry.
 
     Returns
     -------
@@ -280,8 +205,8 @@ def stage_key_table_markdown() -> str:
         Markdown table rows, one per key.
     """
     lines = ["| key | type | default | meaning |", "| --- | --- | --- | --- |"]
-    for stage in STAGES:
-        for key, (kind, default, help_text) in STAGE_KEYS[stage].items():
+    for stage in STAGE_NAMES:
+        for key, (kind, default, help_text) in STAGE_DEFS[stage].keys.items():
             kinds = kind if isinstance(kind, tuple) else (kind,)
             names = {"int": "integer", "float": "number", "str": "string", "dict": "table"}
             type_text = "number" if set(kinds) == {int, float} else " or ".join(

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import logging
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -17,9 +18,55 @@ from wmr_opt.config import json_ready, write_text_atomic
 
 logger = logging.getLogger(__name__)
 
-#: The stages in the order they run and appear in the report.
-STAGES: tuple[str, ...] = ("plan", "simulate", "sweep", "montecarlo", "worstcase",
-                           "camera_sweep", "tune", "vision", "deploy")
+
+@dataclass(frozen=True)
+class StageLayout:
+    """What the report knows of one pipeline stage (the pipeline's registry extends it).
+
+    Attributes
+    ----------
+    name : str
+        The stage's name: its folder ``OUT/<name>``, its ``[run.<name>]`` table and its
+        ``--only`` choice.
+    title : str
+        One line saying what the stage computes (``--only`` help, docs).
+    section : str
+        Anchor of the report section that shows the stage's data (a section of
+        :data:`wmr_opt.report.run_report.SECTIONS`).
+    template : str
+        The section's template under ``templates/`` when the stage's data are there.
+    """
+
+    name: str
+    title: str
+    section: str
+    template: str
+
+
+#: The stages in the order they run: the one table of their names, titles and sections.
+STAGE_LAYOUTS: tuple[StageLayout, ...] = (
+    StageLayout("plan", "shortest path, smoothed, timed and tracked from rest to rest",
+                "plan", "run/plan.html"),
+    StageLayout("simulate", "the nominal run in the ideal and the camera loop", "simulate",
+                "run/simulate.html"),
+    StageLayout("sweep", "the gain sweep over the uncertainty box", "sweep",
+                "run/study_group.html"),
+    StageLayout("montecarlo", "Monte Carlo over the box and its error envelope",
+                "montecarlo", "run/study_group.html"),
+    StageLayout("worstcase", "the worst-case search inside the box", "montecarlo",
+                "run/study_group.html"),
+    StageLayout("camera_sweep", "the camera-loop sweep and its predicted stability border",
+                "camera_sweep", "run/study_group.html"),
+    StageLayout("tune", "gains tuned in the camera loop, then verified", "tune",
+                "run/study_group.html"),
+    StageLayout("vision", "camera calibration and localisation along the nominal run",
+                "vision", "run/vision.html"),
+    StageLayout("deploy", "firmware header, hardware-in-the-loop run and link check",
+                "deploy", "run/deploy.html"),
+)
+
+#: The stages' names in the order they run (:data:`STAGE_LAYOUTS`).
+STAGES: tuple[str, ...] = tuple(s.name for s in STAGE_LAYOUTS)
 
 #: File names in OUT.
 RUN_FILE = "run.json"

@@ -26,11 +26,14 @@ from wmr_opt.report.run_verdict import RunVerdict, run_verdict
 
 logger = logging.getLogger(__name__)
 
-#: The page's sections in order: builders taking the run's view.
-SECTIONS: tuple[Callable[[RunView], dict[str, Any]], ...] = (
-    plan.section, simulate.section, claims.section, studies.sweep_section,
-    studies.montecarlo_section, studies.camera_section, vision.section,
-    studies.tune_section, deploy.section)
+#: The page's sections in order: (anchor, builder taking the run's view). Every stage of
+#: :data:`~wmr_opt.report.run_layout.STAGE_LAYOUTS` names the anchor of the section that
+#: shows it (a test checks both ways); ``claims`` reads the simulate and vision stages.
+SECTIONS: tuple[tuple[str, Callable[[RunView], dict[str, Any]]], ...] = (
+    ("plan", plan.section), ("simulate", simulate.section), ("claims", claims.section),
+    ("sweep", studies.sweep_section), ("montecarlo", studies.montecarlo_section),
+    ("camera_sweep", studies.camera_section), ("vision", vision.section),
+    ("tune", studies.tune_section), ("deploy", deploy.section))
 
 
 def _spec_text(run: dict[str, Any]) -> str:
@@ -112,7 +115,7 @@ def write_run_report(out: str | Path) -> Path:
     if run is None:
         raise StudyError(f"{out}: no {RUN_FILE}; expected the folder of 'wmr-opt run'")
     view = RunView(out, run)
-    sections = [build(view) for build in SECTIONS]
+    sections = [build(view) for _anchor, build in SECTIONS]
     stages = [{"stage": k, **v} for k, v in run.get("stages", {}).items()]
     verdict = run_verdict(out)
     page = render("run/page.html", run=run, sections=sections, stages=stages,

@@ -36,6 +36,7 @@ from wmr_opt.deploy.hil_check import HilCheck, lockstep_check
 from wmr_opt.deploy.plant import ENCODER_COUNTS_PER_REV
 from wmr_opt.errors import ConfigError
 from wmr_opt.pipeline.context import StageContext, StageSkippedError
+from wmr_opt.pipeline.results import TuneOutput
 from wmr_opt.pipeline.stages.deploy_export import export_header, header_gain_hash
 from wmr_opt.report.deploy_figures import plot_hil_vs_sim
 from wmr_opt.sim.scenario import Scenario, load_scenario
@@ -66,16 +67,16 @@ def tuned_config(ctx: StageContext) -> tuple[TunedConfig, str]:
     StageSkippedError
         When the tune stage did not run, was skipped, or found no verified config.
     """
-    tune = ctx.results.get("tune") or {}
-    if "skipped" in tune:
-        raise StageSkippedError(f"the tune stage was skipped ({tune['skipped']}), so there "
+    tune = TuneOutput.of(ctx.results.get("tune"))
+    if tune.skipped is not None:
+        raise StageSkippedError(f"the tune stage was skipped ({tune.skipped}), so there "
                                 f"is no tuned config to deploy")
-    if "tuned" not in tune:
+    if not tune.ran:
         raise StageSkippedError("the tune stage has not run, so there is no tuned config "
                                 "to deploy")
-    rel = tune["tuned"]
+    rel = tune.tuned
     if rel is None:
-        candidate = tune.get("candidate")
+        candidate = tune.candidate
         raise StageSkippedError("tuning found no verified config (tuned = None"
                                 + (f"; its unverified candidate is {candidate}" if candidate
                                    else "") + "); only a verified config is deployed")
