@@ -157,7 +157,7 @@ def test_bad_settings_name_their_key(tmp_path, key, value):
 def test_a_spec_with_a_bad_timing_type_names_the_key(tmp_path):
     spec = tmp_path / "bad.toml"
     spec.write_text(f'[run]\nextends = "{SMOKE.as_posix()}"\n\n[run.plan]\ntiming = 3\n')
-    with pytest.raises(ConfigError, match=r"run\.plan\.timing: expected str"):
+    with pytest.raises(ConfigError, match=r"run\.plan\.timing: expected a string"):
         load_run_spec(spec)
 
 

@@ -8,7 +8,13 @@ import pytest
 
 from wmr_opt.commands.run import run_command
 from wmr_opt.pipeline.context import StageContext, UndeclaredInputError
-from wmr_opt.pipeline.registry import REGISTRY, STAGE_NAMES, StageDef, check_registry
+from wmr_opt.pipeline.registry import (
+    REGISTRY,
+    STAGE_NAMES,
+    StageDef,
+    StudySettings,
+    check_registry,
+)
 from wmr_opt.pipeline.runner import stage_key, stage_keys
 from wmr_opt.pipeline.spec import load_run_spec
 from wmr_opt.report.run_layout import STAGE_LAYOUTS, STAGES, StageLayout
@@ -37,13 +43,18 @@ def test_every_stage_has_a_report_section_and_template_and_vice_versa():
 
 
 def test_the_registry_refuses_a_dependency_on_a_later_stage():
-    early = StageDef(StageLayout("a", "a", "a", "run/plan.html"), "x:run", depends_on=("b",))
-    late = StageDef(StageLayout("b", "b", "b", "run/plan.html"), "x:run")
+    early = StageDef(StageLayout("a", "a", "a", "run/plan.html"), "x:run", StudySettings,
+                     depends_on=("b",))
+    late = StageDef(StageLayout("b", "b", "b", "run/plan.html"), "x:run", StudySettings)
     with pytest.raises(ValueError, match="'a' depends on b, which do not run before it"):
         check_registry((early, late))
     check_registry((late, early))
     with pytest.raises(ValueError, match="declared twice"):
         check_registry((late, late))
+    unknown_path = StageDef(StageLayout("c", "c", "c", "run/plan.html"), "x:run",
+                            StudySettings, path_keys=("map",))
+    with pytest.raises(ValueError, match=r"path keys \['map'\] are not its keys"):
+        check_registry((unknown_path,))
 
 
 def _ctx(stage: str, tmp_path: Path, results: dict) -> StageContext:

@@ -79,6 +79,19 @@ def test_the_page_has_every_section_and_none_is_missing(run_out):
     assert "<style>" in page and "<link" not in page  # inline CSS
 
 
+def test_every_stage_is_shown_by_the_section_and_template_its_layout_names(run_out):
+    from wmr_opt.report.run_layout import RUN_FILE, STAGE_LAYOUTS, read_json
+    from wmr_opt.report.run_report import SECTIONS
+    from wmr_opt.report.run_sections.common import RunView
+
+    out, _ = run_out
+    view = RunView(out, read_json(out / RUN_FILE))
+    built = {anchor: build(view) for anchor, build in SECTIONS}
+    assert all(section["anchor"] == anchor for anchor, section in built.items())
+    for layout in STAGE_LAYOUTS:
+        assert built[layout.section]["template"] == layout.template, layout.name
+
+
 def _analysis(out: Path, stage: str) -> dict:
     with require_store(out / stage / "study") as store:
         return study_analysis.analyse(store.spec(), store)

@@ -54,10 +54,11 @@ def test_the_smoke_spec_extends_the_paper_spec_at_the_smoke_scale():
     ("[robot]\nmass_kg = 20.0\n", "expected a [run] table"),
     ('[run]\nscale = "huge"\n', "run.scale"),
     (BASE.replace('map = "m.toml"', 'map = "m.toml"\ntiming = 3'),
-     "run.plan.timing: expected str"),
+     "run.plan.timing: expected a string, got 3"),
     (BASE.replace('camera = "c.toml"', 'camera = "c.toml"\nframes = "many"'),
-     "run.vision.frames: expected int"),
+     "run.vision.frames: expected an integer, got 'many'"),
     (BASE + '[run.deploy]\nbogus = 1\n', "run.deploy.bogus: unknown key"),
+    (BASE + '[run.simulate]\ncamera = 3\n', "run.simulate.camera: expected a table"),
     (BASE + '[run.smoke.nowhere]\nx = 1\n', "run.smoke: expected tables named after stages"),
     ('[run.plan]\ntiming = "optimal"\n', "run.plan.map: required"),
 ])
@@ -78,10 +79,13 @@ def test_extends_refuses_scenario_tables_and_circles(tmp_path):
 
 
 def test_every_stage_declares_help_with_its_keys():
+    from wmr_opt.config import key_fields
+
     for stage in REGISTRY:
         assert stage.name in STAGES
-        for key, (_kind, _default, help_text) in stage.keys.items():
-            assert help_text, (stage.name, key)
+        for key, spec, _default, _required in key_fields(stage.keys):
+            assert spec.help, (stage.name, key)
+        assert all(stage.tables.values()), stage.name
 
 
 def test_stage_keys_follow_the_settings_and_scenario_not_other_stages_or_comments(tmp_path):

@@ -21,15 +21,13 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from wmr_opt.config import REQUIRED, key, key_fields
 from wmr_opt.report.run_layout import STAGE_LAYOUTS, StageLayout
 
 if TYPE_CHECKING:
     from wmr_opt.pipeline.context import StageContext
 
 logger = logging.getLogger(__name__)
-
-#: One stage key: (expected type, default - None for required -, help with unit).
-KeyDecl = tuple[type | tuple[type, ...], object, str]
 
 #: The input name a stage declares to read the run's scenario file.
 SCENARIO = "scenario"
@@ -46,8 +44,12 @@ class StageDef:
     run : str
         ``"module:function"`` of the function computing the stage from a
         :class:`~wmr_opt.pipeline.context.StageContext` (imported when the stage runs).
-    keys : dict
-        The ``[run.<stage>]`` keys: name -> (type, default or None if required, help).
+    keys : type
+        The dataclass whose fields (:func:`wmr_opt.config.key`) are the ``[run.<stage>]``
+        keys: type, unit, default and help, read by :func:`~wmr_opt.config.read_table`
+        and documented by :func:`~wmr_opt.config.key_rows`.
+    tables : dict
+        Keys that are whole sub-tables, passed on as read (name -> help).
     path_keys : tuple of str
         Keys that are file paths (resolved against the spec file; their content is part
         of the stage's cache key).
@@ -62,7 +64,8 @@ class StageDef:
 
     layout: StageLayout
     run: str
-    keys: dict[str, KeyDecl] = field(default_factory=dict)
+    keys: type
+    tables: dict[str, str] = field(default_factory=dict)
     path_keys: tuple[str, ...] = ()
     depends_on: tuple[str, ...] = ()
     reads_scenario: bool = True
@@ -84,89 +87,147 @@ class StageDef:
         return getattr(importlib.import_module(module), name)
 
 
-_STUDY_KEY: dict[str, KeyDecl] = {
-    "study": (str, None, "study spec file; dotted keys override its keys")}
+@dataclass(frozen=True)
+class StudySettings:
+    """``[run.<study stage>]``: the study spec (dotted keys override its keys)."""
 
-_PLAN_KEYS: dict[str, KeyDecl] = {
-    "map": (str, None, "map file for the planner (polygon obstacles, start, goal)"),
-    "timing": (str, "optimal", '"optimal" (minimum time in the limits) or "cruise"'),
-    "wheel_torque_limit_Nm": ((int, float), 20.0, "wheel-torque limit of the optimal "
-                              "timing (over the scenario's box) and of the controller "
-                              "in the rest-to-rest run [N m]"),
-    "boundary_layer": (list, [0.005, 0.01], "controller boundary layer Phi1 [m/s], "
-                       "Phi2 [rad/s] of the rest-to-rest run"),
-    "grid_points": (int, 0, "nodes of the optimal timing's arc-length grid; 0: the "
-                    "map's [timing] grid_points (else 500)"),
-    "settle_s": ((int, float), 3.0, "simulated time of the rest-to-rest run after the "
-                 "reference stops [s]"),
-}
+    study: str = key(REQUIRED, "string", help="study spec file; dotted keys override its keys")
 
-_SIMULATE_KEYS: dict[str, KeyDecl] = {
-    "camera": (dict, {}, "scenario tables of the camera loop ([measurement], "
-               "[estimator]), merged over the scenario's"),
-}
 
-_VISION_KEYS: dict[str, KeyDecl] = {
-    "camera": (str, None, "camera constants file (sensor, pixel pitch, image size) of "
-               "the camera that renders the views"),
-    "f_mm": ((int, float), 7.96, "focal length of the true camera [mm] (paper Table 1)"),
-    "kappa1_per_mm2": ((int, float), 0.003946, "radial distortion of the true camera "
-                       "[1/mm^2] (paper Table 1)"),
-    "T_mm": (list, [1.49, 2.84, 429.38], "translation (Tx, Ty, Tz) of the true camera "
-             "[mm], camera = R floor + T (paper Table 1)"),
-    "R_deg": (list, [5.98, 8.73, -0.02], "rotation angles (Rx, Ry, Rz) of the true "
-              "camera [deg] (paper Table 1)"),
-    "pixel_noise_px": ((int, float), 0.5, "std of the noise added to each coordinate of "
-                       "the detected corners of the calibration view [px]"),
-    "method": (str, "full", '"full" (Tsai Stage 1 linear, Stage 2 for f, Tz, kappa1, then '
-               'maximum likelihood over R, T, f, kappa1) or "basic" (without the last '
-               'step, as the paper)'),
-    "repeats": (int, 20, "calibrations repeated with fresh pixel noise, by both methods, "
-                "to check the stated uncertainty (0: none)"),
-    "frames": (int, 40, "frames rendered along the nominal run to localise the robot"),
-    "marker_side_mm": ((int, float), 40.0, "side of the robot's ArUco marker [mm]"),
-    "marker_height_mm": ((int, float), 0.0, "height of the marker above the floor [mm]"),
-    "seed": (int, 1, "seed of the pixel and grey-level noise"),
-}
+@dataclass(frozen=True)
+class MonteCarloSettings(StudySettings):
+    """``[run.montecarlo]``."""
 
-_DEPLOY_KEYS: dict[str, KeyDecl] = {
-    "hil_duration_s": ((int, float), 5.0, "length of the hardware-in-the-loop run [s]"),
-    "baud": (int, 115200, "serial rate of the emulated link [bit/s]"),
-    "hil_control_period_s": ((int, float), 0.0, "control period of the HIL run [s], "
-                             "whole ms; 0: the tuned config's, or the shortest the link "
-                             "carries at the baud rate when that is shorter"),
-    "slew_Nm_per_ms": ((int, float), 1.0, "torque slew limit written to wmr_gains.h "
-                       "[N m/ms]"),
-    "corrupted_frames": (int, 2, "corrupted frames sent to the board once it is "
-                         "disarmed after the run, to show they are dropped and counted"),
-    "tolerance_mm": ((int, float), 1.0, "largest HIL-vs-simulation position difference "
-                     "the check passes [mm]"),
-}
+    envelope_samples: int = key(256, "integer",
+                                help="stored samples re-simulated for the error envelope "
+                                     "over time")
+
+
+@dataclass(frozen=True)
+class CameraSweepSettings(StudySettings):
+    """``[run.camera_sweep]``."""
+
+    border_latency_max_s: float = key(0.1, "number", unit="s",
+                                      help="end of the latency grid of the predicted "
+                                           "stability border")
+    border_points: int = key(21, "integer",
+                             help="latencies on the grid of the predicted border")
+
+
+@dataclass(frozen=True)
+class PlanSettings:
+    """``[run.plan]``."""
+
+    map: str = key(REQUIRED, "string",
+                   help="map file for the planner (polygon obstacles, start, goal)")
+    timing: str = key("optimal", "string",
+                      help='"optimal" (minimum time in the limits) or "cruise"')
+    wheel_torque_limit_Nm: float = key(20.0, "number", unit="N m",
+                                       help="wheel-torque limit of the optimal timing (over "
+                                            "the scenario's box) and of the controller in "
+                                            "the rest-to-rest run")
+    boundary_layer: tuple[float, float] = key((0.005, 0.01), "vector", length=2,
+                                              unit="m/s, rad/s",
+                                              help="controller boundary layer Phi1, Phi2 of "
+                                                   "the rest-to-rest run")
+    grid_points: int = key(0, "integer",
+                           help="nodes of the optimal timing's arc-length grid; 0: the "
+                                "map's [timing] grid_points (else 500)")
+    settle_s: float = key(3.0, "number", unit="s",
+                          help="simulated time of the rest-to-rest run after the reference "
+                               "stops")
+
+
+@dataclass(frozen=True)
+class SimulateSettings:
+    """``[run.simulate]``: its only key is the ``camera`` table (:attr:`StageDef.tables`)."""
+
+
+@dataclass(frozen=True)
+class VisionSettings:
+    """``[run.vision]`` (ranges checked by the vision stage)."""
+
+    camera: str = key(REQUIRED, "string",
+                      help="camera constants file (sensor, pixel pitch, image size) of the "
+                           "camera that renders the views")
+    f_mm: float = key(7.96, "number", unit="mm",
+                      help="focal length of the true camera (paper Table 1)")
+    kappa1_per_mm2: float = key(0.003946, "number", unit="1/mm^2",
+                                help="radial distortion of the true camera (paper Table 1)")
+    T_mm: tuple[float, float, float] = key((1.49, 2.84, 429.38), "vector", length=3,
+                                           unit="mm",
+                                           help="translation (Tx, Ty, Tz) of the true "
+                                                "camera, camera = R floor + T (paper "
+                                                "Table 1)")
+    R_deg: tuple[float, float, float] = key((5.98, 8.73, -0.02), "vector", length=3,
+                                            unit="deg",
+                                            help="rotation angles (Rx, Ry, Rz) of the true "
+                                                 "camera (paper Table 1)")
+    pixel_noise_px: float = key(0.5, "number", unit="px",
+                                help="std of the noise added to each coordinate of the "
+                                     "detected corners of the calibration view")
+    method: str = key("full", "string",
+                      help='"full" (Tsai Stage 1 linear, Stage 2 for f, Tz, kappa1, then '
+                           'maximum likelihood over R, T, f, kappa1) or "basic" (without the '
+                           'last step, as the paper)')
+    repeats: int = key(20, "integer",
+                       help="calibrations repeated with fresh pixel noise, by both methods, "
+                            "to check the stated uncertainty (0: none)")
+    frames: int = key(40, "integer",
+                      help="frames rendered along the nominal run to localise the robot")
+    marker_side_mm: float = key(40.0, "number", unit="mm",
+                                help="side of the robot's ArUco marker")
+    marker_height_mm: float = key(0.0, "number", unit="mm",
+                                  help="height of the marker above the floor")
+    seed: int = key(1, "integer", help="seed of the pixel and grey-level noise")
+
+
+@dataclass(frozen=True)
+class DeploySettings:
+    """``[run.deploy]`` (ranges checked by the deploy stage)."""
+
+    hil_duration_s: float = key(5.0, "number", unit="s",
+                                help="length of the hardware-in-the-loop run")
+    baud: int = key(115200, "integer", unit="bit/s", help="serial rate of the emulated link")
+    hil_control_period_s: float = key(0.0, "number", unit="s",
+                                      help="control period of the HIL run, whole ms; 0: the "
+                                           "tuned config's, or the shortest the link carries "
+                                           "at the baud rate when that is shorter")
+    slew_Nm_per_ms: float = key(1.0, "number", unit="N m/ms",
+                                help="torque slew limit written to wmr_gains.h")
+    corrupted_frames: int = key(2, "integer",
+                                help="corrupted frames sent to the board once it is disarmed "
+                                     "after the run, to show they are dropped and counted")
+    tolerance_mm: float = key(1.0, "number", unit="mm",
+                              help="largest HIL-vs-simulation position difference the check "
+                                   "passes")
+
+
+#: Sub-tables a stage takes whole (checked by the stage): name -> help.
+_SIMULATE_TABLES = {"camera": "scenario tables of the camera loop ([measurement], "
+                              "[estimator]), merged over the scenario's"}
 
 _STUDIES = "wmr_opt.pipeline.stages.studies:run"
 
 #: What each stage declares, by name (the layout comes from STAGE_LAYOUTS).
 _DECLARED: dict[str, dict[str, Any]] = {
-    "plan": {"run": "wmr_opt.pipeline.stages.plan:run", "keys": _PLAN_KEYS,
+    "plan": {"run": "wmr_opt.pipeline.stages.plan:run", "keys": PlanSettings,
              "path_keys": ("map",)},
-    "simulate": {"run": "wmr_opt.pipeline.stages.simulate:run", "keys": _SIMULATE_KEYS},
-    "sweep": {"run": _STUDIES, "keys": _STUDY_KEY, "path_keys": ("study",), "study": True},
-    "montecarlo": {"run": _STUDIES, "path_keys": ("study",), "study": True, "keys": {
-        **_STUDY_KEY,
-        "envelope_samples": (int, 256, "stored samples re-simulated for the error envelope "
-                             "over time")}},
-    "worstcase": {"run": _STUDIES, "keys": _STUDY_KEY, "path_keys": ("study",),
+    "simulate": {"run": "wmr_opt.pipeline.stages.simulate:run", "keys": SimulateSettings,
+                 "tables": _SIMULATE_TABLES},
+    "sweep": {"run": _STUDIES, "keys": StudySettings, "path_keys": ("study",),
+              "study": True},
+    "montecarlo": {"run": _STUDIES, "keys": MonteCarloSettings, "path_keys": ("study",),
+                   "study": True},
+    "worstcase": {"run": _STUDIES, "keys": StudySettings, "path_keys": ("study",),
                   "study": True},
-    "camera_sweep": {"run": _STUDIES, "path_keys": ("study",), "study": True, "keys": {
-        **_STUDY_KEY,
-        "border_latency_max_s": ((int, float), 0.1, "end of the latency grid of the "
-                                 "predicted stability border [s]"),
-        "border_points": (int, 21, "latencies on the grid of the predicted border")}},
-    "tune": {"run": _STUDIES, "keys": _STUDY_KEY, "path_keys": ("study",), "study": True},
-    "vision": {"run": "wmr_opt.pipeline.stages.vision:run", "keys": _VISION_KEYS,
+    "camera_sweep": {"run": _STUDIES, "keys": CameraSweepSettings, "path_keys": ("study",),
+                     "study": True},
+    "tune": {"run": _STUDIES, "keys": StudySettings, "path_keys": ("study",), "study": True},
+    "vision": {"run": "wmr_opt.pipeline.stages.vision:run", "keys": VisionSettings,
                "path_keys": ("camera",), "depends_on": ("simulate",),
                "reads_scenario": False},
-    "deploy": {"run": "wmr_opt.pipeline.stages.deploy:run", "keys": _DEPLOY_KEYS,
+    "deploy": {"run": "wmr_opt.pipeline.stages.deploy:run", "keys": DeploySettings,
                "depends_on": ("tune",)},
 }
 
@@ -187,7 +248,8 @@ def check_registry(stages: tuple[StageDef, ...]) -> None:
         if later:
             raise ValueError(f"stage {stage.name!r} depends on {', '.join(later)}, which "
                              f"do not run before it")
-        missing = [k for k in stage.path_keys if k not in stage.keys]
+        names = {name for name, _spec, _default, _req in key_fields(stage.keys)}
+        missing = [k for k in stage.path_keys if k not in names]
         if missing:
             raise ValueError(f"stage {stage.name!r}: path keys {missing} are not its keys")
         seen.add(stage.name)

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from wmr_opt.config import Table, load_toml, merge_tables
+from wmr_opt.config import Table, key_rows, load_toml, merge_tables, read_table, table_values
 from wmr_opt.errors import ConfigError
 from wmr_opt.pipeline.registry import REGISTRY, STAGE_DEFS, STAGE_NAMES
 
@@ -129,25 +129,25 @@ def _read_run_table(path: Path, seen: tuple[Path, ...] = ()) -> tuple[dict[str, 
 
 
 def _stage_settings(stage: str, table: Table) -> dict[str, Any]:
-    """One stage's settings: declared keys with their defaults, and (studies) dotted keys."""
-    settings: dict[str, Any] = {}
+    """One stage's settings as plain values.
+
+    Its declared keys with their defaults (:func:`~wmr_opt.config.read_table`, which
+    names the key of any error and refuses unknown keys), its whole sub-tables and (study
+    stages) the dotted keys that override its study spec.
+    """
     declared = STAGE_DEFS[stage]
-    for key, (kind, default, help_text) in declared.keys.items():
-        value = table.raw(key, default)
-        if value is None:
-            raise ConfigError(f"run.{stage}.{key}: required ({help_text})")
-        ok = isinstance(value, kind) and not (isinstance(value, bool) and kind is not bool)
-        if not ok:
-            names = " or ".join(k.__name__ for k in (kind if isinstance(kind, tuple)
-                                                     else (kind,)))
-            raise ConfigError(f"run.{stage}.{key}: expected {names} ({help_text}), got "
+    settings: dict[str, Any] = {}
+    for name, help_text in declared.tables.items():
+        value = table.raw(name, {})
+        if not isinstance(value, dict):
+            raise ConfigError(f"run.{stage}.{name}: expected a table ({help_text}), got "
                               f"{value!r}")
-        settings[key] = value
+        settings[name] = value
     if declared.study:
-        for key in [k for k in table.data if "." in k]:
-            settings[key] = table.raw(key)
-    table.finish()
-    return settings
+        for name in [k for k in table.data if "." in k]:
+            settings[name] = table.raw(name)
+    values = table_values(read_table(declared.keys, table))
+    return {**values, **settings}
 
 
 def load_run_spec(path: str | Path, scale: str | None = None) -> RunSpec:
@@ -204,16 +204,13 @@ def stage_key_table_markdown() -> str:
     str
         Markdown table rows, one per key.
     """
-    lines = ["| key | type | default | meaning |", "| --- | --- | --- | --- |"]
-    for stage in STAGE_NAMES:
-        for key, (kind, default, help_text) in STAGE_DEFS[stage].keys.items():
-            kinds = kind if isinstance(kind, tuple) else (kind,)
-            names = {"int": "integer", "float": "number", "str": "string", "dict": "table"}
-            type_text = "number" if set(kinds) == {int, float} else " or ".join(
-                names.get(k.__name__, k.__name__) for k in kinds)
-            shown = "required" if default is None else f"`{default!r}`".replace("'", '"')
-            lines.append(f"| `run.{stage}.{key}` | {type_text} | {shown} | "
+    lines = ["| key | default | unit | meaning |", "| --- | --- | --- | --- |"]
+    for stage in REGISTRY:
+        for name, default, unit, help_text in key_rows(stage.keys, f"run.{stage.name}"):
+            lines.append(f"| `{name}` | {default} | {unit} | "
                          f"{help_text.replace('|', chr(92) + '|')} |")
-    lines.append('| `run.<study stage>."table.key"` | any | | a key of the stage\'s study '
+        for name, help_text in stage.tables.items():
+            lines.append(f"| `run.{stage.name}.{name}` | table | | {help_text} |")
+    lines.append('| `run.<study stage>."table.key"` | | | a key of the stage\'s study '
                  "spec, overridden (`\"scenario.table.key\"` for its scenario tables) |")
     return "\n".join(lines) + "\n"
