@@ -147,3 +147,38 @@ kind = "line"
     doc = json.loads(res.output)
     # 0.18 N m usable binds; 0.27 N m bound only at the curvature steps the G2 repairs removed
     assert doc["timing"]["binding"]["wheel_torque"], "0.18 N m usable should bind"
+
+
+TIGHT = """bounds = [0.0, 0.0, 2.5, 3.0]
+start = [0.3, 1.6]
+goal = [2.2, 0.3]
+robot_radius_m = 0.0
+clearance_m = 0.0
+obstacles = [[[0.5, 0.0], [1.0, 0.0], [1.0, 1.0], [0.5, 1.0]],
+             [[1.05, 0.8], [1.55, 0.8], [1.55, 3.0], [1.05, 3.0]]]
+"""
+
+
+def test_cli_and_pipeline_give_the_same_reference_where_optimal_does_not_apply(tmp_path):
+    """A plan with stops under --timing optimal: cruise timing, reported as such, in both."""
+    import dataclasses
+
+    from wmr_opt.model.params import RobotParams, UncertaintyBox
+    from wmr_opt.pipeline.stages.plan import plan_and_time
+    from wmr_opt.planning.geometry import load_map
+    from wmr_opt.planning.timing import PlanTiming, sample_trajectory
+
+    path = write(tmp_path, TIGHT)
+    res = CliRunner().invoke(cli, ["plan", path, "--json", "--timing", "optimal",
+                                   "--sample-period-s", "0.2"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.output)
+    assert doc["smoothing"] == "stops" and doc["stops"]
+    assert doc["timing"]["method"] == "cruise"  # what was applied, not what was asked
+    timing = dataclasses.replace(PlanTiming(), method="optimal")
+    result, report, _s = plan_and_time(load_map(path), timing, RobotParams(),
+                                       UncertaintyBox())
+    assert report.method == "cruise"
+    assert doc["duration_s"] == result.trajectory.duration_s
+    samples = sample_trajectory(result.trajectory, 0.2)
+    assert doc["samples"]["x_m"] == samples["x_m"] and doc["samples"]["t_s"] == samples["t_s"]

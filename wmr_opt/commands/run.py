@@ -11,13 +11,14 @@ import click
 
 from wmr_opt.commands.common import cli_errors, writable_dir
 from wmr_opt.pipeline.registry import STAGE_NAMES
+from wmr_opt.pipeline.spec import SCALES
 
 
 @click.command("run")
 @click.argument("spec_file", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
               default=None, help="Output folder (default: reports/<run name>).")
-@click.option("--scale", type=click.Choice(["smoke", "default", "full"]), default=None,
+@click.option("--scale", type=click.Choice(SCALES), default=None,
               help="Sizes of the studies: smoke (CI: about 1 min), default (at most 5 min "
                    "on 2 cores; about 1.5), full (larger: the spec's [run.full.*] tables). "
                    "Default: the spec's [run] scale.")
