@@ -161,8 +161,9 @@ def test_no_tuned_config_is_skipped_with_its_reason(tmp_path, tune, why):
 
 @pytest.mark.parametrize(("line", "key"), [
     ("hil_seconds = 1.0", "run.deploy.hil_seconds: unknown key"),
-    ('tolerance_mm = "1 mm"', "run.deploy.tolerance_mm: expected int or float"),
-    ("baud = true", "run.deploy.baud: expected int"),
+    ('tolerance_mm = "1 mm"',
+     "run.deploy.tolerance_mm: expected a finite number [mm], got '1 mm'"),
+    ("baud = true", "run.deploy.baud: expected an integer, got True"),
 ])
 def test_bad_deploy_key_names_it(tmp_path, line, key):
     path = tmp_path / "bad.toml"

@@ -115,3 +115,12 @@ def _with_mass(tmp_path: Path, mass: float) -> Path:
     smoke.write_text(SMOKE.read_text().replace('extends = "paper.toml"',
                                                f'extends = "{path}"'))
     return smoke
+
+
+def test_the_docs_stage_table_lists_the_registry_stages_in_order():
+    import re
+
+    text = (STUDIES.parent / "docs" / "pipeline.md").read_text()
+    rows = re.findall(r"^\| (\w+) \| `\[run\.(\w+)", text, re.M)
+    assert [name for name, _table in rows] == list(STAGE_NAMES)
+    assert all(name == table for name, table in rows)
