@@ -266,9 +266,6 @@ STAGE_DEFS: dict[str, StageDef] = {s.name: s for s in REGISTRY}
 #: The stage names, in order (``wmr-opt run --only`` choices).
 STAGE_NAMES: tuple[str, ...] = tuple(STAGE_DEFS)
 
-#: Stages that run a study spec.
-STUDY_STAGES: tuple[str, ...] = tuple(s.name for s in REGISTRY if s.study)
-
 
 def stage_def(name: str) -> StageDef:
     """The declaration of stage ``name``.

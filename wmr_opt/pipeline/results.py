@@ -14,10 +14,6 @@ from typing import Any
 
 logger = logging.getLogger(__name__)
 
-#: Statuses of a stage in one run.
-STATUSES = ("ran", "cached", "skipped", "not run")
-
-
 @dataclass(frozen=True)
 class StageRecord:
     """One finished stage, as ``OUT/<stage>/result.json`` holds it.
@@ -29,7 +25,8 @@ class StageRecord:
     key : str
         Hex SHA-256 of its declared inputs (:func:`wmr_opt.pipeline.runner.stage_key`).
     status : str
-        ``"ran"`` or ``"skipped"`` (a recorded stage), see :data:`STATUSES`.
+        ``"ran"`` or ``"skipped"`` (a run also reports ``"cached"`` and ``"not run"``
+        stages, which write no record).
     seconds : float
         Its run time [s].
     finished_utc : str
