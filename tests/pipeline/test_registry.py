@@ -124,3 +124,13 @@ def test_the_docs_stage_table_lists_the_registry_stages_in_order():
     rows = re.findall(r"^\| (\w+) \| `\[run\.(\w+)", text, re.M)
     assert [name for name, _table in rows] == list(STAGE_NAMES)
     assert all(name == table for name, table in rows)
+
+
+def test_files_of_undeclared_stages_fail_loudly(tmp_path):
+    deploy = _ctx("deploy", tmp_path, {})
+    assert deploy.input_file("tune/study/tuned.toml") == tmp_path / "tune/study/tuned.toml"
+    assert deploy.input_file("deploy/wmr_gains.h") == tmp_path / "deploy/wmr_gains.h"
+    for rel in ("simulate/ideal/trace.npz", "tuned.toml", "deploy/../plan/path.npz",
+                "/etc/passwd"):
+        with pytest.raises(UndeclaredInputError, match="outside its folder"):
+            deploy.input_file(rel)

@@ -144,6 +144,35 @@ class StageContext:
                 f"declare it, so that scenario changes re-run {self.stage!r}")
         return self.run_spec
 
+    def input_file(self, rel: str | Path) -> Path:
+        """A file of OUT named by a stage's data: its own, or a declared stage's folder.
+
+        Parameters
+        ----------
+        rel : path
+            Relative to OUT (as the stages record their files), e.g.
+            ``"tune/study/tuned.toml"``.
+
+        Returns
+        -------
+        pathlib.Path
+            ``OUT/rel`` (not checked to exist).
+
+        Raises
+        ------
+        UndeclaredInputError
+            When ``rel`` lies outside this stage's folder and those of its ``depends_on``.
+        """
+        parts = Path(rel).parts
+        owner = parts[0] if parts else ""
+        allowed = (self.stage, *stage_def(self.stage).depends_on)
+        if owner not in allowed or ".." in parts or Path(rel).is_absolute():
+            raise UndeclaredInputError(
+                f"stage {self.stage!r} read {rel}, outside its folder and those of the "
+                f"stages it declares (depends_on = {stage_def(self.stage).depends_on!r} in "
+                f"wmr_opt.pipeline.registry)")
+        return self.out / rel
+
     def rel(self, path: str | Path) -> str:
         """``path`` relative to OUT, as the report links it.
 

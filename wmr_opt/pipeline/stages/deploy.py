@@ -80,7 +80,7 @@ def tuned_config(ctx: StageContext) -> tuple[TunedConfig, str]:
         raise StageSkippedError("tuning found no verified config (tuned = None"
                                 + (f"; its unverified candidate is {candidate}" if candidate
                                    else "") + "); only a verified config is deployed")
-    path = ctx.out / rel
+    path = ctx.input_file(rel)
     if not path.is_file():
         raise StageSkippedError(f"the tuned config {rel} named by the tune stage is missing "
                                 f"from {ctx.out}")
@@ -270,7 +270,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
     path, notes = write_hil_scenario(ctx, tuned, period)
     scenario = load_scenario(path)
     runs_hash = gain_set_hash(scenario.controller_parameters())
-    board_hash = header_gain_hash((ctx.out / header["file"]).read_text())
+    board_hash = header_gain_hash(ctx.input_file(header["file"]).read_text())
     ctx.say(f"HIL over the lockstep emulator: {settings['hil_duration_s']:g} s at "
             f"{period * 1e3:g} ms, ideal loop with encoder feedback")
     hil = lockstep_check(scenario, str(path), board_hash, settings["baud"],

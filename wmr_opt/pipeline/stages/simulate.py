@@ -110,7 +110,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
 
 def _speed_stats(entry: dict[str, Any], ctx: StageContext) -> dict[str, float]:
     """Mean, smallest and largest forward speed [m/s] after ``rms_after_s`` (ideal loop)."""
-    with np.load(ctx.out / entry["trace"]) as tr:
+    with np.load(ctx.input_file(entry["trace"])) as tr:
         after = entry["scenario"]["simulation"]["rms_after_s"]
         keep = tr["t_s"] >= after
         v = tr["ch_v_mps"][keep]
