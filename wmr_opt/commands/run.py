@@ -10,13 +10,15 @@ from pathlib import Path
 import click
 
 from wmr_opt.commands.common import cli_errors, writable_dir
+from wmr_opt.pipeline.registry import STAGE_NAMES
+from wmr_opt.pipeline.spec import SCALES
 
 
 @click.command("run")
 @click.argument("spec_file", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
               default=None, help="Output folder (default: reports/<run name>).")
-@click.option("--scale", type=click.Choice(["smoke", "default", "full"]), default=None,
+@click.option("--scale", type=click.Choice(SCALES), default=None,
               help="Sizes of the studies: smoke (CI: about 1 min), default (at most 5 min "
                    "on 2 cores; about 1.5), full (larger: the spec's [run.full.*] tables). "
                    "Default: the spec's [run] scale.")
@@ -29,8 +31,7 @@ from wmr_opt.commands.common import cli_errors, writable_dir
 @click.option("--dask-local", type=click.IntRange(min=1), default=None,
               help="Run the studies on a local Dask cluster of N workers on 127.0.0.1.")
 @click.option("--only", "only", multiple=True,
-              type=click.Choice(["plan", "simulate", "sweep", "montecarlo", "worstcase",
-                                 "camera_sweep", "tune", "vision", "deploy"]),
+              type=click.Choice(STAGE_NAMES),
               help="Compute only this stage (repeatable); the others keep what OUT holds.")
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 def run_command(spec_file: Path, out_dir: Path | None, scale: str | None, fresh: bool,
