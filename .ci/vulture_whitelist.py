@@ -48,3 +48,11 @@ max_peak_torque_Nm
 max_torque_variation_Nm_per_s
 refine_evaluations
 tune_boundary_layer
+# Pipeline stage settings declared with key() (pipeline/registry.py): the stages read them
+# by name from their settings (ctx.settings["border_points"], ...).
+envelope_samples
+border_latency_max_s
+border_points
+settle_s
+hil_duration_s
+hil_control_period_s

@@ -14,7 +14,7 @@ The rules, checked here so the page cannot drift from the code:
   name starting with ``tests/``, ``benchmarks/`` or ``.ci/`` is a path from the project's
   root; any other ``*.py`` name must be the end of the path of a file under ``wmr_opt/``
   (``smoothing/budget.py``); a dotted name must be a module, a package or an attribute of
-  one (``wmr_opt.pipeline.spec.STAGE_KEYS``, ``wmr_opt.plan_path``); a file name
+  one (``wmr_opt.pipeline.registry.REGISTRY``, ``wmr_opt.plan_path``); a file name
   (``pipeline.md``) is no dotted name.
 * The page's table of layers is ``pyproject.toml``'s import-linter contract, layer by layer.
 """
@@ -145,7 +145,7 @@ def test_the_rules_catch_what_they_should():
     assert missing_py_names("`nowhere.py`, `smoothing/budget.py`, `tests/none.py`") == [
         "nowhere.py", "tests/none.py"]
     assert missing_dotted_names("`wmr_opt.sim.kernel`, `wmr_opt.sim.nothing`, "
-                                "`wmr_opt.pipeline.spec.STAGE_KEYS`.") == ["wmr_opt.sim.nothing"]
+                                "`wmr_opt.pipeline.registry.REGISTRY`.") == ["wmr_opt.sim.nothing"]
     assert missing_dotted_names("planning.geometry, planning.nowhere, see pipeline.md, "
                                 "`control.smc.SMCConfig`") == ["planning.nowhere"]
 
