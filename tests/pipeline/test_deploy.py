@@ -163,7 +163,7 @@ def test_no_tuned_config_is_skipped_with_its_reason(tmp_path, tune, why):
     ("hil_seconds = 1.0", "run.deploy.hil_seconds: unknown key"),
     ('tolerance_mm = "1 mm"',
      "run.deploy.tolerance_mm: expected a finite number [mm], got '1 mm'"),
-    ("baud = true", "run.deploy.baud: expected an integer, got True"),
+    ("baud = true", "run.deploy.baud: expected an integer [bit/s], got True"),
 ])
 def test_bad_deploy_key_names_it(tmp_path, line, key):
     path = tmp_path / "bad.toml"

@@ -56,7 +56,7 @@ def test_the_smoke_spec_extends_the_paper_spec_at_the_smoke_scale():
     (BASE.replace('map = "m.toml"', 'map = "m.toml"\ntiming = 3'),
      "run.plan.timing: expected a string, got 3"),
     (BASE.replace('camera = "c.toml"', 'camera = "c.toml"\nframes = "many"'),
-     "run.vision.frames: expected an integer, got 'many'"),
+     "run.vision.frames: expected an integer in [1, 1000], got 'many'"),
     (BASE + '[run.deploy]\nbogus = 1\n', "run.deploy.bogus: unknown key"),
     (BASE + '[run.simulate]\ncamera = 3\n', "run.simulate.camera: expected a table"),
     (BASE + '[run.smoke.nowhere]\nx = 1\n', "run.smoke: expected tables named after stages"),

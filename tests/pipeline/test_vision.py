@@ -239,18 +239,13 @@ def test_a_camera_file_with_f_holds_f_and_the_section_still_renders(tmp_path):
     assert "The camera file gives f" in page and "None" not in page
 
 
-def test_the_stage_keys_agree_with_the_run_specs_table():
-    """``run.vision``'s declaration in the vision layer and the run spec's table agree."""
-    from wmr_opt.config import key_fields
-    from wmr_opt.pipeline.spec import STAGE_KEYS
+def test_the_stage_keys_are_declared_once():
+    """The run spec reads ``run.vision`` by the vision layer's own declaration."""
+    from wmr_opt.pipeline.registry import stage_def
+    from wmr_opt.vision.stage_keys import VisionStageKeys
 
-    declared = {name: (default, spec) for name, spec, default, _r in
-                key_fields(stage_calibration.VisionStageKeys)}
-    table = STAGE_KEYS["vision"]
-    assert list(declared) == list(table)
-    for name, (default, _spec) in declared.items():
-        expected = table[name][1]
-        assert (list(default) if isinstance(default, tuple) else default) == expected, name
+    assert stage_def("vision").keys is VisionStageKeys
+    assert stage_calibration.VisionStageKeys is VisionStageKeys
 
 
 @pytest.mark.parametrize(("lines", "message"), [
@@ -262,7 +257,6 @@ def test_the_stage_keys_agree_with_the_run_specs_table():
                               ">= 0, got -0.5"),
 ])
 def test_bad_settings_get_the_config_readers_words(tmp_path, lines, message):
-    spec = load_run_spec(_spec_with(tmp_path, lines), scale="default")
-    with pytest.raises(ConfigError) as info:
-        stage_calibration.read_settings(spec.stages["vision"])
-    assert str(info.value) == message
+    with pytest.raises(ConfigError) as info:  # the run spec's reader, at load time
+        load_run_spec(_spec_with(tmp_path, lines), scale="default")
+    assert str(info.value).endswith(message)

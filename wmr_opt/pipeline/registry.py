@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 
 from wmr_opt.config import REQUIRED, key, key_fields
 from wmr_opt.report.run_layout import STAGE_LAYOUTS, StageLayout
+from wmr_opt.vision.stage_keys import VisionStageKeys
 
 if TYPE_CHECKING:
     from wmr_opt.pipeline.context import StageContext
@@ -144,45 +145,6 @@ class SimulateSettings:
 
 
 @dataclass(frozen=True)
-class VisionSettings:
-    """``[run.vision]`` (ranges checked by the vision stage)."""
-
-    camera: str = key(REQUIRED, "string",
-                      help="camera constants file (sensor, pixel pitch, image size) of the "
-                           "camera that renders the views")
-    f_mm: float = key(7.96, "number", unit="mm",
-                      help="focal length of the true camera (paper Table 1)")
-    kappa1_per_mm2: float = key(0.003946, "number", unit="1/mm^2",
-                                help="radial distortion of the true camera (paper Table 1)")
-    T_mm: tuple[float, float, float] = key((1.49, 2.84, 429.38), "vector", length=3,
-                                           unit="mm",
-                                           help="translation (Tx, Ty, Tz) of the true "
-                                                "camera, camera = R floor + T (paper "
-                                                "Table 1)")
-    R_deg: tuple[float, float, float] = key((5.98, 8.73, -0.02), "vector", length=3,
-                                            unit="deg",
-                                            help="rotation angles (Rx, Ry, Rz) of the true "
-                                                 "camera (paper Table 1)")
-    pixel_noise_px: float = key(0.5, "number", unit="px",
-                                help="std of the noise added to each coordinate of the "
-                                     "detected corners of the calibration view")
-    method: str = key("full", "string",
-                      help='"full" (Tsai Stage 1 linear, Stage 2 for f, Tz, kappa1, then '
-                           'maximum likelihood over R, T, f, kappa1) or "basic" (without the '
-                           'last step, as the paper)')
-    repeats: int = key(20, "integer",
-                       help="calibrations repeated with fresh pixel noise, by both methods, "
-                            "to check the stated uncertainty (0: none)")
-    frames: int = key(40, "integer",
-                      help="frames rendered along the nominal run to localise the robot")
-    marker_side_mm: float = key(40.0, "number", unit="mm",
-                                help="side of the robot's ArUco marker")
-    marker_height_mm: float = key(0.0, "number", unit="mm",
-                                  help="height of the marker above the floor")
-    seed: int = key(1, "integer", help="seed of the pixel and grey-level noise")
-
-
-@dataclass(frozen=True)
 class DeploySettings:
     """``[run.deploy]`` (ranges checked by the deploy stage)."""
 
@@ -224,7 +186,7 @@ _DECLARED: dict[str, dict[str, Any]] = {
     "camera_sweep": {"run": _STUDIES, "keys": CameraSweepSettings, "path_keys": ("study",),
                      "study": True},
     "tune": {"run": _STUDIES, "keys": StudySettings, "path_keys": ("study",), "study": True},
-    "vision": {"run": "wmr_opt.pipeline.stages.vision:run", "keys": VisionSettings,
+    "vision": {"run": "wmr_opt.pipeline.stages.vision:run", "keys": VisionStageKeys,
                "path_keys": ("camera",), "depends_on": ("simulate",),
                "reads_scenario": False},
     "deploy": {"run": "wmr_opt.pipeline.stages.deploy:run", "keys": DeploySettings,
