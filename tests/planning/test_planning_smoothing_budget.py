@@ -5,6 +5,7 @@ early exit of the verification for a path that leaves the free space, and a quer
 short by its budget still returning a verified path.
 """
 
+import dataclasses
 import importlib
 import math
 
@@ -20,12 +21,11 @@ from wmr_opt.planning.pipeline import MarginPlanners
 from wmr_opt.planning.search import Planner
 from wmr_opt.planning.smoothing import check_path, cubic_spline, smooth
 from wmr_opt.planning.smoothing.budget import (
-    STALLED_EVALUATIONS,
-    STALLED_ITERATIONS,
     MeteredRun,
     WorkBudget,
     batch_cost,
 )
+from wmr_opt.planning.smoothing.constants import TUNING
 from wmr_opt.planning.smoothing.spline import polyline_turns
 from wmr_opt.planning.smoothing.tangent_circles import (
     _CircleLayout,
@@ -86,22 +86,23 @@ def test_metered_run_stops_after_consecutive_exhausted_line_searches():
     run = MeteredRun(lambda x: float(x @ x), map, WorkBudget(1e6), grad)
     x = np.array([1.0, 2.0])
     assert np.array_equal(run.jac(x), 2.0 * x)
-    for evaluations in (STALLED_EVALUATIONS, STALLED_EVALUATIONS, 1):  # a short one resets
+    stalled = TUNING.stalled_evaluations
+    for evaluations in (stalled, stalled, 1):  # a short one resets
         for _ in range(evaluations):
             run.fun(x)
         run.callback(x)
-    for _ in range(STALLED_ITERATIONS - 1):
-        for _ in range(STALLED_EVALUATIONS):
+    for _ in range(TUNING.stalled_iterations - 1):
+        for _ in range(TUNING.stalled_evaluations):
             run.fun(x)
         run.callback(x)
-    for _ in range(STALLED_EVALUATIONS):
+    for _ in range(TUNING.stalled_evaluations):
         run.fun(x)
     with pytest.raises(StopIteration):
         run.callback(x)
     # without a gradient (finite differences) long line searches are not counted
     plain = MeteredRun(lambda x: float(x @ x), map, None)
-    for _ in range(STALLED_ITERATIONS + 1):
-        for _ in range(STALLED_EVALUATIONS):
+    for _ in range(TUNING.stalled_iterations + 1):
+        for _ in range(TUNING.stalled_evaluations):
             plain.fun(x)
         plain.callback(x)
     with pytest.raises(ValueError, match="no gradient"):
@@ -163,7 +164,8 @@ def _query(n: int, seed: int, k: int):
 
 def test_a_query_without_optimiser_budget_still_returns_a_verified_path(monkeypatch):
     free, shortest, margins, goal = _query(30, 11, 0)
-    monkeypatch.setattr(smooth_module, "_CIRCLE_BUDGET_EVALUATIONS", 0)
+    monkeypatch.setattr(smooth_module, "TUNING",
+                        dataclasses.replace(TUNING, circle_budget_evaluations=0.0))
     out = smooth(shortest, free, margins.replanner(goal), max_curvature_rate_per_m2=100.0)
     assert out.method != "circles"  # no placement ran
     fine = check_path(out.path, free, check_spacing_m=0.0005)

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
+from wmr_opt.planning.smoothing.constants import TUNING
 from wmr_opt.planning.smoothing.fillet import (
-    DEVIATION_USE,
     _fillet_pieces,
     _fillet_radii,
     _merge_chains,
@@ -94,7 +94,7 @@ def test_fillet_radius_uses_the_margin_or_the_legs():
     assert radius[0] == radius[2] == 0.0
     assert turn[1] == pytest.approx(math.pi / 2)
     deviation = radius[1] * (1.0 / math.cos(math.pi / 4) - 1.0)
-    assert deviation == pytest.approx(DEVIATION_USE * 0.01, rel=1e-12)
+    assert deviation == pytest.approx(TUNING.deviation_use * 0.01, rel=1e-12)
     # a huge margin: the fillets of a 0.1 m step share its middle leg half and half
     step = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.1], [0.0, 0.1]])
     _unit, radius, tangent, _turn = _fillet_radii(step, np.zeros(4), 1.0)

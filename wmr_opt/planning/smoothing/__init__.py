@@ -47,7 +47,7 @@ chord between samples departs from the curve by at most ``kappa h^2 / 8`` (5e-6 
 curvature between samples every ``check_spacing_m / 4``.
 
 The chooser returns no candidate over a bound: collision-free, the curvature and rate
-bounds, and at most :data:`~.smooth.MAX_LENGTH_RATIO` (1.01) times the polyline's length
+bounds, and at most ``TUNING.max_length_ratio`` (1.01) times the polyline's length
 (with a start heading, plus the lead-in turn's length). Without one, the robot stops and
 turns on the spot only at the corners no leg within the bounds rounds, the legs between
 being smooth (``"stops"``, :mod:`.stops`; timed by
@@ -83,13 +83,15 @@ Modules: :mod:`.verify` (the verification), :mod:`.clearance` (its clearance),
 :mod:`.spline` (polylines and the cubic spline), :mod:`.pieces` (lines, arcs and
 clothoids, sampled into the quintic path), :mod:`.fillet`, :mod:`.tangent_circles` (the
 two repairs), :mod:`.corners`, :mod:`.chain_length` and :mod:`.chain_batch` (the
-circles' turns and lengths), :mod:`.budget` (the optimiser's work cap), :mod:`.smooth`
-(the driver), :mod:`.stops` (stops where needed), :mod:`.hold` and
+circles' turns and lengths), :mod:`.budget` (the optimiser's work cap),
+:mod:`.constants` (every tuning constant, with its unit and reason), :mod:`.smooth` (the
+driver), :mod:`.stops` (stops where needed), :mod:`.hold` and
 :mod:`.stop_and_turn` (the zero-length and polyline references).
 """
 
+from wmr_opt.planning.smoothing.constants import TUNING, Tuning
 from wmr_opt.planning.smoothing.fillet import fillet_path
-from wmr_opt.planning.smoothing.pieces import DEFAULT_MAX_CURVATURE_RATE_PER_M2, half_turn
+from wmr_opt.planning.smoothing.pieces import half_turn
 from wmr_opt.planning.smoothing.smooth import SmoothedPath, polyline_fallback, smooth
 from wmr_opt.planning.smoothing.spline import clean_polyline, cubic_spline
 from wmr_opt.planning.smoothing.tangent_circles import tangent_circle_path
@@ -100,10 +102,16 @@ from wmr_opt.planning.smoothing.verify import (
     max_curvature,
 )
 
+#: Default bound on ``|d kappa / ds|`` of a repaired path [1/m^2] (the public name of
+#: ``TUNING.default_max_curvature_rate_per_m2``).
+DEFAULT_MAX_CURVATURE_RATE_PER_M2 = TUNING.default_max_curvature_rate_per_m2
+
 __all__ = [
     "DEFAULT_MAX_CURVATURE_RATE_PER_M2",
+    "TUNING",
     "PathCheck",
     "SmoothedPath",
+    "Tuning",
     "check_path",
     "clean_polyline",
     "cubic_spline",

@@ -21,11 +21,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
 
-#: Objective evaluations in one SLSQP iteration from which its line search counts as
-#: exhausted (SLSQP backtracks up to 10 times after the full step).
-STALLED_EVALUATIONS = 10
-#: Consecutive such iterations after which a run is stopped (:class:`MeteredRun`).
-STALLED_ITERATIONS = 3
+from wmr_opt.planning.smoothing.constants import TUNING
 
 
 def batch_cost(points: int) -> float:
@@ -85,8 +81,8 @@ class MeteredRun:
     objective is not smooth along the step (a lead turn's sweep wrapping round by a
     full turn, a chain ceasing to exist); SLSQP then crawls at ~11 evaluations per
     iteration to its iteration limit. The run is stopped (as by a spent budget) after
-    :data:`STALLED_ITERATIONS` consecutive iterations of at least
-    :data:`STALLED_EVALUATIONS` objective evaluations each.
+    ``TUNING.stalled_iterations`` consecutive iterations of at least
+    ``TUNING.stalled_evaluations`` objective evaluations each.
     """
 
     def __init__(self, fun: Callable[..., float],
@@ -138,8 +134,8 @@ class MeteredRun:
         del xk
         if self.budget is not None and self.budget.exhausted:
             raise StopIteration
-        stalled = self._gradient is not None and self._evaluations >= STALLED_EVALUATIONS
+        stalled = self._gradient is not None and self._evaluations >= TUNING.stalled_evaluations
         self._stalled = self._stalled + 1 if stalled else 0
         self._evaluations = 0
-        if self._stalled >= STALLED_ITERATIONS:
+        if self._stalled >= TUNING.stalled_iterations:
             raise StopIteration

@@ -23,10 +23,10 @@ from typing import Any
 import numpy as np
 from scipy.special import fresnel
 
+from wmr_opt.planning.smoothing.constants import TUNING
 from wmr_opt.planning.smoothing.corners import full_turn
 
 _TWO_PI = 2 * math.pi
-_FAILED = 1e6  # the objective where a chain does not exist
 
 
 def _elementwise(f: Callable[..., float], *arrays: np.ndarray) -> np.ndarray:
@@ -125,7 +125,7 @@ def _batch_fixed(start: np.ndarray, goal: np.ndarray, cx: np.ndarray, cy: np.nda
     full = full_turn(radius_m, rate_per_m2)
     b, m = cx.shape
     sgn = np.array(signs, dtype=float)
-    iterations = 0 if proxy else 30
+    iterations = 0 if proxy else TUNING.chain_iterations
     r0, off0, rl, offl, sq_len, heading = _lines_fixed(start, goal, cx, cy, full, radius_m,
                                                        lead_in, lead_out)
     # per row and corner: clothoid radius, length, turn; tangency distance, offset
@@ -162,7 +162,7 @@ def _batch_fixed(start: np.ndarray, goal: np.ndarray, cx: np.ndarray, cy: np.nda
                         initial=0.0)
         for k in range(5):
             geo[k] = np.where(act[:, None], new[k], geo[k])
-        conv = act & (change <= 1e-13)
+        conv = act & (change <= TUNING.chain_settled_m)
         for key, val in (("dirs", dirs), ("lam", lam), ("sweeps", sweeps)):
             prev = state.get(key, val)
             state[key] = np.where(conv[:, None], val, prev)
@@ -171,9 +171,9 @@ def _batch_fixed(start: np.ndarray, goal: np.ndarray, cx: np.ndarray, cy: np.nda
     retry = failed & ~backward & (lead_in is not None) & math.isfinite(rate_per_m2) \
         & (not proxy)
     if not done.any():
-        return [_FAILED] * b, retry
+        return [TUNING.failed_length_m] * b, retry
     total, ok = _totals(state, geo, full, lead_in, lead_out, proxy, b, m)
-    out = np.where(done & ok, total, _FAILED)
+    out = np.where(done & ok, total, TUNING.failed_length_m)
     retry |= done & ~ok & (lead_in is not None) & math.isfinite(rate_per_m2) & (not proxy)
     return out.tolist(), retry
 

@@ -4,7 +4,7 @@ SLSQP places the circles of the tangent-circle repair by minimising the chain le
 (:meth:`~.tangent_circles._CircleLayout.length`). A forward-difference gradient of it
 is noisy (the exact length comes out of a fixed-point iteration converged to 1e-13),
 so the line search spends many evaluations per iteration. Here every variable ``k``
-is perturbed by ``i h`` (``h`` = :data:`_H`) and the chain is computed in complex
+is perturbed by ``i h`` (``h`` = ``TUNING.complex_step``) and the chain is computed in complex
 arithmetic by the operations of :mod:`~.chain_batch` (one row per variable):
 ``Im(length) / h`` is the derivative, exact to rounding since nothing is subtracted
 (complex-step differentiation). The real parts are those of the point itself, so
@@ -28,10 +28,9 @@ from typing import Any
 import numpy as np
 from scipy.special import fresnel
 
+from wmr_opt.planning.smoothing.constants import TUNING
 from wmr_opt.planning.smoothing.corners import full_turn
 
-#: The imaginary step [variable units]; its square underflows nothing that matters.
-_H = 1e-20
 _TWO_PI = 2 * math.pi
 
 
@@ -85,7 +84,7 @@ def chain_gradient(layout: Any, x: np.ndarray, attach: tuple[bool, bool],
     n = len(x)
     if n == 0:
         return np.zeros(0)
-    z = x[None, :] + 1j * _H * np.eye(n)
+    z = x[None, :] + 1j * TUNING.complex_step * np.eye(n)
     signs, turns = layout.signs.tolist(), layout.turns.tolist()
     lo = 1 if attach[0] else 0
     hi = n - (1 if attach[1] else 0)
@@ -99,7 +98,7 @@ def chain_gradient(layout: Any, x: np.ndarray, attach: tuple[bool, bool],
         lead_out = (z[:, -1] + signs[-1] * math.pi / 2, signs[-1])
     total = _complex_chain(layout, z[:, lo:hi:2], z[:, lo + 1:hi:2], signs[first:last],
                            turns[first:last], lead_in, lead_out, proxy)
-    return None if total is None else total.imag / _H
+    return None if total is None else total.imag / TUNING.complex_step
 
 
 def _complex_chain(layout: Any, cx: np.ndarray, cy: np.ndarray, signs: list[float],
@@ -115,7 +114,7 @@ def _complex_chain(layout: Any, cx: np.ndarray, cy: np.ndarray, signs: list[floa
                                                          lead_out)
     geo = [np.full((b, m), g, dtype=complex) for g in (full.radius, full.length, full.turn,
                                                        full.y_centre, full.x_centre)]
-    for _ in range(1 if proxy else 30):
+    for _ in range(1 if proxy else TUNING.chain_iterations):
         rad = np.column_stack([r0, sgn * geo[3], rl])
         offs = np.column_stack([np.full(b, off0), geo[4], np.full(b, offl)])
         off = np.diff(rad, axis=1)
@@ -136,11 +135,11 @@ def _complex_chain(layout: Any, cx: np.ndarray, cy: np.ndarray, signs: list[floa
         change = np.max(np.abs(new[3][0].real - geo[3][0].real)
                         + np.abs(new[4][0].real - geo[4][0].real), initial=0.0)
         slope = np.max(np.abs(new[3].imag - geo[3].imag) + np.abs(new[4].imag - geo[4].imag),
-                       initial=0.0) / _H
+                       initial=0.0) / TUNING.complex_step
         geo = new
-        if change <= 1e-13 and slope <= 1e-10:
+        if change <= TUNING.chain_settled_m and slope <= TUNING.gradient_settled:
             return _complex_totals(dirs, lam, sweeps, geo, full, lead_in, lead_out, False)
-        if change > 1e-13 and _ == 29:
+        if change > TUNING.chain_settled_m and _ == TUNING.chain_iterations - 1:
             return None
     return _complex_totals(dirs, lam, sweeps, geo, full, lead_in, lead_out, False)
 

@@ -18,6 +18,7 @@ import math
 import numpy as np
 from scipy.special import fresnel
 
+from wmr_opt.planning.smoothing.constants import TUNING
 from wmr_opt.planning.smoothing.corners import (
     _BackwardArcError,
     _chain_length,
@@ -74,7 +75,7 @@ def chain_length(start: tuple[float, float], goal: tuple[float, float],
     _BackwardArcError
         Where :func:`~.tangent_circles._tangent_chain` raises it.
     """
-    iterations = 0 if proxy else 30
+    iterations = 0 if proxy else TUNING.chain_iterations
     total = _fixed_length(start, goal, centres, signs, turns, radius_m, lead_in, lead_out,
                           rate_per_m2, iterations, False)
     if total is not None or lead_in is None or iterations == 0 \
@@ -158,7 +159,7 @@ def _fixed_length(start: tuple[float, float], goal: tuple[float, float],
             change += abs(new_lead.x_centre - lead_half.x_centre) \
                 + abs(new_lead.y_centre - lead_half.y_centre)
             lead_half = new_lead
-        if change <= 1e-13:
+        if change <= TUNING.chain_settled_m:
             break
     else:
         return None

@@ -17,13 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from wmr_opt.planning.geometry import FreeSpace
-
-#: Samples per block of the first level; the first of each block is measured first.
-DEFAULT_STRIDE = 64
-#: Each level splits the blocks left into this many.
-_SPLIT = 4
-#: Slack on the Lipschitz bound [m], far above the rounding of the distances.
-_SLACK_M = 1e-9
+from wmr_opt.planning.smoothing.constants import TUNING
 
 
 def brute_force_min_signed_clearance(free: FreeSpace, points: np.ndarray,
@@ -49,7 +43,7 @@ def brute_force_min_signed_clearance(free: FreeSpace, points: np.ndarray,
 
 
 def min_signed_clearance(free: FreeSpace, points: np.ndarray, covered: np.ndarray,
-                         stride: int = DEFAULT_STRIDE) -> float:
+                         stride: int = TUNING.clearance_stride) -> float:
     """``min_i s_i d_i``, equal to :func:`brute_force_min_signed_clearance`, pruned.
 
     With every sample in the free space it is the smallest distance; otherwise minus
@@ -84,7 +78,7 @@ def _levels(stride: int) -> list[int]:
     """Block sizes from ``stride`` down to 1, a quarter each level (``64 -> 64, 16, 4, 1``)."""
     sizes = [max(1, int(stride))]
     while sizes[-1] > 1:
-        sizes.append(max(1, sizes[-1] // _SPLIT))
+        sizes.append(max(1, sizes[-1] // TUNING.clearance_split))
     return sizes
 
 
@@ -95,7 +89,7 @@ def _extreme_distance(free: FreeSpace, pts: np.ndarray, stride: int, largest: bo
     (its first sample's value less its farthest sample's distance from it) cannot beat
     the best value so far is dropped, the others are split in quarters whose first
     samples are measured, and so on down to single samples. Every sample not measured
-    is provably worse than the best by more than :data:`_SLACK_M`.
+    is provably worse than the best by more than ``TUNING.clearance_slack_m``.
     """
     n = len(pts)
     sign = -1.0 if largest else 1.0  # the largest distance is the smallest of -d
@@ -108,7 +102,7 @@ def _extreme_distance(free: FreeSpace, pts: np.ndarray, stride: int, largest: bo
         members = np.where(members < n, members, starts[:, None])  # a short last block
         reach = np.max(np.hypot(*np.moveaxis(pts[members] - pts[starts][:, None, :], 2, 0)),
                        axis=1)  # farthest sample of each block from its first [m]
-        keep = values - reach <= best + _SLACK_M
+        keep = values - reach <= best + TUNING.clearance_slack_m
         starts, values = starts[keep], values[keep]
         heads = (starts[:, None] + np.arange(sub, size, sub)[None, :]).ravel()
         heads = heads[heads < n]

@@ -17,8 +17,8 @@ import shapely
 from shapely.geometry import LineString
 
 from wmr_opt.errors import GeometryError
+from wmr_opt.planning.smoothing.constants import TUNING
 from wmr_opt.planning.smoothing.pieces import (
-    DEFAULT_MAX_CURVATURE_RATE_PER_M2,
     HalfTurn,
     Piece,
     half_turn,
@@ -28,9 +28,6 @@ from wmr_opt.planning.smoothing.pieces import (
 )
 from wmr_opt.planning.smoothing.spline import clean_polyline, polyline_turns
 from wmr_opt.trajectory import ArcLengthPath
-
-#: Fraction of the margin a fillet may use (the rest absorbs the spline fit's error).
-DEVIATION_USE = 0.9
 
 
 def lead_in_arc(start: np.ndarray, heading: float, target: np.ndarray, radius: float,
@@ -160,7 +157,7 @@ def fillet_path(points: np.ndarray, max_deviation_m: float,
                 start_heading_rad: float | None = None, lead_in_radius_m: float = 0.1,
                 spacing_m: float = 0.005, reverse_turn: bool = False,
                 min_radius_m: float = 0.0,
-                max_curvature_rate_per_m2: float = DEFAULT_MAX_CURVATURE_RATE_PER_M2
+                max_curvature_rate_per_m2: float = TUNING.default_max_curvature_rate_per_m2
                 ) -> ArcLengthPath:
     """Round every corner of a polyline with a fillet turn deviating <= a bound.
 
@@ -277,7 +274,7 @@ def _fillet_radii(pts: np.ndarray, slack: np.ndarray, max_deviation_m: float,
     """Fillet radius at every vertex: the largest within the deviation and the legs.
 
     A fillet arc of radius ``r`` at a turn ``th`` deviates ``r (sec(th / 2) - 1)`` from
-    its corner, at most :data:`DEVIATION_USE` of ``max_deviation_m`` plus the vertex's
+    its corner, at most ``TUNING.deviation_use`` of ``max_deviation_m`` plus the vertex's
     slack; its tangent length ``r tan(th / 2)`` may use half of each leg (all of the
     first and last legs). With a finite ``rate_per_m2`` the fillet is a clothoid, arc,
     clothoid turn (:func:`corner_turn`), deeper and longer than the arc, and its radius
@@ -305,7 +302,7 @@ def _fillet_radii(pts: np.ndarray, slack: np.ndarray, max_deviation_m: float,
         tan_half = math.tan(th / 2)
         sec_m1 = 1.0 / math.cos(th / 2) - 1.0
         # 10 % of the margin is left free for the quintic fit's small departures.
-        allowed = DEVIATION_USE * max_deviation_m + slack[i]
+        allowed = TUNING.deviation_use * max_deviation_m + slack[i]
         r_dev = allowed / sec_m1 if sec_m1 > 0 else math.inf
         share_in = seg_len[i - 1] * (1.0 if i == 1 else 0.5)
         share_out = seg_len[i] * (1.0 if i == k - 2 else 0.5)

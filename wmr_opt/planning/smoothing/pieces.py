@@ -18,10 +18,6 @@ import numpy as np
 
 from wmr_opt.trajectory import ArcLengthPath
 
-#: Default bound on ``|d kappa / ds|`` of a repaired path [1/m^2]: at the default
-#: curvature bound of 10 1/m a clothoid from a line to the tightest arc is 0.1 m long.
-DEFAULT_MAX_CURVATURE_RATE_PER_M2 = 100.0
-
 
 def left_normal(v: np.ndarray) -> np.ndarray:
     """``v`` turned 90 degrees counter-clockwise.

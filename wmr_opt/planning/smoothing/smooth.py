@@ -28,14 +28,13 @@ from threadpoolctl import threadpool_limits
 from wmr_opt.errors import GeometryError
 from wmr_opt.planning.geometry import FreeSpace
 from wmr_opt.planning.smoothing.budget import WorkBudget
+from wmr_opt.planning.smoothing.constants import TUNING
 from wmr_opt.planning.smoothing.fillet import (
-    DEVIATION_USE,
     fillet_path,
     lead_in_arc,
     merges_chains,
 )
 from wmr_opt.planning.smoothing.pieces import (
-    DEFAULT_MAX_CURVATURE_RATE_PER_M2,
     Piece,
     pieces_path,
 )
@@ -55,45 +54,8 @@ from wmr_opt.trajectory import ArcLengthPath, JoinedPath, PathStop, wrap_angle
 
 logger = logging.getLogger(__name__)
 
-#: The smoothed path is at most this many times the shortest polyline's length: the
-#: smoothing may give up at most 1 % of the shortest path's optimality (what the
-#: planner's tests and ``benchmarks/bench_planner.py`` hold it to). The chooser enforces
-#: it: a longer candidate is never returned (with a start heading, none longer than
-#: this plus the lead-in turn's length, :func:`lead_in_allowance_m`); without one
-#: within every bound the robot stops and turns on the spot at the corners that need
-#: it (:mod:`.stops`).
-MAX_LENGTH_RATIO = 1.01
-
-#: Fillet and lead-in radii are designed this much above 1 / max curvature, for the
-#: curvature overshoot of the quintic fit where an arc meets a line.
-_RADIUS_FACTOR = 1.25
-#: Radii (times 1 / max curvature) tried by the tangent-circle repair, smallest first;
-#: the quintic fit overshoots the curvature where an arc meets a line, so the first is
-#: usually rejected by the verification and a slightly larger one passes.
-_CIRCLE_RADIUS_FACTORS = (1.01, 1.03, 1.06, 1.12, 1.25)
-#: Clothoids are designed at the rate bound over this factor: the quintic fit overshoots
-#: ``|d kappa / ds|`` by ~14 % where a clothoid meets a line or an arc and by ~25 % where
-#: two clothoids meet (measured).
-_RATE_FACTOR = 1.3
-#: A tangent-circle repair within this fraction of the allowed excess length is taken
-#: at once; a longer one is compared with the margin re-plans (the shortest wins).
-_NEAR_FRACTION = 0.1
-#: Objective evaluations (scalar equivalents, :mod:`.budget`) the tangent-circle
-#: repair's SLSQP runs may take in one query, over all radii and attachments: 1500 is
-#: about the 94th percentile at 500 obstacles and 0.2-0.4 s. With a start heading, both
-#: lead-in turns and the re-plans from the lead-in's end take many placements each.
-_CIRCLE_BUDGET_EVALUATIONS = 1500.0
-_HEADING_BUDGET_EVALUATIONS = 8000.0
-#: The margin re-plans' own work (no more than the circles left of the query's): they
-#: stop at the next margin when it is spent and a collision-free candidate exists. It
-#: does not grow by what the circles did not spend: skipping the attached placements
-#: no angle can satisfy left ~1000 more to the re-plans of some queries, whose
-#: dozen fillets and verifications then took longer than the placements had.
-#: Verifying and building a fillet are charged per metre of path (measured against one
-#: scalar evaluation of the circles' objective).
-_MARGIN_BUDGET_EVALUATIONS = 500.0
-_VERIFY_EVALUATIONS_PER_M = 3.0
-_FILLET_EVALUATIONS_PER_M = 1.5
+#: The public name of ``TUNING.max_length_ratio``.
+MAX_LENGTH_RATIO = TUNING.max_length_ratio
 
 #: ``replan(margin_m, start)``: shortest polyline with obstacles grown by the margin.
 Replan = Callable[[float, tuple[float, float]], np.ndarray | None]
@@ -160,7 +122,7 @@ def _default_margins(pts: np.ndarray, min_radius_m: float) -> tuple[float, ...]:
     """Re-plan margins to try [m], derived from the polyline's sharpest corner.
 
     The first is the deviation of a fillet of ``min_radius_m`` at the sharpest turn
-    (capped at 120 degrees), over :data:`~wmr_opt.planning.smoothing.fillet.DEVIATION_USE`,
+    (capped at 120 degrees), over ``TUNING.deviation_use``,
     rounded up to 1e-4 m times a power of two (so graphs per margin can be reused across
     queries); then larger and smaller multiples of it.
     """
@@ -168,7 +130,7 @@ def _default_margins(pts: np.ndarray, min_radius_m: float) -> tuple[float, ...]:
     ang = np.abs(np.diff(np.unwrap(np.arctan2(seg[:, 1], seg[:, 0])))) if len(seg) > 1 \
         else np.zeros(1)
     th = float(min(np.max(ang, initial=0.0), math.radians(120)))
-    base = max(min_radius_m * (1.0 / math.cos(th / 2) - 1.0) / DEVIATION_USE, 1e-4)
+    base = max(min_radius_m * (1.0 / math.cos(th / 2) - 1.0) / TUNING.deviation_use, 1e-4)
     base = 1e-4 * 2.0 ** math.ceil(math.log2(base / 1e-4))
     return (base, 2 * base, 4 * base, base / 4, base / 16, 8 * base, 16 * base)
 
@@ -231,7 +193,7 @@ class _Candidates:
         if key in self._seen:
             return None
         self._seen.add(key)
-        self.work.spend(_VERIFY_EVALUATIONS_PER_M * path.length_m)
+        self.work.spend(TUNING.verify_evaluations_per_m * path.length_m)
         # a path leaving the free space is rejected: its curvature is not measured
         cand = SmoothedPath(path, method, check_path(path, self.free,
                                                      curvature_outside=False), margin, poly)
@@ -266,10 +228,10 @@ def _circle_repair(pts: np.ndarray, candidates: _Candidates, max_curvature_per_m
     (:func:`~wmr_opt.planning.smoothing.tangent_circles.replanned_lead_in_path`) and
     the radii are tried again.
     """
-    rate = candidates.max_curvature_rate_per_m2 / _RATE_FACTOR
+    rate = candidates.max_curvature_rate_per_m2 / TUNING.rate_factor
     budget = WorkBudget(min(candidates.work.evaluations,
-                            _CIRCLE_BUDGET_EVALUATIONS if start_heading_rad is None
-                            else _HEADING_BUDGET_EVALUATIONS))
+                            TUNING.circle_budget_evaluations if start_heading_rad is None
+                            else TUNING.heading_budget_evaluations))
     try:
         return _radii(pts, candidates, max_curvature_per_m, start_heading_rad, replan,
                       budget, rate)
@@ -294,7 +256,7 @@ def _radii(pts: np.ndarray, candidates: _Candidates, max_curvature_per_m: float,
             pts, radius, heading, lambda p: again(0.0, p), max_curvature_rate_per_m2=rate,
             budget=budget))
     for build in builders:
-        for factor in _CIRCLE_RADIUS_FACTORS:
+        for factor in TUNING.circle_radius_factors:
             if budget.exhausted:
                 logger.info("smoothing: the tangent-circle repair's optimiser budget (%.0f "
                             "evaluations) is spent; the margin re-plans next", budget.spent)
@@ -305,7 +267,7 @@ def _radii(pts: np.ndarray, candidates: _Candidates, max_curvature_per_m: float,
             path, poly = built
             if leaves_free_space(path, candidates.free):
                 continue  # rejected by the verification for that alone (cheap test)
-            if factor != _CIRCLE_RADIUS_FACTORS[-1] \
+            if factor != TUNING.circle_radius_factors[-1] \
                     and exceeds_curvature(path, max_curvature_per_m):
                 continue  # the fit overshoots the bound: a larger radius next (cheap test)
             done = candidates.consider(path, "circles", 0.0, poly)
@@ -350,7 +312,7 @@ def _margin_repair(candidates: _Candidates, replan: Replan, margins_m: tuple[flo
                                        max_curvature_rate_per_m2=rate)
                 except GeometryError:
                     continue
-                candidates.work.spend(_FILLET_EVALUATIONS_PER_M * path.length_m)
+                candidates.work.spend(TUNING.fillet_evaluations_per_m * path.length_m)
                 if candidates.consider(path, "fillet", margin, clean_polyline(poly)):
                     return True
     return False
@@ -365,8 +327,8 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
            replan: Callable[[float, tuple[float, float]], np.ndarray | None] | None = None,
            start_heading_rad: float | None = None, max_curvature_per_m: float = 10.0,
            margins_m: tuple[float, ...] | None = None,
-           max_length_ratio: float = MAX_LENGTH_RATIO,
-           max_curvature_rate_per_m2: float = DEFAULT_MAX_CURVATURE_RATE_PER_M2
+           max_length_ratio: float = TUNING.max_length_ratio,
+           max_curvature_rate_per_m2: float = TUNING.default_max_curvature_rate_per_m2
            ) -> SmoothedPath:
     """Smooth a shortest polyline, verify it, and repair it until it is collision-free.
 
@@ -389,7 +351,7 @@ def smooth(polyline: np.ndarray, free: FreeSpace,
         fillets of radius ``1 / max_curvature_per_m`` fit, then larger and smaller ones.
     max_length_ratio : float
         Bound on the smoothed length relative to the given polyline
-        (:data:`MAX_LENGTH_RATIO`).
+        (``TUNING.max_length_ratio``).
     max_curvature_rate_per_m2 : float
         Bound on ``|d kappa / ds|`` [1/m^2] of the repairs, whose lines join their arcs
         through clothoids (curvature-continuous). The paper's cubic spline is
@@ -436,13 +398,13 @@ def _smooth(polyline: np.ndarray, free: FreeSpace, replan: Replan | None,
     if len(pts) < 2:
         raise GeometryError("smoothing: the path has fewer than 2 distinct points")
     start = (float(pts[0][0]), float(pts[0][1]))
-    min_radius = _RADIUS_FACTOR / max_curvature_per_m
+    min_radius = TUNING.radius_factor / max_curvature_per_m
     poly_length = float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
     # a local repair this close to the polyline is taken without trying the re-plans
-    near_length = (1.0 + _NEAR_FRACTION * (max_length_ratio - 1.0)) * poly_length
-    work = WorkBudget(_MARGIN_BUDGET_EVALUATIONS + (_CIRCLE_BUDGET_EVALUATIONS
+    near_length = (1.0 + TUNING.near_fraction * (max_length_ratio - 1.0)) * poly_length
+    work = WorkBudget(TUNING.margin_budget_evaluations + (TUNING.circle_budget_evaluations
                                                     if start_heading_rad is None
-                                                    else _HEADING_BUDGET_EVALUATIONS))
+                                                    else TUNING.heading_budget_evaluations))
     candidates = _Candidates(free, max_curvature_per_m, max_length_ratio * poly_length,
                              max_curvature_rate_per_m2, work)
     done = candidates.consider(cubic_spline(pts, start_heading_rad), "cubic", 0.0, pts,
@@ -458,11 +420,11 @@ def _smooth(polyline: np.ndarray, free: FreeSpace, replan: Replan | None,
     if done and done.check.length_m <= near_length:
         return done
     # within the targets but not near the polyline (or not found): try the re-plans too
-    candidates.work = WorkBudget(min(work.evaluations, _MARGIN_BUDGET_EVALUATIONS))
+    candidates.work = WorkBudget(min(work.evaluations, TUNING.margin_budget_evaluations))
     if margins_m is None:
         margins_m = _default_margins(pts, min_radius)
     if replan is not None:  # stops at the first re-plan within all bounds
-        rate = max_curvature_rate_per_m2 / _RATE_FACTOR
+        rate = max_curvature_rate_per_m2 / TUNING.rate_factor
         if not _margin_repair(candidates, replan, margins_m, start, min_radius,
                               start_heading_rad, rate) and not _within_curvature(candidates):
             # no room for clothoids within the curvature bound: arcs (curvature steps,

@@ -14,10 +14,13 @@ import math
 import numpy as np
 
 from wmr_opt.planning.smoothing.spline import clean_polyline
-from wmr_opt.trajectory import ArcLengthPath, LegsProfile, PathTrajectory, SpeedProfile
-
-#: Peak of the quintic smoothstep's rate, ``max d sigma / d tau``.
-_SMOOTHSTEP_PEAK = 1.875
+from wmr_opt.trajectory import (
+    SMOOTHSTEP_PEAK_RATE,
+    ArcLengthPath,
+    LegsProfile,
+    PathTrajectory,
+    SpeedProfile,
+)
 
 
 def _smoothstep(tau: np.ndarray) -> np.ndarray:
@@ -118,7 +121,7 @@ class StopAndTurnTrajectory(PathTrajectory):
         first += (headings[0] - first + math.pi) // (2 * math.pi) * 2 * math.pi
         self.turn_from = np.concatenate([[first], headings[:-1]])
         self.turn_by = headings - self.turn_from
-        turns_s = _SMOOTHSTEP_PEAK * np.abs(self.turn_by) / max_yaw_rate_radps
+        turns_s = SMOOTHSTEP_PEAK_RATE * np.abs(self.turn_by) / max_yaw_rate_radps
         self.points = pts
         self.units = seg / legs[:, None]
         super().__init__(path, StopAndTurnProfile(list(legs), list(turns_s), speed_mps,

@@ -25,18 +25,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from wmr_opt.planning.smoothing.constants import TUNING
 from wmr_opt.planning.smoothing.verify import PathCheck
 from wmr_opt.trajectory import ArcLengthPath, JoinedPath, PathStop, wrap_angle
 
 logger = logging.getLogger(__name__)
 
-#: A turn at a join smaller than this is no stop (the legs join tangentially) [rad].
-MIN_TURN_RAD = 1e-9
-
-#: Legs smoothed per corner of the polyline at most, over the whole split: the longest
-#: leg from each stop is tried first, so a split with few stops takes few trials; the
-#: cap bounds the work (a leg costs one smoothing query) when many corners need stops.
-TRIALS_PER_CORNER = 3
 
 #: ``leg(points, start_heading_rad)``: the leg through ``points`` (``(k, 2)`` [m]) and
 #: its check when within every bound, else ``None``.
@@ -97,7 +91,7 @@ def split_at_stops(pts: np.ndarray, start_heading_rad: float | None, leg: LegSmo
         The whole polyline (with the start heading) is known to have no leg within the
         bounds: it is not tried again.
     max_trials : int, optional
-        Most legs smoothed in all (:data:`TRIALS_PER_CORNER` per corner by default);
+        Most legs smoothed in all (``TUNING.trials_per_corner`` per corner by default);
         once spent, the remaining corners are stops (single segments, always within
         the bounds).
 
@@ -110,7 +104,7 @@ def split_at_stops(pts: np.ndarray, start_heading_rad: float | None, leg: LegSmo
     ends: list[int] = []
     heading = start_heading_rad
     start_turn = False
-    trials = max_trials if max_trials is not None else TRIALS_PER_CORNER * max(n - 2, 1)
+    trials = max_trials if max_trials is not None else TUNING.trials_per_corner * max(n - 2, 1)
     i = 0
     if heading is not None and whole_failed and n > 2:
         # the heading costs the whole path its bounds: a turn on the spot at the start
@@ -147,14 +141,14 @@ def split_at_stops(pts: np.ndarray, start_heading_rad: float | None, leg: LegSmo
     corners: list[int] = []
     if start_turn and start_heading_rad is not None:
         turn = float(wrap_angle(starts[0] - start_heading_rad))
-        if abs(turn) > MIN_TURN_RAD:
+        if abs(turn) > TUNING.min_turn_rad:
             stops.append(PathStop(0.0, (float(pts[0][0]), float(pts[0][1])),
                                   float(start_heading_rad), turn))
             corners.append(0)
     for j in range(1, len(legs)):
         turn = float(wrap_angle(starts[j] - finishes[j - 1]))
         corner = ends[j - 1]
-        if abs(turn) > MIN_TURN_RAD:
+        if abs(turn) > TUNING.min_turn_rad:
             stops.append(PathStop(float(path.offsets_m[j]),
                                   (float(pts[corner][0]), float(pts[corner][1])),
                                   float(finishes[j - 1]), turn))

@@ -25,6 +25,7 @@ from wmr_opt.planning.smoothing.budget import MeteredRun, WorkBudget
 from wmr_opt.planning.smoothing.chain_batch import BatchLengths
 from wmr_opt.planning.smoothing.chain_gradient import LengthGradient
 from wmr_opt.planning.smoothing.chain_length import chain_length
+from wmr_opt.planning.smoothing.constants import TUNING
 from wmr_opt.planning.smoothing.corners import (
     _BackwardArcError,
     _chain_length,
@@ -35,7 +36,6 @@ from wmr_opt.planning.smoothing.corners import (
     sequential_sum,
 )
 from wmr_opt.planning.smoothing.pieces import (
-    DEFAULT_MAX_CURVATURE_RATE_PER_M2,
     HalfTurn,
     Piece,
     left_normal,
@@ -99,7 +99,7 @@ def _tangent_chain(start: np.ndarray, goal: np.ndarray, centres: np.ndarray,
                    signs: np.ndarray, turns: np.ndarray, radius_m: float,
                    lead_in: tuple[float, float] | None = None,
                    lead_out: tuple[float, float] | None = None,
-                   rate_per_m2: float = math.inf, iterations: int = 30,
+                   rate_per_m2: float = math.inf, iterations: int = TUNING.chain_iterations,
                    length_only: bool = False) -> tuple[float, list[Piece]] | None:
     """The tangent chain of :func:`_fixed_chain`; a short lead-in turn if it has none.
 
@@ -121,7 +121,7 @@ def _fixed_chain(start: np.ndarray, goal: np.ndarray, centres: np.ndarray,
                  signs: np.ndarray, turns: np.ndarray, radius_m: float,
                  lead_in: tuple[float, float] | None = None,
                  lead_out: tuple[float, float] | None = None,
-                 rate_per_m2: float = math.inf, iterations: int = 30,
+                 rate_per_m2: float = math.inf, iterations: int = TUNING.chain_iterations,
                  length_only: bool = False, adapt_lead: bool = False
                  ) -> tuple[float, list[Piece]] | None:
     """Lines tangent to consecutive circles and turns on them, from ``start`` to ``goal``.
@@ -189,7 +189,7 @@ def _fixed_chain(start: np.ndarray, goal: np.ndarray, centres: np.ndarray,
             change += abs(new_lead.x_centre - lead_half.x_centre) \
                 + abs(new_lead.y_centre - lead_half.y_centre)
             lead_half = new_lead
-        if change <= 1e-13:
+        if change <= TUNING.chain_settled_m:
             break
     else:
         return None
@@ -240,7 +240,7 @@ def _chain_pieces(start: np.ndarray, h_in: np.ndarray | None,
 
 def tangent_circle_path(points: np.ndarray, radius_m: float, spacing_m: float = 0.005,
                         inset_m: float = 1e-4, start_heading_rad: float | None = None,
-                        max_curvature_rate_per_m2: float = DEFAULT_MAX_CURVATURE_RATE_PER_M2,
+                        max_curvature_rate_per_m2: float = TUNING.default_max_curvature_rate_per_m2,
                         budget: WorkBudget | None = None) -> ArcLengthPath | None:
     """Round each corner group with a circle that *contains* its corners.
 
@@ -330,7 +330,8 @@ def _lead_end(pieces: list[Piece]) -> np.ndarray | None:
 def replanned_lead_in_path(points: np.ndarray, radius_m: float, start_heading_rad: float,
                            replan_from: Callable[[tuple[float, float]], np.ndarray | None],
                            spacing_m: float = 0.005, inset_m: float = 1e-4,
-                           max_curvature_rate_per_m2: float = DEFAULT_MAX_CURVATURE_RATE_PER_M2,
+                           max_curvature_rate_per_m2: float
+                           = TUNING.default_max_curvature_rate_per_m2,
                            iterations: int = 6, budget: WorkBudget | None = None
                            ) -> tuple[ArcLengthPath, np.ndarray] | None:
     """A tangent-circle path whose corners are re-planned from the end of its lead-in.
@@ -416,19 +417,6 @@ def _initial_centres(pts: np.ndarray, groups: list[tuple[int, int, float]], unit
     return centres0
 
 
-#: SLSQP ``(maxiter, ftol)`` of the proxy length and of the exact length [m]. The
-#: proxy's optimum is only the exact run's starting point: at 1e-12 it ran to 200
-#: iterations or a failed line search for no change of the result; the exact run
-#: keeps 1e-12 (at 1e-10 it stopped centimetres short of the optimum on a few maps).
-_SLSQP_PROXY = (60, 1e-8)
-_SLSQP_EXACT = (200, 1e-12)
-
-#: :meth:`_CircleLayout.restore` moves containment constraints below ``-_RESTORED``
-#: to ``+_RESTORED`` [m^2] (a vertex ~4e-13 m inside its circle of radius ~0.12 m).
-_RESTORED = 1e-13
-#: The largest change of a variable :meth:`_CircleLayout.restore` makes [m or rad].
-_RESTORE_STEP = 1e-6
-
 _Attach = tuple[bool, bool]
 _Lead = tuple[float, float] | None
 _Chain = tuple[float, list[Piece]]
@@ -506,7 +494,7 @@ class _CircleLayout:
         try:
             return _tangent_chain(self.start, self.goal, cs[lo:hi], signs[lo:hi],
                                   self.turns[lo:hi], self.radius_m, lead_in, lead_out,
-                                  self.rate_per_m2, 0 if proxy else 30,
+                                  self.rate_per_m2, 0 if proxy else TUNING.chain_iterations,
                                   length_only=proxy)
         except _BackwardArcError as err:
             raise _BackwardArcError(err.index + lo) from None
@@ -523,24 +511,24 @@ class _CircleLayout:
         ``ftol``; from there a run on the exact length balances the objective against
         the violation's penalty and its line search stalls (and the check
         ``containment >= -1e-12`` of a result rejects it). The constraints violated by
-        more than :data:`_RESTORED` are pushed to ``+_RESTORED`` by minimum-norm Newton
-        steps on the exact
-        :meth:`containment_jacobian`; ``x`` itself when none is violated or the steps
-        do not make every constraint hold within :data:`_RESTORE_STEP` (a constraint
-        nearly independent of the variables, e.g. of an attached circle's angle).
+        more than ``TUNING.restored_m2`` are pushed to ``+TUNING.restored_m2`` by
+        minimum-norm Newton steps on the exact :meth:`containment_jacobian`; ``x`` itself
+        when none is violated or the steps do not make every constraint hold within
+        ``TUNING.restore_step`` (a constraint nearly independent of the variables, e.g. of
+        an attached circle's angle).
         """
         y = x
         for _ in range(steps):
             g = self.containment(y, attach)
-            bad = g < -_RESTORED  # a rounding's violation (~1e-18) is left alone
+            bad = g < -TUNING.restored_m2  # a rounding's violation (~1e-18) is left alone
             if not bad.any():
                 return y
             jac = self.containment_jacobian(y, attach)[bad]
-            y = y + np.linalg.lstsq(jac, _RESTORED - g[bad], rcond=None)[0]
-            if not np.max(np.abs(y - x)) <= _RESTORE_STEP:
+            y = y + np.linalg.lstsq(jac, TUNING.restored_m2 - g[bad], rcond=None)[0]
+            if not np.max(np.abs(y - x)) <= TUNING.restore_step:
                 break
-        return y if np.all(self.containment(y, attach) >= -_RESTORED) \
-            and np.max(np.abs(y - x), initial=0.0) <= _RESTORE_STEP else x
+        return y if np.all(self.containment(y, attach) >= -TUNING.restored_m2) \
+            and np.max(np.abs(y - x), initial=0.0) <= TUNING.restore_step else x
 
     def cannot_attach(self, attach: _Attach) -> bool:
         """Whether no circle through an attached end can contain its group's vertices.
@@ -600,8 +588,8 @@ class _CircleLayout:
         try:
             res = self.scalar_length(x, attach, lead, proxy=proxy)
         except _BackwardArcError:
-            return 1e6
-        return 1e6 if res is None else res
+            return TUNING.failed_length_m
+        return TUNING.failed_length_m if res is None else res
 
     def scalar_length(self, x: np.ndarray, attach: _Attach, lead: _Lead,
                       proxy: bool = False) -> float | None:
@@ -635,8 +623,8 @@ def _place_circles(layout: _CircleLayout, attach: _Attach, lead: _Lead,
                    budget: WorkBudget | None = None) -> tuple[_Chain | None, int | None]:
     """Optimise the centres for one attachment and lead-in; also a backward arc's index.
 
-    SLSQP minimises the proxy length (:data:`_SLSQP_PROXY`), then the exact one from
-    there (:data:`_SLSQP_EXACT`), each within what is left of ``budget`` (none once it
+    SLSQP minimises the proxy length (``TUNING.slsqp_proxy``), then the exact one from
+    there (``TUNING.slsqp_exact``), each within what is left of ``budget`` (none once it
     is spent; the exact run cut short keeps its best feasible centres). The gradient
     is exact (complex steps, :class:`~.chain_gradient.LengthGradient`); a run whose
     line search stalls is stopped (:class:`~.budget.MeteredRun`), and each run starts
@@ -663,7 +651,7 @@ def _place_circles(layout: _CircleLayout, attach: _Attach, lead: _Lead,
             break
         if budget is not None and budget.exhausted:
             break  # the query's optimiser budget is spent: the best centres so far
-        maxiter, ftol = _SLSQP_PROXY if proxy else _SLSQP_EXACT
+        maxiter, ftol = TUNING.slsqp_proxy if proxy else TUNING.slsqp_exact
         x = layout.restore(x, attach)
         # the exact gradient by complex steps (a finite difference where it has none)
         batch = BatchLengths(layout, attach, lead, proxy)

@@ -22,10 +22,8 @@ from shapely.geometry import LineString
 
 from wmr_opt.planning.geometry import FreeSpace
 from wmr_opt.planning.smoothing.clearance import min_signed_clearance
+from wmr_opt.planning.smoothing.constants import TUNING
 from wmr_opt.trajectory import ArcLengthPath
-
-#: Sampled curvature maxima above this fraction of the largest are refined.
-_PEAK_FRACTION = 0.8
 
 
 @dataclass(frozen=True)
@@ -65,7 +63,6 @@ class PathCheck:
                 "max_curvature_rate_per_m2": self.max_curvature_rate_per_m2,
                 "max_curvature_jump_per_m": self.max_curvature_jump_per_m,
                 "length_m": self.length_m}
-
 
 
 def _derivatives(path: ArcLengthPath, s: np.ndarray, orders: tuple[int, ...]
@@ -119,12 +116,7 @@ def curvature_profile(path: ArcLengthPath, s: np.ndarray) -> tuple[np.ndarray, n
     return kappa, (num_rate * den - num * den_rate) / den ** 2 / speed
 
 
-#: Least containment stations of a path, and curvature stations (4x the intervals).
-_LEAST_STATIONS = 16
-_LEAST_CURVATURE_STATIONS = 4 * (_LEAST_STATIONS - 1) + 1
-
-
-def _stations(length_m: float, spacing_m: float, least: int = _LEAST_STATIONS) -> np.ndarray:
+def _stations(length_m: float, spacing_m: float, least: int = TUNING.least_stations) -> np.ndarray:
     """Stations from 0 to ``length_m`` about ``spacing_m`` apart, at least ``least`` [m]."""
     return np.linspace(0.0, length_m, max(least, int(math.ceil(length_m / spacing_m)) + 1))
 
@@ -163,13 +155,13 @@ def max_curvature(path: ArcLengthPath, spacing_m: float = 0.0005, refine: int = 
     """
     from scipy.optimize import minimize_scalar
 
-    s = _stations(path.length_m, spacing_m, _LEAST_CURVATURE_STATIONS)
+    s = _stations(path.length_m, spacing_m, TUNING.least_curvature_stations)
     curv = _curvature(path, s) if sampled is None else sampled
     best = float(np.max(curv))
     if best > stop_above:
         return best
     peaks = np.nonzero((curv[1:-1] >= curv[:-2]) & (curv[1:-1] >= curv[2:])
-                       & (curv[1:-1] >= _PEAK_FRACTION * best))[0] + 1
+                       & (curv[1:-1] >= TUNING.peak_fraction * best))[0] + 1
     peaks = peaks[np.argsort(curv[peaks])[::-1][:refine]]
     for i in peaks:
         res = minimize_scalar(lambda x: -float(_curvature(path, np.array([x]))[0]),
@@ -294,7 +286,7 @@ def check_path(path: ArcLengthPath, free: FreeSpace, check_spacing_m: float = 0.
     # the curvature's samples (every check_spacing_m / 4) serve its maximum, rate and jump
     fine_spacing = check_spacing_m / 4
     signed, rate = curvature_profile(path, _stations(path.length_m, fine_spacing,
-                                                     _LEAST_CURVATURE_STATIONS))
+                                                     TUNING.least_curvature_stations))
     kappa = max_curvature(path, fine_spacing, sampled=np.abs(signed))
     return PathCheck(inside, clearance, kappa, float(path.length_m),
                      float(np.max(np.abs(rate))), float(np.max(np.abs(np.diff(signed)))))
