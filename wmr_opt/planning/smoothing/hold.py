@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from wmr_opt.planning.geometry import FreeSpace
+from wmr_opt.planning.smoothing.methods import Method
 from wmr_opt.planning.smoothing.smooth import SmoothedPath
 from wmr_opt.planning.smoothing.verify import PathCheck
 from wmr_opt.trajectory import ArcLengthPath, PathTrajectory, SpeedProfile
@@ -94,4 +95,4 @@ def hold_path(point_m: tuple[float, float], heading_rad: float | None,
     path = HoldPath(point_m, 0.0 if heading_rad is None else heading_rad)
     clearance = float(free.distance_to_boundary(np.array([point_m]))[0])
     check = PathCheck(True, clearance, 0.0, 0.0, 0.0, 0.0)
-    return SmoothedPath(path, "hold", check, 0.0, np.array([point_m, point_m], dtype=float))
+    return SmoothedPath(path, Method.HOLD, check, 0.0, np.array([point_m, point_m], dtype=float))

@@ -10,6 +10,10 @@ is not close enough to the polyline's length, the polyline is re-planned with
 obstacles grown by small extra margins and filleted within them
 (:func:`~wmr_opt.planning.smoothing.fillet_path`), an optional start heading being
 honoured by a lead-in arc the re-plan starts from (:func:`_aim_lead_in`).
+
+The order is one table, :data:`CHOOSER`: typed steps (:class:`~.methods.Strategy`,
+each of one :class:`~.methods.Method`) run in turn on the query until one gives the
+result; the last (the polyline) always does.
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ from wmr_opt.planning.smoothing.fillet import (
     lead_in_arc,
     merges_chains,
 )
+from wmr_opt.planning.smoothing.methods import Method, Strategy
 from wmr_opt.planning.smoothing.pieces import (
     Piece,
     pieces_path,
@@ -69,12 +74,13 @@ class SmoothedPath:
     ----------
     path : ArcLengthPath or JoinedPath
         The smooth path, parameterised by arc length (with stops: its smooth legs).
-    method : str
-        ``"cubic"`` (the paper's spline passed verification), ``"circles"`` (repaired
-        locally by :func:`~wmr_opt.planning.smoothing.tangent_circle_path`),
-        ``"fillet"`` (repaired by re-planning with a margin), ``"stops"`` (smooth legs
-        and turns on the spot at the corners no leg within the bounds rounds,
-        :mod:`.stops`), ``"polyline"`` (:func:`polyline_fallback`) or ``"hold"``.
+    method : Method
+        A :class:`~.methods.Method` (equal to its string): ``"cubic"`` (the paper's
+        spline passed verification), ``"circles"`` (repaired locally by
+        :func:`~wmr_opt.planning.smoothing.tangent_circle_path`), ``"fillet"``
+        (repaired by re-planning with a margin), ``"stops"`` (smooth legs and turns on
+        the spot at the corners no leg within the bounds rounds, :mod:`.stops`),
+        ``"polyline"`` (:func:`polyline_fallback`) or ``"hold"``.
     check : PathCheck
         Its verification.
     margin_m : float
@@ -87,7 +93,7 @@ class SmoothedPath:
     """
 
     path: ArcLengthPath | JoinedPath
-    method: str
+    method: Method
     check: PathCheck
     margin_m: float
     polyline: np.ndarray
@@ -176,7 +182,7 @@ class _Candidates:
         l_ok = c.check.length_m <= self.max_length_m
         return (not (k_ok and l_ok and r_ok), not k_ok, not r_ok, c.check.length_m)
 
-    def consider(self, path: ArcLengthPath, method: str, margin: float,
+    def consider(self, path: ArcLengthPath, method: Method, margin: float,
                  poly: np.ndarray, rate_bound: bool = True) -> SmoothedPath | None:
         """Verify a path and keep it if collision-free; returned if also within the bounds.
 
@@ -270,7 +276,7 @@ def _radii(pts: np.ndarray, candidates: _Candidates, max_curvature_per_m: float,
             if factor != TUNING.circle_radius_factors[-1] \
                     and exceeds_curvature(path, max_curvature_per_m):
                 continue  # the fit overshoots the bound: a larger radius next (cheap test)
-            done = candidates.consider(path, "circles", 0.0, poly)
+            done = candidates.consider(path, Method.CIRCLES, 0.0, poly)
             if done:
                 return done
     return None
@@ -313,7 +319,7 @@ def _margin_repair(candidates: _Candidates, replan: Replan, margins_m: tuple[flo
                 except GeometryError:
                     continue
                 candidates.work.spend(TUNING.fillet_evaluations_per_m * path.length_m)
-                if candidates.consider(path, "fillet", margin, clean_polyline(poly)):
+                if candidates.consider(path, Method.FILLET, margin, clean_polyline(poly)):
                     return True
     return False
 
@@ -397,62 +403,178 @@ def _smooth(polyline: np.ndarray, free: FreeSpace, replan: Replan | None,
     pts = clean_polyline(polyline)
     if len(pts) < 2:
         raise GeometryError("smoothing: the path has fewer than 2 distinct points")
-    start = (float(pts[0][0]), float(pts[0][1]))
-    min_radius = TUNING.radius_factor / max_curvature_per_m
     poly_length = float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
-    # a local repair this close to the polyline is taken without trying the re-plans
-    near_length = (1.0 + TUNING.near_fraction * (max_length_ratio - 1.0)) * poly_length
     work = WorkBudget(TUNING.margin_budget_evaluations + (TUNING.circle_budget_evaluations
-                                                    if start_heading_rad is None
-                                                    else TUNING.heading_budget_evaluations))
-    candidates = _Candidates(free, max_curvature_per_m, max_length_ratio * poly_length,
-                             max_curvature_rate_per_m2, work)
-    done = candidates.consider(cubic_spline(pts, start_heading_rad), "cubic", 0.0, pts,
-                               rate_bound=False)
-    if done:
-        return done
-    if len(pts) == 2 and start_heading_rad is None:
-        # a straight line is the best path there is; the cubic spline through its ends
-        # is that line and failed only the sampled check (a line along an obstacle edge)
-        return polyline_fallback(pts, free)
-    # local repair first: each corner group is rounded from outside, nothing else moves
-    done = _circle_repair(pts, candidates, max_curvature_per_m, start_heading_rad, replan)
-    if done and done.check.length_m <= near_length:
-        return done
-    # within the targets but not near the polyline (or not found): try the re-plans too
-    candidates.work = WorkBudget(min(work.evaluations, TUNING.margin_budget_evaluations))
-    if margins_m is None:
-        margins_m = _default_margins(pts, min_radius)
-    if replan is not None:  # stops at the first re-plan within all bounds
-        rate = max_curvature_rate_per_m2 / TUNING.rate_factor
-        if not _margin_repair(candidates, replan, margins_m, start, min_radius,
-                              start_heading_rad, rate) and not _within_curvature(candidates):
-            # no room for clothoids within the curvature bound: arcs (curvature steps,
-            # reported by the check's rate and jump) rank before a bound exceeded
-            logger.info("smoothing: no curvature-continuous repair within %.3g 1/m; trying "
-                        "arc fillets", max_curvature_per_m)
-            _margin_repair(candidates, replan, margins_m, start, min_radius,
-                           start_heading_rad, math.inf)
-    chosen = candidates.admissible()
-    if chosen is None and start_heading_rad is not None:
-        chosen = _within_lead_in_allowance(candidates, pts, start_heading_rad,
-                                           max_curvature_per_m)
-    if chosen is not None:
+                                                          if start_heading_rad is None
+                                                          else TUNING.heading_budget_evaluations))
+    query = _Query(pts, free, replan, start_heading_rad, max_curvature_per_m, margins_m,
+                   max_length_ratio, max_curvature_rate_per_m2, stops, work,
+                   _Candidates(free, max_curvature_per_m, max_length_ratio * poly_length,
+                               max_curvature_rate_per_m2, work),
+                   # a local repair this close to the polyline is taken without the re-plans
+                   (1.0 + TUNING.near_fraction * (max_length_ratio - 1.0)) * poly_length)
+    for step in CHOOSER:
+        found = step.candidates(query)
+        if found is not None:
+            return found
+    raise AssertionError("the chooser's last step always returns")  # pragma: no cover
+
+
+@dataclass
+class _Query:
+    """One :func:`smooth` query as the chooser's steps see it (see :func:`smooth`).
+
+    ``work`` is the query's whole work budget, ``candidates`` the collision-free paths
+    verified so far and ``near_length_m`` the length [m] up to which a tangent-circle
+    repair is taken without trying the margin re-plans.
+    """
+
+    pts: np.ndarray
+    free: FreeSpace
+    replan: Replan | None
+    start_heading_rad: float | None
+    max_curvature_per_m: float
+    margins_m: tuple[float, ...] | None
+    max_length_ratio: float
+    max_curvature_rate_per_m2: float
+    stops: bool
+    work: WorkBudget
+    candidates: _Candidates
+    near_length_m: float
+
+    @property
+    def start(self) -> tuple[float, float]:
+        """The polyline's first point [m]."""
+        return (float(self.pts[0][0]), float(self.pts[0][1]))
+
+    @property
+    def min_radius_m(self) -> float:
+        """Fillet and lead-in radius [m] (``TUNING.radius_factor`` / max curvature)."""
+        return TUNING.radius_factor / self.max_curvature_per_m
+
+
+@dataclass(frozen=True)
+class _CubicSpline:
+    """The paper's cubic spline, returned when verified within the bounds but the rate."""
+
+    method: Method = Method.CUBIC
+
+    def candidates(self, query: _Query) -> SmoothedPath | None:
+        """The spline if within the bounds (``|d kappa / ds|`` not deciding)."""
+        return query.candidates.consider(cubic_spline(query.pts, query.start_heading_rad),
+                                         self.method, 0.0, query.pts, rate_bound=False)
+
+
+@dataclass(frozen=True)
+class _StraightLine:
+    """A straight line without a start heading is the best path there is.
+
+    The cubic spline through its ends is that line and failed only the sampled check
+    (a line along an obstacle edge): the polyline is returned.
+    """
+
+    method: Method = Method.POLYLINE
+
+    def candidates(self, query: _Query) -> SmoothedPath | None:
+        """The polyline of a 2-point query without a start heading."""
+        if len(query.pts) == 2 and query.start_heading_rad is None:
+            return polyline_fallback(query.pts, query.free)
+        return None
+
+
+@dataclass(frozen=True)
+class _TangentCircles:
+    """The local repair: each corner group rounded from outside, nothing else moves."""
+
+    method: Method = Method.CIRCLES
+
+    def candidates(self, query: _Query) -> SmoothedPath | None:
+        """The first repair within the bounds, if within ``query.near_length_m``."""
+        done = _circle_repair(query.pts, query.candidates, query.max_curvature_per_m,
+                              query.start_heading_rad, query.replan)
+        return done if done and done.check.length_m <= query.near_length_m else None
+
+
+@dataclass(frozen=True)
+class _MarginFillets:
+    """The margin re-plans, filleted; then the shortest candidate within every bound.
+
+    The re-plans stop at the first fillet within all bounds; without a curvature-
+    continuous one within the curvature bound, arc fillets (curvature steps, reported
+    by the check's rate and jump) are tried too. Then the shortest candidate of any
+    method within every bound (with a start heading, else within the lead-in's
+    allowance) is the result.
+    """
+
+    method: Method = Method.FILLET
+
+    def candidates(self, query: _Query) -> SmoothedPath | None:
+        """The shortest admissible candidate once the re-plans' fillets are in."""
+        candidates = query.candidates
+        candidates.work = WorkBudget(min(query.work.evaluations,
+                                         TUNING.margin_budget_evaluations))
+        margins_m = query.margins_m
+        if margins_m is None:
+            margins_m = _default_margins(query.pts, query.min_radius_m)
+        if query.replan is not None:  # stops at the first re-plan within all bounds
+            args = (candidates, query.replan, margins_m, query.start, query.min_radius_m,
+                    query.start_heading_rad)
+            rate = query.max_curvature_rate_per_m2 / TUNING.rate_factor
+            if not _margin_repair(*args, rate) and not _within_curvature(candidates):
+                logger.info("smoothing: no curvature-continuous repair within %.3g 1/m; "
+                            "trying arc fillets", query.max_curvature_per_m)
+                _margin_repair(*args, math.inf)
+        chosen = candidates.admissible()
+        if chosen is None and query.start_heading_rad is not None:
+            chosen = _within_lead_in_allowance(candidates, query.pts,
+                                               query.start_heading_rad,
+                                               query.max_curvature_per_m)
         return chosen
-    if candidates.found and stops:
+
+
+@dataclass(frozen=True)
+class _Stops:
+    """Without a candidate within every bound: stops and turns on the spot where needed.
+
+    A leg of the stops' split (``query.stops`` false) is only a trial: the best
+    collision-free candidate is its result, its caller deciding.
+    """
+
+    method: Method = Method.STOPS
+
+    def candidates(self, query: _Query) -> SmoothedPath | None:
+        """Smooth legs and stops, or a leg's best candidate; ``None`` without any."""
+        candidates = query.candidates
+        if not candidates.found:
+            return None
+        if not query.stops:
+            return candidates.best()
         logger.warning("smoothing: no smooth path within every bound (curvature %.3g 1/m, "
                        "rate %.3g 1/m^2, length %.4g x the polyline's); stops and turns on "
-                       "the spot where needed", max_curvature_per_m,
-                       max_curvature_rate_per_m2, max_length_ratio)
-        return _with_stops(pts, free, start_heading_rad, max_curvature_per_m,
-                           max_length_ratio, max_curvature_rate_per_m2)
-    if candidates.found:
-        return candidates.best()
-    # a leg of the stops' split (stops=False) is only a trial: its caller decides
-    logger.log(logging.WARNING if stops else logging.DEBUG,
-               "smoothing: no collision-free smooth path; the polyline is driven with "
-               "stops and turns on the spot at its %d corner(s)", len(pts) - 2)
-    return polyline_fallback(pts, free)
+                       "the spot where needed", query.max_curvature_per_m,
+                       query.max_curvature_rate_per_m2, query.max_length_ratio)
+        return _with_stops(query.pts, query.free, query.start_heading_rad,
+                           query.max_curvature_per_m, query.max_length_ratio,
+                           query.max_curvature_rate_per_m2)
+
+
+@dataclass(frozen=True)
+class _Polyline:
+    """No collision-free smooth path: the polyline, driven with stops at its corners."""
+
+    method: Method = Method.POLYLINE
+
+    def candidates(self, query: _Query) -> SmoothedPath | None:
+        """The polyline (always a result)."""
+        logger.log(logging.WARNING if query.stops else logging.DEBUG,
+                   "smoothing: no collision-free smooth path; the polyline is driven with "
+                   "stops and turns on the spot at its %d corner(s)", len(query.pts) - 2)
+        return polyline_fallback(query.pts, query.free)
+
+
+#: The chooser: its steps in order; the first result one gives is the smoothed path.
+CHOOSER: tuple[Strategy, ...] = (_CubicSpline(), _StraightLine(), _TangentCircles(),
+                                 _MarginFillets(), _Stops(), _Polyline())
 
 
 def lead_in_allowance_m(pts: np.ndarray, start_heading_rad: float,
@@ -508,7 +630,7 @@ def _with_stops(pts: np.ndarray, free: FreeSpace, start_heading_rad: float | Non
         out = _smooth(points, free, None, heading, max_curvature_per_m, None,
                       max_length_ratio, max_curvature_rate_per_m2, stops=False)
         length = float(np.sum(np.hypot(*np.diff(points, axis=0).T)))
-        if out.method == "polyline" and (len(points) > 2 or heading is not None):
+        if out.method == Method.POLYLINE and (len(points) > 2 or heading is not None):
             return None  # corners (or a start heading) the polyline would stop for
         if not within_bounds(out.check, max_curvature_per_m, max_length_ratio * length,
                              max_curvature_rate_per_m2):
@@ -520,7 +642,7 @@ def _with_stops(pts: np.ndarray, free: FreeSpace, start_heading_rad: float | Non
         return out.path, out.check
 
     split = split_at_stops(pts, start_heading_rad, leg, straight)
-    return SmoothedPath(split.path, "stops", split.check, 0.0, pts, split.stops)
+    return SmoothedPath(split.path, Method.STOPS, split.check, 0.0, pts, split.stops)
 
 
 def polyline_fallback(polyline: np.ndarray, free: FreeSpace) -> SmoothedPath:
@@ -561,4 +683,4 @@ def polyline_fallback(polyline: np.ndarray, free: FreeSpace) -> SmoothedPath:
     clearance = float(np.min(free.distance_to_boundary(pts))) if inside \
         else sampled.min_clearance_m
     check = dataclasses.replace(sampled, collision_free=inside, min_clearance_m=clearance)
-    return SmoothedPath(path, "polyline", check, 0.0, pts)
+    return SmoothedPath(path, Method.POLYLINE, check, 0.0, pts)
