@@ -14,6 +14,8 @@ circles (checked by ``tests/planning/test_planning_smoothing_fast.py``).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import NamedTuple, TypeVar
 
 import numpy as np
 from scipy.special import fresnel
@@ -34,6 +36,7 @@ _Node = tuple[float, float, float]  # centre x, y [m] and signed tangency radius
 #: and offset of :func:`~.corners.corner_geometry` [m].
 _Geo = tuple[float, float, float, float, float]
 _TWO_PI = 2 * math.pi
+_T = TypeVar("_T")
 
 
 def chain_length(start: tuple[float, float], goal: tuple[float, float],
@@ -76,13 +79,36 @@ def chain_length(start: tuple[float, float], goal: tuple[float, float],
         Where :func:`~.tangent_circles._tangent_chain` raises it.
     """
     iterations = 0 if proxy else TUNING.chain_iterations
-    total = _fixed_length(start, goal, centres, signs, turns, radius_m, lead_in, lead_out,
-                          rate_per_m2, iterations, False)
-    if total is not None or lead_in is None or iterations == 0 \
-            or not math.isfinite(rate_per_m2):
-        return total
-    return _fixed_length(start, goal, centres, signs, turns, radius_m, lead_in, lead_out,
-                         rate_per_m2, iterations, True)
+    return with_short_lead(
+        lambda adapt: _fixed_length(start, goal, centres, signs, turns, radius_m, lead_in,
+                                    lead_out, rate_per_m2, iterations, adapt),
+        lead_in is not None and iterations > 0 and math.isfinite(rate_per_m2))
+
+
+def with_short_lead(chain: Callable[[bool], _T | None], may_adapt: bool) -> _T | None:
+    """``chain(False)``, else (where that is ``None``) the short lead-in's ``chain(True)``.
+
+    When the chain with full lead-in clothoids does not exist (e.g. the lead-in turn is
+    smaller than its clothoid's turn), a lead-in whose curvature at the start is
+    lowered until its single clothoid makes the whole turn is tried (``adapt_lead`` of
+    :func:`settle`); chains that exist with the full lead-in are unchanged.
+
+    Parameters
+    ----------
+    chain : callable
+        ``chain(adapt_lead)``: the chain (its length or pieces), ``None`` if none.
+    may_adapt : bool
+        Whether a second pass can differ (a lead-in, iterations, a finite rate).
+
+    Returns
+    -------
+    object or None
+        The first pass's chain, else the second's where ``may_adapt``.
+    """
+    first = chain(False)
+    if first is not None or not may_adapt:
+        return first
+    return chain(True)
 
 
 def _lines(nodes: list[_Node], offsets: list[float]) -> tuple[list[float], list[float]] | None:
@@ -108,19 +134,56 @@ def _lines(nodes: list[_Node], offsets: list[float]) -> tuple[list[float], list[
     return dirs, lam
 
 
-def _fixed_length(start: tuple[float, float], goal: tuple[float, float],
-                  centres: list[tuple[float, float]], signs: list[float], turns: list[float],
-                  radius_m: float, lead_in: tuple[float, float] | None,
-                  lead_out: tuple[float, float] | None, rate_per_m2: float,
-                  iterations: int, adapt_lead: bool) -> float | None:
-    """``_fixed_chain(..., length_only=...)[0]`` by the same operations on floats [m]."""
+class Settled(NamedTuple):
+    """A chain whose clothoid geometry has settled: what its length and pieces are of.
+
+    ``nodes`` are the end points or lead circles and the corner circles (centre x, y
+    and signed tangency radius [m]); ``dirs`` and ``lam`` the lines' directions [rad]
+    and lengths [m]; ``sweeps`` the corners' turns [rad]; ``geo`` the corners'
+    geometry (:data:`_Geo`) of those sweeps; ``lead_half`` the lead-in's clothoid;
+    ``h_in`` the lead-in heading's unit vector (``None`` without a lead-in).
+    """
+
+    nodes: list[_Node]
+    dirs: list[float]
+    lam: list[float]
+    sweeps: list[float]
+    geo: list[_Geo]
+    lead_half: HalfTurn
+    h_in: tuple[float, float] | None
+
+
+def settle(start: tuple[float, float], goal: tuple[float, float],
+           centres: list[tuple[float, float]], signs: list[float], turns: list[float],
+           radius_m: float, lead_in: tuple[float, float] | None,
+           lead_out: tuple[float, float] | None, rate_per_m2: float,
+           iterations: int, adapt_lead: bool) -> Settled | None:
+    """The fixed-point iteration of a tangent chain's clothoid geometry, on floats.
+
+    The one definition of the chain's lines and turns: its length
+    (:func:`chain_length`) and its pieces (``tangent_circles._fixed_chain``) are both
+    of this state. Parameters as :func:`chain_length`'s, with ``iterations`` (0: the
+    proxy, every turn with full clothoids) and ``adapt_lead`` (the short lead-in of
+    the second pass).
+
+    Returns
+    -------
+    Settled or None
+        The settled chain; ``None`` where a line does not exist, a corner turns more
+        than 90 degrees off the polyline's turn, or the iteration does not converge.
+
+    Raises
+    ------
+    _BackwardArcError
+        Where the first corner off turns backwards (its sweep above 270 degrees).
+    """
     full = full_turn(radius_m, rate_per_m2)
     m = len(centres)
     first: _Node | None = None
     last: _Node | None = None
-    hx = hy = 0.0
+    h_in: tuple[float, float] | None = None
     if lead_in is not None:
-        hx, hy = math.cos(lead_in[0]), math.sin(lead_in[0])
+        h_in = (math.cos(lead_in[0]), math.sin(lead_in[0]))
     if lead_out is not None:
         ox, oy = math.cos(lead_out[0]), math.sin(lead_out[0])
         c = lead_out[1] * radius_m
@@ -128,9 +191,10 @@ def _fixed_length(start: tuple[float, float], goal: tuple[float, float],
     geo = [(full.radius, full.length, full.turn, full.y_centre, full.x_centre)] * m
     lead_half = full
     for _ in range(max(iterations, 1)):
-        if lead_in is not None:
+        if lead_in is not None and h_in is not None:
             c = lead_in[1] * lead_half.radius
-            first = (start[0] + c * -hy, start[1] + c * hx, lead_in[1] * lead_half.y_centre)
+            first = (start[0] + c * -h_in[1], start[1] + c * h_in[0],
+                     lead_in[1] * lead_half.y_centre)
         nodes = [first or (start[0], start[1], 0.0)] \
             + [(centres[j][0], centres[j][1], signs[j] * geo[j][3]) for j in range(m)] \
             + [last or (goal[0], goal[1], 0.0)]
@@ -146,8 +210,8 @@ def _fixed_length(start: tuple[float, float], goal: tuple[float, float],
                 if sweeps[k] > 1.5 * math.pi:
                     raise _BackwardArcError(k)
                 return None
-        if iterations == 0:
-            break
+        if iterations == 0:  # the proxy: geo is still the full turns'
+            return Settled(nodes, dirs, lam, sweeps, geo, lead_half, h_in)
         new = _corner_geometries(radius_m, rate_per_m2, sweeps, full)
         change = max([abs(a[3] - b[3]) + abs(a[4] - b[4]) for a, b in zip(new, geo,
                                                                           strict=True)],
@@ -160,14 +224,26 @@ def _fixed_length(start: tuple[float, float], goal: tuple[float, float],
                 + abs(new_lead.y_centre - lead_half.y_centre)
             lead_half = new_lead
         if change <= TUNING.chain_settled_m:
-            break
-    else:
+            return Settled(nodes, dirs, lam, sweeps, geo, lead_half, h_in)
+    return None
+
+
+def _fixed_length(start: tuple[float, float], goal: tuple[float, float],
+                  centres: list[tuple[float, float]], signs: list[float], turns: list[float],
+                  radius_m: float, lead_in: tuple[float, float] | None,
+                  lead_out: tuple[float, float] | None, rate_per_m2: float,
+                  iterations: int, adapt_lead: bool) -> float | None:
+    r"""The length of the :func:`settle`\ d chain [m] (``None``: no chain)."""
+    st = settle(start, goal, centres, signs, turns, radius_m, lead_in, lead_out, rate_per_m2,
+                iterations, adapt_lead)
+    if st is None:
         return None
+    full = full_turn(radius_m, rate_per_m2)
     if iterations == 0:  # geo is still the full turns'
-        return _chain_length(lead_in, lead_out, dirs, lam, sweeps,
-                             [(full, full.y_centre, full.x_centre)] * m, full, lead_half)
-    return _pieces_length(first is not None, (hx, hy), nodes, dirs, lam, sweeps, geo, full,
-                          lead_out, lead_half)
+        return _chain_length(lead_in, lead_out, st.dirs, st.lam, st.sweeps,
+                             [(full, full.y_centre, full.x_centre)] * len(centres), full,
+                             st.lead_half)
+    return _pieces_length(st, full, lead_out)
 
 
 def _corner_geometries(radius_m: float, rate_per_m2: float, sweeps: list[float],
@@ -218,14 +294,12 @@ def _turn_lengths(out: list[float], half: tuple[float, float, float], sweep_rad:
     out.extend(length for length in parts if length > 0.0)
 
 
-def _pieces_length(has_lead: bool, h_in: tuple[float, float], nodes: list[_Node],
-                   dirs: list[float], lam: list[float], sweeps: list[float],
-                   geo: list[_Geo], full: HalfTurn,
-                   lead_out: tuple[float, float] | None, lead_half: HalfTurn
+def _pieces_length(st: Settled, full: HalfTurn, lead_out: tuple[float, float] | None
                    ) -> float | None:
     """The length ``_chain_pieces`` returns, summing its pieces' lengths in order [m]."""
+    nodes, dirs, lam, sweeps, geo, lead_half, h_in = st
     lengths: list[float] = []
-    if has_lead:
+    if h_in is not None:
         sign = math.copysign(1.0, nodes[0][2])
         sweep = (sign * (dirs[0] - math.atan2(h_in[1], h_in[0]))) % _TWO_PI
         if _lead_too_short(sweep, lead_half, full):

@@ -24,13 +24,12 @@ import numpy as np
 from wmr_opt.planning.smoothing.budget import MeteredRun, WorkBudget
 from wmr_opt.planning.smoothing.chain_batch import BatchLengths
 from wmr_opt.planning.smoothing.chain_gradient import LengthGradient
-from wmr_opt.planning.smoothing.chain_length import chain_length
+from wmr_opt.planning.smoothing.chain_length import chain_length, settle, with_short_lead
 from wmr_opt.planning.smoothing.constants import TUNING
 from wmr_opt.planning.smoothing.corners import (
     _BackwardArcError,
     _chain_length,
     _lead_too_short,
-    _short_lead_half,
     corner_geometry,
     full_turn,
     sequential_sum,
@@ -76,25 +75,6 @@ def _corner_groups(pts: np.ndarray, radius_m: float) -> list[tuple[int, int, flo
     return [(g[0], g[1], g[2]) for g in groups]
 
 
-def _chain_lines(nodes: list[tuple[np.ndarray, float]], offsets: list[float]
-                 ) -> tuple[list[float], list[float]] | None:
-    """Direction and length of each line between consecutive nodes (``None``: none)."""
-    dirs: list[float] = []  # direction of line j, from node j to node j + 1
-    lam: list[float] = []
-    for j, ((ca, ra), (cb, rb)) in enumerate(zip(nodes[:-1], nodes[1:], strict=True)):
-        v = cb - ca
-        off = rb - ra
-        d2 = float(v @ v) - off * off
-        if d2 <= 0.0:
-            return None
-        ln = math.sqrt(d2) - offsets[j] - offsets[j + 1]
-        if ln < 0.0:
-            return None
-        dirs.append(_angle(v) - math.atan2(off, math.sqrt(d2)))
-        lam.append(ln)
-    return dirs, lam
-
-
 def _tangent_chain(start: np.ndarray, goal: np.ndarray, centres: np.ndarray,
                    signs: np.ndarray, turns: np.ndarray, radius_m: float,
                    lead_in: tuple[float, float] | None = None,
@@ -103,18 +83,12 @@ def _tangent_chain(start: np.ndarray, goal: np.ndarray, centres: np.ndarray,
                    length_only: bool = False) -> tuple[float, list[Piece]] | None:
     """The tangent chain of :func:`_fixed_chain`; a short lead-in turn if it has none.
 
-    When the chain with full lead-in clothoids does not exist (``None``; e.g. the lead-in
-    turn is smaller than its clothoid's turn), a lead-in whose curvature at the start
-    is lowered until its single clothoid makes the whole turn is tried
-    (:func:`_short_lead_half`); chains that exist with the full lead-in are unchanged.
+    See :func:`~.chain_length.with_short_lead` (the same two passes as the length's).
     """
-    chain = _fixed_chain(start, goal, centres, signs, turns, radius_m, lead_in, lead_out,
-                         rate_per_m2, iterations, length_only)
-    if chain is not None or lead_in is None or iterations == 0 \
-            or not math.isfinite(rate_per_m2):
-        return chain
-    return _fixed_chain(start, goal, centres, signs, turns, radius_m, lead_in, lead_out,
-                        rate_per_m2, iterations, length_only, adapt_lead=True)
+    return with_short_lead(
+        lambda adapt: _fixed_chain(start, goal, centres, signs, turns, radius_m, lead_in,
+                                   lead_out, rate_per_m2, iterations, length_only, adapt),
+        lead_in is not None and iterations != 0 and math.isfinite(rate_per_m2))
 
 
 def _fixed_chain(start: np.ndarray, goal: np.ndarray, centres: np.ndarray,
@@ -144,60 +118,28 @@ def _fixed_chain(start: np.ndarray, goal: np.ndarray, centres: np.ndarray,
     With ``length_only`` the pieces are not built (an empty list); with
     ``iterations=0`` as well, every turn has full clothoids (a small turn's arc length
     counted as 0): the smooth proxy of the length the optimiser minimises.
+
+    The lines and turns are those of :func:`~.chain_length.settle`, the one definition
+    of the chain its length is also computed from.
     """
-    full = full_turn(radius_m, rate_per_m2)
-    m = len(centres)
-    # nodes: (centre, signed tangency radius); a point is a circle of radius 0
-    first: list[tuple[np.ndarray, float]] = []
-    last: list[tuple[np.ndarray, float]] = []
-    if lead_in is not None:
-        h_in = np.array([math.cos(lead_in[0]), math.sin(lead_in[0])])
-    if lead_out is not None:
-        h_out = np.array([math.cos(lead_out[0]), math.sin(lead_out[0])])
-        last = [(goal + lead_out[1] * radius_m * left_normal(h_out),
-                 lead_out[1] * full.y_centre)]
-    geo = [(full, full.y_centre, full.x_centre)] * m
-    lead_half = full
-    for _ in range(max(iterations, 1)):
-        if lead_in is not None:
-            first = [(start + lead_in[1] * lead_half.radius * left_normal(h_in),
-                      lead_in[1] * lead_half.y_centre)]
-        nodes = (first or [(start, 0.0)]) + [(centres[j], signs[j] * geo[j][1])
-                                             for j in range(m)] + (last or [(goal, 0.0)])
-        offsets = ([lead_half.x_centre] if first else [0.0]) + [g[2] for g in geo] \
-            + ([full.x_centre] if last else [0.0])
-        lines = _chain_lines(nodes, offsets)
-        if lines is None:
-            return None
-        dirs, lam = lines
-        sweeps = [(signs[k] * (dirs[k + 1] - dirs[k])) % (2 * math.pi) for k in range(m)]
-        for k in range(m):
-            if abs(sweeps[k] - abs(turns[k])) > math.pi / 2:
-                if sweeps[k] > 1.5 * math.pi:
-                    raise _BackwardArcError(k)
-                return None
-        if iterations == 0:  # the proxy: every turn with full clothoids
-            break
-        new = [corner_geometry(radius_m, rate_per_m2, sw, full) for sw in sweeps]
-        change = max([abs(a[1] - b[1]) + abs(a[2] - b[2]) for a, b in zip(new, geo,
-                                                                          strict=True)],
-                     default=0.0)
-        geo = new
-        if adapt_lead and lead_in is not None:
-            lead_sweep = (lead_in[1] * (dirs[0] - lead_in[0])) % (2 * math.pi)
-            new_lead = _short_lead_half(full, rate_per_m2, lead_sweep)
-            change += abs(new_lead.x_centre - lead_half.x_centre) \
-                + abs(new_lead.y_centre - lead_half.y_centre)
-            lead_half = new_lead
-        if change <= TUNING.chain_settled_m:
-            break
-    else:
+    st = settle((float(start[0]), float(start[1])), (float(goal[0]), float(goal[1])),
+                np.asarray(centres, dtype=float).tolist(), np.asarray(signs).tolist(),
+                np.asarray(turns).tolist(), radius_m, lead_in, lead_out, rate_per_m2,
+                iterations, adapt_lead)
+    if st is None:
         return None
+    full = full_turn(radius_m, rate_per_m2)
+    # the corners' clothoids of the settled sweeps (the proxy's: the full turns)
+    geo = [(full, full.y_centre, full.x_centre)] * len(st.sweeps) if iterations == 0 \
+        else [corner_geometry(radius_m, rate_per_m2, sw, full) for sw in st.sweeps]
     if length_only:
-        total = _chain_length(lead_in, lead_out, dirs, lam, sweeps, geo, full, lead_half)
+        total = _chain_length(lead_in, lead_out, st.dirs, st.lam, st.sweeps, geo, full,
+                              st.lead_half)
         return None if total is None else (total, [])
-    return _chain_pieces(start, h_in if first else None, nodes, dirs, lam, sweeps, geo,
-                         signs, full, lead_out, lead_half)
+    nodes = [(np.array([x, y]), r) for x, y, r in st.nodes]
+    h_in = None if st.h_in is None else np.array(st.h_in)
+    return _chain_pieces(start, h_in, nodes, st.dirs, st.lam, st.sweeps, geo, signs, full,
+                         lead_out, st.lead_half)
 
 
 def _chain_pieces(start: np.ndarray, h_in: np.ndarray | None,
