@@ -7,10 +7,10 @@ import pytest
 
 from wmr_opt.planning.geometry import build_free_space
 from wmr_opt.planning.smoothing import check_path, cubic_spline, smooth
+from wmr_opt.planning.smoothing.corners import _short_lead_half
 from wmr_opt.planning.smoothing.fillet import fillet_path
 from wmr_opt.planning.smoothing.pieces import Piece, half_turn, turn_pieces
 from wmr_opt.planning.smoothing.tangent_circles import (
-    _short_lead_half,
     corner_geometry,
     tangent_circle_path,
 )

@@ -60,11 +60,13 @@ length 0 that holds the pose (:mod:`.hold`).
 
 Speed without changing a result: the verification measures the clearance exactly on a
 few samples and only where the distance's Lipschitz bound leaves the minimum open
-(:mod:`.clearance`); the circle placement's objective is computed from scalars
-(:mod:`.chain_length`) and its finite-difference gradient in one batch
-(:mod:`.chain_batch`), both by the same floating-point operations as the chain built
-from pieces, so SLSQP takes the same steps (``tests/planning/test_planning_smoothing_fast.py``
-checks them bit for bit; ``benchmarks/bench_smoothing.py`` times before and after).
+(:mod:`.clearance`). The tangent chain is defined once for scalars
+(:func:`.chain_length.settle`: the circle placement's objective and the built pieces
+are both of it) and once for arrays (:func:`.chain_batch.chain_rows`), run in real
+arithmetic for a finite difference's points in one batch (bit for bit the scalar
+values, ``tests/planning/test_planning_smoothing_fast.py``) and in complex steps for
+the exact gradient (:mod:`.chain_gradient`; its values agree with the scalar
+definition to 1e-12 relative, ``tests/planning/test_planning_chain_forms.py``).
 
 Speed that changes a result slightly, every check kept (issue 14): :func:`smooth` runs
 BLAS on one thread (SLSQP's tiny LAPACK calls were up to 100x slower with a thread
@@ -82,11 +84,12 @@ curvature. Every returned path is still verified by :func:`check_path`.
 Modules: :mod:`.verify` (the verification), :mod:`.clearance` (its clearance),
 :mod:`.spline` (polylines and the cubic spline), :mod:`.pieces` (lines, arcs and
 clothoids, sampled into the quintic path), :mod:`.fillet`, :mod:`.tangent_circles` (the
-two repairs), :mod:`.corners`, :mod:`.chain_length` and :mod:`.chain_batch` (the
-circles' turns and lengths), :mod:`.budget` (the optimiser's work cap),
-:mod:`.constants` (every tuning constant, with its unit and reason), :mod:`.smooth` (the
-driver), :mod:`.stops` (stops where needed), :mod:`.hold` and
-:mod:`.stop_and_turn` (the zero-length and polyline references).
+two repairs), :mod:`.corners`, :mod:`.chain_length`, :mod:`.chain_batch` and
+:mod:`.chain_gradient` (the circles' turns, lengths and gradient), :mod:`.budget` (the
+optimiser's work cap), :mod:`.constants` (every tuning constant, with its unit and
+reason), :mod:`.methods` (the typed methods), :mod:`.smooth` (the driver), :mod:`.stops`
+(stops where needed), :mod:`.hold` and :mod:`.stop_and_turn` (the zero-length and
+polyline references).
 """
 
 from wmr_opt.planning.smoothing.constants import TUNING, Tuning

@@ -1,23 +1,27 @@
-"""The lengths of many tangent chains at once: the points of a finite-difference gradient.
+"""Tangent chains as arrays, one row per point: the batched lengths and the gradient's.
 
-The circle placement's gradient is exact (:mod:`.chain_gradient`) except where that
-has none (no plain chain at the point); there it is a forward difference: one
-chain length per variable, each point differing from the current one in one
-variable. :class:`BatchLengths` is the map they are evaluated with
-(:class:`~.chain_gradient.LengthGradient`); it computes all of them together, array by array, by
-the operations of :func:`~wmr_opt.planning.smoothing.chain_length.chain_length`:
-additions, products, quotients and square roots elementwise in numpy (IEEE, as on
-scalars), the squared line lengths by :func:`numpy.vecdot`, the transcendental
-functions by :mod:`math` element by element and the Fresnel integrals by the same
-ufunc. Every value is bit-identical to the scalar one (a point whose chain is
-rejected by the first pass and may need the short lead-in of the second is computed
-by the scalar function), so the optimiser takes the same steps.
+The circle placement evaluates its objective (:meth:`~.tangent_circles._CircleLayout.length`)
+on many points at once: the points of a forward difference (:class:`BatchLengths`) and
+the rows of a complex-step gradient (:mod:`.chain_gradient`). Both are
+:func:`chain_rows`, the chain of :func:`~.chain_length.settle` written once for arrays
+and run in one of two algebras:
+
+* :data:`REAL`: IEEE operations elementwise in numpy (as on scalars), the squared line
+  lengths by :func:`numpy.vecdot`, the transcendental functions by :mod:`math` element
+  by element and the Fresnel integrals by the same ufunc, so every value is
+  bit-identical to the scalar one (``tests/planning/test_planning_smoothing_fast.py``);
+  a point whose chain is rejected by the first pass and may need the short lead-in of
+  the second is computed by the scalar function.
+* :data:`COMPLEX_STEP` (:mod:`.chain_gradient`): complex arithmetic with the
+  non-analytic operations replaced by their first-order extensions (``atan2``, the
+  remainder, the Fresnel integrals, ``max(a, 0)`` by the branch of the real part).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -27,6 +31,7 @@ from wmr_opt.planning.smoothing.constants import TUNING
 from wmr_opt.planning.smoothing.corners import full_turn
 
 _TWO_PI = 2 * math.pi
+_Lead = tuple[np.ndarray, float] | None
 
 
 def _elementwise(f: Callable[..., float], *arrays: np.ndarray) -> np.ndarray:
@@ -40,6 +45,84 @@ def _remainder(a: np.ndarray, b: float) -> np.ndarray:
     """Python's float ``a % b`` element by element."""
     shape = a.shape
     return np.array([v % b for v in a.ravel().tolist()], dtype=float).reshape(shape)
+
+
+def _real_sq(vx: np.ndarray, vy: np.ndarray) -> np.ndarray:
+    """``vx^2 + vy^2`` by :func:`numpy.vecdot` (the kernel of the scalar ``v @ v``)."""
+    v = np.empty((*vx.shape, 2))
+    v[..., 0], v[..., 1] = vx, vy
+    return np.vecdot(v, v)
+
+
+def _real_settled(new: list[np.ndarray], geo: list[np.ndarray]) -> np.ndarray:
+    """Rows whose tangency distances and offsets changed by <= ``TUNING.chain_settled_m``."""
+    change = np.max(np.abs(new[3] - geo[3]) + np.abs(new[4] - geo[4]), axis=1, initial=0.0)
+    return change <= TUNING.chain_settled_m
+
+
+def _c_atan2(y: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``atan2(y, x)`` to first order in the imaginary parts [rad]."""
+    yr, xr = y.real, x.real
+    return np.arctan2(yr, xr) + 1j * (xr * y.imag - yr * x.imag) / (xr * xr + yr * yr)
+
+
+def _c_mod(a: np.ndarray, b: float) -> np.ndarray:
+    """``a % b`` of the real part; the imaginary part kept (the derivative is 1)."""
+    return np.mod(a.real, b) + 1j * a.imag
+
+
+def _c_fresnel(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Fresnel ``S`` and ``C`` to first order in the imaginary part."""
+    s, c = fresnel(z.real)
+    arg = 0.5 * math.pi * z.real * z.real
+    return s + 1j * z.imag * np.sin(arg), c + 1j * z.imag * np.cos(arg)
+
+
+def _c_settled(new: list[np.ndarray], geo: list[np.ndarray]) -> np.ndarray:
+    """Rows settled in their real parts and in their derivatives (the implicit one)."""
+    change = np.max(np.abs(new[3].real - geo[3].real) + np.abs(new[4].real - geo[4].real),
+                    axis=1, initial=0.0)
+    slope = np.max(np.abs(new[3].imag - geo[3].imag) + np.abs(new[4].imag - geo[4].imag),
+                   axis=1, initial=0.0) / TUNING.complex_step
+    return (change <= TUNING.chain_settled_m) & (slope <= TUNING.gradient_settled)
+
+
+@dataclass(frozen=True)
+class Algebra:
+    """The operations :func:`chain_rows` computes a chain with.
+
+    Every branch (a rejection, a clothoid's small or full turn, a piece of zero length)
+    is decided on :attr:`real` of a value.
+    """
+
+    dtype: type
+    real: Callable[[np.ndarray], np.ndarray]
+    atan2: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    sin: Callable[[np.ndarray], np.ndarray]
+    cos: Callable[[np.ndarray], np.ndarray]
+    mod: Callable[[np.ndarray, float], np.ndarray]
+    fresnel: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+    square_norm: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    settled: Callable[[list[np.ndarray], list[np.ndarray]], np.ndarray]
+
+    def positive(self, a: np.ndarray) -> np.ndarray:
+        """``a`` where its real part is positive, else 0 (a piece not built adds 0.0)."""
+        return np.where(self.real(a) > 0.0, a, 0.0)
+
+    def at_least(self, a: np.ndarray, floor: float) -> np.ndarray:
+        """``max(a, floor)`` by the branch of the real part (numpy's for real values)."""
+        if self.dtype is float:
+            return np.maximum(a, floor)
+        return np.where(self.real(a) >= floor, a, floor)
+
+
+#: Real arithmetic, bit-identical to the scalar chain (:func:`~.chain_length.settle`).
+REAL = Algebra(float, lambda a: a, lambda y, x: _elementwise(math.atan2, y, x),
+               lambda a: _elementwise(math.sin, a), lambda a: _elementwise(math.cos, a),
+               _remainder, fresnel, _real_sq, _real_settled)
+#: Complex steps: the imaginary parts carry the first derivatives.
+COMPLEX_STEP = Algebra(complex, lambda a: a.real, _c_atan2, np.sin, np.cos, _c_mod,
+                       _c_fresnel, lambda vx, vy: vx * vx + vy * vy, _c_settled)
 
 
 class BatchLengths:
@@ -89,48 +172,72 @@ class BatchLengths:
 
     def lengths(self, x: np.ndarray) -> list[float]:
         """``layout.length(x[b], attach, lead, proxy)`` for every row ``b`` [m]."""
-        lay, attach = self.layout, self.attach
-        signs, turns = lay.signs.tolist(), lay.turns.tolist()
-        lo = 1 if attach[0] else 0
-        hi = x.shape[1] - (1 if attach[1] else 0)
-        cx, cy = x[:, lo:hi:2], x[:, lo + 1:hi:2]
-        first, last = lo, lay.m - (1 if attach[1] else 0)
-        b = x.shape[0]
-        lead_in = lead_out = None
-        if attach[0]:
-            lead_in = (x[:, 0] + signs[0] * math.pi / 2, signs[0])
-        elif self.lead is not None:
-            lead_in = (np.full(b, float(self.lead[0])), float(self.lead[1]))
-        if attach[1]:
-            lead_out = (x[:, -1] + signs[-1] * math.pi / 2, signs[-1])
-        out, retry = _batch_fixed(lay.start, lay.goal, cx, cy, signs[first:last],
-                                  turns[first:last], lay.radius_m, lead_in, lead_out,
-                                  lay.rate_per_m2, self.proxy)
+        out, _valid, retry = chain_rows(REAL, self.layout, x, self.attach, self.lead,
+                                        self.proxy)
+        values = np.where(_valid, out, TUNING.failed_length_m).tolist()
         for k in np.nonzero(retry)[0]:  # may need the short lead-in: the scalar code
-            out[k] = lay.length(x[k], attach, self.lead, self.proxy)
-        return out
+            values[k] = self.layout.length(x[k], self.attach, self.lead, self.proxy)
+        return values
 
 
-def _batch_fixed(start: np.ndarray, goal: np.ndarray, cx: np.ndarray, cy: np.ndarray,
-                 signs: list[float], turns: list[float], radius_m: float,
-                 lead_in: tuple[np.ndarray, float] | None,
-                 lead_out: tuple[np.ndarray, float] | None, rate_per_m2: float,
-                 proxy: bool) -> tuple[list[float], np.ndarray]:
+def chain_rows(alg: Algebra, layout: Any, x: np.ndarray, attach: tuple[bool, bool],
+               lead: tuple[float, float] | None, proxy: bool
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The chain length of every row of variables ``x`` in the algebra ``alg`` [m].
+
+    Parameters
+    ----------
+    alg : Algebra
+        :data:`REAL` or :data:`COMPLEX_STEP`.
+    layout : _CircleLayout
+        The circle layout.
+    x : numpy.ndarray
+        ``(b, n)`` variables, one point a row (of ``alg.dtype``).
+    attach, lead, proxy
+        As :meth:`~.tangent_circles._CircleLayout.length`'s.
+
+    Returns
+    -------
+    lengths, valid, retry : numpy.ndarray
+        The lengths (meaningful where ``valid``: the chain exists without the short
+        lead-in), and the rows the scalar second pass with the short lead-in may change
+        (rejected without a backward arc, with a lead-in, a finite rate and the exact
+        length).
+    """
+    signs, turns = layout.signs.tolist(), layout.turns.tolist()
+    b = x.shape[0]
+    lo = 1 if attach[0] else 0
+    hi = x.shape[1] - (1 if attach[1] else 0)
+    first, last = lo, layout.m - (1 if attach[1] else 0)
+    lead_in = lead_out = None
+    if attach[0]:
+        lead_in = (x[:, 0] + signs[0] * math.pi / 2, signs[0])
+    elif lead is not None:
+        lead_in = (np.full(b, float(lead[0]), dtype=alg.dtype), float(lead[1]))
+    if attach[1]:
+        lead_out = (x[:, -1] + signs[-1] * math.pi / 2, signs[-1])
+    return _batch_fixed(alg, layout.start, layout.goal, x[:, lo:hi:2], x[:, lo + 1:hi:2],
+                        signs[first:last], turns[first:last], layout.radius_m, lead_in,
+                        lead_out, layout.rate_per_m2, proxy)
+
+
+def _batch_fixed(alg: Algebra, start: np.ndarray, goal: np.ndarray, cx: np.ndarray,
+                 cy: np.ndarray, signs: list[float], turns: list[float], radius_m: float,
+                 lead_in: _Lead, lead_out: _Lead, rate_per_m2: float, proxy: bool
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Lengths of ``b`` chains (``_fixed_length`` without the adapted lead-in) [m].
 
-    Returns the lengths (``1e6`` where the chain does not exist) and which rows the
-    second pass with the short lead-in may change (rejected without a backward arc,
-    with a lead-in, a finite rate and the exact length).
+    Returns the lengths, which rows are valid and which the second pass with the short
+    lead-in may change (see :func:`chain_rows`).
     """
     full = full_turn(radius_m, rate_per_m2)
     b, m = cx.shape
     sgn = np.array(signs, dtype=float)
     iterations = 0 if proxy else TUNING.chain_iterations
-    r0, off0, rl, offl, sq_len, heading = _lines_fixed(start, goal, cx, cy, full, radius_m,
-                                                       lead_in, lead_out)
+    r0, off0, rl, offl, sq_len, heading = _lines_fixed(alg, start, goal, cx, cy, full,
+                                                       radius_m, lead_in, lead_out)
     # per row and corner: clothoid radius, length, turn; tangency distance, offset
-    geo = [np.full((b, m), g) for g in (full.radius, full.length, full.turn, full.y_centre,
-                                        full.x_centre)]
+    geo = _full_geometry(alg, full, b, m)
     failed = np.zeros(b, dtype=bool)
     backward = np.zeros(b, dtype=bool)
     done = np.zeros(b, dtype=bool)
@@ -143,13 +250,13 @@ def _batch_fixed(start: np.ndarray, goal: np.ndarray, cx: np.ndarray, cy: np.nda
         offs = np.column_stack([np.full(b, off0), geo[4], np.full(b, offl)])
         off = np.diff(rad, axis=1)
         d2 = sq_len - off * off
-        bad = np.any(d2 <= 0.0, axis=1)
-        root = np.sqrt(np.where(d2 > 0.0, d2, 1.0))
+        bad = np.any(alg.real(d2) <= 0.0, axis=1)
+        root = np.sqrt(np.where(alg.real(d2) > 0.0, d2, 1.0))
         lam = root - offs[:, :-1] - offs[:, 1:]
-        bad |= np.any(lam < 0.0, axis=1)
-        dirs = heading - _elementwise(math.atan2, off, root)
-        sweeps = _remainder(sgn * (dirs[:, 1:] - dirs[:, :-1]), _TWO_PI)
-        bad, back = _turn_checks(sweeps, turns, bad)
+        bad |= np.any(alg.real(lam) < 0.0, axis=1)
+        dirs = heading - alg.atan2(off, root)
+        sweeps = alg.mod(sgn * (dirs[:, 1:] - dirs[:, :-1]), _TWO_PI)
+        bad, back = _turn_checks(alg.real(sweeps), turns, bad)
         failed |= act & bad
         backward |= act & back
         act &= ~bad
@@ -157,30 +264,32 @@ def _batch_fixed(start: np.ndarray, goal: np.ndarray, cx: np.ndarray, cy: np.nda
             state = {"dirs": dirs, "lam": lam, "sweeps": sweeps}
             done |= act
             break
-        new = _corner_arrays(radius_m, rate_per_m2, sweeps, full, act)
-        change = np.max(np.abs(new[3] - geo[3]) + np.abs(new[4] - geo[4]), axis=1,
-                        initial=0.0)
+        new = _corner_arrays(alg, radius_m, rate_per_m2, sweeps, full, act)
+        conv = act & alg.settled(new, geo)
         for k in range(5):
             geo[k] = np.where(act[:, None], new[k], geo[k])
-        conv = act & (change <= TUNING.chain_settled_m)
         for key, val in (("dirs", dirs), ("lam", lam), ("sweeps", sweeps)):
             prev = state.get(key, val)
             state[key] = np.where(conv[:, None], val, prev)
         done |= conv
     failed |= ~done  # not converged within the iterations
-    retry = failed & ~backward & (lead_in is not None) & math.isfinite(rate_per_m2) \
-        & (not proxy)
+    may_retry = (lead_in is not None) & math.isfinite(rate_per_m2) & (not proxy)
+    retry = failed & ~backward & may_retry
     if not done.any():
-        return [TUNING.failed_length_m] * b, retry
-    total, ok = _totals(state, geo, full, lead_in, lead_out, proxy, b, m)
-    out = np.where(done & ok, total, TUNING.failed_length_m)
-    retry |= done & ~ok & (lead_in is not None) & math.isfinite(rate_per_m2) & (not proxy)
-    return out.tolist(), retry
+        return np.zeros(b, dtype=alg.dtype), np.zeros(b, dtype=bool), retry
+    total, ok = _totals(alg, state, geo, full, lead_in, lead_out, proxy, b, m)
+    retry |= done & ~ok & may_retry
+    return total, done & ok, retry
 
 
-def _lines_fixed(start: np.ndarray, goal: np.ndarray, cx: np.ndarray, cy: np.ndarray,
-                 full: Any, radius_m: float, lead_in: tuple[np.ndarray, float] | None,
-                 lead_out: tuple[np.ndarray, float] | None
+def _full_geometry(alg: Algebra, full: Any, b: int, m: int) -> list[np.ndarray]:
+    """Every corner's geometry with full clothoids: radius, length, turn, tangency, offset."""
+    return [np.full((b, m), g, dtype=alg.dtype)
+            for g in (full.radius, full.length, full.turn, full.y_centre, full.x_centre)]
+
+
+def _lines_fixed(alg: Algebra, start: np.ndarray, goal: np.ndarray, cx: np.ndarray,
+                 cy: np.ndarray, full: Any, radius_m: float, lead_in: _Lead, lead_out: _Lead
                  ) -> tuple[np.ndarray, float, np.ndarray, float, np.ndarray, np.ndarray]:
     """What the iterations do not change: the end nodes, the lines' squared lengths, headings.
 
@@ -189,30 +298,22 @@ def _lines_fixed(start: np.ndarray, goal: np.ndarray, cx: np.ndarray, cy: np.nda
     consecutive nodes, per row.
     """
     b, m = cx.shape
-    xs = [np.full(b, float(start[0]))]
-    ys = [np.full(b, float(start[1]))]
-    r0 = np.zeros(b)
-    off0 = 0.0
-    if lead_in is not None:
-        hx, hy = _elementwise(math.cos, lead_in[0]), _elementwise(math.sin, lead_in[0])
-        c = lead_in[1] * full.radius
-        xs, ys = [start[0] + c * -hy], [start[1] + c * hx]
-        r0 = np.full(b, lead_in[1] * full.y_centre)
-        off0 = full.x_centre
-    xl, yl, rl, offl = np.full(b, float(goal[0])), np.full(b, float(goal[1])), np.zeros(b), 0.0
-    if lead_out is not None:
-        ox, oy = _elementwise(math.cos, lead_out[0]), _elementwise(math.sin, lead_out[0])
-        c = lead_out[1] * radius_m
-        xl, yl = goal[0] + c * -oy, goal[1] + c * ox
-        rl, offl = np.full(b, lead_out[1] * full.y_centre), full.x_centre
-    nx = np.column_stack(xs + [cx[:, j] for j in range(m)] + [xl])
-    ny = np.column_stack(ys + [cy[:, j] for j in range(m)] + [yl])
+    ends = []
+    for point, lead, radius, half in ((start, lead_in, full.radius, full),
+                                      (goal, lead_out, radius_m, full)):
+        if lead is None:
+            ends.append((np.full(b, float(point[0]), dtype=alg.dtype),
+                         np.full(b, float(point[1]), dtype=alg.dtype), np.zeros(b), 0.0))
+            continue
+        hx, hy = alg.cos(lead[0]), alg.sin(lead[0])
+        c = lead[1] * radius
+        ends.append((point[0] + c * -hy, point[1] + c * hx,
+                     np.full(b, lead[1] * half.y_centre), half.x_centre))
+    (xs, ys, r0, off0), (xl, yl, rl, offl) = ends
+    nx = np.column_stack([xs] + [cx[:, j] for j in range(m)] + [xl])
+    ny = np.column_stack([ys] + [cy[:, j] for j in range(m)] + [yl])
     vx, vy = np.diff(nx, axis=1), np.diff(ny, axis=1)
-    v = np.empty((b, m + 1, 2))
-    v[..., 0], v[..., 1] = vx, vy
-    sq_len = np.vecdot(v, v)
-    heading = _elementwise(math.atan2, vy, vx)
-    return r0, off0, rl, offl, sq_len, heading
+    return r0, off0, rl, offl, alg.square_norm(vx, vy), alg.atan2(vy, vx)
 
 
 def _turn_checks(sweeps: np.ndarray, turns: list[float], bad: np.ndarray
@@ -231,15 +332,14 @@ def _turn_checks(sweeps: np.ndarray, turns: list[float], bad: np.ndarray
     return bad | any_off, back
 
 
-def _corner_arrays(radius_m: float, rate_per_m2: float, sweeps: np.ndarray, full: Any,
-                   act: np.ndarray) -> list[np.ndarray]:
+def _corner_arrays(alg: Algebra, radius_m: float, rate_per_m2: float, sweeps: np.ndarray,
+                   full: Any, act: np.ndarray) -> list[np.ndarray]:
     """``_corner_geometries`` of every row and corner (rows not ``act`` left as full)."""
     b, m = sweeps.shape
-    out = [np.full((b, m), g) for g in (full.radius, full.length, full.turn, full.y_centre,
-                                        full.x_centre)]
+    out = _full_geometry(alg, full, b, m)
     if full.length == 0.0 or m == 0:
         return out
-    sw = sweeps
+    sw = alg.real(sweeps)
     big = sw >= 2.0 * full.turn
     zero = ~big & (sw <= 0.0)
     small = ~big & ~zero & act[:, None]
@@ -247,74 +347,65 @@ def _corner_arrays(radius_m: float, rate_per_m2: float, sweeps: np.ndarray, full
         out[k] = np.where(zero, val, out[k])
     if not small.any():
         return out
-    s = sw[small]
+    s = sweeps[small]
     peak = 1.0 / np.sqrt(rate_per_m2 * s)
     length = 1.0 / (peak * rate_per_m2)
     scale = np.sqrt(math.pi / (1.0 / (peak * length)))
-    s_end, c_end = fresnel(length / scale)
+    s_end, c_end = alg.fresnel(length / scale)
     tau = length / (2.0 * peak)
-    x_centre = scale * c_end - peak * _elementwise(math.sin, tau)
-    y_centre = scale * s_end + peak * _elementwise(math.cos, tau)
+    x_centre = scale * c_end - peak * alg.sin(tau)
+    y_centre = scale * s_end + peak * alg.cos(tau)
     shift = peak - radius_m
     half = s / 2
-    vals = (peak, length, tau, y_centre - shift * _elementwise(math.cos, half),
-            x_centre + shift * _elementwise(math.sin, half))
+    vals = (peak, length, tau, y_centre - shift * alg.cos(half),
+            x_centre + shift * alg.sin(half))
     for k, val in enumerate(vals):
         out[k][small] = val
     return out
 
 
-def _totals(state: dict[str, np.ndarray], geo: list[np.ndarray], full: Any,
-            lead_in: tuple[np.ndarray, float] | None,
-            lead_out: tuple[np.ndarray, float] | None, proxy: bool, b: int, m: int
+def _totals(alg: Algebra, state: dict[str, np.ndarray], geo: list[np.ndarray], full: Any,
+            lead_in: _Lead, lead_out: _Lead, proxy: bool, b: int, m: int
             ) -> tuple[np.ndarray, np.ndarray]:
     """Chain lengths summed term by term in the scalar code's order, and which exist."""
     dirs, lam, sweeps = state["dirs"], state["lam"], state["sweeps"]
     ok = np.ones(b, dtype=bool)
+    total = np.zeros(b, dtype=alg.dtype)
     if proxy:  # _chain_length: the lines, then the corners' full turns, then the leads
-        total = np.zeros(b)
         for j in range(m + 1):
             total = total + lam[:, j]
-        turns = np.zeros(b)
+        turns = np.zeros(b, dtype=alg.dtype)
         for j in range(m):
             turns = turns + (2 * full.length + full.radius
-                             * np.maximum(sweeps[:, j] - 2 * full.turn, 0.0))
+                             * alg.at_least(sweeps[:, j] - 2 * full.turn, 0.0))
         total = total + turns
-        for sweep in _lead_sweeps(lead_in, lead_out, dirs):
-            ok &= ~(sweep < full.turn)
+        leads = []
+        if lead_in is not None:
+            leads.append(alg.mod(lead_in[1] * (dirs[:, 0] - lead_in[0]), _TWO_PI))
+        if lead_out is not None:
+            leads.append(alg.mod(lead_out[1] * (lead_out[0] - dirs[:, -1]), _TWO_PI))
+        for sweep in leads:
+            ok &= ~(alg.real(sweep) < full.turn)
             total = total + (1 * full.length + full.radius
-                             * np.maximum(sweep - 1 * full.turn, 0.0))
+                             * alg.at_least(sweep - 1 * full.turn, 0.0))
         return total, ok
     terms: list[np.ndarray] = []
     if lead_in is not None:
         sign = math.copysign(1.0, lead_in[1] * full.y_centre)
-        h = _elementwise(math.atan2, _elementwise(math.sin, lead_in[0]),
-                         _elementwise(math.cos, lead_in[0]))
-        sweep = _remainder(sign * (dirs[:, 0] - h), _TWO_PI)
-        ok &= ~(sweep < full.turn)
-        terms += [full.radius * (np.maximum(sweep, full.turn) - full.turn * 1), full.length]
+        h = alg.atan2(alg.sin(lead_in[0]), alg.cos(lead_in[0]))
+        sweep = alg.mod(sign * (dirs[:, 0] - h), _TWO_PI)
+        ok &= ~(alg.real(sweep) < full.turn)
+        terms += [full.radius * (alg.at_least(sweep, full.turn) - full.turn * 1),
+                  np.full(b, full.length)]
     for j in range(m + 1):
         if j >= 1:
             r, ln, tu = geo[0][:, j - 1], geo[1][:, j - 1], geo[2][:, j - 1]
             terms += [ln, r * (sweeps[:, j - 1] - tu * 2), ln]
         terms.append(lam[:, j])  # >= 0: a line is always a piece
     if lead_out is not None:
-        sweep = _remainder(lead_out[1] * (lead_out[0] - dirs[:, -1]), _TWO_PI)
-        ok &= ~(sweep < full.turn)
+        sweep = alg.mod(lead_out[1] * (lead_out[0] - dirs[:, -1]), _TWO_PI)
+        ok &= ~(alg.real(sweep) < full.turn)
         terms += [np.full(b, full.length), full.radius * (sweep - full.turn * 1)]
-    total = np.zeros(b)
     for t in terms:  # a piece of length <= 0 is not built: adding 0.0 changes nothing
-        total = total + np.where(t > 0.0, t, 0.0)
+        total = total + alg.positive(t)
     return total, ok
-
-
-def _lead_sweeps(lead_in: tuple[np.ndarray, float] | None,
-                 lead_out: tuple[np.ndarray, float] | None, dirs: np.ndarray
-                 ) -> list[np.ndarray]:
-    """The lead-in and lead-out sweeps of ``_chain_length`` [rad]."""
-    out = []
-    if lead_in is not None:
-        out.append(_remainder(lead_in[1] * (dirs[:, 0] - lead_in[0]), _TWO_PI))
-    if lead_out is not None:
-        out.append(_remainder(lead_out[1] * (lead_out[0] - dirs[:, -1]), _TWO_PI))
-    return out
