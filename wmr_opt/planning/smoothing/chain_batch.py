@@ -56,7 +56,7 @@ def _real_sq(vx: np.ndarray, vy: np.ndarray) -> np.ndarray:
 
 def _real_settled(new: list[np.ndarray], geo: list[np.ndarray]) -> np.ndarray:
     """Rows whose tangency distances and offsets changed by <= ``TUNING.chain_settled_m``."""
-    change = np.max(np.abs(new[3] - geo[3]) + np.abs(new[4] - geo[4]), axis=1, initial=0.0)
+    change = (np.abs(new[3] - geo[3]) + np.abs(new[4] - geo[4])).max(axis=1, initial=0.0)
     return change <= TUNING.chain_settled_m
 
 
@@ -80,10 +80,10 @@ def _c_fresnel(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _c_settled(new: list[np.ndarray], geo: list[np.ndarray]) -> np.ndarray:
     """Rows settled in their real parts and in their derivatives (the implicit one)."""
-    change = np.max(np.abs(new[3].real - geo[3].real) + np.abs(new[4].real - geo[4].real),
-                    axis=1, initial=0.0)
-    slope = np.max(np.abs(new[3].imag - geo[3].imag) + np.abs(new[4].imag - geo[4].imag),
-                   axis=1, initial=0.0) / TUNING.complex_step
+    change = (np.abs(new[3].real - geo[3].real) + np.abs(new[4].real - geo[4].real)).max(
+        axis=1, initial=0.0)
+    slope = (np.abs(new[3].imag - geo[3].imag) + np.abs(new[4].imag - geo[4].imag)).max(
+        axis=1, initial=0.0) / TUNING.complex_step
     return (change <= TUNING.chain_settled_m) & (slope <= TUNING.gradient_settled)
 
 
@@ -242,35 +242,38 @@ def _batch_fixed(alg: Algebra, start: np.ndarray, goal: np.ndarray, cx: np.ndarr
     backward = np.zeros(b, dtype=bool)
     done = np.zeros(b, dtype=bool)
     state: dict[str, np.ndarray] = {}
+    end_offsets = (np.full(b, off0), np.full(b, offl))
+    abs_turns = np.abs(np.array(turns, dtype=float))
     for _ in range(max(iterations, 1)):
         act = ~(failed | done)
         if not act.any():
             break
         rad = np.column_stack([r0, sgn * geo[3], rl])
-        offs = np.column_stack([np.full(b, off0), geo[4], np.full(b, offl)])
+        offs = np.column_stack([end_offsets[0], geo[4], end_offsets[1]])
         off = np.diff(rad, axis=1)
         d2 = sq_len - off * off
-        bad = np.any(alg.real(d2) <= 0.0, axis=1)
-        root = np.sqrt(np.where(alg.real(d2) > 0.0, d2, 1.0))
+        bad = (alg.real(d2) <= 0.0).any(axis=1)
+        root = np.sqrt(np.where(alg.real(d2) > 0.0, d2, 1.0) if bad.any() else d2)
         lam = root - offs[:, :-1] - offs[:, 1:]
-        bad |= np.any(alg.real(lam) < 0.0, axis=1)
+        bad |= (alg.real(lam) < 0.0).any(axis=1)
         dirs = heading - alg.atan2(off, root)
         sweeps = alg.mod(sgn * (dirs[:, 1:] - dirs[:, :-1]), _TWO_PI)
-        bad, back = _turn_checks(alg.real(sweeps), turns, bad)
-        failed |= act & bad
-        backward |= act & back
-        act &= ~bad
+        bad, back = _turn_checks(alg.real(sweeps), abs_turns, bad)
+        if bad.any():
+            failed |= act & bad
+            backward |= act & back
+            act &= ~bad
+            if not act.any():
+                break
         if iterations == 0:
             state = {"dirs": dirs, "lam": lam, "sweeps": sweeps}
             done |= act
             break
         new = _corner_arrays(alg, radius_m, rate_per_m2, sweeps, full, act)
         conv = act & alg.settled(new, geo)
-        for k in range(5):
-            geo[k] = np.where(act[:, None], new[k], geo[k])
-        for key, val in (("dirs", dirs), ("lam", lam), ("sweeps", sweeps)):
-            prev = state.get(key, val)
-            state[key] = np.where(conv[:, None], val, prev)
+        geo = _rows(act, new, geo)  # the rows still iterating take the new geometry
+        current = {"dirs": dirs, "lam": lam, "sweeps": sweeps}
+        state = _rows(conv, current, state) if state else current
         done |= conv
     failed |= ~done  # not converged within the iterations
     may_retry = (lead_in is not None) & math.isfinite(rate_per_m2) & (not proxy)
@@ -280,6 +283,18 @@ def _batch_fixed(alg: Algebra, start: np.ndarray, goal: np.ndarray, cx: np.ndarr
     total, ok = _totals(alg, state, geo, full, lead_in, lead_out, proxy, b, m)
     retry |= done & ~ok & may_retry
     return total, done & ok, retry
+
+
+def _rows(take: np.ndarray, new: Any, old: Any) -> Any:
+    """Rows ``take`` of ``new``, the others of ``old`` (lists or dicts of ``(b, ...)`` arrays)."""
+    if take.all():
+        return new
+    if not take.any():
+        return old
+    mask = take[:, None]
+    if isinstance(new, dict):
+        return {k: np.where(mask, v, old[k]) for k, v in new.items()}
+    return [np.where(mask, a, b) for a, b in zip(new, old, strict=True)]
 
 
 def _full_geometry(alg: Algebra, full: Any, b: int, m: int) -> list[np.ndarray]:
@@ -316,17 +331,20 @@ def _lines_fixed(alg: Algebra, start: np.ndarray, goal: np.ndarray, cx: np.ndarr
     return r0, off0, rl, offl, alg.square_norm(vx, vy), alg.atan2(vy, vx)
 
 
-def _turn_checks(sweeps: np.ndarray, turns: list[float], bad: np.ndarray
+def _turn_checks(sweeps: np.ndarray, abs_turns: np.ndarray, bad: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray]:
     """Rows rejected by a corner's sweep, and those of them by a backward arc first.
 
     As the scalar loop: the first corner off by more than 90 degrees decides (backward
     when its sweep exceeds 270 degrees); a row already rejected (lines) is not backward.
+    ``abs_turns`` are the polyline's turns' magnitudes [rad].
     """
     if sweeps.shape[1] == 0:
         return bad, np.zeros_like(bad)
-    off = np.abs(sweeps - np.abs(np.array(turns, dtype=float))) > math.pi / 2
-    any_off = np.any(off, axis=1)
+    off = np.abs(sweeps - abs_turns) > math.pi / 2
+    any_off = off.any(axis=1)
+    if not any_off.any():
+        return bad, any_off
     firstk = np.argmax(off, axis=1)
     back = any_off & (sweeps[np.arange(len(sweeps)), firstk] > 1.5 * math.pi) & ~bad
     return bad | any_off, back
@@ -343,8 +361,9 @@ def _corner_arrays(alg: Algebra, radius_m: float, rate_per_m2: float, sweeps: np
     big = sw >= 2.0 * full.turn
     zero = ~big & (sw <= 0.0)
     small = ~big & ~zero & act[:, None]
-    for k, val in enumerate((radius_m, 0.0, 0.0, radius_m, 0.0)):
-        out[k] = np.where(zero, val, out[k])
+    if zero.any():
+        for k, val in enumerate((radius_m, 0.0, 0.0, radius_m, 0.0)):
+            out[k] = np.where(zero, val, out[k])
     if not small.any():
         return out
     s = sweeps[small]
@@ -406,6 +425,7 @@ def _totals(alg: Algebra, state: dict[str, np.ndarray], geo: list[np.ndarray], f
         sweep = alg.mod(lead_out[1] * (lead_out[0] - dirs[:, -1]), _TWO_PI)
         ok &= ~(alg.real(sweep) < full.turn)
         terms += [np.full(b, full.length), full.radius * (sweep - full.turn * 1)]
-    for t in terms:  # a piece of length <= 0 is not built: adding 0.0 changes nothing
-        total = total + alg.positive(t)
-    return total, ok
+    # a piece of length <= 0 is not built (adding 0.0 changes nothing); the pieces are
+    # summed left to right from 0 (numpy's accumulate is sequential): the scalar order
+    pieces = alg.positive(np.column_stack([total, *np.broadcast_arrays(*terms)]))
+    return np.cumsum(pieces, axis=1)[:, -1], ok
