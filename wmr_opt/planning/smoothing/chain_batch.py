@@ -252,17 +252,20 @@ def _batch_fixed(alg: Algebra, start: np.ndarray, goal: np.ndarray, cx: np.ndarr
         offs = np.column_stack([end_offsets[0], geo[4], end_offsets[1]])
         off = np.diff(rad, axis=1)
         d2 = sq_len - off * off
-        bad = (alg.real(d2) <= 0.0).any(axis=1)
-        root = np.sqrt(np.where(alg.real(d2) > 0.0, d2, 1.0) if bad.any() else d2)
+        real_d2 = alg.real(d2)
+        root = np.sqrt(np.where(real_d2 > 0.0, d2, 1.0))
         lam = root - offs[:, :-1] - offs[:, 1:]
-        bad |= (alg.real(lam) < 0.0).any(axis=1)
+        bad = ((real_d2 <= 0.0) | (alg.real(lam) < 0.0)).any(axis=1)
         dirs = heading - alg.atan2(off, root)
         sweeps = alg.mod(sgn * (dirs[:, 1:] - dirs[:, :-1]), _TWO_PI)
-        bad, back = _turn_checks(alg.real(sweeps), abs_turns, bad)
-        if bad.any():
-            failed |= act & bad
-            backward |= act & back
-            act &= ~bad
+        real_sweeps = alg.real(sweeps)
+        off_turn = np.abs(real_sweeps - abs_turns) > math.pi / 2
+        any_off = off_turn.any(axis=1)
+        rejected = bad | any_off
+        if rejected.any():
+            failed |= act & rejected
+            backward |= act & _backward(real_sweeps, off_turn, any_off, bad)
+            act &= ~rejected
             if not act.any():
                 break
         if iterations == 0:
@@ -331,23 +334,18 @@ def _lines_fixed(alg: Algebra, start: np.ndarray, goal: np.ndarray, cx: np.ndarr
     return r0, off0, rl, offl, alg.square_norm(vx, vy), alg.atan2(vy, vx)
 
 
-def _turn_checks(sweeps: np.ndarray, abs_turns: np.ndarray, bad: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray]:
-    """Rows rejected by a corner's sweep, and those of them by a backward arc first.
+def _backward(sweeps: np.ndarray, off: np.ndarray, any_off: np.ndarray, bad: np.ndarray
+              ) -> np.ndarray:
+    """Rows rejected by a backward arc: as the scalar loop, the first corner off decides.
 
-    As the scalar loop: the first corner off by more than 90 degrees decides (backward
-    when its sweep exceeds 270 degrees); a row already rejected (lines) is not backward.
-    ``abs_turns`` are the polyline's turns' magnitudes [rad].
+    ``off`` marks the corners whose sweep is more than 90 degrees off the polyline's
+    turn; the first of them is backward when its sweep exceeds 270 degrees; a row
+    already rejected by its lines (``bad``) is not backward.
     """
     if sweeps.shape[1] == 0:
-        return bad, np.zeros_like(bad)
-    off = np.abs(sweeps - abs_turns) > math.pi / 2
-    any_off = off.any(axis=1)
-    if not any_off.any():
-        return bad, any_off
+        return np.zeros_like(bad)
     firstk = np.argmax(off, axis=1)
-    back = any_off & (sweeps[np.arange(len(sweeps)), firstk] > 1.5 * math.pi) & ~bad
-    return bad | any_off, back
+    return any_off & (sweeps[np.arange(len(sweeps)), firstk] > 1.5 * math.pi) & ~bad
 
 
 def _corner_arrays(alg: Algebra, radius_m: float, rate_per_m2: float, sweeps: np.ndarray,
