@@ -1,14 +1,16 @@
-"""The length of a tangent chain from scalars: the objective of the circle placement.
+"""The tangent chain defined once for scalars, and its length: the circles' objective.
 
-:func:`~wmr_opt.planning.smoothing.tangent_circles._fixed_chain` builds the lines
-and turns of a chain from small numpy arrays and then its :class:`Piece` objects;
-SLSQP evaluates its length thousands of times per placement (finite-difference
-gradients). :func:`chain_length` computes the same number by the same floating-point
-operations in the same order on Python floats, without building pieces: the squared
-line lengths by :func:`numpy.vecdot` (the kernel of ``v @ v``, which fuses a
-multiply-add), the sums left to right (:func:`~.corners.sequential_sum`). The value is
-therefore bit-identical, so the optimiser takes the same steps and places the same
-circles (checked by ``tests/planning/test_planning_smoothing_fast.py``).
+:func:`settle` is the chain: the lines tangent to consecutive circles and the turns on
+them, the clothoids' geometry found by fixed-point iteration, on Python floats (the
+squared line lengths by :func:`numpy.vecdot`, the kernel of ``v @ v``, which fuses a
+multiply-add). Both the chain's pieces
+(:func:`~wmr_opt.planning.smoothing.tangent_circles._fixed_chain`) and its length
+(:func:`chain_length`, which SLSQP evaluates thousands of times per placement, without
+building pieces; the sums left to right, :func:`~.corners.sequential_sum`) are of it,
+so the length is bit for bit the built chain's (checked by
+``tests/planning/test_planning_smoothing_fast.py`` and
+``tests/planning/test_planning_chain_forms.py``). The array form for many points at
+once is :func:`~.chain_batch.chain_rows`.
 """
 
 from __future__ import annotations
