@@ -93,6 +93,26 @@ class Algebra:
 
     Every branch (a rejection, a clothoid's small or full turn, a piece of zero length)
     is decided on :attr:`real` of a value.
+
+    Attributes
+    ----------
+    dtype : type
+        ``float`` for real arithmetic, ``complex`` for complex steps.
+    real : callable
+        The real part of an array (the identity for real arithmetic).
+    atan2, sin, cos : callable
+        The angle [rad] of ``(y, x)`` and the trigonometric functions, elementwise.
+    mod : callable
+        ``mod(a, period)``: Python's float ``a % period`` (on the real part for complex
+        steps).
+    fresnel : callable
+        The Fresnel integrals ``(S, C)`` of the clothoids, elementwise.
+    square_norm : callable
+        ``|(x, y)|^2`` of two arrays of components [m^2].
+    settled : callable
+        The rows whose iteration has settled (tangency distances and offsets changed by
+        at most ``TUNING.chain_settled_m``; with complex steps their derivatives too),
+        from the new values and the corners' geometry.
     """
 
     dtype: type

@@ -139,11 +139,21 @@ def _lines(nodes: list[_Node], offsets: list[float]) -> tuple[list[float], list[
 class Settled(NamedTuple):
     """A chain whose clothoid geometry has settled: what its length and pieces are of.
 
-    ``nodes`` are the end points or lead circles and the corner circles (centre x, y
-    and signed tangency radius [m]); ``dirs`` and ``lam`` the lines' directions [rad]
-    and lengths [m]; ``sweeps`` the corners' turns [rad]; ``geo`` the corners'
-    geometry (:data:`_Geo`) of those sweeps; ``lead_half`` the lead-in's clothoid;
-    ``h_in`` the lead-in heading's unit vector (``None`` without a lead-in).
+    Attributes
+    ----------
+    nodes : list
+        The end points or lead circles and the corner circles (centre x, y and signed
+        tangency radius [m]).
+    dirs, lam : list of float
+        The lines' directions [rad] and lengths [m].
+    sweeps : list of float
+        The corners' turns [rad].
+    geo : list
+        The corners' geometry (:data:`_Geo`) of those sweeps.
+    lead_half : HalfTurn
+        The lead-in's clothoid.
+    h_in : tuple of float or None
+        The lead-in heading's unit vector (``None`` without a lead-in).
     """
 
     nodes: list[_Node]
