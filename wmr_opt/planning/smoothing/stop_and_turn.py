@@ -71,23 +71,10 @@ class StopAndTurnProfile(SpeedProfile):
     #: :class:`LegsProfile`'s.
     holds = LegsProfile.holds
 
-    def leg_of(self, t_s: np.ndarray) -> np.ndarray:
-        """Index of the leg under way or last finished at each time (turns: the next leg's)."""
-        ends = self.leg_starts_s + np.array([leg.duration_s for leg in self.legs])
-        return np.clip(np.searchsorted(ends, t_s, side="left"), 0, len(self.legs) - 1)
-
-    def evaluate(self, t_s: np.ndarray) -> np.ndarray:
-        """Arc length and its first four time derivatives, shape ``(5, *t.shape)``."""
-        t = np.clip(np.asarray(t_s, dtype=float), 0.0, self.total_s)
-        which = self.leg_of(t)
-        out = np.zeros((5, *t.shape))
-        for j, leg in enumerate(self.legs):
-            sel = which == j
-            if np.any(sel):
-                local = leg.evaluate(t[sel] - self.leg_starts_s[j])  # 0 before the leg
-                out[:, sel] = local
-                out[0, sel] += self.leg_offsets_m[j]
-        return out
+    #: The leg under way at each time, and arc length with its derivatives: as
+    #: :class:`LegsProfile`'s (the same legs, starts and offsets).
+    leg_of = LegsProfile.leg_of
+    evaluate = LegsProfile.evaluate
 
 
 class StopAndTurnTrajectory(PathTrajectory):
